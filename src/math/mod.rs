@@ -1,0 +1,26 @@
+//! Bevy-free cluster-space math on nalgebra: poses, kinematics, Jacobians, the avoidance
+//! law and the cluster-space P controller. Conventions are those of DESIGN.md §2: SI units,
+//! {G} with x right and y up, `theta_c = atan2(x1 - x2, y1 - y2)` growing clockwise, `d`
+//! half the separation.
+//!
+//! | item | paper |
+//! |---|---|
+//! | [`RobotSpacePose`], [`ClusterSpacePose`] | eqs. (1), (2) |
+//! | [`forward_kinematics`], [`inverse_kinematics`] | appendix |
+//! | [`inverse_jacobian`], [`forward_jacobian`] | appendix |
+//! | [`robot_repulsion`], [`cluster_repulsion`] | eqs. (3) to (5) |
+//! | [`ClusterController`] | Fig. 1, proportional compensation |
+
+mod angle;
+mod avoidance;
+mod control;
+mod error;
+mod kinematics;
+mod pose;
+
+pub use angle::*;
+pub use avoidance::*;
+pub use control::*;
+pub use error::{MathError, MathResult};
+pub use kinematics::*;
+pub use pose::*;

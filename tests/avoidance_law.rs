@@ -1,0 +1,298 @@
+//! Tests for the avoidance law, eqs. (3) to (5), against the worked example of DESIGN.md §2
+//! and the law's symmetries.
+
+use clusterspace::math::{
+    AvoidanceParams, MathError, ObstaclePoint, RobotObstacles, cluster_repulsion, robot_repulsion,
+};
+use nalgebra::{Point2, Vector2};
+
+const K: f64 = 0.7;
+
+/// The DESIGN.md worked example: p1 = (1, 0), p2 = (-1, 0), one obstacle at (1, 1).
+fn worked_example(r: f64) -> clusterspace::math::ClusterRepulsion {
+    let obstacle = [ObstaclePoint::new(1.0, 1.0)];
+    let robots = [
+        RobotObstacles {
+            position: Point2::new(1.0, 0.0),
+            obstacles: &obstacle,
+        },
+        RobotObstacles {
+            position: Point2::new(-1.0, 0.0),
+            obstacles: &obstacle,
+        },
+    ];
+    cluster_repulsion(
+        &AvoidanceParams::paper(K, r, true),
+        Point2::origin(),
+        &robots,
+    )
+    .unwrap()
+}
+
+fn assert_close(got: f64, want: f64, what: &str) {
+    assert!(
+        (got - want).abs() < 1e-12,
+        "{what}: got {got}, want {want} (diff {:e})",
+        got - want
+    );
+}
+
+#[test]
+fn worked_example_matches_design_for_r_1_and_r_2() {
+    for r in [1.0, 2.0] {
+        let out = worked_example(r);
+        let scale = K / 5f64.powf(r / 2.0);
+        let v1 = out.robot_repulsion_m_s[0];
+        let v2 = out.robot_repulsion_m_s[1];
+        assert_close(v1.x, 0.0, "V1.x");
+        assert_close(v1.y, -K, "V1.y");
+        assert_close(v2.x, -2.0 * scale, "V2.x");
+        assert_close(v2.y, -scale, "V2.y");
+        assert_close(out.translation_m_s.x, -2.0 * scale, "translation x");
+        assert_close(out.translation_m_s.y, -K - scale, "translation y");
+        let want = K * (1.0 - 5f64.powf(-r / 2.0));
+        assert_close(out.theta_c_rate_rad_s, want, "theta_c rate");
+        assert!(
+            out.theta_c_rate_rad_s > 0.0,
+            "the blocked robot 1 must swing back: theta_c grows (clockwise)"
+        );
+        let c_dot = out.to_cluster_velocity();
+        assert_eq!(
+            (c_dot.xc_dot, c_dot.yc_dot, c_dot.theta_c_dot),
+            (
+                out.translation_m_s.x,
+                out.translation_m_s.y,
+                out.theta_c_rate_rad_s
+            )
+        );
+        assert_eq!(
+            (c_dot.d_dot, c_dot.phi1_dot, c_dot.phi2_dot),
+            (0.0, 0.0, 0.0)
+        );
+    }
+}
+
+#[test]
+fn r_1_magnitude_is_independent_of_distance_and_r_2_is_k_over_distance() {
+    for distance in [0.05, 0.3, 1.0, 4.0, 25.0] {
+        let obstacle = [ObstaclePoint::new(distance * 0.6, -distance * 0.8)];
+        let v1 = robot_repulsion(
+            &AvoidanceParams::paper(K, 1.0, false),
+            Point2::origin(),
+            &obstacle,
+        )
+        .unwrap();
+        assert_close(v1.norm(), K, "r = 1 magnitude");
+        let v2 = robot_repulsion(
+            &AvoidanceParams::paper(K, 2.0, false),
+            Point2::origin(),
+            &obstacle,
+        )
+        .unwrap();
+        assert_close(v2.norm(), K / distance, "r = 2 magnitude");
+        // Both point away from the obstacle.
+        assert!(v2.dot(&obstacle[0].position.coords) < 0.0);
+    }
+}
+
+#[test]
+fn per_obstacle_gain_overrides_the_default() {
+    let obstacles = [
+        ObstaclePoint {
+            position: Point2::new(2.0, 0.0),
+            gain: Some(3.0),
+        },
+        ObstaclePoint::new(0.0, 2.0),
+    ];
+    let v = robot_repulsion(
+        &AvoidanceParams::paper(K, 1.0, false),
+        Point2::origin(),
+        &obstacles,
+    )
+    .unwrap();
+    assert_close(v.x, -3.0, "own gain");
+    assert_close(v.y, -K, "default gain");
+}
+
+#[test]
+fn detection_radius_zeroes_far_obstacles() {
+    let mut params = AvoidanceParams::paper(K, 2.0, true);
+    params.detection_radius_m = Some(1.5);
+    let near_and_far = [ObstaclePoint::new(1.0, 0.0), ObstaclePoint::new(0.0, 1.6)];
+    let v = robot_repulsion(&params, Point2::origin(), &near_and_far).unwrap();
+    assert_close(v.x, -K, "near obstacle");
+    assert_close(v.y, 0.0, "far obstacle ignored");
+    let far_only = [ObstaclePoint::new(0.0, 1.6)];
+    let robots = [RobotObstacles {
+        position: Point2::origin(),
+        obstacles: &far_only,
+    }];
+    let out = cluster_repulsion(&params, Point2::new(0.5, 0.0), &robots).unwrap();
+    assert_eq!(out.translation_m_s, Vector2::zeros());
+    assert_eq!(out.theta_c_rate_rad_s, 0.0);
+}
+
+#[test]
+fn speed_cap_limits_each_robots_net_repulsion() {
+    let mut params = AvoidanceParams::paper(1.0, 2.0, false);
+    params.max_robot_repulsion_m_s = Some(0.5);
+    let close = [ObstaclePoint::new(0.1, 0.0)];
+    let v = robot_repulsion(&params, Point2::origin(), &close).unwrap();
+    assert_close(v.norm(), 0.5, "capped speed");
+    assert!(v.x < 0.0, "cap keeps the direction");
+}
+
+#[test]
+fn coincident_and_very_close_points_stay_finite() {
+    let params = AvoidanceParams::paper(1.0, 3.0, true);
+    let points = [ObstaclePoint::new(0.0, 0.0), ObstaclePoint::new(1e-9, 0.0)];
+    let v = robot_repulsion(&params, Point2::origin(), &points).unwrap();
+    assert!(v.iter().all(|c| c.is_finite()), "{v:?}");
+    // The coincident point has no direction; the other is guarded at min_distance_m.
+    let want = -1.0 / params.min_distance_m.powi(2);
+    assert!(
+        (v.x / want - 1.0).abs() < 1e-12,
+        "guarded magnitude {} vs {want}",
+        v.x
+    );
+}
+
+#[test]
+fn obstacle_on_the_axis_of_symmetry_ahead_gives_no_rotation() {
+    // Robots abreast at (+-1, 0); the perpendicular bisector is the y axis.
+    for r in [1.0, 2.0, 2.5] {
+        let obstacle = [ObstaclePoint::new(0.0, 3.0)];
+        let robots = [
+            RobotObstacles {
+                position: Point2::new(1.0, 0.0),
+                obstacles: &obstacle,
+            },
+            RobotObstacles {
+                position: Point2::new(-1.0, 0.0),
+                obstacles: &obstacle,
+            },
+        ];
+        let out = cluster_repulsion(
+            &AvoidanceParams::paper(K, r, true),
+            Point2::origin(),
+            &robots,
+        )
+        .unwrap();
+        assert!(out.theta_c_rate_rad_s.abs() < 1e-15, "r = {r}: {out:?}");
+        assert!(out.translation_m_s.x.abs() < 1e-15);
+        assert!(
+            out.translation_m_s.y < 0.0,
+            "pushed back, away from the obstacle"
+        );
+    }
+}
+
+#[test]
+fn mirrored_scene_gives_mirrored_output() {
+    let robots_xy = [(0.3, 1.1), (-0.9, -0.4)];
+    let obstacles_xy = [(1.2, 2.0), (-0.5, 1.7), (2.2, -0.3)];
+    let centroid = (-0.3, 0.35);
+    let run = |mirror: f64| {
+        let obstacles: Vec<ObstaclePoint> = obstacles_xy
+            .iter()
+            .map(|&(x, y)| ObstaclePoint::new(mirror * x, y))
+            .collect();
+        let robots: Vec<RobotObstacles> = robots_xy
+            .iter()
+            .map(|&(x, y)| RobotObstacles {
+                position: Point2::new(mirror * x, y),
+                obstacles: &obstacles,
+            })
+            .collect();
+        cluster_repulsion(
+            &AvoidanceParams::paper(K, 2.0, true),
+            Point2::new(mirror * centroid.0, centroid.1),
+            &robots,
+        )
+        .unwrap()
+    };
+    let (plain, mirrored) = (run(1.0), run(-1.0));
+    assert_close(
+        mirrored.translation_m_s.x,
+        -plain.translation_m_s.x,
+        "x flips",
+    );
+    assert_close(
+        mirrored.translation_m_s.y,
+        plain.translation_m_s.y,
+        "y stays",
+    );
+    assert_close(
+        mirrored.theta_c_rate_rad_s,
+        -plain.theta_c_rate_rad_s,
+        "rotation flips",
+    );
+    assert!(
+        plain.theta_c_rate_rad_s.abs() > 1e-3,
+        "asymmetric scene must rotate"
+    );
+}
+
+#[test]
+fn angular_term_off_gives_no_rotation() {
+    let obstacle = [ObstaclePoint::new(1.0, 1.0)];
+    let robots = [RobotObstacles {
+        position: Point2::new(1.0, 0.0),
+        obstacles: &obstacle,
+    }];
+    let out = cluster_repulsion(
+        &AvoidanceParams::paper(K, 1.0, false),
+        Point2::origin(),
+        &robots,
+    )
+    .unwrap();
+    assert_eq!(out.theta_c_rate_rad_s, 0.0);
+    assert_close(out.translation_m_s.y, -K, "translation still applies");
+}
+
+#[test]
+fn exponent_below_one_is_an_error() {
+    let robots = [RobotObstacles {
+        position: Point2::origin(),
+        obstacles: &[],
+    }];
+    let err = cluster_repulsion(
+        &AvoidanceParams::paper(K, 0.5, true),
+        Point2::origin(),
+        &robots,
+    )
+    .unwrap_err();
+    assert_eq!(err, MathError::ExponentBelowOne { r: 0.5 });
+    assert!(err.to_string().contains("r = 0.5 must be >= 1"), "{err}");
+}
+
+#[test]
+fn nan_and_bad_parameters_are_errors_not_panics() {
+    let params = AvoidanceParams::paper(K, 2.0, true);
+    let nan_point = [ObstaclePoint::new(f64::NAN, 0.0)];
+    let err = robot_repulsion(&params, Point2::origin(), &nan_point).unwrap_err();
+    assert!(err.to_string().contains("obstacle point"), "{err}");
+    let err = robot_repulsion(&params, Point2::new(0.0, f64::INFINITY), &[]).unwrap_err();
+    assert!(err.to_string().contains("robot position"), "{err}");
+    let robots = [RobotObstacles {
+        position: Point2::origin(),
+        obstacles: &[],
+    }];
+    let err = cluster_repulsion(&params, Point2::new(f64::NAN, 0.0), &robots).unwrap_err();
+    assert!(err.to_string().contains("centroid"), "{err}");
+    let mut bad = params;
+    bad.exponent = f64::NAN;
+    assert!(cluster_repulsion(&bad, Point2::origin(), &robots).is_err());
+    let mut bad = params;
+    bad.detection_radius_m = Some(-1.0);
+    let err = cluster_repulsion(&bad, Point2::origin(), &robots).unwrap_err();
+    assert!(err.to_string().contains("detection radius"), "{err}");
+    let mut bad = params;
+    bad.gain = -2.0;
+    assert!(bad.validate().is_err());
+    let negative_own_gain = [ObstaclePoint {
+        position: Point2::new(1.0, 0.0),
+        gain: Some(-1.0),
+    }];
+    assert!(robot_repulsion(&params, Point2::origin(), &negative_own_gain).is_err());
+}
