@@ -2,9 +2,12 @@
 //! collision avoidance, after Kitts, Stanhouse and Chindaphorn, "Cluster Space Collision
 //! Avoidance for Mobile Two-Robot Systems".
 //!
-//! | module | responsibility |
-//! |---|---|
-//! | [`math`] | Bevy-free kinematics, Jacobians, avoidance law and control law |
+//! | module | feature | responsibility |
+//! |---|---|---|
+//! | [`math`] | always | Bevy-free kinematics, Jacobians, avoidance law and control law |
+//! | `sim` | `sim` | the fixed tick, its phases (`sim::TickSystems`) and the Rapier world |
 #![warn(missing_docs)]
 
 pub mod math;
+#[cfg(feature = "sim")]
+pub mod sim;

@@ -157,10 +157,12 @@ pub fn robot_repulsion(
             None => params.gain,
         };
         // -K P/|P|^r = -K (P/|P|) / |P|^(r-1), with |P| raised to the guard in the magnitude.
-        let magnitude = gain
-            / distance
-                .max(params.min_distance_m)
-                .powf(params.exponent - 1.0);
+        let guarded = distance.max(params.min_distance_m);
+        let magnitude = match params.exponent {
+            1.0 => gain,
+            2.0 => gain / guarded,
+            r => gain / guarded.powf(r - 1.0),
+        };
         sum -= p * (magnitude / distance);
     }
     if let Some(cap) = params.max_robot_repulsion_m_s {
