@@ -6,8 +6,11 @@
 //! |---|---|---|
 //! | [`math`] | always | Bevy-free kinematics, Jacobians, avoidance law and control law |
 //! | `sim` | `sim` | the fixed tick, its phases (`sim::TickSystems`) and the Rapier world |
+//! | `chassis` | `sim` | differential-drive and omniwheel bodies driven by wheel forces with friction and slip |
 #![warn(missing_docs)]
 
+#[cfg(feature = "sim")]
+pub mod chassis;
 pub mod math;
 #[cfg(feature = "sim")]
 pub mod sim;

@@ -36,7 +36,7 @@ fn probe_after_step(probe: Single<&Transform, With<Probe>>, mut x: ResMut<ProbeX
 #[test]
 fn phases_run_in_order_once_per_tick_around_the_physics_step() {
     let rate = 120.0;
-    let mut app = common::test_app(rate);
+    let mut app = common::test_app(rate, |_| {});
     app.init_resource::<TickLog>()
         .init_resource::<ProbeX>()
         .add_systems(

@@ -10,17 +10,24 @@
 //! | [`inverse_jacobian`], [`forward_jacobian`] | appendix |
 //! | [`robot_repulsion`], [`cluster_repulsion`] | eqs. (3) to (5) |
 //! | [`ClusterController`] | Fig. 1, proportional compensation |
+//! | [`wheel_speed_targets`], [`Motor`], [`WheelSpeedLoop`] | the robots' own velocity control |
+//! | [`step_wheels_on_ground`] | wheel friction and slip (docs/chassis.md) |
 
 mod angle;
 mod avoidance;
 mod control;
 mod error;
+mod ground;
 mod kinematics;
 mod pose;
+mod wheels;
 
 pub use angle::*;
 pub use avoidance::*;
 pub use control::*;
+pub(crate) use error::positive;
 pub use error::{MathError, MathResult};
+pub use ground::*;
 pub use kinematics::*;
 pub use pose::*;
+pub use wheels::*;

@@ -1,24 +1,42 @@
 //! Shared helpers for the headless integration tests: an app with a fixed timestep that
-//! advances exactly one physics tick per `update()`.
+//! advances exactly one physics tick per `update()`, and robot handles.
+#![allow(
+    dead_code,
+    reason = "each test binary uses its own subset of the helpers"
+)]
 
 use std::time::Duration;
 
 use bevy::prelude::*;
 use bevy::time::TimeUpdateStrategy;
-use clusterspace::sim::SimulationPlugin;
+use bevy_rapier2d::prelude::*;
+use clusterspace::chassis::{
+    ChassisModel, ChassisPlugin, DriveCommand, WheelStates, chassis_bundle,
+};
+use clusterspace::math::BodyVelocity;
+use clusterspace::sim::{DEFAULT_PHYSICS_RATE_HZ, SimulationPlugin};
 
-/// A headless app at `physics_rate_hz`, already past the first update (which runs no
-/// fixed tick), so that each later `update()` runs exactly one fixed tick.
-pub fn test_app(physics_rate_hz: f64) -> App {
+/// A headless app at `physics_rate_hz` with the plugins `setup` adds, already past the
+/// first update (which runs no fixed tick), so that each later `update()` runs exactly
+/// one fixed tick.
+pub fn test_app(physics_rate_hz: f64, setup: impl FnOnce(&mut App)) -> App {
     let mut app = App::new();
     app.add_plugins((MinimalPlugins, SimulationPlugin { physics_rate_hz }))
         .insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_secs_f64(
             1.0 / physics_rate_hz,
         )));
+    setup(&mut app);
     app.finish();
     app.cleanup();
     app.update();
     app
+}
+
+/// [`test_app`] at the default rate with the chassis plugin.
+pub fn chassis_app() -> App {
+    test_app(DEFAULT_PHYSICS_RATE_HZ, |app| {
+        app.add_plugins(ChassisPlugin);
+    })
 }
 
 /// Runs `ticks` fixed ticks.
@@ -26,4 +44,61 @@ pub fn step(app: &mut App, ticks: usize) {
     for _ in 0..ticks {
         app.update();
     }
+}
+
+/// Number of ticks in `seconds` at the default rate.
+pub fn ticks(seconds: f64) -> usize {
+    (seconds * DEFAULT_PHYSICS_RATE_HZ).round() as usize
+}
+
+/// Spawns a robot at rest and returns its entity.
+pub fn spawn_robot(app: &mut App, model: ChassisModel, x: f32, y: f32, heading_rad: f32) -> Entity {
+    app.world_mut()
+        .spawn(chassis_bundle(model, Vec2::new(x, y), heading_rad))
+        .id()
+}
+
+/// Spawns a fixed box obstacle centred at (x, y) with half extents (hx, hy).
+pub fn spawn_wall(app: &mut App, x: f32, y: f32, hx: f32, hy: f32) -> Entity {
+    app.world_mut()
+        .spawn((
+            RigidBody::Fixed,
+            Collider::cuboid(hx, hy),
+            Transform::from_xyz(x, y, 0.0),
+        ))
+        .id()
+}
+
+/// Sets a robot's body-velocity command.
+pub fn command(app: &mut App, robot: Entity, forward: f64, lateral: f64, yaw_rate: f64) {
+    app.world_mut().get_mut::<DriveCommand>(robot).unwrap().0 = BodyVelocity {
+        forward_m_s: forward,
+        lateral_m_s: lateral,
+        yaw_rate_rad_s: yaw_rate,
+    };
+}
+
+/// A robot's pose (x, y, heading), m and rad, heading counter-clockwise from +x.
+pub fn pose(app: &App, robot: Entity) -> (f64, f64, f64) {
+    let t = app.world().get::<Transform>(robot).unwrap();
+    let heading = 2.0 * f64::from(t.rotation.z).atan2(f64::from(t.rotation.w));
+    (
+        f64::from(t.translation.x),
+        f64::from(t.translation.y),
+        heading,
+    )
+}
+
+/// A robot's velocity in its own frame: (forward, leftward, yaw rate), m/s and rad/s.
+pub fn body_velocity(app: &App, robot: Entity) -> (f64, f64, f64) {
+    let (_, _, heading) = pose(app, robot);
+    let v = app.world().get::<Velocity>(robot).unwrap();
+    let (vx, vy) = (f64::from(v.linear.x), f64::from(v.linear.y));
+    let (s, c) = heading.sin_cos();
+    (c * vx + s * vy, -s * vx + c * vy, f64::from(v.angular))
+}
+
+/// A robot's wheel states.
+pub fn wheels(app: &App, robot: Entity) -> &WheelStates {
+    app.world().get::<WheelStates>(robot).unwrap()
 }

@@ -1,0 +1,133 @@
+//! Chassis dynamics: robots move because their wheels push on the ground.
+//!
+//! Each robot is a dynamic Rapier body with a collider of its footprint and the mass
+//! properties of its [`ChassisModel`]. Every physics tick, in [`TickSystems::Actuate`]:
+//!
+//! | system set | does |
+//! |---|---|
+//! | [`ChassisSystems::WheelSpeedControl`] | at the wheel loop rate: [`DriveCommand`] -> inverse wheel kinematics -> wheel-speed targets -> PI -> motor torque commands |
+//! | [`ChassisSystems::GroundForces`] | every tick: DC motor limits, wheel spin, slip and side friction against the floor (`math::step_wheels_on_ground`) -> [`ExternalForce`] on the body |
+//!
+//! Then Rapier integrates the body with those forces and its contacts. The model and its
+//! equations are in `docs/chassis.md`.
+//!
+//! [`TickSystems::Actuate`]: crate::sim::TickSystems::Actuate
+
+mod model;
+mod plugin;
+mod presets;
+mod systems;
+
+pub use model::*;
+pub use plugin::*;
+pub use presets::*;
+
+use bevy::prelude::*;
+use bevy_rapier2d::prelude::*;
+
+use crate::math::{BodyVelocity, GroundForces, WheelSpeedLoop};
+
+/// The floor every wheel stands on.
+#[derive(Resource, Debug, Clone, Copy, PartialEq)]
+pub struct Floor {
+    /// Tyre-floor friction coefficient mu, dimensionless.
+    pub friction_coefficient: f64,
+    /// Gravity, m/s², pressing the robots onto the floor.
+    pub gravity_m_s2: f64,
+}
+
+impl Default for Floor {
+    /// Rubber tyres on a dry indoor floor or pavement: mu = 0.8, g = 9.81 m/s².
+    fn default() -> Self {
+        Self {
+            friction_coefficient: 0.8,
+            gravity_m_s2: 9.81,
+        }
+    }
+}
+
+/// A robot's chassis model.
+#[derive(Component, Debug, Clone, PartialEq)]
+pub struct Chassis(pub ChassisModel);
+
+/// The body-frame velocity the robot's own controller is asked to hold.
+#[derive(Component, Debug, Clone, Copy, PartialEq, Default)]
+pub struct DriveCommand(pub BodyVelocity);
+
+/// The state of a robot's wheels and their speed loops; the slices follow the model's
+/// wheel order.
+#[derive(Component, Debug, Clone, PartialEq, Default)]
+pub struct WheelStates {
+    /// Wheel spin, rad/s; the encoders read it exactly.
+    pub spin_rad_s: Vec<f64>,
+    /// Wheel-speed targets from the last loop update, rad/s.
+    pub target_rad_s: Vec<f64>,
+    /// Torque the speed loops ask of the motors, N m (held between loop updates).
+    pub torque_command_n_m: Vec<f64>,
+    /// Torque the motors delivered in the last tick, N m.
+    pub delivered_torque_n_m: Vec<f64>,
+    /// Each wheel's PI state.
+    pub loops: Vec<WheelSpeedLoop>,
+    /// Time since the last loop update, s.
+    pub loop_timer_s: f64,
+    /// The ground forces of the last tick, body frame.
+    pub ground: GroundForces,
+}
+
+impl WheelStates {
+    /// Wheels at rest, for `wheel_count` wheels.
+    pub fn at_rest(wheel_count: usize) -> Self {
+        Self {
+            spin_rad_s: vec![0.0; wheel_count],
+            target_rad_s: vec![0.0; wheel_count],
+            torque_command_n_m: vec![0.0; wheel_count],
+            delivered_torque_n_m: vec![0.0; wheel_count],
+            loops: vec![WheelSpeedLoop::default(); wheel_count],
+            loop_timer_s: 0.0,
+            ground: GroundForces::default(),
+        }
+    }
+}
+
+/// The components of a robot with chassis `model`, at `position_m` heading `heading_rad`
+/// (counter-clockwise from +x), at rest. Panics if the model fails
+/// [`ChassisModel::validate`]; scenes validate before they spawn.
+pub fn chassis_bundle(model: ChassisModel, position_m: Vec2, heading_rad: f32) -> impl Bundle {
+    if let Err(error) = model.validate() {
+        panic!("chassis {:?} is invalid: {error}", model.name);
+    }
+    let collider = match model.footprint {
+        Footprint::Box { length_m, width_m } => {
+            Collider::cuboid(0.5 * length_m as f32, 0.5 * width_m as f32)
+        }
+        Footprint::Circle { radius_m } => Collider::ball(radius_m as f32),
+    };
+    let mass = ColliderMassProperties::MassProperties(MassProperties {
+        local_center_of_mass: Vec2::ZERO,
+        mass: model.body.mass_kg as f32,
+        principal_inertia: model.body.yaw_inertia_kg_m2 as f32,
+    });
+    let friction = Friction {
+        coefficient: model.body_friction as f32,
+        combine_rule: CoefficientCombineRule::Min,
+    };
+    let wheels = WheelStates::at_rest(model.wheels.len());
+    (
+        (
+            RigidBody::Dynamic,
+            collider,
+            mass,
+            friction,
+            Restitution::coefficient(0.0),
+            Velocity::zero(),
+            ExternalForce::default(),
+            Sleeping::disabled(),
+            Ccd::enabled(),
+        ),
+        Transform::from_translation(position_m.extend(0.0))
+            .with_rotation(Quat::from_rotation_z(heading_rad)),
+        Chassis(model),
+        DriveCommand::default(),
+        wheels,
+    )
+}

@@ -1,0 +1,42 @@
+//! [`ChassisPlugin`] and its system sets.
+
+use bevy::prelude::*;
+
+use super::Floor;
+use super::systems::{apply_wheel_ground_forces, run_wheel_speed_loops};
+use crate::sim::TickSystems;
+
+/// The chassis phases inside [`TickSystems::Actuate`], in order.
+#[derive(SystemSet, Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum ChassisSystems {
+    /// Wheel-speed loops, at each chassis's loop rate.
+    WheelSpeedControl,
+    /// Motor torque, wheel spin and wheel-ground forces, every tick.
+    GroundForces,
+}
+
+/// Robot chassis driven by wheel forces; needs [`crate::sim::SimulationPlugin`].
+#[derive(Debug, Default, Clone, Copy)]
+pub struct ChassisPlugin;
+
+impl Plugin for ChassisPlugin {
+    fn build(&self, app: &mut App) {
+        app.init_resource::<Floor>()
+            .configure_sets(
+                FixedUpdate,
+                (
+                    ChassisSystems::WheelSpeedControl,
+                    ChassisSystems::GroundForces,
+                )
+                    .chain()
+                    .in_set(TickSystems::Actuate),
+            )
+            .add_systems(
+                FixedUpdate,
+                (
+                    run_wheel_speed_loops.in_set(ChassisSystems::WheelSpeedControl),
+                    apply_wheel_ground_forces.in_set(ChassisSystems::GroundForces),
+                ),
+            );
+    }
+}

@@ -1,0 +1,112 @@
+//! The chassis systems: wheel-speed loops and wheel-ground forces.
+
+use bevy::prelude::*;
+use bevy_rapier2d::prelude::*;
+use nalgebra::Vector2;
+
+use super::{Chassis, DriveCommand, Floor, WheelStates};
+use crate::math::{BodyMotion, WheelGroundStep, step_wheels_on_ground, wheel_speed_targets};
+
+/// Slack, s, when comparing the loop timer with the loop period, so that float rounding
+/// of accumulated ticks does not skip an update.
+const LOOP_TIMER_SLACK_S: f64 = 1e-9;
+
+/// Heading of a body rotated about z, rad, counter-clockwise from +x.
+pub(crate) fn heading_rad(transform: &Transform) -> f64 {
+    let q = transform.rotation;
+    2.0 * f64::from(q.z).atan2(f64::from(q.w))
+}
+
+/// Runs each robot's wheel-speed loops when their period has elapsed: inverse wheel
+/// kinematics of the held [`DriveCommand`], then PI on the encoder speeds.
+pub fn run_wheel_speed_loops(
+    time: Res<Time>,
+    mut robots: Query<(&Chassis, &DriveCommand, &mut WheelStates)>,
+) {
+    let dt_s = time.delta_secs_f64();
+    for (Chassis(model), DriveCommand(command), mut wheels) in &mut robots {
+        let wheels = &mut *wheels;
+        let period_s = 1.0 / model.wheel_loop_rate_hz;
+        wheels.loop_timer_s += dt_s;
+        if wheels.loop_timer_s + LOOP_TIMER_SLACK_S < period_s {
+            continue;
+        }
+        wheels.loop_timer_s = (wheels.loop_timer_s - period_s).max(0.0);
+        let loop_dt_s = period_s.max(dt_s);
+        wheel_speed_targets(
+            &model.wheels,
+            command,
+            model.max_wheel_speed_rad_s,
+            &mut wheels.target_rad_s,
+        );
+        for (i, wheel) in model.wheels.iter().enumerate() {
+            wheels.torque_command_n_m[i] = wheels.loops[i].update(
+                &model.wheel_speed_gains,
+                wheels.target_rad_s[i],
+                wheels.spin_rad_s[i],
+                wheel.motor.stall_torque_n_m,
+                loop_dt_s,
+            );
+        }
+    }
+}
+
+/// Applies each robot's motor torques to its wheels, solves the wheel-ground contacts and
+/// writes the net ground force and torque on the body into its [`ExternalForce`].
+pub fn apply_wheel_ground_forces(
+    time: Res<Time>,
+    floor: Res<Floor>,
+    mut robots: Query<(
+        &Chassis,
+        &Transform,
+        &Velocity,
+        &mut WheelStates,
+        &mut ExternalForce,
+    )>,
+    mut normal_load_n: Local<Vec<f64>>,
+) {
+    let dt_s = time.delta_secs_f64();
+    if dt_s <= 0.0 {
+        return;
+    }
+    for (Chassis(model), transform, velocity, mut wheels, mut external) in &mut robots {
+        let wheels = &mut *wheels;
+        let heading = heading_rad(transform);
+        let (sin_h, cos_h) = heading.sin_cos();
+        let world_velocity =
+            Vector2::new(f64::from(velocity.linear.x), f64::from(velocity.linear.y));
+        let motion = BodyMotion {
+            velocity_m_s: Vector2::new(
+                cos_h * world_velocity.x + sin_h * world_velocity.y,
+                -sin_h * world_velocity.x + cos_h * world_velocity.y,
+            ),
+            yaw_rate_rad_s: f64::from(velocity.angular),
+        };
+        for (i, wheel) in model.wheels.iter().enumerate() {
+            wheels.delivered_torque_n_m[i] = wheel
+                .motor
+                .available_torque(wheels.torque_command_n_m[i], wheels.spin_rad_s[i]);
+        }
+        normal_load_n.clear();
+        normal_load_n.resize(
+            model.wheels.len(),
+            model.wheel_normal_load_n(floor.gravity_m_s2),
+        );
+        let step = WheelGroundStep {
+            body: &model.body,
+            motion: &motion,
+            wheels: &model.wheels,
+            normal_load_n: &normal_load_n,
+            mu: floor.friction_coefficient,
+            motor_torque_n_m: &wheels.delivered_torque_n_m,
+            dt_s,
+        };
+        step_wheels_on_ground(&step, &mut wheels.spin_rad_s, &mut wheels.ground);
+        let f = wheels.ground.force_n;
+        external.force = Vec2::new(
+            (cos_h * f.x - sin_h * f.y) as f32,
+            (sin_h * f.x + cos_h * f.y) as f32,
+        );
+        external.torque = wheels.ground.torque_n_m as f32;
+    }
+}

@@ -1,0 +1,143 @@
+//! Tests for the differential-drive chassis: speed tracking through the wheel loops, no
+//! side slip in a turn, turning in place, and real slip on a slippery floor.
+#![cfg(feature = "sim")]
+
+mod common;
+
+use clusterspace::chassis::{Floor, amigobot};
+use common::*;
+
+/// Forward speed the AmigoBot is asked for in the straight-line tests, m/s.
+const NOMINAL_SPEED_M_S: f64 = 0.8;
+/// The straight-line command must reach 95 % of its speed within this time, s.
+const RISE_TIME_LIMIT_S: f64 = 0.6;
+
+#[test]
+fn straight_command_reaches_95_percent_in_time_and_holds_within_2_percent() {
+    let mut app = chassis_app();
+    let robot = spawn_robot(&mut app, amigobot(), 0.0, 0.0, 0.3);
+    command(&mut app, robot, NOMINAL_SPEED_M_S, 0.0, 0.0);
+    let mut reached_at = None;
+    for tick in 0..ticks(4.0) {
+        step(&mut app, 1);
+        let (forward, _, _) = body_velocity(&app, robot);
+        let t = (tick + 1) as f64 / clusterspace::sim::DEFAULT_PHYSICS_RATE_HZ;
+        if reached_at.is_none() && forward >= 0.95 * NOMINAL_SPEED_M_S {
+            reached_at = Some(t);
+        }
+        if t > 1.0 {
+            assert!(
+                (forward / NOMINAL_SPEED_M_S - 1.0).abs() < 0.02,
+                "at t = {t:.3} s forward speed {forward:.4} m/s strays over 2 % from {NOMINAL_SPEED_M_S}"
+            );
+        }
+    }
+    let reached_at = reached_at.expect("never reached 95 % of the commanded speed");
+    assert!(
+        reached_at <= RISE_TIME_LIMIT_S,
+        "95 % of {NOMINAL_SPEED_M_S} m/s took {reached_at:.3} s (limit {RISE_TIME_LIMIT_S} s)"
+    );
+    // Heading kept: it drove straight along its initial heading of 0.3 rad.
+    let (x, y, heading) = pose(&app, robot);
+    assert!((heading - 0.3).abs() < 1e-3, "heading drifted to {heading}");
+    assert!(
+        (y.atan2(x) - 0.3).abs() < 1e-3,
+        "path bent: ended at ({x}, {y})"
+    );
+}
+
+#[test]
+fn steady_turn_at_nominal_speed_has_under_1_percent_side_slip() {
+    let mut app = chassis_app();
+    let robot = spawn_robot(&mut app, amigobot(), 0.0, 0.0, 0.0);
+    let (v, omega) = (0.5, 1.0);
+    command(&mut app, robot, v, 0.0, omega);
+    step(&mut app, ticks(2.0));
+    let mut worst: f64 = 0.0;
+    for _ in 0..ticks(3.0) {
+        step(&mut app, 1);
+        let (forward, lateral, yaw_rate) = body_velocity(&app, robot);
+        assert!((forward / v - 1.0).abs() < 0.02, "forward {forward}");
+        assert!((yaw_rate / omega - 1.0).abs() < 0.02, "yaw rate {yaw_rate}");
+        worst = worst.max(lateral.abs() / forward);
+    }
+    assert!(
+        worst < 0.01,
+        "side slip reached {:.3} % of the forward speed",
+        100.0 * worst
+    );
+}
+
+#[test]
+fn pure_rotation_turns_in_place() {
+    let mut app = chassis_app();
+    let robot = spawn_robot(&mut app, amigobot(), 1.0, -2.0, 0.0);
+    let omega = 1.5;
+    command(&mut app, robot, 0.0, 0.0, omega);
+    let mut turned = 0.0;
+    let mut last_heading = 0.0;
+    for _ in 0..ticks(3.0) {
+        step(&mut app, 1);
+        let (x, y, heading) = pose(&app, robot);
+        turned += clusterspace::math::angle_difference(heading, last_heading);
+        last_heading = heading;
+        let drift = ((x - 1.0).powi(2) + (y + 2.0).powi(2)).sqrt();
+        assert!(
+            drift < 0.005,
+            "centre drifted {drift} m while turning in place"
+        );
+    }
+    // About 0.3 s to spin up, then omega: expect most of 4.5 rad.
+    assert!(
+        turned > 0.85 * omega * 3.0 && turned < omega * 3.0,
+        "turned {turned} rad in 3 s at {omega} rad/s"
+    );
+}
+
+#[test]
+fn on_ice_the_wheels_spin_and_the_body_accelerates_at_most_mu_g() {
+    let mu = 0.1;
+    let accelerate = |friction: f64| {
+        let mut app = chassis_app();
+        app.world_mut().resource_mut::<Floor>().friction_coefficient = friction;
+        let robot = spawn_robot(&mut app, amigobot(), 0.0, 0.0, 0.0);
+        command(&mut app, robot, 1.0, 0.0, 0.0);
+        let mut max_slip: f64 = 0.0;
+        let mut max_accel: f64 = 0.0;
+        let mut last_speed = 0.0;
+        let dt = 1.0 / clusterspace::sim::DEFAULT_PHYSICS_RATE_HZ;
+        for _ in 0..ticks(0.5) {
+            step(&mut app, 1);
+            let (speed, _, _) = body_velocity(&app, robot);
+            max_accel = max_accel.max((speed - last_speed) / dt);
+            last_speed = speed;
+            let surface_speed = wheels(&app, robot).spin_rad_s[0] * 0.05;
+            max_slip = max_slip.max(surface_speed - speed);
+        }
+        (max_slip, max_accel, last_speed)
+    };
+    let g = Floor::default().gravity_m_s2;
+    let (ice_slip, ice_accel, ice_speed) = accelerate(mu);
+    assert!(
+        ice_slip > 0.2,
+        "on ice the wheel surface should outrun the ground by a clear margin, got {ice_slip} m/s"
+    );
+    assert!(
+        ice_accel <= 1.02 * mu * g,
+        "on ice the body accelerated at {ice_accel} m/s², above mu g = {} m/s²",
+        mu * g
+    );
+    assert!(
+        ice_speed > 0.25 * mu * g * 0.5,
+        "it must still move: {ice_speed} m/s after 0.5 s"
+    );
+    let (dry_slip, dry_accel, _) = accelerate(0.8);
+    assert!(
+        dry_slip < 0.01,
+        "on a dry floor the wheels grip: slip {dry_slip} m/s"
+    );
+    assert!(
+        dry_accel > 2.0 * ice_accel,
+        "dry {dry_accel} vs ice {ice_accel} m/s²"
+    );
+}
