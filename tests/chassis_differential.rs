@@ -141,3 +141,37 @@ fn on_ice_the_wheels_spin_and_the_body_accelerates_at_most_mu_g() {
         "dry {dry_accel} vs ice {ice_accel} m/s²"
     );
 }
+
+#[test]
+fn friction_model_gives_the_same_motion_from_120_to_960_hz() {
+    let mut final_states = Vec::new();
+    for rate in [120.0, 240.0, 480.0, 960.0] {
+        let mut app = chassis_app_at(rate);
+        let robot = spawn_robot(&mut app, amigobot(), 0.0, 0.0, 0.0);
+        command(&mut app, robot, NOMINAL_SPEED_M_S, 0.0, 0.8);
+        let mut peak: f64 = 0.0;
+        for _ in 0..(3.0 * rate) as usize {
+            step(&mut app, 1);
+            peak = peak.max(body_velocity(&app, robot).0);
+        }
+        let (forward, lateral, yaw_rate) = body_velocity(&app, robot);
+        assert!(
+            (forward / NOMINAL_SPEED_M_S - 1.0).abs() < 0.01 && (yaw_rate / 0.8 - 1.0).abs() < 0.01,
+            "{rate} Hz: settled at {forward} m/s, {yaw_rate} rad/s"
+        );
+        assert!(
+            lateral.abs() < 0.01 * forward,
+            "{rate} Hz: side slip {lateral} m/s"
+        );
+        assert!(
+            peak < 1.15 * NOMINAL_SPEED_M_S,
+            "{rate} Hz: overshoot to {peak} m/s"
+        );
+        final_states.push((rate, pose(&app, robot)));
+    }
+    let (_, reference) = final_states[1];
+    for (rate, (x, y, _)) in final_states {
+        let apart = ((x - reference.0).powi(2) + (y - reference.1).powi(2)).sqrt();
+        assert!(apart < 0.02, "{rate} Hz ends {apart} m from the 240 Hz run");
+    }
+}

@@ -25,8 +25,11 @@ use nalgebra::Vector2;
 
 use super::wheels::{Wheel, WheelKind};
 
-/// Projected Gauss-Seidel sweeps over a body's wheel contacts per step.
+/// Most projected Gauss-Seidel sweeps over a body's wheel contacts per step.
 pub const CONTACT_SOLVER_ITERATIONS: usize = 24;
+
+/// A sweep that changes no wheel's impulse by more than this, N s, ends the solve early.
+pub const CONTACT_SOLVER_TOLERANCE_N_S: f64 = 1e-9;
 
 /// Mass properties of a chassis body, at its centre of mass.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -128,6 +131,7 @@ pub fn step_wheels_on_ground(
     out.wheels.resize(wheels.len(), WheelContact::default());
     // Accumulated impulses (N s) live in out.wheels' force fields until the end.
     for _ in 0..CONTACT_SOLVER_ITERATIONS {
+        let mut largest_change: f64 = 0.0;
         for (i, w) in wheels.iter().enumerate() {
             let e = w.rolling_direction;
             let n = w.lateral_direction();
@@ -156,12 +160,16 @@ pub fn step_wheels_on_ground(
                 }
             }
             let delta = new - old;
+            largest_change = largest_change.max(delta.amax());
             let impulse = e * delta.x + n * delta.y;
             v += impulse * inv_m;
             omega += r.perp(&impulse) * inv_i;
             spin_rad_s[i] -= w.radius_m * delta.x / w.motor.spin_inertia_kg_m2;
             out.wheels[i].longitudinal_n = new.x;
             out.wheels[i].lateral_n = new.y;
+        }
+        if largest_change <= CONTACT_SOLVER_TOLERANCE_N_S {
+            break;
         }
     }
 

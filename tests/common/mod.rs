@@ -34,7 +34,12 @@ pub fn test_app(physics_rate_hz: f64, setup: impl FnOnce(&mut App)) -> App {
 
 /// [`test_app`] at the default rate with the chassis plugin.
 pub fn chassis_app() -> App {
-    test_app(DEFAULT_PHYSICS_RATE_HZ, |app| {
+    chassis_app_at(DEFAULT_PHYSICS_RATE_HZ)
+}
+
+/// [`test_app`] at `physics_rate_hz` with the chassis plugin.
+pub fn chassis_app_at(physics_rate_hz: f64) -> App {
+    test_app(physics_rate_hz, |app| {
         app.add_plugins(ChassisPlugin);
     })
 }
