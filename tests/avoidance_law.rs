@@ -8,19 +8,18 @@ use nalgebra::{Point2, Vector2};
 
 const K: f64 = 0.7;
 
+/// Robots abreast at (1, 0) and (-1, 0), centroid at the origin, both seeing `obstacles`.
+fn abreast(obstacles: &[ObstaclePoint]) -> [RobotObstacles<'_>; 2] {
+    [1.0, -1.0].map(|x| RobotObstacles {
+        position: Point2::new(x, 0.0),
+        obstacles,
+    })
+}
+
 /// The DESIGN.md worked example: p1 = (1, 0), p2 = (-1, 0), one obstacle at (1, 1).
 fn worked_example(r: f64) -> clusterspace::math::ClusterRepulsion {
     let obstacle = [ObstaclePoint::new(1.0, 1.0)];
-    let robots = [
-        RobotObstacles {
-            position: Point2::new(1.0, 0.0),
-            obstacles: &obstacle,
-        },
-        RobotObstacles {
-            position: Point2::new(-1.0, 0.0),
-            obstacles: &obstacle,
-        },
-    ];
+    let robots = abreast(&obstacle);
     cluster_repulsion(
         &AvoidanceParams::paper(K, r, true),
         Point2::origin(),
@@ -162,16 +161,7 @@ fn obstacle_on_the_axis_of_symmetry_ahead_gives_no_rotation() {
     // Robots abreast at (+-1, 0); the perpendicular bisector is the y axis.
     for r in [1.0, 2.0, 2.5] {
         let obstacle = [ObstaclePoint::new(0.0, 3.0)];
-        let robots = [
-            RobotObstacles {
-                position: Point2::new(1.0, 0.0),
-                obstacles: &obstacle,
-            },
-            RobotObstacles {
-                position: Point2::new(-1.0, 0.0),
-                obstacles: &obstacle,
-            },
-        ];
+        let robots = abreast(&obstacle);
         let out = cluster_repulsion(
             &AvoidanceParams::paper(K, r, true),
             Point2::origin(),

@@ -175,3 +175,28 @@ fn friction_model_gives_the_same_motion_from_120_to_960_hz() {
         assert!(apart < 0.02, "{rate} Hz ends {apart} m from the 240 Hz run");
     }
 }
+
+#[test]
+fn wheel_loops_run_at_their_configured_rate() {
+    for loop_rate_hz in [30.0, 120.0, 240.0] {
+        let mut model = amigobot();
+        model.wheel_loop_rate_hz = loop_rate_hz;
+        let mut app = chassis_app();
+        let robot = spawn_robot(&mut app, model, 0.0, 0.0, 0.0);
+        command(&mut app, robot, 0.5, 0.0, 0.3);
+        let half_tick_s = 0.5 / clusterspace::sim::DEFAULT_PHYSICS_RATE_HZ;
+        let mut updates = 0;
+        for _ in 0..ticks(2.0) {
+            step(&mut app, 1);
+            // The loop timer restarts from (nearly) zero on the tick the loop runs.
+            if wheels(&app, robot).loop_timer_s < half_tick_s {
+                updates += 1;
+            }
+        }
+        let expected = 2.0 * loop_rate_hz;
+        assert!(
+            (f64::from(updates) - expected).abs() <= 1.0,
+            "loop at {loop_rate_hz} Hz updated {updates} times in 2 s, expected {expected}"
+        );
+    }
+}

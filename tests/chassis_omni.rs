@@ -76,3 +76,43 @@ fn omni_moves_sideways_and_a_differential_drive_cannot() {
         "a differential drive cannot move sideways, yet it moved {moved} m and turned {dh} rad"
     );
 }
+
+/// An omnibot with four omniwheels at 45, 135, 225 and 315 deg instead of three.
+fn four_wheel_omnibot() -> clusterspace::chassis::ChassisModel {
+    let mut model = omnibot();
+    let template = model.wheels[0];
+    let mount_radius_m = template.position_m.norm();
+    model.name = "omnibot-4".into();
+    model.wheels = [45.0f64, 135.0, 225.0, 315.0]
+        .into_iter()
+        .map(|deg| {
+            let a = deg.to_radians();
+            clusterspace::math::Wheel {
+                position_m: nalgebra::Vector2::new(a.cos(), a.sin()) * mount_radius_m,
+                rolling_direction: nalgebra::Vector2::new(-a.sin(), a.cos()),
+                ..template
+            }
+        })
+        .collect();
+    model
+}
+
+#[test]
+fn four_wheel_omni_tracks_body_velocity_within_5_percent() {
+    for (vx, vy, yaw_rate) in [(0.3, 0.0, 0.0), (0.0, -0.3, 0.0), (0.2, 0.2, 0.6)] {
+        let mut app = chassis_app();
+        let robot = spawn_robot(&mut app, four_wheel_omnibot(), 0.0, 0.0, 0.0);
+        command(&mut app, robot, vx, vy, yaw_rate);
+        let (f, l, w) = settled_velocity(&mut app, robot, 1.5, 1.0);
+        let speed = f64::hypot(vx, vy);
+        let error = ((f - vx).powi(2) + (l - vy).powi(2)).sqrt();
+        assert!(
+            error < 0.05 * speed,
+            "({vx}, {vy}, {yaw_rate}): body velocity ({f:.4}, {l:.4})"
+        );
+        assert!(
+            (w - yaw_rate).abs() < 0.05 * yaw_rate.max(0.2),
+            "yaw rate {w}"
+        );
+    }
+}

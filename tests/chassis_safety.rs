@@ -105,3 +105,26 @@ fn ten_second_pose_hash() -> u64 {
 fn same_run_twice_gives_bit_identical_poses() {
     assert_eq!(ten_second_pose_hash(), ten_second_pose_hash());
 }
+
+#[test]
+fn robots_collide_with_each_other_instead_of_passing_through() {
+    let mut app = chassis_app();
+    let a = spawn_robot(&mut app, amigobot(), -0.6, 0.0, 0.0);
+    let b = spawn_robot(&mut app, amigobot(), 0.6, 0.0, std::f32::consts::PI);
+    command(&mut app, a, 0.6, 0.0, 0.0);
+    command(&mut app, b, 0.6, 0.0, 0.0);
+    let length = 0.33;
+    let mut closest = f64::MAX;
+    for _ in 0..ticks(3.0) {
+        step(&mut app, 1);
+        let (ax, ay, _) = pose(&app, a);
+        let (bx, by, _) = pose(&app, b);
+        assert!(ax.is_finite() && bx.is_finite());
+        closest = closest.min(((ax - bx).powi(2) + (ay - by).powi(2)).sqrt());
+    }
+    assert!(
+        closest > length - 0.01,
+        "centres came {closest} m apart: the 0.33 m long bodies overlapped"
+    );
+    assert!(closest < length + 0.02, "they never met: {closest} m apart");
+}

@@ -25,6 +25,7 @@ mod wheels;
 pub use angle::*;
 pub use avoidance::*;
 pub use control::*;
+#[cfg(feature = "sim")]
 pub(crate) use error::positive;
 pub use error::{MathError, MathResult};
 pub use ground::*;
