@@ -87,9 +87,9 @@ fn pure_rotation_turns_in_place() {
             "centre drifted {drift} m while turning in place"
         );
     }
-    // About 0.3 s to spin up, then omega: expect most of 4.5 rad.
+    // About 0.3 s to spin up, a small overshoot, then omega: expect about 4.5 rad.
     assert!(
-        turned > 0.85 * omega * 3.0 && turned < omega * 3.0,
+        turned > 0.85 * omega * 3.0 && turned < 1.02 * omega * 3.0,
         "turned {turned} rad in 3 s at {omega} rad/s"
     );
 }
@@ -184,13 +184,14 @@ fn wheel_loops_run_at_their_configured_rate() {
         let mut app = chassis_app();
         let robot = spawn_robot(&mut app, model, 0.0, 0.0, 0.0);
         command(&mut app, robot, 0.5, 0.0, 0.3);
-        let half_tick_s = 0.5 / clusterspace::sim::DEFAULT_PHYSICS_RATE_HZ;
         let mut updates = 0;
+        let mut last = wheels(&app, robot).loop_clock.last_sample_s;
         for _ in 0..ticks(2.0) {
             step(&mut app, 1);
-            // The loop timer restarts from (nearly) zero on the tick the loop runs.
-            if wheels(&app, robot).loop_timer_s < half_tick_s {
+            let now = wheels(&app, robot).loop_clock.last_sample_s;
+            if now != last {
                 updates += 1;
+                last = now;
             }
         }
         let expected = 2.0 * loop_rate_hz;

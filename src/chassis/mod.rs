@@ -26,6 +26,7 @@ use bevy::prelude::*;
 use bevy_rapier2d::prelude::*;
 
 use crate::math::{BodyVelocity, GroundForces, WheelSpeedLoop};
+use crate::sim::SampleClock;
 
 /// The floor every wheel stands on.
 #[derive(Resource, Debug, Clone, Copy, PartialEq)]
@@ -56,7 +57,7 @@ pub struct DriveCommand(pub BodyVelocity);
 
 /// The state of a robot's wheels and their speed loops; the slices follow the model's
 /// wheel order.
-#[derive(Component, Debug, Clone, PartialEq, Default)]
+#[derive(Component, Debug, Clone, PartialEq)]
 pub struct WheelStates {
     /// Wheel spin, rad/s; the encoders read it exactly.
     pub spin_rad_s: Vec<f64>,
@@ -68,22 +69,23 @@ pub struct WheelStates {
     pub delivered_torque_n_m: Vec<f64>,
     /// Each wheel's PI state.
     pub loops: Vec<WheelSpeedLoop>,
-    /// Time since the last loop update, s.
-    pub loop_timer_s: f64,
+    /// When the speed loops run next, at the model's wheel loop rate.
+    pub loop_clock: SampleClock,
     /// The ground forces of the last tick, body frame.
     pub ground: GroundForces,
 }
 
 impl WheelStates {
-    /// Wheels at rest, for `wheel_count` wheels.
-    pub fn at_rest(wheel_count: usize) -> Self {
+    /// The wheels of `model` at rest, their speed loops due at once.
+    pub fn at_rest(model: &ChassisModel) -> Self {
+        let wheel_count = model.wheels.len();
         Self {
             spin_rad_s: vec![0.0; wheel_count],
             target_rad_s: vec![0.0; wheel_count],
             torque_command_n_m: vec![0.0; wheel_count],
             delivered_torque_n_m: vec![0.0; wheel_count],
             loops: vec![WheelSpeedLoop::default(); wheel_count],
-            loop_timer_s: 0.0,
+            loop_clock: SampleClock::new(model.wheel_loop_rate_hz, 0.0),
             ground: GroundForces::default(),
         }
     }
@@ -111,7 +113,7 @@ pub fn chassis_bundle(model: ChassisModel, position_m: Vec2, heading_rad: f32) -
         coefficient: model.body_friction as f32,
         combine_rule: CoefficientCombineRule::Min,
     };
-    let wheels = WheelStates::at_rest(model.wheels.len());
+    let wheels = WheelStates::at_rest(&model);
     (
         (
             RigidBody::Dynamic,

@@ -6,10 +6,7 @@ use nalgebra::Vector2;
 
 use super::{Chassis, DriveCommand, Floor, WheelStates};
 use crate::math::{BodyMotion, WheelGroundStep, step_wheels_on_ground, wheel_speed_targets};
-
-/// Slack, s, when comparing the loop timer with the loop period, so that float rounding
-/// of accumulated ticks does not skip an update.
-const LOOP_TIMER_SLACK_S: f64 = 1e-9;
+use crate::sim::state_time_s;
 
 /// Heading of a body rotated about z, rad, counter-clockwise from +x.
 pub(crate) fn heading_rad(transform: &Transform) -> f64 {
@@ -23,16 +20,14 @@ pub fn run_wheel_speed_loops(
     time: Res<Time>,
     mut robots: Query<(&Chassis, &DriveCommand, &mut WheelStates)>,
 ) {
-    let dt_s = time.delta_secs_f64();
+    let now_s = state_time_s(&time);
     for (Chassis(model), DriveCommand(command), mut wheels) in &mut robots {
         let wheels = &mut *wheels;
-        let period_s = 1.0 / model.wheel_loop_rate_hz;
-        wheels.loop_timer_s += dt_s;
-        if wheels.loop_timer_s + LOOP_TIMER_SLACK_S < period_s {
+        let previous_s = wheels.loop_clock.last_sample_s;
+        if !wheels.loop_clock.due(now_s) {
             continue;
         }
-        wheels.loop_timer_s = (wheels.loop_timer_s - period_s).max(0.0);
-        let loop_dt_s = period_s.max(dt_s);
+        let loop_dt_s = previous_s.map_or(wheels.loop_clock.period_s, |p| now_s - p);
         wheel_speed_targets(
             &model.wheels,
             command,

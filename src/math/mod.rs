@@ -12,6 +12,7 @@
 //! | [`ClusterController`] | Fig. 1, proportional compensation |
 //! | [`wheel_speed_targets`], [`Motor`], [`WheelSpeedLoop`] | the robots' own velocity control |
 //! | [`step_wheels_on_ground`] | wheel friction and slip (docs/chassis.md) |
+//! | [`NoiseStream`], [`GaussMarkov`] | seeded sensor noise |
 
 mod angle;
 mod avoidance;
@@ -19,6 +20,7 @@ mod control;
 mod error;
 mod ground;
 mod kinematics;
+mod noise;
 mod pose;
 mod wheels;
 
@@ -30,5 +32,6 @@ pub(crate) use error::positive;
 pub use error::{MathError, MathResult};
 pub use ground::*;
 pub use kinematics::*;
+pub use noise::*;
 pub use pose::*;
 pub use wheels::*;

@@ -7,6 +7,10 @@
 //!              StepSimulation -> Writeback] -> Record
 //! ```
 
+mod clock;
+
+pub use clock::*;
+
 use bevy::prelude::*;
 use bevy_rapier2d::prelude::*;
 use bevy_rapier2d::rapier::dynamics::IntegrationParameters;
