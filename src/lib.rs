@@ -7,10 +7,13 @@
 //! | [`math`] | always | Bevy-free kinematics, Jacobians, avoidance law and control law |
 //! | `sim` | `sim` | the fixed tick, its phases (`sim::TickSystems`) and the Rapier world |
 //! | `chassis` | `sim` | differential-drive and omniwheel bodies driven by wheel forces with friction and slip |
+//! | `sensors` | `sim` | sonar ray casts, overhead vision tracker, GPS and compass, seeded |
 #![warn(missing_docs)]
 
 #[cfg(feature = "sim")]
 pub mod chassis;
 pub mod math;
+#[cfg(feature = "sim")]
+pub mod sensors;
 #[cfg(feature = "sim")]
 pub mod sim;

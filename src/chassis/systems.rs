@@ -6,13 +6,7 @@ use nalgebra::Vector2;
 
 use super::{Chassis, DriveCommand, Floor, WheelStates};
 use crate::math::{BodyMotion, WheelGroundStep, step_wheels_on_ground, wheel_speed_targets};
-use crate::sim::state_time_s;
-
-/// Heading of a body rotated about z, rad, counter-clockwise from +x.
-pub(crate) fn heading_rad(transform: &Transform) -> f64 {
-    let q = transform.rotation;
-    2.0 * f64::from(q.z).atan2(f64::from(q.w))
-}
+use crate::sim::{heading_rad, state_time_s};
 
 /// Runs each robot's wheel-speed loops when their period has elapsed: inverse wheel
 /// kinematics of the held [`DriveCommand`], then PI on the encoder speeds.

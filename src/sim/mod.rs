@@ -15,6 +15,12 @@ use bevy::prelude::*;
 use bevy_rapier2d::prelude::*;
 use bevy_rapier2d::rapier::dynamics::IntegrationParameters;
 
+/// Heading of a body rotated about z, rad, counter-clockwise from +x.
+pub fn heading_rad(transform: &Transform) -> f64 {
+    let q = transform.rotation;
+    2.0 * f64::from(q.z).atan2(f64::from(q.w))
+}
+
 /// Default fixed tick (physics) rate, Hz.
 pub const DEFAULT_PHYSICS_RATE_HZ: f64 = 240.0;
 

@@ -44,6 +44,13 @@ pub fn chassis_app_at(physics_rate_hz: f64) -> App {
     })
 }
 
+/// [`test_app`] at the default rate with the chassis and sensor plugins.
+pub fn sensor_app() -> App {
+    test_app(DEFAULT_PHYSICS_RATE_HZ, |app| {
+        app.add_plugins((ChassisPlugin, clusterspace::sensors::SensorPlugin));
+    })
+}
+
 /// Runs `ticks` fixed ticks.
 pub fn step(app: &mut App, ticks: usize) {
     for _ in 0..ticks {

@@ -1,0 +1,227 @@
+//! GPS and compass, as on the paper's AmigoBots (IV.A): a WAAS GPS receiver (Garmin 18)
+//! and a digital compass (Devantech CMPS03).
+
+use bevy::prelude::*;
+
+use super::{SensorSeed, noise_stream};
+use crate::math::{GaussMarkov, NoiseStream, wrap_angle};
+use crate::sim::{SampleClock, heading_rad, state_time_s};
+
+/// A GPS receiver on a robot. Its error is the scene's common error ([`GpsCommonError`],
+/// shared by every receiver) plus an independent white part of its own.
+#[derive(Component, Debug, Clone, Copy, PartialEq)]
+#[require(GpsFix)]
+pub struct GpsReceiver {
+    /// Fixes per second, Hz.
+    pub rate_hz: f64,
+    /// Standard deviation of this receiver's own error, per axis, m.
+    pub sigma_m: f64,
+    /// Ground truth: the exact position every tick, no error of any kind.
+    pub ground_truth: bool,
+}
+
+impl Default for GpsReceiver {
+    /// 1 fix/s (the Garmin 18's default output rate) and 0.5 m of independent error per
+    /// axis; with [`GpsCommonError`]'s default the total is the paper's +-3 m (95 %).
+    fn default() -> Self {
+        Self {
+            rate_hz: 1.0,
+            sigma_m: 0.5,
+            ground_truth: false,
+        }
+    }
+}
+
+/// The part of the GPS error that receivers a few metres apart share (same satellites,
+/// same atmosphere): a Gauss-Markov bias per axis, drifting over minutes (DESIGN.md §5).
+#[derive(Resource, Debug, Clone, Copy, PartialEq)]
+pub struct GpsCommonError {
+    /// Whether the shared bias is applied.
+    pub enabled: bool,
+    /// Stationary standard deviation of the bias, per axis, m.
+    pub sigma_m: f64,
+    /// Correlation time of the bias, s.
+    pub correlation_time_s: f64,
+}
+
+impl Default for GpsCommonError {
+    /// The paper's +-3 m as a 95 % bound is sigma = 3 / 1.96 = 1.53 m in all; with 0.5 m
+    /// independent per receiver, the shared part is sqrt(1.53² - 0.5²) = 1.45 m, with a
+    /// 5-minute correlation time.
+    fn default() -> Self {
+        let total = 3.0 / 1.96f64;
+        let independent = GpsReceiver::default().sigma_m;
+        Self {
+            enabled: true,
+            sigma_m: (total * total - independent * independent).sqrt(),
+            correlation_time_s: 300.0,
+        }
+    }
+}
+
+/// The shared bias's current value and its noise stream.
+#[derive(Resource, Debug, Default)]
+pub struct GpsCommonBias {
+    axes: Option<[GaussMarkov; 2]>,
+    stream: Option<NoiseStream>,
+    /// The bias now, world frame, m.
+    pub value_m: Vec2,
+}
+
+/// A GPS fix.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GpsMeasurement {
+    /// Measured position, world frame, m.
+    pub position_m: Vec2,
+    /// When it was taken (state time), s.
+    pub time_s: f64,
+}
+
+/// A receiver's latest fix and sampling state.
+#[derive(Component, Debug, Clone, PartialEq, Default)]
+pub struct GpsFix {
+    /// The latest fix, `None` before the first.
+    pub latest: Option<GpsMeasurement>,
+    clock: Option<SampleClock>,
+    stream: Option<NoiseStream>,
+}
+
+/// A digital compass on a robot.
+#[derive(Component, Debug, Clone, Copy, PartialEq)]
+#[require(CompassReading)]
+pub struct Compass {
+    /// Readings per second, Hz.
+    pub rate_hz: f64,
+    /// Standard deviation of the heading error, rad.
+    pub sigma_rad: f64,
+    /// Ground truth: the exact heading every tick.
+    pub ground_truth: bool,
+}
+
+impl Default for Compass {
+    /// The paper's +-5 deg as a 95 % bound: sigma = 5 / 1.96 = 2.55 deg; 10 readings/s.
+    fn default() -> Self {
+        Self {
+            rate_hz: 10.0,
+            sigma_rad: (5.0 / 1.96f64).to_radians(),
+            ground_truth: false,
+        }
+    }
+}
+
+/// A compass reading.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CompassMeasurement {
+    /// Measured heading, rad, counter-clockwise from world +x.
+    pub heading_rad: f64,
+    /// When it was taken (state time), s.
+    pub time_s: f64,
+}
+
+/// A compass's latest reading and sampling state.
+#[derive(Component, Debug, Clone, PartialEq, Default)]
+pub struct CompassReading {
+    /// The latest reading, `None` before the first.
+    pub latest: Option<CompassMeasurement>,
+    clock: Option<SampleClock>,
+    stream: Option<NoiseStream>,
+}
+
+/// Advances the shared GPS bias by one tick.
+pub fn drift_gps_common_bias(
+    time: Res<Time>,
+    seed: Res<SensorSeed>,
+    config: Res<GpsCommonError>,
+    mut bias: ResMut<GpsCommonBias>,
+) {
+    if !config.enabled {
+        bias.value_m = Vec2::ZERO;
+        return;
+    }
+    let bias = &mut *bias;
+    let stream = bias
+        .stream
+        .get_or_insert_with(|| NoiseStream::new(seed.0, "gps-common", 0));
+    let axes = bias.axes.get_or_insert_with(|| {
+        [0, 1].map(|_| GaussMarkov::new(config.sigma_m, config.correlation_time_s, stream))
+    });
+    let dt_s = time.delta_secs_f64();
+    let x = axes[0].step(dt_s, stream);
+    let y = axes[1].step(dt_s, stream);
+    bias.value_m = Vec2::new(x as f32, y as f32);
+}
+
+/// Takes a fix on every receiver that is due.
+pub fn take_gps_fixes(
+    time: Res<Time>,
+    seed: Res<SensorSeed>,
+    bias: Res<GpsCommonBias>,
+    mut receivers: Query<(Entity, Option<&Name>, &GpsReceiver, &Transform, &mut GpsFix)>,
+) {
+    let now_s = state_time_s(&time);
+    for (entity, name, receiver, pose, mut fix) in &mut receivers {
+        let fix = &mut *fix;
+        let truth = pose.translation.truncate();
+        let clock = fix
+            .clock
+            .get_or_insert_with(|| SampleClock::new(receiver.rate_hz, now_s));
+        if receiver.ground_truth {
+            fix.latest = Some(GpsMeasurement {
+                position_m: truth,
+                time_s: now_s,
+            });
+            continue;
+        }
+        if !clock.due(now_s) {
+            continue;
+        }
+        let stream = fix
+            .stream
+            .get_or_insert_with(|| noise_stream(&seed, "gps", entity, name));
+        let own = Vec2::new(
+            stream.normal(receiver.sigma_m) as f32,
+            stream.normal(receiver.sigma_m) as f32,
+        );
+        fix.latest = Some(GpsMeasurement {
+            position_m: truth + bias.value_m + own,
+            time_s: now_s,
+        });
+    }
+}
+
+/// Takes a reading on every compass that is due.
+pub fn read_compasses(
+    time: Res<Time>,
+    seed: Res<SensorSeed>,
+    mut compasses: Query<(
+        Entity,
+        Option<&Name>,
+        &Compass,
+        &Transform,
+        &mut CompassReading,
+    )>,
+) {
+    let now_s = state_time_s(&time);
+    for (entity, name, compass, pose, mut reading) in &mut compasses {
+        let reading = &mut *reading;
+        let truth = heading_rad(pose);
+        let clock = reading
+            .clock
+            .get_or_insert_with(|| SampleClock::new(compass.rate_hz, now_s));
+        if !compass.ground_truth && !clock.due(now_s) {
+            continue;
+        }
+        let noise = if compass.ground_truth {
+            0.0
+        } else {
+            reading
+                .stream
+                .get_or_insert_with(|| noise_stream(&seed, "compass", entity, name))
+                .normal(compass.sigma_rad)
+        };
+        reading.latest = Some(CompassMeasurement {
+            heading_rad: wrap_angle(truth + noise),
+            time_s: now_s,
+        });
+    }
+}

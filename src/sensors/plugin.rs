@@ -1,0 +1,59 @@
+//! [`SensorPlugin`] and its system sets.
+
+use bevy::prelude::*;
+
+use super::{
+    GpsCommonBias, GpsCommonError, OverheadTracker, SensorSeed, TrackerState,
+    drift_gps_common_bias, fire_sonar_rings, read_compasses, run_overhead_tracker, take_gps_fixes,
+};
+use crate::sim::TickSystems;
+
+/// The sensors inside [`TickSystems::Sense`]. They read the world, not each other, so
+/// their order only fixes when in the tick each one samples.
+#[derive(SystemSet, Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum SensorSystems {
+    /// Sonar rings.
+    Sonar,
+    /// The overhead vision tracker.
+    Vision,
+    /// The shared GPS bias, then each receiver's fix.
+    Gps,
+    /// Compasses.
+    Compass,
+}
+
+/// Sonar, vision, GPS and compass systems; needs [`crate::sim::SimulationPlugin`].
+#[derive(Debug, Default, Clone, Copy)]
+pub struct SensorPlugin;
+
+impl Plugin for SensorPlugin {
+    fn build(&self, app: &mut App) {
+        app.init_resource::<SensorSeed>()
+            .init_resource::<OverheadTracker>()
+            .init_resource::<TrackerState>()
+            .init_resource::<GpsCommonError>()
+            .init_resource::<GpsCommonBias>()
+            .configure_sets(
+                FixedUpdate,
+                (
+                    SensorSystems::Sonar,
+                    SensorSystems::Vision,
+                    SensorSystems::Gps,
+                    SensorSystems::Compass,
+                )
+                    .chain()
+                    .in_set(TickSystems::Sense),
+            )
+            .add_systems(
+                FixedUpdate,
+                (
+                    fire_sonar_rings.in_set(SensorSystems::Sonar),
+                    run_overhead_tracker.in_set(SensorSystems::Vision),
+                    (drift_gps_common_bias, take_gps_fixes)
+                        .chain()
+                        .in_set(SensorSystems::Gps),
+                    read_compasses.in_set(SensorSystems::Compass),
+                ),
+            );
+    }
+}

@@ -1,0 +1,291 @@
+//! Sonar rings: transducers fired in sequence, each beam a cone sampled by ray casts.
+
+use bevy::prelude::*;
+use bevy_rapier2d::prelude::*;
+
+use super::{SensorSeed, noise_stream};
+use crate::math::NoiseStream;
+use crate::sim::{SampleClock, heading_rad, state_time_s};
+
+/// One transducer of a ring, in the body frame (x forward, y left).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Transducer {
+    /// Position on the body, m.
+    pub position_m: Vec2,
+    /// Beam axis, rad, counter-clockwise from body x.
+    pub azimuth_rad: f32,
+}
+
+/// The physical effects of a sonar, each on by default.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SonarEffects {
+    /// Constant part of the range noise's standard deviation, m.
+    pub range_sigma_m: f64,
+    /// Part of the range noise's standard deviation proportional to range, m per m.
+    pub range_sigma_per_m: f64,
+    /// Probability that a ping returns nothing although something is in range.
+    pub dropout_probability: f64,
+    /// Probability that a ping returns a spurious range, uniform in [min, max].
+    pub outlier_probability: f64,
+    /// A ray meeting a surface at more than this angle from its normal is reflected away
+    /// (specular loss), rad.
+    pub max_incidence_rad: f64,
+}
+
+/// A ring of sonar transducers on a robot.
+#[derive(Component, Debug, Clone, PartialEq)]
+#[require(SonarReadings, SonarDebugRays)]
+pub struct SonarRing {
+    /// The transducers, in firing order.
+    pub transducers: Vec<Transducer>,
+    /// Full angle of each beam's cone, rad.
+    pub aperture_rad: f64,
+    /// Echoes closer than this are lost in the transducer's ring-down, m.
+    pub min_range_m: f64,
+    /// Nothing farther than this returns, m.
+    pub max_range_m: f64,
+    /// Time between one transducer's ping and the next one's, s (a full cycle takes
+    /// `transducers.len()` times this).
+    pub firing_interval_s: f64,
+    /// Rays cast across each cone (1: the axis alone).
+    pub rays_per_beam: usize,
+    /// Noise, dropouts, outliers and specular loss.
+    pub effects: SonarEffects,
+    /// Ground truth: every transducer every tick, the nearest surface in the cone, no
+    /// effects.
+    pub ground_truth: bool,
+}
+
+impl SonarRing {
+    /// The AmigoBot's ring: eight transducers, six facing forward and sideways, two rear.
+    ///
+    /// | parameter | value | source |
+    /// |---|---|---|
+    /// | transducer layout | (mm, deg): (73, 105, 90), (130, 78, 41), (154, 30, 15), (154, -30, -15), (130, -78, -41), (73, -105, -90), (-146, -60, -145), (-146, 60, 145) | after the layout of ARIA's AmigoBot parameter file; approximate |
+    /// | range | 0.15 m to 5 m | AmigoBot spec sheet: about 15 cm to 5 m |
+    /// | aperture | 25 deg | DESIGN.md: beams of roughly 20-30 deg |
+    /// | firing interval | 40 ms (25 pings/s, a ring cycle of 0.32 s) | ActivMedia's default 25 Hz sonar polling |
+    /// | range noise | 1 cm + 1 % of range (1 sigma) | estimate for time-of-flight sonar in air |
+    /// | dropouts, outliers | 2 %, 1 % of pings | estimate |
+    /// | specular loss | beyond 50 deg from the surface normal | estimate for smooth surfaces such as cardboard |
+    pub fn amigobot() -> Self {
+        let layout_mm_deg = [
+            (73.0, 105.0, 90.0),
+            (130.0, 78.0, 41.0),
+            (154.0, 30.0, 15.0),
+            (154.0, -30.0, -15.0),
+            (130.0, -78.0, -41.0),
+            (73.0, -105.0, -90.0),
+            (-146.0, -60.0, -145.0),
+            (-146.0, 60.0, 145.0),
+        ];
+        Self {
+            transducers: layout_mm_deg
+                .iter()
+                .map(|&(x, y, deg): &(f32, f32, f32)| Transducer {
+                    position_m: Vec2::new(x, y) / 1000.0,
+                    azimuth_rad: deg.to_radians(),
+                })
+                .collect(),
+            aperture_rad: 25f64.to_radians(),
+            min_range_m: 0.15,
+            max_range_m: 5.0,
+            firing_interval_s: 0.04,
+            rays_per_beam: 7,
+            effects: SonarEffects {
+                range_sigma_m: 0.01,
+                range_sigma_per_m: 0.01,
+                dropout_probability: 0.02,
+                outlier_probability: 0.01,
+                max_incidence_rad: 50f64.to_radians(),
+            },
+            ground_truth: false,
+        }
+    }
+
+    /// Directions of the rays across the cone, rad from the beam axis.
+    pub fn ray_offsets_rad(&self) -> impl Iterator<Item = f64> + '_ {
+        let n = self.rays_per_beam.max(1);
+        (0..n).map(move |i| {
+            if n == 1 {
+                0.0
+            } else {
+                self.aperture_rad * (i as f64 / (n - 1) as f64 - 0.5)
+            }
+        })
+    }
+}
+
+/// One ping's result.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SonarReading {
+    /// Which transducer, an index into [`SonarRing::transducers`].
+    pub transducer: usize,
+    /// When the ping was taken (state time), s.
+    pub time_s: f64,
+    /// Measured range, m; `None` when nothing returned.
+    pub range_m: Option<f64>,
+    /// The echo point on the beam axis at the measured range, body frame, m (the robot
+    /// cannot tell where in the cone the echo came from).
+    pub echo_body_m: Option<Vec2>,
+    /// The same point in the world frame, m.
+    pub echo_world_m: Option<Vec2>,
+}
+
+/// The latest reading of each transducer, and the sonar's sampling state.
+#[derive(Component, Debug, Clone, PartialEq, Default)]
+pub struct SonarReadings {
+    /// Per transducer, its latest reading (`None` before it first fires).
+    pub latest: Vec<Option<SonarReading>>,
+    next_transducer: usize,
+    clock: Option<SampleClock>,
+    stream: Option<NoiseStream>,
+}
+
+impl SonarReadings {
+    /// Echo points, world frame, of readings taken at or after `since_s`.
+    pub fn echoes_world_since(&self, since_s: f64) -> impl Iterator<Item = Vec2> + '_ {
+        self.latest
+            .iter()
+            .flatten()
+            .filter(move |r| r.time_s >= since_s)
+            .filter_map(|r| r.echo_world_m)
+    }
+}
+
+/// One ray of the last pings, for drawing.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DebugRay {
+    /// Ray origin, world frame, m.
+    pub origin_m: Vec2,
+    /// Where the ray ended: its hit, or its full length, world frame, m.
+    pub end_m: Vec2,
+    /// Whether it hit a surface that returned an echo.
+    pub echoed: bool,
+}
+
+/// The rays cast by the last tick's pings of a ring.
+#[derive(Component, Debug, Clone, PartialEq, Default)]
+pub struct SonarDebugRays(pub Vec<DebugRay>);
+
+/// The nearest echo across one transducer's cone, before noise: (range, body-frame
+/// axis), with every ray drawn into `debug`.
+fn cast_cone(
+    ring: &SonarRing,
+    transducer: &Transducer,
+    pose: &Transform,
+    pipeline: &RapierQueryPipeline<'_>,
+    debug: &mut Vec<DebugRay>,
+) -> Option<f64> {
+    let origin = pose
+        .transform_point(transducer.position_m.extend(0.0))
+        .truncate();
+    let heading = heading_rad(pose) as f32;
+    let mut nearest: Option<f64> = None;
+    for offset in ring.ray_offsets_rad() {
+        let angle = heading + transducer.azimuth_rad + offset as f32;
+        let dir = Vec2::from_angle(angle);
+        let hit = pipeline.cast_ray_and_get_normal(origin, dir, ring.max_range_m as f32, false);
+        let echo = hit.and_then(|(_, hit)| {
+            let incidence = f64::from((-dir).dot(hit.normal).clamp(-1.0, 1.0)).acos();
+            let range = f64::from(hit.time_of_impact);
+            let specular_loss = !ring.ground_truth && incidence > ring.effects.max_incidence_rad;
+            (!specular_loss && range >= ring.min_range_m).then_some(range)
+        });
+        let end = match hit {
+            Some((_, hit)) => hit.point,
+            None => origin + dir * ring.max_range_m as f32,
+        };
+        debug.push(DebugRay {
+            origin_m: origin,
+            end_m: end,
+            echoed: echo.is_some(),
+        });
+        if let Some(range) = echo {
+            nearest = Some(nearest.map_or(range, |n| n.min(range)));
+        }
+    }
+    nearest
+}
+
+/// Applies dropouts, outliers and range noise to a true range.
+fn apply_effects(ring: &SonarRing, truth: Option<f64>, stream: &mut NoiseStream) -> Option<f64> {
+    let effects = &ring.effects;
+    // Draw every random number every ping, so that the stream does not depend on the scene.
+    let dropout = stream.chance(effects.dropout_probability);
+    let outlier = stream.chance(effects.outlier_probability);
+    let outlier_range = stream.uniform_in(ring.min_range_m, ring.max_range_m);
+    let unit_noise = stream.standard_normal();
+    if outlier {
+        return Some(outlier_range);
+    }
+    let range = truth.filter(|_| !dropout)?;
+    let noisy = range + unit_noise * (effects.range_sigma_m + effects.range_sigma_per_m * range);
+    (noisy <= ring.max_range_m).then_some(noisy.max(ring.min_range_m))
+}
+
+/// What [`fire_sonar_rings`] reads and writes of each robot with a ring.
+type SonarRingItem = (
+    Entity,
+    Option<&'static Name>,
+    &'static SonarRing,
+    &'static Transform,
+    &'static mut SonarReadings,
+    &'static mut SonarDebugRays,
+);
+
+/// Fires each ring's transducers on schedule (all of them every tick in ground-truth
+/// mode) and records their readings and rays.
+pub fn fire_sonar_rings(
+    time: Res<Time>,
+    seed: Res<SensorSeed>,
+    context: ReadRapierContext,
+    mut rings: Query<SonarRingItem>,
+) -> Result {
+    let context = context.single()?;
+    let now_s = state_time_s(&time);
+    for (entity, name, ring, pose, mut readings, mut debug) in &mut rings {
+        let readings = &mut *readings;
+        readings.latest.resize(ring.transducers.len(), None);
+        let clock = readings
+            .clock
+            .get_or_insert_with(|| SampleClock::new(1.0 / ring.firing_interval_s, now_s));
+        let firing: Vec<usize> = if ring.ground_truth {
+            (0..ring.transducers.len()).collect()
+        } else if clock.due(now_s) {
+            let index = readings.next_transducer % ring.transducers.len();
+            readings.next_transducer = (index + 1) % ring.transducers.len();
+            vec![index]
+        } else {
+            continue;
+        };
+        let stream = readings
+            .stream
+            .get_or_insert_with(|| noise_stream(&seed, "sonar", entity, name));
+        let filter = QueryFilter::default()
+            .exclude_rigid_body(entity)
+            .exclude_sensors();
+        debug.0.clear();
+        context.with_query_pipeline(filter, |pipeline| {
+            for index in firing {
+                let transducer = &ring.transducers[index];
+                let truth = cast_cone(ring, transducer, pose, &pipeline, &mut debug.0);
+                let range = if ring.ground_truth {
+                    truth
+                } else {
+                    apply_effects(ring, truth, stream)
+                };
+                let axis = Vec2::from_angle(transducer.azimuth_rad);
+                let echo_body = range.map(|r| transducer.position_m + axis * r as f32);
+                readings.latest[index] = Some(SonarReading {
+                    transducer: index,
+                    time_s: now_s,
+                    range_m: range,
+                    echo_body_m: echo_body,
+                    echo_world_m: echo_body.map(|p| pose.transform_point(p.extend(0.0)).truncate()),
+                });
+            }
+        });
+    }
+    Ok(())
+}

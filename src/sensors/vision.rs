@@ -1,0 +1,191 @@
+//! The overhead vision tracker of paper IV.B: a camera over the workspace that reports
+//! robot poses and obstacle positions, with noise, latency and dropouts.
+
+use std::collections::VecDeque;
+
+use bevy::prelude::*;
+
+use super::SensorSeed;
+use crate::math::NoiseStream;
+use crate::sim::{SampleClock, heading_rad, state_time_s};
+
+/// The tracker's camera and image processing, for the whole workspace.
+#[derive(Resource, Debug, Clone, PartialEq)]
+pub struct OverheadTracker {
+    /// Lower-left corner of the camera's footprint on the floor, world frame, m.
+    pub footprint_min_m: Vec2,
+    /// Upper-right corner of the footprint, m.
+    pub footprint_max_m: Vec2,
+    /// Frames per second, Hz.
+    pub frame_rate_hz: f64,
+    /// Time from a frame's capture to its measurements' delivery, s.
+    pub latency_s: f64,
+    /// Standard deviation of each position coordinate, m.
+    pub position_sigma_m: f64,
+    /// Standard deviation of robot headings, rad.
+    pub heading_sigma_rad: f64,
+    /// Probability that a target is missed in a frame.
+    pub dropout_probability: f64,
+    /// A measurement older than this (since capture) is marked stale, s.
+    pub stale_after_s: f64,
+    /// Ground truth: every target every tick, exact, no latency.
+    pub ground_truth: bool,
+}
+
+impl Default for OverheadTracker {
+    /// The paper's tracker (IV.B): a 15 ft x 15 ft workspace with its lower-left corner at
+    /// the origin; position noise from "better than 0.5 in, 95 %" as sigma = 0.5 in / 1.96
+    /// (6.5 mm, DESIGN.md §5); 15 frames/s, 0.1 s latency, 1 deg heading noise and 1 %
+    /// dropouts are estimates for a student-built system. Stale after two frames past
+    /// the latency.
+    fn default() -> Self {
+        let side_m = 15.0 * 0.3048;
+        let frame_rate_hz = 15.0;
+        let latency_s = 0.1;
+        Self {
+            footprint_min_m: Vec2::ZERO,
+            footprint_max_m: Vec2::splat(side_m),
+            frame_rate_hz,
+            latency_s,
+            position_sigma_m: 0.5 * 0.0254 / 1.96,
+            heading_sigma_rad: 1f64.to_radians(),
+            dropout_probability: 0.01,
+            stale_after_s: latency_s + 2.0 / frame_rate_hz,
+            ground_truth: false,
+        }
+    }
+}
+
+impl OverheadTracker {
+    /// Whether a world point lies in the camera's footprint.
+    pub fn sees(&self, point_m: Vec2) -> bool {
+        point_m.cmpge(self.footprint_min_m).all() && point_m.cmple(self.footprint_max_m).all()
+    }
+}
+
+/// What the tracker is to measure on an entity.
+#[derive(Component, Debug, Clone, Copy, PartialEq, Eq)]
+#[require(VisionFix)]
+pub enum VisionTarget {
+    /// A robot: position and heading.
+    Robot,
+    /// An obstacle: position only (its shape is known from the scene).
+    Obstacle,
+}
+
+/// One measurement of a target.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VisionMeasurement {
+    /// Measured position, world frame, m.
+    pub position_m: Vec2,
+    /// Measured heading, rad (robots only).
+    pub heading_rad: Option<f64>,
+    /// When the frame was captured (state time), s.
+    pub captured_at_s: f64,
+    /// When the measurement reached the controller, s.
+    pub delivered_at_s: f64,
+}
+
+/// The tracker's latest measurement of this target.
+#[derive(Component, Debug, Clone, Copy, PartialEq, Default)]
+pub struct VisionFix {
+    /// The latest delivered measurement, `None` until one arrives.
+    pub latest: Option<VisionMeasurement>,
+    /// True when `latest` is older than the tracker's `stale_after_s`, or missing.
+    pub stale: bool,
+}
+
+/// A measurement on its way through the tracker's latency.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct InFlight {
+    target: Entity,
+    measurement: VisionMeasurement,
+}
+
+/// The tracker's frame clock, noise stream and measurements in flight.
+#[derive(Resource, Debug, Default)]
+pub struct TrackerState {
+    clock: Option<SampleClock>,
+    stream: Option<NoiseStream>,
+    in_flight: VecDeque<InFlight>,
+}
+
+/// Captures a frame when one is due, delivers measurements whose latency has passed,
+/// and marks old ones stale.
+pub fn run_overhead_tracker(
+    time: Res<Time>,
+    seed: Res<SensorSeed>,
+    tracker: Res<OverheadTracker>,
+    mut state: ResMut<TrackerState>,
+    mut targets: Query<(Entity, &VisionTarget, &Transform, &mut VisionFix)>,
+) {
+    let now_s = state_time_s(&time);
+    let state = &mut *state;
+    let clock = state
+        .clock
+        .get_or_insert_with(|| SampleClock::new(tracker.frame_rate_hz, now_s));
+    let frame_due = tracker.ground_truth || clock.due(now_s);
+    if frame_due {
+        let latency_s = if tracker.ground_truth {
+            0.0
+        } else {
+            tracker.latency_s
+        };
+        let stream = state
+            .stream
+            .get_or_insert_with(|| NoiseStream::new(seed.0, "vision", 0));
+        let mut order: Vec<(Entity, &VisionTarget, &Transform)> =
+            targets.iter().map(|(e, t, p, _)| (e, t, p)).collect();
+        // Frame order follows entity order, so that the noise drawn for a target does not
+        // depend on query iteration order.
+        order.sort_by_key(|(e, _, _)| *e);
+        for (entity, target, pose) in order {
+            let truth = pose.translation.truncate();
+            // Draw for every target every frame, seen or not, so that one target leaving the
+            // footprint does not change another's noise.
+            let missed = stream.chance(tracker.dropout_probability);
+            let noise = Vec2::new(
+                stream.normal(tracker.position_sigma_m) as f32,
+                stream.normal(tracker.position_sigma_m) as f32,
+            );
+            let heading_noise = stream.normal(tracker.heading_sigma_rad);
+            if !tracker.sees(truth) || (missed && !tracker.ground_truth) {
+                continue;
+            }
+            let exact = tracker.ground_truth;
+            let heading = heading_rad(pose);
+            state.in_flight.push_back(InFlight {
+                target: entity,
+                measurement: VisionMeasurement {
+                    position_m: if exact { truth } else { truth + noise },
+                    heading_rad: (*target == VisionTarget::Robot).then(|| {
+                        crate::math::wrap_angle(if exact {
+                            heading
+                        } else {
+                            heading + heading_noise
+                        })
+                    }),
+                    captured_at_s: now_s,
+                    delivered_at_s: now_s + latency_s,
+                },
+            });
+        }
+    }
+    while let Some(next) = state.in_flight.front() {
+        if next.measurement.delivered_at_s > now_s + 1e-9 {
+            break;
+        }
+        let next = state.in_flight.pop_front().expect("front exists");
+        if let Ok((_, _, _, mut fix)) = targets.get_mut(next.target) {
+            fix.latest = Some(next.measurement);
+        }
+    }
+    for (_, _, _, mut fix) in &mut targets {
+        let stale = fix
+            .latest
+            .is_none_or(|m| now_s - m.captured_at_s > tracker.stale_after_s + 1e-9);
+        if fix.stale != stale {
+            fix.stale = stale;
+        }
+    }
+}

@@ -1,0 +1,282 @@
+//! Tests for the sonar ring: ranges to a wall within the noise bound, maximum range,
+//! specular loss, never seeing its own robot, cone sampling, the firing schedule, and
+//! seeded, independent noise.
+#![cfg(feature = "sim")]
+
+mod common;
+
+use bevy::prelude::*;
+use clusterspace::chassis::amigobot;
+use clusterspace::sensors::{GpsReceiver, SensorSeed, SonarReadings, SonarRing, Transducer};
+use common::*;
+
+/// Forward transducer position on the body, m.
+const FRONT_X_M: f32 = 0.154;
+
+/// The AmigoBot ring cut down to its forward-facing axis, without dropouts or outliers.
+fn front_sonar() -> SonarRing {
+    let mut ring = SonarRing::amigobot();
+    ring.transducers = vec![Transducer {
+        position_m: Vec2::new(FRONT_X_M, 0.0),
+        azimuth_rad: 0.0,
+    }];
+    ring.effects.dropout_probability = 0.0;
+    ring.effects.outlier_probability = 0.0;
+    ring
+}
+
+/// An AmigoBot at the origin heading `heading_rad` with `ring`.
+fn robot_with(app: &mut App, ring: SonarRing, heading_rad: f32) -> Entity {
+    let robot = spawn_robot(app, amigobot(), 0.0, 0.0, heading_rad);
+    app.world_mut().entity_mut(robot).insert(ring);
+    robot
+}
+
+/// Every reading of transducer `index` taken over `seconds`, after two ticks to let Rapier
+/// register the colliders (readings from before are left out).
+fn ranges(app: &mut App, robot: Entity, index: usize, seconds: f64) -> Vec<Option<f64>> {
+    step(app, 2);
+    let mut out = Vec::new();
+    let mut last_time = app.world().get::<SonarReadings>(robot).unwrap().latest[index]
+        .map(|r| r.time_s);
+    for _ in 0..ticks(seconds) {
+        step(app, 1);
+        let readings = app.world().get::<SonarReadings>(robot).unwrap();
+        if let Some(r) = readings.latest[index]
+            && Some(r.time_s) != last_time
+        {
+            last_time = Some(r.time_s);
+            out.push(r.range_m);
+        }
+    }
+    out
+}
+
+#[test]
+fn facing_a_wall_it_reads_the_distance_within_the_noise_bound() {
+    for distance in [0.5, 1.0, 2.0, 3.0, 4.5] {
+        let mut app = sensor_app();
+        let ring = front_sonar();
+        let sigma = ring.effects.range_sigma_m + ring.effects.range_sigma_per_m * distance;
+        let robot = robot_with(&mut app, ring, 0.0);
+        spawn_wall(&mut app, FRONT_X_M + distance as f32 + 0.5, 0.0, 0.5, 3.0);
+        let readings = ranges(&mut app, robot, 0, 4.0);
+        assert!(readings.len() >= 90, "only {} pings in 4 s", readings.len());
+        let values: Vec<f64> = readings
+            .iter()
+            .map(|r| r.unwrap_or_else(|| panic!("no echo from a wall {distance} m ahead")))
+            .collect();
+        for v in &values {
+            assert!(
+                (v - distance).abs() < 4.5 * sigma,
+                "{v} m for a wall at {distance} m"
+            );
+        }
+        let mean = values.iter().sum::<f64>() / values.len() as f64;
+        assert!(
+            (mean - distance).abs() < 0.5 * sigma,
+            "mean {mean} m for a wall at {distance} m (sigma {sigma} m)"
+        );
+    }
+}
+
+#[test]
+fn ground_truth_sonar_reads_the_exact_distance_every_tick() {
+    let mut app = sensor_app();
+    let mut ring = front_sonar();
+    ring.ground_truth = true;
+    let robot = robot_with(&mut app, ring, 0.0);
+    spawn_wall(&mut app, FRONT_X_M + 1.25 + 0.5, 0.0, 0.5, 3.0);
+    let readings = ranges(&mut app, robot, 0, 1.0);
+    assert_eq!(readings.len(), ticks(1.0), "ground truth fires every tick");
+    for r in readings {
+        assert!((r.unwrap() - 1.25).abs() < 1e-4, "{r:?}");
+    }
+}
+
+#[test]
+fn beyond_maximum_range_it_reads_nothing() {
+    let mut app = sensor_app();
+    let ring = front_sonar();
+    let beyond = ring.max_range_m as f32 + 0.3;
+    let robot = robot_with(&mut app, ring, 0.0);
+    spawn_wall(&mut app, FRONT_X_M + beyond + 0.5, 0.0, 0.5, 3.0);
+    let readings = ranges(&mut app, robot, 0, 2.0);
+    assert!(!readings.is_empty());
+    assert!(readings.iter().all(Option::is_none), "{readings:?}");
+}
+
+#[test]
+fn turned_past_the_incidence_limit_it_reads_nothing() {
+    // Wall face along x = 1.2 m; the beam axis meets it at `angle` from its normal.
+    let read_at = |angle_deg: f32| {
+        let mut app = sensor_app();
+        let robot = robot_with(&mut app, front_sonar(), angle_deg.to_radians());
+        spawn_wall(&mut app, 1.7, 0.0, 0.5, 6.0);
+        ranges(&mut app, robot, 0, 1.0)
+    };
+    let limit_deg = front_sonar().effects.max_incidence_rad.to_degrees() as f32;
+    let half_aperture_deg = front_sonar().aperture_rad.to_degrees() as f32 / 2.0;
+    let oblique = read_at(limit_deg + half_aperture_deg + 5.0);
+    assert!(
+        oblique.iter().all(Option::is_none),
+        "echo past the limit: {oblique:?}"
+    );
+    let within = read_at(limit_deg - half_aperture_deg - 10.0);
+    assert!(
+        within.iter().all(Option::is_some),
+        "lost echoes within the limit"
+    );
+}
+
+#[test]
+fn it_never_sees_its_own_robot_but_sees_others() {
+    let mut app = sensor_app();
+    let mut ring = SonarRing::amigobot();
+    ring.effects.outlier_probability = 0.0;
+    ring.effects.dropout_probability = 0.0;
+    let robot = robot_with(&mut app, ring, 0.0);
+    step(&mut app, ticks(1.0));
+    let readings = app.world().get::<SonarReadings>(robot).unwrap();
+    assert!(
+        readings.latest.iter().all(|r| r.is_some()),
+        "a full cycle fired"
+    );
+    assert!(
+        readings
+            .latest
+            .iter()
+            .flatten()
+            .all(|r| r.range_m.is_none()),
+        "alone in an empty world it must read nothing: {:?}",
+        readings.latest
+    );
+    // A second robot 1 m ahead shows up on the front transducers.
+    spawn_robot(&mut app, amigobot(), 1.2, 0.0, 0.0);
+    step(&mut app, ticks(1.0));
+    let readings = app.world().get::<SonarReadings>(robot).unwrap();
+    let front = [2, 3].map(|i| readings.latest[i].unwrap().range_m);
+    assert!(
+        front
+            .iter()
+            .any(|r| r.is_some_and(|r| (r - (1.2 - 0.165 - 0.154)).abs() < 0.1)),
+        "front transducers should see the robot ahead: {front:?}"
+    );
+}
+
+#[test]
+fn a_thin_obstacle_off_the_axis_is_found_when_enough_rays_sample_the_cone() {
+    let read_with = |rays: usize| {
+        let mut app = sensor_app();
+        let mut ring = front_sonar();
+        ring.ground_truth = true;
+        ring.rays_per_beam = rays;
+        let robot = robot_with(&mut app, ring, 0.0);
+        // A 2 cm pole 2 m out, 9 deg off the axis (inside the 12.5 deg half-aperture).
+        let angle = 9f32.to_radians();
+        let centre = Vec2::new(FRONT_X_M, 0.0) + Vec2::from_angle(angle) * 2.0;
+        app.world_mut().spawn((
+            bevy_rapier2d::prelude::RigidBody::Fixed,
+            bevy_rapier2d::prelude::Collider::ball(0.02),
+            Transform::from_translation(centre.extend(0.0)),
+        ));
+        ranges(&mut app, robot, 0, 0.2)
+    };
+    let one_ray = read_with(1);
+    assert!(
+        one_ray.iter().all(Option::is_none),
+        "the axis alone misses the pole"
+    );
+    let many_rays = read_with(25);
+    assert!(
+        many_rays
+            .iter()
+            .all(|r| r.is_some_and(|r| (r - 1.98).abs() < 0.01)),
+        "25 rays should find the pole at 1.98 m: {many_rays:?}"
+    );
+}
+
+#[test]
+fn over_one_cycle_each_transducer_fires_once_at_the_set_interval() {
+    let mut app = sensor_app();
+    let ring = SonarRing::amigobot();
+    let (count, interval) = (ring.transducers.len(), ring.firing_interval_s);
+    let robot = robot_with(&mut app, ring, 0.0);
+    let tick = 1.0 / clusterspace::sim::DEFAULT_PHYSICS_RATE_HZ;
+    let mut firings: Vec<(usize, f64)> = Vec::new();
+    let mut seen = vec![None; count];
+    for _ in 0..ticks(interval * count as f64 * 3.0) {
+        step(&mut app, 1);
+        let readings = app.world().get::<SonarReadings>(robot).unwrap();
+        for (i, r) in readings.latest.iter().enumerate() {
+            if let Some(r) = r
+                && seen[i] != Some(r.time_s)
+            {
+                seen[i] = Some(r.time_s);
+                firings.push((i, r.time_s));
+            }
+        }
+    }
+    assert!(firings.len() >= 3 * count - 1, "{} firings", firings.len());
+    for cycle in firings.chunks(count).filter(|c| c.len() == count) {
+        let mut order: Vec<usize> = cycle.iter().map(|(i, _)| *i).collect();
+        order.sort_unstable();
+        assert_eq!(
+            order,
+            (0..count).collect::<Vec<_>>(),
+            "each fires once per cycle"
+        );
+    }
+    for pair in firings.windows(2) {
+        let gap = pair[1].1 - pair[0].1;
+        assert!(
+            (gap - interval).abs() <= tick + 1e-9,
+            "transducers {} and {} fired {gap} s apart, not {interval} s",
+            pair[0].0,
+            pair[1].0
+        );
+    }
+    let span = firings.last().unwrap().1 - firings[0].1;
+    let mean = span / (firings.len() - 1) as f64;
+    assert!(
+        (mean / interval - 1.0).abs() < 0.01,
+        "mean interval {mean} s"
+    );
+}
+
+/// Sonar ranges of a robot facing a wall 2 m ahead, with GPS on it too.
+fn noisy_ranges(seed: u64, gps_sigma_m: f64) -> Vec<Option<f64>> {
+    let mut app = sensor_app();
+    app.insert_resource(SensorSeed(seed));
+    let mut ring = SonarRing::amigobot();
+    ring.effects.dropout_probability = 0.2;
+    ring.effects.outlier_probability = 0.1;
+    let robot = robot_with(&mut app, ring, 0.0);
+    app.world_mut().entity_mut(robot).insert((
+        Name::new("robot1"),
+        GpsReceiver {
+            sigma_m: gps_sigma_m,
+            ..Default::default()
+        },
+    ));
+    spawn_wall(&mut app, 2.5, 0.0, 0.3, 3.0);
+    (0..8)
+        .flat_map(|i| ranges(&mut app, robot, i, 1.0))
+        .collect()
+}
+
+#[test]
+fn same_seed_same_readings_and_other_sensors_do_not_change_them() {
+    let reference = noisy_ranges(11, 0.5);
+    assert_eq!(reference, noisy_ranges(11, 0.5), "same seed, same readings");
+    assert_eq!(
+        reference,
+        noisy_ranges(11, 3.0),
+        "GPS settings changed the sonar's noise"
+    );
+    assert_ne!(
+        reference,
+        noisy_ranges(12, 0.5),
+        "another seed gives other noise"
+    );
+}
