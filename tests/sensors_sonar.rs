@@ -37,8 +37,8 @@ fn robot_with(app: &mut App, ring: SonarRing, heading_rad: f32) -> Entity {
 fn ranges(app: &mut App, robot: Entity, index: usize, seconds: f64) -> Vec<Option<f64>> {
     step(app, 2);
     let mut out = Vec::new();
-    let mut last_time = app.world().get::<SonarReadings>(robot).unwrap().latest[index]
-        .map(|r| r.time_s);
+    let mut last_time =
+        app.world().get::<SonarReadings>(robot).unwrap().latest[index].map(|r| r.time_s);
     for _ in 0..ticks(seconds) {
         step(app, 1);
         let readings = app.world().get::<SonarReadings>(robot).unwrap();
