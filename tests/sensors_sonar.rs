@@ -19,6 +19,7 @@ fn front_sonar() -> SonarRing {
     ring.transducers = vec![Transducer {
         position_m: Vec2::new(FRONT_X_M, 0.0),
         azimuth_rad: 0.0,
+        ..ring.transducers[2]
     }];
     ring.effects.dropout_probability = 0.0;
     ring.effects.outlier_probability = 0.0;
@@ -98,7 +99,7 @@ fn ground_truth_sonar_reads_the_exact_distance_every_tick() {
 fn beyond_maximum_range_it_reads_nothing() {
     let mut app = sensor_app();
     let ring = front_sonar();
-    let beyond = ring.max_range_m as f32 + 0.3;
+    let beyond = ring.transducers[0].max_range_m as f32 + 0.3;
     let robot = robot_with(&mut app, ring, 0.0);
     spawn_wall(&mut app, FRONT_X_M + beyond + 0.5, 0.0, 0.5, 3.0);
     let readings = ranges(&mut app, robot, 0, 2.0);
@@ -116,7 +117,7 @@ fn turned_past_the_incidence_limit_it_reads_nothing() {
         ranges(&mut app, robot, 0, 1.0)
     };
     let limit_deg = front_sonar().effects.max_incidence_rad.to_degrees() as f32;
-    let half_aperture_deg = front_sonar().aperture_rad.to_degrees() as f32 / 2.0;
+    let half_aperture_deg = front_sonar().transducers[0].aperture_rad.to_degrees() as f32 / 2.0;
     let oblique = read_at(limit_deg + half_aperture_deg + 5.0);
     assert!(
         oblique.iter().all(Option::is_none),

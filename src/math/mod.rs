@@ -27,9 +27,9 @@ mod wheels;
 pub use angle::*;
 pub use avoidance::*;
 pub use control::*;
-#[cfg(feature = "sim")]
-pub(crate) use error::positive;
 pub use error::{MathError, MathResult};
+#[cfg(feature = "sim")]
+pub(crate) use error::{positive, probability};
 pub use ground::*;
 pub use kinematics::*;
 pub use noise::*;

@@ -4,7 +4,7 @@
 use bevy::prelude::*;
 
 use super::{SensorSeed, noise_stream};
-use crate::math::{GaussMarkov, NoiseStream, wrap_angle};
+use crate::math::{GaussMarkov, MathResult, NoiseStream, positive, wrap_angle};
 use crate::sim::{SampleClock, heading_rad, state_time_s};
 
 /// A GPS receiver on a robot. Its error is the scene's common error ([`GpsCommonError`],
@@ -29,6 +29,37 @@ impl Default for GpsReceiver {
             sigma_m: 0.5,
             ground_truth: false,
         }
+    }
+}
+
+impl GpsReceiver {
+    /// Checks every parameter, naming the first one out of range.
+    pub fn validate(&self) -> MathResult<()> {
+        positive("GPS rate (Hz)", self.rate_hz, false)?;
+        positive("GPS sigma (m)", self.sigma_m, true)?;
+        Ok(())
+    }
+}
+
+impl GpsCommonError {
+    /// Checks every parameter, naming the first one out of range.
+    pub fn validate(&self) -> MathResult<()> {
+        positive("GPS common bias sigma (m)", self.sigma_m, true)?;
+        positive(
+            "GPS common bias correlation time (s)",
+            self.correlation_time_s,
+            false,
+        )?;
+        Ok(())
+    }
+}
+
+impl Compass {
+    /// Checks every parameter, naming the first one out of range.
+    pub fn validate(&self) -> MathResult<()> {
+        positive("compass rate (Hz)", self.rate_hz, false)?;
+        positive("compass sigma (rad)", self.sigma_rad, true)?;
+        Ok(())
     }
 }
 

@@ -46,3 +46,51 @@ pub(crate) fn noise_stream(
         None => NoiseStream::new(seed.0, kind, u64::from(entity.index_u32())),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_valid() {
+        SonarRing::amigobot().validate().unwrap();
+        OverheadTracker::default().validate().unwrap();
+        GpsReceiver::default().validate().unwrap();
+        GpsCommonError::default().validate().unwrap();
+        Compass::default().validate().unwrap();
+    }
+
+    #[test]
+    fn impossible_sensor_settings_are_refused_with_the_parameter_named() {
+        let message = |r: crate::math::MathResult<()>| r.unwrap_err().to_string();
+        let mut ring = SonarRing::amigobot();
+        ring.transducers[3].max_range_m = 0.1;
+        assert!(message(ring.validate()).contains("sonar maximum range"));
+        let mut ring = SonarRing::amigobot();
+        ring.effects.dropout_probability = 1.5;
+        assert!(message(ring.validate()).contains("dropout probability is 1.5"));
+        let mut ring = SonarRing::amigobot();
+        ring.rays_per_beam = 0;
+        assert!(message(ring.validate()).contains("rays per beam"));
+        let tracker = OverheadTracker {
+            frame_rate_hz: 0.0,
+            ..Default::default()
+        };
+        assert!(message(tracker.validate()).contains("frame rate"));
+        let tracker = OverheadTracker {
+            footprint_max_m: Vec2::new(-1.0, 3.0),
+            ..Default::default()
+        };
+        assert!(message(tracker.validate()).contains("footprint"));
+        let gps = GpsReceiver {
+            sigma_m: -1.0,
+            ..Default::default()
+        };
+        assert!(message(gps.validate()).contains("GPS sigma"));
+        let compass = Compass {
+            rate_hz: f64::NAN,
+            ..Default::default()
+        };
+        assert!(message(compass.validate()).contains("compass rate"));
+    }
+}

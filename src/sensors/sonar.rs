@@ -4,7 +4,7 @@ use bevy::prelude::*;
 use bevy_rapier2d::prelude::*;
 
 use super::{SensorSeed, noise_stream};
-use crate::math::NoiseStream;
+use crate::math::{MathError, MathResult, NoiseStream, positive, probability};
 use crate::sim::{SampleClock, heading_rad, state_time_s};
 
 /// One transducer of a ring, in the body frame (x forward, y left).
@@ -14,6 +14,27 @@ pub struct Transducer {
     pub position_m: Vec2,
     /// Beam axis, rad, counter-clockwise from body x.
     pub azimuth_rad: f32,
+    /// Full angle of the beam's cone, rad.
+    pub aperture_rad: f64,
+    /// Echoes closer than this are lost in the transducer's ring-down, m.
+    pub min_range_m: f64,
+    /// Nothing farther than this returns, m.
+    pub max_range_m: f64,
+}
+
+impl Transducer {
+    /// Directions of `rays` rays spread evenly across the cone, rad from the beam axis
+    /// (one ray: the axis alone).
+    pub fn ray_offsets_rad(&self, rays: usize) -> impl Iterator<Item = f64> + '_ {
+        let n = rays.max(1);
+        (0..n).map(move |i| {
+            if n == 1 {
+                0.0
+            } else {
+                self.aperture_rad * (i as f64 / (n - 1) as f64 - 0.5)
+            }
+        })
+    }
 }
 
 /// The physical effects of a sonar, each on by default.
@@ -38,12 +59,6 @@ pub struct SonarEffects {
 pub struct SonarRing {
     /// The transducers, in firing order.
     pub transducers: Vec<Transducer>,
-    /// Full angle of each beam's cone, rad.
-    pub aperture_rad: f64,
-    /// Echoes closer than this are lost in the transducer's ring-down, m.
-    pub min_range_m: f64,
-    /// Nothing farther than this returns, m.
-    pub max_range_m: f64,
     /// Time between one transducer's ping and the next one's, s (a full cycle takes
     /// `transducers.len()` times this).
     pub firing_interval_s: f64,
@@ -57,6 +72,51 @@ pub struct SonarRing {
 }
 
 impl SonarRing {
+    /// Checks every parameter, naming the first one out of range.
+    pub fn validate(&self) -> MathResult<()> {
+        if self.transducers.is_empty() {
+            return Err(MathError::OutOfRange {
+                quantity: "number of sonar transducers",
+                value: 0.0,
+                allowed: "at least 1",
+            });
+        }
+        for t in &self.transducers {
+            positive("sonar aperture (rad)", t.aperture_rad, false)?;
+            if t.aperture_rad >= std::f64::consts::PI {
+                return Err(MathError::OutOfRange {
+                    quantity: "sonar aperture (rad)",
+                    value: t.aperture_rad,
+                    allowed: "below pi",
+                });
+            }
+            positive("sonar minimum range (m)", t.min_range_m, true)?;
+            positive("sonar maximum range (m)", t.max_range_m, false)?;
+            if t.max_range_m <= t.min_range_m {
+                return Err(MathError::OutOfRange {
+                    quantity: "sonar maximum range (m)",
+                    value: t.max_range_m,
+                    allowed: "above the minimum range",
+                });
+            }
+        }
+        positive("sonar firing interval (s)", self.firing_interval_s, false)?;
+        if self.rays_per_beam == 0 {
+            return Err(MathError::OutOfRange {
+                quantity: "sonar rays per beam",
+                value: 0.0,
+                allowed: "at least 1",
+            });
+        }
+        let e = &self.effects;
+        positive("sonar range sigma (m)", e.range_sigma_m, true)?;
+        positive("sonar range sigma per metre", e.range_sigma_per_m, true)?;
+        probability("sonar dropout probability", e.dropout_probability)?;
+        probability("sonar outlier probability", e.outlier_probability)?;
+        positive("sonar maximum incidence (rad)", e.max_incidence_rad, false)?;
+        Ok(())
+    }
+
     /// The AmigoBot's ring: eight transducers, six facing forward and sideways, two rear.
     ///
     /// | parameter | value | source |
@@ -85,11 +145,11 @@ impl SonarRing {
                 .map(|&(x, y, deg): &(f32, f32, f32)| Transducer {
                     position_m: Vec2::new(x, y) / 1000.0,
                     azimuth_rad: deg.to_radians(),
+                    aperture_rad: 25f64.to_radians(),
+                    min_range_m: 0.15,
+                    max_range_m: 5.0,
                 })
                 .collect(),
-            aperture_rad: 25f64.to_radians(),
-            min_range_m: 0.15,
-            max_range_m: 5.0,
             firing_interval_s: 0.04,
             rays_per_beam: 7,
             effects: SonarEffects {
@@ -101,18 +161,6 @@ impl SonarRing {
             },
             ground_truth: false,
         }
-    }
-
-    /// Directions of the rays across the cone, rad from the beam axis.
-    pub fn ray_offsets_rad(&self) -> impl Iterator<Item = f64> + '_ {
-        let n = self.rays_per_beam.max(1);
-        (0..n).map(move |i| {
-            if n == 1 {
-                0.0
-            } else {
-                self.aperture_rad * (i as f64 / (n - 1) as f64 - 0.5)
-            }
-        })
     }
 }
 
@@ -182,19 +230,20 @@ fn cast_cone(
         .truncate();
     let heading = heading_rad(pose) as f32;
     let mut nearest: Option<f64> = None;
-    for offset in ring.ray_offsets_rad() {
+    for offset in transducer.ray_offsets_rad(ring.rays_per_beam) {
         let angle = heading + transducer.azimuth_rad + offset as f32;
         let dir = Vec2::from_angle(angle);
-        let hit = pipeline.cast_ray_and_get_normal(origin, dir, ring.max_range_m as f32, false);
+        let max_range = transducer.max_range_m as f32;
+        let hit = pipeline.cast_ray_and_get_normal(origin, dir, max_range, false);
         let echo = hit.and_then(|(_, hit)| {
             let incidence = f64::from((-dir).dot(hit.normal).clamp(-1.0, 1.0)).acos();
             let range = f64::from(hit.time_of_impact);
             let specular_loss = !ring.ground_truth && incidence > ring.effects.max_incidence_rad;
-            (!specular_loss && range >= ring.min_range_m).then_some(range)
+            (!specular_loss && range >= transducer.min_range_m).then_some(range)
         });
         let end = match hit {
             Some((_, hit)) => hit.point,
-            None => origin + dir * ring.max_range_m as f32,
+            None => origin + dir * max_range,
         };
         debug.push(DebugRay {
             origin_m: origin,
@@ -209,19 +258,24 @@ fn cast_cone(
 }
 
 /// Applies dropouts, outliers and range noise to a true range.
-fn apply_effects(ring: &SonarRing, truth: Option<f64>, stream: &mut NoiseStream) -> Option<f64> {
-    let effects = &ring.effects;
+fn apply_effects(
+    effects: &SonarEffects,
+    transducer: &Transducer,
+    truth: Option<f64>,
+    stream: &mut NoiseStream,
+) -> Option<f64> {
+    let (min, max) = (transducer.min_range_m, transducer.max_range_m);
     // Draw every random number every ping, so that the stream does not depend on the scene.
     let dropout = stream.chance(effects.dropout_probability);
     let outlier = stream.chance(effects.outlier_probability);
-    let outlier_range = stream.uniform_in(ring.min_range_m, ring.max_range_m);
+    let outlier_range = stream.uniform_in(min, max);
     let unit_noise = stream.standard_normal();
     if outlier {
         return Some(outlier_range);
     }
     let range = truth.filter(|_| !dropout)?;
     let noisy = range + unit_noise * (effects.range_sigma_m + effects.range_sigma_per_m * range);
-    (noisy <= ring.max_range_m).then_some(noisy.max(ring.min_range_m))
+    (noisy <= max).then_some(noisy.max(min))
 }
 
 /// What [`fire_sonar_rings`] reads and writes of each robot with a ring.
@@ -273,7 +327,7 @@ pub fn fire_sonar_rings(
                 let range = if ring.ground_truth {
                     truth
                 } else {
-                    apply_effects(ring, truth, stream)
+                    apply_effects(&ring.effects, transducer, truth, stream)
                 };
                 let axis = Vec2::from_angle(transducer.azimuth_rad);
                 let echo_body = range.map(|r| transducer.position_m + axis * r as f32);

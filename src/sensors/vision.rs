@@ -6,7 +6,7 @@ use std::collections::VecDeque;
 use bevy::prelude::*;
 
 use super::SensorSeed;
-use crate::math::NoiseStream;
+use crate::math::{MathError, MathResult, NoiseStream, positive, probability};
 use crate::sim::{SampleClock, heading_rad, state_time_s};
 
 /// The tracker's camera and image processing, for the whole workspace.
@@ -57,6 +57,27 @@ impl Default for OverheadTracker {
 }
 
 impl OverheadTracker {
+    /// Checks every parameter, naming the first one out of range.
+    pub fn validate(&self) -> MathResult<()> {
+        let (min, max) = (self.footprint_min_m, self.footprint_max_m);
+        for (low, high) in [(min.x, max.x), (min.y, max.y)] {
+            if !(low.is_finite() && high.is_finite() && high > low) {
+                return Err(MathError::OutOfRange {
+                    quantity: "tracker footprint size (m)",
+                    value: f64::from(high - low),
+                    allowed: "> 0 along x and y (max corner above and right of min)",
+                });
+            }
+        }
+        positive("tracker frame rate (Hz)", self.frame_rate_hz, false)?;
+        positive("tracker latency (s)", self.latency_s, true)?;
+        positive("tracker position sigma (m)", self.position_sigma_m, true)?;
+        positive("tracker heading sigma (rad)", self.heading_sigma_rad, true)?;
+        probability("tracker dropout probability", self.dropout_probability)?;
+        positive("tracker stale-after time (s)", self.stale_after_s, false)?;
+        Ok(())
+    }
+
     /// Whether a world point lies in the camera's footprint.
     pub fn sees(&self, point_m: Vec2) -> bool {
         point_m.cmpge(self.footprint_min_m).all() && point_m.cmple(self.footprint_max_m).all()
