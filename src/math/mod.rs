@@ -13,15 +13,19 @@
 //! | [`wheel_speed_targets`], [`Motor`], [`WheelSpeedLoop`] | the robots' own velocity control |
 //! | [`step_wheels_on_ground`] | wheel friction and slip (docs/chassis.md) |
 //! | [`NoiseStream`], [`GaussMarkov`] | seeded sensor noise |
+//! | [`PlacedShape`] | obstacle outlines: nearest surface points, distances |
+//! | [`holonomic_command`], [`point_offset_command`] | robot velocities to chassis commands |
 
 mod angle;
 mod avoidance;
 mod control;
 mod error;
+mod geometry;
 mod ground;
 mod kinematics;
 mod noise;
 mod pose;
+mod robot_command;
 mod wheels;
 
 pub use angle::*;
@@ -30,8 +34,10 @@ pub use control::*;
 pub use error::{MathError, MathResult};
 #[cfg(feature = "sim")]
 pub(crate) use error::{positive, probability};
+pub use geometry::*;
 pub use ground::*;
 pub use kinematics::*;
 pub use noise::*;
 pub use pose::*;
+pub use robot_command::*;
 pub use wheels::*;
