@@ -7,11 +7,14 @@
 //! | [`math`] | always | Bevy-free kinematics, Jacobians, avoidance law and control law |
 //! | `sim` | `sim` | the fixed tick, its phases (`sim::TickSystems`) and the Rapier world |
 //! | `chassis` | `sim` | differential-drive and omniwheel bodies driven by wheel forces with friction and slip |
+//! | `control` | `sim` | the cluster-space estimator and controller with the avoidance law |
 //! | `sensors` | `sim` | sonar ray casts, overhead vision tracker, GPS and compass, seeded |
 #![warn(missing_docs)]
 
 #[cfg(feature = "sim")]
 pub mod chassis;
+#[cfg(feature = "sim")]
+pub mod control;
 pub mod math;
 #[cfg(feature = "sim")]
 pub mod sensors;

@@ -119,6 +119,14 @@ impl ChassisModel {
         Ok(())
     }
 
+    /// Radius of the smallest circle about the centre of mass that holds the footprint, m.
+    pub fn bounding_radius_m(&self) -> f64 {
+        match self.footprint {
+            Footprint::Box { length_m, width_m } => 0.5 * length_m.hypot(width_m),
+            Footprint::Circle { radius_m } => radius_m,
+        }
+    }
+
     /// The body-frame ground speed, m/s, at which the fastest wheel reaches
     /// `max_wheel_speed_rad_s` driving straight ahead.
     pub fn top_speed_m_s(&self) -> f64 {

@@ -10,6 +10,7 @@
 //! | [`inverse_jacobian`], [`forward_jacobian`] | appendix |
 //! | [`robot_repulsion`], [`cluster_repulsion`] | eqs. (3) to (5) |
 //! | [`ClusterController`] | Fig. 1, proportional compensation |
+//! | [`Mission`] | regulation and waypoint references C_des(t) |
 //! | [`wheel_speed_targets`], [`Motor`], [`WheelSpeedLoop`] | the robots' own velocity control |
 //! | [`step_wheels_on_ground`] | wheel friction and slip (docs/chassis.md) |
 //! | [`NoiseStream`], [`GaussMarkov`] | seeded sensor noise |
@@ -23,6 +24,7 @@ mod error;
 mod geometry;
 mod ground;
 mod kinematics;
+mod mission;
 mod noise;
 mod pose;
 mod robot_command;
@@ -37,6 +39,7 @@ pub(crate) use error::{positive, probability};
 pub use geometry::*;
 pub use ground::*;
 pub use kinematics::*;
+pub use mission::*;
 pub use noise::*;
 pub use pose::*;
 pub use robot_command::*;

@@ -51,6 +51,17 @@ pub fn sensor_app() -> App {
     })
 }
 
+/// [`test_app`] at the default rate with chassis, sensors and the cluster controller.
+pub fn control_app() -> App {
+    test_app(DEFAULT_PHYSICS_RATE_HZ, |app| {
+        app.add_plugins((
+            ChassisPlugin,
+            clusterspace::sensors::SensorPlugin,
+            clusterspace::control::ControlPlugin,
+        ));
+    })
+}
+
 /// Runs `ticks` fixed ticks.
 pub fn step(app: &mut App, ticks: usize) {
     for _ in 0..ticks {

@@ -1,0 +1,165 @@
+//! The cluster-space controller with avoidance (paper Fig. 1), as two phases of the tick:
+//!
+//! | set | does |
+//! |---|---|
+//! | [`TickSystems::Estimate`] | each robot's measured pose (ground truth, GPS + compass, or the vision tracker, per [`PoseSensing`]) -> the cluster state C by forward kinematics ([`ClusterEstimate`]) |
+//! | [`TickSystems::Control`] | at the controller's rate: `C_dot_cmd = C_dot_des + Kp (C_des - C) + avoidance`, the avoidance from the measured obstacle points ([`ObstacleSensing`]); inverse Jacobian -> robot velocities -> each chassis's [`DriveCommand`], held until the next controller tick |
+//!
+//! Omniwheel robots take their velocity and yaw rate directly; differential drives use the
+//! point-offset mapping (`math::point_offset_command`), so for them the cluster controls
+//! (xc, yc, d, theta_c) and the headings follow.
+//!
+//! [`TickSystems::Estimate`]: crate::sim::TickSystems::Estimate
+//! [`TickSystems::Control`]: crate::sim::TickSystems::Control
+//! [`DriveCommand`]: crate::chassis::DriveCommand
+
+mod plugin;
+mod systems;
+
+pub use plugin::*;
+pub use systems::*;
+
+use bevy::prelude::*;
+use nalgebra::Point2;
+
+use crate::math::{
+    AvoidanceParams, ClusterController, ClusterRepulsion, ClusterSpacePose, ClusterSpaceVelocity,
+    Mission, ObstaclePoint, PlacedShape, RobotSpaceVelocity,
+};
+use crate::sim::SampleClock;
+
+/// How a robot's pose is measured for the controller.
+#[derive(Component, Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum PoseSensing {
+    /// The body's true pose, every tick.
+    #[default]
+    GroundTruth,
+    /// Position from its [`crate::sensors::GpsReceiver`], heading from its
+    /// [`crate::sensors::Compass`].
+    GpsCompass,
+    /// Position and heading from the overhead tracker (the robot is a
+    /// [`crate::sensors::VisionTarget::Robot`]).
+    Vision,
+}
+
+/// How the cluster's robots see obstacles.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ObstacleSensing {
+    /// The nearest surface point of every [`Obstacle`]'s true outline.
+    #[default]
+    GroundTruth,
+    /// Each robot's own sonar echoes from the last ring cycle.
+    Sonar,
+    /// The nearest surface point of each obstacle's known outline, placed at the position
+    /// the overhead tracker measured (stale measurements are not used).
+    Vision,
+}
+
+/// An obstacle the controller may avoid: its true outline and optional gain K_j.
+#[derive(Component, Debug, Clone, PartialEq)]
+pub struct Obstacle {
+    /// The outline in the world.
+    pub outline: PlacedShape,
+    /// This obstacle's avoidance gain K_j, m^r/s; `None` for the controller's default.
+    pub gain: Option<f64>,
+}
+
+/// Where the cluster's reference comes from.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ClusterReference {
+    /// A mission: velocity regulation or waypoints.
+    Mission(Mission),
+    /// A pilot's rates ([`PilotInput`]), integrated from `start`.
+    Pilot {
+        /// The desired pose when piloting starts.
+        start: ClusterSpacePose,
+    },
+}
+
+/// The pilot's cluster-space rates, for [`ClusterReference::Pilot`].
+#[derive(Resource, Debug, Clone, Copy, PartialEq, Default)]
+pub struct PilotInput(pub ClusterSpaceVelocity);
+
+/// The controller's settings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ClusterControllerConfig {
+    /// Controller rate, Hz (about 3 Hz in IV.A, 2 Hz in IV.B).
+    pub rate_hz: f64,
+    /// Proportional gains and saturation.
+    pub law: ClusterController,
+    /// The avoidance law's parameters; `None` to switch avoidance off.
+    pub avoidance: Option<AvoidanceParams>,
+    /// Obstacle sensing.
+    pub obstacle_sensing: ObstacleSensing,
+    /// Look-ahead of the point-offset mapping for differential drives, m.
+    pub point_offset_m: f64,
+}
+
+/// A two-robot cluster: its robots (robot 1 first), reference and controller.
+#[derive(Component, Debug, Clone, PartialEq)]
+#[require(ClusterEstimate, ClusterControlState)]
+pub struct Cluster {
+    /// Robot 1 and robot 2, in the paper's order.
+    pub robots: [Entity; 2],
+    /// The reference to track.
+    pub reference: ClusterReference,
+    /// The controller.
+    pub controller: ClusterControllerConfig,
+}
+
+/// A robot's measured pose.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MeasuredPose {
+    /// Position, world frame, m.
+    pub position_m: Point2<f64>,
+    /// Heading, rad, counter-clockwise from +x.
+    pub heading_rad: f64,
+}
+
+/// The cluster state as the controller knows it.
+#[derive(Component, Debug, Clone, Copy, PartialEq, Default)]
+pub struct ClusterEstimate {
+    /// Each robot's measured pose, `None` while its sensors have nothing (fresh) to give.
+    pub robots: [Option<MeasuredPose>; 2],
+    /// C from the measured poses by forward kinematics, when both are known.
+    pub pose: Option<ClusterSpacePose>,
+}
+
+/// Why the controller last did what it did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ControlStatus {
+    /// Not run yet.
+    #[default]
+    Idle,
+    /// Commanded normally.
+    Tracking,
+    /// No estimate of the cluster: the robots were told to stop.
+    NoEstimate,
+}
+
+/// What the controller computed at its last update.
+#[derive(Component, Debug, Clone, PartialEq, Default)]
+pub struct ClusterControlState {
+    clock: Option<SampleClock>,
+    start_s: Option<f64>,
+    /// When the controller last ran (state time), s.
+    pub updated_at_s: Option<f64>,
+    /// Controller updates so far.
+    pub updates: u64,
+    /// Why it did what it did.
+    pub status: ControlStatus,
+    /// The desired pose C_des.
+    pub desired: ClusterSpacePose,
+    /// The desired rate C_dot_des.
+    pub desired_rate: ClusterSpaceVelocity,
+    /// The P law's output, `C_dot_des + Kp (C_des - C)` saturated.
+    pub proportional: ClusterSpaceVelocity,
+    /// The avoidance law's output, when on.
+    pub avoidance: Option<ClusterRepulsion>,
+    /// The total cluster-space command.
+    pub command: ClusterSpaceVelocity,
+    /// The robot-space velocities from the inverse Jacobian.
+    pub robot_velocity: RobotSpaceVelocity,
+    /// The obstacle points each robot saw at this update.
+    pub obstacle_points: [Vec<ObstaclePoint>; 2],
+}

@@ -1,0 +1,266 @@
+//! The Estimate and Control systems.
+
+use bevy::prelude::*;
+use nalgebra::{Point2, Vector2};
+
+use super::{
+    Cluster, ClusterControlState, ClusterEstimate, ClusterReference, ControlStatus, MeasuredPose,
+    Obstacle, ObstacleSensing, PilotInput, PoseSensing,
+};
+use crate::chassis::{Chassis, DriveCommand, DriveKind};
+use crate::math::{
+    ClusterSpaceVelocity, ObstaclePoint, RobotObstacles, RobotSpacePose, RobotSpaceVelocity,
+    cluster_repulsion, forward_kinematics, holonomic_command, point_offset_command,
+    robot_space_velocity,
+};
+use crate::sensors::{CompassReading, GpsFix, SonarReadings, SonarRing, VisionFix};
+use crate::sim::{SampleClock, heading_rad, state_time_s};
+
+/// What [`estimate_clusters`] reads of each robot.
+type RobotSensorsItem = (
+    &'static Transform,
+    Option<&'static PoseSensing>,
+    Option<&'static GpsFix>,
+    Option<&'static CompassReading>,
+    Option<&'static VisionFix>,
+);
+
+/// A robot's pose as its [`PoseSensing`] measures it.
+fn measured_pose(
+    (pose, sensing, gps, compass, vision): (
+        &Transform,
+        Option<&PoseSensing>,
+        Option<&GpsFix>,
+        Option<&CompassReading>,
+        Option<&VisionFix>,
+    ),
+) -> Option<MeasuredPose> {
+    match sensing.copied().unwrap_or_default() {
+        PoseSensing::GroundTruth => Some(MeasuredPose {
+            position_m: Point2::new(f64::from(pose.translation.x), f64::from(pose.translation.y)),
+            heading_rad: heading_rad(pose),
+        }),
+        PoseSensing::GpsCompass => {
+            let fix = gps?.latest?;
+            let heading = compass?.latest?;
+            Some(MeasuredPose {
+                position_m: Point2::new(f64::from(fix.position_m.x), f64::from(fix.position_m.y)),
+                heading_rad: heading.heading_rad,
+            })
+        }
+        PoseSensing::Vision => {
+            let vision = vision.filter(|v| !v.stale)?;
+            let m = vision.latest?;
+            Some(MeasuredPose {
+                position_m: Point2::new(f64::from(m.position_m.x), f64::from(m.position_m.y)),
+                heading_rad: m.heading_rad?,
+            })
+        }
+    }
+}
+
+/// Estimates each cluster's state from its robots' measured poses.
+pub fn estimate_clusters(
+    mut clusters: Query<(&Cluster, &mut ClusterEstimate)>,
+    robots: Query<RobotSensorsItem>,
+) {
+    for (cluster, mut estimate) in &mut clusters {
+        let measured = cluster
+            .robots
+            .map(|robot| robots.get(robot).ok().and_then(measured_pose));
+        let pose = match measured {
+            [Some(a), Some(b)] => forward_kinematics(&RobotSpacePose {
+                x1: a.position_m.x,
+                x2: b.position_m.x,
+                y1: a.position_m.y,
+                y2: b.position_m.y,
+                theta1: a.heading_rad,
+                theta2: b.heading_rad,
+            })
+            .ok(),
+            _ => None,
+        };
+        *estimate = ClusterEstimate {
+            robots: measured,
+            pose,
+        };
+    }
+}
+
+/// Margin around the partner robot's outline inside which a sonar echo is taken to be the
+/// partner itself and ignored, m.
+const PARTNER_ECHO_MARGIN_M: f64 = 0.15;
+
+/// What [`run_cluster_controllers`] reads and writes of each robot.
+type RobotActuatorItem = (
+    &'static Chassis,
+    Option<&'static SonarRing>,
+    Option<&'static SonarReadings>,
+    &'static mut DriveCommand,
+);
+
+/// The obstacle points robot `me` sees, world frame, per the cluster's sensing.
+fn obstacle_points(
+    sensing: ObstacleSensing,
+    me: MeasuredPose,
+    partner: Option<(MeasuredPose, f64)>,
+    sonar: Option<(&SonarRing, &SonarReadings)>,
+    obstacles: &Query<(&Obstacle, Option<&VisionFix>)>,
+    now_s: f64,
+    out: &mut Vec<ObstaclePoint>,
+) {
+    out.clear();
+    match sensing {
+        ObstacleSensing::GroundTruth | ObstacleSensing::Vision => {
+            for (obstacle, vision) in obstacles {
+                let mut outline = obstacle.outline.clone();
+                if sensing == ObstacleSensing::Vision {
+                    let Some(m) = vision.filter(|v| !v.stale).and_then(|v| v.latest) else {
+                        continue;
+                    };
+                    outline.position_m =
+                        Point2::new(f64::from(m.position_m.x), f64::from(m.position_m.y));
+                }
+                out.push(ObstaclePoint {
+                    position: outline.nearest_surface_point(me.position_m),
+                    gain: obstacle.gain,
+                });
+            }
+        }
+        ObstacleSensing::Sonar => {
+            let Some((ring, readings)) = sonar else {
+                return;
+            };
+            let cycle_s = ring.firing_interval_s * ring.transducers.len() as f64;
+            let (s, c) = me.heading_rad.sin_cos();
+            for reading in readings.latest.iter().flatten() {
+                let Some(echo) = reading
+                    .echo_body_m
+                    .filter(|_| reading.time_s >= now_s - cycle_s)
+                else {
+                    continue;
+                };
+                // The robot knows the echo in its own frame; it places it with its measured
+                // pose.
+                let (bx, by) = (f64::from(echo.x), f64::from(echo.y));
+                let point = me.position_m + Vector2::new(c * bx - s * by, s * bx + c * by);
+                let is_partner = partner.is_some_and(|(p, radius)| {
+                    (point - p.position_m).norm() < radius + PARTNER_ECHO_MARGIN_M
+                });
+                if !is_partner {
+                    out.push(ObstaclePoint {
+                        position: point,
+                        gain: None,
+                    });
+                }
+            }
+        }
+    }
+}
+
+/// Runs each cluster's controller when it is due and writes its robots' drive commands.
+pub fn run_cluster_controllers(
+    time: Res<Time>,
+    pilot: Res<PilotInput>,
+    mut clusters: Query<(&Cluster, &ClusterEstimate, &mut ClusterControlState)>,
+    mut robots: Query<RobotActuatorItem>,
+    obstacles: Query<(&Obstacle, Option<&VisionFix>)>,
+) {
+    let now_s = state_time_s(&time);
+    for (cluster, estimate, mut state) in &mut clusters {
+        let state = &mut *state;
+        let config = &cluster.controller;
+        let previous_s = state.updated_at_s;
+        let clock = state
+            .clock
+            .get_or_insert_with(|| SampleClock::new(config.rate_hz, now_s));
+        if !clock.due(now_s) {
+            continue;
+        }
+        let start_s = *state.start_s.get_or_insert(now_s);
+        let t = now_s - start_s;
+        let control_dt = previous_s.map_or(0.0, |p| now_s - p);
+        state.updated_at_s = Some(now_s);
+        state.updates += 1;
+        match &cluster.reference {
+            ClusterReference::Mission(mission) => {
+                (state.desired, state.desired_rate) = mission.reference(t);
+            }
+            ClusterReference::Pilot { start } => {
+                if previous_s.is_none() {
+                    state.desired = *start;
+                }
+                state.desired = (state.desired.to_vector()
+                    + state.desired_rate.to_vector() * control_dt)
+                    .into();
+                state.desired_rate = pilot.0;
+            }
+        }
+        let Some(measured) = estimate.pose else {
+            state.status = ControlStatus::NoEstimate;
+            for robot in cluster.robots {
+                if let Ok((_, _, _, mut drive)) = robots.get_mut(robot) {
+                    drive.0 = Default::default();
+                }
+            }
+            continue;
+        };
+        state.proportional = config
+            .law
+            .command(&state.desired, &state.desired_rate, &measured)
+            .unwrap_or_default();
+
+        state.avoidance = None;
+        if let Some(params) = &config.avoidance {
+            let robot_poses = estimate.robots.map(|r| r.expect("both known with a pose"));
+            let radii = cluster
+                .robots
+                .map(|r| robots.get(r).map_or(0.0, |(c, ..)| c.0.bounding_radius_m()));
+            for i in 0..2 {
+                let sonar = robots
+                    .get(cluster.robots[i])
+                    .ok()
+                    .and_then(|(_, ring, readings, _)| ring.zip(readings));
+                let partner = Some((robot_poses[1 - i], radii[1 - i]));
+                obstacle_points(
+                    config.obstacle_sensing,
+                    robot_poses[i],
+                    partner,
+                    sonar,
+                    &obstacles,
+                    now_s,
+                    &mut state.obstacle_points[i],
+                );
+            }
+            let robots_seen = [0, 1].map(|i| RobotObstacles {
+                position: robot_poses[i].position_m,
+                obstacles: &state.obstacle_points[i],
+            });
+            state.avoidance =
+                cluster_repulsion(params, Point2::new(measured.xc, measured.yc), &robots_seen).ok();
+        }
+        state.command = state.proportional
+            + state
+                .avoidance
+                .as_ref()
+                .map_or(ClusterSpaceVelocity::default(), |a| a.to_cluster_velocity());
+        state.robot_velocity = robot_space_velocity(&measured, &state.command).unwrap_or_default();
+        state.status = ControlStatus::Tracking;
+        let r_dot: RobotSpaceVelocity = state.robot_velocity;
+        let per_robot = [
+            (Vector2::new(r_dot.x1_dot, r_dot.y1_dot), r_dot.theta1_dot),
+            (Vector2::new(r_dot.x2_dot, r_dot.y2_dot), r_dot.theta2_dot),
+        ];
+        for (i, (velocity, yaw_rate)) in per_robot.into_iter().enumerate() {
+            let heading = estimate.robots[i].map_or(0.0, |r| r.heading_rad);
+            if let Ok((chassis, _, _, mut drive)) = robots.get_mut(cluster.robots[i]) {
+                drive.0 = match chassis.0.drive {
+                    DriveKind::Omni => holonomic_command(velocity, yaw_rate, heading),
+                    DriveKind::Differential => {
+                        point_offset_command(velocity, heading, config.point_offset_m)
+                    }
+                };
+            }
+        }
+    }
+}

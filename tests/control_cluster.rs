@@ -1,0 +1,291 @@
+//! Tests for the closed loop: the cluster-space controller holds the cluster's shape while
+//! it moves, for omniwheel and differential-drive pairs, avoids obstacles, runs at its
+//! own rate and stops the robots when it has no estimate.
+#![cfg(feature = "sim")]
+
+mod common;
+
+use bevy::prelude::*;
+use clusterspace::chassis::{ChassisModel, amigobot, omnibot};
+use clusterspace::control::{
+    Cluster, ClusterControlState, ClusterControllerConfig, ClusterReference, ControlStatus,
+    Obstacle, ObstacleSensing, PoseSensing,
+};
+use clusterspace::math::{
+    AvoidanceParams, ClusterController, ClusterSpacePose, Mission, PlacedShape, ProportionalGains,
+    RateLimits, Shape, angle_difference, forward_kinematics, inverse_kinematics,
+};
+use clusterspace::sim::DEFAULT_PHYSICS_RATE_HZ;
+use common::*;
+use nalgebra::Point2;
+
+/// Spawns a cluster of two `model` robots at `start` (headings from its phi), moving at
+/// `velocity` with that shape, and returns (cluster, robot 1, robot 2).
+fn spawn_cluster(
+    app: &mut App,
+    model: ChassisModel,
+    start: ClusterSpacePose,
+    velocity: [f64; 2],
+    rate_hz: f64,
+    avoidance: Option<AvoidanceParams>,
+) -> (Entity, Entity, Entity) {
+    let r = inverse_kinematics(&start).unwrap();
+    let a = spawn_robot(
+        app,
+        model.clone(),
+        r.x1 as f32,
+        r.y1 as f32,
+        r.theta1 as f32,
+    );
+    let b = spawn_robot(app, model, r.x2 as f32, r.y2 as f32, r.theta2 as f32);
+    let gains = ProportionalGains {
+        xc: 0.0,
+        yc: 0.0,
+        ..ProportionalGains::uniform(0.4)
+    };
+    let cluster = app
+        .world_mut()
+        .spawn(Cluster {
+            robots: [a, b],
+            reference: ClusterReference::Mission(Mission::VelocityRegulation {
+                start,
+                centroid_velocity_m_s: velocity,
+            }),
+            controller: ClusterControllerConfig {
+                rate_hz,
+                law: ClusterController {
+                    gains,
+                    limits: RateLimits::none(),
+                },
+                avoidance,
+                obstacle_sensing: ObstacleSensing::GroundTruth,
+                point_offset_m: 0.2,
+            },
+        })
+        .id();
+    (cluster, a, b)
+}
+
+/// The true cluster pose.
+fn true_cluster(app: &App, a: Entity, b: Entity) -> ClusterSpacePose {
+    let (x1, y1, theta1) = pose(app, a);
+    let (x2, y2, theta2) = pose(app, b);
+    forward_kinematics(&clusterspace::math::RobotSpacePose {
+        x1,
+        x2,
+        y1,
+        y2,
+        theta1,
+        theta2,
+    })
+    .unwrap()
+}
+
+#[test]
+fn omni_pair_moves_as_one_holding_its_shape() {
+    let mut app = control_app();
+    let d = 0.5 * 14.5 * 0.0254;
+    let start = ClusterSpacePose {
+        d,
+        ..Default::default()
+    };
+    let (_, a, b) = spawn_cluster(&mut app, omnibot(), start, [0.1, 0.0], 2.0, None);
+    let mut worst_d: f64 = 0.0;
+    let mut worst_theta: f64 = 0.0;
+    for _ in 0..ticks(20.0) {
+        step(&mut app, 1);
+        let c = true_cluster(&app, a, b);
+        worst_d = worst_d.max((c.d - d).abs());
+        worst_theta = worst_theta.max(c.theta_c.abs());
+    }
+    let c = true_cluster(&app, a, b);
+    assert!(
+        (c.xc - 2.0).abs() < 0.1,
+        "centroid at x = {} m after 20 s at 0.1 m/s",
+        c.xc
+    );
+    assert!(c.yc.abs() < 0.01, "centroid strayed to y = {}", c.yc);
+    assert!(worst_d < 0.01, "d strayed {worst_d} m");
+    assert!(
+        worst_theta < 1f64.to_radians(),
+        "theta_c strayed {worst_theta} rad"
+    );
+}
+
+#[test]
+fn differential_drive_pair_drives_abreast_with_headings_following() {
+    let mut app = control_app();
+    // The paper's IV.A: 12 m apart, theta_c = 0 (abreast across +x), 10 m/min along +x.
+    let start = ClusterSpacePose {
+        d: 6.0,
+        ..Default::default()
+    };
+    let speed = 10.0 / 60.0;
+    let (_, a, b) = spawn_cluster(&mut app, amigobot(), start, [speed, 0.0], 3.0, None);
+    step(&mut app, ticks(10.0));
+    let mut worst_d: f64 = 0.0;
+    let mut worst_theta: f64 = 0.0;
+    for _ in 0..ticks(30.0) {
+        step(&mut app, 1);
+        let c = true_cluster(&app, a, b);
+        worst_d = worst_d.max((c.d - 6.0).abs());
+        worst_theta = worst_theta.max(c.theta_c.abs());
+    }
+    assert!(worst_d < 0.05, "d strayed {worst_d} m");
+    assert!(
+        worst_theta < 0.5f64.to_radians(),
+        "theta_c strayed {worst_theta} rad"
+    );
+    for robot in [a, b] {
+        let (_, _, heading) = pose(&app, robot);
+        assert!(
+            heading.abs() < 0.05,
+            "heading {heading} should follow the motion (+x)"
+        );
+        let (forward, _, _) = body_velocity(&app, robot);
+        assert!((forward - speed).abs() < 0.01, "forward speed {forward}");
+    }
+}
+
+#[test]
+fn avoidance_keeps_the_omni_pair_off_an_obstacle_in_its_path() {
+    let d = 0.5 * 14.5 * 0.0254;
+    let run = |avoid: bool| {
+        let mut app = control_app();
+        let start = ClusterSpacePose {
+            d,
+            ..Default::default()
+        };
+        // With r = 2 the repulsion K/|P| balances the 0.1 m/s feed-forward at |P| = K / 0.1:
+        // 0.25 m from the robot's centre, outside its 0.15 m body.
+        let params = AvoidanceParams::paper(0.025, 2.0, true);
+        let (_, a, b) = spawn_cluster(
+            &mut app,
+            omnibot(),
+            start,
+            [0.1, 0.0],
+            2.0,
+            avoid.then_some(params),
+        );
+        // A post of 5 cm radius straight ahead of robot 1 (at y = +d).
+        let outline = PlacedShape {
+            shape: Shape::Circle { radius_m: 0.05 },
+            position_m: Point2::new(1.0, d),
+            rotation_rad: 0.0,
+        };
+        app.world_mut().spawn((
+            Obstacle {
+                outline: outline.clone(),
+                gain: None,
+            },
+            bevy_rapier2d::prelude::RigidBody::Fixed,
+            bevy_rapier2d::prelude::Collider::ball(0.05),
+            Transform::from_xyz(1.0, d as f32, 0.0),
+        ));
+        let mut min_clearance = f64::INFINITY;
+        for _ in 0..ticks(25.0) {
+            step(&mut app, 1);
+            for robot in [a, b] {
+                let (x, y, _) = pose(&app, robot);
+                let clearance = outline.signed_distance(Point2::new(x, y)) - 0.15;
+                min_clearance = min_clearance.min(clearance);
+            }
+        }
+        let past = [a, b]
+            .map(|robot| pose(&app, robot).0)
+            .into_iter()
+            .fold(f64::MAX, f64::min);
+        (min_clearance, true_cluster(&app, a, b), past)
+    };
+    let (blocked, _, _) = run(false);
+    assert!(
+        blocked < 0.0,
+        "without avoidance robot 1 should hit the post: {blocked}"
+    );
+    let (clear, after, rearmost_x) = run(true);
+    assert!(
+        clear > 0.02,
+        "with avoidance the robots keep {clear} m off the post"
+    );
+    // Velocity regulation has no position feedback on xc: the time spent going round the
+    // post is not made up, but both robots must be well past it.
+    assert!(
+        rearmost_x > 1.0 + 0.05 + 0.15 + 0.1,
+        "both robots should be past the post at x = 1 m: the rearmost is at {rearmost_x} m"
+    );
+    assert!(
+        (after.d - d).abs() < 0.02,
+        "with its shape: d = {}",
+        after.d
+    );
+}
+
+#[test]
+fn controller_runs_at_its_rate_and_commands_are_held_between_updates() {
+    let mut app = control_app();
+    let start = ClusterSpacePose {
+        d: 1.0,
+        ..Default::default()
+    };
+    let (cluster, a, _) = spawn_cluster(&mut app, omnibot(), start, [0.1, 0.0], 2.0, None);
+    step(&mut app, ticks(10.0));
+    let updates = app
+        .world()
+        .get::<ClusterControlState>(cluster)
+        .unwrap()
+        .updates;
+    assert!(
+        (updates as i64 - 20).abs() <= 1,
+        "{updates} updates in 10 s at 2 Hz"
+    );
+    let command = |app: &App| {
+        app.world()
+            .get::<clusterspace::chassis::DriveCommand>(a)
+            .copied()
+    };
+    let before = command(&app);
+    let mut changes = 0;
+    let mut last = before;
+    for _ in 0..(DEFAULT_PHYSICS_RATE_HZ as usize) {
+        step(&mut app, 1);
+        if command(&app) != last {
+            changes += 1;
+            last = command(&app);
+        }
+    }
+    assert!(
+        changes <= 2,
+        "the command changed {changes} times in 1 s at 2 Hz"
+    );
+}
+
+#[test]
+fn without_an_estimate_the_robots_are_told_to_stop() {
+    let mut app = control_app();
+    app.insert_resource(clusterspace::sensors::OverheadTracker {
+        footprint_min_m: Vec2::new(100.0, 100.0),
+        footprint_max_m: Vec2::new(101.0, 101.0),
+        ..Default::default()
+    });
+    let start = ClusterSpacePose {
+        d: 0.5,
+        ..Default::default()
+    };
+    let (cluster, a, b) = spawn_cluster(&mut app, omnibot(), start, [0.2, 0.0], 2.0, None);
+    for robot in [a, b] {
+        app.world_mut().entity_mut(robot).insert((
+            PoseSensing::Vision,
+            clusterspace::sensors::VisionTarget::Robot,
+        ));
+    }
+    step(&mut app, ticks(3.0));
+    let state = app.world().get::<ClusterControlState>(cluster).unwrap();
+    assert_eq!(state.status, ControlStatus::NoEstimate);
+    let c = true_cluster(&app, a, b);
+    assert!(
+        c.xc.abs() < 1e-3,
+        "the cluster moved to {} without an estimate",
+        c.xc
+    );
+    assert!(angle_difference(c.theta_c, 0.0).abs() < 1e-3);
+}
