@@ -8,6 +8,7 @@
 //! | `sim` | `sim` | the fixed tick, its phases (`sim::TickSystems`) and the Rapier world |
 //! | `chassis` | `sim` | differential-drive and omniwheel bodies driven by wheel forces with friction and slip |
 //! | `control` | `sim` | the cluster-space estimator and controller with the avoidance law |
+//! | `scene` | `sim` | scene files: parsing, checking with located errors, spawning |
 //! | `sensors` | `sim` | sonar ray casts, overhead vision tracker, GPS and compass, seeded |
 #![warn(missing_docs)]
 
@@ -16,6 +17,8 @@ pub mod chassis;
 #[cfg(feature = "sim")]
 pub mod control;
 pub mod math;
+#[cfg(feature = "sim")]
+pub mod scene;
 #[cfg(feature = "sim")]
 pub mod sensors;
 #[cfg(feature = "sim")]

@@ -1,0 +1,272 @@
+//! Finding a field of a scene file in its source text, so that errors found after parsing
+//! (a robot inside an obstacle, r < 1) can name a line and column too.
+
+/// One step of a path into the scene: a field name or a list index.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum PathStep {
+    /// A struct field.
+    Field(&'static str),
+    /// A list element.
+    Index(usize),
+}
+
+/// A path into the scene, written like `robots[1].pose.x`.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct FieldPath(pub Vec<PathStep>);
+
+impl FieldPath {
+    /// The path with `field` appended.
+    pub fn field(&self, field: &'static str) -> Self {
+        let mut steps = self.0.clone();
+        steps.push(PathStep::Field(field));
+        Self(steps)
+    }
+
+    /// The path with list index `index` appended.
+    pub fn index(&self, index: usize) -> Self {
+        let mut steps = self.0.clone();
+        steps.push(PathStep::Index(index));
+        Self(steps)
+    }
+}
+
+impl std::fmt::Display for FieldPath {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        for (i, step) in self.0.iter().enumerate() {
+            match step {
+                PathStep::Field(name) if i == 0 => write!(f, "{name}")?,
+                PathStep::Field(name) => write!(f, ".{name}")?,
+                PathStep::Index(index) => write!(f, "[{index}]")?,
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A source's bytes classified: `None` inside comments and strings, else the byte, so
+/// that scanning for keys and brackets skips both.
+fn code_bytes(source: &str) -> Vec<Option<u8>> {
+    let bytes = source.as_bytes();
+    let mut out = vec![None; bytes.len()];
+    let mut i = 0;
+    while i < bytes.len() {
+        match bytes[i] {
+            b'/' if bytes.get(i + 1) == Some(&b'/') => {
+                while i < bytes.len() && bytes[i] != b'\n' {
+                    i += 1;
+                }
+            }
+            b'/' if bytes.get(i + 1) == Some(&b'*') => {
+                i += 2;
+                while i + 1 < bytes.len() && !(bytes[i] == b'*' && bytes[i + 1] == b'/') {
+                    i += 1;
+                }
+                i += 2;
+            }
+            b'"' => {
+                // Keep the quotes, so that a string value has a visible start.
+                out[i] = Some(b'"');
+                i += 1;
+                while i < bytes.len() && bytes[i] != b'"' {
+                    if bytes[i] == b'\\' {
+                        i += 1;
+                    }
+                    i += 1;
+                }
+                if i < bytes.len() {
+                    out[i] = Some(b'"');
+                }
+                i += 1;
+            }
+            b => {
+                out[i] = Some(b);
+                i += 1;
+            }
+        }
+    }
+    out
+}
+
+fn is_ident(b: u8) -> bool {
+    b.is_ascii_alphanumeric() || b == b'_'
+}
+
+/// The end (exclusive) of the value starting at `start`: the first comma or closing
+/// bracket at its own depth.
+fn value_end(code: &[Option<u8>], start: usize, end: usize) -> usize {
+    let mut depth = 0i32;
+    for (i, c) in code.iter().enumerate().take(end).skip(start) {
+        match c {
+            Some(b'(' | b'[' | b'{') => depth += 1,
+            Some(b')' | b']' | b'}') => {
+                if depth == 0 {
+                    return i;
+                }
+                depth -= 1;
+            }
+            Some(b',') if depth == 0 => return i,
+            _ => {}
+        }
+    }
+    end
+}
+
+fn skip_space(code: &[Option<u8>], mut i: usize, end: usize) -> usize {
+    while i < end && code[i].is_none_or(|b| b.is_ascii_whitespace()) {
+        i += 1;
+    }
+    i
+}
+
+/// Inside the value at [start, end), the position just after its opening bracket (after a
+/// leading type name such as `Circle` or `Some`, if any).
+fn inside(code: &[Option<u8>], start: usize, end: usize, open: u8) -> Option<usize> {
+    let mut i = skip_space(code, start, end);
+    while i < end && code[i].is_some_and(is_ident) {
+        i += 1;
+    }
+    i = skip_space(code, i, end);
+    (i < end && code[i] == Some(open)).then_some(i + 1)
+}
+
+/// The span of field `name` of the struct value at [start, end).
+fn find_field(code: &[Option<u8>], start: usize, end: usize, name: &str) -> Option<(usize, usize)> {
+    let body = inside(code, start, end, b'(')?;
+    let mut depth = 0i32;
+    let mut i = body;
+    while i < end {
+        match code[i] {
+            Some(b'(' | b'[' | b'{') => depth += 1,
+            Some(b')' | b']' | b'}') => {
+                if depth == 0 {
+                    return None;
+                }
+                depth -= 1;
+            }
+            Some(b)
+                if depth == 0 && is_ident(b) && (i == 0 || !code[i - 1].is_some_and(is_ident)) =>
+            {
+                let word_end = (i..end)
+                    .find(|&j| !code[j].is_some_and(is_ident))
+                    .unwrap_or(end);
+                let after = skip_space(code, word_end, end);
+                let word: Vec<u8> = code[i..word_end].iter().flatten().copied().collect();
+                if word == name.as_bytes() && after < end && code[after] == Some(b':') {
+                    let value = skip_space(code, after + 1, end);
+                    return Some((value, value_end(code, value, end)));
+                }
+                i = word_end;
+                continue;
+            }
+            _ => {}
+        }
+        i += 1;
+    }
+    None
+}
+
+/// The span of element `index` of the list (or tuple) value at [start, end).
+fn find_index(
+    code: &[Option<u8>],
+    start: usize,
+    end: usize,
+    index: usize,
+) -> Option<(usize, usize)> {
+    let body = inside(code, start, end, b'[').or_else(|| inside(code, start, end, b'('))?;
+    let mut element_start = skip_space(code, body, end);
+    for _ in 0..index {
+        let element_end = value_end(code, element_start, end);
+        if element_end >= end || code[element_end] != Some(b',') {
+            return None;
+        }
+        element_start = skip_space(code, element_end + 1, end);
+    }
+    let element_end = value_end(code, element_start, end);
+    (element_end > element_start).then_some((element_start, element_end))
+}
+
+/// The 1-based line and column where `path` starts in `source`, as near as it can be
+/// found (the deepest step of the path that exists).
+pub fn locate(source: &str, path: &FieldPath) -> (usize, usize) {
+    let code = code_bytes(source);
+    let (mut start, mut end) = (0, code.len());
+    for step in &path.0 {
+        let found = match step {
+            PathStep::Field(name) => find_field(&code, start, end, name),
+            PathStep::Index(index) => find_index(&code, start, end, *index),
+        };
+        match found {
+            Some(span) => (start, end) = span,
+            None => break,
+        }
+    }
+    line_column(source, skip_space(&code, start, end))
+}
+
+/// 1-based line and column of byte `offset`.
+pub fn line_column(source: &str, offset: usize) -> (usize, usize) {
+    let before = &source[..offset.min(source.len())];
+    let line = before.matches('\n').count() + 1;
+    let column = before
+        .rfind('\n')
+        .map_or(before.len(), |n| before.len() - n - 1)
+        + 1;
+    (line, column)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const SOURCE: &str = r#"// a comment with robots: in it
+Scene(
+    name: "demo",   // name: "not this"
+    robots: [
+        (name: "a", pose: (x: 1.0, y: 2.0)),
+        (
+            name: "b",
+            pose: (x: 3.0, y: 4.0),
+        ),
+    ],
+    avoidance: (exponent: 0.5),
+)
+"#;
+
+    fn path(steps: Vec<PathStep>) -> FieldPath {
+        FieldPath(steps)
+    }
+
+    #[test]
+    fn finds_fields_and_list_elements() {
+        use PathStep::*;
+        assert_eq!(locate(SOURCE, &path(vec![Field("name")])), (3, 11));
+        assert_eq!(
+            locate(SOURCE, &path(vec![Field("robots"), Index(0)])),
+            (5, 9)
+        );
+        assert_eq!(
+            locate(
+                SOURCE,
+                &path(vec![Field("robots"), Index(1), Field("pose"), Field("y")])
+            ),
+            (8, 28)
+        );
+        assert_eq!(
+            locate(SOURCE, &path(vec![Field("avoidance"), Field("exponent")])),
+            (11, 27)
+        );
+    }
+
+    #[test]
+    fn a_missing_step_stops_at_the_deepest_found() {
+        use PathStep::*;
+        assert_eq!(
+            locate(SOURCE, &path(vec![Field("robots"), Index(7)])),
+            (4, 13)
+        );
+        assert_eq!(
+            FieldPath(vec![Field("robots"), Index(1), Field("pose")]).to_string(),
+            "robots[1].pose"
+        );
+    }
+}

@@ -1,0 +1,170 @@
+//! Scenes: RON files under `scenes/` that describe a world, its obstacles, the robots, the
+//! cluster and its mission, the controller, avoidance, sensing and expectations. The
+//! format is documented for authors in `scenes/README.md`.
+//!
+//! [`load_scene`] / [`parse_scene`] parse and check a scene completely before anything
+//! runs: syntax and unknown fields (from the RON parser), then every semantic rule
+//! (robots inside obstacles or each other, r < 1, non-positive rates, a cluster naming
+//! missing robots, waypoints outside the world, ...). Every error names the file, line
+//! and column, the field and what is allowed. [`spawn_scene`] builds the world.
+
+mod locate;
+mod schema;
+mod spawn;
+mod validate;
+
+pub use locate::{FieldPath, PathStep, line_column, locate};
+pub use schema::*;
+pub use spawn::*;
+
+use std::fmt;
+use std::path::Path;
+
+use crate::chassis::{ChassisModel, Floor};
+use crate::control::{ClusterControllerConfig, ClusterReference, PoseSensing};
+use crate::math::PlacedShape;
+use crate::sensors::{Compass, GpsCommonError, GpsReceiver, OverheadTracker, SonarRing};
+
+/// One problem with a scene, located in its file.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SceneError {
+    /// The scene's file (or `<embedded ...>`).
+    pub file: String,
+    /// 1-based line.
+    pub line: usize,
+    /// 1-based column.
+    pub column: usize,
+    /// The field, like `robots[1].pose`; empty for syntax errors.
+    pub field: String,
+    /// What is wrong.
+    pub message: String,
+    /// What is allowed, or how to fix it.
+    pub help: String,
+}
+
+impl fmt::Display for SceneError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}:{}:{}: ", self.file, self.line, self.column)?;
+        if !self.field.is_empty() {
+            write!(f, "{}: ", self.field)?;
+        }
+        write!(f, "{}", self.message)?;
+        if !self.help.is_empty() {
+            write!(f, "\n  help: {}", self.help)?;
+        }
+        Ok(())
+    }
+}
+
+/// Every problem found in a scene; a scene with any never runs.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SceneErrors(pub Vec<SceneError>);
+
+impl fmt::Display for SceneErrors {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        for (i, error) in self.0.iter().enumerate() {
+            if i > 0 {
+                writeln!(f)?;
+            }
+            write!(f, "error: {error}")?;
+        }
+        Ok(())
+    }
+}
+
+impl std::error::Error for SceneErrors {}
+
+/// A robot of a checked scene.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SceneRobot {
+    /// Its name.
+    pub name: String,
+    /// Its chassis, preset plus overrides.
+    pub model: ChassisModel,
+    /// Starting position (x, y), m.
+    pub position_m: (f64, f64),
+    /// Starting heading, rad.
+    pub heading_rad: f64,
+}
+
+/// An obstacle of a checked scene.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SceneObstacle {
+    /// Its name, if it has one.
+    pub name: Option<String>,
+    /// Its outline in the world.
+    pub outline: PlacedShape,
+    /// Its avoidance gain K_j, if it has its own.
+    pub gain: Option<f64>,
+}
+
+/// A checked scene, in the simulator's own types.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scene {
+    /// The file as parsed.
+    pub file: SceneFile,
+    /// Where it came from, for messages.
+    pub origin: String,
+    /// The floor.
+    pub floor: Floor,
+    /// The robots, in file order.
+    pub robots: Vec<SceneRobot>,
+    /// The obstacles, in file order.
+    pub obstacles: Vec<SceneObstacle>,
+    /// Indices into `robots` of robot 1 and robot 2.
+    pub cluster_robots: [usize; 2],
+    /// The cluster's reference.
+    pub reference: ClusterReference,
+    /// The controller with avoidance.
+    pub controller: ClusterControllerConfig,
+    /// How robot poses are measured.
+    pub pose_sensing: PoseSensing,
+    /// Each robot's sonar ring, when obstacles are sensed by sonar.
+    pub sonar: Option<SonarRing>,
+    /// The overhead tracker (used when anything is sensed by vision).
+    pub tracker: OverheadTracker,
+    /// Each robot's GPS receiver and compass, when poses come from them.
+    pub gps_compass: Option<(GpsReceiver, Compass)>,
+    /// The shared GPS error.
+    pub gps_common: GpsCommonError,
+}
+
+/// Parses and checks the scene in `source`; `origin` names it in messages.
+pub fn parse_scene(source: &str, origin: &str) -> Result<Scene, SceneErrors> {
+    let options =
+        ron::Options::default().with_default_extension(ron::extensions::Extensions::IMPLICIT_SOME);
+    let file: SceneFile = options.from_str(source).map_err(|e| {
+        SceneErrors(vec![SceneError {
+            file: origin.to_string(),
+            line: e.span.start.line,
+            column: e.span.start.col,
+            field: String::new(),
+            message: e.code.to_string(),
+            help: "see scenes/README.md for every field and what it allows".into(),
+        }])
+    })?;
+    validate::check(file, source, origin)
+}
+
+/// Reads, parses and checks the scene file at `path`.
+pub fn load_scene(path: &Path) -> Result<Scene, SceneErrors> {
+    let origin = path.display().to_string();
+    let source = std::fs::read_to_string(path).map_err(|e| {
+        SceneErrors(vec![SceneError {
+            file: origin.clone(),
+            line: 0,
+            column: 0,
+            field: String::new(),
+            message: format!("cannot read the scene file: {e}"),
+            help: "check the path; scenes live under scenes/".into(),
+        }])
+    })?;
+    parse_scene(&source, &origin)
+}
+
+/// The scene `clusterspace run` plays with no scene named: the paper's omniwheel run with
+/// the angular avoidance term (section IV.B, Fig. 7).
+pub const DEFAULT_SCENE: &str = include_str!("../../scenes/paper_iv_b_rotational.ron");
+
+/// The file name [`DEFAULT_SCENE`] is shown under in messages.
+pub const DEFAULT_SCENE_ORIGIN: &str = "<embedded scenes/paper_iv_b_rotational.ron>";

@@ -1,0 +1,548 @@
+//! The scene file format (RON), as serde types. Documented for authors in
+//! `scenes/README.md`; every struct refuses unknown fields.
+
+use serde::{Deserialize, Serialize};
+
+fn default_physics_rate_hz() -> f64 {
+    crate::sim::DEFAULT_PHYSICS_RATE_HZ
+}
+
+fn default_floor_friction() -> f64 {
+    0.8
+}
+
+fn default_exponent() -> f64 {
+    1.0
+}
+
+fn default_min_distance_m() -> f64 {
+    1e-3
+}
+
+fn default_point_offset_m() -> f64 {
+    0.2
+}
+
+/// A whole scene.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SceneFile {
+    /// Short name, used in reports.
+    pub name: String,
+    /// What the scene shows.
+    #[serde(default)]
+    pub description: String,
+    /// Seed of all sensor noise.
+    #[serde(default)]
+    pub seed: u64,
+    /// Simulated time to run, s.
+    pub duration_s: f64,
+    /// Physics (fixed tick) rate, Hz.
+    #[serde(default = "default_physics_rate_hz")]
+    pub physics_rate_hz: f64,
+    /// The world's extent and floor.
+    pub world: WorldSpec,
+    /// Fixed obstacles.
+    #[serde(default)]
+    pub obstacles: Vec<ObstacleSpec>,
+    /// The robots.
+    pub robots: Vec<RobotSpec>,
+    /// The two-robot cluster and its mission.
+    pub cluster: ClusterSpec,
+    /// The cluster-space controller.
+    pub controller: ControllerSpec,
+    /// The avoidance law.
+    #[serde(default)]
+    pub avoidance: AvoidanceSpec,
+    /// How robots and obstacles are measured.
+    #[serde(default)]
+    pub sensing: SensingSpec,
+    /// Limits that `run --check` turns into a pass/fail exit status.
+    #[serde(default)]
+    pub expectations: ExpectationsSpec,
+}
+
+/// The world rectangle and its floor.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WorldSpec {
+    /// Lower-left corner (x, y), m.
+    pub min: (f64, f64),
+    /// Upper-right corner (x, y), m.
+    pub max: (f64, f64),
+    /// Tyre-floor friction coefficient.
+    #[serde(default = "default_floor_friction")]
+    pub floor_friction: f64,
+}
+
+/// An obstacle's outline, in its own frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub enum ShapeSpec {
+    /// A disc.
+    Circle {
+        /// Radius, m.
+        radius_m: f64,
+    },
+    /// A rectangle centred on the obstacle's position.
+    Box {
+        /// Size along the obstacle's x, m.
+        length_m: f64,
+        /// Size along the obstacle's y, m.
+        width_m: f64,
+    },
+    /// A convex polygon; vertices (x, y) in m, relative to the position, in either
+    /// winding order.
+    Polygon {
+        /// The vertices.
+        vertices: Vec<(f64, f64)>,
+    },
+    /// A wall segment of no thickness, ends relative to the position, m.
+    Wall {
+        /// One end (x, y).
+        from: (f64, f64),
+        /// The other end (x, y).
+        to: (f64, f64),
+    },
+}
+
+/// A fixed obstacle.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObstacleSpec {
+    /// Optional name, for messages.
+    #[serde(default)]
+    pub name: Option<String>,
+    /// Its outline.
+    pub shape: ShapeSpec,
+    /// Where the outline's origin sits (x, y), m.
+    #[serde(default)]
+    pub position: (f64, f64),
+    /// Rotation of the outline, deg, counter-clockwise.
+    #[serde(default)]
+    pub rotation_deg: f64,
+    /// This obstacle's avoidance gain K_j, m^r/s (default: the avoidance gain).
+    #[serde(default)]
+    pub gain: Option<f64>,
+}
+
+/// A robot's starting pose.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PoseSpec {
+    /// Position x, m.
+    pub x: f64,
+    /// Position y, m.
+    pub y: f64,
+    /// Heading, deg, counter-clockwise from +x.
+    #[serde(default)]
+    pub heading_deg: f64,
+}
+
+/// Changes to a chassis preset; every field is optional.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ChassisOverrides {
+    /// Mass, kg.
+    #[serde(default)]
+    pub mass_kg: Option<f64>,
+    /// Yaw inertia, kg m².
+    #[serde(default)]
+    pub yaw_inertia_kg_m2: Option<f64>,
+    /// Wheel radius of every wheel, m.
+    #[serde(default)]
+    pub wheel_radius_m: Option<f64>,
+    /// Wheel-speed target limit, rad/s.
+    #[serde(default)]
+    pub max_wheel_speed_rad_s: Option<f64>,
+    /// Motor stall torque of every wheel, N m.
+    #[serde(default)]
+    pub stall_torque_n_m: Option<f64>,
+    /// Motor no-load speed of every wheel, rad/s.
+    #[serde(default)]
+    pub no_load_speed_rad_s: Option<f64>,
+    /// Wheel-speed loop rate, Hz.
+    #[serde(default)]
+    pub wheel_loop_rate_hz: Option<f64>,
+    /// Wheel PI proportional gain, N m s/rad.
+    #[serde(default)]
+    pub wheel_kp: Option<f64>,
+    /// Wheel PI integral gain, N m/rad.
+    #[serde(default)]
+    pub wheel_ki: Option<f64>,
+    /// Share of the weight on the driven wheels, (0, 1].
+    #[serde(default)]
+    pub driven_load_fraction: Option<f64>,
+    /// Friction of the body against obstacles and robots.
+    #[serde(default)]
+    pub body_friction: Option<f64>,
+}
+
+/// A robot.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotSpec {
+    /// Unique name; the cluster refers to it.
+    pub name: String,
+    /// Chassis preset: `amigobot` or `omnibot`.
+    pub chassis: String,
+    /// Changes to the preset.
+    #[serde(default)]
+    pub overrides: ChassisOverrides,
+    /// Starting pose.
+    pub pose: PoseSpec,
+}
+
+/// A cluster waypoint.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WaypointSpec {
+    /// Centroid x, m.
+    pub xc: f64,
+    /// Centroid y, m.
+    pub yc: f64,
+    /// Half-separation d, m.
+    pub d_m: f64,
+    /// Cluster heading, deg (from +y, clockwise).
+    #[serde(default)]
+    pub theta_c_deg: f64,
+    /// Robot 1's yaw relative to the cluster, deg.
+    #[serde(default)]
+    pub phi1_deg: f64,
+    /// Robot 2's yaw relative to the cluster, deg.
+    #[serde(default)]
+    pub phi2_deg: f64,
+    /// Speed of the leg to this waypoint, m/s.
+    pub speed_m_s: f64,
+}
+
+/// What the cluster does.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub enum MissionSpec {
+    /// Move the centroid at a constant velocity, holding the shape.
+    Velocity {
+        /// Centroid velocity (x, y), m/s.
+        centroid_velocity_m_s: (f64, f64),
+        /// Half-separation d, m.
+        d_m: f64,
+        /// Cluster heading, deg (from +y, clockwise).
+        #[serde(default)]
+        theta_c_deg: f64,
+        /// Robot 1's yaw relative to the cluster, deg.
+        #[serde(default)]
+        phi1_deg: f64,
+        /// Robot 2's yaw relative to the cluster, deg.
+        #[serde(default)]
+        phi2_deg: f64,
+    },
+    /// Go through waypoints from the starting pose.
+    Waypoints {
+        /// The waypoints, in order.
+        waypoints: Vec<WaypointSpec>,
+    },
+    /// Follow a pilot's rates (the interactive app); holds the start pose headless.
+    Pilot,
+}
+
+/// The cluster.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ClusterSpec {
+    /// Robot 1 and robot 2, by name.
+    pub robots: (String, String),
+    /// The mission.
+    pub mission: MissionSpec,
+}
+
+/// Proportional gains per cluster variable, 1/s.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GainsSpec {
+    /// On xc.
+    #[serde(default)]
+    pub xc: f64,
+    /// On yc.
+    #[serde(default)]
+    pub yc: f64,
+    /// On d.
+    #[serde(default)]
+    pub d: f64,
+    /// On theta_c.
+    #[serde(default)]
+    pub theta_c: f64,
+    /// On phi1.
+    #[serde(default)]
+    pub phi1: f64,
+    /// On phi2.
+    #[serde(default)]
+    pub phi2: f64,
+}
+
+/// Largest commanded rate per cluster variable; absent means no limit.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LimitsSpec {
+    /// On xc_dot, m/s.
+    #[serde(default)]
+    pub xc_m_s: Option<f64>,
+    /// On yc_dot, m/s.
+    #[serde(default)]
+    pub yc_m_s: Option<f64>,
+    /// On d_dot, m/s.
+    #[serde(default)]
+    pub d_m_s: Option<f64>,
+    /// On theta_c_dot, deg/s.
+    #[serde(default)]
+    pub theta_c_deg_s: Option<f64>,
+    /// On phi1_dot, deg/s.
+    #[serde(default)]
+    pub phi1_deg_s: Option<f64>,
+    /// On phi2_dot, deg/s.
+    #[serde(default)]
+    pub phi2_deg_s: Option<f64>,
+}
+
+/// The cluster-space controller.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControllerSpec {
+    /// Controller rate, Hz.
+    pub rate_hz: f64,
+    /// Proportional gains, 1/s.
+    pub gains: GainsSpec,
+    /// Saturation of the P law's command.
+    #[serde(default)]
+    pub limits: LimitsSpec,
+    /// Look-ahead of the differential drives' point-offset mapping, m.
+    #[serde(default = "default_point_offset_m")]
+    pub point_offset_m: f64,
+}
+
+/// The avoidance law (eqs. 3 to 5).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AvoidanceSpec {
+    /// Whether avoidance is on.
+    #[serde(default)]
+    pub enabled: bool,
+    /// Default obstacle gain K, m^r/s.
+    #[serde(default)]
+    pub gain: f64,
+    /// Exponent r >= 1.
+    #[serde(default = "default_exponent")]
+    pub exponent: f64,
+    /// Whether the angular term of eq. (5) is on.
+    #[serde(default)]
+    pub angular: bool,
+    /// Obstacle points farther than this are ignored, m (absent: the paper's unlimited
+    /// field).
+    #[serde(default)]
+    pub detection_radius_m: Option<f64>,
+    /// Cap on each robot's repulsive speed, m/s (absent: no cap).
+    #[serde(default)]
+    pub max_speed_m_s: Option<f64>,
+    /// Distances below this count as this in the field's magnitude, m.
+    #[serde(default = "default_min_distance_m")]
+    pub min_distance_m: f64,
+}
+
+impl Default for AvoidanceSpec {
+    fn default() -> Self {
+        Self {
+            enabled: false,
+            gain: 0.0,
+            exponent: default_exponent(),
+            angular: false,
+            detection_radius_m: None,
+            max_speed_m_s: None,
+            min_distance_m: default_min_distance_m(),
+        }
+    }
+}
+
+/// How robot poses are measured.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum RobotSensingSpec {
+    /// Exact poses, every tick.
+    #[default]
+    GroundTruth,
+    /// GPS position and compass heading.
+    GpsCompass,
+    /// The overhead vision tracker.
+    Vision,
+}
+
+/// How obstacles are seen.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum ObstacleSensingSpec {
+    /// Exact outlines.
+    #[default]
+    GroundTruth,
+    /// Each robot's sonar ring.
+    Sonar,
+    /// The overhead vision tracker, with the outlines known from the scene.
+    Vision,
+}
+
+/// Changes to the sonar ring preset (AmigoBot's ring).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SonarSpec {
+    /// Exact ranges every tick.
+    #[serde(default)]
+    pub ground_truth: bool,
+    /// Rays per cone.
+    #[serde(default)]
+    pub rays_per_beam: Option<usize>,
+    /// Cone angle of every transducer, deg.
+    #[serde(default)]
+    pub aperture_deg: Option<f64>,
+    /// Minimum range, m.
+    #[serde(default)]
+    pub min_range_m: Option<f64>,
+    /// Maximum range, m.
+    #[serde(default)]
+    pub max_range_m: Option<f64>,
+    /// Time between pings, s.
+    #[serde(default)]
+    pub firing_interval_s: Option<f64>,
+    /// Constant part of the range noise, m.
+    #[serde(default)]
+    pub range_sigma_m: Option<f64>,
+    /// Range noise per metre of range.
+    #[serde(default)]
+    pub range_sigma_per_m: Option<f64>,
+    /// Probability of no echo.
+    #[serde(default)]
+    pub dropout_probability: Option<f64>,
+    /// Probability of a spurious range.
+    #[serde(default)]
+    pub outlier_probability: Option<f64>,
+    /// Specular loss beyond this incidence, deg.
+    #[serde(default)]
+    pub max_incidence_deg: Option<f64>,
+}
+
+/// Changes to the overhead tracker's defaults.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VisionSpec {
+    /// Exact poses every tick.
+    #[serde(default)]
+    pub ground_truth: bool,
+    /// Footprint lower-left corner (x, y), m (default: the world's).
+    #[serde(default)]
+    pub footprint_min: Option<(f64, f64)>,
+    /// Footprint upper-right corner (x, y), m (default: the world's).
+    #[serde(default)]
+    pub footprint_max: Option<(f64, f64)>,
+    /// Frames per second.
+    #[serde(default)]
+    pub frame_rate_hz: Option<f64>,
+    /// Latency, s.
+    #[serde(default)]
+    pub latency_s: Option<f64>,
+    /// Position noise per axis, m.
+    #[serde(default)]
+    pub position_sigma_m: Option<f64>,
+    /// Heading noise, deg.
+    #[serde(default)]
+    pub heading_sigma_deg: Option<f64>,
+    /// Probability of missing a target in a frame.
+    #[serde(default)]
+    pub dropout_probability: Option<f64>,
+}
+
+/// Changes to the GPS defaults.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GpsSpec {
+    /// Exact positions every tick.
+    #[serde(default)]
+    pub ground_truth: bool,
+    /// Fixes per second.
+    #[serde(default)]
+    pub rate_hz: Option<f64>,
+    /// Each receiver's own noise per axis, m.
+    #[serde(default)]
+    pub sigma_m: Option<f64>,
+    /// Whether the shared drifting bias is on.
+    #[serde(default)]
+    pub common_bias: Option<bool>,
+    /// The shared bias's sigma per axis, m.
+    #[serde(default)]
+    pub common_sigma_m: Option<f64>,
+    /// The shared bias's correlation time, s.
+    #[serde(default)]
+    pub common_correlation_time_s: Option<f64>,
+}
+
+/// Changes to the compass defaults.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CompassSpec {
+    /// Exact headings every tick.
+    #[serde(default)]
+    pub ground_truth: bool,
+    /// Readings per second.
+    #[serde(default)]
+    pub rate_hz: Option<f64>,
+    /// Heading noise, deg.
+    #[serde(default)]
+    pub sigma_deg: Option<f64>,
+}
+
+/// How the controller measures the world.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SensingSpec {
+    /// Robot poses.
+    #[serde(default)]
+    pub robots: RobotSensingSpec,
+    /// Obstacles.
+    #[serde(default)]
+    pub obstacles: ObstacleSensingSpec,
+    /// Sonar settings (with `obstacles: Sonar`).
+    #[serde(default)]
+    pub sonar: SonarSpec,
+    /// Tracker settings (with `Vision`).
+    #[serde(default)]
+    pub vision: VisionSpec,
+    /// GPS settings (with `robots: GpsCompass`).
+    #[serde(default)]
+    pub gps: GpsSpec,
+    /// Compass settings (with `robots: GpsCompass`).
+    #[serde(default)]
+    pub compass: CompassSpec,
+}
+
+/// Limits on the run's metrics; each present one becomes a pass/fail check.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExpectationsSpec {
+    /// Most contact starts between a robot and an obstacle or another robot.
+    #[serde(default)]
+    pub max_collisions: Option<u32>,
+    /// Smallest allowed distance between a robot's body and an obstacle, m.
+    #[serde(default)]
+    pub min_clearance_m: Option<f64>,
+    /// Largest |theta_c - theta_c_des| over the run, deg.
+    #[serde(default)]
+    pub max_theta_c_error_deg: Option<f64>,
+    /// Largest |2d - 2d_des| over the run, m.
+    #[serde(default)]
+    pub max_separation_error_m: Option<f64>,
+    /// theta_c must leave its command by at least this at some point, deg.
+    #[serde(default)]
+    pub min_peak_theta_c_error_deg: Option<f64>,
+    /// |theta_c - theta_c_des| at the end, deg.
+    #[serde(default)]
+    pub max_final_theta_c_error_deg: Option<f64>,
+    /// |2d - 2d_des| at the end, m.
+    #[serde(default)]
+    pub max_final_separation_error_m: Option<f64>,
+    /// The centroid's x at the end must be at least this, m.
+    #[serde(default)]
+    pub min_final_centroid_x_m: Option<f64>,
+}
