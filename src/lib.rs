@@ -8,6 +8,8 @@
 //! | `sim` | `sim` | the fixed tick, its phases (`sim::TickSystems`) and the Rapier world |
 //! | `chassis` | `sim` | differential-drive and omniwheel bodies driven by wheel forces with friction and slip |
 //! | `control` | `sim` | the cluster-space estimator and controller with the avoidance law |
+//! | `metrics` | `sim` | what a run did, from ground truth: collisions, clearance, cluster errors, series |
+//! | `runner` | `sim` | the headless runner: report, CSV, plots |
 //! | `scene` | `sim` | scene files: parsing, checking with located errors, spawning |
 //! | `sensors` | `sim` | sonar ray casts, overhead vision tracker, GPS and compass, seeded |
 #![warn(missing_docs)]
@@ -17,6 +19,10 @@ pub mod chassis;
 #[cfg(feature = "sim")]
 pub mod control;
 pub mod math;
+#[cfg(feature = "sim")]
+pub mod metrics;
+#[cfg(feature = "sim")]
+pub mod runner;
 #[cfg(feature = "sim")]
 pub mod scene;
 #[cfg(feature = "sim")]

@@ -1,141 +1,179 @@
-//! `clusterspace`: until the headless scene runner lands, this plays the paper's omniwheel
-//! experiment (section IV.B) with ideal velocity-controlled point robots, to show the
-//! cluster-space math at work: P control in cluster space, the avoidance law with its
-//! angular term, and the inverse Jacobian, integrated at 100 Hz with a 2 Hz controller.
+//! `clusterspace`: play cluster-space scenes headless and report what happened.
+//!
+//! ```text
+//! clusterspace run [SCENE] [--seed N] [--duration S] [--report FILE.json] [--csv DIR]
+//!                  [--plots DIR] [--check]
+//! clusterspace check SCENE
+//! ```
+//! With no scene, `run` plays the embedded default: the paper's omniwheel run with the
+//! angular avoidance term. Exit status: 0 on success, 1 when `--check` finds a failed
+//! expectation, 2 for a bad scene or an unwritable output.
 
+use std::io::{IsTerminal, Write};
+use std::path::PathBuf;
 use std::process::ExitCode;
+use std::time::Instant;
 
-use clusterspace::math::{
-    AvoidanceParams, ClusterController, ClusterSpacePose, ClusterSpaceVelocity, MathResult,
-    ObstaclePoint, ProportionalGains, RateLimits, RobotObstacles, RobotSpacePose,
-    cluster_repulsion, forward_kinematics, inverse_kinematics, robot_space_velocity,
-};
-use nalgebra::Point2;
+use clap::{Parser, Subcommand};
+use clusterspace::runner::{run_scene, summary_table, write_csv, write_json_report, write_plots};
+use clusterspace::scene::{DEFAULT_SCENE, DEFAULT_SCENE_ORIGIN, Scene, load_scene, parse_scene};
 
-const INCH_M: f64 = 0.0254;
-const SPEED_M_S: f64 = 1.0 * INCH_M;
-const HALF_SEPARATION_M: f64 = 0.5 * 14.5 * INCH_M;
-const CONTROL_RATE_HZ: f64 = 2.0;
-const INTEGRATION_RATE_HZ: f64 = 100.0;
-const DURATION_S: f64 = 80.0;
-/// Two round obstacles (centre x, centre y, radius), m, with a gap narrower than the
-/// separation between them, so the cluster must turn to pass through the centre.
-const OBSTACLES: [(f64, f64, f64); 2] = [(1.0, 0.17, 0.05), (1.08, -0.20, 0.05)];
-
-/// Nearest point of each obstacle's surface to `robot`: what a tracker that knows the
-/// obstacles' shapes hands the avoidance law.
-fn nearest_surface_points(robot: Point2<f64>) -> Vec<ObstaclePoint> {
-    OBSTACLES
-        .iter()
-        .map(|&(x, y, radius)| {
-            let centre = Point2::new(x, y);
-            let towards_robot = (robot - centre).normalize();
-            let p = centre + towards_robot * radius;
-            ObstaclePoint::new(p.x, p.y)
-        })
-        .collect()
+#[derive(Parser)]
+#[command(
+    version,
+    about = "Two-robot cluster space control with collision avoidance, simulated"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
 }
 
-fn clearance(robot: Point2<f64>) -> f64 {
-    OBSTACLES
-        .iter()
-        .map(|&(x, y, radius)| (robot - Point2::new(x, y)).norm() - radius)
-        .fold(f64::INFINITY, f64::min)
+#[derive(Subcommand)]
+enum Command {
+    /// Play a scene headless and print a summary.
+    Run(RunArgs),
+    /// Check a scene file without running it.
+    Check {
+        /// The scene file.
+        scene: PathBuf,
+    },
 }
 
-fn run() -> MathResult<()> {
-    let controller = ClusterController {
-        // theta_c is only set initially in the paper's run: a weak heading gain lets the
-        // angular avoidance term turn the cluster.
-        gains: ProportionalGains {
-            theta_c: 0.01,
-            ..ProportionalGains::uniform(0.3)
-        },
-        limits: RateLimits::none(),
-    };
-    let avoidance = AvoidanceParams::paper(5e-3, 2.0, true);
-    let start = ClusterSpacePose {
-        d: HALF_SEPARATION_M,
-        ..Default::default()
-    };
-    let desired_rate = ClusterSpaceVelocity {
-        xc_dot: SPEED_M_S,
-        ..Default::default()
-    };
-    let mut robots: RobotSpacePose = inverse_kinematics(&start)?;
-    let ticks_per_control = (INTEGRATION_RATE_HZ / CONTROL_RATE_HZ) as usize;
-    let dt = 1.0 / INTEGRATION_RATE_HZ;
-    let mut held_command = ClusterSpaceVelocity::default();
-    let mut min_clearance = f64::INFINITY;
-    let mut max_theta_c_deg: f64 = 0.0;
+#[derive(clap::Args, Default)]
+struct RunArgs {
+    /// The scene file (default: the embedded paper IV.B rotational scene).
+    scene: Option<PathBuf>,
+    /// Seed for all sensor noise, replacing the scene's.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Simulated time to run, s, replacing the scene's.
+    #[arg(long)]
+    duration: Option<f64>,
+    /// Write the JSON report here.
+    #[arg(long, value_name = "FILE.json")]
+    report: Option<PathBuf>,
+    /// Write the time series as CSV into this folder.
+    #[arg(long, value_name = "DIR")]
+    csv: Option<PathBuf>,
+    /// Write PNG plots into this folder.
+    #[arg(long, value_name = "DIR")]
+    plots: Option<PathBuf>,
+    /// Exit with status 1 if an expectation of the scene fails.
+    #[arg(long)]
+    check: bool,
+}
 
-    println!("clusterspace: paper IV.B omni run, ideal point robots (kinematic demo)");
-    println!(
-        "separation {:.3} m, +x at {:.4} m/s, K = {} m^2/s, r = {}, angular term on",
-        2.0 * HALF_SEPARATION_M,
-        SPEED_M_S,
-        avoidance.gain,
-        avoidance.exponent
-    );
-    println!(
-        "{:>6} {:>8} {:>8} {:>9} {:>10} {:>12}",
-        "t_s", "xc_m", "yc_m", "2d_m", "theta_c_deg", "clearance_m"
-    );
-    let steps = (DURATION_S * INTEGRATION_RATE_HZ) as usize;
-    for step in 0..=steps {
-        let t = step as f64 * dt;
-        let cluster = forward_kinematics(&robots)?;
-        let p1 = Point2::new(robots.x1, robots.y1);
-        let p2 = Point2::new(robots.x2, robots.y2);
-        let step_clearance = clearance(p1).min(clearance(p2));
-        min_clearance = min_clearance.min(step_clearance);
-        max_theta_c_deg = max_theta_c_deg.max(cluster.theta_c.to_degrees().abs());
-        if step % ticks_per_control == 0 {
-            let desired = ClusterSpacePose {
-                xc: start.xc + SPEED_M_S * t,
-                ..start
-            };
-            let (seen1, seen2) = (nearest_surface_points(p1), nearest_surface_points(p2));
-            let repulsion = cluster_repulsion(
-                &avoidance,
-                Point2::new(cluster.xc, cluster.yc),
-                &[
-                    RobotObstacles {
-                        position: p1,
-                        obstacles: &seen1,
-                    },
-                    RobotObstacles {
-                        position: p2,
-                        obstacles: &seen2,
-                    },
-                ],
-            )?;
-            held_command = controller.command(&desired, &desired_rate, &cluster)?
-                + repulsion.to_cluster_velocity();
+fn load(path: Option<&PathBuf>) -> Result<Scene, ExitCode> {
+    let scene = match path {
+        Some(path) => load_scene(path),
+        None => parse_scene(DEFAULT_SCENE, DEFAULT_SCENE_ORIGIN),
+    };
+    scene.map_err(|errors| {
+        eprintln!("{errors}");
+        ExitCode::from(2)
+    })
+}
+
+/// A progress bar on stderr, shown only on a terminal and once a run has taken a second.
+fn progress_bar() -> impl FnMut(f64) {
+    let started = Instant::now();
+    let terminal = std::io::stderr().is_terminal();
+    let mut shown = false;
+    move |fraction: f64| {
+        if !terminal || (!shown && started.elapsed().as_secs_f64() < 1.0) {
+            return;
         }
-        if step % (10 * INTEGRATION_RATE_HZ as usize) == 0 {
-            println!(
-                "{t:>6.1} {:>8.3} {:>8.3} {:>9.4} {:>10.2} {:>12.3}",
-                cluster.xc,
-                cluster.yc,
-                2.0 * cluster.d,
-                cluster.theta_c.to_degrees(),
-                step_clearance
-            );
+        shown = true;
+        let width = 40;
+        let filled = (fraction * width as f64).round() as usize;
+        let mut err = std::io::stderr();
+        let _ = write!(
+            err,
+            "\r  [{}{}] {:>3.0} %",
+            "#".repeat(filled),
+            ".".repeat(width - filled),
+            fraction * 100.0
+        );
+        if fraction >= 1.0 {
+            let _ = writeln!(err);
         }
-        let r_dot = robot_space_velocity(&cluster, &held_command)?;
-        robots = RobotSpacePose::from_vector(&(robots.to_vector() + r_dot.to_vector() * dt));
+        let _ = err.flush();
     }
-    println!("min clearance {min_clearance:.3} m, max |theta_c| {max_theta_c_deg:.1} deg");
-    Ok(())
+}
+
+fn run(args: RunArgs) -> ExitCode {
+    let mut scene = match load(args.scene.as_ref()) {
+        Ok(scene) => scene,
+        Err(code) => return code,
+    };
+    if let Some(seed) = args.seed {
+        scene.file.seed = seed;
+    }
+    if let Some(duration) = args.duration {
+        if !(duration.is_finite() && duration > 0.0) {
+            eprintln!("error: --duration {duration} must be a positive number of seconds");
+            return ExitCode::from(2);
+        }
+        scene.file.duration_s = duration;
+    }
+    println!(
+        "clusterspace: {} ({}), {:.0} s at {} Hz",
+        scene.file.name, scene.origin, scene.file.duration_s, scene.file.physics_rate_hz
+    );
+    let outcome = run_scene(&scene, progress_bar());
+    print!("{}", summary_table(&outcome.report));
+    if let Some(path) = &args.report {
+        if let Err(e) = write_json_report(path, &outcome.report) {
+            eprintln!("error: cannot write the report {}: {e}", path.display());
+            return ExitCode::from(2);
+        }
+        println!("  report: {}", path.display());
+    }
+    if let Some(dir) = &args.csv {
+        match write_csv(dir, &outcome.series) {
+            Ok(path) => println!("  time series: {}", path.display()),
+            Err(e) => {
+                eprintln!("error: cannot write the CSV into {}: {e}", dir.display());
+                return ExitCode::from(2);
+            }
+        }
+    }
+    if let Some(dir) = &args.plots {
+        match write_plots(dir, &scene, &outcome.series) {
+            Ok(paths) => {
+                for path in paths {
+                    println!("  plot: {}", path.display());
+                }
+            }
+            Err(e) => {
+                eprintln!("error: cannot write the plots into {}: {e}", dir.display());
+                return ExitCode::from(2);
+            }
+        }
+    }
+    if args.check && !outcome.report.passed() {
+        eprintln!("clusterspace: expectations failed");
+        return ExitCode::from(1);
+    }
+    ExitCode::SUCCESS
 }
 
 fn main() -> ExitCode {
-    match run() {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(error) => {
-            eprintln!("clusterspace: {error}");
-            ExitCode::FAILURE
-        }
+    match Cli::parse().command {
+        None => run(RunArgs::default()),
+        Some(Command::Run(args)) => run(args),
+        Some(Command::Check { scene }) => match load(Some(&scene)) {
+            Ok(scene) => {
+                println!(
+                    "{}: ok ({} robots, {} obstacles, {:.0} s)",
+                    scene.origin,
+                    scene.robots.len(),
+                    scene.obstacles.len(),
+                    scene.file.duration_s
+                );
+                ExitCode::SUCCESS
+            }
+            Err(code) => code,
+        },
     }
 }

@@ -141,7 +141,8 @@ pub enum ControlStatus {
 #[derive(Component, Debug, Clone, PartialEq, Default)]
 pub struct ClusterControlState {
     clock: Option<SampleClock>,
-    start_s: Option<f64>,
+    /// When the controller first ran, the mission's t = 0 (state time), s.
+    pub started_at_s: Option<f64>,
     /// When the controller last ran (state time), s.
     pub updated_at_s: Option<f64>,
     /// Controller updates so far.

@@ -177,7 +177,7 @@ pub fn run_cluster_controllers(
         if !clock.due(now_s) {
             continue;
         }
-        let start_s = *state.start_s.get_or_insert(now_s);
+        let start_s = *state.started_at_s.get_or_insert(now_s);
         let t = now_s - start_s;
         let control_dt = previous_s.map_or(0.0, |p| now_s - p);
         state.updated_at_s = Some(now_s);

@@ -23,9 +23,9 @@ fn default_point_offset_m() -> f64 {
     0.2
 }
 
-/// A whole scene.
+/// A whole scene, written `Scene( ... )` in a file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(rename = "Scene", deny_unknown_fields)]
 pub struct SceneFile {
     /// Short name, used in reports.
     pub name: String,

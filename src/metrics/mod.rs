@@ -1,0 +1,262 @@
+//! What a run did, from ground truth: recorded in [`TickSystems::Record`], after Rapier's
+//! step, every tick.
+//!
+//! | quantity | meaning |
+//! |---|---|
+//! | collisions | contact starts between a robot and an obstacle or another robot |
+//! | clearance | smallest distance between a robot's body and any obstacle (parry) |
+//! | theta_c error | true theta_c minus the reference's, the short way round |
+//! | separation error | true 2d minus the reference's 2d |
+//! | path length | length of the centroid's path |
+//!
+//! The reference is the mission's C_des at the current time (the pilot's integrated pose
+//! for piloted runs). [`RunSeries`] keeps a time series at `series_rate_hz` for CSV files
+//! and plots.
+//!
+//! [`TickSystems::Record`]: crate::sim::TickSystems::Record
+
+use bevy::prelude::*;
+use bevy_rapier2d::parry;
+use bevy_rapier2d::prelude::*;
+
+use crate::control::{Cluster, ClusterControlState, ClusterEstimate, ClusterReference, Obstacle};
+use crate::math::{
+    ClusterSpacePose, ClusterSpaceVelocity, RobotSpacePose, angle_difference, forward_kinematics,
+};
+use crate::scene::SceneRobotMarker;
+use crate::sim::{SampleClock, TickSystems, heading_rad};
+
+/// Running totals of a run's metrics.
+#[derive(Resource, Debug, Clone, PartialEq)]
+pub struct RunMetrics {
+    /// Ticks recorded.
+    pub steps: u64,
+    /// Simulated time at the last tick, s.
+    pub sim_time_s: f64,
+    /// Contact starts between a robot and an obstacle or another robot.
+    pub collisions: u32,
+    /// Smallest robot-obstacle distance so far, m (infinite with no obstacles).
+    pub min_clearance_m: f64,
+    /// Largest |theta_c error| so far, rad.
+    pub max_abs_theta_c_error_rad: f64,
+    /// Sum of squared theta_c errors, rad².
+    sum_sq_theta_c_error: f64,
+    /// Largest |separation error| so far, m.
+    pub max_abs_separation_error_m: f64,
+    /// Sum of squared separation errors, m².
+    sum_sq_separation_error: f64,
+    /// theta_c error at the last tick, rad.
+    pub final_theta_c_error_rad: f64,
+    /// Separation error at the last tick, m.
+    pub final_separation_error_m: f64,
+    /// The true centroid at the last tick, m.
+    pub final_centroid_m: [f64; 2],
+    /// Length of the centroid's path, m.
+    pub path_length_m: f64,
+}
+
+impl Default for RunMetrics {
+    fn default() -> Self {
+        Self {
+            steps: 0,
+            sim_time_s: 0.0,
+            collisions: 0,
+            min_clearance_m: f64::INFINITY,
+            max_abs_theta_c_error_rad: 0.0,
+            sum_sq_theta_c_error: 0.0,
+            max_abs_separation_error_m: 0.0,
+            sum_sq_separation_error: 0.0,
+            final_theta_c_error_rad: 0.0,
+            final_separation_error_m: 0.0,
+            final_centroid_m: [0.0, 0.0],
+            path_length_m: 0.0,
+        }
+    }
+}
+
+impl RunMetrics {
+    /// RMS of the theta_c error over the run, rad.
+    pub fn rms_theta_c_error_rad(&self) -> f64 {
+        (self.sum_sq_theta_c_error / self.steps.max(1) as f64).sqrt()
+    }
+
+    /// RMS of the separation error over the run, m.
+    pub fn rms_separation_error_m(&self) -> f64 {
+        (self.sum_sq_separation_error / self.steps.max(1) as f64).sqrt()
+    }
+}
+
+/// One sample of the run's time series.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SeriesRow {
+    /// Simulated time, s.
+    pub time_s: f64,
+    /// True robot-space pose.
+    pub true_robots: RobotSpacePose,
+    /// True cluster pose.
+    pub true_cluster: ClusterSpacePose,
+    /// The controller's estimate of the cluster pose, if it has one.
+    pub measured_cluster: Option<ClusterSpacePose>,
+    /// The reference C_des.
+    pub desired: ClusterSpacePose,
+    /// The P law's command.
+    pub proportional: ClusterSpaceVelocity,
+    /// The avoidance law's cluster velocity (zero when off).
+    pub avoidance: ClusterSpaceVelocity,
+    /// The total cluster-space command.
+    pub command: ClusterSpaceVelocity,
+    /// Smallest robot-obstacle distance at this sample, m.
+    pub clearance_m: f64,
+}
+
+/// The run's time series, sampled at `series_rate_hz`.
+#[derive(Resource, Debug, Clone, PartialEq)]
+pub struct RunSeries {
+    /// Samples per second, Hz.
+    pub series_rate_hz: f64,
+    /// The samples.
+    pub rows: Vec<SeriesRow>,
+    clock: Option<SampleClock>,
+}
+
+impl Default for RunSeries {
+    /// Ten samples per second.
+    fn default() -> Self {
+        Self {
+            series_rate_hz: 10.0,
+            rows: Vec::new(),
+            clock: None,
+        }
+    }
+}
+
+/// Records [`RunMetrics`] and [`RunSeries`]; needs a scene spawned by
+/// [`crate::scene::spawn_scene`].
+#[derive(Debug, Default, Clone, Copy)]
+pub struct MetricsPlugin;
+
+impl Plugin for MetricsPlugin {
+    fn build(&self, app: &mut App) {
+        app.init_resource::<RunMetrics>()
+            .init_resource::<RunSeries>()
+            .add_systems(
+                FixedUpdate,
+                (count_collisions, record_run)
+                    .chain()
+                    .in_set(TickSystems::Record),
+            );
+    }
+}
+
+/// Counts contact starts between a robot and an obstacle or another robot.
+pub fn count_collisions(
+    mut events: MessageReader<CollisionEvent>,
+    robots: Query<(), With<SceneRobotMarker>>,
+    obstacles: Query<(), With<Obstacle>>,
+    mut metrics: ResMut<RunMetrics>,
+) {
+    for event in events.read() {
+        if let CollisionEvent::Started(a, b, _) = *event {
+            let robot_involved = robots.contains(a) || robots.contains(b);
+            let other_is_solid = (robots.contains(a) || obstacles.contains(a))
+                && (robots.contains(b) || obstacles.contains(b));
+            if robot_involved && other_is_solid {
+                metrics.collisions += 1;
+            }
+        }
+    }
+}
+
+fn parry_pose(transform: &Transform) -> parry::math::Pose {
+    parry::math::Pose::new(
+        transform.translation.truncate(),
+        heading_rad(transform) as f32,
+    )
+}
+
+/// Updates the metrics with the tick's ground truth, and samples the series.
+pub fn record_run(
+    time: Res<Time>,
+    clusters: Query<(&Cluster, &ClusterEstimate, &ClusterControlState)>,
+    bodies: Query<(&Transform, &Collider), With<SceneRobotMarker>>,
+    obstacles: Query<(&Transform, &Collider), With<Obstacle>>,
+    mut metrics: ResMut<RunMetrics>,
+    mut series: ResMut<RunSeries>,
+) {
+    let now_s = time.elapsed_secs_f64();
+    let Some((cluster, estimate, state)) = clusters.iter().next() else {
+        return;
+    };
+    let Ok([(t1, _), (t2, _)]) = bodies.get_many(cluster.robots) else {
+        return;
+    };
+    let true_robots = RobotSpacePose {
+        x1: f64::from(t1.translation.x),
+        x2: f64::from(t2.translation.x),
+        y1: f64::from(t1.translation.y),
+        y2: f64::from(t2.translation.y),
+        theta1: heading_rad(t1),
+        theta2: heading_rad(t2),
+    };
+    let Ok(true_cluster) = forward_kinematics(&true_robots) else {
+        return;
+    };
+    let desired = match (&cluster.reference, state.started_at_s) {
+        (ClusterReference::Mission(mission), Some(started_s)) => {
+            mission.reference(now_s - started_s).0
+        }
+        _ => state.desired,
+    };
+    let mut clearance = f64::INFINITY;
+    for (body_pose, body) in &bodies {
+        for (obstacle_pose, obstacle) in &obstacles {
+            if let Ok(d) = parry::query::distance(
+                &parry_pose(body_pose),
+                body.raw.as_ref(),
+                &parry_pose(obstacle_pose),
+                obstacle.raw.as_ref(),
+            ) {
+                clearance = clearance.min(f64::from(d));
+            }
+        }
+    }
+    let theta_error = angle_difference(true_cluster.theta_c, desired.theta_c);
+    let separation_error = 2.0 * (true_cluster.d - desired.d);
+    let m = &mut *metrics;
+    if m.steps > 0 {
+        m.path_length_m += (true_cluster.xc - m.final_centroid_m[0])
+            .hypot(true_cluster.yc - m.final_centroid_m[1]);
+    }
+    m.steps += 1;
+    m.sim_time_s = now_s;
+    m.min_clearance_m = m.min_clearance_m.min(clearance);
+    m.max_abs_theta_c_error_rad = m.max_abs_theta_c_error_rad.max(theta_error.abs());
+    m.sum_sq_theta_c_error += theta_error * theta_error;
+    m.max_abs_separation_error_m = m.max_abs_separation_error_m.max(separation_error.abs());
+    m.sum_sq_separation_error += separation_error * separation_error;
+    m.final_theta_c_error_rad = theta_error;
+    m.final_separation_error_m = separation_error;
+    m.final_centroid_m = [true_cluster.xc, true_cluster.yc];
+
+    let rate = series.series_rate_hz;
+    if series
+        .clock
+        .get_or_insert_with(|| SampleClock::new(rate, now_s))
+        .due(now_s)
+    {
+        series.rows.push(SeriesRow {
+            time_s: now_s,
+            true_robots,
+            true_cluster,
+            measured_cluster: estimate.pose,
+            desired,
+            proportional: state.proportional,
+            avoidance: state
+                .avoidance
+                .as_ref()
+                .map_or(ClusterSpaceVelocity::default(), |a| a.to_cluster_velocity()),
+            command: state.command,
+            clearance_m: clearance,
+        });
+    }
+}
