@@ -323,7 +323,7 @@ fn time_plot(
         .y_desc(y_label)
         .label_style(("sans-serif", 15))
         .draw()?;
-    let lines: [(&str, Vec<(f64, f64)>, RGBColor); 3] = [
+    let lines = [
         ("measured", measured, RGBColor(160, 160, 160)),
         ("commanded", desired, BLACK),
         ("true", truth, ROBOT_1),
