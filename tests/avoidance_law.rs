@@ -286,3 +286,20 @@ fn nan_and_bad_parameters_are_errors_not_panics() {
     }];
     assert!(robot_repulsion(&params, Point2::origin(), &negative_own_gain).is_err());
 }
+
+#[test]
+fn angular_gain_scales_only_the_rotation() {
+    let plain = worked_example(2.0);
+    let obstacle = [ObstaclePoint::new(1.0, 1.0)];
+    let params = AvoidanceParams {
+        angular_gain_per_m2: 1.0 / (0.0254 * 0.0254),
+        ..AvoidanceParams::paper(K, 2.0, true)
+    };
+    let scaled = cluster_repulsion(&params, Point2::origin(), &abreast(&obstacle)).unwrap();
+    assert_eq!(scaled.translation_m_s, plain.translation_m_s);
+    assert_close(
+        scaled.theta_c_rate_rad_s * 0.0254 * 0.0254,
+        plain.theta_c_rate_rad_s,
+        "K_w scales the rotation",
+    );
+}

@@ -5,12 +5,16 @@
 //! | repulsion of robot i from obstacle j, eq. (3) | `V_ij = -K_j P_ij / \|P_ij\|^r` | m/s |
 //! | net repulsion of robot i, eq. (4) | `V_i = sum_j V_ij` (optionally capped) | m/s |
 //! | cluster translation, eq. (5) | `V_c = sum_i V_i` | m/s |
-//! | cluster rotation, eq. (5) | `theta_c_dot = -sum_i (P_ci x V_i)_z` | rad/s |
+//! | cluster rotation, eq. (5) | `theta_c_dot = -K_w sum_i (P_ci x V_i)_z` | rad/s |
 //!
 //! `P_ij` runs from robot i to obstacle point j, `P_ci` from the centroid to robot i. The
 //! gain K_j has units m^r/s so that V is in m/s. The cross product's z component is
 //! counter-clockwise positive while theta_c grows clockwise (DESIGN.md §2), hence the minus
-//! sign. As in the paper, the first moment (m²/s) is used directly as the angular rate.
+//! sign. As in the paper, the first moment is used as the angular rate; it is in m²/s, so
+//! eq. (5) is not dimensionally consistent and its strength depends on the length unit
+//! the sums are computed in. `K_w` ([`AvoidanceParams::angular_gain_per_m2`], 1/m²) makes
+//! that explicit: 1 is the paper's law computed in metres (the default), and
+//! 1 / 0.0254² = 1550 the same law computed in inches, as on the paper's omniwheel testbed.
 
 use nalgebra::{Point2, Vector2};
 
@@ -26,6 +30,8 @@ pub struct AvoidanceParams {
     pub exponent: f64,
     /// Whether the optional angular term of eq. (5) is applied.
     pub angular: bool,
+    /// Scale K_w of the angular term, 1/m² (1: the paper's law computed in metres).
+    pub angular_gain_per_m2: f64,
     /// Obstacle points farther than this from a robot, m, are ignored; `None` is the
     /// paper's field extending to infinity.
     pub detection_radius_m: Option<f64>,
@@ -47,6 +53,7 @@ impl AvoidanceParams {
             gain,
             exponent,
             angular,
+            angular_gain_per_m2: 1.0,
             detection_radius_m: None,
             max_robot_repulsion_m_s: None,
             min_distance_m: 1e-3,
@@ -57,6 +64,11 @@ impl AvoidanceParams {
     pub fn validate(&self) -> MathResult<()> {
         positive("avoidance gain K", self.gain, true)?;
         finite("avoidance exponent r", self.exponent)?;
+        positive(
+            "avoidance angular gain K_w (1/m^2)",
+            self.angular_gain_per_m2,
+            true,
+        )?;
         if self.exponent < 1.0 {
             return Err(MathError::ExponentBelowOne { r: self.exponent });
         }
@@ -197,7 +209,7 @@ pub fn cluster_repulsion(
         robot_repulsion_m_s,
         translation_m_s: translation,
         theta_c_rate_rad_s: if params.angular {
-            -first_moment_ccw
+            -params.angular_gain_per_m2 * first_moment_ccw
         } else {
             0.0
         },

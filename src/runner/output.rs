@@ -238,11 +238,14 @@ fn overhead_plot(path: &Path, scene: &Scene, series: &[SeriesRow]) -> PlotResult
         .draw()?;
     for o in &scene.obstacles {
         let points = outline_points(&o.outline);
-        if matches!(o.outline.shape, Shape::Segment { .. }) {
-            chart.draw_series(LineSeries::new(points, OBSTACLE.stroke_width(3)))?;
-        } else {
-            chart.draw_series(std::iter::once(Polygon::new(points, OBSTACLE.filled())))?;
+        if !matches!(o.outline.shape, Shape::Segment { .. }) {
+            chart.draw_series(std::iter::once(Polygon::new(
+                points.clone(),
+                OBSTACLE.filled(),
+            )))?;
         }
+        // The outline too, so that thin obstacles (a 2 cm board in a 40 m view) show.
+        chart.draw_series(LineSeries::new(points, OBSTACLE.stroke_width(3)))?;
     }
     // The cluster frame every tenth of the run: the separation line and the centroid.
     let step = (series.len() / 10).max(1);

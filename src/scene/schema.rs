@@ -15,6 +15,10 @@ fn default_exponent() -> f64 {
     1.0
 }
 
+fn default_angular_gain() -> f64 {
+    1.0
+}
+
 fn default_min_distance_m() -> f64 {
     1e-3
 }
@@ -64,7 +68,7 @@ pub struct SceneFile {
 
 /// The world rectangle and its floor.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(rename = "World", deny_unknown_fields)]
 pub struct WorldSpec {
     /// Lower-left corner (x, y), m.
     pub min: (f64, f64),
@@ -77,7 +81,7 @@ pub struct WorldSpec {
 
 /// An obstacle's outline, in its own frame.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(rename = "Shape", deny_unknown_fields)]
 pub enum ShapeSpec {
     /// A disc.
     Circle {
@@ -108,7 +112,7 @@ pub enum ShapeSpec {
 
 /// A fixed obstacle.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(rename = "Obstacle", deny_unknown_fields)]
 pub struct ObstacleSpec {
     /// Optional name, for messages.
     #[serde(default)]
@@ -128,7 +132,7 @@ pub struct ObstacleSpec {
 
 /// A robot's starting pose.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(rename = "Pose", deny_unknown_fields)]
 pub struct PoseSpec {
     /// Position x, m.
     pub x: f64,
@@ -141,7 +145,7 @@ pub struct PoseSpec {
 
 /// Changes to a chassis preset; every field is optional.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(rename = "Overrides", deny_unknown_fields)]
 pub struct ChassisOverrides {
     /// Mass, kg.
     #[serde(default)]
@@ -180,7 +184,7 @@ pub struct ChassisOverrides {
 
 /// A robot.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(rename = "Robot", deny_unknown_fields)]
 pub struct RobotSpec {
     /// Unique name; the cluster refers to it.
     pub name: String,
@@ -195,7 +199,7 @@ pub struct RobotSpec {
 
 /// A cluster waypoint.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(rename = "Waypoint", deny_unknown_fields)]
 pub struct WaypointSpec {
     /// Centroid x, m.
     pub xc: f64,
@@ -218,7 +222,7 @@ pub struct WaypointSpec {
 
 /// What the cluster does.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(rename = "Mission", deny_unknown_fields)]
 pub enum MissionSpec {
     /// Move the centroid at a constant velocity, holding the shape.
     Velocity {
@@ -247,7 +251,7 @@ pub enum MissionSpec {
 
 /// The cluster.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(rename = "Cluster", deny_unknown_fields)]
 pub struct ClusterSpec {
     /// Robot 1 and robot 2, by name.
     pub robots: (String, String),
@@ -257,7 +261,7 @@ pub struct ClusterSpec {
 
 /// Proportional gains per cluster variable, 1/s.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(rename = "Gains", deny_unknown_fields)]
 pub struct GainsSpec {
     /// On xc.
     #[serde(default)]
@@ -281,7 +285,7 @@ pub struct GainsSpec {
 
 /// Largest commanded rate per cluster variable; absent means no limit.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(rename = "Limits", deny_unknown_fields)]
 pub struct LimitsSpec {
     /// On xc_dot, m/s.
     #[serde(default)]
@@ -305,7 +309,7 @@ pub struct LimitsSpec {
 
 /// The cluster-space controller.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(rename = "Controller", deny_unknown_fields)]
 pub struct ControllerSpec {
     /// Controller rate, Hz.
     pub rate_hz: f64,
@@ -321,7 +325,7 @@ pub struct ControllerSpec {
 
 /// The avoidance law (eqs. 3 to 5).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(rename = "Avoidance", deny_unknown_fields)]
 pub struct AvoidanceSpec {
     /// Whether avoidance is on.
     #[serde(default)]
@@ -335,6 +339,9 @@ pub struct AvoidanceSpec {
     /// Whether the angular term of eq. (5) is on.
     #[serde(default)]
     pub angular: bool,
+    /// Scale of the angular term, 1/m² (1: the paper's law in metres; 1550: in inches).
+    #[serde(default = "default_angular_gain")]
+    pub angular_gain: f64,
     /// Obstacle points farther than this are ignored, m (absent: the paper's unlimited
     /// field).
     #[serde(default)]
@@ -354,6 +361,7 @@ impl Default for AvoidanceSpec {
             gain: 0.0,
             exponent: default_exponent(),
             angular: false,
+            angular_gain: default_angular_gain(),
             detection_radius_m: None,
             max_speed_m_s: None,
             min_distance_m: default_min_distance_m(),
@@ -363,6 +371,7 @@ impl Default for AvoidanceSpec {
 
 /// How robot poses are measured.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename = "RobotSensing")]
 pub enum RobotSensingSpec {
     /// Exact poses, every tick.
     #[default]
@@ -375,6 +384,7 @@ pub enum RobotSensingSpec {
 
 /// How obstacles are seen.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename = "ObstacleSensing")]
 pub enum ObstacleSensingSpec {
     /// Exact outlines.
     #[default]
@@ -387,7 +397,7 @@ pub enum ObstacleSensingSpec {
 
 /// Changes to the sonar ring preset (AmigoBot's ring).
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(rename = "Sonar", deny_unknown_fields)]
 pub struct SonarSpec {
     /// Exact ranges every tick.
     #[serde(default)]
@@ -426,7 +436,7 @@ pub struct SonarSpec {
 
 /// Changes to the overhead tracker's defaults.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(rename = "Vision", deny_unknown_fields)]
 pub struct VisionSpec {
     /// Exact poses every tick.
     #[serde(default)]
@@ -456,7 +466,7 @@ pub struct VisionSpec {
 
 /// Changes to the GPS defaults.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(rename = "Gps", deny_unknown_fields)]
 pub struct GpsSpec {
     /// Exact positions every tick.
     #[serde(default)]
@@ -480,7 +490,7 @@ pub struct GpsSpec {
 
 /// Changes to the compass defaults.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(rename = "Compass", deny_unknown_fields)]
 pub struct CompassSpec {
     /// Exact headings every tick.
     #[serde(default)]
@@ -495,7 +505,7 @@ pub struct CompassSpec {
 
 /// How the controller measures the world.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(rename = "Sensing", deny_unknown_fields)]
 pub struct SensingSpec {
     /// Robot poses.
     #[serde(default)]
@@ -519,7 +529,7 @@ pub struct SensingSpec {
 
 /// Limits on the run's metrics; each present one becomes a pass/fail check.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(rename = "Expectations", deny_unknown_fields)]
 pub struct ExpectationsSpec {
     /// Most contact starts between a robot and an obstacle or another robot.
     #[serde(default)]

@@ -655,12 +655,14 @@ pub(super) fn check(file: SceneFile, source: &str, origin: &str) -> Result<Scene
         gain: a.gain,
         exponent: a.exponent,
         angular: a.angular,
+        angular_gain_per_m2: a.angular_gain,
         detection_radius_m: a.detection_radius_m,
         max_robot_repulsion_m_s: a.max_speed_m_s,
         min_distance_m: a.min_distance_m,
     };
     if a.enabled {
         c.positive(&avoidance_path.field("gain"), a.gain, true);
+        c.positive(&avoidance_path.field("angular_gain"), a.angular_gain, true);
         if a.exponent.is_nan() || a.exponent < 1.0 {
             c.fail(
                 &avoidance_path.field("exponent"),

@@ -1,0 +1,237 @@
+//! Tests that bad scenes never run and that every error names the file, line and column
+//! and the field at fault.
+#![cfg(feature = "sim")]
+
+use std::process::Command;
+
+use clusterspace::scene::{SceneErrors, parse_scene};
+
+const GOOD: &str = r#"// A small valid scene for the error tests.
+Scene(
+    name: "errors",
+    duration_s: 5.0,
+    world: (min: (0.0, 0.0), max: (10.0, 10.0)),
+    obstacles: [
+        (shape: Circle(radius_m: 0.5), position: (5.0, 5.0)),
+    ],
+    robots: [
+        (name: "a", chassis: "omnibot", pose: (x: 2.0, y: 6.0)),
+        (name: "b", chassis: "omnibot", pose: (x: 2.0, y: 4.0)),
+    ],
+    cluster: (
+        robots: ("a", "b"),
+        mission: Waypoints(waypoints: [(xc: 8.0, yc: 5.0, d_m: 1.0, speed_m_s: 0.2)]),
+    ),
+    controller: (rate_hz: 2.0, gains: (d: 0.5, theta_c: 0.5)),
+    avoidance: (enabled: true, gain: 0.01, exponent: 2.0),
+)
+"#;
+
+/// The 1-based line of the first line of `source` containing `needle`.
+fn line_of(source: &str, needle: &str) -> usize {
+    source
+        .lines()
+        .position(|l| l.contains(needle))
+        .unwrap_or_else(|| panic!("{needle:?} not in the scene"))
+        + 1
+}
+
+/// Parses `GOOD` with `from` replaced by `to`, expecting errors.
+fn errors_with(from: &str, to: &str) -> (String, SceneErrors) {
+    assert!(GOOD.contains(from), "{from:?} is not in the good scene");
+    let source = GOOD.replace(from, to);
+    let errors = parse_scene(&source, "scenes/bad.ron").expect_err("the scene must be refused");
+    (source, errors)
+}
+
+/// Asserts the first error is at `line` in scenes/bad.ron and mentions every needle.
+fn assert_error(errors: &SceneErrors, line: usize, needles: &[&str]) {
+    let first = &errors.0[0];
+    let text = errors.to_string();
+    assert_eq!(first.file, "scenes/bad.ron");
+    assert_eq!(first.line, line, "wrong line in: {text}");
+    assert!(first.column >= 1);
+    assert!(
+        text.starts_with(&format!("error: scenes/bad.ron:{line}:")),
+        "message must start with file:line:column: {text}"
+    );
+    for needle in needles {
+        assert!(text.contains(needle), "{needle:?} missing from: {text}");
+    }
+}
+
+#[test]
+fn the_good_scene_is_accepted() {
+    parse_scene(GOOD, "good.ron").unwrap_or_else(|e| panic!("{e}"));
+}
+
+#[test]
+fn a_typo_in_a_field_name_names_its_line() {
+    let (source, errors) = errors_with("duration_s: 5.0", "duraton_s: 5.0");
+    assert_error(&errors, line_of(&source, "duraton_s"), &["duraton_s"]);
+}
+
+#[test]
+fn an_unknown_field_names_its_line_and_what_is_allowed() {
+    let (source, errors) = errors_with(
+        r#"(name: "b", chassis"#,
+        r#"(name: "b", colour: "red", chassis"#,
+    );
+    assert_error(&errors, line_of(&source, "colour"), &["colour", "chassis"]);
+}
+
+#[test]
+fn a_robot_inside_an_obstacle_names_the_robots_line() {
+    let (source, errors) = errors_with("pose: (x: 2.0, y: 4.0)", "pose: (x: 5.0, y: 4.6)");
+    assert_error(
+        &errors,
+        line_of(&source, "y: 4.6"),
+        &["robots[1].pose", "inside obstacles[0]", "help:"],
+    );
+}
+
+#[test]
+fn robots_inside_each_other_are_refused() {
+    let (source, errors) = errors_with("pose: (x: 2.0, y: 4.0)", "pose: (x: 2.1, y: 5.8)");
+    assert_error(&errors, line_of(&source, "y: 5.8"), &["inside robot \"a\""]);
+}
+
+#[test]
+fn an_exponent_below_one_names_the_avoidance_line() {
+    let (source, errors) = errors_with("exponent: 2.0", "exponent: 0.5");
+    assert_error(
+        &errors,
+        line_of(&source, "exponent: 0.5"),
+        &["avoidance.exponent", "r = 0.5", ">= 1"],
+    );
+}
+
+#[test]
+fn a_non_positive_rate_is_refused() {
+    let (source, errors) = errors_with("rate_hz: 2.0", "rate_hz: 0.0");
+    assert_error(
+        &errors,
+        line_of(&source, "rate_hz: 0.0"),
+        &["controller.rate_hz", "> 0"],
+    );
+}
+
+#[test]
+fn a_cluster_naming_a_missing_robot_is_refused() {
+    let (source, errors) = errors_with(r#"robots: ("a", "b")"#, r#"robots: ("a", "c")"#);
+    assert_error(
+        &errors,
+        line_of(&source, r#"("a", "c")"#),
+        &["cluster.robots[1]", "\"c\""],
+    );
+    let (_, errors) = errors_with(r#"robots: ("a", "b")"#, r#"robots: ("a", "a")"#);
+    assert!(errors.to_string().contains("twice"), "{errors}");
+}
+
+#[test]
+fn a_cluster_of_three_robots_is_a_syntax_error() {
+    let (source, errors) = errors_with(r#"robots: ("a", "b")"#, r#"robots: ("a", "b", "a")"#);
+    assert_error(&errors, line_of(&source, r#"("a", "b", "a")"#), &[]);
+}
+
+#[test]
+fn a_waypoint_outside_the_world_names_its_line() {
+    let (source, errors) = errors_with("(xc: 8.0, yc: 5.0", "(xc: 12.0, yc: 5.0");
+    assert_error(
+        &errors,
+        line_of(&source, "xc: 12.0"),
+        &["cluster.mission.waypoints[0]", "outside the world"],
+    );
+}
+
+#[test]
+fn an_unknown_preset_lists_the_known_ones() {
+    let (source, errors) = errors_with(
+        r#"chassis: "omnibot", pose: (x: 2.0, y: 6.0)"#,
+        r#"chassis: "tank", pose: (x: 2.0, y: 6.0)"#,
+    );
+    assert_error(
+        &errors,
+        line_of(&source, "tank"),
+        &["tank", "amigobot", "omnibot"],
+    );
+}
+
+#[test]
+fn several_problems_are_all_reported() {
+    let source = GOOD
+        .replace("exponent: 2.0", "exponent: 0.5")
+        .replace("rate_hz: 2.0", "rate_hz: -1.0");
+    let errors = parse_scene(&source, "scenes/bad.ron").unwrap_err();
+    assert_eq!(errors.0.len(), 2, "{errors}");
+}
+
+#[test]
+fn a_bad_scene_never_starts_a_run() {
+    let dir = std::env::temp_dir().join(format!("clusterspace-errors-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let bad = dir.join("bad.ron");
+    std::fs::write(&bad, GOOD.replace("exponent: 2.0", "exponent: 0.5")).unwrap();
+    let report = dir.join("report.json");
+    let bin = env!("CARGO_BIN_EXE_clusterspace");
+    for args in [
+        vec!["check"],
+        vec!["run", "--report", report.to_str().unwrap()],
+    ] {
+        let out = Command::new(bin).args(&args).arg(&bad).output().unwrap();
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {out:?}");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            stderr.contains("bad.ron:") && stderr.contains("exponent"),
+            "{stderr}"
+        );
+    }
+    assert!(!report.exists(), "a refused scene wrote a report");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn run_check_turns_expectations_into_the_exit_status() {
+    let dir = std::env::temp_dir().join(format!("clusterspace-check-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let bin = env!("CARGO_BIN_EXE_clusterspace");
+    let write = |name: &str, expectations: &str| {
+        let path = dir.join(name);
+        let source = GOOD.replace(
+            "avoidance: (enabled",
+            &format!("expectations: ({expectations}),\n    avoidance: (enabled"),
+        );
+        std::fs::write(&path, source).unwrap();
+        path
+    };
+    let passing = write("pass.ron", "max_collisions: 0");
+    let failing = write("fail.ron", "min_final_centroid_x_m: 100.0");
+    let report = dir.join("report.json");
+    let out = Command::new(bin)
+        .args(["run", "--check", "--duration", "2", "--report"])
+        .arg(&report)
+        .arg(&passing)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(0), "{out:?}");
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    assert_eq!(json["expectations"][0]["passed"], true);
+    let out = Command::new(bin)
+        .args(["run", "--check", "--duration", "2"])
+        .arg(&failing)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1), "{out:?}");
+    let out = Command::new(bin)
+        .args(["run", "--duration", "2"])
+        .arg(&failing)
+        .output()
+        .unwrap();
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "without --check a failed expectation is reported only"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
