@@ -235,3 +235,16 @@ fn run_check_turns_expectations_into_the_exit_status() {
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn the_example_in_scenes_readme_is_valid_and_meets_its_expectations() {
+    let readme = include_str!("../scenes/README.md");
+    let example = readme
+        .split("```ron\n")
+        .nth(1)
+        .and_then(|rest| rest.split("```").next())
+        .expect("scenes/README.md has a ron example");
+    let scene = parse_scene(example, "scenes/README.md example").unwrap_or_else(|e| panic!("{e}"));
+    let outcome = clusterspace::runner::run_scene(&scene, |_| {});
+    assert!(outcome.report.passed(), "{:?}", outcome.report.expectations);
+}

@@ -236,6 +236,7 @@ Scene(
         FieldPath(steps)
     }
 
+    /// Positions point at a field's value.
     #[test]
     fn finds_fields_and_list_elements() {
         use PathStep::*;
@@ -249,7 +250,7 @@ Scene(
                 SOURCE,
                 &path(vec![Field("robots"), Index(1), Field("pose"), Field("y")])
             ),
-            (8, 28)
+            (8, 31)
         );
         assert_eq!(
             locate(SOURCE, &path(vec![Field("avoidance"), Field("exponent")])),
