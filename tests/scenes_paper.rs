@@ -137,3 +137,23 @@ fn the_json_report_has_every_documented_key() {
         assert!(first.get(key).is_some(), "expectation lacks {key}: {first}");
     }
 }
+
+#[test]
+fn the_same_scene_and_seed_give_the_same_report_and_another_seed_does_not() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/paper_iv_a_diffdrive.ron");
+    let mut scene = load_scene(&path).unwrap();
+    scene.file.duration_s = 20.0;
+    let report = |seed: u64| {
+        let mut scene = scene.clone();
+        scene.file.seed = seed;
+        let mut report = run_scene(&scene, |_| {}).report;
+        report.wall_time_s = 0.0;
+        report
+    };
+    assert_eq!(report(3), report(3), "the same seed must give the same run");
+    assert_ne!(
+        report(3).cluster,
+        report(4).cluster,
+        "the seed must drive the sensor noise"
+    );
+}

@@ -7,6 +7,7 @@ pub use output::*;
 
 use std::time::{Duration, Instant};
 
+use bevy::ecs::schedule::SingleThreadedExecutor;
 use bevy::prelude::*;
 use bevy::time::TimeUpdateStrategy;
 use serde::Serialize;
@@ -18,7 +19,8 @@ use crate::scene::{Scene, spawn_scene};
 use crate::sensors::SensorPlugin;
 use crate::sim::SimulationPlugin;
 
-/// A headless app for `scene`, spawned and ready to step one physics tick per `update()`.
+/// A headless app for `scene` on Bevy's single-threaded executor, spawned and ready to
+/// step one physics tick per `update()`.
 pub fn headless_app(scene: &Scene) -> App {
     let rate = scene.file.physics_rate_hz;
     let mut app = App::new();
@@ -37,6 +39,11 @@ pub fn headless_app(scene: &Scene) -> App {
     )));
     app.finish();
     app.cleanup();
+    // Headless runs are single-threaded whatever features the build has, so that a run
+    // is reproducible and costs one core.
+    for (_, schedule) in app.world_mut().resource_mut::<Schedules>().iter_mut() {
+        schedule.set_executor(SingleThreadedExecutor::new());
+    }
     // The first update runs no fixed tick; spawn after it so that tick 1 is t = 0.
     app.update();
     spawn_scene(app.world_mut(), scene);
