@@ -1,6 +1,5 @@
 //! The proportional cluster-space control law: `C_dot_cmd = C_dot_des + Kp (C_des - C)`.
 
-use super::angle::angle_difference;
 use super::error::{MathResult, positive};
 use super::pose::{ClusterSpacePose, ClusterSpaceVelocity};
 
@@ -107,14 +106,7 @@ impl ClusterController {
         desired.check_finite()?;
         desired_rate.check_finite()?;
         measured.check_finite()?;
-        let error = [
-            desired.xc - measured.xc,
-            desired.yc - measured.yc,
-            desired.d - measured.d,
-            angle_difference(desired.theta_c, measured.theta_c),
-            angle_difference(desired.phi1, measured.phi1),
-            angle_difference(desired.phi2, measured.phi2),
-        ];
+        let error = desired.difference(measured);
         let rate = desired_rate.to_vector();
         let limits = self.limits.0.to_vector();
         let gains = self.gains.as_array();

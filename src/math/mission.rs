@@ -1,9 +1,6 @@
 //! Cluster missions as references: the desired cluster pose C_des(t) and rate
 //! C_dot_des(t) the controller tracks.
 
-use nalgebra::Vector6;
-
-use super::angle::angle_difference;
 use super::pose::{ClusterSpacePose, ClusterSpaceVelocity};
 
 /// A cluster waypoint: a pose and shape to reach, and the speed to go there at.
@@ -61,7 +58,7 @@ impl Mission {
                 let mut from = *start;
                 let mut t0 = 0.0;
                 for w in waypoints {
-                    let delta = pose_difference(&w.pose, &from);
+                    let delta = w.pose.difference(&from);
                     let d_max = from.d.max(w.pose.d);
                     let path = delta[0]
                         .hypot(delta[1])
@@ -80,18 +77,6 @@ impl Mission {
             }
         }
     }
-}
-
-/// `to - from`, angles the short way round.
-fn pose_difference(to: &ClusterSpacePose, from: &ClusterSpacePose) -> Vector6<f64> {
-    Vector6::new(
-        to.xc - from.xc,
-        to.yc - from.yc,
-        to.d - from.d,
-        angle_difference(to.theta_c, from.theta_c),
-        angle_difference(to.phi1, from.phi1),
-        angle_difference(to.phi2, from.phi2),
-    )
 }
 
 #[cfg(test)]

@@ -2,6 +2,7 @@
 
 use nalgebra::Vector6;
 
+use super::angle::angle_difference;
 use super::error::{MathResult, finite};
 
 /// Defines a six-component state type with named fields, its nalgebra vector form and a
@@ -124,6 +125,21 @@ six_component_state! {
         phi1_dot,
         /// Rate of robot 2's relative yaw, rad/s.
         phi2_dot,
+    }
+}
+
+impl ClusterSpacePose {
+    /// `self - from`, component-wise, with theta_c, phi1 and phi2 differenced the short
+    /// way round (wrapped to (-pi, pi]).
+    pub fn difference(&self, from: &ClusterSpacePose) -> Vector6<f64> {
+        Vector6::new(
+            self.xc - from.xc,
+            self.yc - from.yc,
+            self.d - from.d,
+            angle_difference(self.theta_c, from.theta_c),
+            angle_difference(self.phi1, from.phi1),
+            angle_difference(self.phi2, from.phi2),
+        )
     }
 }
 

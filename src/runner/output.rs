@@ -187,6 +187,37 @@ fn outline_points(outline: &PlacedShape) -> Vec<(f64, f64)> {
 
 type PlotResult = Result<(), Box<dyn Error>>;
 
+type Chart<'a> = ChartContext<
+    'a,
+    BitMapBackend<'a>,
+    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+>;
+
+/// Draws a labelled line of `points` in `color` onto `chart`.
+fn labelled_line(
+    chart: &mut Chart<'_>,
+    name: &str,
+    points: impl IntoIterator<Item = (f64, f64)>,
+    color: RGBColor,
+) -> PlotResult {
+    chart
+        .draw_series(LineSeries::new(points, color.stroke_width(2)))?
+        .label(name)
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+    Ok(())
+}
+
+/// The legend box of a chart.
+fn draw_legend(chart: &mut Chart<'_>) -> PlotResult {
+    chart
+        .configure_series_labels()
+        .label_font(("sans-serif", 15))
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()?;
+    Ok(())
+}
+
 const ROBOT_1: RGBColor = RGBColor(31, 119, 180);
 const ROBOT_2: RGBColor = RGBColor(214, 39, 40);
 const OBSTACLE: RGBColor = RGBColor(230, 170, 20);
@@ -270,19 +301,9 @@ fn overhead_plot(path: &Path, scene: &Scene, series: &[SeriesRow]) -> PlotResult
                 (r.x2, r.y2)
             }
         });
-        chart
-            .draw_series(LineSeries::new(points, color.stroke_width(2)))?
-            .label(name)
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
-            });
+        labelled_line(&mut chart, name, points, color)?;
     }
-    chart
-        .configure_series_labels()
-        .label_font(("sans-serif", 15))
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()?;
+    draw_legend(&mut chart)?;
     root.present()?;
     Ok(())
 }
@@ -332,19 +353,9 @@ fn time_plot(
         ("true", truth, ROBOT_1),
     ];
     for (name, points, color) in lines {
-        chart
-            .draw_series(LineSeries::new(points, color.stroke_width(2)))?
-            .label(name)
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
-            });
+        labelled_line(&mut chart, name, points, color)?;
     }
-    chart
-        .configure_series_labels()
-        .label_font(("sans-serif", 15))
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()?;
+    draw_legend(&mut chart)?;
     root.present()?;
     Ok(())
 }
