@@ -9,6 +9,7 @@
 //! | `chassis` | `sim` | differential-drive and omniwheel bodies driven by wheel forces with friction and slip |
 //! | `control` | `sim` | the cluster-space estimator and controller with the avoidance law |
 //! | `metrics` | `sim` | what a run did, from ground truth: collisions, clearance, cluster errors, series |
+//! | `render` | `render` | the interactive viewer: window, overlays, side panel |
 //! | `runner` | `sim` | the headless runner: report, CSV, plots |
 //! | `scene` | `sim` | scene files: parsing, checking with located errors, spawning |
 //! | `sensors` | `sim` | sonar ray casts, overhead vision tracker, GPS and compass, seeded |
@@ -21,6 +22,8 @@ pub mod control;
 pub mod math;
 #[cfg(feature = "sim")]
 pub mod metrics;
+#[cfg(feature = "render")]
+pub mod render;
 #[cfg(feature = "sim")]
 pub mod runner;
 #[cfg(feature = "sim")]

@@ -4,10 +4,13 @@
 //! clusterspace run [SCENE] [--seed N] [--duration S] [--report FILE.json] [--csv DIR]
 //!                  [--plots DIR] [--check]
 //! clusterspace check SCENE
+//! clusterspace view [SCENE] [--screenshot FILE.png --frames N]     (feature `render`)
 //! ```
-//! With no scene, `run` plays the embedded default: the paper's omniwheel run with the
-//! angular avoidance term. Exit status: 0 on success, 1 when `--check` finds a failed
-//! expectation, 2 for a bad scene or an unwritable output.
+//! With no scene, `run` and `view` play the embedded default: the paper's omniwheel run
+//! with the angular avoidance term. With no command at all, `view` when this build has a
+//! window and a display is available, `run` otherwise (saying why). Exit status: 0 on
+//! success, 1 when `--check` finds a failed expectation, 2 for a bad scene or an
+//! unwritable output, 3 when a window is asked for but cannot be had.
 
 use std::io::{IsTerminal, Write};
 use std::path::PathBuf;
@@ -37,6 +40,70 @@ enum Command {
         /// The scene file.
         scene: PathBuf,
     },
+    /// Open a scene in a window (needs a build with `--features render` and a display).
+    View(ViewArgs),
+}
+
+#[derive(clap::Args, Default)]
+struct ViewArgs {
+    /// The scene file (default: the embedded paper IV.B rotational scene).
+    scene: Option<PathBuf>,
+    /// Render `--frames` frames, save a screenshot to this PNG, and exit.
+    #[arg(long, value_name = "FILE.png")]
+    screenshot: Option<PathBuf>,
+    /// Frames to render before the screenshot.
+    #[arg(long, default_value_t = 300)]
+    frames: u32,
+}
+
+/// Whether a display server is reachable for a window.
+fn display_available() -> bool {
+    ["DISPLAY", "WAYLAND_DISPLAY"]
+        .iter()
+        .any(|v| std::env::var_os(v).is_some_and(|s| !s.is_empty()))
+}
+
+#[cfg(feature = "render")]
+fn view(args: ViewArgs) -> ExitCode {
+    if !display_available() {
+        eprintln!(
+            "clusterspace view: no display (neither DISPLAY nor WAYLAND_DISPLAY is set); \
+             use `clusterspace run` for a headless run, or xvfb-run for a virtual display"
+        );
+        return ExitCode::from(3);
+    }
+    let scene = match load(args.scene.as_ref()) {
+        Ok(scene) => scene,
+        Err(code) => return code,
+    };
+    let options = clusterspace::render::ViewOptions {
+        screenshot: args.screenshot,
+        frames: args.frames,
+    };
+    match clusterspace::render::run_viewer(scene, options) {
+        bevy::app::AppExit::Success => ExitCode::SUCCESS,
+        bevy::app::AppExit::Error(code) => ExitCode::from(code.get()),
+    }
+}
+
+#[cfg(not(feature = "render"))]
+fn view(_: ViewArgs) -> ExitCode {
+    eprintln!(
+        "clusterspace view: this build has no window; rebuild with \
+         `cargo run --release --features render -- view`, or use `clusterspace run` headless"
+    );
+    ExitCode::from(3)
+}
+
+/// No command: the window when there can be one, else a headless run of the default.
+fn default_command() -> ExitCode {
+    if cfg!(feature = "render") && display_available() {
+        return view(ViewArgs::default());
+    }
+    if cfg!(feature = "render") {
+        println!("clusterspace: no display, so no window; running the default scene headless");
+    }
+    run(RunArgs::default())
 }
 
 #[derive(clap::Args, Default)]
@@ -160,8 +227,9 @@ fn run(args: RunArgs) -> ExitCode {
 
 fn main() -> ExitCode {
     match Cli::parse().command {
-        None => run(RunArgs::default()),
+        None => default_command(),
         Some(Command::Run(args)) => run(args),
+        Some(Command::View(args)) => view(args),
         Some(Command::Check { scene }) => match load(Some(&scene)) {
             Ok(scene) => {
                 println!(

@@ -6,16 +6,22 @@
 //! runs: syntax and unknown fields (from the RON parser), then every semantic rule
 //! (robots inside obstacles or each other, r < 1, non-positive rates, a cluster naming
 //! missing robots, waypoints outside the world, ...). Every error names the file, line
-//! and column, the field and what is allowed. [`spawn_scene`] builds the world.
+//! and column, the field and what is allowed. [`spawn_scene`] builds the world;
+//! [`scene_to_ron`] and the editing functions change and save scenes, and
+//! [`SceneWatcher`] reloads one when its file changes.
 
+mod edit;
 mod locate;
 mod schema;
 mod spawn;
 mod validate;
+mod watch;
 
+pub use edit::*;
 pub use locate::{FieldPath, PathStep, line_column, locate};
 pub use schema::*;
 pub use spawn::*;
+pub use watch::*;
 
 use std::fmt;
 use std::path::Path;

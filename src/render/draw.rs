@@ -1,0 +1,411 @@
+//! Meshes, gizmos and the camera of the viewer.
+
+use bevy::input::mouse::{AccumulatedMouseMotion, AccumulatedMouseScroll};
+use bevy::prelude::*;
+use bevy::window::PrimaryWindow;
+
+use super::{OBSTACLE_COLOR, Overlays, Playback, ROBOT_1_COLOR, ROBOT_2_COLOR, ViewedScene};
+use crate::chassis::{Chassis, Footprint, WheelStates};
+use crate::control::{Cluster, ClusterControlState};
+use crate::math::Shape;
+use crate::metrics::RunSeries;
+use crate::scene::SceneEntities;
+use crate::sensors::{SonarDebugRays, SonarReadings, VisionFix};
+use crate::sim::heading_rad;
+
+/// Width of the side panel, logical pixels; the camera keeps the world clear of it.
+pub const PANEL_WIDTH_PX: f32 = 330.0;
+/// Avoidance and command vectors are drawn as where they would carry a robot in this
+/// long, s.
+const VECTOR_LOOKAHEAD_S: f32 = 20.0;
+/// Wheel force arrows, m per N.
+const FORCE_SCALE_M_PER_N: f32 = 0.03;
+
+const FLOOR: Color = Color::srgb(0.17, 0.18, 0.21);
+const GRID: Color = Color::srgba(1.0, 1.0, 1.0, 0.07);
+const FRAME: Color = Color::srgb(0.85, 0.85, 0.85);
+const AVOID: Color = Color::srgb(0.95, 0.35, 0.85);
+const SONAR_ECHO: Color = Color::srgba(0.40, 0.95, 0.55, 0.8);
+const SONAR_MISS: Color = Color::srgba(0.6, 0.6, 0.6, 0.15);
+const VISION: Color = Color::srgb(1.0, 1.0, 1.0);
+
+fn robot_color(index: usize) -> Color {
+    if index == 0 {
+        ROBOT_1_COLOR
+    } else {
+        ROBOT_2_COLOR
+    }
+}
+
+fn v2(p: nalgebra::Point2<f64>) -> Vec2 {
+    Vec2::new(p.x as f32, p.y as f32)
+}
+
+/// The camera, fitted to the world beside the panel.
+pub fn setup_view(
+    mut commands: Commands,
+    scene: Res<ViewedScene>,
+    window: Query<&Window, With<PrimaryWindow>>,
+) {
+    let (width_px, height_px) = window
+        .iter()
+        .next()
+        .map_or((1280.0, 800.0), |w| (w.width(), w.height()));
+    let world = &scene.0.file.world;
+    let size = Vec2::new(
+        (world.max.0 - world.min.0) as f32,
+        (world.max.1 - world.min.1) as f32,
+    );
+    let centre = Vec2::new(
+        (world.max.0 + world.min.0) as f32,
+        (world.max.1 + world.min.1) as f32,
+    ) / 2.0;
+    let free_px = (width_px - PANEL_WIDTH_PX).max(200.0);
+    let scale = (size.x / free_px).max(size.y / height_px) * 1.08;
+    // Shift the view so that the world sits in the part of the window the panel leaves.
+    let offset = Vec2::new(PANEL_WIDTH_PX * 0.5 * scale, 0.0);
+    commands.spawn((
+        Camera2d,
+        Projection::Orthographic(OrthographicProjection {
+            scale,
+            ..OrthographicProjection::default_2d()
+        }),
+        Transform::from_translation((centre + offset).extend(100.0)),
+    ));
+}
+
+/// Filled meshes for the floor, the obstacles and the robots' bodies.
+pub fn add_meshes(world: &mut World) {
+    let Some(entities) = world.get_resource::<SceneEntities>().cloned() else {
+        return;
+    };
+    let scene = world.resource::<ViewedScene>().0.clone();
+    let w = &scene.file.world;
+    let floor_size = Vec2::new((w.max.0 - w.min.0) as f32, (w.max.1 - w.min.1) as f32);
+    let floor_centre = Vec2::new((w.max.0 + w.min.0) as f32, (w.max.1 + w.min.1) as f32) / 2.0;
+    let floor_mesh = world
+        .resource_mut::<Assets<Mesh>>()
+        .add(Rectangle::from_size(floor_size));
+    let floor_material = world.resource_mut::<Assets<ColorMaterial>>().add(FLOOR);
+    world.spawn((
+        Mesh2d(floor_mesh),
+        MeshMaterial2d(floor_material),
+        Transform::from_translation(floor_centre.extend(-10.0)),
+        FloorMarker,
+    ));
+    let obstacle_material = world
+        .resource_mut::<Assets<ColorMaterial>>()
+        .add(OBSTACLE_COLOR);
+    for (entity, obstacle) in entities.obstacles.iter().zip(&scene.obstacles) {
+        let mesh: Mesh = match &obstacle.outline.shape {
+            Shape::Circle { radius_m } => Circle::new(*radius_m as f32).into(),
+            Shape::Box { half_extents_m } => {
+                Rectangle::new(2.0 * half_extents_m.x as f32, 2.0 * half_extents_m.y as f32).into()
+            }
+            Shape::ConvexPolygon { vertices_m } => {
+                match ConvexPolygon::new(vertices_m.iter().map(|p| v2(*p))) {
+                    Ok(polygon) => polygon.into(),
+                    Err(_) => continue,
+                }
+            }
+            Shape::Segment { a_m, b_m } => {
+                // A wall of no thickness, drawn 2 cm thick along its line (local frame).
+                let (a, b) = (v2(*a_m), v2(*b_m));
+                let mut corners = [
+                    Vec2::new(-0.01, 0.0),
+                    Vec2::new(0.01, 0.0),
+                    Vec2::new(0.01, (b - a).length()),
+                    Vec2::new(-0.01, (b - a).length()),
+                ];
+                let angle = (b - a).to_angle() - std::f32::consts::FRAC_PI_2;
+                for c in &mut corners {
+                    *c = a + Vec2::from_angle(angle).rotate(*c);
+                }
+                match ConvexPolygon::new(corners) {
+                    Ok(polygon) => polygon.into(),
+                    Err(_) => continue,
+                }
+            }
+        };
+        let handle = world.resource_mut::<Assets<Mesh>>().add(mesh);
+        world
+            .entity_mut(*entity)
+            .insert((Mesh2d(handle), MeshMaterial2d(obstacle_material.clone())));
+    }
+    let cluster_robots = world
+        .get::<Cluster>(entities.cluster)
+        .map(|c| c.robots)
+        .unwrap_or([Entity::PLACEHOLDER; 2]);
+    for (entity, robot) in entities.robots.iter().zip(&scene.robots) {
+        let mesh: Mesh = match robot.model.footprint {
+            Footprint::Box { length_m, width_m } => {
+                Rectangle::new(length_m as f32, width_m as f32).into()
+            }
+            Footprint::Circle { radius_m } => Circle::new(radius_m as f32).into(),
+        };
+        let index = cluster_robots.iter().position(|r| r == entity).unwrap_or(1);
+        let handle = world.resource_mut::<Assets<Mesh>>().add(mesh);
+        let material = world
+            .resource_mut::<Assets<ColorMaterial>>()
+            .add(robot_color(index));
+        world
+            .entity_mut(*entity)
+            .insert((Mesh2d(handle), MeshMaterial2d(material)));
+    }
+}
+
+/// Marks the floor mesh.
+#[derive(Component)]
+pub struct FloorMarker;
+
+/// Pans (right or middle drag), zooms (scroll) and follows the cluster (`Playback::follow`).
+pub fn camera_controls(
+    (buttons, motion, scroll): (
+        Res<ButtonInput<MouseButton>>,
+        Res<AccumulatedMouseMotion>,
+        Res<AccumulatedMouseScroll>,
+    ),
+    playback: Res<Playback>,
+    clusters: Query<&Cluster>,
+    bodies: Query<&Transform, (With<Chassis>, Without<Camera2d>)>,
+    mut camera: Query<(&mut Transform, &mut Projection), With<Camera2d>>,
+    mut egui: bevy_egui::EguiContexts,
+) {
+    let Ok((mut transform, mut projection)) = camera.single_mut() else {
+        return;
+    };
+    let Projection::Orthographic(ortho) = &mut *projection else {
+        return;
+    };
+    let pointer_on_panel = egui.ctx_mut().is_ok_and(|ctx| ctx.is_pointer_over_egui());
+    if !pointer_on_panel {
+        if scroll.delta.y != 0.0 {
+            ortho.scale *= 1.1f32.powf(-scroll.delta.y.clamp(-5.0, 5.0));
+        }
+        if buttons.pressed(MouseButton::Right) || buttons.pressed(MouseButton::Middle) {
+            transform.translation.x -= motion.delta.x * ortho.scale;
+            transform.translation.y += motion.delta.y * ortho.scale;
+        }
+    }
+    if playback.follow
+        && let Some(cluster) = clusters.iter().next()
+        && let Ok([a, b]) = bodies.get_many(cluster.robots)
+    {
+        let centroid = (a.translation + b.translation).truncate() / 2.0;
+        let target = centroid + Vec2::new(PANEL_WIDTH_PX * 0.5 * ortho.scale, 0.0);
+        transform.translation = target.extend(transform.translation.z);
+    }
+}
+
+/// The grid, scale bar, world bounds, robot headings and paths.
+pub fn draw_world(
+    mut gizmos: Gizmos,
+    overlays: Res<Overlays>,
+    scene: Res<ViewedScene>,
+    series: Res<RunSeries>,
+    robots: Query<(&Transform, &Chassis)>,
+    camera: Query<(&Transform, &Projection), With<Camera2d>>,
+) {
+    let w = &scene.0.file.world;
+    let (min, max) = (
+        Vec2::new(w.min.0 as f32, w.min.1 as f32),
+        Vec2::new(w.max.0 as f32, w.max.1 as f32),
+    );
+    gizmos.rect_2d(
+        Isometry2d::from_translation((min + max) / 2.0),
+        max - min,
+        FRAME.with_alpha(0.5),
+    );
+    let scale = camera
+        .iter()
+        .next()
+        .and_then(|(_, p)| match p {
+            Projection::Orthographic(o) => Some(o.scale),
+            _ => None,
+        })
+        .unwrap_or(0.01);
+    if overlays.grid {
+        // A grid of 1, 2 or 5 x 10^k m with about 60 px between lines.
+        let target = 60.0 * scale;
+        let magnitude = 10f32.powf(target.log10().floor());
+        let step = [1.0, 2.0, 5.0, 10.0]
+            .into_iter()
+            .map(|k| k * magnitude)
+            .find(|s| *s >= target)
+            .unwrap_or(magnitude * 10.0);
+        let mut x = (min.x / step).ceil() * step;
+        while x <= max.x {
+            gizmos.line_2d(Vec2::new(x, min.y), Vec2::new(x, max.y), GRID);
+            x += step;
+        }
+        let mut y = (min.y / step).ceil() * step;
+        while y <= max.y {
+            gizmos.line_2d(Vec2::new(min.x, y), Vec2::new(max.x, y), GRID);
+            y += step;
+        }
+        // Scale bar: one grid step, under the world's lower-left corner.
+        let bar_y = min.y - 20.0 * scale;
+        gizmos.line_2d(
+            Vec2::new(min.x, bar_y),
+            Vec2::new(min.x + step, bar_y),
+            FRAME,
+        );
+        for x in [min.x, min.x + step] {
+            gizmos.line_2d(
+                Vec2::new(x, bar_y - 5.0 * scale),
+                Vec2::new(x, bar_y + 5.0 * scale),
+                FRAME,
+            );
+        }
+    }
+    for (transform, chassis) in &robots {
+        let heading = heading_rad(transform) as f32;
+        let p = transform.translation.truncate();
+        let reach = chassis.0.bounding_radius_m() as f32;
+        gizmos.arrow_2d(p, p + Vec2::from_angle(heading) * reach * 1.3, Color::WHITE);
+    }
+    if overlays.paths && series.rows.len() > 1 {
+        let path1 = series
+            .rows
+            .iter()
+            .map(|r| Vec2::new(r.true_robots.x1 as f32, r.true_robots.y1 as f32));
+        gizmos.linestrip_2d(path1, ROBOT_1_COLOR.with_alpha(0.6));
+        let path2 = series
+            .rows
+            .iter()
+            .map(|r| Vec2::new(r.true_robots.x2 as f32, r.true_robots.y2 as f32));
+        gizmos.linestrip_2d(path2, ROBOT_2_COLOR.with_alpha(0.6));
+    }
+}
+
+/// The cluster frame (centroid, separation line, theta_c) and the avoidance vectors.
+pub fn draw_cluster(
+    mut gizmos: Gizmos,
+    overlays: Res<Overlays>,
+    clusters: Query<(&Cluster, &ClusterControlState)>,
+    bodies: Query<&Transform, With<Chassis>>,
+) {
+    for (cluster, state) in &clusters {
+        let Ok([a, b]) = bodies.get_many(cluster.robots) else {
+            continue;
+        };
+        let (p1, p2) = (a.translation.truncate(), b.translation.truncate());
+        let centroid = (p1 + p2) / 2.0;
+        if overlays.cluster_frame {
+            gizmos.line_2d(p1, p2, FRAME.with_alpha(0.7));
+            gizmos.circle_2d(
+                Isometry2d::from_translation(centroid),
+                0.02 * (p1 - p2).length().max(0.5),
+                FRAME,
+            );
+            // theta_c points from robot 2 to robot 1 (from +y, clockwise).
+            let dir = (p1 - p2).normalize_or_zero();
+            gizmos.arrow_2d(centroid, centroid + dir * (p1 - p2).length() * 0.25, FRAME);
+        }
+        if overlays.avoidance
+            && let Some(avoid) = &state.avoidance
+        {
+            for (p, v) in [p1, p2].into_iter().zip(&avoid.robot_repulsion_m_s) {
+                let v = Vec2::new(v.x as f32, v.y as f32);
+                if v.length() > 1e-6 {
+                    gizmos.arrow_2d(p, p + v * VECTOR_LOOKAHEAD_S, AVOID);
+                }
+            }
+            let t = Vec2::new(
+                avoid.translation_m_s.x as f32,
+                avoid.translation_m_s.y as f32,
+            );
+            if t.length() > 1e-6 {
+                gizmos.arrow_2d(
+                    centroid,
+                    centroid + t * VECTOR_LOOKAHEAD_S,
+                    AVOID.with_alpha(0.6),
+                );
+            }
+        }
+    }
+}
+
+/// Sonar rays and echoes, and the tracker's measurements.
+pub fn draw_sensors(
+    mut gizmos: Gizmos,
+    overlays: Res<Overlays>,
+    sonars: Query<(&SonarDebugRays, &SonarReadings)>,
+    tracked: Query<&VisionFix>,
+) {
+    if overlays.sonar {
+        for (rays, readings) in &sonars {
+            for ray in &rays.0 {
+                gizmos.line_2d(
+                    ray.origin_m,
+                    ray.end_m,
+                    if ray.echoed { SONAR_ECHO } else { SONAR_MISS },
+                );
+            }
+            for echo in readings
+                .latest
+                .iter()
+                .flatten()
+                .filter_map(|r| r.echo_world_m)
+            {
+                gizmos.circle_2d(Isometry2d::from_translation(echo), 0.05, SONAR_ECHO);
+            }
+        }
+    }
+    if overlays.vision {
+        for fix in &tracked {
+            if let Some(m) = fix.latest {
+                let color = if fix.stale {
+                    VISION.with_alpha(0.3)
+                } else {
+                    VISION
+                };
+                let s = 0.03;
+                gizmos.line_2d(
+                    m.position_m - Vec2::splat(s),
+                    m.position_m + Vec2::splat(s),
+                    color,
+                );
+                gizmos.line_2d(
+                    m.position_m + Vec2::new(-s, s),
+                    m.position_m + Vec2::new(s, -s),
+                    color,
+                );
+            }
+        }
+    }
+}
+
+/// Each wheel's ground force, on demand.
+pub fn draw_wheels(
+    mut gizmos: Gizmos,
+    overlays: Res<Overlays>,
+    robots: Query<(&Transform, &Chassis, &WheelStates)>,
+) {
+    if !overlays.wheel_forces {
+        return;
+    }
+    for (transform, chassis, wheels) in &robots {
+        let rotation = Rot2::radians(heading_rad(transform) as f32);
+        let origin = transform.translation.truncate();
+        for (wheel, contact) in chassis.0.wheels.iter().zip(&wheels.ground.wheels) {
+            let at =
+                origin + rotation * Vec2::new(wheel.position_m.x as f32, wheel.position_m.y as f32);
+            let e = Vec2::new(
+                wheel.rolling_direction.x as f32,
+                wheel.rolling_direction.y as f32,
+            );
+            let n = e.perp();
+            let force =
+                rotation * (e * contact.longitudinal_n as f32 + n * contact.lateral_n as f32);
+            gizmos.circle_2d(Isometry2d::from_translation(at), 0.015, Color::WHITE);
+            if force.length() > 1e-4 {
+                gizmos.arrow_2d(
+                    at,
+                    at + force * FORCE_SCALE_M_PER_N,
+                    Color::srgb(0.3, 0.9, 1.0),
+                );
+            }
+        }
+    }
+}

@@ -1,0 +1,225 @@
+//! The interactive viewer (`clusterspace view`, feature `render`): a 2-D top-down window
+//! on a scene, with a side panel (bevy_egui) to play, pause, step, change speed, reset,
+//! switch overlays and watch live plots and the run's metrics.
+//!
+//! | part | shows |
+//! |---|---|
+//! | meshes | obstacles (amber), robot 1 (blue) and robot 2 (red) bodies, world floor |
+//! | gizmos | grid and scale bar, headings, the cluster frame (centroid, separation line, theta_c), sonar rays and echoes, the tracker's measurements, avoidance vectors |
+//! | panel | controls, overlay toggles, metrics, theta_c(t) and d(t) against their commands, clearance |
+//!
+//! Camera: drag with the right or middle mouse button to pan, scroll to zoom, `F` to
+//! follow the cluster. Keys: `Space` play/pause, `.` single step, `R` reset.
+
+mod draw;
+mod panel;
+
+use std::path::PathBuf;
+
+use bevy::prelude::*;
+use bevy::render::view::screenshot::{Screenshot, save_to_disk};
+use bevy::window::{PrimaryWindow, WindowResolution};
+use bevy_egui::EguiPlugin;
+
+use crate::chassis::ChassisPlugin;
+use crate::control::ControlPlugin;
+use crate::metrics::{MetricsPlugin, RunMetrics, RunSeries};
+use crate::scene::{Scene, SceneEntities, spawn_scene};
+use crate::sensors::{GpsCommonBias, SensorPlugin, TrackerState};
+use crate::sim::SimulationPlugin;
+
+/// The window's background colour.
+pub const BACKGROUND: Color = Color::srgb(0.11, 0.12, 0.14);
+/// Obstacles' colour.
+pub const OBSTACLE_COLOR: Color = Color::srgb(0.90, 0.67, 0.08);
+/// Robot 1's colour.
+pub const ROBOT_1_COLOR: Color = Color::srgb(0.12, 0.47, 0.85);
+/// Robot 2's colour.
+pub const ROBOT_2_COLOR: Color = Color::srgb(0.86, 0.16, 0.18);
+
+/// How the viewer was asked to run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ViewOptions {
+    /// Save a screenshot here after `frames` frames, then exit.
+    pub screenshot: Option<PathBuf>,
+    /// Frames to render before the screenshot.
+    pub frames: u32,
+}
+
+/// The scene on view, as loaded (reset spawns it again).
+#[derive(Resource, Debug, Clone)]
+pub struct ViewedScene(pub Scene);
+
+/// Which overlays are drawn.
+#[derive(Resource, Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Overlays {
+    /// The grid and scale bar.
+    pub grid: bool,
+    /// The cluster frame: centroid, separation line, theta_c.
+    pub cluster_frame: bool,
+    /// Sonar rays and echoes.
+    pub sonar: bool,
+    /// Where the overhead tracker thinks things are.
+    pub vision: bool,
+    /// Avoidance vectors, per robot and for the cluster.
+    pub avoidance: bool,
+    /// Wheel ground forces.
+    pub wheel_forces: bool,
+    /// Robot paths.
+    pub paths: bool,
+}
+
+impl Default for Overlays {
+    fn default() -> Self {
+        Self {
+            grid: true,
+            cluster_frame: true,
+            sonar: true,
+            vision: true,
+            avoidance: true,
+            wheel_forces: false,
+            paths: true,
+        }
+    }
+}
+
+/// Requests from the panel and keys, applied by [`apply_playback`].
+#[derive(Resource, Debug, Clone, Copy, PartialEq, Default)]
+pub struct Playback {
+    /// Run one physics tick while paused.
+    pub step: bool,
+    /// Respawn the scene from the start.
+    pub reset: bool,
+    /// Keep the camera on the cluster's centroid.
+    pub follow: bool,
+}
+
+/// Counts frames for `--screenshot`.
+#[derive(Resource, Debug, Clone)]
+struct ScreenshotPlan {
+    path: PathBuf,
+    frames: u32,
+    rendered: u32,
+    requested_at: Option<u32>,
+}
+
+/// Opens a window on `scene` and runs until it is closed (or the screenshot is saved).
+pub fn run_viewer(scene: Scene, options: ViewOptions) -> AppExit {
+    let mut app = App::new();
+    let title = format!("clusterspace: {}", scene.file.name);
+    app.insert_resource(ClearColor(BACKGROUND))
+        .add_plugins(DefaultPlugins.set(WindowPlugin {
+            primary_window: Some(Window {
+                title,
+                resolution: WindowResolution::new(1280, 800),
+                ..default()
+            }),
+            ..default()
+        }))
+        .add_plugins((
+            SimulationPlugin {
+                physics_rate_hz: scene.file.physics_rate_hz,
+            },
+            ChassisPlugin,
+            SensorPlugin,
+            ControlPlugin,
+            MetricsPlugin,
+            EguiPlugin::default(),
+        ))
+        .insert_resource(ViewedScene(scene))
+        .init_resource::<Overlays>()
+        .init_resource::<Playback>()
+        .add_systems(Startup, (spawn_viewed_scene, draw::setup_view).chain())
+        .add_systems(
+            Update,
+            (
+                panel::keyboard_shortcuts,
+                apply_playback,
+                draw::camera_controls,
+                (
+                    draw::draw_world,
+                    draw::draw_cluster,
+                    draw::draw_sensors,
+                    draw::draw_wheels,
+                ),
+            )
+                .chain(),
+        )
+        .add_systems(bevy_egui::EguiPrimaryContextPass, panel::side_panel);
+    if let Some(path) = options.screenshot {
+        app.insert_resource(ScreenshotPlan {
+            path,
+            frames: options.frames.max(1),
+            rendered: 0,
+            requested_at: None,
+        })
+        .add_systems(Last, take_screenshot);
+    }
+    app.run()
+}
+
+/// Spawns the viewed scene and its meshes.
+fn spawn_viewed_scene(world: &mut World) {
+    let scene = world.resource::<ViewedScene>().0.clone();
+    spawn_scene(world, &scene);
+    draw::add_meshes(world);
+}
+
+/// Applies step and reset requests.
+fn apply_playback(world: &mut World) {
+    let playback = *world.resource::<Playback>();
+    if playback.step {
+        let step = world.resource::<Time<Fixed>>().timestep();
+        world
+            .resource_mut::<Time<Fixed>>()
+            .accumulate_overstep(step);
+        world.resource_mut::<Playback>().step = false;
+    }
+    if playback.reset {
+        world.resource_mut::<Playback>().reset = false;
+        if let Some(entities) = world.remove_resource::<SceneEntities>() {
+            for entity in entities
+                .robots
+                .iter()
+                .chain(&entities.obstacles)
+                .chain([&entities.cluster])
+            {
+                world.despawn(*entity);
+            }
+        }
+        world.insert_resource(RunMetrics::default());
+        world.insert_resource(RunSeries::default());
+        world.insert_resource(TrackerState::default());
+        world.insert_resource(GpsCommonBias::default());
+        spawn_viewed_scene(world);
+    }
+}
+
+/// Takes the `--screenshot` after its frames, and exits once it is on disk.
+fn take_screenshot(
+    mut commands: Commands,
+    mut plan: ResMut<ScreenshotPlan>,
+    mut exit: MessageWriter<AppExit>,
+    window: Query<(), With<PrimaryWindow>>,
+) {
+    plan.rendered += 1;
+    if window.is_empty() {
+        return;
+    }
+    match plan.requested_at {
+        None if plan.rendered >= plan.frames => {
+            commands
+                .spawn(Screenshot::primary_window())
+                .observe(save_to_disk(plan.path.clone()));
+            plan.requested_at = Some(plan.rendered);
+        }
+        Some(at) if plan.rendered >= at + 10 && plan.path.exists() => {
+            exit.write(AppExit::Success);
+        }
+        Some(at) if plan.rendered > at + 600 => {
+            error!("the screenshot {} was never written", plan.path.display());
+            exit.write(AppExit::from_code(1));
+        }
+        _ => {}
+    }
+}

@@ -1,0 +1,298 @@
+//! The viewer's side panel (bevy_egui) and keyboard shortcuts.
+
+use bevy::prelude::*;
+use bevy_egui::{EguiContexts, egui};
+use egui_plot::{Legend, Line, Plot, PlotPoints};
+
+use super::draw::PANEL_WIDTH_PX;
+use super::{Overlays, Playback, ViewedScene};
+use crate::control::{Cluster, ClusterControlState};
+use crate::metrics::{RunMetrics, RunSeries};
+use crate::sensors::{Compass, GpsReceiver, OverheadTracker, SonarRing};
+
+/// Speeds offered, times real time.
+const SPEEDS: [f64; 7] = [0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0];
+
+/// `Space` play/pause, `.` single step (paused), `R` reset, `F` follow the cluster.
+pub fn keyboard_shortcuts(
+    keys: Res<ButtonInput<KeyCode>>,
+    mut time: ResMut<Time<Virtual>>,
+    mut playback: ResMut<Playback>,
+    mut egui: EguiContexts,
+) {
+    if egui
+        .ctx_mut()
+        .is_ok_and(|ctx| ctx.egui_wants_keyboard_input())
+    {
+        return;
+    }
+    if keys.just_pressed(KeyCode::Space) {
+        if time.is_paused() {
+            time.unpause();
+        } else {
+            time.pause();
+        }
+    }
+    if keys.just_pressed(KeyCode::Period) && time.is_paused() {
+        playback.step = true;
+    }
+    if keys.just_pressed(KeyCode::KeyR) {
+        playback.reset = true;
+    }
+    if keys.just_pressed(KeyCode::KeyF) {
+        playback.follow = !playback.follow;
+    }
+}
+
+fn plot_line(name: &str, points: Vec<[f64; 2]>) -> Line<'static> {
+    Line::new(name.to_string(), PlotPoints::from(points))
+}
+
+/// Sets every sensor's ground-truth switch (noise off) or clears it (noise on).
+type SensorSwitches<'w, 's> = (
+    ResMut<'w, OverheadTracker>,
+    Query<'w, 's, &'static mut SonarRing>,
+    Query<'w, 's, &'static mut GpsReceiver>,
+    Query<'w, 's, &'static mut Compass>,
+);
+
+/// The side panel: playback, overlays, live gains, metrics and plots.
+#[allow(
+    clippy::too_many_arguments,
+    reason = "a Bevy system reading what the panel shows"
+)]
+pub fn side_panel(
+    mut contexts: EguiContexts,
+    mut time: ResMut<Time<Virtual>>,
+    fixed: Res<Time<Fixed>>,
+    mut playback: ResMut<Playback>,
+    mut overlays: ResMut<Overlays>,
+    scene: Res<ViewedScene>,
+    metrics: Res<RunMetrics>,
+    series: Res<RunSeries>,
+    mut clusters: Query<(&mut Cluster, &ClusterControlState)>,
+    (mut tracker, mut sonars, mut gps, mut compasses): SensorSwitches,
+) -> Result {
+    let ctx = contexts.ctx_mut()?;
+    let mut root = egui::Ui::new(
+        ctx.clone(),
+        "viewport".into(),
+        egui::UiBuilder::new()
+            .layer_id(egui::LayerId::background())
+            .max_rect(ctx.viewport_rect()),
+    );
+    egui::Panel::right("clusterspace_panel")
+        .exact_size(PANEL_WIDTH_PX)
+        .resizable(false)
+        .show_inside(&mut root, |ui| {
+            egui::ScrollArea::vertical().show(ui, |ui| {
+                ui.heading(&scene.0.file.name);
+                ui.label(&scene.0.file.description);
+                ui.separator();
+
+                ui.horizontal(|ui| {
+                    let label = if time.is_paused() { "Play" } else { "Pause" };
+                    if ui.button(label).clicked() {
+                        if time.is_paused() {
+                            time.unpause();
+                        } else {
+                            time.pause();
+                        }
+                    }
+                    if ui
+                        .add_enabled(time.is_paused(), egui::Button::new("Step"))
+                        .clicked()
+                    {
+                        playback.step = true;
+                    }
+                    if ui.button("Reset").clicked() {
+                        playback.reset = true;
+                    }
+                    ui.checkbox(&mut playback.follow, "Follow");
+                });
+                let mut speed = time.relative_speed_f64();
+                egui::ComboBox::from_label("speed")
+                    .selected_text(format!("x{speed}"))
+                    .show_ui(ui, |ui| {
+                        for s in SPEEDS {
+                            ui.selectable_value(&mut speed, s, format!("x{s}"));
+                        }
+                    });
+                if speed != time.relative_speed_f64() {
+                    time.set_relative_speed_f64(speed);
+                }
+                ui.label(format!(
+                    "t = {:.1} s of {:.0} s   seed {}",
+                    fixed.elapsed_secs_f64(),
+                    scene.0.file.duration_s,
+                    scene.0.file.seed
+                ));
+                ui.separator();
+
+                ui.label("Overlays");
+                ui.horizontal_wrapped(|ui| {
+                    ui.checkbox(&mut overlays.grid, "grid");
+                    ui.checkbox(&mut overlays.cluster_frame, "cluster frame");
+                    ui.checkbox(&mut overlays.avoidance, "avoidance");
+                    ui.checkbox(&mut overlays.sonar, "sonar");
+                    ui.checkbox(&mut overlays.vision, "vision");
+                    ui.checkbox(&mut overlays.wheel_forces, "wheel forces");
+                    ui.checkbox(&mut overlays.paths, "paths");
+                });
+                let mut noise = !tracker.ground_truth;
+                if ui.checkbox(&mut noise, "sensor noise").changed() {
+                    tracker.ground_truth = !noise;
+                    sonars.iter_mut().for_each(|mut s| s.ground_truth = !noise);
+                    gps.iter_mut().for_each(|mut g| g.ground_truth = !noise);
+                    compasses
+                        .iter_mut()
+                        .for_each(|mut c| c.ground_truth = !noise);
+                }
+                ui.separator();
+
+                if let Some((mut cluster, state)) = clusters.iter_mut().next() {
+                    ui.label(format!(
+                        "controller: {:?}, {} updates",
+                        state.status, state.updates
+                    ));
+                    let controller = &mut cluster.controller;
+                    egui::CollapsingHeader::new("Gains Kp (1/s)").show(ui, |ui| {
+                        let g = &mut controller.law.gains;
+                        for (name, value) in [
+                            ("xc", &mut g.xc),
+                            ("yc", &mut g.yc),
+                            ("d", &mut g.d),
+                            ("theta_c", &mut g.theta_c),
+                            ("phi1", &mut g.phi1),
+                            ("phi2", &mut g.phi2),
+                        ] {
+                            ui.add(egui::Slider::new(value, 0.0..=2.0).text(name));
+                        }
+                    });
+                    egui::CollapsingHeader::new("Avoidance")
+                        .default_open(true)
+                        .show(ui, |ui| {
+                            let mut on = controller.avoidance.is_some();
+                            ui.checkbox(&mut on, "on");
+                            if on && controller.avoidance.is_none() {
+                                controller.avoidance =
+                                    Some(crate::math::AvoidanceParams::paper(0.002, 2.0, false));
+                            }
+                            if !on {
+                                controller.avoidance = None;
+                            }
+                            if let Some(a) = &mut controller.avoidance {
+                                ui.checkbox(&mut a.angular, "angular term");
+                                ui.add(
+                                    egui::Slider::new(&mut a.gain, 0.0..=0.5)
+                                        .logarithmic(true)
+                                        .text("K"),
+                                );
+                                ui.add(egui::Slider::new(&mut a.exponent, 1.0..=3.0).text("r"));
+                                ui.add(
+                                    egui::Slider::new(&mut a.angular_gain_per_m2, 0.0..=2000.0)
+                                        .logarithmic(true)
+                                        .text("K_w (1/m²)"),
+                                );
+                                let mut limited = a.detection_radius_m.is_some();
+                                ui.checkbox(&mut limited, "detection radius");
+                                if limited {
+                                    let r = a.detection_radius_m.get_or_insert(1.0);
+                                    ui.add(
+                                        egui::Slider::new(r, 0.05..=20.0)
+                                            .logarithmic(true)
+                                            .text("radius (m)"),
+                                    );
+                                } else {
+                                    a.detection_radius_m = None;
+                                }
+                            }
+                        });
+                }
+                ui.separator();
+
+                ui.label("Metrics (ground truth)");
+                egui::Grid::new("metrics").striped(true).show(ui, |ui| {
+                    let rows = [
+                        ("collisions", metrics.collisions.to_string()),
+                        (
+                            "min clearance",
+                            if metrics.min_clearance_m.is_finite() {
+                                format!("{:.3} m", metrics.min_clearance_m)
+                            } else {
+                                "-".into()
+                            },
+                        ),
+                        (
+                            "max |theta_c error|",
+                            format!("{:.2} deg", metrics.max_abs_theta_c_error_rad.to_degrees()),
+                        ),
+                        (
+                            "rms theta_c error",
+                            format!("{:.2} deg", metrics.rms_theta_c_error_rad().to_degrees()),
+                        ),
+                        (
+                            "max |sep. error|",
+                            format!("{:.3} m", metrics.max_abs_separation_error_m),
+                        ),
+                        (
+                            "rms sep. error",
+                            format!("{:.3} m", metrics.rms_separation_error_m()),
+                        ),
+                        ("path length", format!("{:.2} m", metrics.path_length_m)),
+                    ];
+                    for (name, value) in rows {
+                        ui.label(name);
+                        ui.label(value);
+                        ui.end_row();
+                    }
+                });
+                ui.separator();
+
+                let rows = &series.rows;
+                let pick = |f: &dyn Fn(&crate::metrics::SeriesRow) -> f64| -> Vec<[f64; 2]> {
+                    rows.iter().map(|r| [r.time_s, f(r)]).collect()
+                };
+                ui.label("theta_c (deg)");
+                Plot::new("theta_c")
+                    .height(120.0)
+                    .legend(Legend::default())
+                    .show(ui, |plot| {
+                        plot.line(plot_line(
+                            "true",
+                            pick(&|r| r.true_cluster.theta_c.to_degrees()),
+                        ));
+                        plot.line(plot_line(
+                            "commanded",
+                            pick(&|r| r.desired.theta_c.to_degrees()),
+                        ));
+                    });
+                ui.label("d (m)");
+                Plot::new("d")
+                    .height(120.0)
+                    .legend(Legend::default())
+                    .show(ui, |plot| {
+                        plot.line(plot_line("true", pick(&|r| r.true_cluster.d)));
+                        plot.line(plot_line("commanded", pick(&|r| r.desired.d)));
+                    });
+                ui.label("clearance (m) and speed (m/s)");
+                Plot::new("clearance")
+                    .height(120.0)
+                    .legend(Legend::default())
+                    .show(ui, |plot| {
+                        plot.line(plot_line(
+                            "clearance",
+                            rows.iter()
+                                .filter(|r| r.clearance_m.is_finite())
+                                .map(|r| [r.time_s, r.clearance_m])
+                                .collect(),
+                        ));
+                        plot.line(plot_line(
+                            "centroid speed cmd",
+                            pick(&|r| r.command.xc_dot.hypot(r.command.yc_dot)),
+                        ));
+                    });
+            });
+        });
+    Ok(())
+}
