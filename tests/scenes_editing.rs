@@ -103,7 +103,11 @@ fn an_edited_scene_saves_to_a_file_that_check_and_run_accept() {
     );
     let loaded = load_scene(&path).unwrap();
     assert_eq!(loaded.file, scene.file);
-    assert_eq!(loaded.file.obstacles[post - 1].position, (3.3, 2.8));
+    let moved = loaded.file.obstacles[post - 1].position;
+    assert!(
+        (moved.0 - 3.3).abs() < 1e-12 && (moved.1 - 2.8).abs() < 1e-12,
+        "{moved:?}"
+    );
     assert_eq!(loaded.file.obstacles[board - 1].rotation_deg, 30.0);
     assert!(matches!(
         loaded.file.obstacles[wall - 1].shape,
