@@ -14,6 +14,8 @@
 mod draw;
 mod panel;
 
+pub use draw::PANEL_WIDTH_PX;
+
 use std::path::PathBuf;
 
 use bevy::prelude::*;
