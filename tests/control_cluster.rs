@@ -289,3 +289,50 @@ fn without_an_estimate_the_robots_are_told_to_stop() {
     );
     assert!(angle_difference(c.theta_c, 0.0).abs() < 1e-3);
 }
+
+#[test]
+fn a_pilots_rates_drive_the_cluster_in_cluster_space() {
+    use clusterspace::control::PilotInput;
+    use clusterspace::math::ClusterSpaceVelocity;
+    let mut app = control_app();
+    let start = ClusterSpacePose {
+        d: 0.5,
+        ..Default::default()
+    };
+    let (cluster, a, b) = spawn_cluster(&mut app, omnibot(), start, [0.0, 0.0], 2.0, None);
+    {
+        let mut c = app.world_mut().get_mut::<Cluster>(cluster).unwrap();
+        c.reference = ClusterReference::Pilot { start };
+        c.controller.law.gains.xc = 0.5;
+        c.controller.law.gains.yc = 0.5;
+    }
+    // Forward in +y, turning theta_c at 0.05 rad/s, growing d at 0.01 m/s, for 10 s.
+    app.insert_resource(PilotInput(ClusterSpaceVelocity {
+        yc_dot: 0.1,
+        theta_c_dot: 0.05,
+        d_dot: 0.01,
+        ..Default::default()
+    }));
+    step(&mut app, ticks(10.0));
+    let c = true_cluster(&app, a, b);
+    assert!(
+        (c.yc - 1.0).abs() < 0.1,
+        "yc = {} after 10 s at 0.1 m/s",
+        c.yc
+    );
+    assert!(
+        (c.theta_c - 0.5).abs() < 0.08,
+        "theta_c = {} after 10 s at 0.05 rad/s",
+        c.theta_c
+    );
+    assert!(
+        (c.d - 0.6).abs() < 0.02,
+        "d = {} after 10 s at 0.01 m/s",
+        c.d
+    );
+    // Stick released: the cluster holds where the pilot left it.
+    app.insert_resource(PilotInput::default());
+    step(&mut app, ticks(5.0));
+    let held = true_cluster(&app, a, b);
+    assert!((held.yc - c.yc).abs() < 0.05, "drifted to yc = {}", held.yc);
+}

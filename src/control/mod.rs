@@ -80,6 +80,56 @@ pub enum ClusterReference {
 #[derive(Resource, Debug, Clone, Copy, PartialEq, Default)]
 pub struct PilotInput(pub ClusterSpaceVelocity);
 
+/// A pilot's stick deflections, each in [-1, 1].
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PilotSticks {
+    /// Centroid along world +x (right).
+    pub right: f64,
+    /// Centroid along world +y (up).
+    pub up: f64,
+    /// theta_c, clockwise positive (the paper's sense).
+    pub turn_clockwise: f64,
+    /// Separation: positive grows it.
+    pub grow: f64,
+}
+
+/// Full-deflection rates of the pilot's sticks.
+#[derive(Resource, Debug, Clone, Copy, PartialEq)]
+pub struct PilotSettings {
+    /// Centroid speed, m/s.
+    pub speed_m_s: f64,
+    /// theta_c rate, rad/s.
+    pub turn_rate_rad_s: f64,
+    /// Half-separation rate, m/s.
+    pub growth_m_s: f64,
+}
+
+impl PilotSettings {
+    /// Rates that suit a cluster of half-separation `d_m` whose robots reach
+    /// `top_speed_m_s`: a quarter of the top speed, the same tangential speed for turns,
+    /// and a tenth of it for the separation.
+    pub fn for_cluster(d_m: f64, top_speed_m_s: f64) -> Self {
+        let speed = 0.25 * top_speed_m_s;
+        Self {
+            speed_m_s: speed,
+            turn_rate_rad_s: speed / d_m.max(0.05),
+            growth_m_s: 0.1 * speed,
+        }
+    }
+
+    /// The cluster-space rates for `sticks` (each clamped to [-1, 1]).
+    pub fn rates(&self, sticks: &PilotSticks) -> ClusterSpaceVelocity {
+        let c = |v: f64| v.clamp(-1.0, 1.0);
+        ClusterSpaceVelocity {
+            xc_dot: c(sticks.right) * self.speed_m_s,
+            yc_dot: c(sticks.up) * self.speed_m_s,
+            d_dot: c(sticks.grow) * self.growth_m_s,
+            theta_c_dot: c(sticks.turn_clockwise) * self.turn_rate_rad_s,
+            ..Default::default()
+        }
+    }
+}
+
 /// The controller's settings.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ClusterControllerConfig {
@@ -163,4 +213,33 @@ pub struct ClusterControlState {
     pub robot_velocity: RobotSpaceVelocity,
     /// The obstacle points each robot saw at this update.
     pub obstacle_points: [Vec<ObstaclePoint>; 2],
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sticks_map_to_cluster_rates_at_their_settings() {
+        let settings = PilotSettings::for_cluster(0.2, 0.6);
+        assert!((settings.speed_m_s - 0.15).abs() < 1e-12);
+        assert!((settings.turn_rate_rad_s - 0.75).abs() < 1e-12);
+        let rates = settings.rates(&PilotSticks {
+            right: 1.0,
+            up: -0.5,
+            turn_clockwise: 3.0,
+            grow: -1.0,
+        });
+        let close = |a: f64, b: f64| (a - b).abs() < 1e-12;
+        assert!(
+            close(rates.xc_dot, 0.15) && close(rates.yc_dot, -0.075),
+            "{rates:?}"
+        );
+        assert!(
+            close(rates.theta_c_dot, 0.75),
+            "deflection clamped to 1: {rates:?}"
+        );
+        assert!(close(rates.d_dot, -0.015), "{rates:?}");
+        assert_eq!((rates.phi1_dot, rates.phi2_dot), (0.0, 0.0));
+    }
 }

@@ -9,7 +9,10 @@
 //! | panel | controls, overlay toggles, metrics, theta_c(t) and d(t) against their commands, clearance |
 //!
 //! Camera: drag with the right or middle mouse button to pan, scroll to zoom, `F` to
-//! follow the cluster. Keys: `Space` play/pause, `.` single step, `R` reset.
+//! follow the cluster. Keys: `Space` play/pause, `.` single step, `R` reset. Piloting
+//! (`P`, or a scene whose mission is `Pilot`): `W A S D` or the arrows move the centroid,
+//! `Q`/`E` turn theta_c counter-clockwise/clockwise, `Z`/`X` shrink/grow the separation;
+//! the avoidance law assists the pilot, as in the paper.
 
 mod draw;
 mod panel;
@@ -24,7 +27,7 @@ use bevy::window::{PrimaryWindow, WindowResolution};
 use bevy_egui::EguiPlugin;
 
 use crate::chassis::ChassisPlugin;
-use crate::control::ControlPlugin;
+use crate::control::{ClusterReference, ControlPlugin, PilotSettings};
 use crate::metrics::{MetricsPlugin, RunMetrics, RunSeries};
 use crate::scene::{Scene, SceneEntities, spawn_scene};
 use crate::sensors::{GpsCommonBias, SensorPlugin, TrackerState};
@@ -94,6 +97,8 @@ pub struct Playback {
     pub reset: bool,
     /// Keep the camera on the cluster's centroid.
     pub follow: bool,
+    /// The keyboard pilots the cluster ([`ClusterReference::Pilot`]).
+    pub piloting: bool,
 }
 
 /// Counts frames for `--screenshot`.
@@ -136,6 +141,7 @@ pub fn run_viewer(scene: Scene, options: ViewOptions) -> AppExit {
             Update,
             (
                 panel::keyboard_shortcuts,
+                panel::pilot_from_keyboard,
                 apply_playback,
                 draw::camera_controls,
                 (
@@ -160,11 +166,24 @@ pub fn run_viewer(scene: Scene, options: ViewOptions) -> AppExit {
     app.run()
 }
 
-/// Spawns the viewed scene and its meshes.
+/// Spawns the viewed scene and its meshes, and sets the pilot's stick rates for it.
 fn spawn_viewed_scene(world: &mut World) {
     let scene = world.resource::<ViewedScene>().0.clone();
     spawn_scene(world, &scene);
     draw::add_meshes(world);
+    let robots = scene.cluster_robots.map(|i| &scene.robots[i]);
+    let top_speed = robots
+        .iter()
+        .map(|r| r.model.top_speed_m_s())
+        .fold(f64::INFINITY, f64::min);
+    let d = match &scene.reference {
+        ClusterReference::Pilot { start } => start.d,
+        ClusterReference::Mission(mission) => mission.reference(0.0).0.d,
+    };
+    world.insert_resource(PilotSettings::for_cluster(d, top_speed));
+    if matches!(scene.reference, ClusterReference::Pilot { .. }) {
+        world.resource_mut::<Playback>().piloting = true;
+    }
 }
 
 /// Applies step and reset requests.

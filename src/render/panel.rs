@@ -6,7 +6,9 @@ use egui_plot::{Legend, Line, Plot, PlotPoints};
 
 use super::draw::PANEL_WIDTH_PX;
 use super::{Overlays, Playback, ViewedScene};
-use crate::control::{Cluster, ClusterControlState};
+use crate::control::{
+    Cluster, ClusterControlState, ClusterReference, PilotInput, PilotSettings, PilotSticks,
+};
 use crate::metrics::{RunMetrics, RunSeries};
 use crate::sensors::{Compass, GpsReceiver, OverheadTracker, SonarRing};
 
@@ -42,6 +44,57 @@ pub fn keyboard_shortcuts(
     if keys.just_pressed(KeyCode::KeyF) {
         playback.follow = !playback.follow;
     }
+    if keys.just_pressed(KeyCode::KeyP) {
+        playback.piloting = !playback.piloting;
+    }
+}
+
+/// While piloting, the keys' stick deflections become the pilot's cluster-space rates,
+/// and the cluster follows the pilot; otherwise the scene's own reference is restored.
+pub fn pilot_from_keyboard(
+    keys: Res<ButtonInput<KeyCode>>,
+    playback: Res<Playback>,
+    settings: Option<Res<PilotSettings>>,
+    scene: Res<ViewedScene>,
+    mut pilot: ResMut<PilotInput>,
+    mut clusters: Query<(&mut Cluster, &ClusterControlState)>,
+    mut egui: EguiContexts,
+) {
+    let Some((mut cluster, state)) = clusters.iter_mut().next() else {
+        return;
+    };
+    let is_piloted = matches!(cluster.reference, ClusterReference::Pilot { .. });
+    if playback.piloting && !is_piloted {
+        cluster.reference = ClusterReference::Pilot {
+            start: state.desired,
+        };
+    } else if !playback.piloting && is_piloted {
+        cluster.reference = scene.0.reference.clone();
+    }
+    let typing = egui
+        .ctx_mut()
+        .is_ok_and(|ctx| ctx.egui_wants_keyboard_input());
+    let (Some(settings), true, false) = (settings, playback.piloting, typing) else {
+        pilot.0 = Default::default();
+        return;
+    };
+    let axis = |plus: &[KeyCode], minus: &[KeyCode]| {
+        f64::from(u8::from(keys.any_pressed(plus.iter().copied())))
+            - f64::from(u8::from(keys.any_pressed(minus.iter().copied())))
+    };
+    let sticks = PilotSticks {
+        right: axis(
+            &[KeyCode::KeyD, KeyCode::ArrowRight],
+            &[KeyCode::KeyA, KeyCode::ArrowLeft],
+        ),
+        up: axis(
+            &[KeyCode::KeyW, KeyCode::ArrowUp],
+            &[KeyCode::KeyS, KeyCode::ArrowDown],
+        ),
+        turn_clockwise: axis(&[KeyCode::KeyE], &[KeyCode::KeyQ]),
+        grow: axis(&[KeyCode::KeyX], &[KeyCode::KeyZ]),
+    };
+    pilot.0 = settings.rates(&sticks);
 }
 
 fn plot_line(name: &str, points: Vec<[f64; 2]>) -> Line<'static> {
@@ -110,6 +163,10 @@ pub fn side_panel(
                     }
                     ui.checkbox(&mut playback.follow, "Follow");
                 });
+                ui.checkbox(
+                    &mut playback.piloting,
+                    "Pilot (P): WASD/arrows move, Q/E turn, Z/X size",
+                );
                 let mut speed = time.relative_speed_f64();
                 egui::ComboBox::from_label("speed")
                     .selected_text(format!("x{speed}"))
