@@ -77,6 +77,7 @@ fn view(args: ViewArgs) -> ExitCode {
         Err(code) => return code,
     };
     let options = clusterspace::render::ViewOptions {
+        scene_path: args.scene.clone(),
         screenshot: args.screenshot,
         frames: args.frames,
     };

@@ -29,7 +29,7 @@ use bevy_egui::EguiPlugin;
 use crate::chassis::ChassisPlugin;
 use crate::control::{ClusterReference, ControlPlugin, PilotSettings};
 use crate::metrics::{MetricsPlugin, RunMetrics, RunSeries};
-use crate::scene::{Scene, SceneEntities, spawn_scene};
+use crate::scene::{Scene, SceneChange, SceneEntities, SceneWatcher, spawn_scene};
 use crate::sensors::{GpsCommonBias, SensorPlugin, TrackerState};
 use crate::sim::SimulationPlugin;
 
@@ -45,6 +45,8 @@ pub const ROBOT_2_COLOR: Color = Color::srgb(0.86, 0.16, 0.18);
 /// How the viewer was asked to run.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ViewOptions {
+    /// The scene's file, watched for changes and saved to; `None` for the embedded one.
+    pub scene_path: Option<PathBuf>,
     /// Save a screenshot here after `frames` frames, then exit.
     pub screenshot: Option<PathBuf>,
     /// Frames to render before the screenshot.
@@ -101,6 +103,22 @@ pub struct Playback {
     pub piloting: bool,
 }
 
+/// The scene file behind the view: where Save writes, what hot reload watches, and the
+/// last message for the panel (a reload, a save, or the errors of a bad file).
+#[derive(Resource, Debug)]
+pub struct SceneFileState {
+    /// The file, if the scene came from one.
+    pub watcher: Option<SceneWatcher>,
+    /// Where Save writes (the file, or `scenes/untitled.ron` for the embedded scene).
+    pub save_path: PathBuf,
+    /// The path typed into the panel's Open field.
+    pub open_path: String,
+    /// The last message, and whether it is an error.
+    pub message: Option<(String, bool)>,
+    /// Time since the file was last polled, s.
+    since_poll_s: f32,
+}
+
 /// Counts frames for `--screenshot`.
 #[derive(Resource, Debug, Clone)]
 struct ScreenshotPlan {
@@ -133,6 +151,16 @@ pub fn run_viewer(scene: Scene, options: ViewOptions) -> AppExit {
             MetricsPlugin,
             EguiPlugin::default(),
         ))
+        .insert_resource(SceneFileState {
+            watcher: options.scene_path.as_deref().map(SceneWatcher::new),
+            save_path: options
+                .scene_path
+                .clone()
+                .unwrap_or_else(|| PathBuf::from("scenes/untitled.ron")),
+            open_path: String::new(),
+            message: None,
+            since_poll_s: 0.0,
+        })
         .insert_resource(ViewedScene(scene))
         .init_resource::<Overlays>()
         .init_resource::<Playback>()
@@ -142,6 +170,7 @@ pub fn run_viewer(scene: Scene, options: ViewOptions) -> AppExit {
             (
                 panel::keyboard_shortcuts,
                 panel::pilot_from_keyboard,
+                hot_reload,
                 apply_playback,
                 draw::camera_controls,
                 (
@@ -208,12 +237,45 @@ fn apply_playback(world: &mut World) {
                 world.despawn(*entity);
             }
         }
+        let floors: Vec<Entity> = world
+            .query_filtered::<Entity, With<draw::FloorMarker>>()
+            .iter(world)
+            .collect();
+        for floor in floors {
+            world.despawn(floor);
+        }
         world.insert_resource(RunMetrics::default());
         world.insert_resource(RunSeries::default());
         world.insert_resource(TrackerState::default());
         world.insert_resource(GpsCommonBias::default());
         spawn_viewed_scene(world);
     }
+}
+
+/// Polls the scene file twice a second; a good change replaces the scene and resets the
+/// run, a bad one leaves the run alone and puts its errors in the panel.
+fn hot_reload(
+    time: Res<Time<Real>>,
+    mut file: ResMut<SceneFileState>,
+    mut viewed: ResMut<ViewedScene>,
+    mut playback: ResMut<Playback>,
+) {
+    file.since_poll_s += time.delta_secs();
+    if file.since_poll_s < 0.5 {
+        return;
+    }
+    file.since_poll_s = 0.0;
+    let Some(change) = file.watcher.as_mut().and_then(SceneWatcher::poll) else {
+        return;
+    };
+    file.message = Some(match change {
+        SceneChange::Reloaded(scene) => {
+            viewed.0 = *scene;
+            playback.reset = true;
+            ("reloaded the scene from its file".into(), false)
+        }
+        SceneChange::Failed(errors) => (errors.to_string(), true),
+    });
 }
 
 /// Takes the `--screenshot` after its frames, and exits once it is on disk.

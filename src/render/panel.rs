@@ -5,7 +5,7 @@ use bevy_egui::{EguiContexts, egui};
 use egui_plot::{Legend, Line, Plot, PlotPoints};
 
 use super::draw::PANEL_WIDTH_PX;
-use super::{Overlays, Playback, ViewedScene};
+use super::{Overlays, Playback, SceneFileState, ViewedScene};
 use crate::control::{
     Cluster, ClusterControlState, ClusterReference, PilotInput, PilotSettings, PilotSticks,
 };
@@ -101,6 +101,60 @@ fn plot_line(name: &str, points: Vec<[f64; 2]>) -> Line<'static> {
     Line::new(name.to_string(), PlotPoints::from(points))
 }
 
+/// Save, Open and the last file message (reload, save, or a bad file's errors).
+fn scene_file_controls(
+    ui: &mut egui::Ui,
+    file: &mut SceneFileState,
+    scene: &mut ViewedScene,
+    playback: &mut Playback,
+) {
+    ui.horizontal(|ui| {
+        if ui
+            .button("Save")
+            .on_hover_text(file.save_path.display().to_string())
+            .clicked()
+        {
+            file.message = Some(
+                match crate::scene::save_scene(&scene.0.file, &file.save_path) {
+                    Ok(_) => {
+                        if let Some(watcher) = &mut file.watcher {
+                            watcher.mark_current();
+                        }
+                        (format!("saved {}", file.save_path.display()), false)
+                    }
+                    Err(errors) => (errors.to_string(), true),
+                },
+            );
+        }
+        ui.add(
+            egui::TextEdit::singleline(&mut file.open_path)
+                .hint_text("scenes/....ron")
+                .desired_width(170.0),
+        );
+        if ui.button("Open").clicked() {
+            let path = std::path::PathBuf::from(file.open_path.trim());
+            file.message = Some(match crate::scene::load_scene(&path) {
+                Ok(loaded) => {
+                    scene.0 = loaded;
+                    file.watcher = Some(crate::scene::SceneWatcher::new(&path));
+                    file.save_path = path.clone();
+                    playback.reset = true;
+                    (format!("opened {}", path.display()), false)
+                }
+                Err(errors) => (errors.to_string(), true),
+            });
+        }
+    });
+    if let Some((text, is_error)) = &file.message {
+        let color = if *is_error {
+            egui::Color32::from_rgb(255, 110, 110)
+        } else {
+            egui::Color32::from_rgb(140, 220, 140)
+        };
+        ui.colored_label(color, text);
+    }
+}
+
 /// Sets every sensor's ground-truth switch (noise off) or clears it (noise on).
 type SensorSwitches<'w, 's> = (
     ResMut<'w, OverheadTracker>,
@@ -120,11 +174,12 @@ pub fn side_panel(
     fixed: Res<Time<Fixed>>,
     mut playback: ResMut<Playback>,
     mut overlays: ResMut<Overlays>,
-    scene: Res<ViewedScene>,
+    mut scene: ResMut<ViewedScene>,
     metrics: Res<RunMetrics>,
     series: Res<RunSeries>,
     mut clusters: Query<(&mut Cluster, &ClusterControlState)>,
     (mut tracker, mut sonars, mut gps, mut compasses): SensorSwitches,
+    mut file: ResMut<SceneFileState>,
 ) -> Result {
     let ctx = contexts.ctx_mut()?;
     let mut root = egui::Ui::new(
@@ -141,6 +196,7 @@ pub fn side_panel(
             egui::ScrollArea::vertical().show(ui, |ui| {
                 ui.heading(&scene.0.file.name);
                 ui.label(&scene.0.file.description);
+                scene_file_controls(ui, &mut file, &mut scene, &mut playback);
                 ui.separator();
 
                 ui.horizontal(|ui| {
