@@ -5,7 +5,9 @@ use bevy_rapier2d::prelude::*;
 use nalgebra::Vector2;
 
 use super::{Chassis, DriveCommand, Floor, WheelStates};
-use crate::math::{BodyMotion, WheelGroundStep, step_wheels_on_ground, wheel_speed_targets};
+use crate::math::{
+    BodyMotion, WheelGroundStep, step_wheels_on_ground, wheel_speed_targets, world_to_body,
+};
 use crate::sim::{heading_rad, state_time_s};
 
 /// Runs each robot's wheel-speed loops when their period has elapsed: inverse wheel
@@ -65,10 +67,7 @@ pub fn apply_wheel_ground_forces(
         let world_velocity =
             Vector2::new(f64::from(velocity.linear.x), f64::from(velocity.linear.y));
         let motion = BodyMotion {
-            velocity_m_s: Vector2::new(
-                cos_h * world_velocity.x + sin_h * world_velocity.y,
-                -sin_h * world_velocity.x + cos_h * world_velocity.y,
-            ),
+            velocity_m_s: world_to_body(world_velocity, heading),
             yaw_rate_rad_s: f64::from(velocity.angular),
         };
         for (i, wheel) in model.wheels.iter().enumerate() {

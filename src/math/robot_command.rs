@@ -14,6 +14,12 @@ use nalgebra::Vector2;
 
 use super::wheels::BodyVelocity;
 
+/// A world-frame vector in the frame of a body heading `heading_rad` (x forward, y left).
+pub fn world_to_body(v: Vector2<f64>, heading_rad: f64) -> Vector2<f64> {
+    let (s, c) = heading_rad.sin_cos();
+    Vector2::new(c * v.x + s * v.y, -s * v.x + c * v.y)
+}
+
 /// Body-frame command for a holonomic robot heading `heading_rad` asked to move with
 /// world velocity `velocity_m_s` and turn at `yaw_rate_rad_s`.
 pub fn holonomic_command(
@@ -21,10 +27,10 @@ pub fn holonomic_command(
     yaw_rate_rad_s: f64,
     heading_rad: f64,
 ) -> BodyVelocity {
-    let (s, c) = heading_rad.sin_cos();
+    let body = world_to_body(velocity_m_s, heading_rad);
     BodyVelocity {
-        forward_m_s: c * velocity_m_s.x + s * velocity_m_s.y,
-        lateral_m_s: -s * velocity_m_s.x + c * velocity_m_s.y,
+        forward_m_s: body.x,
+        lateral_m_s: body.y,
         yaw_rate_rad_s,
     }
 }
@@ -36,11 +42,11 @@ pub fn point_offset_command(
     heading_rad: f64,
     offset_m: f64,
 ) -> BodyVelocity {
-    let (s, c) = heading_rad.sin_cos();
+    let body = world_to_body(velocity_m_s, heading_rad);
     BodyVelocity {
-        forward_m_s: c * velocity_m_s.x + s * velocity_m_s.y,
+        forward_m_s: body.x,
         lateral_m_s: 0.0,
-        yaw_rate_rad_s: (-s * velocity_m_s.x + c * velocity_m_s.y) / offset_m,
+        yaw_rate_rad_s: body.y / offset_m,
     }
 }
 
