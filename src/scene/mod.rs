@@ -11,6 +11,7 @@
 //! [`SceneWatcher`] reloads one when its file changes.
 
 mod edit;
+mod editor;
 mod locate;
 mod schema;
 mod spawn;
@@ -18,6 +19,7 @@ mod validate;
 mod watch;
 
 pub use edit::*;
+pub use editor::*;
 pub use locate::{FieldPath, PathStep, line_column, locate};
 pub use schema::*;
 pub use spawn::*;

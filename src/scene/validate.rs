@@ -67,7 +67,9 @@ fn root() -> FieldPath {
 }
 
 /// The obstacle's outline in the world, or a message saying why it has none.
-fn outline(spec: &ObstacleSpec) -> Result<PlacedShape, (&'static str, String, String)> {
+pub(super) fn obstacle_outline(
+    spec: &ObstacleSpec,
+) -> Result<PlacedShape, (&'static str, String, String)> {
     let shape = match &spec.shape {
         ShapeSpec::Circle { radius_m } => {
             if !(radius_m.is_finite() && *radius_m > 0.0) {
@@ -342,7 +344,7 @@ pub(super) fn check(file: SceneFile, source: &str, origin: &str) -> Result<Scene
     let mut obstacle_colliders = Vec::new();
     for (j, spec) in file.obstacles.iter().enumerate() {
         let path = root().field("obstacles").index(j);
-        match outline(spec) {
+        match obstacle_outline(spec) {
             Ok(placed) => {
                 let (lo, hi) = placed.bounding_box();
                 if !inside_world(world, lo, -1e-9) || !inside_world(world, hi, -1e-9) {
