@@ -4,7 +4,7 @@
 //! clusterspace run [SCENE] [--seed N] [--duration S] [--report FILE.json] [--csv DIR]
 //!                  [--plots DIR] [--check]
 //! clusterspace check SCENE
-//! clusterspace view [SCENE] [--screenshot FILE.png --frames N]     (feature `render`)
+//! clusterspace view [SCENE] [--edit] [--screenshot FILE.png --frames N]   (feature `render`)
 //! ```
 //! With no scene, `run` and `view` play the embedded default: the paper's omniwheel run
 //! with the angular avoidance term. With no command at all, `view` when this build has a
@@ -54,6 +54,9 @@ struct ViewArgs {
     /// Frames to render before the screenshot.
     #[arg(long, default_value_t = 300)]
     frames: u32,
+    /// Open in editing mode (the run paused at its start; `M` toggles it).
+    #[arg(long)]
+    edit: bool,
 }
 
 /// Whether a display server is reachable for a window.
@@ -80,6 +83,7 @@ fn view(args: ViewArgs) -> ExitCode {
         scene_path: args.scene.clone(),
         screenshot: args.screenshot,
         frames: args.frames,
+        edit: args.edit,
     };
     match clusterspace::render::run_viewer(scene, options) {
         bevy::app::AppExit::Success => ExitCode::SUCCESS,

@@ -100,3 +100,37 @@ fn phases_run_in_order_once_per_tick_around_the_physics_step() {
         transform.translation.y
     );
 }
+
+#[test]
+fn restarting_the_clock_changes_the_rate_and_starts_time_at_zero() {
+    // The viewer respawns scenes that may ask for another physics rate.
+    let mut app = common::test_app(240.0, |_| {});
+    let body = app
+        .world_mut()
+        .spawn((
+            RigidBody::Dynamic,
+            Collider::ball(0.1),
+            Velocity::linear(Vec2::new(1.0, 0.0)),
+            Transform::default(),
+        ))
+        .id();
+    common::step(&mut app, 24);
+    assert!((app.world().resource::<Time<Fixed>>().elapsed_secs_f64() - 0.1).abs() < 1e-6);
+
+    clusterspace::sim::restart_clock(app.world_mut(), 60.0);
+    app.insert_resource(bevy::time::TimeUpdateStrategy::ManualDuration(
+        std::time::Duration::from_secs_f64(1.0 / 60.0),
+    ));
+    let x0 = app.world().get::<Transform>(body).unwrap().translation.x;
+    common::step(&mut app, 6);
+    let fixed = app.world().resource::<Time<Fixed>>();
+    assert!((fixed.timestep().as_secs_f64() - 1.0 / 60.0).abs() < 1e-9);
+    assert!(
+        (fixed.elapsed_secs_f64() - 0.1).abs() < 1e-6,
+        "{}",
+        fixed.elapsed_secs_f64()
+    );
+    // Six ticks of 1/60 s at 1 m/s: Rapier steps the new dt.
+    let x = app.world().get::<Transform>(body).unwrap().translation.x;
+    assert!((x - x0 - 0.1).abs() < 1e-4, "moved {} m", x - x0);
+}

@@ -169,6 +169,7 @@ pub fn camera_controls(
     clusters: Query<&Cluster>,
     bodies: Query<&Transform, (With<Chassis>, Without<Camera2d>)>,
     mut camera: Query<(&mut Transform, &mut Projection), With<Camera2d>>,
+    window: Query<&Window, With<PrimaryWindow>>,
     mut egui: bevy_egui::EguiContexts,
 ) {
     let Ok((mut transform, mut projection)) = camera.single_mut() else {
@@ -177,7 +178,9 @@ pub fn camera_controls(
     let Projection::Orthographic(ortho) = &mut *projection else {
         return;
     };
-    let pointer_on_panel = egui.ctx_mut().is_ok_and(|ctx| ctx.is_pointer_over_egui());
+    let pointer_on_panel = window
+        .single()
+        .is_ok_and(|w| super::edit::pointer_on_ui(w, &mut egui));
     if !pointer_on_panel {
         if scroll.delta.y != 0.0 {
             ortho.scale *= 1.1f32.powf(-scroll.delta.y.clamp(-5.0, 5.0));

@@ -15,9 +15,11 @@
 //! the avoidance law assists the pilot, as in the paper.
 
 mod draw;
+mod edit;
 mod panel;
 
 pub use draw::PANEL_WIDTH_PX;
+pub use edit::Editing;
 
 use std::path::PathBuf;
 
@@ -31,7 +33,7 @@ use crate::control::{ClusterReference, ControlPlugin, PilotSettings};
 use crate::metrics::{MetricsPlugin, RunMetrics, RunSeries};
 use crate::scene::{Scene, SceneChange, SceneEntities, SceneWatcher, spawn_scene};
 use crate::sensors::{GpsCommonBias, SensorPlugin, TrackerState};
-use crate::sim::SimulationPlugin;
+use crate::sim::{SimulationPlugin, restart_clock};
 
 /// The window's background colour.
 pub const BACKGROUND: Color = Color::srgb(0.11, 0.12, 0.14);
@@ -51,6 +53,8 @@ pub struct ViewOptions {
     pub screenshot: Option<PathBuf>,
     /// Frames to render before the screenshot.
     pub frames: u32,
+    /// Start in editing mode.
+    pub edit: bool,
 }
 
 /// The scene on view, as loaded (reset spawns it again).
@@ -119,6 +123,23 @@ pub struct SceneFileState {
     since_poll_s: f32,
 }
 
+impl SceneFileState {
+    /// Saves the editor's draft to [`Self::save_path`] (only a draft that checks), watching
+    /// the file from then on, and says how it went in the panel.
+    pub fn save(&mut self, editor: &mut crate::scene::SceneEditor) {
+        self.message = Some(match editor.save(&self.save_path) {
+            Ok(()) => {
+                let watcher = self
+                    .watcher
+                    .get_or_insert_with(|| SceneWatcher::new(&self.save_path));
+                watcher.mark_current();
+                (format!("saved {}", self.save_path.display()), false)
+            }
+            Err(errors) => (errors.to_string(), true),
+        });
+    }
+}
+
 /// Counts frames for `--screenshot`.
 #[derive(Resource, Debug, Clone)]
 struct ScreenshotPlan {
@@ -132,6 +153,10 @@ struct ScreenshotPlan {
 pub fn run_viewer(scene: Scene, options: ViewOptions) -> AppExit {
     let mut app = App::new();
     let title = format!("clusterspace: {}", scene.file.name);
+    let save_path = options
+        .scene_path
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("scenes/untitled.ron"));
     app.insert_resource(ClearColor(BACKGROUND))
         .add_plugins(DefaultPlugins.set(WindowPlugin {
             primary_window: Some(Window {
@@ -151,12 +176,14 @@ pub fn run_viewer(scene: Scene, options: ViewOptions) -> AppExit {
             MetricsPlugin,
             EguiPlugin::default(),
         ))
+        .insert_resource(Editing::new(
+            scene.clone(),
+            &save_path.display().to_string(),
+            options.edit,
+        ))
         .insert_resource(SceneFileState {
             watcher: options.scene_path.as_deref().map(SceneWatcher::new),
-            save_path: options
-                .scene_path
-                .clone()
-                .unwrap_or_else(|| PathBuf::from("scenes/untitled.ron")),
+            save_path,
             open_path: String::new(),
             message: None,
             since_poll_s: 0.0,
@@ -171,6 +198,9 @@ pub fn run_viewer(scene: Scene, options: ViewOptions) -> AppExit {
                 panel::keyboard_shortcuts,
                 panel::pilot_from_keyboard,
                 hot_reload,
+                edit::edit_with_mouse,
+                edit::edit_keys,
+                edit::show_edited_scene,
                 apply_playback,
                 draw::camera_controls,
                 (
@@ -178,11 +208,15 @@ pub fn run_viewer(scene: Scene, options: ViewOptions) -> AppExit {
                     draw::draw_cluster,
                     draw::draw_sensors,
                     draw::draw_wheels,
+                    edit::draw_editor,
                 ),
             )
                 .chain(),
         )
         .add_systems(bevy_egui::EguiPrimaryContextPass, panel::side_panel);
+    if options.edit {
+        app.world_mut().resource_mut::<Time<Virtual>>().pause();
+    }
     if let Some(path) = options.screenshot {
         app.insert_resource(ScreenshotPlan {
             path,
@@ -210,7 +244,8 @@ fn spawn_viewed_scene(world: &mut World) {
         ClusterReference::Mission(mission) => mission.reference(0.0).0.d,
     };
     world.insert_resource(PilotSettings::for_cluster(d, top_speed));
-    if matches!(scene.reference, ClusterReference::Pilot { .. }) {
+    let editing = world.get_resource::<Editing>().is_some_and(|e| e.on);
+    if matches!(scene.reference, ClusterReference::Pilot { .. }) && !editing {
         world.resource_mut::<Playback>().piloting = true;
     }
 }
@@ -248,17 +283,19 @@ fn apply_playback(world: &mut World) {
         world.insert_resource(RunSeries::default());
         world.insert_resource(TrackerState::default());
         world.insert_resource(GpsCommonBias::default());
+        let rate_hz = world.resource::<ViewedScene>().0.file.physics_rate_hz;
+        restart_clock(world, rate_hz);
         spawn_viewed_scene(world);
     }
 }
 
 /// Polls the scene file twice a second; a good change replaces the scene and resets the
-/// run, a bad one leaves the run alone and puts its errors in the panel.
+/// run, a bad one leaves the run alone and puts its errors in the panel. A change on disk
+/// never replaces unsaved edits: the panel says so, and Save or Revert settles it.
 fn hot_reload(
     time: Res<Time<Real>>,
     mut file: ResMut<SceneFileState>,
-    mut viewed: ResMut<ViewedScene>,
-    mut playback: ResMut<Playback>,
+    mut editing: ResMut<Editing>,
 ) {
     file.since_poll_s += time.delta_secs();
     if file.since_poll_s < 0.5 {
@@ -269,9 +306,15 @@ fn hot_reload(
         return;
     };
     file.message = Some(match change {
+        SceneChange::Reloaded(_) if editing.editor.is_dirty() => (
+            "the file changed on disk; your unsaved edits are kept (Save overwrites the \
+             file, Revert loads it)"
+                .into(),
+            true,
+        ),
         SceneChange::Reloaded(scene) => {
-            viewed.0 = *scene;
-            playback.reset = true;
+            let origin = file.save_path.display().to_string();
+            editing.editor.replace(*scene, origin);
             ("reloaded the scene from its file".into(), false)
         }
         SceneChange::Failed(errors) => (errors.to_string(), true),

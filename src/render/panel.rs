@@ -5,6 +5,7 @@ use bevy_egui::{EguiContexts, egui};
 use egui_plot::{Legend, Line, Plot, PlotPoints};
 
 use super::draw::PANEL_WIDTH_PX;
+use super::edit::{Editing, TOOLS};
 use super::{Overlays, Playback, SceneFileState, ViewedScene};
 use crate::control::{
     Cluster, ClusterControlState, ClusterReference, PilotInput, PilotSettings, PilotSticks,
@@ -15,11 +16,21 @@ use crate::sensors::{Compass, GpsReceiver, OverheadTracker, SonarRing};
 /// Speeds offered, times real time.
 const SPEEDS: [f64; 7] = [0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0];
 
-/// `Space` play/pause, `.` single step (paused), `R` reset, `F` follow the cluster.
+/// `Space` play/pause, `.` single step (paused), `R` reset, `F` follow the cluster, `P`
+/// pilot, `M` edit (modify) the scene, `Ctrl+S` save it, `F12` save a screenshot to the
+/// working directory.
+#[allow(
+    clippy::too_many_arguments,
+    reason = "a Bevy system: each shortcut reaches its own resource"
+)]
 pub fn keyboard_shortcuts(
+    mut commands: Commands,
     keys: Res<ButtonInput<KeyCode>>,
     mut time: ResMut<Time<Virtual>>,
     mut playback: ResMut<Playback>,
+    mut editing: ResMut<Editing>,
+    mut file: ResMut<SceneFileState>,
+    mut screenshots: Local<u32>,
     mut egui: EguiContexts,
 ) {
     if egui
@@ -44,8 +55,27 @@ pub fn keyboard_shortcuts(
     if keys.just_pressed(KeyCode::KeyF) {
         playback.follow = !playback.follow;
     }
-    if keys.just_pressed(KeyCode::KeyP) {
+    if keys.just_pressed(KeyCode::KeyP) && !editing.on {
         playback.piloting = !playback.piloting;
+    }
+    if keys.just_pressed(KeyCode::KeyM) {
+        let on = !editing.on;
+        editing.set_on(on, &mut time, &mut playback);
+    }
+    let control = keys.any_pressed([KeyCode::ControlLeft, KeyCode::ControlRight]);
+    if control && keys.just_pressed(KeyCode::KeyS) {
+        file.save(&mut editing.editor);
+    }
+    if keys.just_pressed(KeyCode::F12) {
+        *screenshots += 1;
+        let stamp = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_secs());
+        let path = std::path::PathBuf::from(format!("clusterspace-{stamp}-{}.png", *screenshots));
+        file.message = Some((format!("screenshot to {}", path.display()), false));
+        commands
+            .spawn(bevy::render::view::screenshot::Screenshot::primary_window())
+            .observe(bevy::render::view::screenshot::save_to_disk(path));
     }
 }
 
@@ -101,30 +131,37 @@ fn plot_line(name: &str, points: Vec<[f64; 2]>) -> Line<'static> {
     Line::new(name.to_string(), PlotPoints::from(points))
 }
 
-/// Save, Open and the last file message (reload, save, or a bad file's errors).
-fn scene_file_controls(
-    ui: &mut egui::Ui,
-    file: &mut SceneFileState,
-    scene: &mut ViewedScene,
-    playback: &mut Playback,
-) {
+/// Save, Revert, Open and the last file message (reload, save, or a bad file's errors).
+fn scene_file_controls(ui: &mut egui::Ui, file: &mut SceneFileState, editing: &mut Editing) {
     ui.horizontal(|ui| {
+        let save = if editing.editor.is_dirty() {
+            "Save*"
+        } else {
+            "Save"
+        };
         if ui
-            .button("Save")
-            .on_hover_text(file.save_path.display().to_string())
+            .button(save)
+            .on_hover_text(format!(
+                "Ctrl+S: write the scene to {} (in the canonical layout: comments are not kept)",
+                file.save_path.display()
+            ))
             .clicked()
         {
-            file.message = Some(
-                match crate::scene::save_scene(&scene.0.file, &file.save_path) {
-                    Ok(_) => {
-                        if let Some(watcher) = &mut file.watcher {
-                            watcher.mark_current();
-                        }
-                        (format!("saved {}", file.save_path.display()), false)
-                    }
-                    Err(errors) => (errors.to_string(), true),
-                },
-            );
+            file.save(&mut editing.editor);
+        }
+        if ui
+            .add_enabled(file.watcher.is_some(), egui::Button::new("Revert"))
+            .on_hover_text("drop the edits and load the file again")
+            .clicked()
+        {
+            let path = file.save_path.clone();
+            file.message = Some(match crate::scene::load_scene(&path) {
+                Ok(loaded) => {
+                    editing.editor.replace(loaded, path.display().to_string());
+                    (format!("reverted to {}", path.display()), false)
+                }
+                Err(errors) => (errors.to_string(), true),
+            });
         }
         ui.add(
             egui::TextEdit::singleline(&mut file.open_path)
@@ -135,10 +172,9 @@ fn scene_file_controls(
             let path = std::path::PathBuf::from(file.open_path.trim());
             file.message = Some(match crate::scene::load_scene(&path) {
                 Ok(loaded) => {
-                    scene.0 = loaded;
+                    editing.editor.replace(loaded, path.display().to_string());
                     file.watcher = Some(crate::scene::SceneWatcher::new(&path));
                     file.save_path = path.clone();
-                    playback.reset = true;
                     (format!("opened {}", path.display()), false)
                 }
                 Err(errors) => (errors.to_string(), true),
@@ -152,6 +188,84 @@ fn scene_file_controls(
             egui::Color32::from_rgb(140, 220, 140)
         };
         ui.colored_label(color, text);
+    }
+}
+
+/// Editing on or off, the tools, the selection and what can be done to it, and the
+/// draft's errors.
+fn edit_controls(
+    ui: &mut egui::Ui,
+    editing: &mut Editing,
+    time: &mut Time<Virtual>,
+    playback: &mut Playback,
+    file: &mut SceneFileState,
+) {
+    let mut on = editing.on;
+    ui.checkbox(&mut on, "Edit the scene (M)");
+    editing.set_on(on, time, playback);
+    if !editing.on {
+        return;
+    }
+    ui.horizontal_wrapped(|ui| {
+        for (k, (tool, _, name)) in TOOLS.iter().enumerate() {
+            ui.selectable_value(&mut editing.tool, *tool, format!("{} {name}", k + 1));
+        }
+    });
+    ui.label(
+        "left drag: move or place; grips: size, turn, separation; \
+         [ ] turn, - = size, Del delete, Ctrl+Z undo, Esc drop",
+    );
+    let editor = &mut editing.editor;
+    match editor.describe_selection() {
+        Some(text) => {
+            ui.label(text);
+        }
+        None => {
+            ui.weak("nothing selected");
+        }
+    }
+    ui.horizontal(|ui| {
+        let selected = editor.selected().is_some();
+        if ui
+            .add_enabled(selected, egui::Button::new("⟲ 15°"))
+            .clicked()
+        {
+            editor.rotate_selected(15.0);
+        }
+        if ui
+            .add_enabled(selected, egui::Button::new("⟳ 15°"))
+            .clicked()
+        {
+            editor.rotate_selected(-15.0);
+        }
+        if ui
+            .add_enabled(selected, egui::Button::new("−10 %"))
+            .clicked()
+        {
+            editor.resize_selected(1.0 / 1.1);
+        }
+        if ui
+            .add_enabled(selected, egui::Button::new("+10 %"))
+            .clicked()
+        {
+            editor.resize_selected(1.1);
+        }
+        if ui
+            .add_enabled(selected, egui::Button::new("Delete"))
+            .clicked()
+            && let Err(message) = editor.delete_selected()
+        {
+            file.message = Some((message, true));
+        }
+        if ui.button("Undo").clicked() {
+            editor.undo();
+        }
+    });
+    if let Some(errors) = editor.errors() {
+        ui.colored_label(
+            egui::Color32::from_rgb(255, 110, 110),
+            format!("the draft cannot run or be saved yet:\n{errors}"),
+        );
     }
 }
 
@@ -174,12 +288,13 @@ pub fn side_panel(
     fixed: Res<Time<Fixed>>,
     mut playback: ResMut<Playback>,
     mut overlays: ResMut<Overlays>,
-    mut scene: ResMut<ViewedScene>,
+    scene: Res<ViewedScene>,
     metrics: Res<RunMetrics>,
     series: Res<RunSeries>,
     mut clusters: Query<(&mut Cluster, &ClusterControlState)>,
     (mut tracker, mut sonars, mut gps, mut compasses): SensorSwitches,
     mut file: ResMut<SceneFileState>,
+    mut editing: ResMut<Editing>,
 ) -> Result {
     let ctx = contexts.ctx_mut()?;
     let mut root = egui::Ui::new(
@@ -196,7 +311,8 @@ pub fn side_panel(
             egui::ScrollArea::vertical().show(ui, |ui| {
                 ui.heading(&scene.0.file.name);
                 ui.label(&scene.0.file.description);
-                scene_file_controls(ui, &mut file, &mut scene, &mut playback);
+                scene_file_controls(ui, &mut file, &mut editing);
+                edit_controls(ui, &mut editing, &mut time, &mut playback, &mut file);
                 ui.separator();
 
                 ui.horizontal(|ui| {

@@ -259,6 +259,16 @@ impl SceneEditor {
         }
     }
 
+    /// How near the pointer must be to pick, m.
+    pub fn pick_radius_m(&self) -> f64 {
+        self.pick_radius_m
+    }
+
+    /// Indices in `robots` of the cluster's robot 1 and robot 2.
+    pub fn cluster_robots(&self) -> Option<[usize; 2]> {
+        cluster_indices(&self.draft)
+    }
+
     /// The draft's obstacle `i` as placed in the world, if its shape is valid.
     pub fn obstacle_outline(&self, i: usize) -> Option<PlacedShape> {
         self.draft

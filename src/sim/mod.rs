@@ -39,6 +39,17 @@ pub enum TickSystems {
     Record,
 }
 
+/// Starts the fixed tick afresh at `physics_rate_hz` (elapsed time zero) with Rapier
+/// stepping `1 / physics_rate_hz` s per tick: at start-up, and when a viewer respawns a
+/// scene, which may ask for another rate.
+pub fn restart_clock(world: &mut World, physics_rate_hz: f64) {
+    world.insert_resource(Time::<Fixed>::from_hz(physics_rate_hz));
+    world.insert_resource(TimestepMode::Fixed {
+        dt: (1.0 / physics_rate_hz) as f32,
+        substeps: 1,
+    });
+}
+
 /// Sets up the fixed tick at `physics_rate_hz`, Rapier in `FixedUpdate` with zero
 /// gravity, and the order of [`TickSystems`] around Rapier's [`PhysicsSet`]s.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -72,30 +83,26 @@ impl Plugin for SimulationPlugin {
                 ..RapierConfiguration::new(1.0)
             },
         };
-        app.insert_resource(Time::<Fixed>::from_hz(self.physics_rate_hz))
-            .insert_resource(TimestepMode::Fixed {
-                dt: (1.0 / self.physics_rate_hz) as f32,
-                substeps: 1,
-            })
-            .add_plugins(
-                RapierPhysicsPlugin::<NoUserData>::default()
-                    .in_fixed_schedule()
-                    .with_custom_initialization(planar_world),
+        restart_clock(app.world_mut(), self.physics_rate_hz);
+        app.add_plugins(
+            RapierPhysicsPlugin::<NoUserData>::default()
+                .in_fixed_schedule()
+                .with_custom_initialization(planar_world),
+        )
+        .configure_sets(
+            FixedUpdate,
+            (
+                TickSystems::Sense,
+                TickSystems::Estimate,
+                TickSystems::Control,
+                TickSystems::Actuate,
             )
-            .configure_sets(
-                FixedUpdate,
-                (
-                    TickSystems::Sense,
-                    TickSystems::Estimate,
-                    TickSystems::Control,
-                    TickSystems::Actuate,
-                )
-                    .chain()
-                    .before(PhysicsSet::SyncBackend),
-            )
-            .configure_sets(
-                FixedUpdate,
-                TickSystems::Record.after(PhysicsSet::Writeback),
-            );
+                .chain()
+                .before(PhysicsSet::SyncBackend),
+        )
+        .configure_sets(
+            FixedUpdate,
+            TickSystems::Record.after(PhysicsSet::Writeback),
+        );
     }
 }

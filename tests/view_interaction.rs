@@ -1,0 +1,210 @@
+//! Tests that the window answers a user's mouse and keys: under Xvfb with Mesa's software
+//! Vulkan, `xdotool` (installed by `.ci/run`) drags a post, places a box and saves with
+//! `Ctrl+S`; and pilots the cluster with the keyboard, checked on an `F12` screenshot.
+//! The pixel positions follow from the camera's fit of the 4.572 m IV.B room into the
+//! 950 x 800 px beside the panel (see `view_screenshot.rs`).
+#![cfg(feature = "render")]
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+/// Metres per pixel of the default camera on the IV.B room, and world to pixel.
+fn camera() -> (f64, impl Fn(f64, f64) -> (f64, f64)) {
+    let free = 1280.0 - f64::from(clusterspace::render::PANEL_WIDTH_PX);
+    let s = (4.572 / 800.0f64).max(4.572 / free) * 1.08;
+    (s, move |x: f64, y: f64| {
+        (free / 2.0 + (x - 2.286) / s, 400.0 - (y - 2.286) / s)
+    })
+}
+
+fn temp_dir(tag: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("clusterspace-{tag}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn require(tool: &str) {
+    let found = Command::new("sh")
+        .args(["-c", &format!("command -v {tool}")])
+        .output()
+        .unwrap();
+    assert!(
+        found.status.success(),
+        "{tool} not found: install xvfb, xdotool and mesa-vulkan-drivers (.ci/run does)"
+    );
+}
+
+/// One window at a time: two software-rendered viewers on two cores starve each other.
+static ONE_WINDOW: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// Runs `script` under a fresh Xvfb display with `$BIN` the clusterspace binary, in `dir`.
+fn under_xvfb(dir: &Path, script: &str) -> std::process::Output {
+    let _one = ONE_WINDOW.lock().unwrap_or_else(|e| e.into_inner());
+    require("xvfb-run");
+    require("xdotool");
+    Command::new("xvfb-run")
+        .args(["-a", "-s", "-screen 0 1280x800x24", "sh", "-euc", script])
+        .env("BIN", env!("CARGO_BIN_EXE_clusterspace"))
+        .current_dir(dir)
+        .output()
+        .unwrap()
+}
+
+/// Opens the viewer on `args`, waits for its window and focuses it (there is no window
+/// manager), gives it time to draw, and runs `actions`; then waits for `done` to hold (a
+/// shell test, at most 60 s) and closes the viewer.
+fn session(args: &str, actions: &str, done: &str) -> String {
+    format!(
+        r#"
+"$BIN" view {args} > viewer.log 2>&1 &
+viewer=$!
+win=$(xdotool search --sync --name clusterspace | head -n 1)
+xdotool windowfocus --sync "$win"
+sleep 4
+{actions}
+for i in $(seq 120); do if {done}; then break; fi; sleep 0.5; done
+kill $viewer || true
+"#
+    )
+}
+
+#[test]
+fn mouse_edits_in_the_window_are_saved_to_a_scene_that_checks() {
+    let dir = temp_dir("view-edit");
+    let scene = dir.join("scene.ron");
+    std::fs::copy(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/paper_iv_b_rotational.ron"),
+        &scene,
+    )
+    .unwrap();
+    let (s, to_px) = camera();
+    let (ax, ay) = to_px(2.0, 2.766);
+    let (ax, ay) = (ax.round() as i64, ay.round() as i64);
+    let (tx, ty) = (ax + 160, ay - 120);
+    let (bx, by) = (700, 600);
+    // Drag post_a in steps; key 3 takes the box tool; a click places one; Ctrl+S saves.
+    // Pauses let the window see each event in its own frame, as a person's hand would.
+    let actions = format!(
+        "xdotool mousemove {ax} {ay}; sleep 0.5; xdotool mousedown 1; sleep 0.3
+         for k in 1 2 3 4 5 6 7 8; do
+           xdotool mousemove $(({ax} + k * 20)) $(({ay} - k * 15)); sleep 0.1
+         done
+         sleep 0.3; xdotool mouseup 1; sleep 0.5
+         xdotool key 3; sleep 0.5
+         xdotool mousemove {bx} {by}; sleep 0.5; xdotool click 1; sleep 0.5
+         xdotool keydown ctrl; sleep 0.3; xdotool key s; sleep 0.3; xdotool keyup ctrl"
+    );
+    let out = under_xvfb(
+        &dir,
+        &session("scene.ron --edit", &actions, "grep -q Box scene.ron"),
+    );
+    assert!(out.status.success(), "{out:?}");
+
+    let saved = clusterspace::scene::load_scene(&scene).unwrap_or_else(|e| panic!("{e}"));
+    let log = std::fs::read_to_string(dir.join("viewer.log")).unwrap_or_default();
+    assert_eq!(saved.obstacles.len(), 3, "the box was not saved\n{log}");
+    let post = saved.obstacles[0].outline.position_m;
+    let expected = (2.0 + 160.0 * s, 2.766 + 120.0 * s);
+    assert!(
+        (post.x - expected.0).abs() < 0.01 && (post.y - expected.1).abs() < 0.01,
+        "post_a saved at {post}, expected about {expected:?}"
+    );
+    let board = saved.obstacles[2].outline.position_m;
+    let (bx_m, by_m) = (
+        2.286 + (700.0 - to_px(2.286, 2.286).0) * s,
+        2.286 - 200.0 * s,
+    );
+    assert!(
+        (board.x - bx_m).abs() < 0.01 && (board.y - by_m).abs() < 0.01,
+        "box at {board}, expected about ({bx_m}, {by_m})"
+    );
+    assert_eq!(
+        saved.robots,
+        load_default_robots(),
+        "the robots did not move"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+fn load_default_robots() -> Vec<clusterspace::scene::SceneRobot> {
+    clusterspace::scene::parse_scene(clusterspace::scene::DEFAULT_SCENE, "default")
+        .unwrap()
+        .robots
+}
+
+/// Decodes a PNG to RGBA, with its width.
+fn rgba(path: &Path) -> (Vec<u8>, usize) {
+    let decoder = png::Decoder::new(std::fs::File::open(path).unwrap());
+    let mut reader = decoder.read_info().unwrap();
+    let mut buffer = vec![0; reader.output_buffer_size()];
+    let info = reader.next_frame(&mut buffer).unwrap();
+    let pixels = match info.color_type {
+        png::ColorType::Rgba => buffer[..info.buffer_size()].to_vec(),
+        png::ColorType::Rgb => buffer[..info.buffer_size()]
+            .chunks(3)
+            .flat_map(|p| [p[0], p[1], p[2], 255])
+            .collect(),
+        other => panic!("unexpected PNG colour type {other:?}"),
+    };
+    (pixels, info.width as usize)
+}
+
+/// Mean pixel position of `color` (within 20 per channel) left of the panel.
+fn centre_of(image: &[u8], width: usize, color: bevy::prelude::Color) -> Option<(f64, f64)> {
+    let c = color.to_srgba();
+    let target = [c.red, c.green, c.blue].map(|v| (v * 255.0).round() as u8);
+    let free = width - clusterspace::render::PANEL_WIDTH_PX as usize;
+    let (mut n, mut sx, mut sy) = (0usize, 0.0, 0.0);
+    for (i, px) in image.chunks(4).enumerate() {
+        let (x, y) = (i % width, i / width);
+        if x < free && px.iter().zip(target).all(|(a, b)| a.abs_diff(b) <= 20) {
+            n += 1;
+            sx += x as f64;
+            sy += y as f64;
+        }
+    }
+    (n > 200).then(|| (sx / n as f64, sy / n as f64))
+}
+
+#[test]
+fn the_keyboard_pilots_the_cluster_in_the_window() {
+    let dir = temp_dir("view-pilot");
+    // P takes the stick; W (up) and X (grow) held together for 4 s; F12 saves a shot.
+    let actions = "xdotool key p; sleep 0.3
+         xdotool keydown w keydown x; sleep 4; xdotool keyup w keyup x; sleep 0.3
+         xdotool key F12";
+    let out = under_xvfb(
+        &dir,
+        &session(
+            "",
+            actions,
+            "ls clusterspace-*.png > /dev/null 2>&1 && sleep 1",
+        ),
+    );
+    assert!(out.status.success(), "{out:?}");
+    let shot = std::fs::read_dir(&dir)
+        .unwrap()
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .find(|p| p.extension().is_some_and(|e| e == "png"))
+        .expect("F12 saved no screenshot");
+    let (image, width) = rgba(&shot);
+    let blue = centre_of(&image, width, clusterspace::render::ROBOT_1_COLOR).expect("robot 1");
+    let red = centre_of(&image, width, clusterspace::render::ROBOT_2_COLOR).expect("robot 2");
+    let (_, to_px) = camera();
+    let (_, start_y) = to_px(0.6, 2.286);
+    let (_, y1) = to_px(0.6, 2.47015);
+    let (_, y2) = to_px(0.6, 2.10185);
+    let centroid_y = (blue.1 + red.1) / 2.0;
+    // Up is -y in pixels: the pilot's W moved the centroid up, X spread the pair.
+    assert!(
+        centroid_y < start_y - 30.0,
+        "centroid at y = {centroid_y} px, started at {start_y}"
+    );
+    let separation = (red.1 - blue.1).hypot(red.0 - blue.0);
+    assert!(
+        separation > (y2 - y1) + 10.0,
+        "robots {separation} px apart, started {} px apart",
+        y2 - y1
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
