@@ -106,7 +106,15 @@ fn default_command() -> ExitCode {
         return view(ViewArgs::default());
     }
     if cfg!(feature = "render") {
-        println!("clusterspace: no display, so no window; running the default scene headless");
+        println!(
+            "clusterspace: no display (neither DISPLAY nor WAYLAND_DISPLAY is set), so no \
+             window; running the default scene headless (`clusterspace run --help` for more)"
+        );
+    } else if display_available() {
+        println!(
+            "clusterspace: this build has no window; `cargo run --release --features render` \
+             opens the viewer. Running the default scene headless"
+        );
     }
     run(RunArgs::default())
 }

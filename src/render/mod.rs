@@ -9,10 +9,12 @@
 //! | panel | controls, overlay toggles, metrics, theta_c(t) and d(t) against their commands, clearance |
 //!
 //! Camera: drag with the right or middle mouse button to pan, scroll to zoom, `F` to
-//! follow the cluster. Keys: `Space` play/pause, `.` single step, `R` reset. Piloting
-//! (`P`, or a scene whose mission is `Pilot`): `W A S D` or the arrows move the centroid,
-//! `Q`/`E` turn theta_c counter-clockwise/clockwise, `Z`/`X` shrink/grow the separation;
-//! the avoidance law assists the pilot, as in the paper.
+//! follow the cluster. Keys: `Space` play/pause, `.` single step, `R` reset, `Ctrl+S`
+//! save, `F12` screenshot. Piloting (`P`, or a scene whose mission is `Pilot`): `W A S D`
+//! or the arrows move the centroid, `Q`/`E` turn theta_c counter-clockwise/clockwise,
+//! `Z`/`X` shrink/grow the separation; the avoidance law assists the pilot, as in the
+//! paper. Editing (`M`): the left button places, drags and reshapes obstacles, robots, the
+//! cluster's start and waypoints through a [`crate::scene::SceneEditor`] (see `edit.rs`).
 
 mod draw;
 mod edit;
