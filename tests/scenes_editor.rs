@@ -40,6 +40,11 @@ fn drag(editor: &mut SceneEditor, tool: EditTool, from: Point2<f64>, to: Point2<
     editor.release();
 }
 
+/// Places an obstacle of `kind` at `p` with a click.
+fn place(editor: &mut SceneEditor, kind: ObstacleKind, p: Point2<f64>) {
+    drag(editor, EditTool::Place(kind), p, p);
+}
+
 fn grip(editor: &SceneEditor, which: Grip) -> Point2<f64> {
     editor
         .grips()
@@ -132,12 +137,7 @@ fn each_kind_of_obstacle_is_placed_where_clicked_and_dragged_into_place() {
 #[test]
 fn grips_resize_and_rotate_a_box() {
     let mut editor = editor();
-    drag(
-        &mut editor,
-        EditTool::Place(ObstacleKind::Box),
-        at(3.5, 1.0),
-        at(3.5, 1.0),
-    );
+    place(&mut editor, ObstacleKind::Box, at(3.5, 1.0));
     // The resize grip is the (+x, +y) corner: (3.5 + 0.137, 1.0 + 0.0685).
     let corner = grip(&editor, Grip::Resize);
     assert!(
@@ -177,12 +177,7 @@ fn grips_resize_a_circle_and_a_polygon_and_move_a_wall_end() {
     );
 
     // A triangle of circumradius 0.164 m doubled by its farthest vertex.
-    drag(
-        &mut editor,
-        EditTool::Place(ObstacleKind::Polygon),
-        at(3.5, 1.0),
-        at(3.5, 1.0),
-    );
+    place(&mut editor, ObstacleKind::Polygon, at(3.5, 1.0));
     let vertex = grip(&editor, Grip::Resize);
     drag(
         &mut editor,
@@ -197,12 +192,7 @@ fn grips_resize_a_circle_and_a_polygon_and_move_a_wall_end() {
     assert_valid(&editor);
 
     // A wall's `to` end dragged up turns and lengthens it.
-    drag(
-        &mut editor,
-        EditTool::Place(ObstacleKind::Wall),
-        at(3.5, 3.5),
-        at(3.5, 3.5),
-    );
+    place(&mut editor, ObstacleKind::Wall, at(3.5, 3.5));
     let end = grip(&editor, Grip::WallEnd(true));
     assert!(close(end.x, 3.774) && close(end.y, 3.5), "{end}");
     drag(&mut editor, EditTool::Select, end, at(3.5, 4.0));
@@ -215,12 +205,7 @@ fn grips_resize_a_circle_and_a_polygon_and_move_a_wall_end() {
 #[test]
 fn keys_rotate_resize_and_delete_the_selected_obstacle() {
     let mut editor = editor();
-    drag(
-        &mut editor,
-        EditTool::Place(ObstacleKind::Box),
-        at(3.5, 1.0),
-        at(3.5, 1.0),
-    );
+    place(&mut editor, ObstacleKind::Box, at(3.5, 1.0));
     assert!(editor.rotate_selected(15.0));
     assert!(editor.rotate_selected(-30.0));
     assert_eq!(editor.draft().obstacles[2].rotation_deg, 345.0);
@@ -495,22 +480,12 @@ fn obstacles_added_in_the_editor_save_to_a_scene_that_replays_headless() {
     let path = dir.join("authored.ron");
     let mut editor = editor();
     // A wall across the cluster's path, well ahead of it, and a box beside the path.
-    drag(
-        &mut editor,
-        EditTool::Place(ObstacleKind::Wall),
-        at(1.1, 2.286),
-        at(1.1, 2.286),
-    );
+    place(&mut editor, ObstacleKind::Wall, at(1.1, 2.286));
     let end = grip(&editor, Grip::WallEnd(true));
     drag(&mut editor, EditTool::Select, end, at(1.1, 2.786));
     let from = grip(&editor, Grip::WallEnd(false));
     drag(&mut editor, EditTool::Select, from, at(1.1, 1.786));
-    drag(
-        &mut editor,
-        EditTool::Place(ObstacleKind::Box),
-        at(3.0, 0.8),
-        at(3.0, 0.8),
-    );
+    place(&mut editor, ObstacleKind::Box, at(3.0, 0.8));
     assert_valid(&editor);
     editor.save(&path).unwrap();
 

@@ -5,7 +5,11 @@
 //! 950 x 800 px beside the panel (see `view_screenshot.rs`).
 #![cfg(feature = "render")]
 
+mod common;
+
 use std::path::{Path, PathBuf};
+
+use common::{pixels_of, read_rgba};
 use std::process::Command;
 
 /// Metres per pixel of the default camera on the IV.B room, and world to pixel.
@@ -80,7 +84,6 @@ fn mouse_edits_in_the_window_are_saved_to_a_scene_that_checks() {
     let (s, to_px) = camera();
     let (ax, ay) = to_px(2.0, 2.766);
     let (ax, ay) = (ax.round() as i64, ay.round() as i64);
-    let (tx, ty) = (ax + 160, ay - 120);
     let (bx, by) = (700, 600);
     // Drag post_a in steps; key 3 takes the box tool; a click places one; Ctrl+S saves.
     // Pauses let the window see each event in its own frame, as a person's hand would.
@@ -132,38 +135,11 @@ fn load_default_robots() -> Vec<clusterspace::scene::SceneRobot> {
         .robots
 }
 
-/// Decodes a PNG to RGBA, with its width.
-fn rgba(path: &Path) -> (Vec<u8>, usize) {
-    let decoder = png::Decoder::new(std::fs::File::open(path).unwrap());
-    let mut reader = decoder.read_info().unwrap();
-    let mut buffer = vec![0; reader.output_buffer_size()];
-    let info = reader.next_frame(&mut buffer).unwrap();
-    let pixels = match info.color_type {
-        png::ColorType::Rgba => buffer[..info.buffer_size()].to_vec(),
-        png::ColorType::Rgb => buffer[..info.buffer_size()]
-            .chunks(3)
-            .flat_map(|p| [p[0], p[1], p[2], 255])
-            .collect(),
-        other => panic!("unexpected PNG colour type {other:?}"),
-    };
-    (pixels, info.width as usize)
-}
-
 /// Mean pixel position of `color` (within 20 per channel) left of the panel.
 fn centre_of(image: &[u8], width: usize, color: bevy::prelude::Color) -> Option<(f64, f64)> {
-    let c = color.to_srgba();
-    let target = [c.red, c.green, c.blue].map(|v| (v * 255.0).round() as u8);
     let free = width - clusterspace::render::PANEL_WIDTH_PX as usize;
-    let (mut n, mut sx, mut sy) = (0usize, 0.0, 0.0);
-    for (i, px) in image.chunks(4).enumerate() {
-        let (x, y) = (i % width, i / width);
-        if x < free && px.iter().zip(target).all(|(a, b)| a.abs_diff(b) <= 20) {
-            n += 1;
-            sx += x as f64;
-            sy += y as f64;
-        }
-    }
-    (n > 200).then(|| (sx / n as f64, sy / n as f64))
+    let (n, x, y) = pixels_of(image, width, color, 20, free);
+    (n > 200).then_some((x, y))
 }
 
 #[test]
@@ -187,7 +163,7 @@ fn the_keyboard_pilots_the_cluster_in_the_window() {
         .filter_map(|e| e.ok().map(|e| e.path()))
         .find(|p| p.extension().is_some_and(|e| e == "png"))
         .expect("F12 saved no screenshot");
-    let (image, width) = rgba(&shot);
+    let (image, width, _) = read_rgba(&shot);
     let blue = centre_of(&image, width, clusterspace::render::ROBOT_1_COLOR).expect("robot 1");
     let red = centre_of(&image, width, clusterspace::render::ROBOT_2_COLOR).expect("robot 2");
     let (_, to_px) = camera();

@@ -4,41 +4,11 @@
 //! colours where the camera puts them.
 #![cfg(feature = "render")]
 
+mod common;
+
 use std::process::Command;
 
-/// An sRGB colour of the viewer, as 8-bit channels.
-fn rgb8(color: bevy::prelude::Color) -> [u8; 3] {
-    let c = color.to_srgba();
-    [c.red, c.green, c.blue].map(|v| (v * 255.0).round() as u8)
-}
-
-/// Pixels within `tolerance` of `color` in the region left of the panel: count and mean
-/// position (x, y) in pixels.
-fn find(
-    image: &[u8],
-    width: usize,
-    color: [u8; 3],
-    tolerance: u8,
-    max_x: usize,
-) -> (usize, f64, f64) {
-    let (mut n, mut sx, mut sy) = (0usize, 0.0, 0.0);
-    for (i, px) in image.chunks(4).enumerate() {
-        let (x, y) = (i % width, i / width);
-        if x >= max_x {
-            continue;
-        }
-        if px
-            .iter()
-            .zip(color)
-            .all(|(a, b)| a.abs_diff(b) <= tolerance)
-        {
-            n += 1;
-            sx += x as f64;
-            sy += y as f64;
-        }
-    }
-    (n, sx / n.max(1) as f64, sy / n.max(1) as f64)
-}
+use common::{pixels_of, read_rgba};
 
 #[test]
 fn the_default_scene_renders_background_robots_and_obstacles_in_place() {
@@ -66,20 +36,8 @@ fn the_default_scene_renders_background_robots_and_obstacles_in_place() {
         String::from_utf8_lossy(&out.stderr)
     );
 
-    let decoder = png::Decoder::new(std::fs::File::open(&shot).unwrap());
-    let mut reader = decoder.read_info().unwrap();
-    let mut buffer = vec![0; reader.output_buffer_size()];
-    let info = reader.next_frame(&mut buffer).unwrap();
-    assert_eq!((info.width, info.height), (1280, 800), "window size");
-    let rgba: Vec<u8> = match info.color_type {
-        png::ColorType::Rgba => buffer[..info.buffer_size()].to_vec(),
-        png::ColorType::Rgb => buffer[..info.buffer_size()]
-            .chunks(3)
-            .flat_map(|p| [p[0], p[1], p[2], 255])
-            .collect(),
-        other => panic!("unexpected PNG colour type {other:?}"),
-    };
-    let width = info.width as usize;
+    let (rgba, width, height) = read_rgba(&shot);
+    assert_eq!((width, height), (1280, 800), "window size");
     let free = width - clusterspace::render::PANEL_WIDTH_PX as usize;
 
     // The camera fits the 4.572 m workspace into the 950 x 800 px beside the panel with
@@ -87,13 +45,7 @@ fn the_default_scene_renders_background_robots_and_obstacles_in_place() {
     let s = (4.572 / 800.0f64).max(4.572 / free as f64) * 1.08;
     let to_px = |x: f64, y: f64| (free as f64 / 2.0 + (x - 2.286) / s, 400.0 - (y - 2.286) / s);
 
-    let (background, ..) = find(
-        &rgba,
-        width,
-        rgb8(clusterspace::render::BACKGROUND),
-        6,
-        free,
-    );
+    let (background, ..) = pixels_of(&rgba, width, clusterspace::render::BACKGROUND, 6, free);
     assert!(
         background > 20_000,
         "the background colour covers only {background} px: a blank or wrong frame"
@@ -111,7 +63,7 @@ fn the_default_scene_renders_background_robots_and_obstacles_in_place() {
         ),
     ];
     for (color, y, name) in robots {
-        let (n, cx, cy) = find(&rgba, width, rgb8(color), 20, free);
+        let (n, cx, cy) = pixels_of(&rgba, width, color, 20, free);
         // A 0.15 m disc is about 24 px across: over 300 px of it must show.
         assert!(n > 300, "{name}: only {n} px of its colour");
         // It starts at x = 0.6 m and moves at 1 in/s: within 0.5 m of its start.
@@ -126,13 +78,7 @@ fn the_default_scene_renders_background_robots_and_obstacles_in_place() {
             "{name} at y = {cy} px, expected about {py0}"
         );
     }
-    let (n, cx, cy) = find(
-        &rgba,
-        width,
-        rgb8(clusterspace::render::OBSTACLE_COLOR),
-        20,
-        free,
-    );
+    let (n, cx, cy) = pixels_of(&rgba, width, clusterspace::render::OBSTACLE_COLOR, 20, free);
     assert!(n > 150, "only {n} px of the obstacles' colour");
     let (ax, ay) = to_px(2.0, 2.766);
     let (bx, by) = to_px(2.15, 1.766);

@@ -125,3 +125,52 @@ pub fn body_velocity(app: &App, robot: Entity) -> (f64, f64, f64) {
 pub fn wheels(app: &App, robot: Entity) -> &WheelStates {
     app.world().get::<WheelStates>(robot).unwrap()
 }
+
+/// A PNG decoded to RGBA: pixels, width and height.
+#[cfg(feature = "render")]
+pub fn read_rgba(path: &std::path::Path) -> (Vec<u8>, usize, usize) {
+    let decoder = png::Decoder::new(std::io::BufReader::new(
+        std::fs::File::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display())),
+    ));
+    let mut reader = decoder.read_info().unwrap();
+    let mut buffer = vec![0; reader.output_buffer_size()];
+    let info = reader.next_frame(&mut buffer).unwrap();
+    let pixels = match info.color_type {
+        png::ColorType::Rgba => buffer[..info.buffer_size()].to_vec(),
+        png::ColorType::Rgb => buffer[..info.buffer_size()]
+            .chunks(3)
+            .flat_map(|p| [p[0], p[1], p[2], 255])
+            .collect(),
+        other => panic!("unexpected PNG colour type {other:?}"),
+    };
+    (pixels, info.width as usize, info.height as usize)
+}
+
+/// Pixels of an RGBA image within `tolerance` per channel of `color` and left of `max_x`:
+/// their count and mean position (x, y), px.
+#[cfg(feature = "render")]
+pub fn pixels_of(
+    image: &[u8],
+    width: usize,
+    color: Color,
+    tolerance: u8,
+    max_x: usize,
+) -> (usize, f64, f64) {
+    let c = color.to_srgba();
+    let target = [c.red, c.green, c.blue].map(|v| (v * 255.0).round() as u8);
+    let (mut n, mut sx, mut sy) = (0usize, 0.0, 0.0);
+    for (i, px) in image.chunks(4).enumerate() {
+        let (x, y) = (i % width, i / width);
+        if x < max_x
+            && px
+                .iter()
+                .zip(target)
+                .all(|(a, b)| a.abs_diff(b) <= tolerance)
+        {
+            n += 1;
+            sx += x as f64;
+            sy += y as f64;
+        }
+    }
+    (n, sx / n.max(1) as f64, sy / n.max(1) as f64)
+}
