@@ -115,7 +115,8 @@ pub struct Playback {
 pub struct SceneFileState {
     /// The file, if the scene came from one.
     pub watcher: Option<SceneWatcher>,
-    /// Where Save writes (the file, or `scenes/untitled.ron` for the embedded scene).
+    /// Where Save writes (the file; for the embedded scene `scenes/untitled.ron`, or
+    /// `untitled.ron` where there is no `scenes/` folder).
     pub save_path: PathBuf,
     /// The path typed into the panel's Open field.
     pub open_path: String,
@@ -155,10 +156,14 @@ struct ScreenshotPlan {
 pub fn run_viewer(scene: Scene, options: ViewOptions) -> AppExit {
     let mut app = App::new();
     let title = format!("clusterspace: {}", scene.file.name);
-    let save_path = options
-        .scene_path
-        .clone()
-        .unwrap_or_else(|| PathBuf::from("scenes/untitled.ron"));
+    let save_path = options.scene_path.clone().unwrap_or_else(|| {
+        let scenes = std::path::Path::new("scenes");
+        if scenes.is_dir() {
+            scenes.join("untitled.ron")
+        } else {
+            PathBuf::from("untitled.ron")
+        }
+    });
     app.insert_resource(ClearColor(BACKGROUND))
         .add_plugins(DefaultPlugins.set(WindowPlugin {
             primary_window: Some(Window {
