@@ -502,3 +502,18 @@ fn obstacles_added_in_the_editor_save_to_a_scene_that_replays_headless() {
     assert!(x > 0.6 && x < 1.1 - 0.15, "final centroid x {x}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn a_new_seed_is_an_undoable_edit_of_the_scene() {
+    let mut editor = editor();
+    let revision = editor.revision();
+    assert!(editor.set_seed(42));
+    assert_eq!(editor.scene().file.seed, 42);
+    assert!(
+        editor.revision() > revision,
+        "the viewer respawns with the new seed"
+    );
+    assert!(!editor.set_seed(42), "the same seed changes nothing");
+    assert!(editor.undo());
+    assert_eq!(editor.scene().file.seed, 7);
+}

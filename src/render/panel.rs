@@ -350,12 +350,21 @@ pub fn side_panel(
                 if speed != time.relative_speed_f64() {
                     time.set_relative_speed_f64(speed);
                 }
-                ui.label(format!(
-                    "t = {:.1} s of {:.0} s   seed {}",
-                    fixed.elapsed_secs_f64(),
-                    scene.0.file.duration_s,
-                    scene.0.file.seed
-                ));
+                ui.horizontal(|ui| {
+                    ui.label(format!(
+                        "t = {:.1} s of {:.0} s",
+                        fixed.elapsed_secs_f64(),
+                        scene.0.file.duration_s
+                    ));
+                    let mut seed = editing.editor.draft().seed;
+                    if ui
+                        .add(egui::DragValue::new(&mut seed).prefix("seed "))
+                        .on_hover_text("sensor noise seed: a new one restarts the run")
+                        .changed()
+                    {
+                        editing.editor.set_seed(seed);
+                    }
+                });
                 ui.separator();
 
                 ui.label("Overlays");
@@ -440,39 +449,26 @@ pub fn side_panel(
                 }
                 ui.separator();
 
-                ui.label("Metrics (ground truth)");
+                ui.label("Metrics (ground truth, as `run` reports them; expectations so far)");
+                let report = crate::runner::report_of(&scene.0, &metrics, 0.0);
                 egui::Grid::new("metrics").striped(true).show(ui, |ui| {
-                    let rows = [
-                        ("collisions", metrics.collisions.to_string()),
-                        (
-                            "min clearance",
-                            if metrics.min_clearance_m.is_finite() {
-                                format!("{:.3} m", metrics.min_clearance_m)
-                            } else {
-                                "-".into()
-                            },
-                        ),
-                        (
-                            "max |theta_c error|",
-                            format!("{:.2} deg", metrics.max_abs_theta_c_error_rad.to_degrees()),
-                        ),
-                        (
-                            "rms theta_c error",
-                            format!("{:.2} deg", metrics.rms_theta_c_error_rad().to_degrees()),
-                        ),
-                        (
-                            "max |sep. error|",
-                            format!("{:.3} m", metrics.max_abs_separation_error_m),
-                        ),
-                        (
-                            "rms sep. error",
-                            format!("{:.3} m", metrics.rms_separation_error_m()),
-                        ),
-                        ("path length", format!("{:.2} m", metrics.path_length_m)),
-                    ];
-                    for (name, value) in rows {
+                    for (name, value) in crate::runner::summary_rows(&report) {
+                        if matches!(name, "scene" | "seed" | "wall time") {
+                            continue;
+                        }
                         ui.label(name);
                         ui.label(value);
+                        ui.end_row();
+                    }
+                    for e in &report.expectations {
+                        let (verdict, color) = if e.passed {
+                            ("pass", egui::Color32::from_rgb(140, 220, 140))
+                        } else {
+                            ("FAIL", egui::Color32::from_rgb(255, 110, 110))
+                        };
+                        ui.label(&e.name);
+                        ui.colored_label(color, format!("{verdict} {:.3}", e.value))
+                            .on_hover_text(format!("limit {}", e.limit));
                         ui.end_row();
                     }
                 });
@@ -519,6 +515,16 @@ pub fn side_panel(
                         plot.line(plot_line(
                             "centroid speed cmd",
                             pick(&|r| r.command.xc_dot.hypot(r.command.yc_dot)),
+                        ));
+                        plot.line(plot_line(
+                            "centroid speed",
+                            rows.windows(2)
+                                .map(|w| {
+                                    let (a, b) = (&w[0].true_cluster, &w[1].true_cluster);
+                                    let dt = w[1].time_s - w[0].time_s;
+                                    [w[1].time_s, (b.xc - a.xc).hypot(b.yc - a.yc) / dt]
+                                })
+                                .collect(),
                         ));
                     });
             });

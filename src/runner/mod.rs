@@ -190,24 +190,9 @@ fn expectations(scene: &Scene, report: &RunReport) -> Vec<ExpectationResult> {
     .collect()
 }
 
-/// Plays `scene` for its duration, calling `progress` with the fraction done about a
-/// hundred times along the way.
-pub fn run_scene(scene: &Scene, mut progress: impl FnMut(f64)) -> RunOutcome {
-    let started = Instant::now();
-    let mut app = headless_app(scene);
-    let steps = (scene.file.duration_s * scene.file.physics_rate_hz).round() as u64;
-    let every = (steps / 100).max(1);
-    for step in 0..steps {
-        app.update();
-        if step % every == 0 {
-            progress(step as f64 / steps as f64);
-        }
-    }
-    progress(1.0);
-    let wall_time_s = started.elapsed().as_secs_f64();
-    let world = app.world_mut();
-    let metrics = world.resource::<RunMetrics>().clone();
-    let series = std::mem::take(&mut world.resource_mut::<RunSeries>().rows);
+/// The report on `scene` from its run's `metrics` so far, with the scene's expectations
+/// judged on them; `wall_time_s` is the run's wall-clock time.
+pub fn report_of(scene: &Scene, metrics: &RunMetrics, wall_time_s: f64) -> RunReport {
     let mut report = RunReport {
         scene: scene.file.name.clone(),
         seed: scene.file.seed,
@@ -232,5 +217,27 @@ pub fn run_scene(scene: &Scene, mut progress: impl FnMut(f64)) -> RunOutcome {
         expectations: Vec::new(),
     };
     report.expectations = expectations(scene, &report);
+    report
+}
+
+/// Plays `scene` for its duration, calling `progress` with the fraction done about a
+/// hundred times along the way.
+pub fn run_scene(scene: &Scene, mut progress: impl FnMut(f64)) -> RunOutcome {
+    let started = Instant::now();
+    let mut app = headless_app(scene);
+    let steps = (scene.file.duration_s * scene.file.physics_rate_hz).round() as u64;
+    let every = (steps / 100).max(1);
+    for step in 0..steps {
+        app.update();
+        if step % every == 0 {
+            progress(step as f64 / steps as f64);
+        }
+    }
+    progress(1.0);
+    let wall_time_s = started.elapsed().as_secs_f64();
+    let world = app.world_mut();
+    let metrics = world.resource::<RunMetrics>().clone();
+    let series = std::mem::take(&mut world.resource_mut::<RunSeries>().rows);
+    let report = report_of(scene, &metrics, wall_time_s);
     RunOutcome { report, series }
 }

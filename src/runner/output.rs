@@ -16,11 +16,11 @@ use crate::math::{PlacedShape, Shape, inverse_kinematics};
 use crate::metrics::SeriesRow;
 use crate::scene::Scene;
 
-/// The summary table printed after a run.
-pub fn summary_table(report: &RunReport) -> String {
+/// The summary's rows, name and value with units, as [`summary_table`] prints them and
+/// the viewer's panel shows them.
+pub fn summary_rows(report: &RunReport) -> Vec<(&'static str, String)> {
     let c = &report.cluster;
-    let mut out = String::new();
-    let rows = [
+    vec![
         ("scene", report.scene.clone()),
         ("seed", report.seed.to_string()),
         ("simulated time", format!("{:.1} s", report.sim_time_s)),
@@ -59,8 +59,13 @@ pub fn summary_table(report: &RunReport) -> String {
             format!("({:.3}, {:.3}) m", c.final_centroid[0], c.final_centroid[1]),
         ),
         ("centroid path length", format!("{:.3} m", c.path_length_m)),
-    ];
-    for (name, value) in rows {
+    ]
+}
+
+/// The summary table printed after a run.
+pub fn summary_table(report: &RunReport) -> String {
+    let mut out = String::new();
+    for (name, value) in summary_rows(report) {
         let _ = writeln!(out, "  {name:<30} {value}");
     }
     if !report.expectations.is_empty() {

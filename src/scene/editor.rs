@@ -560,6 +560,13 @@ impl SceneEditor {
         Ok(self.finish_action(before))
     }
 
+    /// Sets the scene's seed for all sensor noise.
+    pub fn set_seed(&mut self, seed: u64) -> bool {
+        let before = self.draft.clone();
+        self.draft.seed = seed;
+        self.finish_action(before)
+    }
+
     /// Undoes the last gesture or action that changed the draft.
     pub fn undo(&mut self) -> bool {
         let Some(previous) = self.undo.pop() else {
