@@ -96,7 +96,7 @@ impl Default for Overlays {
     }
 }
 
-/// Requests from the panel and keys, applied by [`apply_playback`].
+/// Requests from the panel and keys, applied once a frame before the camera and drawing.
 #[derive(Resource, Debug, Clone, Copy, PartialEq, Default)]
 pub struct Playback {
     /// Run one physics tick while paused.
