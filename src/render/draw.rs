@@ -9,7 +9,7 @@ use crate::chassis::{Chassis, Footprint, WheelStates};
 use crate::control::{Cluster, ClusterControlState};
 use crate::math::Shape;
 use crate::metrics::RunSeries;
-use crate::scene::SceneEntities;
+use crate::scene::{SceneEntities, WorldSpec};
 use crate::sensors::{SonarDebugRays, SonarReadings, VisionFix};
 use crate::sim::heading_rad;
 
@@ -41,17 +41,9 @@ fn v2(p: nalgebra::Point2<f64>) -> Vec2 {
     Vec2::new(p.x as f32, p.y as f32)
 }
 
-/// The camera, fitted to the world beside the panel.
-pub fn setup_view(
-    mut commands: Commands,
-    scene: Res<ViewedScene>,
-    window: Query<&Window, With<PrimaryWindow>>,
-) {
-    let (width_px, height_px) = window
-        .iter()
-        .next()
-        .map_or((1280.0, 800.0), |w| (w.width(), w.height()));
-    let world = &scene.0.file.world;
+/// The camera's scale (m per logical pixel) and position that fit `world` into the part
+/// of a `width_px` x `height_px` window beside the panel, with an 8 % margin.
+fn fit(world: &WorldSpec, width_px: f32, height_px: f32) -> (f32, Vec2) {
     let size = Vec2::new(
         (world.max.0 - world.min.0) as f32,
         (world.max.1 - world.min.1) as f32,
@@ -63,15 +55,62 @@ pub fn setup_view(
     let free_px = (width_px - PANEL_WIDTH_PX).max(200.0);
     let scale = (size.x / free_px).max(size.y / height_px) * 1.08;
     // Shift the view so that the world sits in the part of the window the panel leaves.
-    let offset = Vec2::new(PANEL_WIDTH_PX * 0.5 * scale, 0.0);
+    (scale, centre + Vec2::new(PANEL_WIDTH_PX * 0.5 * scale, 0.0))
+}
+
+fn window_size(window: &Query<&Window, With<PrimaryWindow>>) -> (f32, f32) {
+    window
+        .iter()
+        .next()
+        .map_or((1280.0, 800.0), |w| (w.width(), w.height()))
+}
+
+/// The world the camera was last fitted to.
+#[derive(Resource, Debug, Clone, PartialEq)]
+pub struct FittedWorld(WorldSpec);
+
+/// The camera, fitted to the world beside the panel.
+pub fn setup_view(
+    mut commands: Commands,
+    scene: Res<ViewedScene>,
+    window: Query<&Window, With<PrimaryWindow>>,
+) {
+    let (width_px, height_px) = window_size(&window);
+    let world = &scene.0.file.world;
+    let (scale, at) = fit(world, width_px, height_px);
+    commands.insert_resource(FittedWorld(world.clone()));
     commands.spawn((
         Camera2d,
         Projection::Orthographic(OrthographicProjection {
             scale,
             ..OrthographicProjection::default_2d()
         }),
-        Transform::from_translation((centre + offset).extend(100.0)),
+        Transform::from_translation(at.extend(100.0)),
     ));
+}
+
+/// Fits the camera again when the viewed scene's world changes (another scene opened or
+/// reloaded, or the world edited).
+pub fn refit_view(
+    scene: Res<ViewedScene>,
+    mut fitted: ResMut<FittedWorld>,
+    window: Query<&Window, With<PrimaryWindow>>,
+    mut camera: Query<(&mut Transform, &mut Projection), With<Camera2d>>,
+) {
+    let world = &scene.0.file.world;
+    if fitted.0 == *world {
+        return;
+    }
+    let Ok((mut transform, mut projection)) = camera.single_mut() else {
+        return;
+    };
+    let (width_px, height_px) = window_size(&window);
+    let (scale, at) = fit(world, width_px, height_px);
+    if let Projection::Orthographic(ortho) = &mut *projection {
+        ortho.scale = scale;
+    }
+    transform.translation = at.extend(transform.translation.z);
+    fitted.0 = world.clone();
 }
 
 /// Filled meshes for the floor, the obstacles and the robots' bodies.

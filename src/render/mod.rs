@@ -209,6 +209,7 @@ pub fn run_viewer(scene: Scene, options: ViewOptions) -> AppExit {
                 edit::edit_keys,
                 edit::show_edited_scene,
                 apply_playback,
+                draw::refit_view,
                 draw::camera_controls,
                 (
                     draw::draw_world,
