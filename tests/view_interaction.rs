@@ -1,6 +1,7 @@
 //! Tests that the window answers a user's mouse and keys: under Xvfb with Mesa's software
 //! Vulkan, `xdotool` (installed by `.ci/run`) drags a post, places a box and saves with
-//! `Ctrl+S`; and pilots the cluster with the keyboard, checked on an `F12` screenshot.
+//! `Ctrl+S`; pilots the cluster with the keyboard; and opens another scene; the last two
+//! checked on an `F12` screenshot.
 //! The pixel positions follow from the camera's fit of the 4.572 m IV.B room into the
 //! 950 x 800 px beside the panel (see `view_screenshot.rs`).
 #![cfg(feature = "render")]
@@ -181,6 +182,70 @@ fn the_keyboard_pilots_the_cluster_in_the_window() {
         separation > (y2 - y1) + 10.0,
         "robots {separation} px apart, started {} px apart",
         y2 - y1
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// The bounding box (x0, y0, x1, y1) of `color`'s pixels (within 3 per channel) left of
+/// the panel.
+fn extent_of(
+    image: &[u8],
+    width: usize,
+    color: bevy::prelude::Color,
+) -> (usize, usize, usize, usize) {
+    let c = color.to_srgba();
+    let target = [c.red, c.green, c.blue].map(|v| (v * 255.0).round() as u8);
+    let free = width - clusterspace::render::PANEL_WIDTH_PX as usize;
+    let mut extent = (usize::MAX, usize::MAX, 0, 0);
+    for (i, px) in image.chunks(4).enumerate() {
+        let (x, y) = (i % width, i / width);
+        if x < free && px.iter().zip(target).all(|(a, b)| a.abs_diff(b) <= 3) {
+            extent = (
+                extent.0.min(x),
+                extent.1.min(y),
+                extent.2.max(x),
+                extent.3.max(y),
+            );
+        }
+    }
+    extent
+}
+
+#[test]
+fn opening_another_scene_fits_the_camera_to_its_world() {
+    let dir = temp_dir("view-open");
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/paper_iv_a_diffdrive.ron");
+    // Type the IV.A scene's path into the panel's Open field, press Open, then F12.
+    let actions = format!(
+        "xdotool mousemove 1140 68; sleep 0.4; xdotool click 1; sleep 0.4
+         xdotool type --delay 40 '{}'; sleep 0.5
+         xdotool mousemove 1252 68; sleep 0.4; xdotool click 1; sleep 2
+         xdotool mousemove 400 400; sleep 0.4; xdotool click 1; sleep 0.5
+         xdotool key F12",
+        scene.display()
+    );
+    let out = under_xvfb(
+        &dir,
+        &session(
+            "",
+            &actions,
+            "ls clusterspace-*.png > /dev/null 2>&1 && sleep 1",
+        ),
+    );
+    assert!(out.status.success(), "{out:?}");
+    let shot = std::fs::read_dir(&dir)
+        .unwrap()
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .find(|p| p.extension().is_some_and(|e| e == "png"))
+        .expect("F12 saved no screenshot");
+    let (image, width, _) = read_rgba(&shot);
+    // The IV.A field is 60 m x 40 m: fitted to the 950 px beside the panel with 8 %
+    // margin, 880 px x 587 px (the IV.B room was a 741 px square).
+    let (x0, y0, x1, y1) = extent_of(&image, width, clusterspace::render::FLOOR_COLOR);
+    let (w, h) = ((x1 - x0) as f64, (y1 - y0) as f64);
+    assert!(
+        (w - 880.0).abs() < 12.0 && (h - 587.0).abs() < 12.0,
+        "the floor spans {w} x {h} px"
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -21,7 +21,6 @@ const VECTOR_LOOKAHEAD_S: f32 = 20.0;
 /// Wheel force arrows, m per N.
 const FORCE_SCALE_M_PER_N: f32 = 0.03;
 
-const FLOOR: Color = Color::srgb(0.17, 0.18, 0.21);
 const GRID: Color = Color::srgba(1.0, 1.0, 1.0, 0.07);
 const FRAME: Color = Color::srgb(0.85, 0.85, 0.85);
 const AVOID: Color = Color::srgb(0.95, 0.35, 0.85);
@@ -125,7 +124,9 @@ pub fn add_meshes(world: &mut World) {
     let floor_mesh = world
         .resource_mut::<Assets<Mesh>>()
         .add(Rectangle::from_size(floor_size));
-    let floor_material = world.resource_mut::<Assets<ColorMaterial>>().add(FLOOR);
+    let floor_material = world
+        .resource_mut::<Assets<ColorMaterial>>()
+        .add(super::FLOOR_COLOR);
     world.spawn((
         Mesh2d(floor_mesh),
         MeshMaterial2d(floor_material),

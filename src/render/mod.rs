@@ -39,6 +39,8 @@ use crate::sim::{SimulationPlugin, restart_clock};
 
 /// The window's background colour.
 pub const BACKGROUND: Color = Color::srgb(0.11, 0.12, 0.14);
+/// The world's floor (inside its bounds).
+pub const FLOOR_COLOR: Color = Color::srgb(0.17, 0.18, 0.21);
 /// Obstacles' colour.
 pub const OBSTACLE_COLOR: Color = Color::srgb(0.90, 0.67, 0.08);
 /// Robot 1's colour.
