@@ -517,3 +517,27 @@ fn a_new_seed_is_an_undoable_edit_of_the_scene() {
     assert!(editor.undo());
     assert_eq!(editor.scene().file.seed, 7);
 }
+
+#[test]
+fn typed_values_are_checked_and_undoable_like_gestures() {
+    let mut editor = editor();
+    assert!(editor.edit_draft(|file| file.obstacles[1].position.1 = 1.5));
+    assert_valid(&editor);
+    assert_eq!(
+        editor.scene().obstacles[1].outline.position_m,
+        at(2.15, 1.5)
+    );
+    // A radius below zero: reported at its field, the shown scene unchanged.
+    assert!(editor.edit_draft(|file| {
+        file.obstacles[1].shape = ShapeSpec::Circle { radius_m: -0.1 };
+    }));
+    let errors = editor.errors().expect("a negative radius").to_string();
+    assert!(errors.contains("obstacles[1].shape.radius_m"), "{errors}");
+    assert!(
+        matches!(editor.scene().obstacles[1].outline.shape, clusterspace::math::Shape::Circle { radius_m } if radius_m == 0.05)
+    );
+    assert!(editor.undo());
+    assert_valid(&editor);
+    assert!(editor.undo());
+    assert!(!editor.is_dirty());
+}

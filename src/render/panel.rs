@@ -224,6 +224,12 @@ fn edit_controls(
             ui.weak("nothing selected");
         }
     }
+    if let Some(target) = editor.selected() {
+        let mut file = editor.draft().clone();
+        if selection_fields(ui, &mut file, target) {
+            editor.edit_draft(|draft| *draft = file);
+        }
+    }
     ui.horizontal(|ui| {
         let selected = editor.selected().is_some();
         if ui
@@ -267,6 +273,90 @@ fn edit_controls(
             format!("the draft cannot run or be saved yet:\n{errors}"),
         );
     }
+}
+
+/// A labelled number field; true if it changed.
+fn field(ui: &mut egui::Ui, name: &str, value: &mut f64, unit: &str, step: f64) -> bool {
+    ui.label(name);
+    ui.add(
+        egui::DragValue::new(value)
+            .speed(step)
+            .max_decimals(3)
+            .suffix(unit),
+    )
+    .changed()
+}
+
+/// Typed values for the selection: an obstacle's place, rotation, size and own gain, a
+/// robot's start pose, a waypoint's pose and speed. True if any changed.
+fn selection_fields(
+    ui: &mut egui::Ui,
+    file: &mut crate::scene::SceneFile,
+    target: crate::scene::EditTarget,
+) -> bool {
+    use crate::scene::{EditTarget, MissionSpec, ShapeSpec};
+    let mut changed = false;
+    egui::Grid::new("selection").show(ui, |ui| match target {
+        EditTarget::Obstacle(i) => {
+            let Some(o) = file.obstacles.get_mut(i) else {
+                return;
+            };
+            changed |= field(ui, "x", &mut o.position.0, " m", 0.01);
+            changed |= field(ui, "y", &mut o.position.1, " m", 0.01);
+            ui.end_row();
+            match &mut o.shape {
+                ShapeSpec::Circle { radius_m } => {
+                    changed |= field(ui, "radius", radius_m, " m", 0.005);
+                }
+                ShapeSpec::Box { length_m, width_m } => {
+                    changed |= field(ui, "length", length_m, " m", 0.005);
+                    changed |= field(ui, "width", width_m, " m", 0.005);
+                }
+                ShapeSpec::Polygon { .. } | ShapeSpec::Wall { .. } => {}
+            }
+            ui.end_row();
+            changed |= field(ui, "rotation", &mut o.rotation_deg, " deg", 1.0);
+            let mut own = o.gain.is_some();
+            if ui.checkbox(&mut own, "own K").changed() {
+                o.gain = own.then_some(file.avoidance.gain);
+                changed = true;
+            }
+            if let Some(gain) = &mut o.gain {
+                changed |= ui
+                    .add(egui::DragValue::new(gain).speed(0.0005).max_decimals(4))
+                    .changed();
+            }
+            ui.end_row();
+        }
+        EditTarget::Robot(i) => {
+            let Some(r) = file.robots.get_mut(i) else {
+                return;
+            };
+            changed |= field(ui, "x", &mut r.pose.x, " m", 0.01);
+            changed |= field(ui, "y", &mut r.pose.y, " m", 0.01);
+            ui.end_row();
+            changed |= field(ui, "heading", &mut r.pose.heading_deg, " deg", 1.0);
+            ui.end_row();
+        }
+        EditTarget::Waypoint(k) => {
+            let MissionSpec::Waypoints { waypoints } = &mut file.cluster.mission else {
+                return;
+            };
+            let Some(w) = waypoints.get_mut(k) else {
+                return;
+            };
+            changed |= field(ui, "xc", &mut w.xc, " m", 0.01);
+            changed |= field(ui, "yc", &mut w.yc, " m", 0.01);
+            ui.end_row();
+            changed |= field(ui, "d", &mut w.d_m, " m", 0.005);
+            changed |= field(ui, "theta_c", &mut w.theta_c_deg, " deg", 1.0);
+            ui.end_row();
+            changed |= field(ui, "speed", &mut w.speed_m_s, " m/s", 0.001);
+            ui.end_row();
+        }
+        EditTarget::Cluster => {}
+    });
+    changed
 }
 
 /// Sets every sensor's ground-truth switch (noise off) or clears it (noise on).

@@ -560,6 +560,14 @@ impl SceneEditor {
         Ok(self.finish_action(before))
     }
 
+    /// Changes the draft by `change` (the panel's typed values), checked and undoable like
+    /// any other edit.
+    pub fn edit_draft(&mut self, change: impl FnOnce(&mut SceneFile)) -> bool {
+        let before = self.draft.clone();
+        change(&mut self.draft);
+        self.finish_action(before)
+    }
+
     /// Sets the scene's seed for all sensor noise.
     pub fn set_seed(&mut self, seed: u64) -> bool {
         let before = self.draft.clone();
