@@ -1,7 +1,7 @@
 //! Tests that the viewer draws the default scene: it opens a real window under Xvfb with
 //! Mesa's software Vulkan (`xvfb` and `mesa-vulkan-drivers`, which `.ci/run` installs),
 //! saves a screenshot, and the background, both robots and the obstacles appear in their
-//! colours where the camera puts them.
+//! colours where the camera puts them. And without a display the program says so.
 #![cfg(feature = "render")]
 
 mod common;
@@ -88,4 +88,33 @@ fn the_default_scene_renders_background_robots_and_obstacles_in_place() {
         "the two posts' colour centres at ({cx}, {cy}) px, expected about ({mx}, {my})"
     );
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn without_a_display_the_main_command_says_so_and_plays_the_default_headless() {
+    let out = Command::new(env!("CARGO_BIN_EXE_clusterspace"))
+        .env_remove("DISPLAY")
+        .env_remove("WAYLAND_DISPLAY")
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{out:?}");
+    assert!(stdout.contains("no display"), "{stdout}");
+    assert!(
+        stdout.contains("paper_iv_b_rotational") && stdout.contains("pass max_collisions"),
+        "the default scene's headless summary: {stdout}"
+    );
+
+    let out = Command::new(env!("CARGO_BIN_EXE_clusterspace"))
+        .arg("view")
+        .env_remove("DISPLAY")
+        .env_remove("WAYLAND_DISPLAY")
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(3), "{out:?}");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("no display") && stderr.contains("clusterspace run"),
+        "{stderr}"
+    );
 }
