@@ -10,7 +10,7 @@ mod common;
 
 use std::path::{Path, PathBuf};
 
-use common::{pixels_of, read_rgba};
+use common::{pixels_matching, pixels_of, read_rgba};
 use std::process::Command;
 
 /// Metres per pixel of the default camera on the IV.B room, and world to pixel.
@@ -136,6 +136,21 @@ fn load_default_robots() -> Vec<clusterspace::scene::SceneRobot> {
         .robots
 }
 
+/// Opens the default scene, runs `actions` (which end with `F12`), and returns the
+/// screenshot F12 saved in `dir`, decoded to RGBA, with its width.
+fn f12_screenshot(dir: &Path, actions: &str) -> (Vec<u8>, usize) {
+    let saved = "ls clusterspace-*.png > /dev/null 2>&1 && sleep 1";
+    let out = under_xvfb(dir, &session("", actions, saved));
+    assert!(out.status.success(), "{out:?}");
+    let shot = std::fs::read_dir(dir)
+        .unwrap()
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .find(|p| p.extension().is_some_and(|e| e == "png"))
+        .expect("F12 saved no screenshot");
+    let (image, width, _) = read_rgba(&shot);
+    (image, width)
+}
+
 /// Mean pixel position of `color` (within 20 per channel) left of the panel.
 fn centre_of(image: &[u8], width: usize, color: bevy::prelude::Color) -> Option<(f64, f64)> {
     let free = width - clusterspace::render::PANEL_WIDTH_PX as usize;
@@ -150,21 +165,7 @@ fn the_keyboard_pilots_the_cluster_in_the_window() {
     let actions = "xdotool key p; sleep 0.3
          xdotool keydown w keydown x; sleep 4; xdotool keyup w keyup x; sleep 0.3
          xdotool key F12";
-    let out = under_xvfb(
-        &dir,
-        &session(
-            "",
-            actions,
-            "ls clusterspace-*.png > /dev/null 2>&1 && sleep 1",
-        ),
-    );
-    assert!(out.status.success(), "{out:?}");
-    let shot = std::fs::read_dir(&dir)
-        .unwrap()
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .find(|p| p.extension().is_some_and(|e| e == "png"))
-        .expect("F12 saved no screenshot");
-    let (image, width, _) = read_rgba(&shot);
+    let (image, width) = f12_screenshot(&dir, actions);
     let blue = centre_of(&image, width, clusterspace::render::ROBOT_1_COLOR).expect("robot 1");
     let red = centre_of(&image, width, clusterspace::render::ROBOT_2_COLOR).expect("robot 2");
     let (_, to_px) = camera();
@@ -193,22 +194,11 @@ fn extent_of(
     width: usize,
     color: bevy::prelude::Color,
 ) -> (usize, usize, usize, usize) {
-    let c = color.to_srgba();
-    let target = [c.red, c.green, c.blue].map(|v| (v * 255.0).round() as u8);
     let free = width - clusterspace::render::PANEL_WIDTH_PX as usize;
-    let mut extent = (usize::MAX, usize::MAX, 0, 0);
-    for (i, px) in image.chunks(4).enumerate() {
-        let (x, y) = (i % width, i / width);
-        if x < free && px.iter().zip(target).all(|(a, b)| a.abs_diff(b) <= 3) {
-            extent = (
-                extent.0.min(x),
-                extent.1.min(y),
-                extent.2.max(x),
-                extent.3.max(y),
-            );
-        }
-    }
-    extent
+    pixels_matching(image, width, color, 3, free).fold(
+        (usize::MAX, usize::MAX, 0, 0),
+        |(x0, y0, x1, y1), (x, y)| (x0.min(x), y0.min(y), x1.max(x), y1.max(y)),
+    )
 }
 
 #[test]
@@ -224,21 +214,7 @@ fn opening_another_scene_fits_the_camera_to_its_world() {
          xdotool key F12",
         scene.display()
     );
-    let out = under_xvfb(
-        &dir,
-        &session(
-            "",
-            &actions,
-            "ls clusterspace-*.png > /dev/null 2>&1 && sleep 1",
-        ),
-    );
-    assert!(out.status.success(), "{out:?}");
-    let shot = std::fs::read_dir(&dir)
-        .unwrap()
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .find(|p| p.extension().is_some_and(|e| e == "png"))
-        .expect("F12 saved no screenshot");
-    let (image, width, _) = read_rgba(&shot);
+    let (image, width) = f12_screenshot(&dir, &actions);
     // The IV.A field is 60 m x 40 m: fitted to the 950 px beside the panel with 8 %
     // margin, 880 px x 587 px (the IV.B room was a 741 px square).
     let (x0, y0, x1, y1) = extent_of(&image, width, clusterspace::render::FLOOR_COLOR);

@@ -146,6 +146,32 @@ pub fn read_rgba(path: &std::path::Path) -> (Vec<u8>, usize, usize) {
     (pixels, info.width as usize, info.height as usize)
 }
 
+/// The (x, y) of the pixels of an RGBA image within `tolerance` per channel of `color`
+/// and left of `max_x`.
+#[cfg(feature = "render")]
+pub fn pixels_matching(
+    image: &[u8],
+    width: usize,
+    color: Color,
+    tolerance: u8,
+    max_x: usize,
+) -> impl Iterator<Item = (usize, usize)> {
+    let c = color.to_srgba();
+    let target = [c.red, c.green, c.blue].map(|v| (v * 255.0).round() as u8);
+    image
+        .chunks(4)
+        .enumerate()
+        .map(move |(i, px)| (i % width, i / width, px))
+        .filter(move |&(x, _, px)| {
+            x < max_x
+                && px
+                    .iter()
+                    .zip(target)
+                    .all(|(a, b)| a.abs_diff(b) <= tolerance)
+        })
+        .map(|(x, y, _)| (x, y))
+}
+
 /// Pixels of an RGBA image within `tolerance` per channel of `color` and left of `max_x`:
 /// their count and mean position (x, y), px.
 #[cfg(feature = "render")]
@@ -156,21 +182,9 @@ pub fn pixels_of(
     tolerance: u8,
     max_x: usize,
 ) -> (usize, f64, f64) {
-    let c = color.to_srgba();
-    let target = [c.red, c.green, c.blue].map(|v| (v * 255.0).round() as u8);
-    let (mut n, mut sx, mut sy) = (0usize, 0.0, 0.0);
-    for (i, px) in image.chunks(4).enumerate() {
-        let (x, y) = (i % width, i / width);
-        if x < max_x
-            && px
-                .iter()
-                .zip(target)
-                .all(|(a, b)| a.abs_diff(b) <= tolerance)
-        {
-            n += 1;
-            sx += x as f64;
-            sy += y as f64;
-        }
-    }
+    let (n, sx, sy) = pixels_matching(image, width, color, tolerance, max_x)
+        .fold((0usize, 0.0, 0.0), |(n, sx, sy), (x, y)| {
+            (n + 1, sx + x as f64, sy + y as f64)
+        });
     (n, sx / n.max(1) as f64, sy / n.max(1) as f64)
 }
