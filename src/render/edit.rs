@@ -21,9 +21,9 @@ use crate::scene::{EditTarget, EditTool, ObstacleKind, Scene, SceneEditor};
 /// Pointer pick radius, logical pixels.
 const PICK_RADIUS_PX: f32 = 8.0;
 /// A key turn, deg (with `Shift`: 1 deg).
-const KEY_TURN_DEG: f64 = 15.0;
+pub const KEY_TURN_DEG: f64 = 15.0;
 /// A key resize, times.
-const KEY_GROW: f64 = 1.1;
+pub const KEY_GROW: f64 = 1.1;
 
 const EDIT_OUTLINE: Color = Color::srgb(0.35, 0.85, 1.0);
 const EDIT_INVALID: Color = Color::srgb(1.0, 0.3, 0.3);

@@ -5,12 +5,13 @@ use bevy_egui::{EguiContexts, egui};
 use egui_plot::{Legend, Line, Plot, PlotPoints};
 
 use super::draw::PANEL_WIDTH_PX;
-use super::edit::{Editing, TOOLS};
+use super::edit::{Editing, KEY_GROW, KEY_TURN_DEG, TOOLS};
 use super::{Overlays, Playback, SceneFileState, ViewedScene};
 use crate::control::{
     Cluster, ClusterControlState, ClusterReference, PilotInput, PilotSettings, PilotSticks,
 };
 use crate::metrics::{RunMetrics, RunSeries};
+use crate::scene::SceneEditor;
 use crate::sensors::{Compass, GpsReceiver, OverheadTracker, SonarRing};
 
 /// Speeds offered, times real time.
@@ -191,6 +192,9 @@ fn scene_file_controls(ui: &mut egui::Ui, file: &mut SceneFileState, editing: &m
     }
 }
 
+/// A panel button's change to the selection.
+type EditStep = fn(&mut SceneEditor);
+
 /// Editing on or off, the tools, the selection and what can be done to it, and the
 /// draft's errors.
 fn edit_controls(
@@ -232,29 +236,25 @@ fn edit_controls(
     }
     ui.horizontal(|ui| {
         let selected = editor.selected().is_some();
-        if ui
-            .add_enabled(selected, egui::Button::new("⟲ 15°"))
-            .clicked()
-        {
-            editor.rotate_selected(15.0);
-        }
-        if ui
-            .add_enabled(selected, egui::Button::new("⟳ 15°"))
-            .clicked()
-        {
-            editor.rotate_selected(-15.0);
-        }
-        if ui
-            .add_enabled(selected, egui::Button::new("−10 %"))
-            .clicked()
-        {
-            editor.resize_selected(1.0 / 1.1);
-        }
-        if ui
-            .add_enabled(selected, egui::Button::new("+10 %"))
-            .clicked()
-        {
-            editor.resize_selected(1.1);
+        let grow_percent = (KEY_GROW - 1.0) * 100.0;
+        let steps: [(String, EditStep); 4] = [
+            (format!("⟲ {KEY_TURN_DEG}°"), |e| {
+                e.rotate_selected(KEY_TURN_DEG);
+            }),
+            (format!("⟳ {KEY_TURN_DEG}°"), |e| {
+                e.rotate_selected(-KEY_TURN_DEG);
+            }),
+            (format!("−{grow_percent:.0} %"), |e| {
+                e.resize_selected(1.0 / KEY_GROW);
+            }),
+            (format!("+{grow_percent:.0} %"), |e| {
+                e.resize_selected(KEY_GROW);
+            }),
+        ];
+        for (label, step) in steps {
+            if ui.add_enabled(selected, egui::Button::new(label)).clicked() {
+                step(editor);
+            }
         }
         if ui
             .add_enabled(selected, egui::Button::new("Delete"))
