@@ -2,9 +2,9 @@
 //! and the avoidance law for 2 robots seeing 10, 100 and 1,000 obstacle points each.
 
 use clusterspace::math::{
-    AvoidanceParams, ClusterController, ClusterSpacePose, ClusterSpaceVelocity, ObstaclePoint,
-    ProportionalGains, RateLimits, RobotObstacles, RobotSpacePose, cluster_repulsion,
-    forward_jacobian, forward_kinematics, inverse_jacobian, inverse_kinematics,
+    AngularLaw, AvoidanceParams, ClusterController, ClusterSpacePose, ClusterSpaceVelocity,
+    ObstaclePoint, ProportionalGains, RateLimits, RobotObstacles, RobotSpacePose,
+    cluster_repulsion, forward_jacobian, forward_kinematics, inverse_jacobian, inverse_kinematics,
 };
 use divan::{Bencher, black_box};
 use nalgebra::Point2;
@@ -84,7 +84,7 @@ fn avoidance_law_two_robots(bencher: Bencher, points_per_robot: usize) {
     let params = AvoidanceParams {
         detection_radius_m: Some(10.0),
         max_robot_repulsion_m_s: Some(1.0),
-        ..AvoidanceParams::paper(0.5, 2.0, true)
+        ..AvoidanceParams::paper(0.5, 2.0, AngularLaw::NORMALISED)
     };
     let c = cluster();
     let robots = [

@@ -1,5 +1,6 @@
 //! Tests for the closed loop: the cluster-space controller holds the cluster's shape while
-//! it moves, for omniwheel and differential-drive pairs, avoids obstacles, runs at its
+//! it moves, for omniwheel and differential-drive pairs, turns omni robots with their
+//! cluster, avoids obstacles, scales commands the wheels cannot follow as one, runs at its
 //! own rate and stops the robots when it has no estimate.
 #![cfg(feature = "sim")]
 
@@ -12,8 +13,9 @@ use clusterspace::control::{
     Obstacle, ObstacleSensing, PoseSensing,
 };
 use clusterspace::math::{
-    AvoidanceParams, ClusterController, ClusterSpacePose, Mission, PlacedShape, ProportionalGains,
-    RateLimits, Shape, angle_difference, forward_kinematics, inverse_kinematics,
+    AngularLaw, AvoidanceParams, ClusterController, ClusterSpacePose, ClusterSpaceVelocity,
+    Mission, PlacedShape, ProportionalGains, RateLimits, RobotSpacePose, Shape, Waypoint,
+    angle_difference, forward_kinematics, inverse_kinematics,
 };
 use clusterspace::sim::DEFAULT_PHYSICS_RATE_HZ;
 use common::*;
@@ -30,14 +32,9 @@ fn spawn_cluster(
     avoidance: Option<AvoidanceParams>,
 ) -> (Entity, Entity, Entity) {
     let r = inverse_kinematics(&start).unwrap();
-    let a = spawn_robot(
-        app,
-        model.clone(),
-        r.x1 as f32,
-        r.y1 as f32,
-        r.theta1 as f32,
-    );
-    let b = spawn_robot(app, model, r.x2 as f32, r.y2 as f32, r.theta2 as f32);
+    let [h1, h2] = r.headings_rad();
+    let a = spawn_robot(app, model.clone(), r.x1 as f32, r.y1 as f32, h1 as f32);
+    let b = spawn_robot(app, model, r.x2 as f32, r.y2 as f32, h2 as f32);
     let gains = ProportionalGains {
         xc: 0.0,
         yc: 0.0,
@@ -68,16 +65,12 @@ fn spawn_cluster(
 
 /// The true cluster pose.
 fn true_cluster(app: &App, a: Entity, b: Entity) -> ClusterSpacePose {
-    let (x1, y1, theta1) = pose(app, a);
-    let (x2, y2, theta2) = pose(app, b);
-    forward_kinematics(&clusterspace::math::RobotSpacePose {
-        x1,
-        x2,
-        y1,
-        y2,
-        theta1,
-        theta2,
-    })
+    let (x1, y1, heading1) = pose(app, a);
+    let (x2, y2, heading2) = pose(app, b);
+    forward_kinematics(&RobotSpacePose::from_headings(
+        [Point2::new(x1, y1), Point2::new(x2, y2)],
+        [heading1, heading2],
+    ))
     .unwrap()
 }
 
@@ -109,6 +102,111 @@ fn omni_pair_moves_as_one_holding_its_shape() {
     assert!(
         worst_theta < 1f64.to_radians(),
         "theta_c strayed {worst_theta} rad"
+    );
+}
+
+#[test]
+fn omni_robots_holding_phi_turn_with_their_cluster() {
+    let mut app = control_app();
+    let d = 0.3;
+    let start = ClusterSpacePose {
+        d,
+        ..Default::default()
+    };
+    // Abreast (theta_c = 0), both robots facing +x (phi = 0); turn theta_c by +90 deg
+    // (clockwise) on the spot, holding phi = 0.
+    let (cluster, a, b) = spawn_cluster(&mut app, omnibot(), start, [0.0, 0.0], 2.0, None);
+    let turned = ClusterSpacePose {
+        theta_c: 90f64.to_radians(),
+        ..start
+    };
+    app.world_mut()
+        .get_mut::<Cluster>(cluster)
+        .unwrap()
+        .reference = ClusterReference::Mission(Mission::Waypoints {
+        start,
+        waypoints: vec![Waypoint {
+            pose: turned,
+            speed_m_s: 0.05,
+        }],
+    });
+    // The leg takes d * pi/2 / 0.05 = 9.4 s; then settle.
+    step(&mut app, ticks(20.0));
+    let c = true_cluster(&app, a, b);
+    assert!(
+        angle_difference(c.theta_c, turned.theta_c).abs() < 2f64.to_radians(),
+        "theta_c = {} deg",
+        c.theta_c.to_degrees()
+    );
+    // A clockwise turn of the cluster is a clockwise turn of each robot: its heading
+    // (counter-clockwise from +x) goes from 0 to -90 deg.
+    for robot in [a, b] {
+        let (_, _, heading) = pose(&app, robot);
+        assert!(
+            angle_difference(heading, -90f64.to_radians()).abs() < 3f64.to_radians(),
+            "robot heading {} deg, want -90 deg: it must turn with its cluster",
+            heading.to_degrees()
+        );
+    }
+    assert!(
+        c.phi1.abs() < 3f64.to_radians() && c.phi2.abs() < 3f64.to_radians(),
+        "{c:?}"
+    );
+}
+
+#[test]
+fn a_command_beyond_the_wheels_is_scaled_as_one_and_keeps_the_separation() {
+    use clusterspace::control::PilotInput;
+    let mut app = control_app();
+    let d = 0.5;
+    let start = ClusterSpacePose {
+        d,
+        ..Default::default()
+    };
+    // A 10 Hz controller, so that the chord of a held command on the turn stays small.
+    let (cluster, a, b) = spawn_cluster(&mut app, omnibot(), start, [0.0, 0.0], 10.0, None);
+    app.world_mut()
+        .get_mut::<Cluster>(cluster)
+        .unwrap()
+        .reference = ClusterReference::Pilot { start };
+    // Robot 1 is asked for (0.5 + d * 0.6, 0.4) = (0.8, 0.4) m/s, robot 2 for (0.2, 0.4):
+    // robot 1 beyond the omnibot's wheels, robot 2 within them. Clipped robot by robot,
+    // robot 1 would fall behind across the separation line and d would shrink.
+    app.insert_resource(PilotInput(ClusterSpaceVelocity {
+        xc_dot: 0.5,
+        yc_dot: 0.4,
+        theta_c_dot: 0.6,
+        ..Default::default()
+    }));
+    // Clipped robot by robot the separation strays by 17 cm in these 4 s; scaled as one,
+    // by 2 cm while robot 1 accelerates at its torque limit and about 1 cm after.
+    let mut worst_separation_error: f64 = 0.0;
+    let mut worst_after_launch: f64 = 0.0;
+    let mut scaled = 0;
+    for tick in 0..ticks(4.0) {
+        step(&mut app, 1);
+        let c = true_cluster(&app, a, b);
+        let separation_error = 2.0 * (c.d - d).abs();
+        worst_separation_error = worst_separation_error.max(separation_error);
+        if tick > ticks(0.5) {
+            worst_after_launch = worst_after_launch.max(separation_error);
+        }
+        let state = app.world().get::<ClusterControlState>(cluster).unwrap();
+        if state.command_scale < 1.0 {
+            scaled += 1;
+        }
+    }
+    let state = app.world().get::<ClusterControlState>(cluster).unwrap();
+    assert!(
+        state.scaled_updates >= 30 && scaled > ticks(3.0),
+        "the command must have been scaled: {} of {} updates",
+        state.scaled_updates,
+        state.updates
+    );
+    assert!(
+        worst_separation_error < 0.025 && worst_after_launch < 0.015,
+        "separation strayed {worst_separation_error} m ({worst_after_launch} m after the \
+         launch) while the command was scaled"
     );
 }
 
@@ -158,7 +256,7 @@ fn avoidance_keeps_the_omni_pair_off_an_obstacle_in_its_path() {
         };
         // With r = 2 the repulsion K/|P| balances the 0.1 m/s feed-forward at |P| = K / 0.1:
         // 0.25 m from the robot's centre, outside its 0.15 m body.
-        let params = AvoidanceParams::paper(0.025, 2.0, true);
+        let params = AvoidanceParams::paper(0.025, 2.0, AngularLaw::NORMALISED);
         let (_, a, b) = spawn_cluster(
             &mut app,
             omnibot(),
@@ -293,7 +391,6 @@ fn without_an_estimate_the_robots_are_told_to_stop() {
 #[test]
 fn a_pilots_rates_drive_the_cluster_in_cluster_space() {
     use clusterspace::control::PilotInput;
-    use clusterspace::math::ClusterSpaceVelocity;
     let mut app = control_app();
     let start = ClusterSpacePose {
         d: 0.5,

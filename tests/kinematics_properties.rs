@@ -1,15 +1,16 @@
-//! Property tests for the two-robot cluster kinematics: round trips, the inverse Jacobian
-//! against finite differences of the inverse kinematics, and J * J^-1 = I.
+//! Property tests for the two-robot cluster kinematics: round trips, invariance of the
+//! shape under rigid motions, the inverse Jacobian against finite differences of the
+//! inverse kinematics, and J * J^-1 = I.
 
 use clusterspace::math::{
     ClusterSpacePose, MIN_HALF_SEPARATION_M, RobotSpacePose, angle_difference, forward_jacobian,
     forward_kinematics, inverse_jacobian, inverse_kinematics,
 };
-use nalgebra::{Matrix6, Vector6};
+use nalgebra::{Matrix6, Point2, Rotation2, Vector6};
 use proptest::prelude::*;
 use std::f64::consts::PI;
 
-/// Robot-space poses with positions in a 2 km square and headings in (-pi, pi].
+/// Robot-space poses with positions in a 2 km square and yaws in (-pi, pi].
 fn robot_pose() -> impl Strategy<Value = RobotSpacePose> {
     (
         -1000.0..1000.0f64,
@@ -57,8 +58,41 @@ fn robot_space_difference(a: &Vector6<f64>, b: &Vector6<f64>) -> Vector6<f64> {
     diff
 }
 
+/// `r` turned rigidly by `alpha_rad` counter-clockwise about `pivot` (as a Bevy rotation):
+/// positions rotate, and every heading grows by alpha, so every paper yaw theta_i (clockwise)
+/// shrinks by alpha.
+fn rotated(r: &RobotSpacePose, alpha_rad: f64, pivot: Point2<f64>) -> RobotSpacePose {
+    let turn = Rotation2::new(alpha_rad);
+    let p = |x: f64, y: f64| pivot + turn * (Point2::new(x, y) - pivot);
+    let headings = r.headings_rad().map(|h| h + alpha_rad);
+    RobotSpacePose::from_headings([p(r.x1, r.y1), p(r.x2, r.y2)], headings)
+}
+
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(2000))]
+
+    #[test]
+    fn a_rigid_rotation_leaves_phi_and_d_and_shifts_theta_c(
+        r in robot_pose(),
+        alpha in -PI..PI,
+        px in -100.0..100.0f64,
+        py in -100.0..100.0f64,
+    ) {
+        let before = forward_kinematics(&r).unwrap();
+        prop_assume!(before.d > 1e-3);
+        let after = forward_kinematics(&rotated(&r, alpha, Point2::new(px, py))).unwrap();
+        prop_assert!((after.d - before.d).abs() < 1e-9 * before.d.max(1.0));
+        for (name, got, want) in [("phi1", after.phi1, before.phi1), ("phi2", after.phi2, before.phi2)] {
+            let err = angle_difference(got, want).abs();
+            prop_assert!(err < 1e-9, "{name} moved by {err:e} under a rigid rotation of {alpha}");
+        }
+        // theta_c grows clockwise: a counter-clockwise turn by alpha shifts it by -alpha.
+        let shift = angle_difference(after.theta_c, before.theta_c);
+        prop_assert!(
+            angle_difference(shift, -alpha).abs() < 1e-9,
+            "theta_c shifted by {shift}, want {}", -alpha
+        );
+    }
 
     #[test]
     fn robot_to_cluster_to_robot_round_trips(r in robot_pose()) {

@@ -188,7 +188,7 @@ pub enum ControlStatus {
 }
 
 /// What the controller computed at its last update.
-#[derive(Component, Debug, Clone, PartialEq, Default)]
+#[derive(Component, Debug, Clone, PartialEq)]
 pub struct ClusterControlState {
     clock: Option<SampleClock>,
     /// When the controller first ran, the mission's t = 0 (state time), s.
@@ -207,12 +207,39 @@ pub struct ClusterControlState {
     pub proportional: ClusterSpaceVelocity,
     /// The avoidance law's output, when on.
     pub avoidance: Option<ClusterRepulsion>,
-    /// The total cluster-space command.
+    /// The factor in (0, 1] the sum of the P law and avoidance was multiplied by so that
+    /// every robot's wheels stay within their speed limit (1: not scaled).
+    pub command_scale: f64,
+    /// The total cluster-space command: `command_scale * (proportional + avoidance)`.
     pub command: ClusterSpaceVelocity,
-    /// The robot-space velocities from the inverse Jacobian.
+    /// The robot-space velocities from the inverse Jacobian, for `command`.
     pub robot_velocity: RobotSpaceVelocity,
+    /// Controller updates whose command was scaled down (`command_scale < 1`).
+    pub scaled_updates: u64,
     /// The obstacle points each robot saw at this update.
     pub obstacle_points: [Vec<ObstaclePoint>; 2],
+}
+
+impl Default for ClusterControlState {
+    /// Not run yet: no command, scale 1.
+    fn default() -> Self {
+        Self {
+            clock: None,
+            started_at_s: None,
+            updated_at_s: None,
+            updates: 0,
+            status: ControlStatus::Idle,
+            desired: ClusterSpacePose::default(),
+            desired_rate: ClusterSpaceVelocity::default(),
+            proportional: ClusterSpaceVelocity::default(),
+            avoidance: None,
+            command_scale: 1.0,
+            command: ClusterSpaceVelocity::default(),
+            robot_velocity: RobotSpaceVelocity::default(),
+            scaled_updates: 0,
+            obstacle_points: Default::default(),
+        }
+    }
 }
 
 #[cfg(test)]

@@ -9,9 +9,9 @@ use super::{
 };
 use crate::chassis::{Chassis, DriveCommand, DriveKind};
 use crate::math::{
-    ClusterSpaceVelocity, ObstaclePoint, RobotObstacles, RobotSpacePose, RobotSpaceVelocity,
+    BodyVelocity, ClusterSpaceVelocity, ObstaclePoint, RobotObstacles, RobotSpacePose,
     cluster_repulsion, forward_kinematics, holonomic_command, point_offset_command,
-    robot_space_velocity,
+    robot_space_velocity, wheel_speed_headroom,
 };
 use crate::sensors::{CompassReading, GpsFix, SonarReadings, SonarRing, VisionFix};
 use crate::sim::{SampleClock, heading_rad, state_time_s};
@@ -69,14 +69,10 @@ pub fn estimate_clusters(
             .robots
             .map(|robot| robots.get(robot).ok().and_then(measured_pose));
         let pose = match measured {
-            [Some(a), Some(b)] => forward_kinematics(&RobotSpacePose {
-                x1: a.position_m.x,
-                x2: b.position_m.x,
-                y1: a.position_m.y,
-                y2: b.position_m.y,
-                theta1: a.heading_rad,
-                theta2: b.heading_rad,
-            })
+            [Some(a), Some(b)] => forward_kinematics(&RobotSpacePose::from_headings(
+                [a.position_m, b.position_m],
+                [a.heading_rad, b.heading_rad],
+            ))
             .ok(),
             _ => None,
         };
@@ -239,26 +235,51 @@ pub fn run_cluster_controllers(
             state.avoidance =
                 cluster_repulsion(params, Point2::new(measured.xc, measured.yc), &robots_seen).ok();
         }
-        state.command = state.proportional
+        let unscaled = state.proportional
             + state
                 .avoidance
                 .as_ref()
                 .map_or(ClusterSpaceVelocity::default(), |a| a.to_cluster_velocity());
-        state.robot_velocity = robot_space_velocity(&measured, &state.command).unwrap_or_default();
-        state.status = ControlStatus::Tracking;
-        let r_dot: RobotSpaceVelocity = state.robot_velocity;
+        let r_dot = robot_space_velocity(&measured, &unscaled).unwrap_or_default();
+        // The paper's yaw rates are clockwise; a body turns counter-clockwise positive.
+        let [yaw_rate_1, yaw_rate_2] = r_dot.yaw_rates_rad_s();
         let per_robot = [
-            (Vector2::new(r_dot.x1_dot, r_dot.y1_dot), r_dot.theta1_dot),
-            (Vector2::new(r_dot.x2_dot, r_dot.y2_dot), r_dot.theta2_dot),
+            (Vector2::new(r_dot.x1_dot, r_dot.y1_dot), yaw_rate_1),
+            (Vector2::new(r_dot.x2_dot, r_dot.y2_dot), yaw_rate_2),
         ];
+        let mut drives = [BodyVelocity::default(); 2];
+        let mut scale: f64 = 1.0;
         for (i, (velocity, yaw_rate)) in per_robot.into_iter().enumerate() {
             let heading = estimate.robots[i].map_or(0.0, |r| r.heading_rad);
-            if let Ok((chassis, _, _, mut drive)) = robots.get_mut(cluster.robots[i]) {
-                drive.0 = match chassis.0.drive {
+            if let Ok((Chassis(model), ..)) = robots.get(cluster.robots[i]) {
+                drives[i] = match model.drive {
                     DriveKind::Omni => holonomic_command(velocity, yaw_rate, heading),
                     DriveKind::Differential => {
                         point_offset_command(velocity, heading, config.point_offset_m)
                     }
+                };
+                scale = scale.min(wheel_speed_headroom(
+                    &model.wheels,
+                    &drives[i],
+                    model.max_wheel_speed_rad_s,
+                ));
+            }
+        }
+        // Every robot's command is linear in the cluster command: one factor for the
+        // whole command keeps the cluster's shape while the fastest wheel is at its limit.
+        state.command_scale = scale;
+        if scale < 1.0 {
+            state.scaled_updates += 1;
+        }
+        state.command = (unscaled.to_vector() * scale).into();
+        state.robot_velocity = (r_dot.to_vector() * scale).into();
+        state.status = ControlStatus::Tracking;
+        for (robot, drive) in cluster.robots.into_iter().zip(drives) {
+            if let Ok((.., mut command)) = robots.get_mut(robot) {
+                command.0 = BodyVelocity {
+                    forward_m_s: drive.forward_m_s * scale,
+                    lateral_m_s: drive.lateral_m_s * scale,
+                    yaw_rate_rad_s: drive.yaw_rate_rad_s * scale,
                 };
             }
         }

@@ -5,21 +5,92 @@
 //! | repulsion of robot i from obstacle j, eq. (3) | `V_ij = -K_j P_ij / \|P_ij\|^r` | m/s |
 //! | net repulsion of robot i, eq. (4) | `V_i = sum_j V_ij` (optionally capped) | m/s |
 //! | cluster translation, eq. (5) | `V_c = sum_i V_i` | m/s |
-//! | cluster rotation, eq. (5) | `theta_c_dot = -K_w sum_i (P_ci x V_i)_z` | rad/s |
+//! | cluster rotation, normalised ([`AngularLaw::Normalised`]) | `theta_c_dot = -k_w sum_i (P_ci x V_i)_z / \|P_ci\|^2` | rad/s |
+//! | cluster rotation, eq. (5) as printed ([`AngularLaw::PaperMoment`]) | `theta_c_dot = -K_w sum_i (P_ci x V_i)_z` | rad/s |
 //!
 //! `P_ij` runs from robot i to obstacle point j, `P_ci` from the centroid to robot i. The
 //! gain K_j has units m^r/s so that V is in m/s. The cross product's z component is
-//! counter-clockwise positive while theta_c grows clockwise (DESIGN.md §2), hence the minus
-//! sign. As in the paper, the first moment is used as the angular rate; it is in m²/s, so
-//! eq. (5) is not dimensionally consistent and its strength depends on the length unit
-//! the sums are computed in. `K_w` ([`AvoidanceParams::angular_gain_per_m2`], 1/m²) makes
-//! that explicit: 1 is the paper's law computed in metres (the default), and
-//! 1 / 0.0254² = 1550 the same law computed in inches, as on the paper's omniwheel testbed.
+//! counter-clockwise positive while theta_c grows clockwise (`docs/conventions.md`), hence
+//! the minus sign.
+//!
+//! Eq. (5) as printed sums first moments (m²/s) and uses them as a rate, so its strength
+//! depends on the length unit the sums are computed in; [`AngularLaw::PaperMoment`] keeps
+//! it with an explicit gain K_w in 1/m² (1: the law computed in metres; 1 / 0.0254² = 1550:
+//! in inches). [`AngularLaw::Normalised`] divides each robot's moment by its squared arm,
+//! so each robot contributes the angular rate that moves it at its own tangential
+//! repulsion speed; its gain k_w is dimensionless and the same setting behaves the same at
+//! any size and in any unit. For two robots both arms are d, so the two laws agree when
+//! `k_w = K_w d²`.
 
 use nalgebra::{Point2, Vector2};
 
 use super::error::{MathError, MathResult, finite, positive};
 use super::pose::ClusterSpaceVelocity;
+
+/// The optional angular term of eq. (5).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum AngularLaw {
+    /// No angular term: the cluster only translates away (the paper's IV.A and Fig. 6).
+    #[default]
+    Off,
+    /// Each robot's moment divided by its squared arm:
+    /// `theta_c_dot = -k_w sum_i (P_ci x V_i)_z / |P_ci|^2`.
+    Normalised {
+        /// k_w, dimensionless (1: each robot turns the cluster at the rate that moves it
+        /// at its tangential repulsion speed).
+        gain: f64,
+    },
+    /// Eq. (5) as printed, the first moments used as a rate:
+    /// `theta_c_dot = -K_w sum_i (P_ci x V_i)_z`.
+    PaperMoment {
+        /// K_w, 1/m² (1: the paper's law computed in metres; 1550: in inches).
+        gain_per_m2: f64,
+    },
+}
+
+impl AngularLaw {
+    /// The normalised law with k_w = 1, the default for new scenes.
+    pub const NORMALISED: Self = Self::Normalised { gain: 1.0 };
+
+    /// Whether the angular term is applied at all.
+    pub fn is_on(&self) -> bool {
+        !matches!(self, Self::Off)
+    }
+
+    /// Checks the gain, naming the law.
+    pub fn validate(&self) -> MathResult<()> {
+        match *self {
+            Self::Off => Ok(()),
+            Self::Normalised { gain } => {
+                positive("normalised angular gain k_w", gain, true).map(|_| ())
+            }
+            Self::PaperMoment { gain_per_m2 } => {
+                positive("paper moment angular gain K_w (1/m^2)", gain_per_m2, true).map(|_| ())
+            }
+        }
+    }
+
+    /// The theta_c rate, rad/s, clockwise positive, from each robot's arm `P_ci`, m, and
+    /// net repulsion `V_i`, m/s. Under the normalised law a robot closer to the centroid
+    /// than [`COINCIDENT_POINT_M`] has no arm and contributes nothing.
+    pub fn theta_c_rate(&self, arms_and_repulsion: &[(Vector2<f64>, Vector2<f64>)]) -> f64 {
+        let moments_ccw = arms_and_repulsion.iter().map(|(arm, v)| (arm, arm.perp(v)));
+        match *self {
+            Self::Off => 0.0,
+            Self::Normalised { gain } => {
+                let floor = COINCIDENT_POINT_M * COINCIDENT_POINT_M;
+                -gain
+                    * moments_ccw
+                        .filter(|(arm, _)| arm.norm_squared() >= floor)
+                        .map(|(arm, moment)| moment / arm.norm_squared())
+                        .sum::<f64>()
+            }
+            Self::PaperMoment { gain_per_m2 } => {
+                -gain_per_m2 * moments_ccw.map(|(_, moment)| moment).sum::<f64>()
+            }
+        }
+    }
+}
 
 /// Parameters of the avoidance law. [`AvoidanceParams::paper`] gives the paper's defaults.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -28,10 +99,8 @@ pub struct AvoidanceParams {
     pub gain: f64,
     /// Field exponent r of eq. (3); r >= 1 (1: constant magnitude, 2: magnitude K/|P|).
     pub exponent: f64,
-    /// Whether the optional angular term of eq. (5) is applied.
-    pub angular: bool,
-    /// Scale K_w of the angular term, 1/m² (1: the paper's law computed in metres).
-    pub angular_gain_per_m2: f64,
+    /// The optional angular term of eq. (5), and its law.
+    pub angular: AngularLaw,
     /// Obstacle points farther than this from a robot, m, are ignored; `None` is the
     /// paper's field extending to infinity.
     pub detection_radius_m: Option<f64>,
@@ -45,18 +114,20 @@ pub struct AvoidanceParams {
 /// Obstacle points closer to a robot than this, m, have no defined direction and are skipped.
 pub const COINCIDENT_POINT_M: f64 = 1e-12;
 
+/// The default guard for |P| -> 0, m ([`AvoidanceParams::min_distance_m`]).
+pub const DEFAULT_MIN_DISTANCE_M: f64 = 1e-3;
+
 impl AvoidanceParams {
-    /// The paper's law: field to infinity, no cap, with the given K and r, and a 1 mm
-    /// distance guard.
-    pub fn paper(gain: f64, exponent: f64, angular: bool) -> Self {
+    /// The paper's law: field to infinity, no cap, with the given K, r and angular law,
+    /// and a [`DEFAULT_MIN_DISTANCE_M`] distance guard.
+    pub fn paper(gain: f64, exponent: f64, angular: AngularLaw) -> Self {
         Self {
             gain,
             exponent,
             angular,
-            angular_gain_per_m2: 1.0,
             detection_radius_m: None,
             max_robot_repulsion_m_s: None,
-            min_distance_m: 1e-3,
+            min_distance_m: DEFAULT_MIN_DISTANCE_M,
         }
     }
 
@@ -64,11 +135,7 @@ impl AvoidanceParams {
     pub fn validate(&self) -> MathResult<()> {
         positive("avoidance gain K", self.gain, true)?;
         finite("avoidance exponent r", self.exponent)?;
-        positive(
-            "avoidance angular gain K_w (1/m^2)",
-            self.angular_gain_per_m2,
-            true,
-        )?;
+        self.angular.validate()?;
         if self.exponent < 1.0 {
             return Err(MathError::ExponentBelowOne { r: self.exponent });
         }
@@ -119,8 +186,8 @@ pub struct ClusterRepulsion {
     pub robot_repulsion_m_s: Vec<Vector2<f64>>,
     /// Cluster translational repulsion, eq. (5) top, m/s.
     pub translation_m_s: Vector2<f64>,
-    /// Cluster angular repulsion, eq. (5) bottom, as a theta_c rate (clockwise positive),
-    /// rad/s; zero when the angular term is off.
+    /// Cluster angular repulsion, eq. (5) bottom under the chosen [`AngularLaw`], as a
+    /// theta_c rate (clockwise positive), rad/s; zero when the angular term is off.
     pub theta_c_rate_rad_s: f64,
 }
 
@@ -197,21 +264,17 @@ pub fn cluster_repulsion(
     params.validate()?;
     finite_point("cluster centroid", &centroid)?;
     let mut translation = Vector2::zeros();
-    let mut first_moment_ccw = 0.0;
     let mut robot_repulsion_m_s = Vec::with_capacity(robots.len());
+    let mut arms_and_repulsion = Vec::with_capacity(robots.len());
     for robot in robots {
         let v = robot_repulsion(params, robot.position, robot.obstacles)?;
         translation += v;
-        first_moment_ccw += (robot.position - centroid).perp(&v);
+        arms_and_repulsion.push((robot.position - centroid, v));
         robot_repulsion_m_s.push(v);
     }
     Ok(ClusterRepulsion {
         robot_repulsion_m_s,
         translation_m_s: translation,
-        theta_c_rate_rad_s: if params.angular {
-            -params.angular_gain_per_m2 * first_moment_ccw
-        } else {
-            0.0
-        },
+        theta_c_rate_rad_s: params.angular.theta_c_rate(&arms_and_repulsion),
     })
 }

@@ -1,4 +1,7 @@
-//! Position and velocity kinematics of the two-robot cluster (paper appendix, DESIGN.md §2).
+//! Position and velocity kinematics of the two-robot cluster (paper appendix), in the
+//! conventions of `docs/conventions.md`: theta_c, theta_i and phi_i all grow clockwise, so
+//! `phi_i = theta_i - theta_c` is robot i's yaw in the cluster frame and a rigid rotation
+//! of the pair leaves it unchanged.
 
 use nalgebra::Matrix6;
 
@@ -12,8 +15,9 @@ pub const MIN_HALF_SEPARATION_M: f64 = 1e-9;
 
 /// Forward position kinematics: C from R, as in the appendix.
 ///
-/// `theta_c = atan2(x1 - x2, y1 - y2)` (from +y, clockwise positive); angles are wrapped
-/// to (-pi, pi]. At d = 0 the position kinematics stay defined (theta_c = 0 by atan2's
+/// `theta_c = atan2(x1 - x2, y1 - y2)` (from +y, clockwise positive) and
+/// `phi_i = theta_i - theta_c` (the paper's clockwise yaws: `-(psi_i + theta_c)` for a
+/// heading psi_i counter-clockwise from +x); angles are wrapped to (-pi, pi]. At d = 0 the position kinematics stay defined (theta_c = 0 by atan2's
 /// convention) but the Jacobian does not: see [`forward_jacobian`].
 ///
 /// ```
@@ -163,17 +167,27 @@ mod tests {
     }
 
     #[test]
-    fn phi_is_heading_relative_to_the_cluster() {
-        let r = RobotSpacePose {
-            x1: 1.0,
-            x2: -1.0,
-            theta1: 0.0,
-            theta2: PI,
-            ..Default::default()
-        };
-        let c = forward_kinematics(&r).unwrap();
-        assert!((c.phi1 + FRAC_PI_2).abs() < 1e-15);
-        assert!((c.phi2 - FRAC_PI_2).abs() < 1e-15);
+    fn phi_is_the_robots_yaw_in_the_cluster_frame() {
+        // Robot 1 right of robot 2: theta_c = +90 deg. phi = 0 faces the cluster's
+        // "forward", 90 deg clockwise of the line from robot 2 to robot 1: here -y.
+        let positions = [
+            nalgebra::Point2::new(1.0, 0.0),
+            nalgebra::Point2::new(-1.0, 0.0),
+        ];
+        let facing_down = RobotSpacePose::from_headings(positions, [-FRAC_PI_2, -FRAC_PI_2]);
+        let c = forward_kinematics(&facing_down).unwrap();
+        assert!(c.phi1.abs() < 1e-15 && c.phi2.abs() < 1e-15, "{c:?}");
+        // Facing +x (along robot 2 -> robot 1) is a quarter turn counter-clockwise of that:
+        // phi = -90 deg in the paper's clockwise sense; facing -x is +90 deg.
+        let apart = RobotSpacePose::from_headings(positions, [0.0, PI]);
+        let c = forward_kinematics(&apart).unwrap();
+        assert!((c.phi1 + FRAC_PI_2).abs() < 1e-15, "{c:?}");
+        assert!((c.phi2 - FRAC_PI_2).abs() < 1e-15, "{c:?}");
+        let back = inverse_kinematics(&c).unwrap().headings_rad();
+        assert!(
+            back[0].abs() < 1e-15 && (back[1] - PI).abs() < 1e-15,
+            "{back:?}"
+        );
     }
 
     #[test]

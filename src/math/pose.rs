@@ -1,8 +1,14 @@
 //! Robot-space and cluster-space poses and velocities of a two-robot cluster (paper eqs. 1, 2).
+//!
+//! Angles follow the paper: theta_c, the robot yaws theta_i and the relative yaws phi_i all
+//! grow CLOCKWISE in the world frame {G} (x right, y up). Bevy and Rapier measure a body's
+//! heading psi counter-clockwise from +x; [`theta_from_heading`] and [`heading_from_theta`]
+//! convert (`theta_i = -psi_i`), and [`RobotSpacePose::from_headings`] builds R from
+//! positions and headings.
 
-use nalgebra::Vector6;
+use nalgebra::{Point2, Vector6};
 
-use super::angle::angle_difference;
+use super::angle::{angle_difference, wrap_angle};
 use super::error::{MathResult, finite};
 
 /// Defines a six-component state type with named fields, its nalgebra vector form and a
@@ -64,9 +70,10 @@ six_component_state! {
         y1,
         /// Robot 2 position y, m.
         y2,
-        /// Robot 1 heading, rad, counter-clockwise from +x.
+        /// Robot 1 yaw theta_1, rad, clockwise positive (theta_c's sense): minus its
+        /// heading counter-clockwise from +x ([`theta_from_heading`]).
         theta1,
-        /// Robot 2 heading, rad, counter-clockwise from +x.
+        /// Robot 2 yaw theta_2, rad, clockwise positive: minus its heading.
         theta2,
     }
 }
@@ -85,9 +92,11 @@ six_component_state! {
         d,
         /// Cluster heading, rad, from +y, clockwise positive.
         theta_c,
-        /// Robot 1 yaw relative to the cluster, rad (`theta1 - theta_c`).
+        /// Robot 1 yaw in the cluster frame, rad, clockwise positive:
+        /// `theta1 - theta_c = -(psi1 + theta_c)` with psi1 its heading counter-clockwise
+        /// from +x. A rigid rotation of the pair leaves it unchanged.
         phi1,
-        /// Robot 2 yaw relative to the cluster, rad (`theta2 - theta_c`).
+        /// Robot 2 yaw in the cluster frame, rad: `theta2 - theta_c = -(psi2 + theta_c)`.
         phi2,
     }
 }
@@ -103,9 +112,10 @@ six_component_state! {
         y1_dot,
         /// Robot 2 velocity y, m/s.
         y2_dot,
-        /// Robot 1 yaw rate, rad/s, counter-clockwise positive.
+        /// Robot 1 yaw rate theta_1_dot, rad/s, clockwise positive (minus the body's
+        /// counter-clockwise yaw rate).
         theta1_dot,
-        /// Robot 2 yaw rate, rad/s, counter-clockwise positive.
+        /// Robot 2 yaw rate theta_2_dot, rad/s, clockwise positive.
         theta2_dot,
     }
 }
@@ -125,6 +135,51 @@ six_component_state! {
         phi1_dot,
         /// Rate of robot 2's relative yaw, rad/s.
         phi2_dot,
+    }
+}
+
+/// The paper's robot yaw theta_i, rad, clockwise positive, of a body whose heading is
+/// `heading_rad` counter-clockwise from +x (as Bevy and Rapier measure it):
+/// `theta_i = -psi_i`, wrapped to (-pi, pi].
+pub fn theta_from_heading(heading_rad: f64) -> f64 {
+    wrap_angle(-heading_rad)
+}
+
+/// The heading, rad, counter-clockwise from +x, of a robot whose paper yaw is `theta_rad`
+/// (clockwise positive): `psi_i = -theta_i`, wrapped to (-pi, pi].
+pub fn heading_from_theta(theta_rad: f64) -> f64 {
+    wrap_angle(-theta_rad)
+}
+
+impl RobotSpacePose {
+    /// R from each robot's position, m, and heading, rad, counter-clockwise from +x (Bevy's
+    /// and Rapier's sense); the headings become the paper's clockwise yaws.
+    pub fn from_headings(positions_m: [Point2<f64>; 2], headings_rad: [f64; 2]) -> Self {
+        let [p1, p2] = positions_m;
+        Self {
+            x1: p1.x,
+            x2: p2.x,
+            y1: p1.y,
+            y2: p2.y,
+            theta1: theta_from_heading(headings_rad[0]),
+            theta2: theta_from_heading(headings_rad[1]),
+        }
+    }
+
+    /// Each robot's heading, rad, counter-clockwise from +x: `[-theta1, -theta2]`.
+    pub fn headings_rad(&self) -> [f64; 2] {
+        [
+            heading_from_theta(self.theta1),
+            heading_from_theta(self.theta2),
+        ]
+    }
+}
+
+impl RobotSpaceVelocity {
+    /// Each robot's yaw rate, rad/s, counter-clockwise positive (a body's angular
+    /// velocity in Bevy and Rapier): `[-theta1_dot, -theta2_dot]`.
+    pub fn yaw_rates_rad_s(&self) -> [f64; 2] {
+        [-self.theta1_dot, -self.theta2_dot]
     }
 }
 
@@ -177,6 +232,27 @@ mod tests {
         };
         let message = c.check_finite().unwrap_err().to_string();
         assert!(message.contains("cluster-space pose field d"), "{message}");
+    }
+
+    #[test]
+    fn headings_and_paper_yaws_have_opposite_senses() {
+        use std::f64::consts::{FRAC_PI_2, PI};
+        assert_eq!(theta_from_heading(FRAC_PI_2), -FRAC_PI_2);
+        assert_eq!(heading_from_theta(theta_from_heading(0.3)), 0.3);
+        assert_eq!(theta_from_heading(-PI), PI, "wrapped to (-pi, pi]");
+        let r = RobotSpacePose::from_headings(
+            [Point2::new(1.0, 2.0), Point2::new(-1.0, 0.5)],
+            [0.25, -1.0],
+        );
+        assert_eq!((r.x1, r.y1, r.x2, r.y2), (1.0, 2.0, -1.0, 0.5));
+        assert_eq!((r.theta1, r.theta2), (-0.25, 1.0));
+        assert_eq!(r.headings_rad(), [0.25, -1.0]);
+        let v = RobotSpaceVelocity {
+            theta1_dot: 0.5,
+            theta2_dot: -0.1,
+            ..Default::default()
+        };
+        assert_eq!(v.yaw_rates_rad_s(), [-0.5, 0.1]);
     }
 
     #[test]

@@ -121,6 +121,15 @@ pub struct BodyVelocity {
     pub yaw_rate_rad_s: f64,
 }
 
+/// The spin, rad/s, at which `wheel` rolls without slip under the body velocity `command`:
+/// `w = (e . v + omega (r x e)) / R`.
+fn no_slip_spin_rad_s(wheel: &Wheel, command: &BodyVelocity) -> f64 {
+    let v = Vector2::new(command.forward_m_s, command.lateral_m_s);
+    let ground_speed = wheel.rolling_direction.dot(&v)
+        + command.yaw_rate_rad_s * wheel.position_m.perp(&wheel.rolling_direction);
+    ground_speed / wheel.radius_m
+}
+
 /// Inverse wheel kinematics: the spin of each wheel, rad/s, that rolls without slip for
 /// the body velocity `command`: `w_i = (e_i . v + omega (r_i x e_i)) / R_i`.
 ///
@@ -132,17 +141,32 @@ pub fn wheel_speed_targets(
     speed_limit_rad_s: f64,
     targets: &mut Vec<f64>,
 ) {
-    let v = Vector2::new(command.forward_m_s, command.lateral_m_s);
     targets.clear();
-    targets.extend(wheels.iter().map(|w| {
-        let ground_speed = w.rolling_direction.dot(&v)
-            + command.yaw_rate_rad_s * w.position_m.perp(&w.rolling_direction);
-        ground_speed / w.radius_m
-    }));
+    targets.extend(wheels.iter().map(|w| no_slip_spin_rad_s(w, command)));
     let fastest = targets.iter().fold(0.0f64, |m, t| m.max(t.abs()));
     if fastest > speed_limit_rad_s {
         let scale = speed_limit_rad_s / fastest;
         targets.iter_mut().for_each(|t| *t *= scale);
+    }
+}
+
+/// The factor in (0, 1] by which `command` must be multiplied so that no wheel's no-slip
+/// spin exceeds `speed_limit_rad_s`: 1 when the command is already within the limit.
+///
+/// Wheel spins are linear in the command, so the scaled command just reaches the limit.
+pub fn wheel_speed_headroom(
+    wheels: &[Wheel],
+    command: &BodyVelocity,
+    speed_limit_rad_s: f64,
+) -> f64 {
+    let fastest = wheels
+        .iter()
+        .map(|w| no_slip_spin_rad_s(w, command).abs())
+        .fold(0.0f64, f64::max);
+    if fastest > speed_limit_rad_s {
+        speed_limit_rad_s / fastest
+    } else {
+        1.0
     }
 }
 
@@ -250,6 +274,29 @@ mod tests {
         assert!(
             (t[0] / t[1] - 16.0 / 24.0).abs() < 1e-12,
             "ratio kept: {t:?}"
+        );
+    }
+
+    #[test]
+    fn headroom_is_the_factor_that_brings_the_fastest_wheel_to_the_limit() {
+        let wheels = [wheel(0.0, 0.1, 0.0), wheel(0.0, -0.1, 0.0)];
+        let cmd = BodyVelocity {
+            forward_m_s: 1.0,
+            yaw_rate_rad_s: 2.0,
+            ..Default::default()
+        };
+        // Fastest wheel: (1.0 + 0.2) / 0.05 = 24 rad/s.
+        assert!((wheel_speed_headroom(&wheels, &cmd, 12.0) - 0.5).abs() < 1e-12);
+        assert_eq!(wheel_speed_headroom(&wheels, &cmd, 30.0), 1.0);
+        let reverse = BodyVelocity {
+            forward_m_s: -1.0,
+            yaw_rate_rad_s: -2.0,
+            ..Default::default()
+        };
+        assert!((wheel_speed_headroom(&wheels, &reverse, 12.0) - 0.5).abs() < 1e-12);
+        assert_eq!(
+            wheel_speed_headroom(&wheels, &BodyVelocity::default(), 12.0),
+            1.0
         );
     }
 

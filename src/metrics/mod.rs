@@ -8,6 +8,7 @@
 //! | theta_c error | true theta_c minus the reference's, the short way round |
 //! | separation error | true 2d minus the reference's 2d |
 //! | path length | length of the centroid's path |
+//! | saturated fraction | share of controller updates whose command was scaled to the wheels' limits |
 //!
 //! The reference is the mission's C_des at the current time (the pilot's integrated pose
 //! for piloted runs). [`RunSeries`] keeps a time series at `series_rate_hz` for CSV files
@@ -53,6 +54,10 @@ pub struct RunMetrics {
     pub final_centroid_m: [f64; 2],
     /// Length of the centroid's path, m.
     pub path_length_m: f64,
+    /// Controller updates so far.
+    pub controller_updates: u64,
+    /// Controller updates whose command was scaled down to the robots' wheel-speed limits.
+    pub scaled_updates: u64,
 }
 
 impl Default for RunMetrics {
@@ -70,6 +75,8 @@ impl Default for RunMetrics {
             final_separation_error_m: 0.0,
             final_centroid_m: [0.0, 0.0],
             path_length_m: 0.0,
+            controller_updates: 0,
+            scaled_updates: 0,
         }
     }
 }
@@ -83,6 +90,12 @@ impl RunMetrics {
     /// RMS of the separation error over the run, m.
     pub fn rms_separation_error_m(&self) -> f64 {
         (self.sum_sq_separation_error / self.steps.max(1) as f64).sqrt()
+    }
+
+    /// The fraction of controller updates whose command was scaled down so that every
+    /// robot's wheels stay within their speed limit (0 before the first update).
+    pub fn saturated_fraction(&self) -> f64 {
+        self.scaled_updates as f64 / self.controller_updates.max(1) as f64
     }
 }
 
@@ -103,8 +116,10 @@ pub struct SeriesRow {
     pub proportional: ClusterSpaceVelocity,
     /// The avoidance law's cluster velocity (zero when off).
     pub avoidance: ClusterSpaceVelocity,
-    /// The total cluster-space command.
+    /// The total cluster-space command, after scaling to the wheels' limits.
     pub command: ClusterSpaceVelocity,
+    /// The factor the command was scaled by (1: not scaled).
+    pub command_scale: f64,
     /// Smallest robot-obstacle distance at this sample, m.
     pub clearance_m: f64,
 }
@@ -190,14 +205,13 @@ pub fn record_run(
     let Ok([(t1, _), (t2, _)]) = bodies.get_many(cluster.robots) else {
         return;
     };
-    let true_robots = RobotSpacePose {
-        x1: f64::from(t1.translation.x),
-        x2: f64::from(t2.translation.x),
-        y1: f64::from(t1.translation.y),
-        y2: f64::from(t2.translation.y),
-        theta1: heading_rad(t1),
-        theta2: heading_rad(t2),
+    let position = |t: &Transform| {
+        nalgebra::Point2::new(f64::from(t.translation.x), f64::from(t.translation.y))
     };
+    let true_robots = RobotSpacePose::from_headings(
+        [position(t1), position(t2)],
+        [heading_rad(t1), heading_rad(t2)],
+    );
     let Ok(true_cluster) = forward_kinematics(&true_robots) else {
         return;
     };
@@ -237,6 +251,8 @@ pub fn record_run(
     m.final_theta_c_error_rad = theta_error;
     m.final_separation_error_m = separation_error;
     m.final_centroid_m = [true_cluster.xc, true_cluster.yc];
+    m.controller_updates = state.updates;
+    m.scaled_updates = state.scaled_updates;
 
     let rate = series.series_rate_hz;
     if series
@@ -256,6 +272,7 @@ pub fn record_run(
                 .as_ref()
                 .map_or(ClusterSpaceVelocity::default(), |a| a.to_cluster_velocity()),
             command: state.command,
+            command_scale: state.command_scale,
             clearance_m: clearance,
         });
     }

@@ -10,6 +10,7 @@ use super::{Overlays, Playback, SceneFileState, ViewedScene};
 use crate::control::{
     Cluster, ClusterControlState, ClusterReference, PilotInput, PilotSettings, PilotSticks,
 };
+use crate::math::{AngularLaw, AvoidanceParams};
 use crate::metrics::{RunMetrics, RunSeries};
 use crate::scene::SceneEditor;
 use crate::sensors::{Compass, GpsReceiver, OverheadTracker, SonarRing};
@@ -504,24 +505,19 @@ pub fn side_panel(
                             ui.checkbox(&mut on, "on");
                             if on && controller.avoidance.is_none() {
                                 controller.avoidance =
-                                    Some(crate::math::AvoidanceParams::paper(0.002, 2.0, false));
+                                    Some(AvoidanceParams::paper(0.002, 2.0, AngularLaw::Off));
                             }
                             if !on {
                                 controller.avoidance = None;
                             }
                             if let Some(a) = &mut controller.avoidance {
-                                ui.checkbox(&mut a.angular, "angular term");
+                                angular_law_picker(ui, &mut a.angular);
                                 ui.add(
                                     egui::Slider::new(&mut a.gain, 0.0..=0.5)
                                         .logarithmic(true)
                                         .text("K"),
                                 );
                                 ui.add(egui::Slider::new(&mut a.exponent, 1.0..=3.0).text("r"));
-                                ui.add(
-                                    egui::Slider::new(&mut a.angular_gain_per_m2, 0.0..=2000.0)
-                                        .logarithmic(true)
-                                        .text("K_w (1/m²)"),
-                                );
                                 let mut limited = a.detection_radius_m.is_some();
                                 ui.checkbox(&mut limited, "detection radius");
                                 if limited {
@@ -620,4 +616,45 @@ pub fn side_panel(
             });
         });
     Ok(())
+}
+
+/// The angular term's law (off, normalised, the paper's moment law) and its gain.
+fn angular_law_picker(ui: &mut egui::Ui, law: &mut AngularLaw) {
+    let choices = [
+        ("off", AngularLaw::Off),
+        ("normalised", AngularLaw::NORMALISED),
+        ("paper moment", AngularLaw::PaperMoment { gain_per_m2: 1.0 }),
+    ];
+    let kind = std::mem::discriminant(law);
+    let current = choices
+        .iter()
+        .find(|(_, c)| std::mem::discriminant(c) == kind)
+        .map_or("off", |(name, _)| name);
+    egui::ComboBox::from_label("angular term")
+        .selected_text(current)
+        .show_ui(ui, |ui| {
+            for (name, choice) in choices {
+                let selected = std::mem::discriminant(&choice) == kind;
+                if ui.selectable_label(selected, name).clicked() && !selected {
+                    *law = choice;
+                }
+            }
+        });
+    match law {
+        AngularLaw::Off => {}
+        AngularLaw::Normalised { gain } => {
+            ui.add(
+                egui::Slider::new(gain, 0.0..=20.0)
+                    .logarithmic(true)
+                    .text("k_w"),
+            );
+        }
+        AngularLaw::PaperMoment { gain_per_m2 } => {
+            ui.add(
+                egui::Slider::new(gain_per_m2, 0.0..=2000.0)
+                    .logarithmic(true)
+                    .text("K_w (1/m²)"),
+            );
+        }
+    }
 }

@@ -82,6 +82,9 @@ pub struct ClusterReport {
     pub final_centroid: [f64; 2],
     /// Length of the centroid's path, m.
     pub path_length_m: f64,
+    /// Fraction of controller updates whose command was scaled down, as one factor for the
+    /// whole cluster command, so that every robot's wheels stay within their speed limit.
+    pub saturated_fraction: f64,
 }
 
 /// What a run did: the JSON report's content (keys documented in README.md).
@@ -213,6 +216,7 @@ pub fn report_of(scene: &Scene, metrics: &RunMetrics, wall_time_s: f64) -> RunRe
             final_separation_error_m: metrics.final_separation_error_m,
             final_centroid: metrics.final_centroid_m,
             path_length_m: metrics.path_length_m,
+            saturated_fraction: metrics.saturated_fraction(),
         },
         expectations: Vec::new(),
     };

@@ -59,6 +59,10 @@ pub fn summary_rows(report: &RunReport) -> Vec<(&'static str, String)> {
             format!("({:.3}, {:.3}) m", c.final_centroid[0], c.final_centroid[1]),
         ),
         ("centroid path length", format!("{:.3} m", c.path_length_m)),
+        (
+            "commands scaled to the wheels",
+            format!("{:.1} % of updates", 100.0 * c.saturated_fraction),
+        ),
     ]
 }
 
@@ -98,7 +102,7 @@ meas_xc_m,meas_yc_m,meas_d_m,meas_theta_c_rad,meas_phi1_rad,meas_phi2_rad,\
 des_xc_m,des_yc_m,des_d_m,des_theta_c_rad,des_phi1_rad,des_phi2_rad,\
 cmd_xc_dot_m_s,cmd_yc_dot_m_s,cmd_d_dot_m_s,cmd_theta_c_dot_rad_s,cmd_phi1_dot_rad_s,cmd_phi2_dot_rad_s,\
 p_xc_dot_m_s,p_yc_dot_m_s,p_d_dot_m_s,p_theta_c_dot_rad_s,\
-avoid_xc_dot_m_s,avoid_yc_dot_m_s,avoid_theta_c_dot_rad_s,clearance_m";
+avoid_xc_dot_m_s,avoid_yc_dot_m_s,avoid_theta_c_dot_rad_s,command_scale,clearance_m";
 
 /// Writes the time series to `dir/timeseries.csv` and returns its path. Measured values
 /// are empty while the controller has no estimate.
@@ -130,6 +134,7 @@ pub fn write_csv(dir: &Path, series: &[SeriesRow]) -> std::io::Result<PathBuf> {
             Some(row.avoidance.xc_dot),
             Some(row.avoidance.yc_dot),
             Some(row.avoidance.theta_c_dot),
+            Some(row.command_scale),
             Some(row.clearance_m).filter(|c| c.is_finite()),
         ]);
         let line: Vec<String> = cells

@@ -15,12 +15,8 @@ fn default_exponent() -> f64 {
     1.0
 }
 
-fn default_angular_gain() -> f64 {
-    1.0
-}
-
 fn default_min_distance_m() -> f64 {
-    1e-3
+    crate::math::DEFAULT_MIN_DISTANCE_M
 }
 
 fn default_point_offset_m() -> f64 {
@@ -323,6 +319,25 @@ pub struct ControllerSpec {
     pub point_offset_m: f64,
 }
 
+/// The angular term of eq. (5) ([`crate::math::AngularLaw`]).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(rename = "Angular", deny_unknown_fields)]
+pub enum AngularSpec {
+    /// No angular term: translation only.
+    #[default]
+    Off,
+    /// Each robot's moment over its squared arm, with a dimensionless gain k_w.
+    Normalised {
+        /// k_w, dimensionless (1 moves each robot at its tangential repulsion speed).
+        gain: f64,
+    },
+    /// Eq. (5) as printed (first moments used as a rate), with a gain K_w in 1/m².
+    PaperMoment {
+        /// K_w, 1/m² (1: the law computed in metres; 1550: in inches).
+        gain_per_m2: f64,
+    },
+}
+
 /// The avoidance law (eqs. 3 to 5).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(rename = "Avoidance", deny_unknown_fields)]
@@ -336,12 +351,9 @@ pub struct AvoidanceSpec {
     /// Exponent r >= 1.
     #[serde(default = "default_exponent")]
     pub exponent: f64,
-    /// Whether the angular term of eq. (5) is on.
+    /// The angular term of eq. (5): off, normalised, or the paper's moment law.
     #[serde(default)]
-    pub angular: bool,
-    /// Scale of the angular term, 1/m² (1: the paper's law in metres; 1550: in inches).
-    #[serde(default = "default_angular_gain")]
-    pub angular_gain: f64,
+    pub angular: AngularSpec,
     /// Obstacle points farther than this are ignored, m (absent: the paper's unlimited
     /// field).
     #[serde(default)]
@@ -360,8 +372,7 @@ impl Default for AvoidanceSpec {
             enabled: false,
             gain: 0.0,
             exponent: default_exponent(),
-            angular: false,
-            angular_gain: default_angular_gain(),
+            angular: AngularSpec::Off,
             detection_radius_m: None,
             max_speed_m_s: None,
             min_distance_m: default_min_distance_m(),

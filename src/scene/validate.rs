@@ -11,9 +11,9 @@ use super::{Scene, SceneError, SceneErrors, SceneObstacle, SceneRobot};
 use crate::chassis::{ChassisModel, Floor, Footprint, PRESET_NAMES, preset};
 use crate::control::{ClusterControllerConfig, ClusterReference, ObstacleSensing, PoseSensing};
 use crate::math::{
-    AvoidanceParams, ClusterController, ClusterSpacePose, ClusterSpaceVelocity, MathResult,
-    Mission, PlacedShape, ProportionalGains, RateLimits, RobotSpacePose, Shape, Waypoint,
-    forward_kinematics, inverse_kinematics,
+    AngularLaw, AvoidanceParams, ClusterController, ClusterSpacePose, ClusterSpaceVelocity,
+    MathResult, Mission, PlacedShape, ProportionalGains, RateLimits, RobotSpacePose, Shape,
+    Waypoint, forward_kinematics, inverse_kinematics,
 };
 use crate::sensors::{Compass, GpsCommonError, GpsReceiver, OverheadTracker, SonarRing};
 
@@ -499,14 +499,10 @@ pub(super) fn check(file: SceneFile, source: &str, origin: &str) -> Result<Scene
     let cluster_known = c.errors.is_empty();
     let start = if cluster_known {
         let [a, b] = cluster_robots.map(|i| &robots[i]);
-        forward_kinematics(&RobotSpacePose {
-            x1: a.position_m.0,
-            x2: b.position_m.0,
-            y1: a.position_m.1,
-            y2: b.position_m.1,
-            theta1: a.heading_rad,
-            theta2: b.heading_rad,
-        })
+        forward_kinematics(&RobotSpacePose::from_headings(
+            [a.position_m, b.position_m].map(|(x, y)| Point2::new(x, y)),
+            [a.heading_rad, b.heading_rad],
+        ))
         .ok()
     } else {
         None
@@ -653,18 +649,34 @@ pub(super) fn check(file: SceneFile, source: &str, origin: &str) -> Result<Scene
     )));
     let a = &file.avoidance;
     let avoidance_path = root().field("avoidance");
+    let angular = match a.angular {
+        AngularSpec::Off => AngularLaw::Off,
+        AngularSpec::Normalised { gain } => AngularLaw::Normalised { gain },
+        AngularSpec::PaperMoment { gain_per_m2 } => AngularLaw::PaperMoment { gain_per_m2 },
+    };
     let params = AvoidanceParams {
         gain: a.gain,
         exponent: a.exponent,
-        angular: a.angular,
-        angular_gain_per_m2: a.angular_gain,
+        angular,
         detection_radius_m: a.detection_radius_m,
         max_robot_repulsion_m_s: a.max_speed_m_s,
         min_distance_m: a.min_distance_m,
     };
     if a.enabled {
         c.positive(&avoidance_path.field("gain"), a.gain, true);
-        c.positive(&avoidance_path.field("angular_gain"), a.angular_gain, true);
+        match a.angular {
+            AngularSpec::Off => {}
+            AngularSpec::Normalised { gain } => {
+                c.positive(&avoidance_path.field("angular").field("gain"), gain, true);
+            }
+            AngularSpec::PaperMoment { gain_per_m2 } => {
+                c.positive(
+                    &avoidance_path.field("angular").field("gain_per_m2"),
+                    gain_per_m2,
+                    true,
+                );
+            }
+        }
         if a.exponent.is_nan() || a.exponent < 1.0 {
             c.fail(
                 &avoidance_path.field("exponent"),
