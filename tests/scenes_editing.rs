@@ -80,7 +80,7 @@ fn an_edited_scene_saves_to_a_file_that_check_and_run_accept() {
         "omni1",
         PoseSpec {
             x: 0.7,
-            y: 2.47015,
+            y: 2.67015,
             heading_deg: 5.0
         }
     ));

@@ -4,7 +4,7 @@
 //! pose, editing waypoints, undo, and a saved edit that `run` replays.
 #![cfg(feature = "sim")]
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use clusterspace::control::ClusterReference;
 use clusterspace::math::Mission;
@@ -14,15 +14,12 @@ use clusterspace::scene::{
 };
 use nalgebra::Point2;
 
-fn scenes_dir() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes")
-}
-
-/// An editor on the paper's IV.B rotational scene: a 4.572 m square room, posts of
-/// 5 cm radius at (2.0, 2.766) and (2.15, 1.766), omnibots (radius 0.15 m) at
-/// (0.6, 2.47015) and (0.6, 2.10185).
+/// An editor on `tests/fixtures/editor_room.ron`: a 4.572 m square room, posts of 5 cm
+/// radius at (2.0, 2.766) and (2.15, 1.766), omnibots (radius 0.15 m) at (0.6, 2.47015)
+/// and (0.6, 2.10185).
 fn editor() -> SceneEditor {
-    let scene = load_scene(&scenes_dir().join("paper_iv_b_rotational.ron")).unwrap();
+    let fixture = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/editor_room.ron");
+    let scene = load_scene(&fixture).unwrap();
     let mut editor = SceneEditor::new(scene, "edited.ron");
     editor.set_pick_radius(0.02);
     editor

@@ -1,6 +1,6 @@
 //! Tests for the overhead vision tracker, GPS and compass: noise statistics over 10,000
-//! samples, the camera footprint, latency, stale marking, the shared GPS bias, and seeded,
-//! independent noise.
+//! samples, the camera footprint, latency (of all three), stale marking, the shared GPS
+//! bias, and seeded, independent noise.
 #![cfg(feature = "sim")]
 
 mod common;
@@ -261,6 +261,79 @@ fn latency_delays_measurements_and_old_ones_are_marked_stale() {
     // By now the robot has left the footprint (x > 5 m): its last fix is stale.
     assert!(pose(&app, robot).0 > 5.0);
     assert!(app.world().get::<VisionFix>(robot).unwrap().stale);
+}
+
+#[test]
+fn gps_fixes_and_compass_readings_arrive_after_their_latency() {
+    let mut app = sensor_app();
+    app.insert_resource(GpsCommonError {
+        enabled: false,
+        ..Default::default()
+    });
+    let gps = GpsReceiver {
+        rate_hz: 4.0,
+        sigma_m: 0.0,
+        ..Default::default()
+    };
+    let compass = Compass {
+        sigma_rad: 0.0,
+        ..Default::default()
+    };
+    assert!(
+        (gps.latency_s - 0.325).abs() < 1e-12 && compass.latency_s == 0.1,
+        "the receivers' defaults: {} s, {} s",
+        gps.latency_s,
+        compass.latency_s
+    );
+    let robot = spawn_robot(&mut app, amigobot(), 0.0, 0.0, 0.0);
+    app.world_mut().entity_mut(robot).insert((gps, compass));
+    // Driving and turning, so that a stale reading differs from the truth.
+    command(&mut app, robot, 0.5, 0.0, 0.4);
+    let mut truth: Vec<(f64, (f64, f64, f64))> = Vec::new();
+    let (mut gps_checked, mut compass_checked) = (0, 0);
+    for _ in 0..ticks(6.0) {
+        let now = app.world().resource::<Time<Fixed>>().elapsed_secs_f64();
+        truth.push((now, pose(&app, robot)));
+        step(&mut app, 1);
+        let at = |t: f64| {
+            truth
+                .iter()
+                .find(|(at, _)| (at - t).abs() < 1e-9)
+                .expect("measurement times are ticks")
+                .1
+        };
+        if let Some(fix) = app.world().get::<GpsFix>(robot).unwrap().latest {
+            let age = now - fix.time_s;
+            assert!(
+                age >= gps.latency_s - 1e-9 && age < gps.latency_s + 1.0 / gps.rate_hz + 1e-9,
+                "a GPS fix {age} s old at {now}"
+            );
+            let (x, y, _) = at(fix.time_s);
+            assert!((f64::from(fix.position_m.x) - x).abs() < 1e-5);
+            assert!((f64::from(fix.position_m.y) - y).abs() < 1e-5);
+            gps_checked += 1;
+        } else {
+            assert!(now < gps.latency_s, "no GPS fix yet at {now}");
+        }
+        if let Some(reading) = app.world().get::<CompassReading>(robot).unwrap().latest {
+            let age = now - reading.time_s;
+            assert!(
+                age >= compass.latency_s - 1e-9,
+                "a reading {age} s old at {now}"
+            );
+            let (_, _, heading) = at(reading.time_s);
+            assert!(
+                clusterspace::math::angle_difference(reading.heading_rad, heading).abs() < 1e-6
+            );
+            compass_checked += 1;
+        } else {
+            assert!(
+                now < compass.latency_s + 1e-9,
+                "no compass reading yet at {now}"
+            );
+        }
+    }
+    assert!(gps_checked > 1000 && compass_checked > 1000);
 }
 
 /// GPS fixes of a named robot under `seed`, with the tracker's noise set to `vision_sigma_m`.

@@ -488,6 +488,9 @@ pub struct GpsSpec {
     /// Each receiver's own noise per axis, m.
     #[serde(default)]
     pub sigma_m: Option<f64>,
+    /// Time from a fix to its arrival at the controller, s.
+    #[serde(default)]
+    pub latency_s: Option<f64>,
     /// Whether the shared drifting bias is on.
     #[serde(default)]
     pub common_bias: Option<bool>,
@@ -512,6 +515,9 @@ pub struct CompassSpec {
     /// Heading noise, deg.
     #[serde(default)]
     pub sigma_deg: Option<f64>,
+    /// Time from a reading to its arrival at the controller, s.
+    #[serde(default)]
+    pub latency_s: Option<f64>,
 }
 
 /// How the controller measures the world.

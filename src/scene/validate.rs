@@ -733,6 +733,7 @@ pub(super) fn check(file: SceneFile, source: &str, origin: &str) -> Result<Scene
     let gps = GpsReceiver {
         rate_hz: sensing.gps.rate_hz.unwrap_or(gps_defaults.rate_hz),
         sigma_m: sensing.gps.sigma_m.unwrap_or(gps_defaults.sigma_m),
+        latency_s: sensing.gps.latency_s.unwrap_or(gps_defaults.latency_s),
         ground_truth: sensing.gps.ground_truth,
     };
     let common_defaults = GpsCommonError::default();
@@ -754,6 +755,10 @@ pub(super) fn check(file: SceneFile, source: &str, origin: &str) -> Result<Scene
             .compass
             .sigma_deg
             .map_or(compass_defaults.sigma_rad, f64::to_radians),
+        latency_s: sensing
+            .compass
+            .latency_s
+            .unwrap_or(compass_defaults.latency_s),
         ground_truth: sensing.compass.ground_truth,
     };
     let gps_compass = (pose_sensing == PoseSensing::GpsCompass).then_some((gps, compass));

@@ -1,9 +1,10 @@
 //! GPS and compass, as on the paper's AmigoBots (IV.A): a WAAS GPS receiver (Garmin 18)
-//! and a digital compass (Devantech CMPS03).
+//! and a digital compass (Devantech CMPS03). Each reading reaches the controller after its
+//! sensor's latency; ground truth has none.
 
 use bevy::prelude::*;
 
-use super::{SensorSeed, noise_stream};
+use super::{DelayLine, SensorSeed, noise_stream};
 use crate::math::{GaussMarkov, MathResult, NoiseStream, positive, wrap_angle};
 use crate::sim::{SampleClock, heading_rad, state_time_s};
 
@@ -16,17 +17,31 @@ pub struct GpsReceiver {
     pub rate_hz: f64,
     /// Standard deviation of this receiver's own error, per axis, m.
     pub sigma_m: f64,
-    /// Ground truth: the exact position every tick, no error of any kind.
+    /// Time from a fix's epoch to its arrival at the controller, s.
+    pub latency_s: f64,
+    /// Ground truth: the exact position every tick, no error of any kind, no latency.
     pub ground_truth: bool,
 }
 
+/// Latency of a Garmin GPS 18 fix at its factory settings, s: the data of a burst refer to
+/// the pulse-per-second epoch before it, and its first two sentences (GPRMC, 74
+/// characters, and GPGGA, 82) take 156 / 480 s at 4800 baud (GPS 18 Technical
+/// Specifications, section 4.2, tables 2 and 3).
+pub const GARMIN_18_LATENCY_S: f64 = (74.0 + 82.0) / 480.0;
+
+/// Latency of a Devantech CMPS03 reading, s: its PWM cycle is 65 ms low plus a 1 to 37 ms
+/// pulse (CMPS03 documentation), so a decoded bearing is up to about 0.1 s old.
+pub const CMPS03_LATENCY_S: f64 = 0.1;
+
 impl Default for GpsReceiver {
-    /// 1 fix/s (the Garmin 18's default output rate) and 0.5 m of independent error per
-    /// axis; with [`GpsCommonError`]'s default the total is the paper's +-3 m (95 %).
+    /// 1 fix/s (the Garmin 18's default output rate), 0.5 m of independent error per axis
+    /// (with [`GpsCommonError`]'s default the total is the paper's +-3 m, 95 %), and
+    /// [`GARMIN_18_LATENCY_S`].
     fn default() -> Self {
         Self {
             rate_hz: 1.0,
             sigma_m: 0.5,
+            latency_s: GARMIN_18_LATENCY_S,
             ground_truth: false,
         }
     }
@@ -37,6 +52,7 @@ impl GpsReceiver {
     pub fn validate(&self) -> MathResult<()> {
         positive("GPS rate (Hz)", self.rate_hz, false)?;
         positive("GPS sigma (m)", self.sigma_m, true)?;
+        positive("GPS latency (s)", self.latency_s, true)?;
         Ok(())
     }
 }
@@ -59,6 +75,7 @@ impl Compass {
     pub fn validate(&self) -> MathResult<()> {
         positive("compass rate (Hz)", self.rate_hz, false)?;
         positive("compass sigma (rad)", self.sigma_rad, true)?;
+        positive("compass latency (s)", self.latency_s, true)?;
         Ok(())
     }
 }
@@ -108,11 +125,12 @@ pub struct GpsMeasurement {
     pub time_s: f64,
 }
 
-/// A receiver's latest fix and sampling state.
+/// A receiver's latest fix to have arrived, and its sampling state.
 #[derive(Component, Debug, Clone, PartialEq, Default)]
 pub struct GpsFix {
-    /// The latest fix, `None` before the first.
+    /// The latest fix that has arrived, `None` before the first.
     pub latest: Option<GpsMeasurement>,
+    in_flight: DelayLine<GpsMeasurement>,
     clock: Option<SampleClock>,
     stream: Option<NoiseStream>,
 }
@@ -125,16 +143,20 @@ pub struct Compass {
     pub rate_hz: f64,
     /// Standard deviation of the heading error, rad.
     pub sigma_rad: f64,
-    /// Ground truth: the exact heading every tick.
+    /// Time from a reading to its arrival at the controller, s.
+    pub latency_s: f64,
+    /// Ground truth: the exact heading every tick, no latency.
     pub ground_truth: bool,
 }
 
 impl Default for Compass {
-    /// The paper's +-5 deg as a 95 % bound: sigma = 5 / 1.96 = 2.55 deg; 10 readings/s.
+    /// The paper's +-5 deg as a 95 % bound: sigma = 5 / 1.96 = 2.55 deg; 10 readings/s;
+    /// [`CMPS03_LATENCY_S`].
     fn default() -> Self {
         Self {
             rate_hz: 10.0,
             sigma_rad: (5.0 / 1.96f64).to_radians(),
+            latency_s: CMPS03_LATENCY_S,
             ground_truth: false,
         }
     }
@@ -149,11 +171,12 @@ pub struct CompassMeasurement {
     pub time_s: f64,
 }
 
-/// A compass's latest reading and sampling state.
+/// A compass's latest reading to have arrived, and its sampling state.
 #[derive(Component, Debug, Clone, PartialEq, Default)]
 pub struct CompassReading {
-    /// The latest reading, `None` before the first.
+    /// The latest reading that has arrived, `None` before the first.
     pub latest: Option<CompassMeasurement>,
+    in_flight: DelayLine<CompassMeasurement>,
     clock: Option<SampleClock>,
     stream: Option<NoiseStream>,
 }
@@ -182,7 +205,8 @@ pub fn drift_gps_common_bias(
     bias.value_m = Vec2::new(x as f32, y as f32);
 }
 
-/// Takes a fix on every receiver that is due.
+/// Takes a fix on every receiver that is due, and delivers the fixes whose latency has
+/// passed.
 pub fn take_gps_fixes(
     time: Res<Time>,
     seed: Res<SensorSeed>,
@@ -203,24 +227,30 @@ pub fn take_gps_fixes(
             });
             continue;
         }
-        if !clock.due(now_s) {
-            continue;
+        if clock.due(now_s) {
+            let stream = fix
+                .stream
+                .get_or_insert_with(|| noise_stream(&seed, "gps", entity, name));
+            let own = Vec2::new(
+                stream.normal(receiver.sigma_m) as f32,
+                stream.normal(receiver.sigma_m) as f32,
+            );
+            fix.in_flight.send(
+                now_s + receiver.latency_s,
+                GpsMeasurement {
+                    position_m: truth + bias.value_m + own,
+                    time_s: now_s,
+                },
+            );
         }
-        let stream = fix
-            .stream
-            .get_or_insert_with(|| noise_stream(&seed, "gps", entity, name));
-        let own = Vec2::new(
-            stream.normal(receiver.sigma_m) as f32,
-            stream.normal(receiver.sigma_m) as f32,
-        );
-        fix.latest = Some(GpsMeasurement {
-            position_m: truth + bias.value_m + own,
-            time_s: now_s,
-        });
+        if let Some(arrived) = fix.in_flight.arrived(now_s).last() {
+            fix.latest = Some(arrived);
+        }
     }
 }
 
-/// Takes a reading on every compass that is due.
+/// Takes a reading on every compass that is due, and delivers the readings whose latency
+/// has passed.
 pub fn read_compasses(
     time: Res<Time>,
     seed: Res<SensorSeed>,
@@ -239,20 +269,28 @@ pub fn read_compasses(
         let clock = reading
             .clock
             .get_or_insert_with(|| SampleClock::new(compass.rate_hz, now_s));
-        if !compass.ground_truth && !clock.due(now_s) {
+        if compass.ground_truth {
+            reading.latest = Some(CompassMeasurement {
+                heading_rad: truth,
+                time_s: now_s,
+            });
             continue;
         }
-        let noise = if compass.ground_truth {
-            0.0
-        } else {
-            reading
+        if clock.due(now_s) {
+            let noise = reading
                 .stream
                 .get_or_insert_with(|| noise_stream(&seed, "compass", entity, name))
-                .normal(compass.sigma_rad)
-        };
-        reading.latest = Some(CompassMeasurement {
-            heading_rad: wrap_angle(truth + noise),
-            time_s: now_s,
-        });
+                .normal(compass.sigma_rad);
+            reading.in_flight.send(
+                now_s + compass.latency_s,
+                CompassMeasurement {
+                    heading_rad: wrap_angle(truth + noise),
+                    time_s: now_s,
+                },
+            );
+        }
+        if let Some(arrived) = reading.in_flight.arrived(now_s).last() {
+            reading.latest = Some(arrived);
+        }
     }
 }

@@ -25,9 +25,54 @@ pub use plugin::*;
 pub use sonar::*;
 pub use vision::*;
 
+use std::collections::VecDeque;
+
 use bevy::prelude::*;
 
 use crate::math::NoiseStream;
+
+/// Measurements on their way through a sensor's latency, in the order they were taken.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DelayLine<T> {
+    in_flight: VecDeque<(f64, T)>,
+}
+
+impl<T> Default for DelayLine<T> {
+    fn default() -> Self {
+        Self {
+            in_flight: VecDeque::new(),
+        }
+    }
+}
+
+impl<T> DelayLine<T> {
+    /// Sends `measurement`, to arrive at `delivered_at_s` (state time), s. Measurements
+    /// must be sent in order of arrival.
+    pub fn send(&mut self, delivered_at_s: f64, measurement: T) {
+        self.in_flight.push_back((delivered_at_s, measurement));
+    }
+
+    /// Removes and returns, oldest first, every measurement that has arrived by `now_s`.
+    pub fn arrived(&mut self, now_s: f64) -> impl Iterator<Item = T> + '_ {
+        // A tolerance of 1 ns so that a latency of a whole number of ticks arrives on time.
+        let due = self
+            .in_flight
+            .iter()
+            .take_while(|(at, _)| *at <= now_s + 1e-9)
+            .count();
+        self.in_flight.drain(..due).map(|(_, m)| m)
+    }
+
+    /// Measurements still in flight.
+    pub fn len(&self) -> usize {
+        self.in_flight.len()
+    }
+
+    /// Whether nothing is in flight.
+    pub fn is_empty(&self) -> bool {
+        self.in_flight.is_empty()
+    }
+}
 
 /// The scene's seed for all sensor noise.
 #[derive(Resource, Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -50,6 +95,19 @@ pub(crate) fn noise_stream(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_delay_line_delivers_in_order_once_the_latency_has_passed() {
+        let mut line = DelayLine::default();
+        line.send(0.5, "a");
+        line.send(0.75, "b");
+        line.send(1.0, "c");
+        assert_eq!(line.arrived(0.4).count(), 0);
+        assert_eq!(line.arrived(0.75).collect::<Vec<_>>(), ["a", "b"]);
+        assert_eq!(line.len(), 1);
+        assert_eq!(line.arrived(2.0).collect::<Vec<_>>(), ["c"]);
+        assert!(line.is_empty());
+    }
 
     #[test]
     fn defaults_are_valid() {
@@ -92,5 +150,15 @@ mod tests {
             ..Default::default()
         };
         assert!(message(compass.validate()).contains("compass rate"));
+        let gps = GpsReceiver {
+            latency_s: -0.1,
+            ..Default::default()
+        };
+        assert!(message(gps.validate()).contains("GPS latency"));
+        let compass = Compass {
+            latency_s: f64::INFINITY,
+            ..Default::default()
+        };
+        assert!(message(compass.validate()).contains("compass latency"));
     }
 }

@@ -1,11 +1,9 @@
 //! The overhead vision tracker of paper IV.B: a camera over the workspace that reports
 //! robot poses and obstacle positions, with noise, latency and dropouts.
 
-use std::collections::VecDeque;
-
 use bevy::prelude::*;
 
-use super::SensorSeed;
+use super::{DelayLine, SensorSeed};
 use crate::math::{MathError, MathResult, NoiseStream, positive, probability};
 use crate::sim::{SampleClock, heading_rad, state_time_s};
 
@@ -128,7 +126,7 @@ struct InFlight {
 pub struct TrackerState {
     clock: Option<SampleClock>,
     stream: Option<NoiseStream>,
-    in_flight: VecDeque<InFlight>,
+    in_flight: DelayLine<InFlight>,
 }
 
 /// Captures a frame when one is due, delivers measurements whose latency has passed,
@@ -175,28 +173,27 @@ pub fn run_overhead_tracker(
             }
             let exact = tracker.ground_truth;
             let heading = heading_rad(pose);
-            state.in_flight.push_back(InFlight {
-                target: entity,
-                measurement: VisionMeasurement {
-                    position_m: if exact { truth } else { truth + noise },
-                    heading_rad: (*target == VisionTarget::Robot).then(|| {
-                        crate::math::wrap_angle(if exact {
-                            heading
-                        } else {
-                            heading + heading_noise
-                        })
-                    }),
-                    captured_at_s: now_s,
-                    delivered_at_s: now_s + latency_s,
+            state.in_flight.send(
+                now_s + latency_s,
+                InFlight {
+                    target: entity,
+                    measurement: VisionMeasurement {
+                        position_m: if exact { truth } else { truth + noise },
+                        heading_rad: (*target == VisionTarget::Robot).then(|| {
+                            crate::math::wrap_angle(if exact {
+                                heading
+                            } else {
+                                heading + heading_noise
+                            })
+                        }),
+                        captured_at_s: now_s,
+                        delivered_at_s: now_s + latency_s,
+                    },
                 },
-            });
+            );
         }
     }
-    while let Some(next) = state.in_flight.front() {
-        if next.measurement.delivered_at_s > now_s + 1e-9 {
-            break;
-        }
-        let next = state.in_flight.pop_front().expect("front exists");
+    for next in state.in_flight.arrived(now_s) {
         if let Ok((_, _, _, mut fix)) = targets.get_mut(next.target) {
             fix.latest = Some(next.measurement);
         }
