@@ -4,8 +4,26 @@
 
 mod common;
 
-use clusterspace::chassis::{Floor, amigobot};
+use bevy::prelude::*;
+use clusterspace::chassis::{AMIGOBOT_AXLE_AHEAD_OF_COM_M, Floor, amigobot};
 use common::*;
+
+/// The sideways speed of the point midway between the drive wheels, m/s: zero without
+/// slip. (The centre of mass, 19.5 mm behind the axle, swings sideways at
+/// `-yaw_rate * 19.5 mm` in a turn without any slip.)
+fn axle_side_slip(app: &App, robot: Entity) -> f64 {
+    let (_, lateral, yaw_rate) = body_velocity(app, robot);
+    lateral + yaw_rate * AMIGOBOT_AXLE_AHEAD_OF_COM_M
+}
+
+/// The point midway between the drive wheels, world frame, m.
+fn axle_centre(app: &App, robot: Entity) -> (f64, f64) {
+    let (x, y, heading) = pose(app, robot);
+    (
+        x + AMIGOBOT_AXLE_AHEAD_OF_COM_M * heading.cos(),
+        y + AMIGOBOT_AXLE_AHEAD_OF_COM_M * heading.sin(),
+    )
+}
 
 /// Forward speed the AmigoBot is asked for in the straight-line tests, m/s.
 const NOMINAL_SPEED_M_S: f64 = 0.8;
@@ -56,10 +74,10 @@ fn steady_turn_at_nominal_speed_has_under_1_percent_side_slip() {
     let mut worst: f64 = 0.0;
     for _ in 0..ticks(3.0) {
         step(&mut app, 1);
-        let (forward, lateral, yaw_rate) = body_velocity(&app, robot);
+        let (forward, _, yaw_rate) = body_velocity(&app, robot);
         assert!((forward / v - 1.0).abs() < 0.02, "forward {forward}");
         assert!((yaw_rate / omega - 1.0).abs() < 0.02, "yaw rate {yaw_rate}");
-        worst = worst.max(lateral.abs() / forward);
+        worst = worst.max(axle_side_slip(&app, robot).abs() / forward);
     }
     assert!(
         worst < 0.01,
@@ -76,15 +94,17 @@ fn pure_rotation_turns_in_place() {
     command(&mut app, robot, 0.0, 0.0, omega);
     let mut turned = 0.0;
     let mut last_heading = 0.0;
+    let (x0, y0) = axle_centre(&app, robot);
     for _ in 0..ticks(3.0) {
         step(&mut app, 1);
-        let (x, y, heading) = pose(&app, robot);
+        let (_, _, heading) = pose(&app, robot);
         turned += clusterspace::math::angle_difference(heading, last_heading);
         last_heading = heading;
-        let drift = ((x - 1.0).powi(2) + (y + 2.0).powi(2)).sqrt();
+        let (x, y) = axle_centre(&app, robot);
+        let drift = ((x - x0).powi(2) + (y - y0).powi(2)).sqrt();
         assert!(
             drift < 0.005,
-            "centre drifted {drift} m while turning in place"
+            "the axle's centre drifted {drift} m while turning in place"
         );
     }
     // About 0.3 s to spin up, a small overshoot, then omega: expect about 4.5 rad.
@@ -154,14 +174,15 @@ fn friction_model_gives_the_same_motion_from_120_to_960_hz() {
             step(&mut app, 1);
             peak = peak.max(body_velocity(&app, robot).0);
         }
-        let (forward, lateral, yaw_rate) = body_velocity(&app, robot);
+        let (forward, _, yaw_rate) = body_velocity(&app, robot);
         assert!(
             (forward / NOMINAL_SPEED_M_S - 1.0).abs() < 0.01 && (yaw_rate / 0.8 - 1.0).abs() < 0.01,
             "{rate} Hz: settled at {forward} m/s, {yaw_rate} rad/s"
         );
+        let slip = axle_side_slip(&app, robot);
         assert!(
-            lateral.abs() < 0.01 * forward,
-            "{rate} Hz: side slip {lateral} m/s"
+            slip.abs() < 0.01 * forward,
+            "{rate} Hz: side slip {slip} m/s"
         );
         assert!(
             peak < 1.15 * NOMINAL_SPEED_M_S,

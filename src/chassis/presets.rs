@@ -17,15 +17,34 @@ pub fn preset(name: &str) -> Option<ChassisModel> {
     }
 }
 
+/// Distance from the AmigoBot's drive axle back to its rear caster, m (estimate: the
+/// caster sits near the back of the 0.33 m body, the axle near its middle).
+pub const AMIGOBOT_CASTER_BEHIND_AXLE_M: f64 = 0.13;
+
+/// Share of the AmigoBot's weight on its driven wheels (estimate); the rest is on the
+/// caster.
+pub const AMIGOBOT_DRIVEN_LOAD_FRACTION: f64 = 0.85;
+
+/// How far the AmigoBot's axle is ahead of its centre of mass, m: for the caster to carry
+/// `1 - AMIGOBOT_DRIVEN_LOAD_FRACTION` of the weight, moments about the centre of mass
+/// balance when it is that share of the axle-caster distance behind the axle.
+pub const AMIGOBOT_AXLE_AHEAD_OF_COM_M: f64 =
+    (1.0 - AMIGOBOT_DRIVEN_LOAD_FRACTION) * AMIGOBOT_CASTER_BEHIND_AXLE_M;
+
 /// The ActivMedia AmigoBot of section IV.A: a differential drive with a rear caster.
+///
+/// The body frame's origin is the centre of mass. A caster that carries load needs the
+/// centre of mass between it and the axle, so the axle is [`AMIGOBOT_AXLE_AHEAD_OF_COM_M`]
+/// (19.5 mm) ahead of it: then 85 % of the weight is on the wheels and 15 % on the caster
+/// 0.13 m behind the axle, and the moments about the centre of mass balance.
 ///
 /// | parameter | value | source |
 /// |---|---|---|
-/// | footprint | 0.33 m x 0.28 m box | AmigoBot spec sheet: 33 cm long, 28 cm wide |
+/// | footprint | 0.33 m x 0.28 m box, centred on the centre of mass | AmigoBot spec sheet: 33 cm long, 28 cm wide |
 /// | mass | 3.6 kg | spec sheet |
 /// | yaw inertia | 0.0562 kg m² | uniform box, m (l² + w²) / 12 |
-/// | wheels | 2, radius 0.05 m, track 0.24 m, on an axle through the centre of mass | spec sheet: 10 cm wheels; track fits the 28 cm body |
-/// | load on the driven wheels | 85 % (15 % on the rear caster) | estimate |
+/// | wheels | 2, radius 0.05 m, track 0.24 m, axle 19.5 mm ahead of the centre of mass | spec sheet: 10 cm wheels; track fits the 28 cm body; axle from the statics above |
+/// | load on the driven wheels | 85 % (15 % on the rear caster, 0.13 m behind the axle) | estimate |
 /// | top speed | 1.0 m/s (20 rad/s at the wheel) | spec sheet: about 1 m/s |
 /// | motor | stall 0.4 N m, no-load 25 rad/s, spin inertia 1e-3 kg m², loss 2e-3 N m s | estimate: 4 m/s² at launch, 1.25 m/s free running |
 /// | wheel loop | PI, kp 0.1 N m s/rad, ki 1.0 N m/rad, 120 Hz | chosen: 55 ms time constant gripping, loop gain 0.83 when slipping |
@@ -37,7 +56,7 @@ pub fn amigobot() -> ChassisModel {
         viscous_loss_n_m_s: 2e-3,
     };
     let wheel = |y: f64| Wheel {
-        position_m: Vector2::new(0.0, y),
+        position_m: Vector2::new(AMIGOBOT_AXLE_AHEAD_OF_COM_M, y),
         rolling_direction: Vector2::x(),
         radius_m: 0.05,
         kind: WheelKind::Standard,
@@ -53,7 +72,7 @@ pub fn amigobot() -> ChassisModel {
             yaw_inertia_kg_m2: mass_kg * (length_m * length_m + width_m * width_m) / 12.0,
         },
         wheels: vec![wheel(0.12), wheel(-0.12)],
-        driven_load_fraction: 0.85,
+        driven_load_fraction: AMIGOBOT_DRIVEN_LOAD_FRACTION,
         wheel_speed_gains: WheelSpeedGains {
             kp_n_m_s_per_rad: 0.1,
             ki_n_m_per_rad: 1.0,
@@ -146,5 +165,19 @@ mod tests {
         );
         assert!(omni.top_speed_m_s() > 10.0 * 0.0254, "well above 1 in/s");
         assert!(preset("tank").is_none());
+    }
+
+    #[test]
+    fn the_amigobots_loads_balance_about_its_centre_of_mass() {
+        let amigo = amigobot();
+        let axle_x = amigo.wheels[0].position_m.x;
+        assert!(amigo.wheels.iter().all(|w| w.position_m.x == axle_x));
+        let caster_x = axle_x - AMIGOBOT_CASTER_BEHIND_AXLE_M;
+        let on_wheels = amigo.driven_load_fraction;
+        let on_caster = 1.0 - on_wheels;
+        assert!(on_caster > 0.0, "the caster carries load");
+        let moment = on_wheels * axle_x + on_caster * caster_x;
+        assert!(moment.abs() < 1e-15, "unbalanced moment {moment} (x weight)");
+        assert!(axle_x > 0.0 && caster_x < 0.0, "the centre of mass lies between them");
     }
 }
