@@ -190,6 +190,7 @@ fn the_json_report_has_every_documented_key() {
         "rms_separation_error_m",
         "final_centroid",
         "path_length_m",
+        "saturated_fraction",
     ] {
         assert!(
             json["cluster"].get(key).is_some(),
@@ -200,6 +201,32 @@ fn the_json_report_has_every_documented_key() {
     let first = &json["expectations"][0];
     for key in ["name", "limit", "value", "passed"] {
         assert!(first.get(key).is_some(), "expectation lacks {key}: {first}");
+    }
+}
+
+#[test]
+fn the_csv_has_a_value_or_an_empty_cell_under_every_column() {
+    let mut scene = parse_scene(DEFAULT_SCENE, DEFAULT_SCENE_ORIGIN).unwrap();
+    scene.file.duration_s = 3.0;
+    let outcome = run_scene(&scene, |_| {});
+    let dir = std::env::temp_dir().join(format!("clusterspace-csv-{}", std::process::id()));
+    let path = clusterspace::runner::write_csv(&dir, &outcome.series).unwrap();
+    let text = std::fs::read_to_string(&path).unwrap();
+    std::fs::remove_dir_all(&dir).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let scale = header
+        .iter()
+        .position(|c| *c == "command_scale")
+        .expect("a command_scale column");
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows.len(), outcome.series.len());
+    for row in &rows {
+        assert_eq!(row.len(), header.len(), "{row:?}");
+        assert_eq!(
+            row[scale], "1",
+            "nothing near the wheels' limits in the first seconds"
+        );
     }
 }
 

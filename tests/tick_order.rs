@@ -1,5 +1,5 @@
-//! Tests for the fixed tick: its phases run in DESIGN.md's order around Rapier's step, once
-//! per tick, in a world without gravity.
+//! Tests for the fixed tick: its phases run in the order of docs/conventions.md around
+//! Rapier's step, once per tick, in a world without gravity.
 #![cfg(feature = "sim")]
 
 mod common;

@@ -83,7 +83,7 @@ fn mouse_edits_in_the_window_are_saved_to_a_scene_that_checks() {
     )
     .unwrap();
     let (s, to_px) = camera();
-    let (ax, ay) = to_px(2.0, 2.766);
+    let (ax, ay) = to_px(2.0, 2.786);
     let (ax, ay) = (ax.round() as i64, ay.round() as i64);
     let (bx, by) = (700, 600);
     // Drag post_a in steps; key 3 takes the box tool; a click places one; Ctrl+S saves.
@@ -108,7 +108,7 @@ fn mouse_edits_in_the_window_are_saved_to_a_scene_that_checks() {
     let log = std::fs::read_to_string(dir.join("viewer.log")).unwrap_or_default();
     assert_eq!(saved.obstacles.len(), 3, "the box was not saved\n{log}");
     let post = saved.obstacles[0].outline.position_m;
-    let expected = (2.0 + 160.0 * s, 2.766 + 120.0 * s);
+    let expected = (2.0 + 160.0 * s, 2.786 + 120.0 * s);
     assert!(
         (post.x - expected.0).abs() < 0.01 && (post.y - expected.1).abs() < 0.01,
         "post_a saved at {post}, expected about {expected:?}"
@@ -169,9 +169,9 @@ fn the_keyboard_pilots_the_cluster_in_the_window() {
     let blue = centre_of(&image, width, clusterspace::render::ROBOT_1_COLOR).expect("robot 1");
     let red = centre_of(&image, width, clusterspace::render::ROBOT_2_COLOR).expect("robot 2");
     let (_, to_px) = camera();
-    let (_, start_y) = to_px(0.6, 2.286);
-    let (_, y1) = to_px(0.6, 2.47015);
-    let (_, y2) = to_px(0.6, 2.10185);
+    let (_, start_y) = to_px(0.6, 2.486);
+    let (_, y1) = to_px(0.6, 2.67015);
+    let (_, y2) = to_px(0.6, 2.30185);
     let centroid_y = (blue.1 + red.1) / 2.0;
     // Up is -y in pixels: the pilot's W moved the centroid up, X spread the pair.
     assert!(

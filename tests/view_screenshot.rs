@@ -53,12 +53,12 @@ fn the_default_scene_renders_background_robots_and_obstacles_in_place() {
     let robots = [
         (
             clusterspace::render::ROBOT_1_COLOR,
-            2.47015,
+            2.67015,
             "robot 1 (blue)",
         ),
         (
             clusterspace::render::ROBOT_2_COLOR,
-            2.10185,
+            2.30185,
             "robot 2 (red)",
         ),
     ];
@@ -80,8 +80,8 @@ fn the_default_scene_renders_background_robots_and_obstacles_in_place() {
     }
     let (n, cx, cy) = pixels_of(&rgba, width, clusterspace::render::OBSTACLE_COLOR, 20, free);
     assert!(n > 150, "only {n} px of the obstacles' colour");
-    let (ax, ay) = to_px(2.0, 2.766);
-    let (bx, by) = to_px(2.15, 1.766);
+    let (ax, ay) = to_px(2.0, 2.786);
+    let (bx, by) = to_px(2.0, 1.786);
     let (mx, my) = ((ax + bx) / 2.0, (ay + by) / 2.0);
     assert!(
         (cx - mx).abs() < 15.0 && (cy - my).abs() < 15.0,

@@ -177,7 +177,13 @@ mod tests {
         let on_caster = 1.0 - on_wheels;
         assert!(on_caster > 0.0, "the caster carries load");
         let moment = on_wheels * axle_x + on_caster * caster_x;
-        assert!(moment.abs() < 1e-15, "unbalanced moment {moment} (x weight)");
-        assert!(axle_x > 0.0 && caster_x < 0.0, "the centre of mass lies between them");
+        assert!(
+            moment.abs() < 1e-15,
+            "unbalanced moment {moment} (x weight)"
+        );
+        assert!(
+            axle_x > 0.0 && caster_x < 0.0,
+            "the centre of mass lies between them"
+        );
     }
 }

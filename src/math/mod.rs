@@ -1,5 +1,5 @@
 //! Bevy-free cluster-space math on nalgebra: poses, kinematics, Jacobians, the avoidance
-//! law and the cluster-space P controller. Conventions are those of DESIGN.md §2: SI units,
+//! law and the cluster-space P controller. Conventions are those of `docs/conventions.md`: SI units,
 //! {G} with x right and y up, `theta_c = atan2(x1 - x2, y1 - y2)` growing clockwise, `d`
 //! half the separation.
 //!

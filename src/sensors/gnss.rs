@@ -81,7 +81,7 @@ impl Compass {
 }
 
 /// The part of the GPS error that receivers a few metres apart share (same satellites,
-/// same atmosphere): a Gauss-Markov bias per axis, drifting over minutes (DESIGN.md §5).
+/// same atmosphere): a Gauss-Markov bias per axis, drifting over minutes (`docs/sensors.md`).
 #[derive(Resource, Debug, Clone, Copy, PartialEq)]
 pub struct GpsCommonError {
     /// Whether the shared bias is applied.

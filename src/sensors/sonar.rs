@@ -123,7 +123,7 @@ impl SonarRing {
     /// |---|---|---|
     /// | transducer layout | (mm, deg): (73, 105, 90), (130, 78, 41), (154, 30, 15), (154, -30, -15), (130, -78, -41), (73, -105, -90), (-146, -60, -145), (-146, 60, 145) | after the layout of ARIA's AmigoBot parameter file; approximate |
     /// | range | 0.15 m to 5 m | AmigoBot spec sheet: about 15 cm to 5 m |
-    /// | aperture | 25 deg | DESIGN.md: beams of roughly 20-30 deg |
+    /// | aperture | 25 deg | estimate: the sensing cones of mobile-robot sonars are roughly 20 to 30 deg wide |
     /// | firing interval | 40 ms (25 pings/s, a ring cycle of 0.32 s) | ActivMedia's default 25 Hz sonar polling |
     /// | range noise | 1 cm + 1 % of range (1 sigma) | estimate for time-of-flight sonar in air |
     /// | dropouts, outliers | 2 %, 1 % of pings | estimate |

@@ -33,7 +33,7 @@ pub struct OverheadTracker {
 impl Default for OverheadTracker {
     /// The paper's tracker (IV.B): a 15 ft x 15 ft workspace with its lower-left corner at
     /// the origin; position noise from "better than 0.5 in, 95 %" as sigma = 0.5 in / 1.96
-    /// (6.5 mm, DESIGN.md §5); 15 frames/s, 0.1 s latency, 1 deg heading noise and 1 %
+    /// (6.5 mm, the 95 % bound read as 1.96 sigma); 15 frames/s, 0.1 s latency, 1 deg heading noise and 1 %
     /// dropouts are estimates for a student-built system. Stale after two frames past
     /// the latency.
     fn default() -> Self {

@@ -24,7 +24,7 @@ pub fn heading_rad(transform: &Transform) -> f64 {
 /// Default fixed tick (physics) rate, Hz.
 pub const DEFAULT_PHYSICS_RATE_HZ: f64 = 240.0;
 
-/// The phases of one fixed tick, in the order they run (DESIGN.md §3).
+/// The phases of one fixed tick, in the order they run (`docs/conventions.md`, "The tick").
 #[derive(SystemSet, Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum TickSystems {
     /// Sensors take measurements (sonar, vision tracker, GPS, compass).

@@ -1,0 +1,88 @@
+//! Tests that every `ron` code block of the scene authoring guide (scenes/README.md) is
+//! what the parser accepts: a whole scene parses and passes every check, and a block for
+//! one field (fenced as ```` ```ron mission ````, `avoidance` or `sensing`) passes every
+//! check in place of that field of the guide's first, complete example.
+#![cfg(feature = "sim")]
+
+use clusterspace::scene::{
+    AvoidanceSpec, MissionSpec, SceneFile, SensingSpec, parse_scene, scene_to_ron,
+};
+use serde::de::DeserializeOwned;
+
+const GUIDE: &str = include_str!("../scenes/README.md");
+
+/// Every fenced block whose info string starts with `ron`: (the word after `ron`, or "",
+/// the block's text, the guide's line it starts on).
+fn ron_blocks(markdown: &str) -> Vec<(String, String, usize)> {
+    let mut blocks = Vec::new();
+    let mut lines = markdown.lines().enumerate();
+    while let Some((number, line)) = lines.next() {
+        let Some(info) = line.strip_prefix("```ron") else {
+            continue;
+        };
+        let body: Vec<&str> = lines
+            .by_ref()
+            .map(|(_, l)| l)
+            .take_while(|l| !l.starts_with("```"))
+            .collect();
+        blocks.push((info.trim().to_string(), body.join("\n"), number + 1));
+    }
+    blocks
+}
+
+fn ron_options() -> ron::Options {
+    ron::Options::default().with_default_extension(ron::extensions::Extensions::IMPLICIT_SOME)
+}
+
+/// The value of a `field: value` block, parsed as `T`.
+fn field_value<T: DeserializeOwned>(field: &str, block: &str, line: usize) -> T {
+    let value = block
+        .trim()
+        .strip_prefix(field)
+        .and_then(|rest| rest.trim_start().strip_prefix(':'))
+        .unwrap_or_else(|| panic!("scenes/README.md:{line}: the block must start `{field}:`"));
+    ron_options()
+        .from_str(value.trim().trim_end_matches(','))
+        .unwrap_or_else(|e| panic!("scenes/README.md:{line}: {field}: {e}"))
+}
+
+#[test]
+fn every_ron_block_of_the_guide_is_accepted() {
+    let blocks = ron_blocks(GUIDE);
+    let (tag, example, line) = blocks.first().expect("the guide has a complete example");
+    assert!(tag.is_empty(), "the first block is a whole scene");
+    let base: SceneFile = ron_options()
+        .from_str(example)
+        .unwrap_or_else(|e| panic!("scenes/README.md:{line}: {e}"));
+    let mut kinds = Vec::new();
+    for (tag, block, line) in &blocks {
+        let mut file = base.clone();
+        match tag.as_str() {
+            "" => {
+                parse_scene(block, &format!("scenes/README.md:{line}"))
+                    .unwrap_or_else(|e| panic!("{e}"));
+                continue;
+            }
+            "mission" => file.cluster.mission = field_value::<MissionSpec>(tag, block, *line),
+            "avoidance" => file.avoidance = field_value::<AvoidanceSpec>(tag, block, *line),
+            "sensing" => file.sensing = field_value::<SensingSpec>(tag, block, *line),
+            other => panic!("scenes/README.md:{line}: no check for a `ron {other}` block"),
+        }
+        parse_scene(&scene_to_ron(&file), &format!("scenes/README.md:{line}"))
+            .unwrap_or_else(|e| panic!("the {tag} block in the example: {e}"));
+        kinds.push(tag.clone());
+    }
+    for kind in ["mission", "avoidance", "sensing"] {
+        assert!(kinds.iter().any(|k| k == kind), "no {kind} block checked");
+    }
+}
+
+#[test]
+fn positional_waypoints_are_refused() {
+    let block = "mission: Waypoints(waypoints: [(2.5, 1.5, 0.18, 0.0, 0.0, 0.0, 0.05)])";
+    let value = block.strip_prefix("mission:").unwrap();
+    assert!(
+        ron_options().from_str::<MissionSpec>(value).is_err(),
+        "waypoints take named fields"
+    );
+}
