@@ -10,8 +10,8 @@ use super::{
 use crate::chassis::{Chassis, DriveCommand, DriveKind};
 use crate::math::{
     BodyVelocity, ClusterSpaceVelocity, ObstaclePoint, RobotObstacles, RobotSpacePose,
-    cluster_repulsion, forward_kinematics, holonomic_command, point_offset_command,
-    robot_space_velocity, wheel_speed_headroom,
+    RobotSpaceVelocity, cluster_repulsion, forward_kinematics, holonomic_command,
+    point_offset_command, robot_space_velocity, wheel_speed_headroom,
 };
 use crate::sensors::{CompassReading, GpsFix, SonarReadings, SonarRing, VisionFix};
 use crate::sim::{SampleClock, heading_rad, state_time_s};
@@ -241,32 +241,7 @@ pub fn run_cluster_controllers(
                 .as_ref()
                 .map_or(ClusterSpaceVelocity::default(), |a| a.to_cluster_velocity());
         let r_dot = robot_space_velocity(&measured, &unscaled).unwrap_or_default();
-        // The paper's yaw rates are clockwise; a body turns counter-clockwise positive.
-        let [yaw_rate_1, yaw_rate_2] = r_dot.yaw_rates_rad_s();
-        let per_robot = [
-            (Vector2::new(r_dot.x1_dot, r_dot.y1_dot), yaw_rate_1),
-            (Vector2::new(r_dot.x2_dot, r_dot.y2_dot), yaw_rate_2),
-        ];
-        let mut drives = [BodyVelocity::default(); 2];
-        let mut scale: f64 = 1.0;
-        for (i, (velocity, yaw_rate)) in per_robot.into_iter().enumerate() {
-            let heading = estimate.robots[i].map_or(0.0, |r| r.heading_rad);
-            if let Ok((Chassis(model), ..)) = robots.get(cluster.robots[i]) {
-                drives[i] = match model.drive {
-                    DriveKind::Omni => holonomic_command(velocity, yaw_rate, heading),
-                    DriveKind::Differential => {
-                        point_offset_command(velocity, heading, config.point_offset_m)
-                    }
-                };
-                scale = scale.min(wheel_speed_headroom(
-                    &model.wheels,
-                    &drives[i],
-                    model.max_wheel_speed_rad_s,
-                ));
-            }
-        }
-        // Every robot's command is linear in the cluster command: one factor for the
-        // whole command keeps the cluster's shape while the fastest wheel is at its limit.
+        let (drives, scale) = drive_commands(&r_dot, estimate, cluster, &robots);
         state.command_scale = scale;
         if scale < 1.0 {
             state.scaled_updates += 1;
@@ -276,12 +251,47 @@ pub fn run_cluster_controllers(
         state.status = ControlStatus::Tracking;
         for (robot, drive) in cluster.robots.into_iter().zip(drives) {
             if let Ok((.., mut command)) = robots.get_mut(robot) {
-                command.0 = BodyVelocity {
-                    forward_m_s: drive.forward_m_s * scale,
-                    lateral_m_s: drive.lateral_m_s * scale,
-                    yaw_rate_rad_s: drive.yaw_rate_rad_s * scale,
-                };
+                command.0 = drive.scaled(scale);
             }
         }
     }
+}
+
+/// Each robot's body-frame command for the robot-space velocity `r_dot` (omniwheels
+/// directly, differential drives by the point-offset mapping), and the factor in (0, 1]
+/// that keeps every robot's wheels within their speed limit. Every command is linear in
+/// `r_dot`, so multiplying them all by that one factor keeps the cluster's shape while the
+/// fastest wheel is at its limit.
+fn drive_commands(
+    r_dot: &RobotSpaceVelocity,
+    estimate: &ClusterEstimate,
+    cluster: &Cluster,
+    robots: &Query<RobotActuatorItem>,
+) -> ([BodyVelocity; 2], f64) {
+    // The paper's yaw rates are clockwise; a body turns counter-clockwise positive.
+    let [yaw_rate_1, yaw_rate_2] = r_dot.yaw_rates_rad_s();
+    let per_robot = [
+        (Vector2::new(r_dot.x1_dot, r_dot.y1_dot), yaw_rate_1),
+        (Vector2::new(r_dot.x2_dot, r_dot.y2_dot), yaw_rate_2),
+    ];
+    let mut drives = [BodyVelocity::default(); 2];
+    let mut scale: f64 = 1.0;
+    for (i, (velocity, yaw_rate)) in per_robot.into_iter().enumerate() {
+        let Ok((Chassis(model), ..)) = robots.get(cluster.robots[i]) else {
+            continue;
+        };
+        let heading = estimate.robots[i].map_or(0.0, |r| r.heading_rad);
+        drives[i] = match model.drive {
+            DriveKind::Omni => holonomic_command(velocity, yaw_rate, heading),
+            DriveKind::Differential => {
+                point_offset_command(velocity, heading, cluster.controller.point_offset_m)
+            }
+        };
+        scale = scale.min(wheel_speed_headroom(
+            &model.wheels,
+            &drives[i],
+            model.max_wheel_speed_rad_s,
+        ));
+    }
+    (drives, scale)
 }

@@ -121,6 +121,17 @@ pub struct BodyVelocity {
     pub yaw_rate_rad_s: f64,
 }
 
+impl BodyVelocity {
+    /// Every component multiplied by `factor`.
+    pub fn scaled(self, factor: f64) -> Self {
+        Self {
+            forward_m_s: self.forward_m_s * factor,
+            lateral_m_s: self.lateral_m_s * factor,
+            yaw_rate_rad_s: self.yaw_rate_rad_s * factor,
+        }
+    }
+}
+
 /// The spin, rad/s, at which `wheel` rolls without slip under the body velocity `command`:
 /// `w = (e . v + omega (r x e)) / R`.
 fn no_slip_spin_rad_s(wheel: &Wheel, command: &BodyVelocity) -> f64 {
