@@ -22,6 +22,8 @@ pub mod control;
 pub mod math;
 #[cfg(feature = "sim")]
 pub mod metrics;
+#[cfg(feature = "sim")]
+mod plugins;
 #[cfg(feature = "render")]
 pub mod render;
 #[cfg(feature = "sim")]
@@ -32,3 +34,6 @@ pub mod scene;
 pub mod sensors;
 #[cfg(feature = "sim")]
 pub mod sim;
+
+#[cfg(feature = "sim")]
+pub use plugins::ClusterSpacePlugins;

@@ -125,6 +125,8 @@ pub fn chassis_bundle(model: ChassisModel, position_m: Vec2, heading_rad: f32) -
             ExternalForce::default(),
             Sleeping::disabled(),
             Ccd::enabled(),
+            // Gravity points into the floor of this top-down plane; the wheel model carries it.
+            GravityScale(0.0),
         ),
         Transform::from_translation(position_m.extend(0.0))
             .with_rotation(Quat::from_rotation_z(heading_rad)),

@@ -4,7 +4,7 @@ use bevy::prelude::*;
 
 use super::Floor;
 use super::systems::{apply_wheel_ground_forces, run_wheel_speed_loops};
-use crate::sim::TickSystems;
+use crate::sim::{TickSystems, tick_schedule};
 
 /// The chassis phases inside [`TickSystems::Actuate`], in order.
 #[derive(SystemSet, Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -21,9 +21,10 @@ pub struct ChassisPlugin;
 
 impl Plugin for ChassisPlugin {
     fn build(&self, app: &mut App) {
+        let schedule = tick_schedule(app);
         app.init_resource::<Floor>()
             .configure_sets(
-                FixedUpdate,
+                schedule,
                 (
                     ChassisSystems::WheelSpeedControl,
                     ChassisSystems::GroundForces,
@@ -32,7 +33,7 @@ impl Plugin for ChassisPlugin {
                     .in_set(TickSystems::Actuate),
             )
             .add_systems(
-                FixedUpdate,
+                schedule,
                 (
                     run_wheel_speed_loops.in_set(ChassisSystems::WheelSpeedControl),
                     apply_wheel_ground_forces.in_set(ChassisSystems::GroundForces),

@@ -3,7 +3,7 @@
 use bevy::prelude::*;
 
 use super::{PilotInput, estimate_clusters, run_cluster_controllers};
-use crate::sim::TickSystems;
+use crate::sim::{TickSystems, tick_schedule};
 
 /// The cluster-space estimator and controller; needs [`crate::sim::SimulationPlugin`],
 /// [`crate::chassis::ChassisPlugin`] and [`crate::sensors::SensorPlugin`].
@@ -12,8 +12,9 @@ pub struct ControlPlugin;
 
 impl Plugin for ControlPlugin {
     fn build(&self, app: &mut App) {
+        let schedule = tick_schedule(app);
         app.init_resource::<PilotInput>().add_systems(
-            FixedUpdate,
+            schedule,
             (
                 estimate_clusters.in_set(TickSystems::Estimate),
                 run_cluster_controllers.in_set(TickSystems::Control),

@@ -25,7 +25,7 @@ use crate::math::{
     ClusterSpacePose, ClusterSpaceVelocity, RobotSpacePose, angle_difference, forward_kinematics,
 };
 use crate::scene::SceneRobotMarker;
-use crate::sim::{SampleClock, TickSystems, heading_rad};
+use crate::sim::{SampleClock, TickSystems, heading_rad, tick_schedule};
 
 /// Running totals of a run's metrics.
 #[derive(Resource, Debug, Clone, PartialEq)]
@@ -152,10 +152,11 @@ pub struct MetricsPlugin;
 
 impl Plugin for MetricsPlugin {
     fn build(&self, app: &mut App) {
+        let schedule = tick_schedule(app);
         app.init_resource::<RunMetrics>()
             .init_resource::<RunSeries>()
             .add_systems(
-                FixedUpdate,
+                schedule,
                 (count_collisions, record_run)
                     .chain()
                     .in_set(TickSystems::Record),

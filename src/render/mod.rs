@@ -30,12 +30,12 @@ use bevy::render::view::screenshot::{Screenshot, save_to_disk};
 use bevy::window::{PrimaryWindow, WindowResolution};
 use bevy_egui::EguiPlugin;
 
-use crate::chassis::ChassisPlugin;
-use crate::control::{ClusterReference, ControlPlugin, PilotSettings};
-use crate::metrics::{MetricsPlugin, RunMetrics, RunSeries};
+use crate::ClusterSpacePlugins;
+use crate::control::{ClusterReference, PilotSettings};
+use crate::metrics::{RunMetrics, RunSeries};
 use crate::scene::{Scene, SceneChange, SceneEntities, SceneWatcher, spawn_scene};
-use crate::sensors::{GpsCommonBias, SensorPlugin, TrackerState};
-use crate::sim::{SimulationPlugin, restart_clock};
+use crate::sensors::{GpsCommonBias, TrackerState};
+use crate::sim::restart_clock;
 
 /// The window's background colour.
 pub const BACKGROUND: Color = Color::srgb(0.11, 0.12, 0.14);
@@ -176,13 +176,7 @@ pub fn run_viewer(scene: Scene, options: ViewOptions) -> AppExit {
             ..default()
         }))
         .add_plugins((
-            SimulationPlugin {
-                physics_rate_hz: scene.file.physics_rate_hz,
-            },
-            ChassisPlugin,
-            SensorPlugin,
-            ControlPlugin,
-            MetricsPlugin,
+            ClusterSpacePlugins::default().with_physics_rate_hz(scene.file.physics_rate_hz),
             EguiPlugin::default(),
         ))
         .insert_resource(Editing::new(

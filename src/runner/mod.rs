@@ -12,12 +12,9 @@ use bevy::prelude::*;
 use bevy::time::TimeUpdateStrategy;
 use serde::Serialize;
 
-use crate::chassis::ChassisPlugin;
-use crate::control::ControlPlugin;
-use crate::metrics::{MetricsPlugin, RunMetrics, RunSeries, SeriesRow};
+use crate::ClusterSpacePlugins;
+use crate::metrics::{RunMetrics, RunSeries, SeriesRow};
 use crate::scene::{Scene, spawn_scene};
-use crate::sensors::SensorPlugin;
-use crate::sim::SimulationPlugin;
 
 /// A headless app for `scene` on Bevy's single-threaded executor, spawned and ready to
 /// step one physics tick per `update()`.
@@ -26,13 +23,7 @@ pub fn headless_app(scene: &Scene) -> App {
     let mut app = App::new();
     app.add_plugins((
         MinimalPlugins,
-        SimulationPlugin {
-            physics_rate_hz: rate,
-        },
-        ChassisPlugin,
-        SensorPlugin,
-        ControlPlugin,
-        MetricsPlugin,
+        ClusterSpacePlugins::default().with_physics_rate_hz(rate),
     ))
     .insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_secs_f64(
         1.0 / rate,

@@ -6,7 +6,7 @@ use super::{
     GpsCommonBias, GpsCommonError, OverheadTracker, SensorSeed, TrackerState,
     drift_gps_common_bias, fire_sonar_rings, read_compasses, run_overhead_tracker, take_gps_fixes,
 };
-use crate::sim::TickSystems;
+use crate::sim::{TickSystems, tick_schedule};
 
 /// The sensors inside [`TickSystems::Sense`]. They read the world, not each other, so
 /// their order only fixes when in the tick each one samples.
@@ -28,13 +28,14 @@ pub struct SensorPlugin;
 
 impl Plugin for SensorPlugin {
     fn build(&self, app: &mut App) {
+        let schedule = tick_schedule(app);
         app.init_resource::<SensorSeed>()
             .init_resource::<OverheadTracker>()
             .init_resource::<TrackerState>()
             .init_resource::<GpsCommonError>()
             .init_resource::<GpsCommonBias>()
             .configure_sets(
-                FixedUpdate,
+                schedule,
                 (
                     SensorSystems::Sonar,
                     SensorSystems::Vision,
@@ -45,7 +46,7 @@ impl Plugin for SensorPlugin {
                     .in_set(TickSystems::Sense),
             )
             .add_systems(
-                FixedUpdate,
+                schedule,
                 (
                     fire_sonar_rings.in_set(SensorSystems::Sonar),
                     run_overhead_tracker.in_set(SensorSystems::Vision),

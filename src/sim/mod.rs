@@ -1,6 +1,7 @@
-//! The Bevy app's backbone: one fixed-rate tick in `FixedUpdate`, its phases as system
-//! sets around Rapier's step, and a Rapier world in the plane (no gravity: the floor is
-//! implicit and wheel forces come from the chassis model).
+//! The Bevy app's backbone: one fixed-rate tick (in `FixedUpdate` unless the app chooses
+//! another schedule), its phases as system sets around Rapier's step, and a Rapier world in
+//! the plane (no gravity: the floor is implicit and wheel forces come from the chassis
+//! model), added by [`SimulationPlugin`] or by the app ([`RapierSetup`]).
 //!
 //! ```text
 //! FixedUpdate: Sense -> Estimate -> Control -> Actuate -> [Rapier: SyncBackend ->
@@ -11,6 +12,7 @@ mod clock;
 
 pub use clock::*;
 
+use bevy::ecs::schedule::{InternedScheduleLabel, ScheduleLabel};
 use bevy::prelude::*;
 use bevy_rapier2d::prelude::*;
 use bevy_rapier2d::rapier::dynamics::IntegrationParameters;
@@ -50,18 +52,74 @@ pub fn restart_clock(world: &mut World, physics_rate_hz: f64) {
     });
 }
 
-/// Sets up the fixed tick at `physics_rate_hz`, Rapier in `FixedUpdate` with zero
-/// gravity, and the order of [`TickSystems`] around Rapier's [`PhysicsSet`]s.
+/// Who provides the Rapier world the robots live in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum RapierSetup {
+    /// [`SimulationPlugin`] adds `RapierPhysicsPlugin` in the tick's schedule, with zero
+    /// gravity (the floor is implicit: the wheel model presses the robots onto it), and
+    /// sets `Time<Fixed>` and Rapier's timestep to the physics rate.
+    #[default]
+    Owned,
+    /// The app adds its own `RapierPhysicsPlugin`, in the tick's schedule; its gravity,
+    /// `Time<Fixed>`, timestep and other settings are left as the app made them. Robots
+    /// ignore gravity either way (`GravityScale(0)`): in this top-down plane it points into
+    /// the floor.
+    App,
+}
+
+/// The schedule the tick's systems run in, as [`SimulationPlugin`] was told: the other
+/// plugins of the crate add their systems to it.
+#[derive(Resource, Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TickSchedule(pub InternedScheduleLabel);
+
+impl Default for TickSchedule {
+    /// `FixedUpdate`.
+    fn default() -> Self {
+        Self(FixedUpdate.intern())
+    }
+}
+
+/// The schedule of the tick in `app`: the one [`SimulationPlugin`] chose, or `FixedUpdate`
+/// if it has not been added yet.
+pub fn tick_schedule(app: &App) -> InternedScheduleLabel {
+    app.world()
+        .get_resource::<TickSchedule>()
+        .copied()
+        .unwrap_or_default()
+        .0
+}
+
+/// Sets up the tick in its schedule (`FixedUpdate` unless told otherwise) and the order of
+/// [`TickSystems`] around Rapier's [`PhysicsSet`]s; with [`RapierSetup::Owned`] it also adds
+/// Rapier with zero gravity and runs the tick at `physics_rate_hz`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SimulationPlugin {
     /// Fixed tick rate, Hz; Rapier takes one step of `1 / physics_rate_hz` s per tick.
+    /// Used with [`RapierSetup::Owned`] only: with the app's Rapier, the app's clock rules.
     pub physics_rate_hz: f64,
+    /// The schedule the tick's systems run in.
+    pub schedule: InternedScheduleLabel,
+    /// Who adds Rapier.
+    pub rapier: RapierSetup,
 }
 
 impl Default for SimulationPlugin {
+    /// [`DEFAULT_PHYSICS_RATE_HZ`] in `FixedUpdate`, with its own Rapier.
     fn default() -> Self {
         Self {
             physics_rate_hz: DEFAULT_PHYSICS_RATE_HZ,
+            schedule: FixedUpdate.intern(),
+            rapier: RapierSetup::Owned,
+        }
+    }
+}
+
+impl SimulationPlugin {
+    /// The default plugin ticking at `physics_rate_hz`.
+    pub fn at_rate(physics_rate_hz: f64) -> Self {
+        Self {
+            physics_rate_hz,
+            ..Self::default()
         }
     }
 }
@@ -76,21 +134,24 @@ impl Plugin for SimulationPlugin {
         if !app.is_plugin_added::<TransformPlugin>() {
             app.add_plugins(TransformPlugin);
         }
-        let planar_world = RapierContextInitialization::InitializeDefaultRapierContext {
-            integration_parameters: IntegrationParameters::default(),
-            rapier_configuration: RapierConfiguration {
-                gravity: Vec2::ZERO,
-                ..RapierConfiguration::new(1.0)
-            },
-        };
-        restart_clock(app.world_mut(), self.physics_rate_hz);
-        app.add_plugins(
-            RapierPhysicsPlugin::<NoUserData>::default()
-                .in_fixed_schedule()
-                .with_custom_initialization(planar_world),
-        )
-        .configure_sets(
-            FixedUpdate,
+        app.insert_resource(TickSchedule(self.schedule));
+        if self.rapier == RapierSetup::Owned {
+            let planar_world = RapierContextInitialization::InitializeDefaultRapierContext {
+                integration_parameters: IntegrationParameters::default(),
+                rapier_configuration: RapierConfiguration {
+                    gravity: Vec2::ZERO,
+                    ..RapierConfiguration::new(1.0)
+                },
+            };
+            restart_clock(app.world_mut(), self.physics_rate_hz);
+            app.add_plugins(
+                RapierPhysicsPlugin::<NoUserData>::default()
+                    .in_schedule(self.schedule)
+                    .with_custom_initialization(planar_world),
+            );
+        }
+        app.configure_sets(
+            self.schedule,
             (
                 TickSystems::Sense,
                 TickSystems::Estimate,
@@ -101,8 +162,20 @@ impl Plugin for SimulationPlugin {
                 .before(PhysicsSet::SyncBackend),
         )
         .configure_sets(
-            FixedUpdate,
+            self.schedule,
             TickSystems::Record.after(PhysicsSet::Writeback),
         );
+    }
+
+    fn finish(&self, app: &mut App) {
+        if self.rapier == RapierSetup::App {
+            assert!(
+                app.world()
+                    .contains_resource::<RapierContextInitialization>(),
+                "SimulationPlugin with RapierSetup::App: the app has no RapierPhysicsPlugin; \
+                 add one in the tick's schedule ({:?}), or use RapierSetup::Owned",
+                self.schedule
+            );
+        }
     }
 }

@@ -21,7 +21,7 @@ use clusterspace::sim::{DEFAULT_PHYSICS_RATE_HZ, SimulationPlugin};
 /// one fixed tick.
 pub fn test_app(physics_rate_hz: f64, setup: impl FnOnce(&mut App)) -> App {
     let mut app = App::new();
-    app.add_plugins((MinimalPlugins, SimulationPlugin { physics_rate_hz }))
+    app.add_plugins((MinimalPlugins, SimulationPlugin::at_rate(physics_rate_hz)))
         .insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_secs_f64(
             1.0 / physics_rate_hz,
         )));

@@ -1,0 +1,71 @@
+//! [`ClusterSpacePlugins`]: the whole simulator as one plugin group for an app.
+
+use bevy::app::{PluginGroup, PluginGroupBuilder};
+use bevy::ecs::schedule::ScheduleLabel;
+
+use crate::chassis::ChassisPlugin;
+use crate::control::ControlPlugin;
+use crate::metrics::MetricsPlugin;
+use crate::sensors::SensorPlugin;
+use crate::sim::{RapierSetup, SimulationPlugin};
+
+/// Cluster-space robots in a Bevy app: the tick and its phases, chassis dynamics on Rapier,
+/// sensors, the cluster-space controller with avoidance, and the run's metrics.
+///
+/// | plugin | responsibility |
+/// |---|---|
+/// | [`SimulationPlugin`] | the tick's schedule and phases ([`crate::sim::TickSystems`]) around Rapier's step; Rapier itself unless the app brings its own |
+/// | [`ChassisPlugin`] | wheel-speed loops and wheel-ground forces ([`crate::sim::TickSystems::Actuate`]) |
+/// | [`SensorPlugin`] | sonar, overhead tracker, GPS, compass ([`crate::sim::TickSystems::Sense`]) |
+/// | [`ControlPlugin`] | estimator and controller ([`crate::sim::TickSystems::Estimate`], [`crate::sim::TickSystems::Control`]) |
+/// | [`MetricsPlugin`] | collisions, clearance, cluster errors ([`crate::sim::TickSystems::Record`]) |
+///
+/// By default the tick runs in `FixedUpdate` at 240 Hz and the group adds Rapier with zero
+/// gravity. [`ClusterSpacePlugins::with_app_rapier`] uses the app's own
+/// `RapierPhysicsPlugin` instead, leaving its gravity and clock alone; members can be
+/// disabled or replaced as in any plugin group.
+///
+/// ```no_run
+/// use bevy::prelude::*;
+/// use clusterspace::ClusterSpacePlugins;
+///
+/// App::new()
+///     .add_plugins((MinimalPlugins, ClusterSpacePlugins::default()))
+///     .run();
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ClusterSpacePlugins {
+    simulation: SimulationPlugin,
+}
+
+impl ClusterSpacePlugins {
+    /// Runs the tick in `schedule` instead of `FixedUpdate`.
+    pub fn in_schedule(mut self, schedule: impl ScheduleLabel) -> Self {
+        self.simulation.schedule = schedule.intern();
+        self
+    }
+
+    /// Ticks at `physics_rate_hz` (with the group's own Rapier; default 240 Hz).
+    pub fn with_physics_rate_hz(mut self, physics_rate_hz: f64) -> Self {
+        self.simulation.physics_rate_hz = physics_rate_hz;
+        self
+    }
+
+    /// Uses the `RapierPhysicsPlugin` the app adds, in the tick's schedule, instead of
+    /// adding one: the app's gravity, `Time<Fixed>` and Rapier settings are kept.
+    pub fn with_app_rapier(mut self) -> Self {
+        self.simulation.rapier = RapierSetup::App;
+        self
+    }
+}
+
+impl PluginGroup for ClusterSpacePlugins {
+    fn build(self) -> PluginGroupBuilder {
+        PluginGroupBuilder::start::<Self>()
+            .add(self.simulation)
+            .add(ChassisPlugin)
+            .add(SensorPlugin)
+            .add(ControlPlugin)
+            .add(MetricsPlugin)
+    }
+}

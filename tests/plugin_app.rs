@@ -1,0 +1,182 @@
+//! Tests for `ClusterSpacePlugins` in a user's own app: it adds and configures Rapier by
+//! default, or uses the app's Rapier and leaves its gravity and clock alone, and it runs
+//! the tick in the schedule the app chooses.
+#![cfg(feature = "sim")]
+
+use std::time::Duration;
+
+use bevy::ecs::schedule::ScheduleLabel;
+use bevy::prelude::*;
+use bevy::time::TimeUpdateStrategy;
+use bevy_rapier2d::prelude::*;
+use bevy_rapier2d::rapier::dynamics::IntegrationParameters;
+use clusterspace::ClusterSpacePlugins;
+use clusterspace::chassis::{DriveCommand, chassis_bundle, omnibot};
+use clusterspace::math::BodyVelocity;
+
+const APP_GRAVITY: Vec2 = Vec2::new(0.0, -9.81);
+
+/// Spawns an omnibot at the origin asked to drive forward (+x) at 0.3 m/s.
+fn driving_robot(app: &mut App) -> Entity {
+    let robot = app
+        .world_mut()
+        .spawn(chassis_bundle(omnibot(), Vec2::ZERO, 0.0))
+        .id();
+    app.world_mut().get_mut::<DriveCommand>(robot).unwrap().0 = BodyVelocity {
+        forward_m_s: 0.3,
+        ..default()
+    };
+    robot
+}
+
+fn position(app: &App, robot: Entity) -> Vec2 {
+    app.world()
+        .get::<Transform>(robot)
+        .unwrap()
+        .translation
+        .truncate()
+}
+
+fn gravity(app: &mut App) -> Vec2 {
+    let mut configs = app.world_mut().query::<&RapierConfiguration>();
+    let all: Vec<Vec2> = configs.iter(app.world()).map(|c| c.gravity).collect();
+    assert_eq!(all.len(), 1, "one Rapier context: {all:?}");
+    all[0]
+}
+
+fn finish(app: &mut App) {
+    app.finish();
+    app.cleanup();
+    app.update();
+}
+
+#[test]
+fn the_group_brings_a_planar_rapier_and_its_own_clock_by_default() {
+    let mut app = App::new();
+    app.add_plugins((MinimalPlugins, ClusterSpacePlugins::default()))
+        .insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_secs_f64(
+            1.0 / 240.0,
+        )));
+    finish(&mut app);
+    let robot = driving_robot(&mut app);
+    for _ in 0..240 {
+        app.update();
+    }
+    assert_eq!(gravity(&mut app), Vec2::ZERO);
+    assert_eq!(
+        app.world().resource::<Time<Fixed>>().timestep(),
+        Duration::from_secs_f64(1.0 / 240.0)
+    );
+    let p = position(&app, robot);
+    assert!(p.x > 0.15 && p.y.abs() < 0.02, "drove to {p}");
+}
+
+#[test]
+fn with_the_apps_rapier_the_apps_gravity_and_clock_are_kept() {
+    let mut app = App::new();
+    let with_gravity = RapierContextInitialization::InitializeDefaultRapierContext {
+        integration_parameters: IntegrationParameters::default(),
+        rapier_configuration: RapierConfiguration {
+            gravity: APP_GRAVITY,
+            ..RapierConfiguration::new(1.0)
+        },
+    };
+    app.add_plugins((
+        MinimalPlugins,
+        RapierPhysicsPlugin::<NoUserData>::default()
+            .in_fixed_schedule()
+            .with_custom_initialization(with_gravity),
+    ))
+    .insert_resource(Time::<Fixed>::from_hz(60.0))
+    .insert_resource(TimestepMode::Fixed {
+        dt: 1.0 / 60.0,
+        substeps: 1,
+    })
+    .insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_secs_f64(
+        1.0 / 60.0,
+    )))
+    .add_plugins(ClusterSpacePlugins::default().with_app_rapier());
+    finish(&mut app);
+    // A falling box of the app's own, beside the robot.
+    let crate_box = app
+        .world_mut()
+        .spawn((
+            RigidBody::Dynamic,
+            Collider::cuboid(0.1, 0.1),
+            Transform::from_xyz(5.0, 5.0, 0.0),
+        ))
+        .id();
+    let robot = driving_robot(&mut app);
+    for _ in 0..60 {
+        app.update();
+    }
+    assert_eq!(gravity(&mut app), APP_GRAVITY, "the app's gravity is kept");
+    assert_eq!(
+        app.world().resource::<Time<Fixed>>().timestep(),
+        Duration::from_secs_f64(1.0 / 60.0),
+        "the app's fixed clock is kept"
+    );
+    assert_eq!(
+        *app.world().resource::<TimestepMode>(),
+        TimestepMode::Fixed {
+            dt: 1.0 / 60.0,
+            substeps: 1
+        }
+    );
+    let fell = 5.0 - position(&app, crate_box).y;
+    assert!(
+        fell > 3.0,
+        "the app's box falls under its gravity: {fell} m in 1 s"
+    );
+    let p = position(&app, robot);
+    assert!(
+        p.x > 0.15 && p.y.abs() < 0.02,
+        "the robot drives on its floor, unmoved by gravity (4.9 m in 1 s): {p}"
+    );
+}
+
+#[test]
+#[should_panic(expected = "the app has no RapierPhysicsPlugin")]
+fn asking_for_the_apps_rapier_without_one_says_so() {
+    let mut app = App::new();
+    app.add_plugins((
+        MinimalPlugins,
+        ClusterSpacePlugins::default().with_app_rapier(),
+    ));
+    app.finish();
+}
+
+#[derive(ScheduleLabel, Debug, Clone, PartialEq, Eq, Hash)]
+struct StepRobots;
+
+#[test]
+fn the_tick_runs_in_the_schedule_the_app_chooses() {
+    let mut app = App::new();
+    app.add_plugins((
+        MinimalPlugins,
+        ClusterSpacePlugins::default().in_schedule(StepRobots),
+    ))
+    .insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_secs_f64(
+        1.0 / 240.0,
+    )));
+    app.init_schedule(StepRobots);
+    finish(&mut app);
+    let robot = driving_robot(&mut app);
+    for _ in 0..100 {
+        app.update();
+    }
+    assert_eq!(
+        position(&app, robot),
+        Vec2::ZERO,
+        "nothing runs the tick yet"
+    );
+    // The app runs its schedule once a frame, after its own Update systems.
+    app.add_systems(PostUpdate, |world: &mut World| {
+        world.run_schedule(StepRobots)
+    });
+    for _ in 0..240 {
+        app.update();
+    }
+    let p = position(&app, robot);
+    assert!(p.x > 0.15, "240 runs of the app's schedule drove it to {p}");
+}
