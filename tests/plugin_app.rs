@@ -180,3 +180,69 @@ fn the_tick_runs_in_the_schedule_the_app_chooses() {
     let p = position(&app, robot);
     assert!(p.x > 0.15, "240 runs of the app's schedule drove it to {p}");
 }
+
+#[test]
+fn components_and_resources_are_registered_for_reflection() {
+    use bevy::ecs::reflect::{ReflectComponent, ReflectResource};
+    use bevy::reflect::GetPath;
+    use std::any::TypeId;
+    let mut app = App::new();
+    app.add_plugins((MinimalPlugins, ClusterSpacePlugins::default()));
+    finish(&mut app);
+    let robot = driving_robot(&mut app);
+    let registry = app.world().resource::<AppTypeRegistry>().clone();
+    let registry = registry.read();
+    let components = [
+        TypeId::of::<clusterspace::chassis::Chassis>(),
+        TypeId::of::<DriveCommand>(),
+        TypeId::of::<clusterspace::chassis::WheelStates>(),
+        TypeId::of::<clusterspace::control::Cluster>(),
+        TypeId::of::<clusterspace::control::ClusterEstimate>(),
+        TypeId::of::<clusterspace::control::ClusterControlState>(),
+        TypeId::of::<clusterspace::control::Obstacle>(),
+        TypeId::of::<clusterspace::control::PoseSensing>(),
+        TypeId::of::<clusterspace::sensors::SonarRing>(),
+        TypeId::of::<clusterspace::sensors::SonarReadings>(),
+        TypeId::of::<clusterspace::sensors::GpsReceiver>(),
+        TypeId::of::<clusterspace::sensors::GpsFix>(),
+        TypeId::of::<clusterspace::sensors::Compass>(),
+        TypeId::of::<clusterspace::sensors::CompassReading>(),
+        TypeId::of::<clusterspace::sensors::VisionTarget>(),
+        TypeId::of::<clusterspace::sensors::VisionFix>(),
+    ];
+    for id in components {
+        let registration = registry.get(id).expect("registered");
+        assert!(
+            registration.data::<ReflectComponent>().is_some(),
+            "{} has no ReflectComponent",
+            registration.type_info().type_path()
+        );
+    }
+    let resources = [
+        TypeId::of::<clusterspace::chassis::Floor>(),
+        TypeId::of::<clusterspace::metrics::RunMetrics>(),
+        TypeId::of::<clusterspace::sensors::OverheadTracker>(),
+        TypeId::of::<clusterspace::sensors::GpsCommonError>(),
+        TypeId::of::<clusterspace::sensors::SensorSeed>(),
+        TypeId::of::<clusterspace::control::PilotInput>(),
+    ];
+    for id in resources {
+        let registration = registry.get(id).expect("registered");
+        assert!(
+            registration.data::<ReflectResource>().is_some(),
+            "{} has no ReflectResource",
+            registration.type_info().type_path()
+        );
+    }
+    // An inspector's view: the robot's command, read by field path.
+    let reflect_command = registry
+        .get(TypeId::of::<DriveCommand>())
+        .unwrap()
+        .data::<ReflectComponent>()
+        .unwrap();
+    let command = reflect_command
+        .reflect(app.world().entity(robot))
+        .expect("the robot has a DriveCommand");
+    let forward = *command.path::<f64>(".0.forward_m_s").unwrap();
+    assert_eq!(forward, 0.3);
+}

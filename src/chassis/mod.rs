@@ -29,7 +29,8 @@ use crate::math::{BodyVelocity, GroundForces, WheelSpeedLoop};
 use crate::sim::SampleClock;
 
 /// The floor every wheel stands on.
-#[derive(Resource, Debug, Clone, Copy, PartialEq)]
+#[derive(Resource, Debug, Clone, Copy, PartialEq, Reflect)]
+#[reflect(Resource)]
 pub struct Floor {
     /// Tyre-floor friction coefficient mu, dimensionless.
     pub friction_coefficient: f64,
@@ -48,16 +49,19 @@ impl Default for Floor {
 }
 
 /// A robot's chassis model.
-#[derive(Component, Debug, Clone, PartialEq)]
+#[derive(Component, Debug, Clone, PartialEq, Reflect)]
+#[reflect(Component)]
 pub struct Chassis(pub ChassisModel);
 
 /// The body-frame velocity the robot's own controller is asked to hold.
-#[derive(Component, Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Component, Debug, Clone, Copy, PartialEq, Default, Reflect)]
+#[reflect(Component)]
 pub struct DriveCommand(pub BodyVelocity);
 
 /// The state of a robot's wheels and their speed loops; the slices follow the model's
 /// wheel order.
-#[derive(Component, Debug, Clone, PartialEq)]
+#[derive(Component, Debug, Clone, PartialEq, Reflect)]
+#[reflect(Component)]
 pub struct WheelStates {
     /// Wheel spin, rad/s; the encoders read it exactly.
     pub spin_rad_s: Vec<f64>,

@@ -1,11 +1,12 @@
 //! A chassis as plain data: footprint, mass properties, wheels and their speed loops.
 
+use bevy::reflect::Reflect;
 use nalgebra::Vector2;
 
 use crate::math::{BodyInertia, MathError, MathResult, Wheel, WheelSpeedGains, positive};
 
 /// Which kind of drive a chassis has; the wheels decide the physics, this names it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Reflect)]
 pub enum DriveKind {
     /// Two driven wheels on one axle plus casters: non-holonomic.
     Differential,
@@ -14,7 +15,7 @@ pub enum DriveKind {
 }
 
 /// The body's outline seen from above, centred on the centre of mass.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Reflect)]
 pub enum Footprint {
     /// A rectangle, `length_m` along body x (forward) and `width_m` along body y.
     Box {
@@ -31,7 +32,7 @@ pub enum Footprint {
 }
 
 /// Everything the simulator needs to know about one robot's chassis.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Reflect)]
 pub struct ChassisModel {
     /// Preset or user name, for messages and reports.
     pub name: String,

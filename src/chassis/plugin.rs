@@ -2,8 +2,8 @@
 
 use bevy::prelude::*;
 
-use super::Floor;
 use super::systems::{apply_wheel_ground_forces, run_wheel_speed_loops};
+use super::{Chassis, DriveCommand, Floor, WheelStates};
 use crate::sim::{TickSystems, tick_schedule};
 
 /// The chassis phases inside [`TickSystems::Actuate`], in order.
@@ -22,7 +22,11 @@ pub struct ChassisPlugin;
 impl Plugin for ChassisPlugin {
     fn build(&self, app: &mut App) {
         let schedule = tick_schedule(app);
-        app.init_resource::<Floor>()
+        app.register_type::<Floor>()
+            .register_type::<Chassis>()
+            .register_type::<DriveCommand>()
+            .register_type::<WheelStates>()
+            .init_resource::<Floor>()
             .configure_sets(
                 schedule,
                 (

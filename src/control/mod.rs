@@ -29,7 +29,8 @@ use crate::math::{
 use crate::sim::SampleClock;
 
 /// How a robot's pose is measured for the controller.
-#[derive(Component, Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Component, Debug, Clone, Copy, PartialEq, Eq, Default, Reflect)]
+#[reflect(Component)]
 pub enum PoseSensing {
     /// The body's true pose, every tick.
     #[default]
@@ -43,7 +44,7 @@ pub enum PoseSensing {
 }
 
 /// How the cluster's robots see obstacles.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Reflect)]
 pub enum ObstacleSensing {
     /// The nearest surface point of every [`Obstacle`]'s true outline.
     #[default]
@@ -56,7 +57,8 @@ pub enum ObstacleSensing {
 }
 
 /// An obstacle the controller may avoid: its true outline and optional gain K_j.
-#[derive(Component, Debug, Clone, PartialEq)]
+#[derive(Component, Debug, Clone, PartialEq, Reflect)]
+#[reflect(Component)]
 pub struct Obstacle {
     /// The outline in the world.
     pub outline: PlacedShape,
@@ -65,7 +67,7 @@ pub struct Obstacle {
 }
 
 /// Where the cluster's reference comes from.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Reflect)]
 pub enum ClusterReference {
     /// A mission: velocity regulation or waypoints.
     Mission(Mission),
@@ -77,11 +79,12 @@ pub enum ClusterReference {
 }
 
 /// The pilot's cluster-space rates, for [`ClusterReference::Pilot`].
-#[derive(Resource, Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Resource, Debug, Clone, Copy, PartialEq, Default, Reflect)]
+#[reflect(Resource)]
 pub struct PilotInput(pub ClusterSpaceVelocity);
 
 /// A pilot's stick deflections, each in [-1, 1].
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Reflect)]
 pub struct PilotSticks {
     /// Centroid along world +x (right).
     pub right: f64,
@@ -94,7 +97,8 @@ pub struct PilotSticks {
 }
 
 /// Full-deflection rates of the pilot's sticks.
-#[derive(Resource, Debug, Clone, Copy, PartialEq)]
+#[derive(Resource, Debug, Clone, Copy, PartialEq, Reflect)]
+#[reflect(Resource)]
 pub struct PilotSettings {
     /// Centroid speed, m/s.
     pub speed_m_s: f64,
@@ -131,7 +135,7 @@ impl PilotSettings {
 }
 
 /// The controller's settings.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Reflect)]
 pub struct ClusterControllerConfig {
     /// Controller rate, Hz (about 3 Hz in IV.A, 2 Hz in IV.B).
     pub rate_hz: f64,
@@ -146,7 +150,8 @@ pub struct ClusterControllerConfig {
 }
 
 /// A two-robot cluster: its robots (robot 1 first), reference and controller.
-#[derive(Component, Debug, Clone, PartialEq)]
+#[derive(Component, Debug, Clone, PartialEq, Reflect)]
+#[reflect(Component)]
 #[require(ClusterEstimate, ClusterControlState)]
 pub struct Cluster {
     /// Robot 1 and robot 2, in the paper's order.
@@ -158,7 +163,8 @@ pub struct Cluster {
 }
 
 /// A robot's measured pose.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Reflect)]
+#[reflect(opaque, Clone, Debug, PartialEq)]
 pub struct MeasuredPose {
     /// Position, world frame, m.
     pub position_m: Point2<f64>,
@@ -167,7 +173,8 @@ pub struct MeasuredPose {
 }
 
 /// The cluster state as the controller knows it.
-#[derive(Component, Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Component, Debug, Clone, Copy, PartialEq, Default, Reflect)]
+#[reflect(Component)]
 pub struct ClusterEstimate {
     /// Each robot's measured pose, `None` while its sensors have nothing (fresh) to give.
     pub robots: [Option<MeasuredPose>; 2],
@@ -176,7 +183,7 @@ pub struct ClusterEstimate {
 }
 
 /// Why the controller last did what it did.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Reflect)]
 pub enum ControlStatus {
     /// Not run yet.
     #[default]
@@ -188,7 +195,8 @@ pub enum ControlStatus {
 }
 
 /// What the controller computed at its last update.
-#[derive(Component, Debug, Clone, PartialEq)]
+#[derive(Component, Debug, Clone, PartialEq, Reflect)]
+#[reflect(Component)]
 pub struct ClusterControlState {
     clock: Option<SampleClock>,
     /// When the controller first ran, the mission's t = 0 (state time), s.

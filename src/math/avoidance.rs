@@ -29,6 +29,7 @@ use super::pose::ClusterSpaceVelocity;
 
 /// The optional angular term of eq. (5).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[cfg_attr(feature = "sim", derive(bevy::reflect::Reflect))]
 pub enum AngularLaw {
     /// No angular term: the cluster only translates away (the paper's IV.A and Fig. 6).
     #[default]
@@ -94,6 +95,7 @@ impl AngularLaw {
 
 /// Parameters of the avoidance law. [`AvoidanceParams::paper`] gives the paper's defaults.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "sim", derive(bevy::reflect::Reflect))]
 pub struct AvoidanceParams {
     /// Default obstacle gain K, m^r/s, used for points without a gain of their own.
     pub gain: f64,
@@ -153,6 +155,11 @@ impl AvoidanceParams {
 /// One obstacle point seen by a robot: an echo point, or the nearest surface point of a
 /// tracked obstacle, in the world frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "sim",
+    derive(bevy::reflect::Reflect),
+    reflect(opaque, Clone, Debug, PartialEq)
+)]
 pub struct ObstaclePoint {
     /// Position in the world frame, m.
     pub position: Point2<f64>,
@@ -181,6 +188,11 @@ pub struct RobotObstacles<'a> {
 
 /// Output of the avoidance law for a cluster.
 #[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(
+    feature = "sim",
+    derive(bevy::reflect::Reflect),
+    reflect(opaque, Clone, Debug, PartialEq)
+)]
 pub struct ClusterRepulsion {
     /// Net repulsive velocity of each robot, eq. (4) after the cap, m/s, in input order.
     pub robot_repulsion_m_s: Vec<Vector2<f64>>,

@@ -5,6 +5,7 @@ use super::pose::{ClusterSpacePose, ClusterSpaceVelocity};
 
 /// Proportional gains per cluster variable, 1/s, in the order of [`ClusterSpacePose`].
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "sim", derive(bevy::reflect::Reflect))]
 pub struct ProportionalGains {
     /// Gain on the centroid x error, 1/s.
     pub xc: f64,
@@ -40,6 +41,7 @@ impl ProportionalGains {
 
 /// Largest commanded magnitude per cluster variable (m/s or rad/s); `f64::INFINITY` for none.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "sim", derive(bevy::reflect::Reflect))]
 pub struct RateLimits(pub ClusterSpaceVelocity);
 
 impl RateLimits {
@@ -71,6 +73,7 @@ const LIMIT_NAMES: [&str; 6] = [
 
 /// A proportional controller in cluster space with per-variable saturation.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "sim", derive(bevy::reflect::Reflect))]
 pub struct ClusterController {
     /// Proportional gains, 1/s.
     pub gains: ProportionalGains,

@@ -5,6 +5,11 @@ use nalgebra::{Point2, Vector2};
 
 /// An obstacle's outline, in its own frame (centre at the origin, unrotated).
 #[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(
+    feature = "sim",
+    derive(bevy::reflect::Reflect),
+    reflect(opaque, Clone, Debug, PartialEq)
+)]
 pub enum Shape {
     /// A disc.
     Circle {
@@ -33,6 +38,11 @@ pub enum Shape {
 /// A shape placed in the world: rotated by `rotation_rad` (counter-clockwise) about its
 /// origin, which sits at `position_m`.
 #[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(
+    feature = "sim",
+    derive(bevy::reflect::Reflect),
+    reflect(opaque, Clone, Debug, PartialEq)
+)]
 pub struct PlacedShape {
     /// The outline.
     pub shape: Shape,

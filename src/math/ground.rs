@@ -33,6 +33,7 @@ pub const CONTACT_SOLVER_TOLERANCE_N_S: f64 = 1e-9;
 
 /// Mass properties of a chassis body, at its centre of mass.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "sim", derive(bevy::reflect::Reflect))]
 pub struct BodyInertia {
     /// Mass, kg.
     pub mass_kg: f64,
@@ -42,6 +43,11 @@ pub struct BodyInertia {
 
 /// Motion of a chassis body, in its own frame.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[cfg_attr(
+    feature = "sim",
+    derive(bevy::reflect::Reflect),
+    reflect(opaque, Clone, Debug, PartialEq)
+)]
 pub struct BodyMotion {
     /// Velocity of the centre of mass in the body frame (x forward, y left), m/s.
     pub velocity_m_s: Vector2<f64>,
@@ -51,6 +57,7 @@ pub struct BodyMotion {
 
 /// What one wheel's contact did in a step.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[cfg_attr(feature = "sim", derive(bevy::reflect::Reflect))]
 pub struct WheelContact {
     /// Force on the body along the rolling direction, N.
     pub longitudinal_n: f64,
@@ -65,6 +72,11 @@ pub struct WheelContact {
 
 /// Net ground force on a chassis for one step, in the body frame, and each wheel's part.
 #[derive(Debug, Clone, PartialEq, Default)]
+#[cfg_attr(
+    feature = "sim",
+    derive(bevy::reflect::Reflect),
+    reflect(opaque, Clone, Debug, PartialEq)
+)]
 pub struct GroundForces {
     /// Net force on the body, body frame, N.
     pub force_n: Vector2<f64>,

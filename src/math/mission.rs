@@ -5,6 +5,7 @@ use super::pose::{ClusterSpacePose, ClusterSpaceVelocity};
 
 /// A cluster waypoint: a pose and shape to reach, and the speed to go there at.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "sim", derive(bevy::reflect::Reflect))]
 pub struct Waypoint {
     /// The cluster pose and shape at the waypoint.
     pub pose: ClusterSpacePose,
@@ -14,6 +15,7 @@ pub struct Waypoint {
 
 /// What the cluster is asked to do.
 #[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "sim", derive(bevy::reflect::Reflect))]
 pub enum Mission {
     /// Move the centroid at a constant velocity from `start`, holding its shape
     /// (d, theta_c, phi1, phi2): `C_des(t) = start + (v t, 0, 0, 0, 0)`.

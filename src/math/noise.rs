@@ -7,6 +7,11 @@
 
 /// A seeded pseudo-random stream (xoshiro256++).
 #[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(
+    feature = "sim",
+    derive(bevy::reflect::Reflect),
+    reflect(opaque, Clone, Debug, PartialEq)
+)]
 pub struct NoiseStream {
     state: [u64; 4],
     spare_normal: Option<f64>,
@@ -102,6 +107,7 @@ impl NoiseStream {
 /// A first-order Gauss-Markov process: exponentially correlated noise with stationary
 /// standard deviation `sigma` and correlation time `correlation_time_s`.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "sim", derive(bevy::reflect::Reflect))]
 pub struct GaussMarkov {
     /// Stationary standard deviation (same unit as the value).
     pub sigma: f64,

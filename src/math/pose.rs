@@ -22,6 +22,7 @@ macro_rules! six_component_state {
     ) => {
         $(#[$meta])*
         #[derive(Debug, Clone, Copy, PartialEq, Default)]
+        #[cfg_attr(feature = "sim", derive(bevy::reflect::Reflect))]
         pub struct $name {
             $( $(#[$field_meta])* pub $field: f64, )+
         }

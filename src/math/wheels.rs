@@ -7,6 +7,7 @@ use super::error::{MathError, MathResult, finite, positive};
 
 /// How a wheel meets the ground sideways.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "sim", derive(bevy::reflect::Reflect))]
 pub enum WheelKind {
     /// A conventional wheel: side slip is resisted by friction up to mu * N (shared with
     /// traction on the friction circle).
@@ -21,6 +22,7 @@ pub enum WheelKind {
 
 /// A driven wheel's DC motor and drivetrain, referred to the wheel axle.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "sim", derive(bevy::reflect::Reflect))]
 pub struct Motor {
     /// Spin inertia of wheel, gears and rotor about the axle, kg m².
     pub spin_inertia_kg_m2: f64,
@@ -69,6 +71,11 @@ impl Motor {
 
 /// A driven wheel on the chassis.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "sim",
+    derive(bevy::reflect::Reflect),
+    reflect(opaque, Clone, Debug, PartialEq)
+)]
 pub struct Wheel {
     /// Contact point in the body frame, m.
     pub position_m: Vector2<f64>,
@@ -112,6 +119,7 @@ impl Wheel {
 /// A body-frame velocity command: forward and leftward speed of the centre of mass and
 /// yaw rate. A differential drive cannot follow `lateral_m_s`; its wheels simply ignore it.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[cfg_attr(feature = "sim", derive(bevy::reflect::Reflect))]
 pub struct BodyVelocity {
     /// Forward speed (body x), m/s.
     pub forward_m_s: f64,
@@ -183,6 +191,7 @@ pub fn wheel_speed_headroom(
 
 /// Gains of a wheel's PI speed loop.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "sim", derive(bevy::reflect::Reflect))]
 pub struct WheelSpeedGains {
     /// Proportional gain, N m per rad/s.
     pub kp_n_m_s_per_rad: f64,
@@ -193,6 +202,7 @@ pub struct WheelSpeedGains {
 /// A PI wheel-speed controller with anti-windup (the integrator holds while the output
 /// saturates in the direction of the error).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[cfg_attr(feature = "sim", derive(bevy::reflect::Reflect))]
 pub struct WheelSpeedLoop {
     /// Integral of the speed error, rad.
     pub integral_rad: f64,

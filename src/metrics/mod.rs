@@ -28,7 +28,8 @@ use crate::scene::SceneRobotMarker;
 use crate::sim::{SampleClock, TickSystems, heading_rad, tick_schedule};
 
 /// Running totals of a run's metrics.
-#[derive(Resource, Debug, Clone, PartialEq)]
+#[derive(Resource, Debug, Clone, PartialEq, Reflect)]
+#[reflect(Resource)]
 pub struct RunMetrics {
     /// Ticks recorded.
     pub steps: u64,
@@ -100,7 +101,7 @@ impl RunMetrics {
 }
 
 /// One sample of the run's time series.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Reflect)]
 pub struct SeriesRow {
     /// Simulated time, s.
     pub time_s: f64,
@@ -125,7 +126,8 @@ pub struct SeriesRow {
 }
 
 /// The run's time series, sampled at `series_rate_hz`.
-#[derive(Resource, Debug, Clone, PartialEq)]
+#[derive(Resource, Debug, Clone, PartialEq, Reflect)]
+#[reflect(Resource)]
 pub struct RunSeries {
     /// Samples per second, Hz.
     pub series_rate_hz: f64,
@@ -153,7 +155,9 @@ pub struct MetricsPlugin;
 impl Plugin for MetricsPlugin {
     fn build(&self, app: &mut App) {
         let schedule = tick_schedule(app);
-        app.init_resource::<RunMetrics>()
+        app.register_type::<RunMetrics>()
+            .register_type::<RunSeries>()
+            .init_resource::<RunMetrics>()
             .init_resource::<RunSeries>()
             .add_systems(
                 schedule,

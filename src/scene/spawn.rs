@@ -10,7 +10,8 @@ use crate::control::{Cluster, Obstacle, ObstacleSensing, PoseSensing};
 use crate::sensors::{SensorSeed, VisionTarget};
 
 /// The entities a scene spawned.
-#[derive(Resource, Debug, Clone, PartialEq, Eq)]
+#[derive(Resource, Debug, Clone, PartialEq, Eq, Reflect)]
+#[reflect(Resource)]
 pub struct SceneEntities {
     /// The robots, in scene order.
     pub robots: Vec<Entity>,
@@ -21,7 +22,8 @@ pub struct SceneEntities {
 }
 
 /// Marks a robot spawned from a scene.
-#[derive(Component, Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Component, Debug, Clone, Copy, PartialEq, Eq, Reflect)]
+#[reflect(Component)]
 pub struct SceneRobotMarker;
 
 /// Spawns `scene` into `world`: its floor, sensor settings, obstacles, robots with their

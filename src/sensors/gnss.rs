@@ -10,7 +10,8 @@ use crate::sim::{SampleClock, heading_rad, state_time_s};
 
 /// A GPS receiver on a robot. Its error is the scene's common error ([`GpsCommonError`],
 /// shared by every receiver) plus an independent white part of its own.
-#[derive(Component, Debug, Clone, Copy, PartialEq)]
+#[derive(Component, Debug, Clone, Copy, PartialEq, Reflect)]
+#[reflect(Component)]
 #[require(GpsFix)]
 pub struct GpsReceiver {
     /// Fixes per second, Hz.
@@ -82,7 +83,8 @@ impl Compass {
 
 /// The part of the GPS error that receivers a few metres apart share (same satellites,
 /// same atmosphere): a Gauss-Markov bias per axis, drifting over minutes (`docs/sensors.md`).
-#[derive(Resource, Debug, Clone, Copy, PartialEq)]
+#[derive(Resource, Debug, Clone, Copy, PartialEq, Reflect)]
+#[reflect(Resource)]
 pub struct GpsCommonError {
     /// Whether the shared bias is applied.
     pub enabled: bool,
@@ -108,7 +110,8 @@ impl Default for GpsCommonError {
 }
 
 /// The shared bias's current value and its noise stream.
-#[derive(Resource, Debug, Default)]
+#[derive(Resource, Debug, Default, Reflect)]
+#[reflect(Resource)]
 pub struct GpsCommonBias {
     axes: Option<[GaussMarkov; 2]>,
     stream: Option<NoiseStream>,
@@ -117,7 +120,7 @@ pub struct GpsCommonBias {
 }
 
 /// A GPS fix.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Reflect)]
 pub struct GpsMeasurement {
     /// Measured position, world frame, m.
     pub position_m: Vec2,
@@ -126,17 +129,20 @@ pub struct GpsMeasurement {
 }
 
 /// A receiver's latest fix to have arrived, and its sampling state.
-#[derive(Component, Debug, Clone, PartialEq, Default)]
+#[derive(Component, Debug, Clone, PartialEq, Default, Reflect)]
+#[reflect(Component)]
 pub struct GpsFix {
     /// The latest fix that has arrived, `None` before the first.
     pub latest: Option<GpsMeasurement>,
+    #[reflect(ignore)]
     in_flight: DelayLine<GpsMeasurement>,
     clock: Option<SampleClock>,
     stream: Option<NoiseStream>,
 }
 
 /// A digital compass on a robot.
-#[derive(Component, Debug, Clone, Copy, PartialEq)]
+#[derive(Component, Debug, Clone, Copy, PartialEq, Reflect)]
+#[reflect(Component)]
 #[require(CompassReading)]
 pub struct Compass {
     /// Readings per second, Hz.
@@ -163,7 +169,7 @@ impl Default for Compass {
 }
 
 /// A compass reading.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Reflect)]
 pub struct CompassMeasurement {
     /// Measured heading, rad, counter-clockwise from world +x.
     pub heading_rad: f64,
@@ -172,10 +178,12 @@ pub struct CompassMeasurement {
 }
 
 /// A compass's latest reading to have arrived, and its sampling state.
-#[derive(Component, Debug, Clone, PartialEq, Default)]
+#[derive(Component, Debug, Clone, PartialEq, Default, Reflect)]
+#[reflect(Component)]
 pub struct CompassReading {
     /// The latest reading that has arrived, `None` before the first.
     pub latest: Option<CompassMeasurement>,
+    #[reflect(ignore)]
     in_flight: DelayLine<CompassMeasurement>,
     clock: Option<SampleClock>,
     stream: Option<NoiseStream>,

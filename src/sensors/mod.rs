@@ -75,7 +75,8 @@ impl<T> DelayLine<T> {
 }
 
 /// The scene's seed for all sensor noise.
-#[derive(Resource, Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Resource, Debug, Clone, Copy, PartialEq, Eq, Default, Reflect)]
+#[reflect(Resource)]
 pub struct SensorSeed(pub u64);
 
 /// The noise stream of sensor `kind` on `entity`: keyed by its name when it has one, so

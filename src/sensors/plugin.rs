@@ -3,7 +3,8 @@
 use bevy::prelude::*;
 
 use super::{
-    GpsCommonBias, GpsCommonError, OverheadTracker, SensorSeed, TrackerState,
+    Compass, CompassReading, GpsCommonBias, GpsCommonError, GpsFix, GpsReceiver, OverheadTracker,
+    SensorSeed, SonarDebugRays, SonarReadings, SonarRing, TrackerState, VisionFix, VisionTarget,
     drift_gps_common_bias, fire_sonar_rings, read_compasses, run_overhead_tracker, take_gps_fixes,
 };
 use crate::sim::{TickSystems, tick_schedule};
@@ -29,7 +30,21 @@ pub struct SensorPlugin;
 impl Plugin for SensorPlugin {
     fn build(&self, app: &mut App) {
         let schedule = tick_schedule(app);
-        app.init_resource::<SensorSeed>()
+        app.register_type::<SonarRing>()
+            .register_type::<SonarReadings>()
+            .register_type::<SonarDebugRays>()
+            .register_type::<GpsReceiver>()
+            .register_type::<GpsCommonError>()
+            .register_type::<GpsCommonBias>()
+            .register_type::<GpsFix>()
+            .register_type::<Compass>()
+            .register_type::<CompassReading>()
+            .register_type::<SensorSeed>()
+            .register_type::<OverheadTracker>()
+            .register_type::<VisionTarget>()
+            .register_type::<VisionFix>()
+            .register_type::<TrackerState>()
+            .init_resource::<SensorSeed>()
             .init_resource::<OverheadTracker>()
             .init_resource::<TrackerState>()
             .init_resource::<GpsCommonError>()

@@ -8,7 +8,7 @@ use crate::math::{MathError, MathResult, NoiseStream, positive, probability};
 use crate::sim::{SampleClock, heading_rad, state_time_s};
 
 /// One transducer of a ring, in the body frame (x forward, y left).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Reflect)]
 pub struct Transducer {
     /// Position on the body, m.
     pub position_m: Vec2,
@@ -38,7 +38,7 @@ impl Transducer {
 }
 
 /// The physical effects of a sonar, each on by default.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Reflect)]
 pub struct SonarEffects {
     /// Constant part of the range noise's standard deviation, m.
     pub range_sigma_m: f64,
@@ -54,7 +54,8 @@ pub struct SonarEffects {
 }
 
 /// A ring of sonar transducers on a robot.
-#[derive(Component, Debug, Clone, PartialEq)]
+#[derive(Component, Debug, Clone, PartialEq, Reflect)]
+#[reflect(Component)]
 #[require(SonarReadings, SonarDebugRays)]
 pub struct SonarRing {
     /// The transducers, in firing order.
@@ -165,7 +166,7 @@ impl SonarRing {
 }
 
 /// One ping's result.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Reflect)]
 pub struct SonarReading {
     /// Which transducer, an index into [`SonarRing::transducers`].
     pub transducer: usize,
@@ -181,7 +182,8 @@ pub struct SonarReading {
 }
 
 /// The latest reading of each transducer, and the sonar's sampling state.
-#[derive(Component, Debug, Clone, PartialEq, Default)]
+#[derive(Component, Debug, Clone, PartialEq, Default, Reflect)]
+#[reflect(Component)]
 pub struct SonarReadings {
     /// Per transducer, its latest reading (`None` before it first fires).
     pub latest: Vec<Option<SonarReading>>,
@@ -202,7 +204,7 @@ impl SonarReadings {
 }
 
 /// One ray of the last pings, for drawing.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Reflect)]
 pub struct DebugRay {
     /// Ray origin, world frame, m.
     pub origin_m: Vec2,
@@ -213,7 +215,8 @@ pub struct DebugRay {
 }
 
 /// The rays cast by the last tick's pings of a ring.
-#[derive(Component, Debug, Clone, PartialEq, Default)]
+#[derive(Component, Debug, Clone, PartialEq, Default, Reflect)]
+#[reflect(Component)]
 pub struct SonarDebugRays(pub Vec<DebugRay>);
 
 /// The nearest echo across one transducer's cone, before noise: (range, body-frame

@@ -8,7 +8,8 @@ use crate::math::{MathError, MathResult, NoiseStream, positive, probability};
 use crate::sim::{SampleClock, heading_rad, state_time_s};
 
 /// The tracker's camera and image processing, for the whole workspace.
-#[derive(Resource, Debug, Clone, PartialEq)]
+#[derive(Resource, Debug, Clone, PartialEq, Reflect)]
+#[reflect(Resource)]
 pub struct OverheadTracker {
     /// Lower-left corner of the camera's footprint on the floor, world frame, m.
     pub footprint_min_m: Vec2,
@@ -83,7 +84,8 @@ impl OverheadTracker {
 }
 
 /// What the tracker is to measure on an entity.
-#[derive(Component, Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Component, Debug, Clone, Copy, PartialEq, Eq, Reflect)]
+#[reflect(Component)]
 #[require(VisionFix)]
 pub enum VisionTarget {
     /// A robot: position and heading.
@@ -93,7 +95,7 @@ pub enum VisionTarget {
 }
 
 /// One measurement of a target.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Reflect)]
 pub struct VisionMeasurement {
     /// Measured position, world frame, m.
     pub position_m: Vec2,
@@ -106,7 +108,8 @@ pub struct VisionMeasurement {
 }
 
 /// The tracker's latest measurement of this target.
-#[derive(Component, Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Component, Debug, Clone, Copy, PartialEq, Default, Reflect)]
+#[reflect(Component)]
 pub struct VisionFix {
     /// The latest delivered measurement, `None` until one arrives.
     pub latest: Option<VisionMeasurement>,
@@ -115,17 +118,19 @@ pub struct VisionFix {
 }
 
 /// A measurement on its way through the tracker's latency.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Reflect)]
 struct InFlight {
     target: Entity,
     measurement: VisionMeasurement,
 }
 
 /// The tracker's frame clock, noise stream and measurements in flight.
-#[derive(Resource, Debug, Default)]
+#[derive(Resource, Debug, Default, Reflect)]
+#[reflect(Resource)]
 pub struct TrackerState {
     clock: Option<SampleClock>,
     stream: Option<NoiseStream>,
+    #[reflect(ignore)]
     in_flight: DelayLine<InFlight>,
 }
 
