@@ -324,7 +324,7 @@ fn the_cluster_start_moves_turns_and_changes_its_separation_as_one() {
     assert_valid(&editor);
     // The mission starts where the robots are.
     let ClusterReference::Mission(Mission::VelocityRegulation { start, .. }) =
-        &editor.scene().reference
+        &editor.scene().cluster.reference
     else {
         panic!("a velocity mission");
     };
@@ -387,7 +387,8 @@ fn waypoints_are_added_dragged_shaped_and_deleted() {
     let w = editor.waypoints()[0];
     assert_eq!((w.theta_c_deg, w.d_m), (-45.0, 0.4));
     assert_valid(&editor);
-    let ClusterReference::Mission(Mission::Waypoints { waypoints, .. }) = &editor.scene().reference
+    let ClusterReference::Mission(Mission::Waypoints { waypoints, .. }) =
+        &editor.scene().cluster.reference
     else {
         panic!("a waypoint mission");
     };

@@ -20,11 +20,11 @@ use bevy::prelude::*;
 use bevy_rapier2d::parry;
 use bevy_rapier2d::prelude::*;
 
+use crate::chassis::Chassis;
 use crate::control::{Cluster, ClusterControlState, ClusterEstimate, ClusterReference, Obstacle};
 use crate::math::{
     ClusterSpacePose, ClusterSpaceVelocity, RobotSpacePose, angle_difference, forward_kinematics,
 };
-use crate::scene::SceneRobotMarker;
 use crate::sim::{SampleClock, TickSystems, heading_rad, tick_schedule};
 
 /// Running totals of a run's metrics.
@@ -147,8 +147,8 @@ impl Default for RunSeries {
     }
 }
 
-/// Records [`RunMetrics`] and [`RunSeries`]; needs a scene spawned by
-/// [`crate::scene::spawn_scene`].
+/// Records [`RunMetrics`] and [`RunSeries`] for the robots ([`Chassis`]), obstacles and
+/// clusters in the world, however they were spawned.
 #[derive(Debug, Default, Clone, Copy)]
 pub struct MetricsPlugin;
 
@@ -171,7 +171,7 @@ impl Plugin for MetricsPlugin {
 /// Counts contact starts between a robot and an obstacle or another robot.
 pub fn count_collisions(
     mut events: MessageReader<CollisionEvent>,
-    robots: Query<(), With<SceneRobotMarker>>,
+    robots: Query<(), With<Chassis>>,
     obstacles: Query<(), With<Obstacle>>,
     mut metrics: ResMut<RunMetrics>,
 ) {
@@ -198,7 +198,7 @@ fn parry_pose(transform: &Transform) -> parry::math::Pose {
 pub fn record_run(
     time: Res<Time>,
     clusters: Query<(&Cluster, &ClusterEstimate, &ClusterControlState)>,
-    bodies: Query<(&Transform, &Collider), With<SceneRobotMarker>>,
+    bodies: Query<(&Transform, &Collider), With<Chassis>>,
     obstacles: Query<(&Transform, &Collider), With<Obstacle>>,
     mut metrics: ResMut<RunMetrics>,
     mut series: ResMut<RunSeries>,

@@ -243,13 +243,13 @@ fn spawn_viewed_scene(world: &mut World) {
         .iter()
         .map(|r| r.model.top_speed_m_s())
         .fold(f64::INFINITY, f64::min);
-    let d = match &scene.reference {
+    let d = match &scene.cluster.reference {
         ClusterReference::Pilot { start } => start.d,
         ClusterReference::Mission(mission) => mission.reference(0.0).0.d,
     };
     world.insert_resource(PilotSettings::for_cluster(d, top_speed));
     let editing = world.get_resource::<Editing>().is_some_and(|e| e.on);
-    if matches!(scene.reference, ClusterReference::Pilot { .. }) && !editing {
+    if matches!(scene.cluster.reference, ClusterReference::Pilot { .. }) && !editing {
         world.resource_mut::<Playback>().piloting = true;
     }
 }

@@ -101,7 +101,7 @@ pub fn pilot_from_keyboard(
             start: state.desired,
         };
     } else if !playback.piloting && is_piloted {
-        cluster.reference = scene.0.reference.clone();
+        cluster.reference = scene.0.cluster.reference.clone();
     }
     let typing = egui
         .ctx_mut()

@@ -10,14 +10,15 @@
 //! [`scene_to_ron`] and the editing functions change and save scenes, and
 //! [`SceneWatcher`] reloads one when its file changes.
 
+mod check;
 mod edit;
 mod editor;
 mod locate;
 mod schema;
 mod spawn;
-mod validate;
 mod watch;
 
+pub use check::{SpecError, SpecErrors};
 pub use edit::*;
 pub use editor::*;
 pub use locate::{FieldPath, PathStep, line_column, locate};
@@ -29,7 +30,7 @@ use std::fmt;
 use std::path::Path;
 
 use crate::chassis::{ChassisModel, Floor};
-use crate::control::{ClusterControllerConfig, ClusterReference, PoseSensing};
+use crate::control::{ClusterControllerConfig, ClusterReference, ObstacleSensing, PoseSensing};
 use crate::math::PlacedShape;
 use crate::sensors::{Compass, GpsCommonError, GpsReceiver, OverheadTracker, SonarRing};
 
@@ -106,6 +107,39 @@ pub struct SceneObstacle {
     pub gain: Option<f64>,
 }
 
+/// How a cluster measures its robots and the obstacles, checked.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ClusterSensing {
+    /// How robot poses are measured.
+    pub robots: PoseSensing,
+    /// How obstacles are seen.
+    pub obstacles: ObstacleSensing,
+    /// Each robot's sonar ring, when obstacles are sensed by sonar.
+    pub sonar: Option<SonarRing>,
+    /// The overhead tracker (used when anything is sensed by vision; it is the world's, so
+    /// spawning the cluster sets it).
+    pub tracker: OverheadTracker,
+    /// Each robot's GPS receiver and compass, when poses come from them.
+    pub gps_compass: Option<(GpsReceiver, Compass)>,
+    /// The GPS error shared by every receiver (the world's, like the tracker).
+    pub gps_common: GpsCommonError,
+}
+
+/// A checked cluster, ready to spawn: its two robots, reference, controller and sensing.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ClusterPlan {
+    /// Its name (the cluster entity's `Name`).
+    pub name: String,
+    /// Robot 1 and robot 2.
+    pub robots: [SceneRobot; 2],
+    /// The reference it tracks.
+    pub reference: ClusterReference,
+    /// The controller with avoidance.
+    pub controller: ClusterControllerConfig,
+    /// How it senses.
+    pub sensing: ClusterSensing,
+}
+
 /// A checked scene, in the simulator's own types.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Scene {
@@ -119,22 +153,10 @@ pub struct Scene {
     pub robots: Vec<SceneRobot>,
     /// The obstacles, in file order.
     pub obstacles: Vec<SceneObstacle>,
-    /// Indices into `robots` of robot 1 and robot 2.
+    /// Indices into `robots` of the cluster's robot 1 and robot 2.
     pub cluster_robots: [usize; 2],
-    /// The cluster's reference.
-    pub reference: ClusterReference,
-    /// The controller with avoidance.
-    pub controller: ClusterControllerConfig,
-    /// How robot poses are measured.
-    pub pose_sensing: PoseSensing,
-    /// Each robot's sonar ring, when obstacles are sensed by sonar.
-    pub sonar: Option<SonarRing>,
-    /// The overhead tracker (used when anything is sensed by vision).
-    pub tracker: OverheadTracker,
-    /// Each robot's GPS receiver and compass, when poses come from them.
-    pub gps_compass: Option<(GpsReceiver, Compass)>,
-    /// The shared GPS error.
-    pub gps_common: GpsCommonError,
+    /// The cluster.
+    pub cluster: ClusterPlan,
 }
 
 /// Parses and checks the scene in `source`; `origin` names it in messages.
@@ -151,7 +173,7 @@ pub fn parse_scene(source: &str, origin: &str) -> Result<Scene, SceneErrors> {
             help: "see scenes/README.md for every field and what it allows".into(),
         }])
     })?;
-    validate::check(file, source, origin)
+    check::check_scene(file, origin).map_err(|errors| errors.located(source, origin))
 }
 
 /// Reads, parses and checks the scene file at `path`.

@@ -1,10 +1,11 @@
-//! Building a Bevy world from a checked [`Scene`].
+//! Building a Bevy world from checked scenes and clusters: obstacles, robots with their
+//! sensors, and cluster entities, tagged for the controller, the metrics and the viewer.
 
 use bevy::prelude::*;
 use bevy_rapier2d::prelude::*;
 
-use super::Scene;
-use super::validate::obstacle_collider;
+use super::check::obstacle_collider;
+use super::{ClusterPlan, ClusterSensing, Scene, SceneObstacle, SceneRobot};
 use crate::chassis::chassis_bundle;
 use crate::control::{Cluster, Obstacle, ObstacleSensing, PoseSensing};
 use crate::sensors::{SensorSeed, VisionTarget};
@@ -21,41 +22,105 @@ pub struct SceneEntities {
     pub cluster: Entity,
 }
 
-/// Marks a robot spawned from a scene.
-#[derive(Component, Debug, Clone, Copy, PartialEq, Eq, Reflect)]
-#[reflect(Component)]
-pub struct SceneRobotMarker;
+/// The entities of one spawned cluster.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ClusterEntities {
+    /// The cluster entity (with [`Cluster`] and its state).
+    pub cluster: Entity,
+    /// Robot 1 and robot 2.
+    pub robots: [Entity; 2],
+}
+
+/// The components of an obstacle called `name`: its outline for the controller, and a
+/// fixed Rapier body and collider.
+pub fn obstacle_bundle(obstacle: &SceneObstacle, name: String) -> impl Bundle {
+    let o = &obstacle.outline;
+    (
+        Name::new(name),
+        Obstacle {
+            outline: o.clone(),
+            gain: obstacle.gain,
+        },
+        RigidBody::Fixed,
+        obstacle_collider(o),
+        Transform::from_xyz(o.position_m.x as f32, o.position_m.y as f32, 0.0)
+            .with_rotation(Quat::from_rotation_z(o.rotation_rad as f32)),
+    )
+}
+
+/// Spawns a robot at its start pose with the sensors `sensing` gives it (none for a robot
+/// outside any cluster), reporting its contacts for the metrics.
+fn spawn_robot(world: &mut World, robot: &SceneRobot, sensing: Option<&ClusterSensing>) -> Entity {
+    let position = Vec2::new(robot.position_m.0 as f32, robot.position_m.1 as f32);
+    let mut entity = world.spawn((
+        chassis_bundle(robot.model.clone(), position, robot.heading_rad as f32),
+        Name::new(robot.name.clone()),
+        ActiveEvents::COLLISION_EVENTS,
+    ));
+    if let Some(sensing) = sensing {
+        entity.insert(sensing.robots);
+        if let Some(ring) = &sensing.sonar {
+            entity.insert(ring.clone());
+        }
+        if let Some((gps, compass)) = sensing.gps_compass {
+            entity.insert((gps, compass));
+        }
+        if sensing.robots == PoseSensing::Vision {
+            entity.insert(VisionTarget::Robot);
+        }
+    }
+    entity.id()
+}
+
+/// Sets the world-wide parts of a cluster's sensing: the overhead tracker and the GPS
+/// error shared by every receiver.
+fn insert_world_sensing(world: &mut World, sensing: &ClusterSensing) {
+    world.insert_resource(sensing.tracker.clone());
+    world.insert_resource(sensing.gps_common);
+}
+
+/// Spawns the cluster entity of `plan` over its two robots.
+fn spawn_cluster_entity(world: &mut World, plan: &ClusterPlan, robots: [Entity; 2]) -> Entity {
+    world
+        .spawn((
+            Name::new(plan.name.clone()),
+            Cluster {
+                robots,
+                reference: plan.reference.clone(),
+                controller: plan.controller.clone(),
+            },
+        ))
+        .id()
+}
+
+/// Spawns a checked cluster into `world`: its two robots with their sensors and the
+/// cluster entity; sets the tracker and the shared GPS error it senses with.
+pub fn spawn_cluster(world: &mut World, plan: &ClusterPlan) -> ClusterEntities {
+    insert_world_sensing(world, &plan.sensing);
+    let robots = plan
+        .robots
+        .each_ref()
+        .map(|r| spawn_robot(world, r, Some(&plan.sensing)));
+    let cluster = spawn_cluster_entity(world, plan, robots);
+    ClusterEntities { cluster, robots }
+}
 
 /// Spawns `scene` into `world`: its floor, sensor settings, obstacles, robots with their
 /// sensors and the cluster; records the entities in a [`SceneEntities`] resource.
 pub fn spawn_scene(world: &mut World, scene: &Scene) -> SceneEntities {
     world.insert_resource(scene.floor);
     world.insert_resource(SensorSeed(scene.file.seed));
-    world.insert_resource(scene.tracker.clone());
-    world.insert_resource(scene.gps_common);
-    let vision_obstacles = scene.controller.obstacle_sensing == ObstacleSensing::Vision;
+    let plan = &scene.cluster;
+    insert_world_sensing(world, &plan.sensing);
+    let tracked = plan.sensing.obstacles == ObstacleSensing::Vision;
     let obstacles = scene
         .obstacles
         .iter()
         .enumerate()
         .map(|(j, o)| {
             let name = o.name.clone().unwrap_or_else(|| format!("obstacle{j}"));
-            let mut entity = world.spawn((
-                Name::new(name),
-                Obstacle {
-                    outline: o.outline.clone(),
-                    gain: o.gain,
-                },
-                RigidBody::Fixed,
-                obstacle_collider(&o.outline),
-                Transform::from_xyz(
-                    o.outline.position_m.x as f32,
-                    o.outline.position_m.y as f32,
-                    0.0,
-                )
-                .with_rotation(Quat::from_rotation_z(o.outline.rotation_rad as f32)),
-            ));
-            if vision_obstacles {
+            let mut entity = world.spawn(obstacle_bundle(o, name));
+            if tracked {
                 entity.insert(VisionTarget::Obstacle);
             }
             entity.id()
@@ -64,37 +129,13 @@ pub fn spawn_scene(world: &mut World, scene: &Scene) -> SceneEntities {
     let robots: Vec<Entity> = scene
         .robots
         .iter()
-        .map(|r| {
-            let position = Vec2::new(r.position_m.0 as f32, r.position_m.1 as f32);
-            let mut entity = world.spawn((
-                chassis_bundle(r.model.clone(), position, r.heading_rad as f32),
-                Name::new(r.name.clone()),
-                SceneRobotMarker,
-                scene.pose_sensing,
-                ActiveEvents::COLLISION_EVENTS,
-            ));
-            if let Some(ring) = &scene.sonar {
-                entity.insert(ring.clone());
-            }
-            if let Some((gps, compass)) = scene.gps_compass {
-                entity.insert((gps, compass));
-            }
-            if scene.pose_sensing == PoseSensing::Vision {
-                entity.insert(VisionTarget::Robot);
-            }
-            entity.id()
+        .enumerate()
+        .map(|(i, r)| {
+            let in_cluster = scene.cluster_robots.contains(&i);
+            spawn_robot(world, r, in_cluster.then_some(&plan.sensing))
         })
         .collect();
-    let cluster = world
-        .spawn((
-            Name::new("cluster"),
-            Cluster {
-                robots: scene.cluster_robots.map(|i| robots[i]),
-                reference: scene.reference.clone(),
-                controller: scene.controller.clone(),
-            },
-        ))
-        .id();
+    let cluster = spawn_cluster_entity(world, plan, scene.cluster_robots.map(|i| robots[i]));
     let entities = SceneEntities {
         robots,
         obstacles,

@@ -1,0 +1,31 @@
+//! The expectations section: limits that `run --check` turns into pass or fail.
+
+use super::{Checker, root};
+use crate::scene::schema::ExpectationsSpec;
+
+/// Checks that every limit is a number of the right sign.
+pub(super) fn check_expectations(c: &mut Checker, e: &ExpectationsSpec) {
+    let expectations_path = root().field("expectations");
+    for (name, value) in [
+        ("min_clearance_m", e.min_clearance_m),
+        ("max_theta_c_error_deg", e.max_theta_c_error_deg),
+        ("max_separation_error_m", e.max_separation_error_m),
+        ("min_peak_theta_c_error_deg", e.min_peak_theta_c_error_deg),
+        ("max_final_theta_c_error_deg", e.max_final_theta_c_error_deg),
+        (
+            "max_final_separation_error_m",
+            e.max_final_separation_error_m,
+        ),
+    ] {
+        if let Some(v) = value {
+            c.positive(&expectations_path.field(name), v, true);
+        }
+    }
+    if e.min_final_centroid_x_m.is_some_and(|v| !v.is_finite()) {
+        c.fail(
+            &expectations_path.field("min_final_centroid_x_m"),
+            "non-finite limit",
+            "use a finite number, m",
+        );
+    }
+}

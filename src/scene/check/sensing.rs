@@ -1,0 +1,172 @@
+//! The sensing section: how a cluster measures its robots and the obstacles, and the
+//! settings of its sonar, the overhead tracker, GPS and compass.
+
+use bevy::math::Vec2;
+
+use super::Checker;
+use crate::control::{ObstacleSensing, PoseSensing};
+use crate::scene::schema::{
+    ObstacleSensingSpec, RobotSensingSpec, SensingSpec, SonarSpec, VisionSpec,
+};
+use crate::scene::{ClusterSensing, FieldPath};
+use crate::sensors::{Compass, GpsCommonError, GpsReceiver, OverheadTracker, SonarRing};
+
+fn sonar_ring(spec: &SonarSpec) -> SonarRing {
+    let mut ring = SonarRing::amigobot();
+    ring.ground_truth = spec.ground_truth;
+    if let Some(v) = spec.rays_per_beam {
+        ring.rays_per_beam = v;
+    }
+    if let Some(v) = spec.firing_interval_s {
+        ring.firing_interval_s = v;
+    }
+    for t in &mut ring.transducers {
+        if let Some(v) = spec.aperture_deg {
+            t.aperture_rad = v.to_radians();
+        }
+        if let Some(v) = spec.min_range_m {
+            t.min_range_m = v;
+        }
+        if let Some(v) = spec.max_range_m {
+            t.max_range_m = v;
+        }
+    }
+    let e = &mut ring.effects;
+    if let Some(v) = spec.range_sigma_m {
+        e.range_sigma_m = v;
+    }
+    if let Some(v) = spec.range_sigma_per_m {
+        e.range_sigma_per_m = v;
+    }
+    if let Some(v) = spec.dropout_probability {
+        e.dropout_probability = v;
+    }
+    if let Some(v) = spec.outlier_probability {
+        e.outlier_probability = v;
+    }
+    if let Some(v) = spec.max_incidence_deg {
+        e.max_incidence_rad = v.to_radians();
+    }
+    ring
+}
+
+fn tracker(spec: &VisionSpec, default_footprint: ((f64, f64), (f64, f64))) -> OverheadTracker {
+    let defaults = OverheadTracker::default();
+    let frame_rate_hz = spec.frame_rate_hz.unwrap_or(defaults.frame_rate_hz);
+    let latency_s = spec.latency_s.unwrap_or(defaults.latency_s);
+    let (min, max) = (
+        spec.footprint_min.unwrap_or(default_footprint.0),
+        spec.footprint_max.unwrap_or(default_footprint.1),
+    );
+    OverheadTracker {
+        footprint_min_m: Vec2::new(min.0 as f32, min.1 as f32),
+        footprint_max_m: Vec2::new(max.0 as f32, max.1 as f32),
+        frame_rate_hz,
+        latency_s,
+        position_sigma_m: spec.position_sigma_m.unwrap_or(defaults.position_sigma_m),
+        heading_sigma_rad: spec
+            .heading_sigma_deg
+            .map_or(defaults.heading_sigma_rad, f64::to_radians),
+        dropout_probability: spec
+            .dropout_probability
+            .unwrap_or(defaults.dropout_probability),
+        stale_after_s: latency_s + 2.0 / frame_rate_hz,
+        ground_truth: spec.ground_truth,
+    }
+}
+
+/// Checks the sensing at `path` and returns it; the tracker's footprint defaults to
+/// `default_footprint` ((min x, min y), (max x, max y)), m.
+pub(crate) fn check_sensing(
+    c: &mut Checker,
+    path: &FieldPath,
+    sensing: &SensingSpec,
+    default_footprint: ((f64, f64), (f64, f64)),
+) -> ClusterSensing {
+    let sensing_path = path;
+    let obstacle_sensing = match sensing.obstacles {
+        ObstacleSensingSpec::GroundTruth => ObstacleSensing::GroundTruth,
+        ObstacleSensingSpec::Sonar => ObstacleSensing::Sonar,
+        ObstacleSensingSpec::Vision => ObstacleSensing::Vision,
+    };
+    let pose_sensing = match sensing.robots {
+        RobotSensingSpec::GroundTruth => PoseSensing::GroundTruth,
+        RobotSensingSpec::GpsCompass => PoseSensing::GpsCompass,
+        RobotSensingSpec::Vision => PoseSensing::Vision,
+    };
+    let sonar = (obstacle_sensing == ObstacleSensing::Sonar).then(|| sonar_ring(&sensing.sonar));
+    if let Some(ring) = &sonar {
+        c.model(
+            &sensing_path.field("sonar"),
+            ring.validate(),
+            "see scenes/README.md, sensing.sonar",
+        );
+    }
+    let tracker = tracker(&sensing.vision, default_footprint);
+    if pose_sensing == PoseSensing::Vision || obstacle_sensing == ObstacleSensing::Vision {
+        c.model(
+            &sensing_path.field("vision"),
+            tracker.validate(),
+            "see scenes/README.md, sensing.vision",
+        );
+    }
+    let gps_defaults = GpsReceiver::default();
+    let gps = GpsReceiver {
+        rate_hz: sensing.gps.rate_hz.unwrap_or(gps_defaults.rate_hz),
+        sigma_m: sensing.gps.sigma_m.unwrap_or(gps_defaults.sigma_m),
+        latency_s: sensing.gps.latency_s.unwrap_or(gps_defaults.latency_s),
+        ground_truth: sensing.gps.ground_truth,
+    };
+    let common_defaults = GpsCommonError::default();
+    let gps_common = GpsCommonError {
+        enabled: sensing.gps.common_bias.unwrap_or(common_defaults.enabled) && !gps.ground_truth,
+        sigma_m: sensing
+            .gps
+            .common_sigma_m
+            .unwrap_or(common_defaults.sigma_m),
+        correlation_time_s: sensing
+            .gps
+            .common_correlation_time_s
+            .unwrap_or(common_defaults.correlation_time_s),
+    };
+    let compass_defaults = Compass::default();
+    let compass = Compass {
+        rate_hz: sensing.compass.rate_hz.unwrap_or(compass_defaults.rate_hz),
+        sigma_rad: sensing
+            .compass
+            .sigma_deg
+            .map_or(compass_defaults.sigma_rad, f64::to_radians),
+        latency_s: sensing
+            .compass
+            .latency_s
+            .unwrap_or(compass_defaults.latency_s),
+        ground_truth: sensing.compass.ground_truth,
+    };
+    let gps_compass = (pose_sensing == PoseSensing::GpsCompass).then_some((gps, compass));
+    if gps_compass.is_some() {
+        c.model(
+            &sensing_path.field("gps"),
+            gps.validate(),
+            "see scenes/README.md, sensing.gps",
+        );
+        c.model(
+            &sensing_path.field("gps"),
+            gps_common.validate(),
+            "see scenes/README.md, sensing.gps",
+        );
+        c.model(
+            &sensing_path.field("compass"),
+            compass.validate(),
+            "see scenes/README.md, sensing.compass",
+        );
+    }
+
+    ClusterSensing {
+        robots: pose_sensing,
+        obstacles: obstacle_sensing,
+        sonar,
+        tracker,
+        gps_compass,
+        gps_common,
+    }
+}
