@@ -211,7 +211,9 @@ fn run(args: RunArgs) -> ExitCode {
     }
     if let Some(dir) = &args.csv {
         match write_csv(dir, &outcome.series) {
-            Ok(path) => println!("  time series: {}", path.display()),
+            Ok(paths) => paths
+                .iter()
+                .for_each(|p| println!("  time series: {}", p.display())),
             Err(e) => {
                 eprintln!("error: cannot write the CSV into {}: {e}", dir.display());
                 return ExitCode::from(2);

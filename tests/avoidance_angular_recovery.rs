@@ -68,7 +68,7 @@ fn the_normalised_term_turns_past_one_post_and_recovers_once_it_is_out_of_range(
         "the angular term must act near the post: {c:?}"
     );
     let after: Vec<f64> = outcome
-        .series
+        .first_rows()
         .iter()
         .filter(|r| post_left_behind(r))
         .map(|r| (r.true_cluster.theta_c - r.desired.theta_c).to_degrees())

@@ -172,12 +172,14 @@ fn a_command_beyond_the_wheels_is_scaled_as_one_and_keeps_the_separation() {
     // Robot 1 is asked for (0.5 + d * 0.6, 0.4) = (0.8, 0.4) m/s, robot 2 for (0.2, 0.4):
     // robot 1 beyond the omnibot's wheels, robot 2 within them. Clipped robot by robot,
     // robot 1 would fall behind across the separation line and d would shrink.
-    app.insert_resource(PilotInput(ClusterSpaceVelocity {
-        xc_dot: 0.5,
-        yc_dot: 0.4,
-        theta_c_dot: 0.6,
-        ..Default::default()
-    }));
+    app.world_mut()
+        .entity_mut(cluster)
+        .insert(PilotInput(ClusterSpaceVelocity {
+            xc_dot: 0.5,
+            yc_dot: 0.4,
+            theta_c_dot: 0.6,
+            ..Default::default()
+        }));
     // Clipped robot by robot the separation strays by 17 cm in these 4 s; scaled as one,
     // by 2 cm while robot 1 accelerates at its torque limit and about 1 cm after.
     let mut worst_separation_error: f64 = 0.0;
@@ -404,12 +406,14 @@ fn a_pilots_rates_drive_the_cluster_in_cluster_space() {
         c.controller.law.gains.yc = 0.5;
     }
     // Forward in +y, turning theta_c at 0.05 rad/s, growing d at 0.01 m/s, for 10 s.
-    app.insert_resource(PilotInput(ClusterSpaceVelocity {
-        yc_dot: 0.1,
-        theta_c_dot: 0.05,
-        d_dot: 0.01,
-        ..Default::default()
-    }));
+    app.world_mut()
+        .entity_mut(cluster)
+        .insert(PilotInput(ClusterSpaceVelocity {
+            yc_dot: 0.1,
+            theta_c_dot: 0.05,
+            d_dot: 0.01,
+            ..Default::default()
+        }));
     step(&mut app, ticks(10.0));
     let c = true_cluster(&app, a, b);
     assert!(
@@ -428,7 +432,9 @@ fn a_pilots_rates_drive_the_cluster_in_cluster_space() {
         c.d
     );
     // Stick released: the cluster holds where the pilot left it.
-    app.insert_resource(PilotInput::default());
+    app.world_mut()
+        .entity_mut(cluster)
+        .insert(PilotInput::default());
     step(&mut app, ticks(5.0));
     let held = true_cluster(&app, a, b);
     assert!((held.yc - c.yc).abs() < 0.05, "drifted to yc = {}", held.yc);

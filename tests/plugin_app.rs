@@ -199,6 +199,7 @@ fn components_and_resources_are_registered_for_reflection() {
         TypeId::of::<clusterspace::control::Cluster>(),
         TypeId::of::<clusterspace::control::ClusterEstimate>(),
         TypeId::of::<clusterspace::control::ClusterControlState>(),
+        TypeId::of::<clusterspace::control::PilotInput>(),
         TypeId::of::<clusterspace::control::Obstacle>(),
         TypeId::of::<clusterspace::control::PoseSensing>(),
         TypeId::of::<clusterspace::sensors::SonarRing>(),
@@ -224,7 +225,6 @@ fn components_and_resources_are_registered_for_reflection() {
         TypeId::of::<clusterspace::sensors::OverheadTracker>(),
         TypeId::of::<clusterspace::sensors::GpsCommonError>(),
         TypeId::of::<clusterspace::sensors::SensorSeed>(),
-        TypeId::of::<clusterspace::control::PilotInput>(),
     ];
     for id in resources {
         let registration = registry.get(id).expect("registered");

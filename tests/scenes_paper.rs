@@ -83,7 +83,7 @@ fn paper_obstacles_stand_in_the_clusters_path() {
 /// The centroid's y where it crosses the posts' line, m.
 fn centroid_y_at_the_posts(outcome: &RunOutcome) -> f64 {
     outcome
-        .series
+        .first_rows()
         .iter()
         .min_by(|a, b| {
             let gap = |r: &clusterspace::metrics::SeriesRow| (r.true_cluster.xc - POSTS_X_M).abs();
@@ -106,7 +106,7 @@ fn paper_iv_b_translational_moves_as_one_evenly_through_the_two_posts() {
         "separation held: {c:?}"
     );
     // It starts 0.20 m off the gap's middle and crosses the posts' line near it.
-    let start_y = outcome.series[0].true_cluster.yc;
+    let start_y = outcome.first_rows()[0].true_cluster.yc;
     assert!((start_y - GAP_MIDDLE_Y_M - 0.2).abs() < 1e-3, "{start_y}");
     let y = centroid_y_at_the_posts(&outcome);
     assert!(
@@ -137,7 +137,7 @@ fn paper_iv_b_rotational_reorients_through_the_centre_and_recovers() {
     // Robot 1 is blocked by post_a (above): it swings back, a counter-clockwise turn, so
     // theta_c (clockwise positive) goes negative.
     let most_turned = rotational
-        .series
+        .first_rows()
         .iter()
         .map(|r| r.true_cluster.theta_c)
         .min_by(f64::total_cmp)
@@ -210,8 +210,10 @@ fn the_csv_has_a_value_or_an_empty_cell_under_every_column() {
     scene.file.duration_s = 3.0;
     let outcome = run_scene(&scene, |_| {});
     let dir = std::env::temp_dir().join(format!("clusterspace-csv-{}", std::process::id()));
-    let path = clusterspace::runner::write_csv(&dir, &outcome.series).unwrap();
-    let text = std::fs::read_to_string(&path).unwrap();
+    let paths = clusterspace::runner::write_csv(&dir, &outcome.series).unwrap();
+    assert_eq!(paths.len(), 1, "one cluster, one file");
+    let path = &paths[0];
+    let text = std::fs::read_to_string(path).unwrap();
     std::fs::remove_dir_all(&dir).unwrap();
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
@@ -220,7 +222,7 @@ fn the_csv_has_a_value_or_an_empty_cell_under_every_column() {
         .position(|c| *c == "command_scale")
         .expect("a command_scale column");
     let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
-    assert_eq!(rows.len(), outcome.series.len());
+    assert_eq!(rows.len(), outcome.first_rows().len());
     for row in &rows {
         assert_eq!(row.len(), header.len(), "{row:?}");
         assert_eq!(

@@ -71,16 +71,18 @@ pub struct Obstacle {
 pub enum ClusterReference {
     /// A mission: velocity regulation or waypoints.
     Mission(Mission),
-    /// A pilot's rates ([`PilotInput`]), integrated from `start`.
+    /// The cluster's pilot's rates ([`PilotInput`]), integrated from `start`.
     Pilot {
         /// The desired pose when piloting starts.
         start: ClusterSpacePose,
     },
 }
 
-/// The pilot's cluster-space rates, for [`ClusterReference::Pilot`].
-#[derive(Resource, Debug, Clone, Copy, PartialEq, Default, Reflect)]
-#[reflect(Resource)]
+/// A cluster's pilot: the cluster-space rates its reference moves at while it follows
+/// [`ClusterReference::Pilot`]. Every [`Cluster`] has one; an app's own input system
+/// writes it (the viewer's keyboard does).
+#[derive(Component, Debug, Clone, Copy, PartialEq, Default, Reflect)]
+#[reflect(Component)]
 pub struct PilotInput(pub ClusterSpaceVelocity);
 
 /// A pilot's stick deflections, each in [-1, 1].
@@ -152,7 +154,7 @@ pub struct ClusterControllerConfig {
 /// A two-robot cluster: its robots (robot 1 first), reference and controller.
 #[derive(Component, Debug, Clone, PartialEq, Reflect)]
 #[reflect(Component)]
-#[require(ClusterEstimate, ClusterControlState)]
+#[require(ClusterEstimate, ClusterControlState, PilotInput)]
 pub struct Cluster {
     /// Robot 1 and robot 2, in the paper's order.
     pub robots: [Entity; 2],

@@ -23,7 +23,6 @@ impl Plugin for ControlPlugin {
             .register_type::<Cluster>()
             .register_type::<ClusterEstimate>()
             .register_type::<ClusterControlState>()
-            .init_resource::<PilotInput>()
             .add_systems(
                 schedule,
                 (

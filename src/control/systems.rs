@@ -157,13 +157,17 @@ fn obstacle_points(
 /// Runs each cluster's controller when it is due and writes its robots' drive commands.
 pub fn run_cluster_controllers(
     time: Res<Time>,
-    pilot: Res<PilotInput>,
-    mut clusters: Query<(&Cluster, &ClusterEstimate, &mut ClusterControlState)>,
+    mut clusters: Query<(
+        &Cluster,
+        &ClusterEstimate,
+        &PilotInput,
+        &mut ClusterControlState,
+    )>,
     mut robots: Query<RobotActuatorItem>,
     obstacles: Query<(&Obstacle, Option<&VisionFix>)>,
 ) {
     let now_s = state_time_s(&time);
-    for (cluster, estimate, mut state) in &mut clusters {
+    for (cluster, estimate, pilot, mut state) in &mut clusters {
         let state = &mut *state;
         let config = &cluster.controller;
         let previous_s = state.updated_at_s;

@@ -27,7 +27,7 @@ use crate::math::{
 };
 use crate::sim::{SampleClock, TickSystems, heading_rad, tick_schedule};
 
-/// Running totals of a run's metrics.
+/// Running totals of a run's metrics: the world's, and each cluster's.
 #[derive(Resource, Debug, Clone, PartialEq, Reflect)]
 #[reflect(Resource)]
 pub struct RunMetrics {
@@ -39,6 +39,46 @@ pub struct RunMetrics {
     pub collisions: u32,
     /// Smallest robot-obstacle distance so far, m (infinite with no obstacles).
     pub min_clearance_m: f64,
+    /// Each cluster's metrics, in the order the clusters were spawned.
+    pub clusters: Vec<ClusterMetrics>,
+}
+
+impl RunMetrics {
+    /// The metrics of `cluster`, added (as `name`) if it has none yet.
+    pub fn entry(&mut self, cluster: Entity, name: &str) -> &mut ClusterMetrics {
+        let k = match self.clusters.iter().position(|c| c.cluster == cluster) {
+            Some(k) => k,
+            None => {
+                self.clusters
+                    .push(ClusterMetrics::new(cluster, name.to_string()));
+                self.clusters.len() - 1
+            }
+        };
+        &mut self.clusters[k]
+    }
+}
+
+impl Default for RunMetrics {
+    fn default() -> Self {
+        Self {
+            steps: 0,
+            sim_time_s: 0.0,
+            collisions: 0,
+            min_clearance_m: f64::INFINITY,
+            clusters: Vec::new(),
+        }
+    }
+}
+
+/// One cluster's running metrics, from ground truth against its reference.
+#[derive(Debug, Clone, PartialEq, Reflect)]
+pub struct ClusterMetrics {
+    /// The cluster's entity.
+    pub cluster: Entity,
+    /// Its name.
+    pub name: String,
+    /// Ticks recorded for it.
+    pub steps: u64,
     /// Largest |theta_c error| so far, rad.
     pub max_abs_theta_c_error_rad: f64,
     /// Sum of squared theta_c errors, rad².
@@ -61,13 +101,13 @@ pub struct RunMetrics {
     pub scaled_updates: u64,
 }
 
-impl Default for RunMetrics {
-    fn default() -> Self {
+impl ClusterMetrics {
+    /// Nothing recorded yet for `cluster`, called `name`.
+    pub fn new(cluster: Entity, name: String) -> Self {
         Self {
+            cluster,
+            name,
             steps: 0,
-            sim_time_s: 0.0,
-            collisions: 0,
-            min_clearance_m: f64::INFINITY,
             max_abs_theta_c_error_rad: 0.0,
             sum_sq_theta_c_error: 0.0,
             max_abs_separation_error_m: 0.0,
@@ -80,9 +120,7 @@ impl Default for RunMetrics {
             scaled_updates: 0,
         }
     }
-}
 
-impl RunMetrics {
     /// RMS of the theta_c error over the run, rad.
     pub fn rms_theta_c_error_rad(&self) -> f64 {
         (self.sum_sq_theta_c_error / self.steps.max(1) as f64).sqrt()
@@ -97,6 +135,32 @@ impl RunMetrics {
     /// robot's wheels stay within their speed limit (0 before the first update).
     pub fn saturated_fraction(&self) -> f64 {
         self.scaled_updates as f64 / self.controller_updates.max(1) as f64
+    }
+
+    /// Adds one tick of `true_cluster` against `desired`, and the controller's counts.
+    fn record(
+        &mut self,
+        true_cluster: &ClusterSpacePose,
+        desired: &ClusterSpacePose,
+        state: &ClusterControlState,
+    ) {
+        let theta_error = angle_difference(true_cluster.theta_c, desired.theta_c);
+        let separation_error = 2.0 * (true_cluster.d - desired.d);
+        if self.steps > 0 {
+            self.path_length_m += (true_cluster.xc - self.final_centroid_m[0])
+                .hypot(true_cluster.yc - self.final_centroid_m[1]);
+        }
+        self.steps += 1;
+        self.max_abs_theta_c_error_rad = self.max_abs_theta_c_error_rad.max(theta_error.abs());
+        self.sum_sq_theta_c_error += theta_error * theta_error;
+        self.max_abs_separation_error_m =
+            self.max_abs_separation_error_m.max(separation_error.abs());
+        self.sum_sq_separation_error += separation_error * separation_error;
+        self.final_theta_c_error_rad = theta_error;
+        self.final_separation_error_m = separation_error;
+        self.final_centroid_m = [true_cluster.xc, true_cluster.yc];
+        self.controller_updates = state.updates;
+        self.scaled_updates = state.scaled_updates;
     }
 }
 
@@ -125,14 +189,26 @@ pub struct SeriesRow {
     pub clearance_m: f64,
 }
 
-/// The run's time series, sampled at `series_rate_hz`.
+/// One cluster's time series.
+#[derive(Debug, Clone, PartialEq, Reflect)]
+pub struct ClusterSeries {
+    /// The cluster's entity.
+    pub cluster: Entity,
+    /// Its name.
+    pub name: String,
+    /// The samples.
+    #[reflect(ignore)]
+    pub rows: Vec<SeriesRow>,
+}
+
+/// The run's time series, one per cluster, sampled at `series_rate_hz`.
 #[derive(Resource, Debug, Clone, PartialEq, Reflect)]
 #[reflect(Resource)]
 pub struct RunSeries {
     /// Samples per second, Hz.
     pub series_rate_hz: f64,
-    /// The samples.
-    pub rows: Vec<SeriesRow>,
+    /// Each cluster's samples, in the order the clusters were spawned.
+    pub clusters: Vec<ClusterSeries>,
     clock: Option<SampleClock>,
 }
 
@@ -141,9 +217,32 @@ impl Default for RunSeries {
     fn default() -> Self {
         Self {
             series_rate_hz: 10.0,
-            rows: Vec::new(),
+            clusters: Vec::new(),
             clock: None,
         }
+    }
+}
+
+impl RunSeries {
+    /// The series of `cluster`, added (as `name`) if it has none yet.
+    pub fn entry(&mut self, cluster: Entity, name: &str) -> &mut ClusterSeries {
+        let k = match self.clusters.iter().position(|c| c.cluster == cluster) {
+            Some(k) => k,
+            None => {
+                self.clusters.push(ClusterSeries {
+                    cluster,
+                    name: name.to_string(),
+                    rows: Vec::new(),
+                });
+                self.clusters.len() - 1
+            }
+        };
+        &mut self.clusters[k]
+    }
+
+    /// The first cluster's samples (none before a cluster is recorded).
+    pub fn first_rows(&self) -> &[SeriesRow] {
+        self.clusters.first().map_or(&[], |c| &c.rows)
     }
 }
 
@@ -159,6 +258,7 @@ impl Plugin for MetricsPlugin {
             .register_type::<RunSeries>()
             .init_resource::<RunMetrics>()
             .init_resource::<RunSeries>()
+            .add_observer(register_cluster)
             .add_systems(
                 schedule,
                 (count_collisions, record_run)
@@ -166,6 +266,28 @@ impl Plugin for MetricsPlugin {
                     .in_set(TickSystems::Record),
             );
     }
+}
+
+/// Gives a new cluster its entries in [`RunMetrics`] and [`RunSeries`], so that clusters
+/// are reported in the order they were spawned.
+pub fn register_cluster(
+    added: On<Add, Cluster>,
+    names: Query<&Name>,
+    mut metrics: ResMut<RunMetrics>,
+    mut series: ResMut<RunSeries>,
+) {
+    let cluster = added.entity;
+    let name = cluster_name(cluster, names.get(cluster).ok());
+    metrics.entry(cluster, &name);
+    series.entry(cluster, &name);
+}
+
+/// A cluster's name: its `Name`, or `cluster<index>`.
+fn cluster_name(cluster: Entity, name: Option<&Name>) -> String {
+    name.map_or_else(
+        || format!("cluster{}", cluster.index_u32()),
+        |n| n.to_string(),
+    )
 }
 
 /// Counts contact starts between a robot and an obstacle or another robot.
@@ -194,38 +316,30 @@ fn parry_pose(transform: &Transform) -> parry::math::Pose {
     )
 }
 
-/// Updates the metrics with the tick's ground truth, and samples the series.
+/// What [`record_run`] reads of each cluster.
+type ClusterItem = (
+    Entity,
+    Option<&'static Name>,
+    &'static Cluster,
+    &'static ClusterEstimate,
+    &'static ClusterControlState,
+);
+
+fn position(t: &Transform) -> nalgebra::Point2<f64> {
+    nalgebra::Point2::new(f64::from(t.translation.x), f64::from(t.translation.y))
+}
+
+/// Updates the metrics with the tick's ground truth, and samples the series, for every
+/// cluster.
 pub fn record_run(
     time: Res<Time>,
-    clusters: Query<(&Cluster, &ClusterEstimate, &ClusterControlState)>,
+    clusters: Query<ClusterItem>,
     bodies: Query<(&Transform, &Collider), With<Chassis>>,
     obstacles: Query<(&Transform, &Collider), With<Obstacle>>,
     mut metrics: ResMut<RunMetrics>,
     mut series: ResMut<RunSeries>,
 ) {
     let now_s = time.elapsed_secs_f64();
-    let Some((cluster, estimate, state)) = clusters.iter().next() else {
-        return;
-    };
-    let Ok([(t1, _), (t2, _)]) = bodies.get_many(cluster.robots) else {
-        return;
-    };
-    let position = |t: &Transform| {
-        nalgebra::Point2::new(f64::from(t.translation.x), f64::from(t.translation.y))
-    };
-    let true_robots = RobotSpacePose::from_headings(
-        [position(t1), position(t2)],
-        [heading_rad(t1), heading_rad(t2)],
-    );
-    let Ok(true_cluster) = forward_kinematics(&true_robots) else {
-        return;
-    };
-    let desired = match (&cluster.reference, state.started_at_s) {
-        (ClusterReference::Mission(mission), Some(started_s)) => {
-            mission.reference(now_s - started_s).0
-        }
-        _ => state.desired,
-    };
     let mut clearance = f64::INFINITY;
     for (body_pose, body) in &bodies {
         for (obstacle_pose, obstacle) in &obstacles {
@@ -239,46 +353,51 @@ pub fn record_run(
             }
         }
     }
-    let theta_error = angle_difference(true_cluster.theta_c, desired.theta_c);
-    let separation_error = 2.0 * (true_cluster.d - desired.d);
     let m = &mut *metrics;
-    if m.steps > 0 {
-        m.path_length_m += (true_cluster.xc - m.final_centroid_m[0])
-            .hypot(true_cluster.yc - m.final_centroid_m[1]);
-    }
     m.steps += 1;
     m.sim_time_s = now_s;
     m.min_clearance_m = m.min_clearance_m.min(clearance);
-    m.max_abs_theta_c_error_rad = m.max_abs_theta_c_error_rad.max(theta_error.abs());
-    m.sum_sq_theta_c_error += theta_error * theta_error;
-    m.max_abs_separation_error_m = m.max_abs_separation_error_m.max(separation_error.abs());
-    m.sum_sq_separation_error += separation_error * separation_error;
-    m.final_theta_c_error_rad = theta_error;
-    m.final_separation_error_m = separation_error;
-    m.final_centroid_m = [true_cluster.xc, true_cluster.yc];
-    m.controller_updates = state.updates;
-    m.scaled_updates = state.scaled_updates;
-
     let rate = series.series_rate_hz;
-    if series
+    let sample = series
         .clock
         .get_or_insert_with(|| SampleClock::new(rate, now_s))
-        .due(now_s)
-    {
-        series.rows.push(SeriesRow {
-            time_s: now_s,
-            true_robots,
-            true_cluster,
-            measured_cluster: estimate.pose,
-            desired,
-            proportional: state.proportional,
-            avoidance: state
-                .avoidance
-                .as_ref()
-                .map_or(ClusterSpaceVelocity::default(), |a| a.to_cluster_velocity()),
-            command: state.command,
-            command_scale: state.command_scale,
-            clearance_m: clearance,
-        });
+        .due(now_s);
+    for (entity, name, cluster, estimate, state) in &clusters {
+        let Ok([(t1, _), (t2, _)]) = bodies.get_many(cluster.robots) else {
+            continue;
+        };
+        let true_robots = RobotSpacePose::from_headings(
+            [position(t1), position(t2)],
+            [heading_rad(t1), heading_rad(t2)],
+        );
+        let Ok(true_cluster) = forward_kinematics(&true_robots) else {
+            continue;
+        };
+        let desired = match (&cluster.reference, state.started_at_s) {
+            (ClusterReference::Mission(mission), Some(started_s)) => {
+                mission.reference(now_s - started_s).0
+            }
+            _ => state.desired,
+        };
+        let name = cluster_name(entity, name);
+        m.entry(entity, &name)
+            .record(&true_cluster, &desired, state);
+        if sample {
+            series.entry(entity, &name).rows.push(SeriesRow {
+                time_s: now_s,
+                true_robots,
+                true_cluster,
+                measured_cluster: estimate.pose,
+                desired,
+                proportional: state.proportional,
+                avoidance: state
+                    .avoidance
+                    .as_ref()
+                    .map_or(ClusterSpaceVelocity::default(), |a| a.to_cluster_velocity()),
+                command: state.command,
+                command_scale: state.command_scale,
+                clearance_m: clearance,
+            });
+        }
     }
 }

@@ -307,14 +307,15 @@ pub fn draw_world(
         let reach = chassis.0.bounding_radius_m() as f32;
         gizmos.arrow_2d(p, p + Vec2::from_angle(heading) * reach * 1.3, Color::WHITE);
     }
-    if overlays.paths && series.rows.len() > 1 {
-        let path1 = series
-            .rows
+    for rows in series.clusters.iter().map(|c| &c.rows) {
+        if !overlays.paths || rows.len() < 2 {
+            continue;
+        }
+        let path1 = rows
             .iter()
             .map(|r| Vec2::new(r.true_robots.x1 as f32, r.true_robots.y1 as f32));
         gizmos.linestrip_2d(path1, ROBOT_1_COLOR.with_alpha(0.6));
-        let path2 = series
-            .rows
+        let path2 = rows
             .iter()
             .map(|r| Vec2::new(r.true_robots.x2 as f32, r.true_robots.y2 as f32));
         gizmos.linestrip_2d(path2, ROBOT_2_COLOR.with_alpha(0.6));

@@ -88,11 +88,10 @@ pub fn pilot_from_keyboard(
     playback: Res<Playback>,
     settings: Option<Res<PilotSettings>>,
     scene: Res<ViewedScene>,
-    mut pilot: ResMut<PilotInput>,
-    mut clusters: Query<(&mut Cluster, &ClusterControlState)>,
+    mut clusters: Query<(&mut Cluster, &ClusterControlState, &mut PilotInput)>,
     mut egui: EguiContexts,
 ) {
-    let Some((mut cluster, state)) = clusters.iter_mut().next() else {
+    let Some((mut cluster, state, mut pilot)) = clusters.iter_mut().next() else {
         return;
     };
     let is_piloted = matches!(cluster.reference, ClusterReference::Pilot { .. });
@@ -560,7 +559,7 @@ pub fn side_panel(
                 });
                 ui.separator();
 
-                let rows = &series.rows;
+                let rows = series.first_rows();
                 let pick = |f: &dyn Fn(&crate::metrics::SeriesRow) -> f64| -> Vec<[f64; 2]> {
                     rows.iter().map(|r| [r.time_s, f(r)]).collect()
                 };

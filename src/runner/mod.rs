@@ -1,45 +1,19 @@
-//! The headless runner: plays a checked scene with Bevy's single-threaded executor and no
-//! renderer, and reports what happened.
+//! The headless runner: plays a checked scene (or a world built in code, [`HeadlessSim`])
+//! with Bevy's single-threaded executor and no renderer, and reports what happened.
 
+mod harness;
 mod output;
 
+pub use harness::*;
 pub use output::*;
 
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
-use bevy::ecs::schedule::SingleThreadedExecutor;
 use bevy::prelude::*;
-use bevy::time::TimeUpdateStrategy;
 use serde::Serialize;
 
-use crate::ClusterSpacePlugins;
-use crate::metrics::{RunMetrics, RunSeries, SeriesRow};
-use crate::scene::{Scene, spawn_scene};
-
-/// A headless app for `scene` on Bevy's single-threaded executor, spawned and ready to
-/// step one physics tick per `update()`.
-pub fn headless_app(scene: &Scene) -> App {
-    let rate = scene.file.physics_rate_hz;
-    let mut app = App::new();
-    app.add_plugins((
-        MinimalPlugins,
-        ClusterSpacePlugins::default().with_physics_rate_hz(rate),
-    ))
-    .insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_secs_f64(
-        1.0 / rate,
-    )));
-    app.finish();
-    app.cleanup();
-    // Headless runs are single-threaded whatever features the build has, so that a run
-    // is reproducible and costs one core.
-    for (_, schedule) in app.world_mut().resource_mut::<Schedules>().iter_mut() {
-        schedule.set_executor(SingleThreadedExecutor::new());
-    }
-    // The first update runs no fixed tick; spawn after it so that tick 1 is t = 0.
-    app.update();
-    spawn_scene(app.world_mut(), scene);
-    app
-}
+use crate::metrics::{ClusterMetrics, ClusterSeries, RunMetrics, RunSeries, SeriesRow};
+use crate::scene::{ExpectationsSpec, Scene};
 
 /// One expectation's outcome.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -54,9 +28,11 @@ pub struct ExpectationResult {
     pub passed: bool,
 }
 
-/// The cluster part of a [`RunReport`].
+/// One cluster's part of a [`RunReport`].
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ClusterReport {
+    /// The cluster's name.
+    pub name: String,
     /// Largest |theta_c - theta_c_des|, deg.
     pub max_abs_theta_c_error_deg: f64,
     /// RMS of theta_c - theta_c_des, deg.
@@ -96,8 +72,11 @@ pub struct RunReport {
     /// Smallest distance between a robot's body and an obstacle, m (null without
     /// obstacles).
     pub min_clearance_m: Option<f64>,
-    /// Cluster errors against the reference, from ground truth.
+    /// The first cluster's errors against its reference, from ground truth (a scene's
+    /// cluster; the expectations judge it).
     pub cluster: ClusterReport,
+    /// Every cluster's, in the order they were spawned (the first is `cluster`).
+    pub clusters: Vec<ClusterReport>,
     /// The scene's expectations and how the run met them.
     pub expectations: Vec<ExpectationResult>,
 }
@@ -114,12 +93,19 @@ impl RunReport {
 pub struct RunOutcome {
     /// The report.
     pub report: RunReport,
-    /// The time series.
-    pub series: Vec<SeriesRow>,
+    /// Each cluster's time series, in the order of the report's `clusters`.
+    pub series: Vec<ClusterSeries>,
 }
 
-fn expectations(scene: &Scene, report: &RunReport) -> Vec<ExpectationResult> {
-    let e = &scene.file.expectations;
+impl RunOutcome {
+    /// The first cluster's time series.
+    pub fn first_rows(&self) -> &[SeriesRow] {
+        self.series.first().map_or(&[], |c| &c.rows)
+    }
+}
+
+/// The expectations `e` judged on `report`'s first cluster and its world.
+pub fn judge(e: &ExpectationsSpec, report: &RunReport) -> Vec<ExpectationResult> {
     let c = &report.cluster;
     let at_most = |name: &str, limit: Option<f64>, value: f64| {
         limit.map(|limit| ExpectationResult {
@@ -184,34 +170,56 @@ fn expectations(scene: &Scene, report: &RunReport) -> Vec<ExpectationResult> {
     .collect()
 }
 
+impl ClusterReport {
+    /// The report of one cluster's metrics.
+    pub fn of(m: &ClusterMetrics) -> Self {
+        Self {
+            name: m.name.clone(),
+            max_abs_theta_c_error_deg: m.max_abs_theta_c_error_rad.to_degrees(),
+            rms_theta_c_error_deg: m.rms_theta_c_error_rad().to_degrees(),
+            max_abs_separation_error_m: m.max_abs_separation_error_m,
+            rms_separation_error_m: m.rms_separation_error_m(),
+            final_theta_c_error_deg: m.final_theta_c_error_rad.to_degrees(),
+            final_separation_error_m: m.final_separation_error_m,
+            final_centroid: m.final_centroid_m,
+            path_length_m: m.path_length_m,
+            saturated_fraction: m.saturated_fraction(),
+        }
+    }
+}
+
+impl RunReport {
+    /// The report on a run called `scene` with `seed` from its `metrics` so far, without
+    /// expectations; `wall_time_s` is the run's wall-clock time.
+    pub fn from_metrics(scene: &str, seed: u64, metrics: &RunMetrics, wall_time_s: f64) -> Self {
+        let clusters: Vec<ClusterReport> = metrics.clusters.iter().map(ClusterReport::of).collect();
+        let cluster = clusters.first().cloned().unwrap_or_else(|| {
+            ClusterReport::of(&ClusterMetrics::new(Entity::PLACEHOLDER, String::new()))
+        });
+        Self {
+            scene: scene.to_string(),
+            seed,
+            sim_time_s: metrics.sim_time_s,
+            wall_time_s,
+            steps: metrics.steps,
+            collisions: metrics.collisions,
+            min_clearance_m: metrics
+                .min_clearance_m
+                .is_finite()
+                .then_some(metrics.min_clearance_m),
+            cluster,
+            clusters,
+            expectations: Vec::new(),
+        }
+    }
+}
+
 /// The report on `scene` from its run's `metrics` so far, with the scene's expectations
 /// judged on them; `wall_time_s` is the run's wall-clock time.
 pub fn report_of(scene: &Scene, metrics: &RunMetrics, wall_time_s: f64) -> RunReport {
-    let mut report = RunReport {
-        scene: scene.file.name.clone(),
-        seed: scene.file.seed,
-        sim_time_s: metrics.sim_time_s,
-        wall_time_s,
-        steps: metrics.steps,
-        collisions: metrics.collisions,
-        min_clearance_m: metrics
-            .min_clearance_m
-            .is_finite()
-            .then_some(metrics.min_clearance_m),
-        cluster: ClusterReport {
-            max_abs_theta_c_error_deg: metrics.max_abs_theta_c_error_rad.to_degrees(),
-            rms_theta_c_error_deg: metrics.rms_theta_c_error_rad().to_degrees(),
-            max_abs_separation_error_m: metrics.max_abs_separation_error_m,
-            rms_separation_error_m: metrics.rms_separation_error_m(),
-            final_theta_c_error_deg: metrics.final_theta_c_error_rad.to_degrees(),
-            final_separation_error_m: metrics.final_separation_error_m,
-            final_centroid: metrics.final_centroid_m,
-            path_length_m: metrics.path_length_m,
-            saturated_fraction: metrics.saturated_fraction(),
-        },
-        expectations: Vec::new(),
-    };
-    report.expectations = expectations(scene, &report);
+    let mut report =
+        RunReport::from_metrics(&scene.file.name, scene.file.seed, metrics, wall_time_s);
+    report.expectations = judge(&scene.file.expectations, &report);
     report
 }
 
@@ -219,20 +227,20 @@ pub fn report_of(scene: &Scene, metrics: &RunMetrics, wall_time_s: f64) -> RunRe
 /// hundred times along the way.
 pub fn run_scene(scene: &Scene, mut progress: impl FnMut(f64)) -> RunOutcome {
     let started = Instant::now();
-    let mut app = headless_app(scene);
+    let mut sim = HeadlessSim::from_scene(scene);
     let steps = (scene.file.duration_s * scene.file.physics_rate_hz).round() as u64;
     let every = (steps / 100).max(1);
     for step in 0..steps {
-        app.update();
+        sim.step(1);
         if step % every == 0 {
             progress(step as f64 / steps as f64);
         }
     }
     progress(1.0);
     let wall_time_s = started.elapsed().as_secs_f64();
-    let world = app.world_mut();
+    let world = sim.world_mut();
     let metrics = world.resource::<RunMetrics>().clone();
-    let series = std::mem::take(&mut world.resource_mut::<RunSeries>().rows);
+    let series = std::mem::take(&mut world.resource_mut::<RunSeries>().clusters);
     let report = report_of(scene, &metrics, wall_time_s);
     RunOutcome { report, series }
 }

@@ -13,7 +13,7 @@ use plotters::style::FontStyle;
 
 use super::RunReport;
 use crate::math::{PlacedShape, Shape, inverse_kinematics};
-use crate::metrics::SeriesRow;
+use crate::metrics::{ClusterSeries, SeriesRow};
 use crate::scene::Scene;
 
 /// The summary's rows, name and value with units, as [`summary_table`] prints them and
@@ -104,12 +104,42 @@ cmd_xc_dot_m_s,cmd_yc_dot_m_s,cmd_d_dot_m_s,cmd_theta_c_dot_rad_s,cmd_phi1_dot_r
 p_xc_dot_m_s,p_yc_dot_m_s,p_d_dot_m_s,p_theta_c_dot_rad_s,\
 avoid_xc_dot_m_s,avoid_yc_dot_m_s,avoid_theta_c_dot_rad_s,command_scale,clearance_m";
 
-/// Writes the time series to `dir/timeseries.csv` and returns its path. Measured values
-/// are empty while the controller has no estimate.
-pub fn write_csv(dir: &Path, series: &[SeriesRow]) -> std::io::Result<PathBuf> {
+/// The file name for cluster `k` called `name`: `{stem}.{ext}` for the first cluster,
+/// `{stem}_{name}.{ext}` (with anything but letters, digits, `-` and `_` as `_`) after it.
+fn cluster_file(stem: &str, ext: &str, k: usize, name: &str) -> String {
+    if k == 0 {
+        return format!("{stem}.{ext}");
+    }
+    let safe: String = name
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    format!("{stem}_{safe}.{ext}")
+}
+
+/// Writes each cluster's time series into `dir`: `timeseries.csv` for the first,
+/// `timeseries_<name>.csv` for the others; returns their paths. Measured values are empty
+/// while the controller has no estimate.
+pub fn write_csv(dir: &Path, series: &[ClusterSeries]) -> std::io::Result<Vec<PathBuf>> {
     std::fs::create_dir_all(dir)?;
-    let path = dir.join("timeseries.csv");
-    let mut out = std::io::BufWriter::new(std::fs::File::create(&path)?);
+    series
+        .iter()
+        .enumerate()
+        .map(|(k, cluster)| {
+            let path = dir.join(cluster_file("timeseries", "csv", k, &cluster.name));
+            write_cluster_csv(&path, &cluster.rows).map(|()| path)
+        })
+        .collect()
+}
+
+fn write_cluster_csv(path: &Path, series: &[SeriesRow]) -> std::io::Result<()> {
+    let mut out = std::io::BufWriter::new(std::fs::File::create(path)?);
     writeln!(out, "{CSV_HEADER}")?;
     for row in series {
         // Every column in header order; `None` for a value the run does not have.
@@ -143,8 +173,7 @@ pub fn write_csv(dir: &Path, series: &[SeriesRow]) -> std::io::Result<PathBuf> {
             .collect();
         writeln!(out, "{}", line.join(","))?;
     }
-    out.flush()?;
-    Ok(path)
+    out.flush()
 }
 
 static FONT: Once = Once::new();
@@ -233,10 +262,10 @@ const ROBOT_2: RGBColor = RGBColor(214, 39, 40);
 const OBSTACLE: RGBColor = RGBColor(230, 170, 20);
 const FRAME: RGBColor = RGBColor(90, 90, 90);
 
-fn overhead_plot(path: &Path, scene: &Scene, series: &[SeriesRow]) -> PlotResult {
+fn overhead_plot(path: &Path, scene: &Scene, clusters: &[ClusterSeries]) -> PlotResult {
     let mut xs: Vec<f64> = Vec::new();
     let mut ys: Vec<f64> = Vec::new();
-    for row in series {
+    for row in clusters.iter().flat_map(|c| &c.rows) {
         let r = &row.true_robots;
         xs.extend([r.x1, r.x2]);
         ys.extend([r.y1, r.y2]);
@@ -288,7 +317,17 @@ fn overhead_plot(path: &Path, scene: &Scene, series: &[SeriesRow]) -> PlotResult
         // The outline too, so that thin obstacles (a 2 cm board in a 40 m view) show.
         chart.draw_series(LineSeries::new(points, OBSTACLE.stroke_width(3)))?;
     }
-    // The cluster frame every tenth of the run: the separation line and the centroid.
+    for (k, cluster) in clusters.iter().enumerate() {
+        draw_cluster_track(&mut chart, &cluster.rows, k == 0)?;
+    }
+    draw_legend(&mut chart)?;
+    root.present()?;
+    Ok(())
+}
+
+/// One cluster's track on the overhead view: its frame every tenth of the run (the
+/// separation line and the centroid) and its robots' paths, labelled when `labelled`.
+fn draw_cluster_track(chart: &mut Chart<'_>, series: &[SeriesRow], labelled: bool) -> PlotResult {
     let step = (series.len() / 10).max(1);
     for row in series.iter().step_by(step) {
         let r = &row.true_robots;
@@ -311,10 +350,12 @@ fn overhead_plot(path: &Path, scene: &Scene, series: &[SeriesRow]) -> PlotResult
                 (r.x2, r.y2)
             }
         });
-        labelled_line(&mut chart, name, points, color)?;
+        if labelled {
+            labelled_line(chart, name, points, color)?;
+        } else {
+            chart.draw_series(LineSeries::new(points, color.stroke_width(2)))?;
+        }
     }
-    draw_legend(&mut chart)?;
-    root.present()?;
     Ok(())
 }
 
@@ -370,31 +411,42 @@ fn time_plot(
     Ok(())
 }
 
-/// Writes `overhead.png`, `theta_c.png` and `d.png` into `dir` and returns their paths.
+/// Writes `overhead.png` (every cluster) and, per cluster, `theta_c.png` and `d.png`
+/// (`theta_c_<name>.png` and `d_<name>.png` after the first) into `dir`; returns their
+/// paths.
 pub fn write_plots(
     dir: &Path,
     scene: &Scene,
-    series: &[SeriesRow],
+    clusters: &[ClusterSeries],
 ) -> Result<Vec<PathBuf>, Box<dyn Error>> {
     register_font();
     std::fs::create_dir_all(dir)?;
     let overhead = dir.join("overhead.png");
-    let theta = dir.join("theta_c.png");
-    let d = dir.join("d.png");
-    overhead_plot(&overhead, scene, series)?;
-    time_plot(
-        &theta,
-        &format!("{}: cluster heading theta_c", scene.file.name),
-        "theta_c (deg)",
-        series,
-        |c| c.theta_c.to_degrees(),
-    )?;
-    time_plot(
-        &d,
-        &format!("{}: cluster size d (half the separation)", scene.file.name),
-        "d (m)",
-        series,
-        |c| c.d,
-    )?;
-    Ok(vec![overhead, theta, d])
+    overhead_plot(&overhead, scene, clusters)?;
+    let mut paths = vec![overhead];
+    for (k, cluster) in clusters.iter().enumerate() {
+        let title = if k == 0 {
+            scene.file.name.clone()
+        } else {
+            format!("{} ({})", scene.file.name, cluster.name)
+        };
+        let theta = dir.join(cluster_file("theta_c", "png", k, &cluster.name));
+        let d = dir.join(cluster_file("d", "png", k, &cluster.name));
+        time_plot(
+            &theta,
+            &format!("{title}: cluster heading theta_c"),
+            "theta_c (deg)",
+            &cluster.rows,
+            |c| c.theta_c.to_degrees(),
+        )?;
+        time_plot(
+            &d,
+            &format!("{title}: cluster size d (half the separation)"),
+            "d (m)",
+            &cluster.rows,
+            |c| c.d,
+        )?;
+        paths.extend([theta, d]);
+    }
+    Ok(paths)
 }

@@ -10,6 +10,7 @@
 //! [`scene_to_ron`] and the editing functions change and save scenes, and
 //! [`SceneWatcher`] reloads one when its file changes.
 
+mod blueprint;
 mod check;
 mod edit;
 mod editor;
@@ -18,6 +19,7 @@ mod schema;
 mod spawn;
 mod watch;
 
+pub use blueprint::*;
 pub use check::{SpecError, SpecErrors};
 pub use edit::*;
 pub use editor::*;

@@ -126,8 +126,43 @@ pub struct ObstacleSpec {
     pub gain: Option<f64>,
 }
 
+impl ObstacleSpec {
+    /// An unnamed obstacle of `shape` at `position_m`, unrotated, with the default gain.
+    pub fn new(shape: ShapeSpec, position_m: (f64, f64)) -> Self {
+        Self {
+            name: None,
+            shape,
+            position: position_m,
+            rotation_deg: 0.0,
+            gain: None,
+        }
+    }
+
+    /// A post: a disc of `radius_m` at `position_m`.
+    pub fn post(position_m: (f64, f64), radius_m: f64) -> Self {
+        Self::new(ShapeSpec::Circle { radius_m }, position_m)
+    }
+
+    /// A wall from `from_m` to `to_m`, world frame.
+    pub fn wall(from_m: (f64, f64), to_m: (f64, f64)) -> Self {
+        Self::new(
+            ShapeSpec::Wall {
+                from: from_m,
+                to: to_m,
+            },
+            (0.0, 0.0),
+        )
+    }
+
+    /// The same obstacle called `name`.
+    pub fn named(mut self, name: &str) -> Self {
+        self.name = Some(name.into());
+        self
+    }
+}
+
 /// A robot's starting pose.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 #[serde(rename = "Pose", deny_unknown_fields)]
 pub struct PoseSpec {
     /// Position x, m.
@@ -191,6 +226,30 @@ pub struct RobotSpec {
     pub overrides: ChassisOverrides,
     /// Starting pose.
     pub pose: PoseSpec,
+}
+
+impl Default for RobotSpec {
+    /// An omnibot called `robot` at the origin, facing +x.
+    fn default() -> Self {
+        Self::new("robot", "omnibot", (0.0, 0.0), 0.0)
+    }
+}
+
+impl RobotSpec {
+    /// A robot called `name` on the chassis preset `chassis` at `position_m` (x, y),
+    /// heading `heading_deg` counter-clockwise from +x, without overrides.
+    pub fn new(name: &str, chassis: &str, position_m: (f64, f64), heading_deg: f64) -> Self {
+        Self {
+            name: name.into(),
+            chassis: chassis.into(),
+            overrides: ChassisOverrides::default(),
+            pose: PoseSpec {
+                x: position_m.0,
+                y: position_m.1,
+                heading_deg,
+            },
+        }
+    }
 }
 
 /// A cluster waypoint.
@@ -317,6 +376,25 @@ pub struct ControllerSpec {
     /// Look-ahead of the differential drives' point-offset mapping, m.
     #[serde(default = "default_point_offset_m")]
     pub point_offset_m: f64,
+}
+
+impl Default for ControllerSpec {
+    /// 2 Hz (the paper's omniwheel controller), 0.5/s on every variable, no saturation.
+    fn default() -> Self {
+        Self {
+            rate_hz: 2.0,
+            gains: GainsSpec {
+                xc: 0.5,
+                yc: 0.5,
+                d: 0.5,
+                theta_c: 0.5,
+                phi1: 0.5,
+                phi2: 0.5,
+            },
+            limits: LimitsSpec::default(),
+            point_offset_m: default_point_offset_m(),
+        }
+    }
 }
 
 /// The angular term of eq. (5) ([`crate::math::AngularLaw`]).

@@ -79,29 +79,37 @@ fn insert_world_sensing(world: &mut World, sensing: &ClusterSensing) {
     world.insert_resource(sensing.gps_common);
 }
 
-/// Spawns the cluster entity of `plan` over its two robots.
-fn spawn_cluster_entity(world: &mut World, plan: &ClusterPlan, robots: [Entity; 2]) -> Entity {
-    world
-        .spawn((
-            Name::new(plan.name.clone()),
-            Cluster {
-                robots,
-                reference: plan.reference.clone(),
-                controller: plan.controller.clone(),
-            },
-        ))
-        .id()
+/// Makes `cluster` the cluster entity of `plan` over its two robots.
+fn insert_cluster(world: &mut World, plan: &ClusterPlan, cluster: Entity, robots: [Entity; 2]) {
+    world.entity_mut(cluster).insert((
+        Name::new(plan.name.clone()),
+        Cluster {
+            robots,
+            reference: plan.reference.clone(),
+            controller: plan.controller.clone(),
+        },
+    ));
 }
 
 /// Spawns a checked cluster into `world`: its two robots with their sensors and the
 /// cluster entity; sets the tracker and the shared GPS error it senses with.
 pub fn spawn_cluster(world: &mut World, plan: &ClusterPlan) -> ClusterEntities {
+    let cluster = world.spawn_empty().id();
+    spawn_cluster_as(world, plan, cluster)
+}
+
+/// [`spawn_cluster`] into the (empty) entity `cluster`, reserved earlier.
+pub(crate) fn spawn_cluster_as(
+    world: &mut World,
+    plan: &ClusterPlan,
+    cluster: Entity,
+) -> ClusterEntities {
     insert_world_sensing(world, &plan.sensing);
     let robots = plan
         .robots
         .each_ref()
         .map(|r| spawn_robot(world, r, Some(&plan.sensing)));
-    let cluster = spawn_cluster_entity(world, plan, robots);
+    insert_cluster(world, plan, cluster, robots);
     ClusterEntities { cluster, robots }
 }
 
@@ -135,7 +143,13 @@ pub fn spawn_scene(world: &mut World, scene: &Scene) -> SceneEntities {
             spawn_robot(world, r, in_cluster.then_some(&plan.sensing))
         })
         .collect();
-    let cluster = spawn_cluster_entity(world, plan, scene.cluster_robots.map(|i| robots[i]));
+    let cluster = world.spawn_empty().id();
+    insert_cluster(
+        world,
+        plan,
+        cluster,
+        scene.cluster_robots.map(|i| robots[i]),
+    );
     let entities = SceneEntities {
         robots,
         obstacles,

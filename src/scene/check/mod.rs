@@ -23,7 +23,11 @@ mod robots;
 mod sensing;
 mod world;
 
+pub(crate) use cluster::check_mission;
+pub(crate) use controller::check_controller;
 pub(crate) use obstacles::{obstacle_collider, obstacle_outline};
+pub(crate) use robots::check_robot_list;
+pub(crate) use sensing::check_sensing;
 
 use std::fmt;
 
@@ -135,6 +139,11 @@ impl Checker {
         if let Err(e) = result {
             self.fail(path, e.to_string(), help);
         }
+    }
+
+    /// Every problem found so far.
+    pub(crate) fn into_errors(self) -> SpecErrors {
+        SpecErrors(self.errors)
     }
 
     /// `value` if nothing failed, else every problem.

@@ -1,0 +1,193 @@
+//! [`HeadlessSim`]: a headless app that tests (the project's and its users') step and
+//! question.
+
+use std::time::Duration;
+
+use bevy::ecs::schedule::SingleThreadedExecutor;
+use bevy::prelude::*;
+use bevy::time::TimeUpdateStrategy;
+
+use super::{ExpectationResult, RunReport, judge};
+use crate::ClusterSpacePlugins;
+use crate::metrics::{RunMetrics, RunSeries};
+use crate::scene::{
+    ClusterBlueprint, ClusterEntities, ExpectationsSpec, ObstacleSpec, Scene, SceneEntities,
+    SpecErrors, check_obstacle, obstacle_bundle, spawn_cluster, spawn_scene,
+};
+use crate::sensors::{SensorSeed, VisionTarget};
+
+/// A headless simulation for tests: [`ClusterSpacePlugins`] on Bevy's single-threaded
+/// executor with a manual clock, so that every [`HeadlessSim::step`] is one physics tick
+/// and a run is the same on every machine. Spawn clusters and obstacles from code or a
+/// whole scene, step it by ticks or simulated seconds, and read its metrics, its report
+/// and the expectations it meets.
+///
+/// "This formation passes this obstacle course" in a few lines:
+///
+/// ```
+/// use clusterspace::math::ClusterSpacePose;
+/// use clusterspace::runner::HeadlessSim;
+/// use clusterspace::scene::{
+///     AngularSpec, AvoidanceSpec, ClusterBlueprint, ExpectationsSpec, MissionSpec, ObstacleSpec,
+/// };
+///
+/// let mut sim = HeadlessSim::new(240.0);
+/// // Two posts 0.5 m either side of the cluster's line at x = 1.5 m.
+/// for y in [0.5, -0.5] {
+///     sim.spawn_obstacle(&ObstacleSpec::post((1.5, y), 0.05)).unwrap();
+/// }
+/// let pair = ClusterBlueprint {
+///     mission: MissionSpec::Velocity {
+///         centroid_velocity_m_s: (0.1, 0.0),
+///         d_m: 0.18,
+///         theta_c_deg: 0.0,
+///         phi1_deg: 0.0,
+///         phi2_deg: 0.0,
+///     },
+///     avoidance: AvoidanceSpec {
+///         enabled: true,
+///         gain: 0.005,
+///         exponent: 2.0,
+///         angular: AngularSpec::Normalised { gain: 1.0 },
+///         detection_radius_m: Some(0.6),
+///         ..Default::default()
+///     },
+///     ..ClusterBlueprint::placed("pair", "omnibot", ClusterSpacePose { d: 0.18, ..Default::default() })
+/// };
+/// sim.spawn_cluster(&pair).unwrap();
+/// sim.run_for(25.0);
+/// let results = sim.check(&ExpectationsSpec {
+///     max_collisions: Some(0),
+///     min_clearance_m: Some(0.05),
+///     max_separation_error_m: Some(0.02),
+///     min_final_centroid_x_m: Some(2.0),
+///     ..Default::default()
+/// });
+/// assert!(results.iter().all(|r| r.passed), "{results:?}");
+/// ```
+pub struct HeadlessSim {
+    app: App,
+}
+
+impl HeadlessSim {
+    /// An empty world ticking at `physics_rate_hz`, past the first update (which runs no
+    /// tick), so that the first [`HeadlessSim::step`] is the tick at t = 0.
+    pub fn new(physics_rate_hz: f64) -> Self {
+        let mut app = App::new();
+        app.add_plugins((
+            MinimalPlugins,
+            ClusterSpacePlugins::default().with_physics_rate_hz(physics_rate_hz),
+        ))
+        .insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_secs_f64(
+            1.0 / physics_rate_hz,
+        )));
+        app.finish();
+        app.cleanup();
+        // Single-threaded whatever features the build has, so that a run is reproducible
+        // and costs one core.
+        for (_, schedule) in app.world_mut().resource_mut::<Schedules>().iter_mut() {
+            schedule.set_executor(SingleThreadedExecutor::new());
+        }
+        app.update();
+        Self { app }
+    }
+
+    /// The world of `scene`, spawned (its obstacles, robots and cluster), at its physics
+    /// rate.
+    pub fn from_scene(scene: &Scene) -> Self {
+        let mut sim = Self::new(scene.file.physics_rate_hz);
+        spawn_scene(sim.app.world_mut(), scene);
+        sim
+    }
+
+    /// The app, to add systems or read anything.
+    pub fn app(&self) -> &App {
+        &self.app
+    }
+
+    /// The app, mutably.
+    pub fn app_mut(&mut self) -> &mut App {
+        &mut self.app
+    }
+
+    /// The world.
+    pub fn world(&self) -> &World {
+        self.app.world()
+    }
+
+    /// The world, mutably.
+    pub fn world_mut(&mut self) -> &mut World {
+        self.app.world_mut()
+    }
+
+    /// Seeds every sensor's noise (scenes set it from their file).
+    pub fn set_seed(&mut self, seed: u64) {
+        self.app.insert_resource(SensorSeed(seed));
+    }
+
+    /// Checks `blueprint` and spawns the cluster and its robots, or returns every
+    /// problem.
+    pub fn spawn_cluster(
+        &mut self,
+        blueprint: &ClusterBlueprint,
+    ) -> Result<ClusterEntities, SpecErrors> {
+        let plan = blueprint.check()?;
+        Ok(spawn_cluster(self.app.world_mut(), &plan))
+    }
+
+    /// Checks `spec` and spawns the obstacle (tracked by the overhead camera), or returns
+    /// every problem.
+    pub fn spawn_obstacle(&mut self, spec: &ObstacleSpec) -> Result<Entity, SpecErrors> {
+        let obstacle = check_obstacle(spec)?;
+        let name = obstacle.name.clone().unwrap_or_else(|| "obstacle".into());
+        Ok(self
+            .app
+            .world_mut()
+            .spawn((obstacle_bundle(&obstacle, name), VisionTarget::Obstacle))
+            .id())
+    }
+
+    /// Runs `ticks` physics ticks.
+    pub fn step(&mut self, ticks: u64) {
+        for _ in 0..ticks {
+            self.app.update();
+        }
+    }
+
+    /// Runs the ticks of `seconds` of simulated time (rounded to whole ticks).
+    pub fn run_for(&mut self, seconds: f64) {
+        let dt = self.app.world().resource::<Time<Fixed>>().timestep();
+        self.step((seconds / dt.as_secs_f64()).round() as u64);
+    }
+
+    /// Simulated time of the last tick, s.
+    pub fn time_s(&self) -> f64 {
+        self.metrics().sim_time_s
+    }
+
+    /// The run's metrics so far.
+    pub fn metrics(&self) -> &RunMetrics {
+        self.app.world().resource::<RunMetrics>()
+    }
+
+    /// The run's time series so far.
+    pub fn series(&self) -> &RunSeries {
+        self.app.world().resource::<RunSeries>()
+    }
+
+    /// The entities of the scene this simulation was made from, if it was.
+    pub fn scene_entities(&self) -> Option<&SceneEntities> {
+        self.app.world().get_resource::<SceneEntities>()
+    }
+
+    /// The report so far, named `name`, without expectations.
+    pub fn report(&self, name: &str) -> RunReport {
+        let seed = self.app.world().resource::<SensorSeed>().0;
+        RunReport::from_metrics(name, seed, self.metrics(), 0.0)
+    }
+
+    /// `expectations` judged on the run so far (on its first cluster).
+    pub fn check(&self, expectations: &ExpectationsSpec) -> Vec<ExpectationResult> {
+        judge(expectations, &self.report(""))
+    }
+}

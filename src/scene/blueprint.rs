@@ -1,0 +1,204 @@
+//! Clusters and obstacles described in code, checked by the rules scene files are checked
+//! by, and spawned with one call.
+
+use bevy::prelude::*;
+
+use super::check::{self, Checker, obstacle_outline};
+use super::schema::{
+    AvoidanceSpec, ControllerSpec, MissionSpec, ObstacleSpec, RobotSpec, SensingSpec,
+};
+use super::spawn::{ClusterEntities, obstacle_bundle, spawn_cluster_as};
+use super::{ClusterPlan, FieldPath, SceneObstacle, SpecErrors};
+use crate::math::{ClusterSpacePose, inverse_kinematics};
+use crate::sensors::{OverheadTracker, VisionTarget};
+
+/// A two-robot cluster described in code: its robots, mission, controller, avoidance law
+/// and sensing, in the types of the scene files (`scenes/README.md` documents every
+/// field). [`ClusterBlueprint::check`] applies the scene files' rules and reports every
+/// problem with its field path (`robots[1].pose.x`, `controller.rate_hz`, ...).
+///
+/// ```
+/// use clusterspace::math::ClusterSpacePose;
+/// use clusterspace::scene::{ClusterBlueprint, MissionSpec};
+///
+/// // Two omnibots 0.6 m apart, abreast about (1, 2), driving along +x at 5 cm/s.
+/// let pair = ClusterBlueprint {
+///     mission: MissionSpec::Velocity {
+///         centroid_velocity_m_s: (0.05, 0.0),
+///         d_m: 0.3,
+///         theta_c_deg: 0.0,
+///         phi1_deg: 0.0,
+///         phi2_deg: 0.0,
+///     },
+///     ..ClusterBlueprint::placed(
+///         "pair",
+///         "omnibot",
+///         ClusterSpacePose { xc: 1.0, yc: 2.0, d: 0.3, ..Default::default() },
+///     )
+/// };
+/// let plan = pair.check().unwrap();
+/// assert_eq!(plan.robots[0].position_m, (1.0, 2.3));
+///
+/// let mut broken = pair.clone();
+/// broken.robots[1].pose.x = f64::NAN;
+/// let errors = broken.check().unwrap_err();
+/// assert_eq!(errors.0[0].path.to_string(), "robots[1].pose.x");
+/// ```
+#[derive(Debug, Clone, PartialEq)]
+pub struct ClusterBlueprint {
+    /// The cluster's name (its entity's `Name`, and its entry in the report).
+    pub name: String,
+    /// Robot 1 and robot 2.
+    pub robots: [RobotSpec; 2],
+    /// What it does.
+    pub mission: MissionSpec,
+    /// Its cluster-space controller.
+    pub controller: ControllerSpec,
+    /// Its avoidance law.
+    pub avoidance: AvoidanceSpec,
+    /// How it senses its robots and the obstacles.
+    pub sensing: SensingSpec,
+}
+
+impl Default for ClusterBlueprint {
+    /// Two omnibots 0.5 m apart, abreast about the origin (robot 1 at +y), facing +x,
+    /// following a pilot ([`MissionSpec::Pilot`]), with the default controller, no
+    /// avoidance and ground-truth sensing.
+    fn default() -> Self {
+        Self::placed(
+            "cluster",
+            "omnibot",
+            ClusterSpacePose {
+                d: 0.25,
+                ..Default::default()
+            },
+        )
+    }
+}
+
+impl ClusterBlueprint {
+    /// A piloted cluster called `name` of two `chassis` robots placed at the cluster pose
+    /// `start` (robot 1 is `name`1, robot 2 `name`2; their headings come from phi), with
+    /// the default controller, no avoidance and ground-truth sensing.
+    pub fn placed(name: &str, chassis: &str, start: ClusterSpacePose) -> Self {
+        let r = inverse_kinematics(&start).unwrap_or_default();
+        let [h1, h2] = r.headings_rad();
+        Self {
+            name: name.into(),
+            robots: [
+                RobotSpec::new(&format!("{name}1"), chassis, (r.x1, r.y1), h1.to_degrees()),
+                RobotSpec::new(&format!("{name}2"), chassis, (r.x2, r.y2), h2.to_degrees()),
+            ],
+            mission: MissionSpec::Pilot,
+            controller: ControllerSpec::default(),
+            avoidance: AvoidanceSpec::default(),
+            sensing: SensingSpec::default(),
+        }
+    }
+
+    /// Checks the blueprint by the scene files' rules, with paths from the blueprint's
+    /// fields, and returns the cluster ready to spawn. Its tracker's footprint defaults
+    /// to [`OverheadTracker`]'s.
+    pub fn check(&self) -> Result<ClusterPlan, SpecErrors> {
+        let mut c = Checker::default();
+        let root = FieldPath::default();
+        if self.name.is_empty() {
+            c.fail(
+                &root.field("name"),
+                "empty cluster name",
+                "give the cluster a name",
+            );
+        }
+        let robots = check::check_robot_list(&mut c, &self.robots, None, &[]);
+        let tracker = OverheadTracker::default();
+        let footprint = [tracker.footprint_min_m, tracker.footprint_max_m]
+            .map(|v| (f64::from(v.x), f64::from(v.y)));
+        let sensing = check::check_sensing(
+            &mut c,
+            &root.field("sensing"),
+            &self.sensing,
+            (footprint[0], footprint[1]),
+        );
+        let controller = check::check_controller(
+            &mut c,
+            &root.field("controller"),
+            &self.controller,
+            None,
+            &root.field("avoidance"),
+            &self.avoidance,
+            sensing.obstacles,
+        );
+        // An invalid robot has been reported; the mission needs both.
+        let [Some(robot1), Some(robot2)] = [robots.first(), robots.get(1)] else {
+            return Err(c.into_errors());
+        };
+        let reference = check::check_mission(
+            &mut c,
+            &root.field("mission"),
+            &self.mission,
+            [robot1, robot2],
+            None,
+        );
+        let robots = [robot1.clone(), robot2.clone()];
+        c.finish(ClusterPlan {
+            name: self.name.clone(),
+            robots,
+            reference,
+            controller,
+            sensing,
+        })
+    }
+}
+
+/// Checks an obstacle described in code (shape and gain; paths from its fields).
+pub fn check_obstacle(spec: &ObstacleSpec) -> Result<SceneObstacle, SpecErrors> {
+    let mut c = Checker::default();
+    let root = FieldPath::default();
+    if let Some(gain) = spec.gain {
+        c.positive(&root.field("gain"), gain, true);
+    }
+    match obstacle_outline(spec) {
+        Ok(outline) => c.finish(SceneObstacle {
+            name: spec.name.clone(),
+            outline,
+            gain: spec.gain,
+        }),
+        Err((field, message, help)) => {
+            c.fail(&root.field("shape").field(field), message, help);
+            Err(c.into_errors())
+        }
+    }
+}
+
+/// Spawning clusters and obstacles described in code through [`Commands`].
+pub trait SpawnClusterExt {
+    /// Checks `blueprint` and, if it passes, spawns the cluster and its two robots with
+    /// their sensors (robots then carry `Chassis`, the cluster `Cluster`: what the
+    /// controller, the metrics and the viewer look for). Returns the cluster's entity, or
+    /// every problem; nothing is spawned then.
+    fn spawn_cluster(&mut self, blueprint: &ClusterBlueprint) -> Result<Entity, SpecErrors>;
+
+    /// Checks `spec` and, if it passes, spawns the obstacle: its outline for the
+    /// avoidance law, a fixed Rapier body and collider, and a target of the overhead
+    /// tracker. Returns its entity, or every problem.
+    fn spawn_obstacle(&mut self, spec: &ObstacleSpec) -> Result<Entity, SpecErrors>;
+}
+
+impl SpawnClusterExt for Commands<'_, '_> {
+    fn spawn_cluster(&mut self, blueprint: &ClusterBlueprint) -> Result<Entity, SpecErrors> {
+        let plan = blueprint.check()?;
+        let cluster = self.spawn_empty().id();
+        self.queue(move |world: &mut World| {
+            let _: ClusterEntities = spawn_cluster_as(world, &plan, cluster);
+        });
+        Ok(cluster)
+    }
+
+    fn spawn_obstacle(&mut self, spec: &ObstacleSpec) -> Result<Entity, SpecErrors> {
+        let obstacle = check_obstacle(spec)?;
+        let name = obstacle.name.clone().unwrap_or_else(|| "obstacle".into());
+        Ok(self
+            .spawn((obstacle_bundle(&obstacle, name), VisionTarget::Obstacle))
+            .id())
+    }
+}

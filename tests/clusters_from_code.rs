@@ -1,0 +1,205 @@
+//! Tests for clusters built in code: blueprints checked by the scene files' rules with
+//! field paths, spawned with one call from `Commands` or the test harness, measured in the
+//! report however many there are, and piloted by an app's own input system.
+#![cfg(feature = "sim")]
+
+use bevy::prelude::*;
+use clusterspace::control::{Cluster, ClusterControlState, ClusterEstimate, PilotInput};
+use clusterspace::math::{ClusterSpacePose, ClusterSpaceVelocity};
+use clusterspace::runner::HeadlessSim;
+use clusterspace::scene::{
+    AvoidanceSpec, ClusterBlueprint, MissionSpec, ObstacleSpec, SpawnClusterExt, parse_scene,
+};
+
+/// A pair called `name` abreast about (x, y), 0.6 m apart, driving +x at `speed_m_s`.
+fn pair(name: &str, x: f64, y: f64, speed_m_s: f64) -> ClusterBlueprint {
+    ClusterBlueprint {
+        mission: MissionSpec::Velocity {
+            centroid_velocity_m_s: (speed_m_s, 0.0),
+            d_m: 0.3,
+            theta_c_deg: 0.0,
+            phi1_deg: 0.0,
+            phi2_deg: 0.0,
+        },
+        ..ClusterBlueprint::placed(
+            name,
+            "omnibot",
+            ClusterSpacePose {
+                xc: x,
+                yc: y,
+                d: 0.3,
+                ..Default::default()
+            },
+        )
+    }
+}
+
+#[test]
+fn a_bad_blueprint_gets_the_scene_files_messages_with_its_field_paths() {
+    let mut bad = pair("bad", 0.0, 0.0, 0.1);
+    bad.robots[1].pose.x = f64::NAN;
+    bad.controller.rate_hz = 0.0;
+    bad.avoidance = AvoidanceSpec {
+        enabled: true,
+        exponent: 0.5,
+        ..Default::default()
+    };
+    bad.robots[0].chassis = "tank".into();
+    let errors = bad.check().unwrap_err();
+    let paths: Vec<String> = errors.0.iter().map(|e| e.path.to_string()).collect();
+    for path in [
+        "robots[0].chassis",
+        "robots[1].pose.x",
+        "controller.rate_hz",
+        "avoidance.exponent",
+    ] {
+        assert!(paths.iter().any(|p| p == path), "{path} not in {paths:?}");
+    }
+    // The same fault in a scene file gets the same message, located in the file.
+    let scene = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/paper_iv_b_rotational.ron"),
+    )
+    .unwrap()
+    .replace("rate_hz: 2.0", "rate_hz: 0.0");
+    let file_errors = parse_scene(&scene, "edited.ron").unwrap_err();
+    let from_file = file_errors
+        .0
+        .iter()
+        .find(|e| e.field == "controller.rate_hz")
+        .expect("the file's rate error");
+    let from_code = errors
+        .0
+        .iter()
+        .find(|e| e.path.to_string() == "controller.rate_hz")
+        .unwrap();
+    assert_eq!(from_file.message, from_code.message);
+    assert_eq!(from_file.help, from_code.help);
+    assert!(from_file.line > 1 && from_file.to_string().starts_with("edited.ron:"));
+    // A bad obstacle too.
+    let errors =
+        clusterspace::scene::check_obstacle(&ObstacleSpec::post((1.0, 1.0), -0.1)).unwrap_err();
+    assert_eq!(errors.0[0].path.to_string(), "shape.radius_m");
+}
+
+#[test]
+fn two_clusters_spawned_from_code_are_both_in_the_report() {
+    let mut sim = HeadlessSim::new(240.0);
+    let a = sim.spawn_cluster(&pair("north", 0.0, 2.0, 0.1)).unwrap();
+    let b = sim.spawn_cluster(&pair("south", 0.0, -2.0, 0.05)).unwrap();
+    sim.run_for(10.0);
+    let report = sim.report("two pairs");
+    let names: Vec<&str> = report.clusters.iter().map(|c| c.name.as_str()).collect();
+    assert_eq!(names, ["north", "south"]);
+    assert_eq!(report.cluster, report.clusters[0]);
+    let [north, south] = [&report.clusters[0], &report.clusters[1]];
+    assert!(
+        (north.final_centroid[0] - 1.0).abs() < 0.1 && (north.final_centroid[1] - 2.0).abs() < 0.05,
+        "{north:?}"
+    );
+    assert!(
+        (south.final_centroid[0] - 0.5).abs() < 0.1 && (south.final_centroid[1] + 2.0).abs() < 0.05,
+        "{south:?}"
+    );
+    assert!(north.max_abs_separation_error_m < 0.02 && south.max_abs_separation_error_m < 0.02);
+    // Their state is readable as components.
+    for cluster in [a.cluster, b.cluster] {
+        let estimate = sim.world().get::<ClusterEstimate>(cluster).unwrap();
+        assert!(estimate.pose.is_some_and(|c| (c.d - 0.3).abs() < 0.01));
+        let state = sim.world().get::<ClusterControlState>(cluster).unwrap();
+        assert!(state.updates >= 19, "{} controller updates", state.updates);
+        assert!(state.command.xc_dot > 0.0);
+    }
+    // And in the time series, one per cluster.
+    let series = sim.series();
+    assert_eq!(series.clusters.len(), 2);
+    assert!(series.clusters.iter().all(|c| c.rows.len() >= 99));
+}
+
+#[test]
+fn clusters_and_obstacles_spawn_from_commands_and_avoid() {
+    use bevy::ecs::system::RunSystemOnce;
+    let mut sim = HeadlessSim::new(240.0);
+    let spawn = sim.world_mut().run_system_once(|mut commands: Commands| {
+        // A post just beside robot 1's line, and a pair with the avoidance law on.
+        commands
+            .spawn_obstacle(&ObstacleSpec::post((1.0, 0.42), 0.05).named("post"))
+            .unwrap();
+        let mut avoiding = pair("avoiding", 0.0, 0.0, 0.1);
+        avoiding.avoidance = AvoidanceSpec {
+            enabled: true,
+            // r = 2: the repulsion balances the 0.1 m/s drive 0.3 m from a robot's centre.
+            gain: 0.03,
+            exponent: 2.0,
+            detection_radius_m: Some(0.6),
+            ..Default::default()
+        };
+        commands.spawn_cluster(&avoiding).unwrap()
+    });
+    let cluster = spawn.unwrap();
+    assert!(
+        sim.world().get::<Cluster>(cluster).is_some(),
+        "spawned at once"
+    );
+    sim.run_for(20.0);
+    let report = sim.report("post");
+    assert_eq!(report.collisions, 0, "{report:?}");
+    let clearance = report.min_clearance_m.expect("an obstacle");
+    assert!(clearance > 0.05, "clearance {clearance}");
+    assert!(
+        report.cluster.final_centroid[0] > 1.5,
+        "{:?}",
+        report.cluster
+    );
+    // Without avoidance the same pair hits the post.
+    let mut sim = HeadlessSim::new(240.0);
+    sim.spawn_obstacle(&ObstacleSpec::post((1.0, 0.42), 0.05))
+        .unwrap();
+    sim.spawn_cluster(&pair("blind", 0.0, 0.0, 0.1)).unwrap();
+    sim.run_for(20.0);
+    assert!(sim.report("post").collisions > 0);
+}
+
+/// The app's own input: a "stick" resource that a game would fill from a gamepad.
+#[derive(Resource, Default)]
+struct Stick(f64);
+
+fn drive_from_stick(stick: Res<Stick>, mut pilots: Query<&mut PilotInput, With<Cluster>>) {
+    for mut pilot in &mut pilots {
+        pilot.0 = ClusterSpaceVelocity {
+            yc_dot: 0.1 * stick.0,
+            ..Default::default()
+        };
+    }
+}
+
+#[test]
+fn an_apps_own_input_system_pilots_a_cluster() {
+    let mut sim = HeadlessSim::new(240.0);
+    sim.app_mut()
+        .init_resource::<Stick>()
+        .add_systems(FixedUpdate, drive_from_stick);
+    let piloted = ClusterBlueprint::default();
+    assert_eq!(piloted.mission, MissionSpec::Pilot);
+    let entities = sim.spawn_cluster(&piloted).unwrap();
+    sim.run_for(5.0);
+    let yc = |sim: &HeadlessSim| {
+        sim.world()
+            .get::<ClusterEstimate>(entities.cluster)
+            .unwrap()
+            .pose
+            .unwrap()
+            .yc
+    };
+    assert!(
+        yc(&sim).abs() < 0.01,
+        "holds still without input: {}",
+        yc(&sim)
+    );
+    sim.world_mut().resource_mut::<Stick>().0 = 1.0;
+    sim.run_for(10.0);
+    let moved = yc(&sim);
+    assert!(
+        (moved - 1.0).abs() < 0.15,
+        "10 s at 0.1 m/s took it to y = {moved}"
+    );
+}
