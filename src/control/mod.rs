@@ -5,6 +5,10 @@
 //! | [`TickSystems::Estimate`] | each robot's measured pose (ground truth, GPS + compass, or the vision tracker, per [`PoseSensing`]) -> the cluster state C by forward kinematics ([`ClusterEstimate`]) |
 //! | [`TickSystems::Control`] | at the controller's rate: `C_dot_cmd = C_dot_des + Kp (C_des - C) + avoidance`, the avoidance from the measured obstacle points ([`ObstacleSensing`]); inverse Jacobian -> robot velocities -> each chassis's [`DriveCommand`], held until the next controller tick |
 //!
+//! Inside Control, in order ([`ControlSystems`]): `Reference` (who is due, C_des), `Law`
+//! (the P law, or the app's own for a [`CustomControlLaw`] cluster), `Avoidance` (eqs. 3
+//! to 5), `Command` (sum, scaling to the wheels, inverse Jacobian, drive commands).
+//!
 //! Omniwheel robots take their velocity and yaw rate directly; differential drives use the
 //! point-offset mapping (`math::point_offset_command`), so for them the cluster controls
 //! (xc, yc, d, theta_c) and the headings follow.
@@ -196,6 +200,14 @@ pub enum ControlStatus {
     NoEstimate,
 }
 
+/// Marks a cluster whose nominal control law is the app's own: the built-in P law leaves
+/// its [`ClusterControlState::proportional`] alone, and the app's system in
+/// [`ControlSystems::Law`] writes it when [`ClusterControlState::due`]; the avoidance law,
+/// the scaling to the wheels and the inverse Jacobian still apply.
+#[derive(Component, Debug, Clone, Copy, PartialEq, Eq, Default, Reflect)]
+#[reflect(Component)]
+pub struct CustomControlLaw;
+
 /// What the controller computed at its last update.
 #[derive(Component, Debug, Clone, PartialEq, Reflect)]
 #[reflect(Component)]
@@ -207,13 +219,17 @@ pub struct ClusterControlState {
     pub updated_at_s: Option<f64>,
     /// Controller updates so far.
     pub updates: u64,
+    /// Whether the controller updates in this tick (set in
+    /// [`ControlSystems::Reference`], read by the later control sets).
+    pub due: bool,
     /// Why it did what it did.
     pub status: ControlStatus,
     /// The desired pose C_des.
     pub desired: ClusterSpacePose,
     /// The desired rate C_dot_des.
     pub desired_rate: ClusterSpaceVelocity,
-    /// The P law's output, `C_dot_des + Kp (C_des - C)` saturated.
+    /// The nominal law's output: `C_dot_des + Kp (C_des - C)` saturated, or what the
+    /// app's own law wrote ([`CustomControlLaw`]).
     pub proportional: ClusterSpaceVelocity,
     /// The avoidance law's output, when on.
     pub avoidance: Option<ClusterRepulsion>,
@@ -238,6 +254,7 @@ impl Default for ClusterControlState {
             started_at_s: None,
             updated_at_s: None,
             updates: 0,
+            due: false,
             status: ControlStatus::Idle,
             desired: ClusterSpacePose::default(),
             desired_rate: ClusterSpaceVelocity::default(),

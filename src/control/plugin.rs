@@ -3,10 +3,25 @@
 use bevy::prelude::*;
 
 use super::{
-    Cluster, ClusterControlState, ClusterEstimate, Obstacle, PilotInput, PilotSettings,
-    PoseSensing, estimate_clusters, run_cluster_controllers,
+    Cluster, ClusterControlState, ClusterEstimate, CustomControlLaw, Obstacle, PilotInput,
+    PilotSettings, PoseSensing, apply_proportional_law, command_cluster_robots,
+    compute_cluster_avoidance, estimate_clusters, update_cluster_references,
 };
 use crate::sim::{TickSystems, tick_schedule};
+
+/// The controller's steps inside [`TickSystems::Control`], in order. An app can put its own
+/// systems between them, or replace the P law in `Law` ([`super::CustomControlLaw`]).
+#[derive(SystemSet, Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum ControlSystems {
+    /// Which clusters' controllers run this tick, and their reference C_des.
+    Reference,
+    /// The nominal law (the P law): `ClusterControlState::proportional`.
+    Law,
+    /// The avoidance law: `ClusterControlState::avoidance`.
+    Avoidance,
+    /// The total command, scaled to the wheels, through the inverse Jacobian to the robots.
+    Command,
+}
 
 /// The cluster-space estimator and controller; needs [`crate::sim::SimulationPlugin`],
 /// [`crate::chassis::ChassisPlugin`] and [`crate::sensors::SensorPlugin`].
@@ -23,11 +38,26 @@ impl Plugin for ControlPlugin {
             .register_type::<Cluster>()
             .register_type::<ClusterEstimate>()
             .register_type::<ClusterControlState>()
+            .register_type::<CustomControlLaw>()
+            .configure_sets(
+                schedule,
+                (
+                    ControlSystems::Reference,
+                    ControlSystems::Law,
+                    ControlSystems::Avoidance,
+                    ControlSystems::Command,
+                )
+                    .chain()
+                    .in_set(TickSystems::Control),
+            )
             .add_systems(
                 schedule,
                 (
                     estimate_clusters.in_set(TickSystems::Estimate),
-                    run_cluster_controllers.in_set(TickSystems::Control),
+                    update_cluster_references.in_set(ControlSystems::Reference),
+                    apply_proportional_law.in_set(ControlSystems::Law),
+                    compute_cluster_avoidance.in_set(ControlSystems::Avoidance),
+                    command_cluster_robots.in_set(ControlSystems::Command),
                 ),
             );
     }

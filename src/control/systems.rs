@@ -4,8 +4,8 @@ use bevy::prelude::*;
 use nalgebra::{Point2, Vector2};
 
 use super::{
-    Cluster, ClusterControlState, ClusterEstimate, ClusterReference, ControlStatus, MeasuredPose,
-    Obstacle, ObstacleSensing, PilotInput, PoseSensing,
+    Cluster, ClusterControlState, ClusterEstimate, ClusterReference, ControlStatus,
+    CustomControlLaw, MeasuredPose, Obstacle, ObstacleSensing, PilotInput, PoseSensing,
 };
 use crate::chassis::{Chassis, DriveCommand, DriveKind};
 use crate::math::{
@@ -154,37 +154,34 @@ fn obstacle_points(
     }
 }
 
-/// Runs each cluster's controller when it is due and writes its robots' drive commands.
-pub fn run_cluster_controllers(
+/// [`ControlSystems::Reference`]: decides which clusters' controllers run this tick (at
+/// each controller's rate) and updates their reference C_des, C_dot_des from the mission
+/// or the pilot.
+///
+/// [`ControlSystems::Reference`]: super::ControlSystems::Reference
+pub fn update_cluster_references(
     time: Res<Time>,
-    mut clusters: Query<(
-        &Cluster,
-        &ClusterEstimate,
-        &PilotInput,
-        &mut ClusterControlState,
-    )>,
-    mut robots: Query<RobotActuatorItem>,
-    obstacles: Query<(&Obstacle, Option<&VisionFix>)>,
+    mut clusters: Query<(&Cluster, &PilotInput, &mut ClusterControlState)>,
 ) {
     let now_s = state_time_s(&time);
-    for (cluster, estimate, pilot, mut state) in &mut clusters {
+    for (cluster, pilot, mut state) in &mut clusters {
         let state = &mut *state;
-        let config = &cluster.controller;
         let previous_s = state.updated_at_s;
+        let rate_hz = cluster.controller.rate_hz;
         let clock = state
             .clock
-            .get_or_insert_with(|| SampleClock::new(config.rate_hz, now_s));
-        if !clock.due(now_s) {
+            .get_or_insert_with(|| SampleClock::new(rate_hz, now_s));
+        state.due = clock.due(now_s);
+        if !state.due {
             continue;
         }
         let start_s = *state.started_at_s.get_or_insert(now_s);
-        let t = now_s - start_s;
         let control_dt = previous_s.map_or(0.0, |p| now_s - p);
         state.updated_at_s = Some(now_s);
         state.updates += 1;
         match &cluster.reference {
             ClusterReference::Mission(mission) => {
-                (state.desired, state.desired_rate) = mission.reference(t);
+                (state.desired, state.desired_rate) = mission.reference(now_s - start_s);
             }
             ClusterReference::Pilot { start } => {
                 if previous_s.is_none() {
@@ -196,49 +193,109 @@ pub fn run_cluster_controllers(
                 state.desired_rate = pilot.0;
             }
         }
+    }
+}
+
+/// [`ControlSystems::Law`]: the proportional law `C_dot_des + Kp (C_des - C)`, saturated,
+/// into [`ClusterControlState::proportional`] of every due cluster with an estimate, except
+/// those marked [`CustomControlLaw`], whose law is the app's own system in this set.
+///
+/// [`ControlSystems::Law`]: super::ControlSystems::Law
+pub fn apply_proportional_law(
+    mut clusters: Query<
+        (&Cluster, &ClusterEstimate, &mut ClusterControlState),
+        Without<CustomControlLaw>,
+    >,
+) {
+    for (cluster, estimate, mut state) in &mut clusters {
+        let (true, Some(measured)) = (state.due, estimate.pose) else {
+            continue;
+        };
+        let state = &mut *state;
+        state.proportional = cluster
+            .controller
+            .law
+            .command(&state.desired, &state.desired_rate, &measured)
+            .unwrap_or_default();
+    }
+}
+
+/// [`ControlSystems::Avoidance`]: the obstacle points each robot of a due cluster sees,
+/// and the cluster's repulsion (eqs. 3 to 5) into [`ClusterControlState::avoidance`].
+///
+/// [`ControlSystems::Avoidance`]: super::ControlSystems::Avoidance
+pub fn compute_cluster_avoidance(
+    time: Res<Time>,
+    mut clusters: Query<(&Cluster, &ClusterEstimate, &mut ClusterControlState)>,
+    robots: Query<RobotActuatorItem>,
+    obstacles: Query<(&Obstacle, Option<&VisionFix>)>,
+) {
+    let now_s = state_time_s(&time);
+    for (cluster, estimate, mut state) in &mut clusters {
+        if !state.due {
+            continue;
+        }
+        let state = &mut *state;
+        state.avoidance = None;
+        let (Some(params), Some(measured), [Some(a), Some(b)]) = (
+            &cluster.controller.avoidance,
+            estimate.pose,
+            estimate.robots,
+        ) else {
+            continue;
+        };
+        let robot_poses = [a, b];
+        let radii = cluster
+            .robots
+            .map(|r| robots.get(r).map_or(0.0, |(c, ..)| c.0.bounding_radius_m()));
+        for i in 0..2 {
+            let sonar = robots
+                .get(cluster.robots[i])
+                .ok()
+                .and_then(|(_, ring, readings, _)| ring.zip(readings));
+            obstacle_points(
+                cluster.controller.obstacle_sensing,
+                robot_poses[i],
+                Some((robot_poses[1 - i], radii[1 - i])),
+                sonar,
+                &obstacles,
+                now_s,
+                &mut state.obstacle_points[i],
+            );
+        }
+        let robots_seen = [0, 1].map(|i| RobotObstacles {
+            position: robot_poses[i].position_m,
+            obstacles: &state.obstacle_points[i],
+        });
+        state.avoidance =
+            cluster_repulsion(params, Point2::new(measured.xc, measured.yc), &robots_seen).ok();
+    }
+}
+
+/// [`ControlSystems::Command`]: for every due cluster, the law's output plus the
+/// avoidance, scaled as one to the wheels' limits, through the inverse Jacobian to each
+/// robot's [`DriveCommand`], held until the next update; robots of a cluster without an
+/// estimate are told to stop.
+///
+/// [`ControlSystems::Command`]: super::ControlSystems::Command
+pub fn command_cluster_robots(
+    mut clusters: Query<(&Cluster, &ClusterEstimate, &mut ClusterControlState)>,
+    mut robots: Query<RobotActuatorItem>,
+) {
+    for (cluster, estimate, mut state) in &mut clusters {
+        if !state.due {
+            continue;
+        }
+        let state = &mut *state;
         let Some(measured) = estimate.pose else {
             state.status = ControlStatus::NoEstimate;
             for robot in cluster.robots {
-                if let Ok((_, _, _, mut drive)) = robots.get_mut(robot) {
+                if let Ok((.., mut drive)) = robots.get_mut(robot) {
                     drive.0 = Default::default();
                 }
             }
             continue;
         };
-        state.proportional = config
-            .law
-            .command(&state.desired, &state.desired_rate, &measured)
-            .unwrap_or_default();
-
-        state.avoidance = None;
-        if let Some(params) = &config.avoidance {
-            let robot_poses = estimate.robots.map(|r| r.expect("both known with a pose"));
-            let radii = cluster
-                .robots
-                .map(|r| robots.get(r).map_or(0.0, |(c, ..)| c.0.bounding_radius_m()));
-            for i in 0..2 {
-                let sonar = robots
-                    .get(cluster.robots[i])
-                    .ok()
-                    .and_then(|(_, ring, readings, _)| ring.zip(readings));
-                let partner = Some((robot_poses[1 - i], radii[1 - i]));
-                obstacle_points(
-                    config.obstacle_sensing,
-                    robot_poses[i],
-                    partner,
-                    sonar,
-                    &obstacles,
-                    now_s,
-                    &mut state.obstacle_points[i],
-                );
-            }
-            let robots_seen = [0, 1].map(|i| RobotObstacles {
-                position: robot_poses[i].position_m,
-                obstacles: &state.obstacle_points[i],
-            });
-            state.avoidance =
-                cluster_repulsion(params, Point2::new(measured.xc, measured.yc), &robots_seen).ok();
-        }
         let unscaled = state.proportional
             + state
                 .avoidance
