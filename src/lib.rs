@@ -2,6 +2,11 @@
 //! collision avoidance, after Kitts, Stanhouse and Chindaphorn, "Cluster Space Collision
 //! Avoidance for Mobile Two-Robot Systems".
 //!
+//! Add `ClusterSpacePlugins` to a Bevy app, spawn clusters with
+//! `scene::SpawnClusterExt::spawn_cluster` or whole scene files with `scene::spawn_scene`,
+//! and test them headless with `runner::HeadlessSim` (feature `sim`, on by default). The
+//! smallest app is in `ClusterSpacePlugins`' documentation and in README.md.
+//!
 //! | module | feature | responsibility |
 //! |---|---|---|
 //! | [`math`] | always | Bevy-free kinematics, Jacobians, avoidance law and control law |
@@ -37,3 +42,19 @@ pub mod sim;
 
 #[cfg(feature = "sim")]
 pub use plugins::ClusterSpacePlugins;
+
+/// What an app that adds cluster-space robots usually needs: `use clusterspace::prelude::*;`.
+#[cfg(feature = "sim")]
+pub mod prelude {
+    pub use crate::ClusterSpacePlugins;
+    pub use crate::control::{
+        Cluster, ClusterControlState, ClusterEstimate, ControlSystems, CustomControlLaw, PilotInput,
+    };
+    pub use crate::math::{ClusterSpacePose, ClusterSpaceVelocity};
+    pub use crate::runner::HeadlessSim;
+    pub use crate::scene::{
+        AngularSpec, AvoidanceSpec, ClusterBlueprint, ControllerSpec, ExpectationsSpec,
+        MissionSpec, ObstacleSpec, RobotSpec, SensingSpec, SpawnClusterExt,
+    };
+    pub use crate::sim::{RapierSetup, TickSystems};
+}

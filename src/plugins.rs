@@ -25,13 +25,42 @@ use crate::sim::{RapierSetup, SimulationPlugin};
 /// `RapierPhysicsPlugin` instead, leaving its gravity and clock alone; members can be
 /// disabled or replaced as in any plugin group.
 ///
+/// The smallest app (README.md, "Use it in your own Bevy app"):
+///
 /// ```no_run
 /// use bevy::prelude::*;
-/// use clusterspace::ClusterSpacePlugins;
+/// use clusterspace::prelude::*;
 ///
-/// App::new()
-///     .add_plugins((MinimalPlugins, ClusterSpacePlugins::default()))
-///     .run();
+/// fn main() {
+///     App::new()
+///         .add_plugins((MinimalPlugins, ClusterSpacePlugins::default()))
+///         .add_systems(Startup, spawn)
+///         .run();
+/// }
+///
+/// fn spawn(mut commands: Commands) {
+///     commands
+///         .spawn_obstacle(&ObstacleSpec::post((1.5, 0.3), 0.05))
+///         .unwrap();
+///     // Two omnibots 0.5 m apart about the origin, driving +x at 0.1 m/s, avoiding.
+///     let pair = ClusterBlueprint {
+///         mission: MissionSpec::Velocity {
+///             centroid_velocity_m_s: (0.1, 0.0),
+///             d_m: 0.25,
+///             theta_c_deg: 0.0,
+///             phi1_deg: 0.0,
+///             phi2_deg: 0.0,
+///         },
+///         avoidance: AvoidanceSpec {
+///             enabled: true,
+///             gain: 0.01,
+///             exponent: 2.0,
+///             ..default()
+///         },
+///         ..default()
+///     };
+///     commands.spawn_cluster(&pair).unwrap();
+/// }
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct ClusterSpacePlugins {
