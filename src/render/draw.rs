@@ -220,7 +220,7 @@ pub fn camera_controls(
     };
     let pointer_on_panel = window
         .single()
-        .is_ok_and(|w| super::edit::pointer_on_ui(w, &mut egui));
+        .is_ok_and(|w| super::mouse_editing::pointer_on_ui(w, &mut egui));
     if !pointer_on_panel {
         if scroll.delta.y != 0.0 {
             ortho.scale *= 1.1f32.powf(-scroll.delta.y.clamp(-5.0, 5.0));

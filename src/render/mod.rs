@@ -14,14 +14,14 @@
 //! or the arrows move the centroid, `Q`/`E` turn theta_c counter-clockwise/clockwise,
 //! `Z`/`X` shrink/grow the separation; the avoidance law assists the pilot, as in the
 //! paper. Editing (`M`): the left button places, drags and reshapes obstacles, robots, the
-//! cluster's start and waypoints through a [`crate::scene::SceneEditor`] (see `edit.rs`).
+//! cluster's start and waypoints through a [`crate::scene::SceneEditor`] (see `mouse_editing.rs`).
 
 mod draw;
-mod edit;
+mod mouse_editing;
 mod panel;
 
 pub use draw::PANEL_WIDTH_PX;
-pub use edit::Editing;
+pub use mouse_editing::Editing;
 
 use std::path::PathBuf;
 
@@ -201,9 +201,9 @@ pub fn run_viewer(scene: Scene, options: ViewOptions) -> AppExit {
                 panel::keyboard_shortcuts,
                 panel::pilot_from_keyboard,
                 hot_reload,
-                edit::edit_with_mouse,
-                edit::edit_keys,
-                edit::show_edited_scene,
+                mouse_editing::edit_with_mouse,
+                mouse_editing::edit_keys,
+                mouse_editing::show_edited_scene,
                 apply_playback,
                 draw::refit_view,
                 draw::camera_controls,
@@ -212,7 +212,7 @@ pub fn run_viewer(scene: Scene, options: ViewOptions) -> AppExit {
                     draw::draw_cluster,
                     draw::draw_sensors,
                     draw::draw_wheels,
-                    edit::draw_editor,
+                    mouse_editing::draw_editor,
                 ),
             )
                 .chain(),

@@ -5,7 +5,7 @@ use bevy_egui::{EguiContexts, egui};
 use egui_plot::{Legend, Line, Plot, PlotPoints};
 
 use super::draw::PANEL_WIDTH_PX;
-use super::edit::{Editing, KEY_GROW, KEY_TURN_DEG, TOOLS};
+use super::mouse_editing::{Editing, KEY_GROW, KEY_TURN_DEG, TOOLS};
 use super::{Overlays, Playback, SceneFileState, ViewedScene};
 use crate::control::{
     Cluster, ClusterControlState, ClusterReference, PilotInput, PilotSettings, PilotSticks,

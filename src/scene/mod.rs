@@ -12,8 +12,8 @@
 
 mod blueprint;
 mod check;
-mod edit;
-mod editor;
+mod editor_model;
+mod file_edits;
 mod locate;
 mod schema;
 mod spawn;
@@ -21,8 +21,8 @@ mod watch;
 
 pub use blueprint::*;
 pub use check::{SpecError, SpecErrors};
-pub use edit::*;
-pub use editor::*;
+pub use editor_model::*;
+pub use file_edits::*;
 pub use locate::{FieldPath, PathStep, line_column, locate};
 pub use schema::*;
 pub use spawn::*;

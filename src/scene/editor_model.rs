@@ -13,7 +13,9 @@
 use nalgebra::{Point2, Rotation2, Vector2};
 
 use super::check::obstacle_outline;
-use super::edit::{add_obstacle, delete_obstacle, resize_obstacle, rotate_obstacle, waypoints_mut};
+use super::file_edits::{
+    add_obstacle, delete_obstacle, resize_obstacle, rotate_obstacle, waypoints_mut,
+};
 use super::schema::{MissionSpec, ObstacleSpec, SceneFile, ShapeSpec, WaypointSpec};
 use super::{Scene, SceneErrors, parse_scene, save_scene, scene_to_ron};
 use crate::math::PlacedShape;
