@@ -18,6 +18,7 @@
 //! | `runner` | `sim` | the headless runner: report, CSV, plots |
 //! | `scene` | `sim` | scene files: parsing, checking with located errors, spawning |
 //! | `sensors` | `sim` | sonar ray casts, overhead vision tracker, GPS and compass, seeded |
+//! | `shapes` | `sim` | obstacle and robot outlines: colliders, meshes, polylines |
 #![warn(missing_docs)]
 
 #[cfg(feature = "sim")]
@@ -37,6 +38,8 @@ pub mod runner;
 pub mod scene;
 #[cfg(feature = "sim")]
 pub mod sensors;
+#[cfg(feature = "sim")]
+pub mod shapes;
 #[cfg(feature = "sim")]
 pub mod sim;
 

@@ -38,12 +38,18 @@ pub struct Floor {
     pub gravity_m_s2: f64,
 }
 
+/// Tyre-floor friction of rubber tyres on a dry indoor floor or pavement, the default.
+pub const DEFAULT_FLOOR_FRICTION: f64 = 0.8;
+
+/// Standard gravity, m/s².
+pub const STANDARD_GRAVITY_M_S2: f64 = 9.81;
+
 impl Default for Floor {
-    /// Rubber tyres on a dry indoor floor or pavement: mu = 0.8, g = 9.81 m/s².
+    /// [`DEFAULT_FLOOR_FRICTION`] and [`STANDARD_GRAVITY_M_S2`].
     fn default() -> Self {
         Self {
-            friction_coefficient: 0.8,
-            gravity_m_s2: 9.81,
+            friction_coefficient: DEFAULT_FLOOR_FRICTION,
+            gravity_m_s2: STANDARD_GRAVITY_M_S2,
         }
     }
 }
@@ -102,12 +108,7 @@ pub fn chassis_bundle(model: ChassisModel, position_m: Vec2, heading_rad: f32) -
     if let Err(error) = model.validate() {
         panic!("chassis {:?} is invalid: {error}", model.name);
     }
-    let collider = match model.footprint {
-        Footprint::Box { length_m, width_m } => {
-            Collider::cuboid(0.5 * length_m as f32, 0.5 * width_m as f32)
-        }
-        Footprint::Circle { radius_m } => Collider::ball(radius_m as f32),
-    };
+    let collider = model.footprint.collider();
     let mass = ColliderMassProperties::MassProperties(MassProperties {
         local_center_of_mass: Vec2::ZERO,
         mass: model.body.mass_kg as f32,

@@ -4,6 +4,7 @@ use bevy::reflect::Reflect;
 use nalgebra::Vector2;
 
 use crate::math::{BodyInertia, MathError, MathResult, Wheel, WheelSpeedGains, positive};
+pub use crate::shapes::Footprint;
 
 /// Which kind of drive a chassis has; the wheels decide the physics, this names it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Reflect)]
@@ -12,23 +13,6 @@ pub enum DriveKind {
     Differential,
     /// Three or four omniwheels: holonomic.
     Omni,
-}
-
-/// The body's outline seen from above, centred on the centre of mass.
-#[derive(Debug, Clone, Copy, PartialEq, Reflect)]
-pub enum Footprint {
-    /// A rectangle, `length_m` along body x (forward) and `width_m` along body y.
-    Box {
-        /// Length along body x, m.
-        length_m: f64,
-        /// Width along body y, m.
-        width_m: f64,
-    },
-    /// A disc.
-    Circle {
-        /// Radius, m.
-        radius_m: f64,
-    },
 }
 
 /// Everything the simulator needs to know about one robot's chassis.
@@ -122,10 +106,7 @@ impl ChassisModel {
 
     /// Radius of the smallest circle about the centre of mass that holds the footprint, m.
     pub fn bounding_radius_m(&self) -> f64 {
-        match self.footprint {
-            Footprint::Box { length_m, width_m } => 0.5 * length_m.hypot(width_m),
-            Footprint::Circle { radius_m } => radius_m,
-        }
+        self.footprint.bounding_radius_m()
     }
 
     /// The body-frame ground speed, m/s, at which the fastest wheel reaches

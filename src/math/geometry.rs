@@ -114,6 +114,40 @@ impl Shape {
 }
 
 impl PlacedShape {
+    /// The outline as a polyline in the world frame, m: closed (last point = first) for
+    /// areas, with circles as `circle_segments`-gons; a segment's two ends.
+    pub fn outline_points(&self, circle_segments: usize) -> Vec<Point2<f64>> {
+        let local: Vec<Point2<f64>> = match &self.shape {
+            Shape::Circle { radius_m } => (0..=circle_segments.max(3))
+                .map(|i| {
+                    let a = i as f64 / circle_segments.max(3) as f64 * std::f64::consts::TAU;
+                    Point2::new(radius_m * a.cos(), radius_m * a.sin())
+                })
+                .collect(),
+            Shape::Box { half_extents_m: h } => [
+                (-1.0, -1.0),
+                (1.0, -1.0),
+                (1.0, 1.0),
+                (-1.0, 1.0),
+                (-1.0, -1.0),
+            ]
+            .into_iter()
+            .map(|(sx, sy)| Point2::new(sx * h.x, sy * h.y))
+            .collect(),
+            Shape::ConvexPolygon { vertices_m } => vertices_m
+                .iter()
+                .chain(vertices_m.first())
+                .copied()
+                .collect(),
+            Shape::Segment { a_m, b_m } => vec![*a_m, *b_m],
+        };
+        let (s, c) = self.rotation_rad.sin_cos();
+        local
+            .into_iter()
+            .map(|p| self.position_m + Vector2::new(c * p.x - s * p.y, s * p.x + c * p.y))
+            .collect()
+    }
+
     fn to_local(&self, p: Point2<f64>) -> Point2<f64> {
         let (s, c) = self.rotation_rad.sin_cos();
         let d = p - self.position_m;
@@ -179,6 +213,48 @@ impl PlacedShape {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn outline_points_are_the_placed_outline_closed_for_areas() {
+        let board = PlacedShape {
+            shape: Shape::Box {
+                half_extents_m: Vector2::new(1.0, 0.1),
+            },
+            position_m: Point2::new(5.0, 2.0),
+            rotation_rad: std::f64::consts::FRAC_PI_2,
+        };
+        let points = board.outline_points(16);
+        assert_eq!(points.len(), 5);
+        assert_eq!(points.first(), points.last());
+        // Turned a quarter: its length runs along y.
+        assert!(
+            (points[0] - Point2::new(5.1, 1.0)).norm() < 1e-12,
+            "{points:?}"
+        );
+        let post = PlacedShape {
+            shape: Shape::Circle { radius_m: 0.5 },
+            position_m: Point2::new(1.0, 1.0),
+            rotation_rad: 0.0,
+        };
+        let ring = post.outline_points(12);
+        assert_eq!(ring.len(), 13);
+        assert!(
+            ring.iter()
+                .all(|p| ((p - post.position_m).norm() - 0.5).abs() < 1e-12)
+        );
+        let wall = PlacedShape {
+            shape: Shape::Segment {
+                a_m: Point2::new(0.0, 0.0),
+                b_m: Point2::new(1.0, 0.0),
+            },
+            position_m: Point2::new(0.0, 3.0),
+            rotation_rad: 0.0,
+        };
+        assert_eq!(
+            wall.outline_points(8),
+            vec![Point2::new(0.0, 3.0), Point2::new(1.0, 3.0)]
+        );
+    }
 
     fn placed(shape: Shape, x: f64, y: f64, rotation_deg: f64) -> PlacedShape {
         PlacedShape {

@@ -5,12 +5,12 @@ use bevy::prelude::*;
 use bevy::window::PrimaryWindow;
 
 use super::{OBSTACLE_COLOR, Overlays, Playback, ROBOT_1_COLOR, ROBOT_2_COLOR, ViewedScene};
-use crate::chassis::{Chassis, Footprint, WheelStates};
+use crate::chassis::{Chassis, WheelStates};
 use crate::control::{Cluster, ClusterControlState};
-use crate::math::Shape;
 use crate::metrics::RunSeries;
 use crate::scene::{SceneEntities, WorldSpec};
 use crate::sensors::{SonarDebugRays, SonarReadings, VisionFix};
+use crate::shapes::obstacle_mesh;
 use crate::sim::heading_rad;
 
 /// Width of the side panel, logical pixels; the camera keeps the world clear of it.
@@ -34,10 +34,6 @@ fn robot_color(index: usize) -> Color {
     } else {
         ROBOT_2_COLOR
     }
-}
-
-fn v2(p: nalgebra::Point2<f64>) -> Vec2 {
-    Vec2::new(p.x as f32, p.y as f32)
 }
 
 /// The camera's scale (m per logical pixel) and position that fit `world` into the part
@@ -137,35 +133,8 @@ pub fn add_meshes(world: &mut World) {
         .resource_mut::<Assets<ColorMaterial>>()
         .add(OBSTACLE_COLOR);
     for (entity, obstacle) in entities.obstacles.iter().zip(&scene.obstacles) {
-        let mesh: Mesh = match &obstacle.outline.shape {
-            Shape::Circle { radius_m } => Circle::new(*radius_m as f32).into(),
-            Shape::Box { half_extents_m } => {
-                Rectangle::new(2.0 * half_extents_m.x as f32, 2.0 * half_extents_m.y as f32).into()
-            }
-            Shape::ConvexPolygon { vertices_m } => {
-                match ConvexPolygon::new(vertices_m.iter().map(|p| v2(*p))) {
-                    Ok(polygon) => polygon.into(),
-                    Err(_) => continue,
-                }
-            }
-            Shape::Segment { a_m, b_m } => {
-                // A wall of no thickness, drawn 2 cm thick along its line (local frame).
-                let (a, b) = (v2(*a_m), v2(*b_m));
-                let mut corners = [
-                    Vec2::new(-0.01, 0.0),
-                    Vec2::new(0.01, 0.0),
-                    Vec2::new(0.01, (b - a).length()),
-                    Vec2::new(-0.01, (b - a).length()),
-                ];
-                let angle = (b - a).to_angle() - std::f32::consts::FRAC_PI_2;
-                for c in &mut corners {
-                    *c = a + Vec2::from_angle(angle).rotate(*c);
-                }
-                match ConvexPolygon::new(corners) {
-                    Ok(polygon) => polygon.into(),
-                    Err(_) => continue,
-                }
-            }
+        let Some(mesh) = obstacle_mesh(&obstacle.outline.shape) else {
+            continue;
         };
         let handle = world.resource_mut::<Assets<Mesh>>().add(mesh);
         world
@@ -177,12 +146,7 @@ pub fn add_meshes(world: &mut World) {
         .map(|c| c.robots)
         .unwrap_or([Entity::PLACEHOLDER; 2]);
     for (entity, robot) in entities.robots.iter().zip(&scene.robots) {
-        let mesh: Mesh = match robot.model.footprint {
-            Footprint::Box { length_m, width_m } => {
-                Rectangle::new(length_m as f32, width_m as f32).into()
-            }
-            Footprint::Circle { radius_m } => Circle::new(radius_m as f32).into(),
-        };
+        let mesh = robot.model.footprint.mesh();
         let index = cluster_robots.iter().position(|r| r == entity).unwrap_or(1);
         let handle = world.resource_mut::<Assets<Mesh>>().add(mesh);
         let material = world

@@ -15,7 +15,7 @@ use nalgebra::Point2;
 
 use super::draw::PANEL_WIDTH_PX;
 use super::{Playback, SceneFileState, ViewedScene};
-use crate::math::{PlacedShape, Shape};
+use crate::math::PlacedShape;
 use crate::scene::{EditTarget, EditTool, ObstacleKind, Scene, SceneEditor};
 
 /// Pointer pick radius, logical pixels.
@@ -217,26 +217,7 @@ pub fn show_edited_scene(
 }
 
 fn outline(gizmos: &mut Gizmos, shape: &PlacedShape, color: Color) {
-    let at = Isometry2d::new(
-        v2(shape.position_m),
-        Rot2::radians(shape.rotation_rad as f32),
-    );
-    match &shape.shape {
-        Shape::Circle { radius_m } => {
-            gizmos.circle_2d(at, *radius_m as f32, color);
-        }
-        Shape::Box { half_extents_m } => {
-            gizmos.rect_2d(at, 2.0 * v2(Point2::from(*half_extents_m)), color);
-        }
-        Shape::ConvexPolygon { vertices_m } => {
-            let mut corners: Vec<Vec2> = vertices_m.iter().map(|v| at * v2(*v)).collect();
-            corners.extend(corners.first().copied());
-            gizmos.linestrip_2d(corners, color);
-        }
-        Shape::Segment { a_m, b_m } => {
-            gizmos.line_2d(at * v2(*a_m), at * v2(*b_m), color);
-        }
-    }
+    gizmos.linestrip_2d(shape.outline_points(48).into_iter().map(v2), color);
 }
 
 /// The draft as the editor sees it: obstacle outlines (red while the draft has errors),

@@ -191,36 +191,10 @@ fn register_font() {
 
 /// Outline points of an obstacle, for drawing, world frame.
 fn outline_points(outline: &PlacedShape) -> Vec<(f64, f64)> {
-    let local: Vec<(f64, f64)> = match &outline.shape {
-        Shape::Circle { radius_m } => (0..=48)
-            .map(|i| {
-                let a = f64::from(i) / 48.0 * std::f64::consts::TAU;
-                (radius_m * a.cos(), radius_m * a.sin())
-            })
-            .collect(),
-        Shape::Box { half_extents_m: h } => vec![
-            (-h.x, -h.y),
-            (h.x, -h.y),
-            (h.x, h.y),
-            (-h.x, h.y),
-            (-h.x, -h.y),
-        ],
-        Shape::ConvexPolygon { vertices_m } => vertices_m
-            .iter()
-            .chain(vertices_m.first())
-            .map(|p| (p.x, p.y))
-            .collect(),
-        Shape::Segment { a_m, b_m } => vec![(a_m.x, a_m.y), (b_m.x, b_m.y)],
-    };
-    let (s, c) = outline.rotation_rad.sin_cos();
-    local
+    outline
+        .outline_points(48)
         .into_iter()
-        .map(|(x, y)| {
-            (
-                outline.position_m.x + c * x - s * y,
-                outline.position_m.y + s * x + c * y,
-            )
-        })
+        .map(|p| (p.x, p.y))
         .collect()
 }
 

@@ -8,7 +8,7 @@ fn default_physics_rate_hz() -> f64 {
 }
 
 fn default_floor_friction() -> f64 {
-    0.8
+    crate::chassis::DEFAULT_FLOOR_FRICTION
 }
 
 fn default_exponent() -> f64 {

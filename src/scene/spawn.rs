@@ -4,11 +4,11 @@
 use bevy::prelude::*;
 use bevy_rapier2d::prelude::*;
 
-use super::check::obstacle_collider;
 use super::{ClusterPlan, ClusterSensing, Scene, SceneObstacle, SceneRobot};
 use crate::chassis::chassis_bundle;
 use crate::control::{Cluster, Obstacle, ObstacleSensing, PoseSensing};
 use crate::sensors::{SensorSeed, VisionTarget};
+use crate::shapes::obstacle_collider;
 
 /// The entities a scene spawned.
 #[derive(Resource, Debug, Clone, PartialEq, Eq, Reflect)]

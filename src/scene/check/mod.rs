@@ -25,7 +25,7 @@ mod world;
 
 pub(crate) use cluster::check_mission;
 pub(crate) use controller::check_controller;
-pub(crate) use obstacles::{obstacle_collider, obstacle_outline};
+pub(crate) use obstacles::obstacle_outline;
 pub(crate) use robots::check_robot_list;
 pub(crate) use sensing::check_sensing;
 

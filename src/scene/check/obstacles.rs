@@ -10,6 +10,7 @@ use super::{Checker, root};
 use crate::math::{PlacedShape, Shape};
 use crate::scene::SceneObstacle;
 use crate::scene::schema::{ObstacleSpec, ShapeSpec, WorldSpec};
+use crate::shapes::obstacle_collider;
 
 /// A collider and where it sits, for overlap tests.
 pub(super) type PlacedCollider = (Collider, parry::math::Pose);
@@ -104,27 +105,6 @@ pub(crate) fn obstacle_outline(
         position_m: Point2::new(spec.position.0, spec.position.1),
         rotation_rad: spec.rotation_deg.to_radians(),
     })
-}
-
-/// A Rapier collider and its placement for an obstacle outline.
-pub(crate) fn obstacle_collider(outline: &PlacedShape) -> Collider {
-    match &outline.shape {
-        Shape::Circle { radius_m } => Collider::ball(*radius_m as f32),
-        Shape::Box { half_extents_m } => {
-            Collider::cuboid(half_extents_m.x as f32, half_extents_m.y as f32)
-        }
-        Shape::ConvexPolygon { vertices_m } => {
-            let points: Vec<Vec2> = vertices_m
-                .iter()
-                .map(|p| Vec2::new(p.x as f32, p.y as f32))
-                .collect();
-            Collider::convex_hull(&points).expect("checked convex polygon")
-        }
-        Shape::Segment { a_m, b_m } => Collider::segment(
-            Vec2::new(a_m.x as f32, a_m.y as f32),
-            Vec2::new(b_m.x as f32, b_m.y as f32),
-        ),
-    }
 }
 
 /// Checks every obstacle of `specs` (at `obstacles[j]`) against `world`, and returns the

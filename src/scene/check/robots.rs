@@ -1,24 +1,13 @@
 //! The robots section: names, chassis presets and overrides, start poses.
 
-use bevy_rapier2d::prelude::Collider;
 use nalgebra::Point2;
 
 use super::obstacles::{PlacedCollider, overlap, pose};
 use super::world::inside_world;
 use super::{Checker, root};
-use crate::chassis::{ChassisModel, Footprint, PRESET_NAMES, preset};
+use crate::chassis::{ChassisModel, PRESET_NAMES, preset};
 use crate::scene::SceneRobot;
 use crate::scene::schema::{ChassisOverrides, RobotSpec, SceneFile, WorldSpec};
-
-/// A robot's collider.
-pub(crate) fn robot_collider(model: &ChassisModel) -> Collider {
-    match model.footprint {
-        Footprint::Box { length_m, width_m } => {
-            Collider::cuboid(0.5 * length_m as f32, 0.5 * width_m as f32)
-        }
-        Footprint::Circle { radius_m } => Collider::ball(radius_m as f32),
-    }
-}
 
 fn apply_overrides(model: &mut ChassisModel, o: &ChassisOverrides) {
     if let Some(v) = o.mass_kg {
@@ -139,7 +128,7 @@ pub(crate) fn check_robot_list(
                 ),
             );
         }
-        let body = (&robot_collider(&model), pose(x, y, heading));
+        let body = (&model.footprint.collider(), pose(x, y, heading));
         for (j, other) in obstacle_colliders.iter().enumerate() {
             if let Some((collider, at)) = other
                 && overlap(body, (collider, *at))
@@ -153,7 +142,7 @@ pub(crate) fn check_robot_list(
         }
         for (k, other) in robots.iter().enumerate() {
             let other_body = (
-                &robot_collider(&other.model),
+                &other.model.footprint.collider(),
                 pose(other.position_m.0, other.position_m.1, other.heading_rad),
             );
             if overlap(body, other_body) {
