@@ -246,3 +246,22 @@ fn components_and_resources_are_registered_for_reflection() {
     let forward = *command.path::<f64>(".0.forward_m_s").unwrap();
     assert_eq!(forward, 0.3);
 }
+
+#[test]
+fn the_reset_schedule_returns_each_plugins_state_to_a_fresh_run() {
+    use clusterspace::metrics::{RunMetrics, RunSeries};
+    use clusterspace::runner::HeadlessSim;
+    use clusterspace::sensors::GpsCommonBias;
+    use clusterspace::sim::ResetSimulation;
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/paper_iv_a_diffdrive.ron");
+    let scene = clusterspace::scene::load_scene(&path).unwrap();
+    let mut sim = HeadlessSim::from_scene(&scene);
+    sim.run_for(5.0);
+    assert!(sim.metrics().steps > 0 && !sim.series().clusters.is_empty());
+    assert_ne!(sim.world().resource::<GpsCommonBias>().value_m, Vec2::ZERO);
+    sim.world_mut().run_schedule(ResetSimulation);
+    assert_eq!(*sim.metrics(), RunMetrics::default());
+    assert_eq!(*sim.series(), RunSeries::default());
+    assert_eq!(sim.world().resource::<GpsCommonBias>().value_m, Vec2::ZERO);
+}

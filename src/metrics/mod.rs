@@ -25,7 +25,7 @@ use crate::control::{Cluster, ClusterControlState, ClusterEstimate, ClusterRefer
 use crate::math::{
     ClusterSpacePose, ClusterSpaceVelocity, RobotSpacePose, angle_difference, forward_kinematics,
 };
-use crate::sim::{SampleClock, TickSystems, heading_rad, tick_schedule};
+use crate::sim::{ResetSimulation, SampleClock, TickSystems, heading_rad, tick_schedule};
 
 /// Running totals of a run's metrics: the world's, and each cluster's.
 #[derive(Resource, Debug, Clone, PartialEq, Reflect)]
@@ -259,6 +259,7 @@ impl Plugin for MetricsPlugin {
             .init_resource::<RunMetrics>()
             .init_resource::<RunSeries>()
             .add_observer(register_cluster)
+            .add_systems(ResetSimulation, reset_metrics)
             .add_systems(
                 schedule,
                 (count_collisions, record_run)
@@ -266,6 +267,12 @@ impl Plugin for MetricsPlugin {
                     .in_set(TickSystems::Record),
             );
     }
+}
+
+/// Starts the metrics and the series afresh.
+fn reset_metrics(mut commands: Commands) {
+    commands.insert_resource(RunMetrics::default());
+    commands.insert_resource(RunSeries::default());
 }
 
 /// Gives a new cluster its entries in [`RunMetrics`] and [`RunSeries`], so that clusters

@@ -32,10 +32,8 @@ use bevy_egui::EguiPlugin;
 
 use crate::ClusterSpacePlugins;
 use crate::control::{ClusterReference, PilotSettings};
-use crate::metrics::{RunMetrics, RunSeries};
 use crate::scene::{Scene, SceneChange, SceneEntities, SceneWatcher, spawn_scene};
-use crate::sensors::{GpsCommonBias, TrackerState};
-use crate::sim::restart_clock;
+use crate::sim::{ResetSimulation, restart_clock};
 
 /// The window's background colour.
 pub const BACKGROUND: Color = Color::srgb(0.11, 0.12, 0.14);
@@ -283,10 +281,7 @@ fn apply_playback(world: &mut World) {
         for floor in floors {
             world.despawn(floor);
         }
-        world.insert_resource(RunMetrics::default());
-        world.insert_resource(RunSeries::default());
-        world.insert_resource(TrackerState::default());
-        world.insert_resource(GpsCommonBias::default());
+        world.run_schedule(ResetSimulation);
         let rate_hz = world.resource::<ViewedScene>().0.file.physics_rate_hz;
         restart_clock(world, rate_hz);
         spawn_viewed_scene(world);

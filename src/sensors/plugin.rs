@@ -7,7 +7,7 @@ use super::{
     SensorSeed, SonarDebugRays, SonarReadings, SonarRing, TrackerState, VisionFix, VisionTarget,
     drift_gps_common_bias, fire_sonar_rings, read_compasses, run_overhead_tracker, take_gps_fixes,
 };
-use crate::sim::{TickSystems, tick_schedule};
+use crate::sim::{ResetSimulation, TickSystems, tick_schedule};
 
 /// The sensors inside [`TickSystems::Sense`]. They read the world, not each other, so
 /// their order only fixes when in the tick each one samples.
@@ -21,6 +21,12 @@ pub enum SensorSystems {
     Gps,
     /// Compasses.
     Compass,
+}
+
+/// Forgets the tracker's frames in flight and the shared GPS bias, for a fresh run.
+fn reset_sensor_state(mut commands: Commands) {
+    commands.insert_resource(TrackerState::default());
+    commands.insert_resource(GpsCommonBias::default());
 }
 
 /// Sonar, vision, GPS and compass systems; needs [`crate::sim::SimulationPlugin`].
@@ -49,6 +55,7 @@ impl Plugin for SensorPlugin {
             .init_resource::<TrackerState>()
             .init_resource::<GpsCommonError>()
             .init_resource::<GpsCommonBias>()
+            .add_systems(ResetSimulation, reset_sensor_state)
             .configure_sets(
                 schedule,
                 (

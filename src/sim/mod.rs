@@ -52,6 +52,13 @@ pub fn restart_clock(world: &mut World, physics_rate_hz: f64) {
     });
 }
 
+/// The schedule that returns the simulation's own state to that of a fresh run: each
+/// plugin adds the systems that reset what it owns (the metrics, the sensors' shared
+/// state). Run it with `world.run_schedule(ResetSimulation)` before respawning a world,
+/// as the viewer does; the entities themselves are the spawner's to despawn.
+#[derive(ScheduleLabel, Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct ResetSimulation;
+
 /// Who provides the Rapier world the robots live in.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum RapierSetup {
@@ -134,7 +141,8 @@ impl Plugin for SimulationPlugin {
         if !app.is_plugin_added::<TransformPlugin>() {
             app.add_plugins(TransformPlugin);
         }
-        app.insert_resource(TickSchedule(self.schedule));
+        app.insert_resource(TickSchedule(self.schedule))
+            .init_schedule(ResetSimulation);
         if self.rapier == RapierSetup::Owned {
             let planar_world = RapierContextInitialization::InitializeDefaultRapierContext {
                 integration_parameters: IntegrationParameters::default(),
