@@ -64,7 +64,8 @@ pub struct ViewOptions {
 pub struct ViewedScene(pub Scene);
 
 /// Which overlays are drawn.
-#[derive(Resource, Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Resource, Debug, Clone, Copy, PartialEq, Eq, Reflect)]
+#[reflect(Resource)]
 pub struct Overlays {
     /// The grid and scale bar.
     pub grid: bool,
@@ -97,7 +98,8 @@ impl Default for Overlays {
 }
 
 /// Requests from the panel and keys, applied once a frame before the camera and drawing.
-#[derive(Resource, Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Resource, Debug, Clone, Copy, PartialEq, Default, Reflect)]
+#[reflect(Resource)]
 pub struct Playback {
     /// Run one physics tick while paused.
     pub step: bool,
@@ -192,6 +194,8 @@ pub fn run_viewer(scene: Scene, options: ViewOptions) -> AppExit {
         .insert_resource(ViewedScene(scene))
         .init_resource::<Overlays>()
         .init_resource::<Playback>()
+        .register_type::<Overlays>()
+        .register_type::<Playback>()
         .add_systems(Startup, (spawn_viewed_scene, draw::setup_view).chain())
         .add_systems(
             Update,

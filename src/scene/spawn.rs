@@ -155,6 +155,9 @@ pub fn spawn_scene(world: &mut World, scene: &Scene) -> SceneEntities {
         obstacles,
         cluster,
     };
+    if let Some(registry) = world.get_resource::<AppTypeRegistry>() {
+        registry.write().register::<SceneEntities>();
+    }
     world.insert_resource(entities.clone());
     entities
 }
