@@ -71,15 +71,23 @@ impl fmt::Display for SceneError {
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct SceneErrors(pub Vec<SceneError>);
 
+/// Writes `errors` one per line, each as `error: ...`.
+pub(crate) fn write_error_list<E: fmt::Display>(
+    f: &mut fmt::Formatter<'_>,
+    errors: &[E],
+) -> fmt::Result {
+    for (i, error) in errors.iter().enumerate() {
+        if i > 0 {
+            writeln!(f)?;
+        }
+        write!(f, "error: {error}")?;
+    }
+    Ok(())
+}
+
 impl fmt::Display for SceneErrors {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        for (i, error) in self.0.iter().enumerate() {
-            if i > 0 {
-                writeln!(f)?;
-            }
-            write!(f, "error: {error}")?;
-        }
-        Ok(())
+        write_error_list(f, &self.0)
     }
 }
 
