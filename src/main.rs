@@ -248,8 +248,9 @@ fn main() -> ExitCode {
         Some(Command::Check { scene }) => match load(Some(&scene)) {
             Ok(scene) => {
                 println!(
-                    "{}: ok ({} robots, {} obstacles, {:.0} s)",
+                    "{}: ok ({} clusters, {} robots, {} obstacles, {:.0} s)",
                     scene.origin,
+                    scene.clusters.len(),
                     scene.robots.len(),
                     scene.obstacles.len(),
                     scene.file.duration_s

@@ -27,19 +27,19 @@ fn one_post_run(angular: &str) -> RunOutcome {
         (name: "r1", chassis: "omnibot", pose: (x: 0.5, y: 2.3, heading_deg: 0.0)),
         (name: "r2", chassis: "omnibot", pose: (x: 0.5, y: 1.7, heading_deg: 0.0)),
     ],
-    cluster: (
-        robots: ("r1", "r2"),
+    clusters: [(
+        robots: ["r1", "r2"],
         mission: Velocity(centroid_velocity_m_s: (0.04, 0.0), d_m: 0.3),
-    ),
-    controller: (rate_hz: 2.0, gains: (yc: 0.1, d: 0.2, theta_c: 0.1, phi1: 0.5, phi2: 0.5)),
-    avoidance: (
-        enabled: true,
-        gain: 0.003,
-        exponent: 2.0,
-        angular: {angular},
-        detection_radius_m: {DETECTION_RADIUS_M},
-    ),
-    sensing: (robots: Vision, obstacles: Vision),
+        controller: (rate_hz: 2.0, gains: (yc: 0.1, d: 0.2, theta_c: 0.1, phi1: 0.5, phi2: 0.5)),
+        avoidance: (
+            enabled: true,
+            gain: 0.003,
+            exponent: 2.0,
+            angular: {angular},
+            detection_radius_m: {DETECTION_RADIUS_M},
+        ),
+        sensing: (robots: Vision, obstacles: Vision),
+    )],
 )"#,
         POST.0, POST.1
     );

@@ -65,7 +65,7 @@ fn a_bad_blueprint_gets_the_scene_files_messages_with_its_field_paths() {
     let from_file = file_errors
         .0
         .iter()
-        .find(|e| e.field == "controller.rate_hz")
+        .find(|e| e.field == "clusters[0].controller.rate_hz")
         .expect("the file's rate error");
     let from_code = errors
         .0

@@ -324,7 +324,7 @@ fn the_cluster_start_moves_turns_and_changes_its_separation_as_one() {
     assert_valid(&editor);
     // The mission starts where the robots are.
     let ClusterReference::Mission(Mission::VelocityRegulation { start, .. }) =
-        &editor.scene().cluster.reference
+        &editor.scene().clusters[0].reference
     else {
         panic!("a velocity mission");
     };
@@ -358,7 +358,7 @@ fn waypoints_are_added_dragged_shaped_and_deleted() {
         at(3.5, 3.5),
         at(3.5, 3.6),
     );
-    let MissionSpec::Waypoints { waypoints } = &editor.draft().cluster.mission else {
+    let MissionSpec::Waypoints { waypoints } = &editor.draft().clusters[0].mission else {
         panic!("a waypoint mission now");
     };
     assert_eq!(waypoints.len(), 2);
@@ -388,7 +388,7 @@ fn waypoints_are_added_dragged_shaped_and_deleted() {
     assert_eq!((w.theta_c_deg, w.d_m), (-45.0, 0.4));
     assert_valid(&editor);
     let ClusterReference::Mission(Mission::Waypoints { waypoints, .. }) =
-        &editor.scene().cluster.reference
+        &editor.scene().clusters[0].reference
     else {
         panic!("a waypoint mission");
     };
@@ -407,7 +407,7 @@ fn waypoints_are_added_dragged_shaped_and_deleted() {
 fn a_pilot_scene_has_no_waypoints_to_add() {
     let mut editor = editor();
     let mut file = editor.draft().clone();
-    file.cluster.mission = MissionSpec::Pilot;
+    file.clusters[0].mission = MissionSpec::Pilot;
     let scene =
         clusterspace::scene::parse_scene(&clusterspace::scene::scene_to_ron(&file), "pilot")
             .unwrap();

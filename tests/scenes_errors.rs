@@ -18,12 +18,12 @@ Scene(
         (name: "a", chassis: "omnibot", pose: (x: 2.0, y: 6.0)),
         (name: "b", chassis: "omnibot", pose: (x: 2.0, y: 4.0)),
     ],
-    cluster: (
-        robots: ("a", "b"),
+    clusters: [(
+        robots: ["a", "b"],
         mission: Waypoints(waypoints: [(xc: 8.0, yc: 5.0, d_m: 1.0, speed_m_s: 0.2)]),
-    ),
-    controller: (rate_hz: 2.0, gains: (d: 0.5, theta_c: 0.5)),
-    avoidance: (enabled: true, gain: 0.01, exponent: 2.0),
+        controller: (rate_hz: 2.0, gains: (d: 0.5, theta_c: 0.5)),
+        avoidance: (enabled: true, gain: 0.01, exponent: 2.0),
+    )],
 )
 "#;
 
@@ -102,7 +102,7 @@ fn an_exponent_below_one_names_the_avoidance_line() {
     assert_error(
         &errors,
         line_of(&source, "exponent: 0.5"),
-        &["avoidance.exponent", "r = 0.5", ">= 1"],
+        &["clusters[0].avoidance.exponent", "r = 0.5", ">= 1"],
     );
 }
 
@@ -112,26 +112,80 @@ fn a_non_positive_rate_is_refused() {
     assert_error(
         &errors,
         line_of(&source, "rate_hz: 0.0"),
-        &["controller.rate_hz", "> 0"],
+        &["clusters[0].controller.rate_hz", "> 0"],
     );
 }
 
 #[test]
 fn a_cluster_naming_a_missing_robot_is_refused() {
-    let (source, errors) = errors_with(r#"robots: ("a", "b")"#, r#"robots: ("a", "c")"#);
+    let (source, errors) = errors_with(r#"robots: ["a", "b"]"#, r#"robots: ["a", "c"]"#);
     assert_error(
         &errors,
-        line_of(&source, r#"("a", "c")"#),
-        &["cluster.robots[1]", "\"c\""],
+        line_of(&source, r#"["a", "c"]"#),
+        &["clusters[0].robots[1]", "\"c\""],
     );
-    let (_, errors) = errors_with(r#"robots: ("a", "b")"#, r#"robots: ("a", "a")"#);
+    let (_, errors) = errors_with(r#"robots: ["a", "b"]"#, r#"robots: ["a", "a"]"#);
     assert!(errors.to_string().contains("twice"), "{errors}");
 }
 
 #[test]
-fn a_cluster_of_three_robots_is_a_syntax_error() {
-    let (source, errors) = errors_with(r#"robots: ("a", "b")"#, r#"robots: ("a", "b", "a")"#);
-    assert_error(&errors, line_of(&source, r#"("a", "b", "a")"#), &[]);
+fn a_cluster_of_three_robots_is_refused() {
+    let (source, errors) = errors_with(r#"robots: ["a", "b"]"#, r#"robots: ["a", "b", "a"]"#);
+    assert_error(
+        &errors,
+        line_of(&source, r#"["a", "b", "a"]"#),
+        &["clusters[0].robots", "3 robots", "two robots"],
+    );
+}
+
+#[test]
+fn a_robot_in_two_clusters_is_refused() {
+    let second = r#"    )],
+)"#;
+    let (source, errors) = errors_with(
+        second,
+        r#"    ), (
+        robots: ["b", "a"],
+        mission: Pilot,
+        controller: (rate_hz: 2.0, gains: (d: 0.5)),
+    )],
+)"#,
+    );
+    assert_error(
+        &errors,
+        line_of(&source, r#"["b", "a"]"#),
+        &["clusters[1].robots[0]", "already in another cluster"],
+    );
+}
+
+#[test]
+fn the_one_cluster_form_of_earlier_files_is_refused_with_how_to_move_it() {
+    let old = GOOD.replace(
+        r#"    clusters: [(
+        robots: ["a", "b"],
+        mission: Waypoints(waypoints: [(xc: 8.0, yc: 5.0, d_m: 1.0, speed_m_s: 0.2)]),
+        controller: (rate_hz: 2.0, gains: (d: 0.5, theta_c: 0.5)),
+        avoidance: (enabled: true, gain: 0.01, exponent: 2.0),
+    )],"#,
+        r#"    cluster: (
+        robots: ("a", "b"),
+        mission: Waypoints(waypoints: [(xc: 8.0, yc: 5.0, d_m: 1.0, speed_m_s: 0.2)]),
+    ),
+    controller: (rate_hz: 2.0, gains: (d: 0.5, theta_c: 0.5)),
+    avoidance: (enabled: true, gain: 0.01, exponent: 2.0),
+    clusters: [],"#,
+    );
+    let errors = parse_scene(&old, "scenes/bad.ron").unwrap_err();
+    assert_error(
+        &errors,
+        line_of(&old, "cluster: ("),
+        &["`cluster` at the top level", "clusters: [(robots:"],
+    );
+    let text = errors.to_string();
+    assert!(
+        text.contains("controller") && text.contains("avoidance"),
+        "{text}"
+    );
 }
 
 #[test]
@@ -140,7 +194,7 @@ fn a_waypoint_outside_the_world_names_its_line() {
     assert_error(
         &errors,
         line_of(&source, "xc: 12.0"),
-        &["cluster.mission.waypoints[0]", "outside the world"],
+        &["clusters[0].mission.waypoints[0]", "outside the world"],
     );
 }
 
@@ -198,8 +252,8 @@ fn run_check_turns_expectations_into_the_exit_status() {
     let write = |name: &str, expectations: &str| {
         let path = dir.join(name);
         let source = GOOD.replace(
-            "avoidance: (enabled",
-            &format!("expectations: ({expectations}),\n    avoidance: (enabled"),
+            "    )],\n)",
+            &format!("    )],\n    expectations: ({expectations}),\n)"),
         );
         std::fs::write(&path, source).unwrap();
         path

@@ -1,11 +1,12 @@
 //! Tests that every `ron` code block of the scene authoring guide (scenes/README.md) is
 //! what the parser accepts: a whole scene parses and passes every check, and a block for
-//! one field (fenced as ```` ```ron mission ````, `avoidance` or `sensing`) passes every
-//! check in place of that field of the guide's first, complete example.
+//! one field (fenced as ```` ```ron mission ````, `avoidance`, `sensing` or `tracker`)
+//! passes every check in place of that field of the guide's first, complete example (of
+//! its first cluster, for a cluster's fields).
 #![cfg(feature = "sim")]
 
 use clusterspace::scene::{
-    AvoidanceSpec, MissionSpec, SceneFile, SensingSpec, parse_scene, scene_to_ron,
+    AvoidanceSpec, MissionSpec, SceneFile, SensingSpec, VisionSpec, parse_scene, scene_to_ron,
 };
 use serde::de::DeserializeOwned;
 
@@ -63,16 +64,19 @@ fn every_ron_block_of_the_guide_is_accepted() {
                     .unwrap_or_else(|e| panic!("{e}"));
                 continue;
             }
-            "mission" => file.cluster.mission = field_value::<MissionSpec>(tag, block, *line),
-            "avoidance" => file.avoidance = field_value::<AvoidanceSpec>(tag, block, *line),
-            "sensing" => file.sensing = field_value::<SensingSpec>(tag, block, *line),
+            "mission" => file.clusters[0].mission = field_value::<MissionSpec>(tag, block, *line),
+            "avoidance" => {
+                file.clusters[0].avoidance = field_value::<AvoidanceSpec>(tag, block, *line)
+            }
+            "sensing" => file.clusters[0].sensing = field_value::<SensingSpec>(tag, block, *line),
+            "tracker" => file.tracker = field_value::<VisionSpec>(tag, block, *line),
             other => panic!("scenes/README.md:{line}: no check for a `ron {other}` block"),
         }
         parse_scene(&scene_to_ron(&file), &format!("scenes/README.md:{line}"))
             .unwrap_or_else(|e| panic!("the {tag} block in the example: {e}"));
         kinds.push(tag.clone());
     }
-    for kind in ["mission", "avoidance", "sensing"] {
+    for kind in ["mission", "avoidance", "sensing", "tracker"] {
         assert!(kinds.iter().any(|k| k == kind), "no {kind} block checked");
     }
 }

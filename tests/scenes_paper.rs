@@ -69,7 +69,7 @@ fn paper_obstacles_stand_in_the_clusters_path() {
         "paper_iv_b_rotational.ron",
     ] {
         let mut scene = load(file);
-        scene.cluster.controller.avoidance = None;
+        scene.clusters[0].controller.avoidance = None;
         let outcome = run_scene(&scene, |_| {});
         assert!(
             outcome.report.collisions > 0,

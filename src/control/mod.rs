@@ -168,6 +168,12 @@ pub struct Cluster {
     pub controller: ClusterControllerConfig,
 }
 
+/// Marks a robot as one of a cluster's: the cluster's entity. Its cluster does not avoid
+/// it; every other cluster does.
+#[derive(Component, Debug, Clone, Copy, PartialEq, Eq, Reflect)]
+#[reflect(Component)]
+pub struct ClusterMember(pub Entity);
+
 /// A robot's measured pose.
 #[derive(Debug, Clone, Copy, PartialEq, Reflect)]
 #[reflect(opaque, Clone, Debug, PartialEq)]

@@ -3,8 +3,8 @@
 use bevy::prelude::*;
 
 use super::{
-    Cluster, ClusterControlState, ClusterEstimate, CustomControlLaw, Obstacle, PilotInput,
-    PilotSettings, PoseSensing, apply_proportional_law, command_cluster_robots,
+    Cluster, ClusterControlState, ClusterEstimate, ClusterMember, CustomControlLaw, Obstacle,
+    PilotInput, PilotSettings, PoseSensing, apply_proportional_law, command_cluster_robots,
     compute_cluster_avoidance, estimate_clusters, update_cluster_references,
 };
 use crate::sim::{TickSystems, tick_schedule};
@@ -39,6 +39,7 @@ impl Plugin for ControlPlugin {
             .register_type::<ClusterEstimate>()
             .register_type::<ClusterControlState>()
             .register_type::<CustomControlLaw>()
+            .register_type::<ClusterMember>()
             .configure_sets(
                 schedule,
                 (

@@ -9,7 +9,7 @@ use super::{
 };
 use crate::chassis::{Chassis, DriveCommand, DriveKind};
 use crate::math::{
-    BodyVelocity, ClusterSpaceVelocity, ObstaclePoint, RobotObstacles, RobotSpacePose,
+    BodyVelocity, ClusterSpaceVelocity, ObstaclePoint, PlacedShape, RobotObstacles, RobotSpacePose,
     RobotSpaceVelocity, cluster_repulsion, forward_kinematics, holonomic_command,
     point_offset_command, robot_space_velocity, wheel_speed_headroom,
 };
@@ -87,7 +87,7 @@ pub fn estimate_clusters(
 /// partner itself and ignored, m.
 const PARTNER_ECHO_MARGIN_M: f64 = 0.15;
 
-/// What [`run_cluster_controllers`] reads and writes of each robot.
+/// What the control systems read and write of each robot.
 type RobotActuatorItem = (
     &'static Chassis,
     Option<&'static SonarRing>,
@@ -95,31 +95,98 @@ type RobotActuatorItem = (
     &'static mut DriveCommand,
 );
 
-/// The obstacle points robot `me` sees, world frame, per the cluster's sensing.
+/// An outline a cluster may avoid, where one kind of sensing puts it: an obstacle's, or
+/// a robot's footprint (with the robot, so that its own cluster can skip it).
+#[derive(Debug, Clone)]
+struct SeenOutline {
+    robot: Option<Entity>,
+    outline: PlacedShape,
+    gain: Option<f64>,
+}
+
+/// What [`compute_cluster_avoidance`] reads of every robot, for the other clusters.
+type RobotBodyItem = (
+    Entity,
+    &'static Transform,
+    &'static Chassis,
+    Option<&'static VisionFix>,
+);
+
+/// Every obstacle's and robot's outline as `sensing` sees it: true outlines, or outlines
+/// placed where the tracker measured them (stale or missing measurements skipped).
+fn seen_outlines(
+    sensing: ObstacleSensing,
+    obstacles: &Query<(&Obstacle, Option<&VisionFix>)>,
+    bodies: &Query<RobotBodyItem>,
+) -> Vec<SeenOutline> {
+    let tracked = |fix: Option<&VisionFix>| fix.filter(|v| !v.stale).and_then(|v| v.latest);
+    let vision = sensing == ObstacleSensing::Vision;
+    let mut seen = Vec::new();
+    for (obstacle, fix) in obstacles {
+        let mut outline = obstacle.outline.clone();
+        if vision {
+            let Some(m) = tracked(fix) else {
+                continue;
+            };
+            outline.position_m = Point2::new(f64::from(m.position_m.x), f64::from(m.position_m.y));
+        }
+        seen.push(SeenOutline {
+            robot: None,
+            outline,
+            gain: obstacle.gain,
+        });
+    }
+    for (entity, transform, Chassis(model), fix) in bodies {
+        let (position, heading) = if vision {
+            let Some(m) = tracked(fix) else {
+                continue;
+            };
+            (
+                Point2::new(f64::from(m.position_m.x), f64::from(m.position_m.y)),
+                m.heading_rad.unwrap_or_else(|| heading_rad(transform)),
+            )
+        } else {
+            (
+                Point2::new(
+                    f64::from(transform.translation.x),
+                    f64::from(transform.translation.y),
+                ),
+                heading_rad(transform),
+            )
+        };
+        seen.push(SeenOutline {
+            robot: Some(entity),
+            outline: model.footprint.placed(position, heading),
+            gain: None,
+        });
+    }
+    seen
+}
+
+/// The obstacle points robot `me` of a cluster with robots `own` sees, world frame, per
+/// the cluster's sensing: the nearest point of every outline in `seen` (obstacles and
+/// other clusters' robots), or its sonar echoes.
+#[allow(clippy::too_many_arguments)]
 fn obstacle_points(
     sensing: ObstacleSensing,
     me: MeasuredPose,
+    own: [Entity; 2],
     partner: Option<(MeasuredPose, f64)>,
     sonar: Option<(&SonarRing, &SonarReadings)>,
-    obstacles: &Query<(&Obstacle, Option<&VisionFix>)>,
+    seen: &[SeenOutline],
     now_s: f64,
     out: &mut Vec<ObstaclePoint>,
 ) {
     out.clear();
     match sensing {
         ObstacleSensing::GroundTruth | ObstacleSensing::Vision => {
-            for (obstacle, vision) in obstacles {
-                let mut outline = obstacle.outline.clone();
-                if sensing == ObstacleSensing::Vision {
-                    let Some(m) = vision.filter(|v| !v.stale).and_then(|v| v.latest) else {
-                        continue;
-                    };
-                    outline.position_m =
-                        Point2::new(f64::from(m.position_m.x), f64::from(m.position_m.y));
+            for s in seen {
+                if s.robot.is_some_and(|r| own.contains(&r)) {
+                    continue;
                 }
                 out.push(ObstaclePoint {
-                    position: outline.nearest_surface_point(me.position_m),
-                    gain: obstacle.gain,
+                    position: s.outline.nearest_surface_point(me.position_m),
+                    gain: s.gain,
                 });
             }
         }
@@ -228,9 +295,13 @@ pub fn compute_cluster_avoidance(
     time: Res<Time>,
     mut clusters: Query<(&Cluster, &ClusterEstimate, &mut ClusterControlState)>,
     robots: Query<RobotActuatorItem>,
+    bodies: Query<RobotBodyItem>,
     obstacles: Query<(&Obstacle, Option<&VisionFix>)>,
 ) {
     let now_s = state_time_s(&time);
+    // What is there to see, by each kind of sensing, computed once a tick when needed.
+    let mut truth: Option<Vec<SeenOutline>> = None;
+    let mut vision: Option<Vec<SeenOutline>> = None;
     for (cluster, estimate, mut state) in &mut clusters {
         if !state.due {
             continue;
@@ -245,6 +316,16 @@ pub fn compute_cluster_avoidance(
             continue;
         };
         let robot_poses = [a, b];
+        let sensing = cluster.controller.obstacle_sensing;
+        let seen: &[SeenOutline] = match sensing {
+            ObstacleSensing::GroundTruth => {
+                truth.get_or_insert_with(|| seen_outlines(sensing, &obstacles, &bodies))
+            }
+            ObstacleSensing::Vision => {
+                vision.get_or_insert_with(|| seen_outlines(sensing, &obstacles, &bodies))
+            }
+            ObstacleSensing::Sonar => &[],
+        };
         let radii = cluster
             .robots
             .map(|r| robots.get(r).map_or(0.0, |(c, ..)| c.0.bounding_radius_m()));
@@ -254,11 +335,12 @@ pub fn compute_cluster_avoidance(
                 .ok()
                 .and_then(|(_, ring, readings, _)| ring.zip(readings));
             obstacle_points(
-                cluster.controller.obstacle_sensing,
+                sensing,
                 robot_poses[i],
+                cluster.robots,
                 Some((robot_poses[1 - i], radii[1 - i])),
                 sonar,
-                &obstacles,
+                seen,
                 now_s,
                 &mut state.obstacle_points[i],
             );

@@ -3,7 +3,7 @@
 //!
 //! | quantity | meaning |
 //! |---|---|
-//! | collisions | contact starts between a robot and an obstacle or another robot |
+//! | collisions | contact starts between a robot and an obstacle or another robot, by kind: robot-obstacle, within a cluster, between clusters |
 //! | clearance | smallest distance between a robot's body and any obstacle (parry) |
 //! | theta_c error | true theta_c minus the reference's, the short way round |
 //! | separation error | true 2d minus the reference's 2d |
@@ -21,7 +21,9 @@ use bevy_rapier2d::parry;
 use bevy_rapier2d::prelude::*;
 
 use crate::chassis::Chassis;
-use crate::control::{Cluster, ClusterControlState, ClusterEstimate, ClusterReference, Obstacle};
+use crate::control::{
+    Cluster, ClusterControlState, ClusterEstimate, ClusterMember, ClusterReference, Obstacle,
+};
 use crate::math::{
     ClusterSpacePose, ClusterSpaceVelocity, RobotSpacePose, angle_difference, forward_kinematics,
 };
@@ -37,6 +39,8 @@ pub struct RunMetrics {
     pub sim_time_s: f64,
     /// Contact starts between a robot and an obstacle or another robot.
     pub collisions: u32,
+    /// The same, by what the robot ran into.
+    pub collisions_by_kind: CollisionCounts,
     /// Smallest robot-obstacle distance so far, m (infinite with no obstacles).
     pub min_clearance_m: f64,
     /// Each cluster's metrics, in the order the clusters were spawned.
@@ -64,10 +68,22 @@ impl Default for RunMetrics {
             steps: 0,
             sim_time_s: 0.0,
             collisions: 0,
+            collisions_by_kind: CollisionCounts::default(),
             min_clearance_m: f64::INFINITY,
             clusters: Vec::new(),
         }
     }
+}
+
+/// Contact starts by what a robot ran into.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Reflect, serde::Serialize)]
+pub struct CollisionCounts {
+    /// A robot and an obstacle.
+    pub robot_obstacle: u32,
+    /// The two robots of one cluster.
+    pub within_cluster: u32,
+    /// Robots of two clusters, or a robot and one in no cluster.
+    pub between_clusters: u32,
 }
 
 /// One cluster's running metrics, from ground truth against its reference.
@@ -297,23 +313,42 @@ fn cluster_name(cluster: Entity, name: Option<&Name>) -> String {
     )
 }
 
-/// Counts contact starts between a robot and an obstacle or another robot.
+/// Counts contact starts between a robot and an obstacle or another robot, by kind.
 pub fn count_collisions(
     mut events: MessageReader<CollisionEvent>,
-    robots: Query<(), With<Chassis>>,
+    robots: Query<Option<&ClusterMember>, With<Chassis>>,
     obstacles: Query<(), With<Obstacle>>,
     mut metrics: ResMut<RunMetrics>,
 ) {
     for event in events.read() {
-        if let CollisionEvent::Started(a, b, _) = *event {
-            let robot_involved = robots.contains(a) || robots.contains(b);
-            let other_is_solid = (robots.contains(a) || obstacles.contains(a))
-                && (robots.contains(b) || obstacles.contains(b));
-            if robot_involved && other_is_solid {
-                metrics.collisions += 1;
-            }
+        let CollisionEvent::Started(a, b, _) = *event else {
+            continue;
+        };
+        let kind = match (robots.get(a), robots.get(b)) {
+            (Ok(Some(x)), Ok(Some(y))) if x == y => CollisionKind::WithinCluster,
+            (Ok(_), Ok(_)) => CollisionKind::BetweenClusters,
+            (Ok(_), Err(_)) if obstacles.contains(b) => CollisionKind::RobotObstacle,
+            (Err(_), Ok(_)) if obstacles.contains(a) => CollisionKind::RobotObstacle,
+            _ => continue,
+        };
+        metrics.collisions += 1;
+        let by_kind = &mut metrics.collisions_by_kind;
+        match kind {
+            CollisionKind::RobotObstacle => by_kind.robot_obstacle += 1,
+            CollisionKind::WithinCluster => by_kind.within_cluster += 1,
+            CollisionKind::BetweenClusters => by_kind.between_clusters += 1,
         }
     }
+}
+
+/// What a robot ran into.
+enum CollisionKind {
+    /// An obstacle.
+    RobotObstacle,
+    /// The other robot of its cluster.
+    WithinCluster,
+    /// A robot of another cluster, or one in no cluster.
+    BetweenClusters,
 }
 
 fn parry_pose(transform: &Transform) -> parry::math::Pose {

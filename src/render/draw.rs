@@ -141,13 +141,18 @@ pub fn add_meshes(world: &mut World) {
             .entity_mut(*entity)
             .insert((Mesh2d(handle), MeshMaterial2d(obstacle_material.clone())));
     }
-    let cluster_robots = world
-        .get::<Cluster>(entities.cluster)
-        .map(|c| c.robots)
-        .unwrap_or([Entity::PLACEHOLDER; 2]);
+    let cluster_robots: Vec<[Entity; 2]> = entities
+        .clusters
+        .iter()
+        .filter_map(|c| world.get::<Cluster>(*c).map(|c| c.robots))
+        .collect();
     for (entity, robot) in entities.robots.iter().zip(&scene.robots) {
         let mesh = robot.model.footprint.mesh();
-        let index = cluster_robots.iter().position(|r| r == entity).unwrap_or(1);
+        // Robot 1 of every cluster blue, robot 2 (and parked robots) red.
+        let index = cluster_robots
+            .iter()
+            .find_map(|pair| pair.iter().position(|r| r == entity))
+            .unwrap_or(1);
         let handle = world.resource_mut::<Assets<Mesh>>().add(mesh);
         let material = world
             .resource_mut::<Assets<ColorMaterial>>()

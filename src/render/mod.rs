@@ -240,18 +240,22 @@ fn spawn_viewed_scene(world: &mut World) {
     let scene = world.resource::<ViewedScene>().0.clone();
     spawn_scene(world, &scene);
     draw::add_meshes(world);
-    let robots = scene.cluster_robots.map(|i| &scene.robots[i]);
-    let top_speed = robots
+    // The pilot flies the scene's first cluster.
+    let Some(plan) = scene.clusters.first() else {
+        return;
+    };
+    let top_speed = plan
+        .robots
         .iter()
         .map(|r| r.model.top_speed_m_s())
         .fold(f64::INFINITY, f64::min);
-    let d = match &scene.cluster.reference {
+    let d = match &plan.reference {
         ClusterReference::Pilot { start } => start.d,
         ClusterReference::Mission(mission) => mission.reference(0.0).0.d,
     };
     world.insert_resource(PilotSettings::for_cluster(d, top_speed));
     let editing = world.get_resource::<Editing>().is_some_and(|e| e.on);
-    if matches!(scene.cluster.reference, ClusterReference::Pilot { .. }) && !editing {
+    if matches!(plan.reference, ClusterReference::Pilot { .. }) && !editing {
         world.resource_mut::<Playback>().piloting = true;
     }
 }
@@ -273,7 +277,7 @@ fn apply_playback(world: &mut World) {
                 .robots
                 .iter()
                 .chain(&entities.obstacles)
-                .chain([&entities.cluster])
+                .chain(&entities.clusters)
             {
                 world.despawn(*entity);
             }

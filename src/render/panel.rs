@@ -12,7 +12,7 @@ use crate::control::{
 };
 use crate::math::{AngularLaw, AvoidanceParams};
 use crate::metrics::{RunMetrics, RunSeries};
-use crate::scene::SceneEditor;
+use crate::scene::{SceneEditor, SceneEntities};
 use crate::sensors::{Compass, GpsReceiver, OverheadTracker, SonarRing};
 
 /// Speeds offered, times real time.
@@ -88,10 +88,13 @@ pub fn pilot_from_keyboard(
     playback: Res<Playback>,
     settings: Option<Res<PilotSettings>>,
     scene: Res<ViewedScene>,
+    entities: Option<Res<SceneEntities>>,
     mut clusters: Query<(&mut Cluster, &ClusterControlState, &mut PilotInput)>,
     mut egui: EguiContexts,
 ) {
-    let Some((mut cluster, state, mut pilot)) = clusters.iter_mut().next() else {
+    // The pilot flies the scene's first cluster.
+    let first = entities.and_then(|e| e.clusters.first().copied());
+    let Some((mut cluster, state, mut pilot)) = first.and_then(|e| clusters.get_mut(e).ok()) else {
         return;
     };
     let is_piloted = matches!(cluster.reference, ClusterReference::Pilot { .. });
@@ -100,7 +103,7 @@ pub fn pilot_from_keyboard(
             start: state.desired,
         };
     } else if !playback.piloting && is_piloted {
-        cluster.reference = scene.0.cluster.reference.clone();
+        cluster.reference = scene.0.clusters[0].reference.clone();
     }
     let typing = egui
         .ctx_mut()
@@ -296,6 +299,7 @@ fn selection_fields(
 ) -> bool {
     use crate::scene::{EditTarget, MissionSpec, ShapeSpec};
     let mut changed = false;
+    let default_gain = file.first_cluster().map_or(0.0, |c| c.avoidance.gain);
     egui::Grid::new("selection").show(ui, |ui| match target {
         EditTarget::Obstacle(i) => {
             let Some(o) = file.obstacles.get_mut(i) else {
@@ -318,7 +322,7 @@ fn selection_fields(
             changed |= field(ui, "rotation", &mut o.rotation_deg, " deg", 1.0);
             let mut own = o.gain.is_some();
             if ui.checkbox(&mut own, "own K").changed() {
-                o.gain = own.then_some(file.avoidance.gain);
+                o.gain = own.then_some(default_gain);
                 changed = true;
             }
             if let Some(gain) = &mut o.gain {
@@ -339,7 +343,9 @@ fn selection_fields(
             ui.end_row();
         }
         EditTarget::Waypoint(k) => {
-            let MissionSpec::Waypoints { waypoints } = &mut file.cluster.mission else {
+            let Some(MissionSpec::Waypoints { waypoints }) =
+                file.first_cluster_mut().map(|c| &mut c.mission)
+            else {
                 return;
             };
             let Some(w) = waypoints.get_mut(k) else {
@@ -382,6 +388,7 @@ pub fn side_panel(
     metrics: Res<RunMetrics>,
     series: Res<RunSeries>,
     mut clusters: Query<(&mut Cluster, &ClusterControlState)>,
+    entities: Option<Res<SceneEntities>>,
     (mut tracker, mut sonars, mut gps, mut compasses): SensorSwitches,
     mut file: ResMut<SceneFileState>,
     mut editing: ResMut<Editing>,
@@ -478,7 +485,8 @@ pub fn side_panel(
                 }
                 ui.separator();
 
-                if let Some((mut cluster, state)) = clusters.iter_mut().next() {
+                let first = entities.as_ref().and_then(|e| e.clusters.first().copied());
+                if let Some((mut cluster, state)) = first.and_then(|e| clusters.get_mut(e).ok()) {
                     ui.label(format!(
                         "controller: {:?}, {} updates",
                         state.status, state.updates

@@ -12,7 +12,9 @@ use std::time::Instant;
 use bevy::prelude::*;
 use serde::Serialize;
 
-use crate::metrics::{ClusterMetrics, ClusterSeries, RunMetrics, RunSeries, SeriesRow};
+use crate::metrics::{
+    ClusterMetrics, ClusterSeries, CollisionCounts, RunMetrics, RunSeries, SeriesRow,
+};
 use crate::scene::{ExpectationsSpec, Scene};
 
 /// One expectation's outcome.
@@ -69,6 +71,8 @@ pub struct RunReport {
     pub steps: u64,
     /// Contact starts between a robot and an obstacle or another robot.
     pub collisions: u32,
+    /// The same, by kind: `robot_obstacle`, `within_cluster`, `between_clusters`.
+    pub collisions_by_kind: CollisionCounts,
     /// Smallest distance between a robot's body and an obstacle, m (null without
     /// obstacles).
     pub min_clearance_m: Option<f64>,
@@ -104,9 +108,17 @@ impl RunOutcome {
     }
 }
 
-/// The expectations `e` judged on `report`'s first cluster and its world.
+/// The expectations `e` judged on `report`: the world's (collisions, clearance), and the
+/// cluster ones on every cluster, the worst counting (the largest error, the smallest
+/// peak turn, the smallest final x).
 pub fn judge(e: &ExpectationsSpec, report: &RunReport) -> Vec<ExpectationResult> {
-    let c = &report.cluster;
+    let clusters: &[ClusterReport] = if report.clusters.is_empty() {
+        std::slice::from_ref(&report.cluster)
+    } else {
+        &report.clusters
+    };
+    let largest = |f: fn(&ClusterReport) -> f64| clusters.iter().map(f).fold(f64::MIN, f64::max);
+    let smallest = |f: fn(&ClusterReport) -> f64| clusters.iter().map(f).fold(f64::MAX, f64::min);
     let at_most = |name: &str, limit: Option<f64>, value: f64| {
         limit.map(|limit| ExpectationResult {
             name: name.into(),
@@ -137,32 +149,32 @@ pub fn judge(e: &ExpectationsSpec, report: &RunReport) -> Vec<ExpectationResult>
         at_most(
             "max_theta_c_error_deg",
             e.max_theta_c_error_deg,
-            c.max_abs_theta_c_error_deg,
+            largest(|c| c.max_abs_theta_c_error_deg),
         ),
         at_most(
             "max_separation_error_m",
             e.max_separation_error_m,
-            c.max_abs_separation_error_m,
+            largest(|c| c.max_abs_separation_error_m),
         ),
         at_least(
             "min_peak_theta_c_error_deg",
             e.min_peak_theta_c_error_deg,
-            c.max_abs_theta_c_error_deg,
+            smallest(|c| c.max_abs_theta_c_error_deg),
         ),
         at_most(
             "max_final_theta_c_error_deg",
             e.max_final_theta_c_error_deg,
-            c.final_theta_c_error_deg.abs(),
+            largest(|c| c.final_theta_c_error_deg.abs()),
         ),
         at_most(
             "max_final_separation_error_m",
             e.max_final_separation_error_m,
-            c.final_separation_error_m.abs(),
+            largest(|c| c.final_separation_error_m.abs()),
         ),
         at_least(
             "min_final_centroid_x_m",
             e.min_final_centroid_x_m,
-            c.final_centroid[0],
+            smallest(|c| c.final_centroid[0]),
         ),
     ]
     .into_iter()
@@ -203,6 +215,7 @@ impl RunReport {
             wall_time_s,
             steps: metrics.steps,
             collisions: metrics.collisions,
+            collisions_by_kind: metrics.collisions_by_kind,
             min_clearance_m: metrics
                 .min_clearance_m
                 .is_finite()

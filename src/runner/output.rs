@@ -26,7 +26,16 @@ pub fn summary_rows(report: &RunReport) -> Vec<(&'static str, String)> {
         ("simulated time", format!("{:.1} s", report.sim_time_s)),
         ("wall time", format!("{:.2} s", report.wall_time_s)),
         ("physics steps", report.steps.to_string()),
-        ("collisions", report.collisions.to_string()),
+        (
+            "collisions",
+            format!(
+                "{} (robot-obstacle {}, within clusters {}, between clusters {})",
+                report.collisions,
+                report.collisions_by_kind.robot_obstacle,
+                report.collisions_by_kind.within_cluster,
+                report.collisions_by_kind.between_clusters
+            ),
+        ),
         (
             "min clearance",
             report
@@ -66,11 +75,23 @@ pub fn summary_rows(report: &RunReport) -> Vec<(&'static str, String)> {
     ]
 }
 
-/// The summary table printed after a run.
+/// The summary table printed after a run: the first cluster's rows, then a line for
+/// each further cluster.
 pub fn summary_table(report: &RunReport) -> String {
     let mut out = String::new();
     for (name, value) in summary_rows(report) {
         let _ = writeln!(out, "  {name:<30} {value}");
+    }
+    for c in report.clusters.iter().skip(1) {
+        let _ = writeln!(
+            out,
+            "  {:<30} theta_c max {:.2} deg, separation max {:.3} m, ends at ({:.3}, {:.3}) m",
+            format!("cluster {}", c.name),
+            c.max_abs_theta_c_error_deg,
+            c.max_abs_separation_error_m,
+            c.final_centroid[0],
+            c.final_centroid[1]
+        );
     }
     if !report.expectations.is_empty() {
         let _ = writeln!(out, "  expectations:");

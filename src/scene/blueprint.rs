@@ -10,7 +10,7 @@ use super::schema::{
 use super::spawn::{ClusterEntities, obstacle_bundle, spawn_cluster_as};
 use super::{ClusterPlan, FieldPath, SceneObstacle, SpecErrors};
 use crate::math::{ClusterSpacePose, inverse_kinematics};
-use crate::sensors::{OverheadTracker, VisionTarget};
+use crate::sensors::VisionTarget;
 
 /// A two-robot cluster described in code: its robots, mission, controller, avoidance law
 /// and sensing, in the types of the scene files (`scenes/README.md` documents every
@@ -97,8 +97,9 @@ impl ClusterBlueprint {
     }
 
     /// Checks the blueprint by the scene files' rules, with paths from the blueprint's
-    /// fields, and returns the cluster ready to spawn. Its tracker's footprint defaults
-    /// to [`OverheadTracker`]'s.
+    /// fields, and returns the cluster ready to spawn. The overhead tracker and the GPS
+    /// error all receivers share are the world's: the `OverheadTracker` and
+    /// `GpsCommonError` resources, which an app sets as it likes.
     pub fn check(&self) -> Result<ClusterPlan, SpecErrors> {
         let mut c = Checker::default();
         let root = FieldPath::default();
@@ -110,15 +111,7 @@ impl ClusterBlueprint {
             );
         }
         let robots = check::check_robot_list(&mut c, &self.robots, None, &[]);
-        let tracker = OverheadTracker::default();
-        let footprint = [tracker.footprint_min_m, tracker.footprint_max_m]
-            .map(|v| (f64::from(v.x), f64::from(v.y)));
-        let sensing = check::check_sensing(
-            &mut c,
-            &root.field("sensing"),
-            &self.sensing,
-            (footprint[0], footprint[1]),
-        );
+        let sensing = check::check_sensing(&mut c, &root.field("sensing"), &self.sensing);
         let controller = check::check_controller(
             &mut c,
             &root.field("controller"),

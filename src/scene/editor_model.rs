@@ -297,10 +297,10 @@ impl SceneEditor {
         cluster_start_of(&self.draft)
     }
 
-    /// The mission's waypoints, if it has them.
+    /// The first cluster's waypoints, if its mission has them.
     pub fn waypoints(&self) -> &[WaypointSpec] {
-        match &self.draft.cluster.mission {
-            MissionSpec::Waypoints { waypoints } => waypoints,
+        match self.draft.first_cluster().map(|c| &c.mission) {
+            Some(MissionSpec::Waypoints { waypoints }) => waypoints,
             _ => &[],
         }
     }
@@ -683,7 +683,10 @@ impl SceneEditor {
     /// Waypoints mission with the same shape and speed.
     fn add_waypoint(&mut self, p: Point2<f64>) -> Result<usize, String> {
         let (xc, yc) = pair(p);
-        let mission = &mut self.draft.cluster.mission;
+        let Some(cluster) = self.draft.first_cluster_mut() else {
+            return Err("the scene has no cluster to give waypoints".into());
+        };
+        let mission = &mut cluster.mission;
         let template = match mission {
             MissionSpec::Waypoints { waypoints } => waypoints.last().copied(),
             MissionSpec::Velocity {
@@ -764,9 +767,11 @@ fn waypoints_of(file: &mut SceneFile) -> &mut [WaypointSpec] {
     waypoints_mut(file).map_or(&mut [], Vec::as_mut_slice)
 }
 
-/// Indices of the cluster's robot 1 and robot 2 in `file.robots`.
+/// Indices of the first cluster's robot 1 and robot 2 in `file.robots`.
 fn cluster_indices(file: &SceneFile) -> Option<[usize; 2]> {
-    let (a, b) = &file.cluster.robots;
+    let [a, b] = file.first_cluster()?.robots.as_slice() else {
+        return None;
+    };
     let find = |name: &String| file.robots.iter().position(|r| &r.name == name);
     Some([find(a)?, find(b)?]).filter(|[a, b]| a != b)
 }

@@ -117,9 +117,9 @@ pub fn set_robot_pose(file: &mut SceneFile, name: &str, pose: PoseSpec) -> bool 
     }
 }
 
-/// The mission's waypoints, if it is a waypoint mission.
+/// The first cluster's waypoints, if its mission is a waypoint mission.
 pub fn waypoints_mut(file: &mut SceneFile) -> Option<&mut Vec<WaypointSpec>> {
-    match &mut file.cluster.mission {
+    match &mut file.first_cluster_mut()?.mission {
         super::schema::MissionSpec::Waypoints { waypoints } => Some(waypoints),
         _ => None,
     }

@@ -126,13 +126,8 @@ pub struct ClusterSensing {
     pub obstacles: ObstacleSensing,
     /// Each robot's sonar ring, when obstacles are sensed by sonar.
     pub sonar: Option<SonarRing>,
-    /// The overhead tracker (used when anything is sensed by vision; it is the world's, so
-    /// spawning the cluster sets it).
-    pub tracker: OverheadTracker,
     /// Each robot's GPS receiver and compass, when poses come from them.
     pub gps_compass: Option<(GpsReceiver, Compass)>,
-    /// The GPS error shared by every receiver (the world's, like the tracker).
-    pub gps_common: GpsCommonError,
 }
 
 /// A checked cluster, ready to spawn: its two robots, reference, controller and sensing.
@@ -163,10 +158,14 @@ pub struct Scene {
     pub robots: Vec<SceneRobot>,
     /// The obstacles, in file order.
     pub obstacles: Vec<SceneObstacle>,
-    /// Indices into `robots` of the cluster's robot 1 and robot 2.
-    pub cluster_robots: [usize; 2],
-    /// The cluster.
-    pub cluster: ClusterPlan,
+    /// The clusters, in file order.
+    pub clusters: Vec<ClusterPlan>,
+    /// Per cluster, the indices into `robots` of its robot 1 and robot 2.
+    pub cluster_robots: Vec<[usize; 2]>,
+    /// The overhead tracker every cluster that senses by vision shares.
+    pub tracker: OverheadTracker,
+    /// The GPS error every receiver shares.
+    pub gps_common: GpsCommonError,
 }
 
 /// Parses and checks the scene in `source`; `origin` names it in messages.

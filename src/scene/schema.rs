@@ -45,21 +45,45 @@ pub struct SceneFile {
     /// Fixed obstacles.
     #[serde(default)]
     pub obstacles: Vec<ObstacleSpec>,
-    /// The robots.
+    /// The robots: the clusters' and any others (parked).
     pub robots: Vec<RobotSpec>,
-    /// The two-robot cluster and its mission.
-    pub cluster: ClusterSpec,
-    /// The cluster-space controller.
-    pub controller: ControllerSpec,
-    /// The avoidance law.
+    /// The clusters, each with its robots, mission, controller, avoidance and sensing.
+    pub clusters: Vec<ClusterSpec>,
+    /// The overhead camera every cluster that senses by vision shares.
     #[serde(default)]
-    pub avoidance: AvoidanceSpec,
-    /// How robots and obstacles are measured.
+    pub tracker: VisionSpec,
+    /// The GPS error every receiver of the scene shares.
     #[serde(default)]
-    pub sensing: SensingSpec,
+    pub gps_bias: GpsBiasSpec,
     /// Limits that `run --check` turns into a pass/fail exit status.
     #[serde(default)]
     pub expectations: ExpectationsSpec,
+    /// The one-cluster form of earlier files (now inside `clusters`); refused, with how to
+    /// move it.
+    #[serde(default, skip_serializing)]
+    pub cluster: Option<ron::Value>,
+    /// Earlier files' top-level controller (now each cluster's); refused.
+    #[serde(default, skip_serializing)]
+    pub controller: Option<ron::Value>,
+    /// Earlier files' top-level avoidance (now each cluster's); refused.
+    #[serde(default, skip_serializing)]
+    pub avoidance: Option<ron::Value>,
+    /// Earlier files' top-level sensing (now each cluster's, and `tracker`, `gps_bias`);
+    /// refused.
+    #[serde(default, skip_serializing)]
+    pub sensing: Option<ron::Value>,
+}
+
+impl SceneFile {
+    /// The first cluster: the one the editor edits and the viewer pilots.
+    pub fn first_cluster(&self) -> Option<&ClusterSpec> {
+        self.clusters.first()
+    }
+
+    /// The first cluster, mutably.
+    pub fn first_cluster_mut(&mut self) -> Option<&mut ClusterSpec> {
+        self.clusters.first_mut()
+    }
 }
 
 /// The world rectangle and its floor.
@@ -304,14 +328,37 @@ pub enum MissionSpec {
     Pilot,
 }
 
-/// The cluster.
+/// A cluster of a scene: its robots, mission, controller, avoidance law and sensing.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(rename = "Cluster", deny_unknown_fields)]
 pub struct ClusterSpec {
+    /// Its name, in reports and file names (default: `cluster` for the first, then
+    /// `cluster2`, `cluster3`, ...).
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub name: String,
     /// Robot 1 and robot 2, by name.
-    pub robots: (String, String),
-    /// The mission.
+    pub robots: Vec<String>,
+    /// What it does.
     pub mission: MissionSpec,
+    /// Its cluster-space controller.
+    pub controller: ControllerSpec,
+    /// Its avoidance law.
+    #[serde(default)]
+    pub avoidance: AvoidanceSpec,
+    /// How it measures its robots and sees obstacles and other clusters.
+    #[serde(default)]
+    pub sensing: SensingSpec,
+}
+
+impl ClusterSpec {
+    /// The name of the cluster at position `k` of a scene: its own, or the default.
+    pub fn name_at(&self, k: usize) -> String {
+        match (self.name.is_empty(), k) {
+            (false, _) => self.name.clone(),
+            (true, 0) => "cluster".into(),
+            (true, k) => format!("cluster{}", k + 1),
+        }
+    }
 }
 
 /// Proportional gains per cluster variable, 1/s.
@@ -569,15 +616,21 @@ pub struct GpsSpec {
     /// Time from a fix to its arrival at the controller, s.
     #[serde(default)]
     pub latency_s: Option<f64>,
+}
+
+/// Changes to the defaults of the GPS error every receiver shares (a drifting bias).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(rename = "GpsBias", deny_unknown_fields)]
+pub struct GpsBiasSpec {
     /// Whether the shared drifting bias is on.
     #[serde(default)]
-    pub common_bias: Option<bool>,
+    pub enabled: Option<bool>,
     /// The shared bias's sigma per axis, m.
     #[serde(default)]
-    pub common_sigma_m: Option<f64>,
+    pub sigma_m: Option<f64>,
     /// The shared bias's correlation time, s.
     #[serde(default)]
-    pub common_correlation_time_s: Option<f64>,
+    pub correlation_time_s: Option<f64>,
 }
 
 /// Changes to the compass defaults.
@@ -611,9 +664,6 @@ pub struct SensingSpec {
     /// Sonar settings (with `obstacles: Sonar`).
     #[serde(default)]
     pub sonar: SonarSpec,
-    /// Tracker settings (with `Vision`).
-    #[serde(default)]
-    pub vision: VisionSpec,
     /// GPS settings (with `robots: GpsCompass`).
     #[serde(default)]
     pub gps: GpsSpec,

@@ -6,7 +6,7 @@ use bevy_rapier2d::prelude::*;
 
 use super::{ClusterPlan, ClusterSensing, Scene, SceneObstacle, SceneRobot};
 use crate::chassis::chassis_bundle;
-use crate::control::{Cluster, Obstacle, ObstacleSensing, PoseSensing};
+use crate::control::{Cluster, ClusterMember, Obstacle, ObstacleSensing, PoseSensing};
 use crate::sensors::{SensorSeed, VisionTarget};
 use crate::shapes::obstacle_collider;
 
@@ -18,8 +18,8 @@ pub struct SceneEntities {
     pub robots: Vec<Entity>,
     /// The obstacles, in scene order.
     pub obstacles: Vec<Entity>,
-    /// The cluster.
-    pub cluster: Entity,
+    /// The clusters, in scene order.
+    pub clusters: Vec<Entity>,
 }
 
 /// The entities of one spawned cluster.
@@ -49,8 +49,14 @@ pub fn obstacle_bundle(obstacle: &SceneObstacle, name: String) -> impl Bundle {
 }
 
 /// Spawns a robot at its start pose with the sensors `sensing` gives it (none for a robot
-/// outside any cluster), reporting its contacts for the metrics.
-fn spawn_robot(world: &mut World, robot: &SceneRobot, sensing: Option<&ClusterSensing>) -> Entity {
+/// outside any cluster), reporting its contacts for the metrics; `tracked` makes it a
+/// target of the overhead tracker whatever its own sensing.
+fn spawn_robot(
+    world: &mut World,
+    robot: &SceneRobot,
+    sensing: Option<&ClusterSensing>,
+    tracked: bool,
+) -> Entity {
     let position = Vec2::new(robot.position_m.0 as f32, robot.position_m.1 as f32);
     let mut entity = world.spawn((
         chassis_bundle(robot.model.clone(), position, robot.heading_rad as f32),
@@ -65,22 +71,18 @@ fn spawn_robot(world: &mut World, robot: &SceneRobot, sensing: Option<&ClusterSe
         if let Some((gps, compass)) = sensing.gps_compass {
             entity.insert((gps, compass));
         }
-        if sensing.robots == PoseSensing::Vision {
-            entity.insert(VisionTarget::Robot);
-        }
+    }
+    if tracked || sensing.is_some_and(|s| s.robots == PoseSensing::Vision) {
+        entity.insert(VisionTarget::Robot);
     }
     entity.id()
 }
 
-/// Sets the world-wide parts of a cluster's sensing: the overhead tracker and the GPS
-/// error shared by every receiver.
-fn insert_world_sensing(world: &mut World, sensing: &ClusterSensing) {
-    world.insert_resource(sensing.tracker.clone());
-    world.insert_resource(sensing.gps_common);
-}
-
 /// Makes `cluster` the cluster entity of `plan` over its two robots.
 fn insert_cluster(world: &mut World, plan: &ClusterPlan, cluster: Entity, robots: [Entity; 2]) {
+    for robot in robots {
+        world.entity_mut(robot).insert(ClusterMember(cluster));
+    }
     world.entity_mut(cluster).insert((
         Name::new(plan.name.clone()),
         Cluster {
@@ -92,7 +94,8 @@ fn insert_cluster(world: &mut World, plan: &ClusterPlan, cluster: Entity, robots
 }
 
 /// Spawns a checked cluster into `world`: its two robots with their sensors and the
-/// cluster entity; sets the tracker and the shared GPS error it senses with.
+/// cluster entity. The tracker and the shared GPS error are the world's resources
+/// (`OverheadTracker`, `GpsCommonError`).
 pub fn spawn_cluster(world: &mut World, plan: &ClusterPlan) -> ClusterEntities {
     let cluster = world.spawn_empty().id();
     spawn_cluster_as(world, plan, cluster)
@@ -104,23 +107,28 @@ pub(crate) fn spawn_cluster_as(
     plan: &ClusterPlan,
     cluster: Entity,
 ) -> ClusterEntities {
-    insert_world_sensing(world, &plan.sensing);
     let robots = plan
         .robots
         .each_ref()
-        .map(|r| spawn_robot(world, r, Some(&plan.sensing)));
+        .map(|r| spawn_robot(world, r, Some(&plan.sensing), true));
     insert_cluster(world, plan, cluster, robots);
     ClusterEntities { cluster, robots }
 }
 
-/// Spawns `scene` into `world`: its floor, sensor settings, obstacles, robots with their
-/// sensors and the cluster; records the entities in a [`SceneEntities`] resource.
+/// Spawns `scene` into `world`: its floor, tracker, shared GPS error and seed, obstacles,
+/// robots (in file order) with their clusters' sensors, and the clusters; records the
+/// entities in a [`SceneEntities`] resource.
 pub fn spawn_scene(world: &mut World, scene: &Scene) -> SceneEntities {
     world.insert_resource(scene.floor);
     world.insert_resource(SensorSeed(scene.file.seed));
-    let plan = &scene.cluster;
-    insert_world_sensing(world, &plan.sensing);
-    let tracked = plan.sensing.obstacles == ObstacleSensing::Vision;
+    world.insert_resource(scene.tracker.clone());
+    world.insert_resource(scene.gps_common);
+    // What the tracker sees: obstacles and every robot, when some cluster sees them by
+    // vision.
+    let tracked = scene
+        .clusters
+        .iter()
+        .any(|p| p.sensing.obstacles == ObstacleSensing::Vision);
     let obstacles = scene
         .obstacles
         .iter()
@@ -139,21 +147,28 @@ pub fn spawn_scene(world: &mut World, scene: &Scene) -> SceneEntities {
         .iter()
         .enumerate()
         .map(|(i, r)| {
-            let in_cluster = scene.cluster_robots.contains(&i);
-            spawn_robot(world, r, in_cluster.then_some(&plan.sensing))
+            let sensing = scene
+                .cluster_robots
+                .iter()
+                .position(|pair| pair.contains(&i))
+                .map(|k| &scene.clusters[k].sensing);
+            spawn_robot(world, r, sensing, tracked)
         })
         .collect();
-    let cluster = world.spawn_empty().id();
-    insert_cluster(
-        world,
-        plan,
-        cluster,
-        scene.cluster_robots.map(|i| robots[i]),
-    );
+    let clusters = scene
+        .clusters
+        .iter()
+        .zip(&scene.cluster_robots)
+        .map(|(plan, indices)| {
+            let cluster = world.spawn_empty().id();
+            insert_cluster(world, plan, cluster, indices.map(|i| robots[i]));
+            cluster
+        })
+        .collect();
     let entities = SceneEntities {
         robots,
         obstacles,
-        cluster,
+        clusters,
     };
     if let Some(registry) = world.get_resource::<AppTypeRegistry>() {
         registry.write().register::<SceneEntities>();

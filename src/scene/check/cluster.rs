@@ -2,35 +2,53 @@
 
 use nalgebra::Point2;
 
+use super::Checker;
 use super::world::inside_world;
-use super::{Checker, root};
 use crate::control::ClusterReference;
 use crate::math::{
     ClusterSpacePose, Mission, RobotSpacePose, Waypoint, forward_kinematics, inverse_kinematics,
 };
+use crate::scene::FieldPath;
 use crate::scene::SceneRobot;
-use crate::scene::schema::{MissionSpec, SceneFile, WorldSpec};
+use crate::scene::schema::{ClusterSpec, MissionSpec, WorldSpec};
 
-/// The indices into `robots` of the two robots the scene's cluster names, or `None` (with
-/// the errors reported) if it does not name two different robots of the scene.
+/// The indices into `robots` of the two robots the cluster at `path` names, or `None`
+/// (with the errors reported) if it does not name two different robots of the scene that
+/// no earlier cluster has (`taken`).
 pub(super) fn cluster_robot_indices(
     c: &mut Checker,
-    file: &SceneFile,
+    path: &FieldPath,
+    spec: &ClusterSpec,
     robots: &[SceneRobot],
+    taken: &[usize],
 ) -> Option<[usize; 2]> {
-    let path = root().field("cluster").field("robots");
-    let names = [&file.cluster.robots.0, &file.cluster.robots.1];
+    let path = path.field("robots");
+    if spec.robots.len() != 2 {
+        c.fail(
+            &path,
+            format!("the cluster names {} robots", spec.robots.len()),
+            "a cluster is two robots, robot 1 and robot 2: robots: [\"a\", \"b\"]",
+        );
+        return None;
+    }
+    let names = [&spec.robots[0], &spec.robots[1]];
     let found = names.map(|name| robots.iter().position(|r| &r.name == name));
     for (k, (name, index)) in names.iter().zip(found).enumerate() {
-        if index.is_none() {
-            c.fail(
+        match index {
+            None => c.fail(
                 &path.index(k),
                 format!("the cluster names robot {name:?}, which the scene does not have"),
                 format!(
                     "name two of the scene's robots: {:?}",
                     robots.iter().map(|r| r.name.as_str()).collect::<Vec<_>>()
                 ),
-            );
+            ),
+            Some(i) if taken.contains(&i) => c.fail(
+                &path.index(k),
+                format!("robot {name:?} is already in another cluster"),
+                "a robot belongs to one cluster at most",
+            ),
+            Some(_) => {}
         }
     }
     if names[0] == names[1] {
@@ -60,7 +78,7 @@ fn cluster_pose(d_m: f64, theta_c_deg: f64, phi1_deg: f64, phi2_deg: f64) -> Clu
 /// waypoint must be inside it.
 pub(crate) fn check_mission(
     c: &mut Checker,
-    path: &crate::scene::FieldPath,
+    path: &FieldPath,
     mission: &MissionSpec,
     robots: [&SceneRobot; 2],
     world: Option<&WorldSpec>,
@@ -70,7 +88,7 @@ pub(crate) fn check_mission(
         robots.map(|r| r.heading_rad),
     ))
     .unwrap_or_default();
-    let check_shape = |c: &mut Checker, path: &crate::scene::FieldPath, p: &ClusterSpacePose| {
+    let check_shape = |c: &mut Checker, path: &FieldPath, p: &ClusterSpacePose| {
         c.positive(&path.field("d_m"), p.d, false);
         if !p.to_vector().iter().all(|v| v.is_finite()) {
             c.fail(

@@ -155,57 +155,104 @@ pub(crate) fn root() -> FieldPath {
     FieldPath::default()
 }
 
+/// Reports each top-level field of the one-cluster form of earlier files, with where it
+/// now goes.
+fn refuse_the_one_cluster_form(c: &mut Checker, file: &SceneFile) {
+    for (field, present) in [
+        ("cluster", file.cluster.is_some()),
+        ("controller", file.controller.is_some()),
+        ("avoidance", file.avoidance.is_some()),
+        ("sensing", file.sensing.is_some()),
+    ] {
+        if present {
+            c.fail(
+                &root().field(field),
+                format!("`{field}` at the top level is the one-cluster form of earlier files"),
+                "list the clusters instead: clusters: [(robots: [\"a\", \"b\"], mission: ..., \
+                 controller: ..., avoidance: ..., sensing: ...)], with the tracker's settings \
+                 in `tracker` and the shared GPS error in `gps_bias` (scenes/README.md, \
+                 \"Clusters\")",
+            );
+        }
+    }
+}
+
 /// Checks `file` completely, section by section, and converts it, or returns every
 /// problem found.
 pub(crate) fn check_scene(file: SceneFile, origin: &str) -> Result<Scene, SpecErrors> {
     let mut c = Checker::default();
+    refuse_the_one_cluster_form(&mut c, &file);
     let floor = world::check_world(&mut c, &file);
     let (obstacles, obstacle_colliders) =
         obstacles::check_obstacles(&mut c, &file.world, &file.obstacles);
     let robots = robots::check_scene_robots(&mut c, &file, &obstacle_colliders);
-    let cluster_robots = cluster::cluster_robot_indices(&mut c, &file, &robots);
-    let sensing = sensing::check_sensing(
-        &mut c,
-        &root().field("sensing"),
-        &file.sensing,
-        (file.world.min, file.world.max),
-    );
-    let controller = controller::check_controller(
-        &mut c,
-        &root().field("controller"),
-        &file.controller,
-        Some(file.physics_rate_hz),
-        &root().field("avoidance"),
-        &file.avoidance,
-        sensing.obstacles,
-    );
-    let reference = cluster_robots.map(|indices| {
-        cluster::check_mission(
+    if file.clusters.is_empty() {
+        c.fail(
+            &root().field("clusters"),
+            "the scene has no cluster",
+            "list at least one: clusters: [(robots: [\"a\", \"b\"], mission: ..., controller: ...)]",
+        );
+    }
+    let mut clusters = Vec::new();
+    let mut cluster_robots = Vec::new();
+    let mut taken = Vec::new();
+    for (k, spec) in file.clusters.iter().enumerate() {
+        let path = root().field("clusters").index(k);
+        let indices = cluster::cluster_robot_indices(&mut c, &path, spec, &robots, &taken);
+        let sensing = sensing::check_sensing(&mut c, &path.field("sensing"), &spec.sensing);
+        let controller = controller::check_controller(
             &mut c,
-            &root().field("cluster").field("mission"),
-            &file.cluster.mission,
+            &path.field("controller"),
+            &spec.controller,
+            Some(file.physics_rate_hz),
+            &path.field("avoidance"),
+            &spec.avoidance,
+            sensing.obstacles,
+        );
+        let Some(indices) = indices else {
+            continue;
+        };
+        taken.extend(indices);
+        let reference = cluster::check_mission(
+            &mut c,
+            &path.field("mission"),
+            &spec.mission,
             indices.map(|i| &robots[i]),
             Some(&file.world),
-        )
+        );
+        clusters.push(super::ClusterPlan {
+            name: spec.name_at(k),
+            robots: indices.map(|i| robots[i].clone()),
+            reference,
+            controller,
+            sensing,
+        });
+        cluster_robots.push(indices);
+    }
+    let uses_vision = clusters.iter().any(|p| {
+        p.sensing.robots == crate::control::PoseSensing::Vision
+            || p.sensing.obstacles == crate::control::ObstacleSensing::Vision
     });
+    let uses_gps = clusters.iter().any(|p| p.sensing.gps_compass.is_some());
+    let tracker = sensing::check_tracker(
+        &mut c,
+        &root().field("tracker"),
+        &file.tracker,
+        (file.world.min, file.world.max),
+        uses_vision,
+    );
+    let gps_common =
+        sensing::check_gps_bias(&mut c, &root().field("gps_bias"), &file.gps_bias, uses_gps);
     expectations::check_expectations(&mut c, &file.expectations);
-    let (Some(cluster_robots), Some(reference)) = (cluster_robots, reference) else {
-        return Err(SpecErrors(c.errors));
-    };
-    let plan = super::ClusterPlan {
-        name: "cluster".into(),
-        robots: cluster_robots.map(|i| robots[i].clone()),
-        reference,
-        controller,
-        sensing,
-    };
     c.finish(Scene {
         origin: origin.to_string(),
         floor,
         robots,
         obstacles,
+        clusters,
         cluster_robots,
-        cluster: plan,
+        tracker,
+        gps_common,
         file,
     })
 }

@@ -1,12 +1,13 @@
-//! The sensing section: how a cluster measures its robots and the obstacles, and the
-//! settings of its sonar, the overhead tracker, GPS and compass.
+//! The sensing sections: how a cluster measures its robots and sees the obstacles, with
+//! the settings of its sonar, GPS and compass; and the world's overhead tracker and the
+//! GPS error all receivers share.
 
 use bevy::math::Vec2;
 
 use super::Checker;
 use crate::control::{ObstacleSensing, PoseSensing};
 use crate::scene::schema::{
-    ObstacleSensingSpec, RobotSensingSpec, SensingSpec, SonarSpec, VisionSpec,
+    GpsBiasSpec, ObstacleSensingSpec, RobotSensingSpec, SensingSpec, SonarSpec, VisionSpec,
 };
 use crate::scene::{ClusterSensing, FieldPath};
 use crate::sensors::{Compass, GpsCommonError, GpsReceiver, OverheadTracker, SonarRing};
@@ -50,6 +51,43 @@ fn sonar_ring(spec: &SonarSpec) -> SonarRing {
     ring
 }
 
+/// The overhead tracker of `spec` (at `path`), its footprint defaulting to
+/// `default_footprint` ((min x, min y), (max x, max y)), m; checked when `used`.
+pub(crate) fn check_tracker(
+    c: &mut Checker,
+    path: &FieldPath,
+    spec: &VisionSpec,
+    default_footprint: ((f64, f64), (f64, f64)),
+    used: bool,
+) -> OverheadTracker {
+    let tracker = tracker(spec, default_footprint);
+    if used {
+        c.model(path, tracker.validate(), "see scenes/README.md, tracker");
+    }
+    tracker
+}
+
+/// The GPS error all receivers share, from `spec` (at `path`); checked when `used`.
+pub(crate) fn check_gps_bias(
+    c: &mut Checker,
+    path: &FieldPath,
+    spec: &GpsBiasSpec,
+    used: bool,
+) -> GpsCommonError {
+    let defaults = GpsCommonError::default();
+    let bias = GpsCommonError {
+        enabled: spec.enabled.unwrap_or(defaults.enabled),
+        sigma_m: spec.sigma_m.unwrap_or(defaults.sigma_m),
+        correlation_time_s: spec
+            .correlation_time_s
+            .unwrap_or(defaults.correlation_time_s),
+    };
+    if used {
+        c.model(path, bias.validate(), "see scenes/README.md, gps_bias");
+    }
+    bias
+}
+
 fn tracker(spec: &VisionSpec, default_footprint: ((f64, f64), (f64, f64))) -> OverheadTracker {
     let defaults = OverheadTracker::default();
     let frame_rate_hz = spec.frame_rate_hz.unwrap_or(defaults.frame_rate_hz);
@@ -75,13 +113,11 @@ fn tracker(spec: &VisionSpec, default_footprint: ((f64, f64), (f64, f64))) -> Ov
     }
 }
 
-/// Checks the sensing at `path` and returns it; the tracker's footprint defaults to
-/// `default_footprint` ((min x, min y), (max x, max y)), m.
+/// Checks a cluster's sensing at `path` and returns it.
 pub(crate) fn check_sensing(
     c: &mut Checker,
     path: &FieldPath,
     sensing: &SensingSpec,
-    default_footprint: ((f64, f64), (f64, f64)),
 ) -> ClusterSensing {
     let sensing_path = path;
     let obstacle_sensing = match sensing.obstacles {
@@ -102,32 +138,12 @@ pub(crate) fn check_sensing(
             "see scenes/README.md, sensing.sonar",
         );
     }
-    let tracker = tracker(&sensing.vision, default_footprint);
-    if pose_sensing == PoseSensing::Vision || obstacle_sensing == ObstacleSensing::Vision {
-        c.model(
-            &sensing_path.field("vision"),
-            tracker.validate(),
-            "see scenes/README.md, sensing.vision",
-        );
-    }
     let gps_defaults = GpsReceiver::default();
     let gps = GpsReceiver {
         rate_hz: sensing.gps.rate_hz.unwrap_or(gps_defaults.rate_hz),
         sigma_m: sensing.gps.sigma_m.unwrap_or(gps_defaults.sigma_m),
         latency_s: sensing.gps.latency_s.unwrap_or(gps_defaults.latency_s),
         ground_truth: sensing.gps.ground_truth,
-    };
-    let common_defaults = GpsCommonError::default();
-    let gps_common = GpsCommonError {
-        enabled: sensing.gps.common_bias.unwrap_or(common_defaults.enabled) && !gps.ground_truth,
-        sigma_m: sensing
-            .gps
-            .common_sigma_m
-            .unwrap_or(common_defaults.sigma_m),
-        correlation_time_s: sensing
-            .gps
-            .common_correlation_time_s
-            .unwrap_or(common_defaults.correlation_time_s),
     };
     let compass_defaults = Compass::default();
     let compass = Compass {
@@ -150,23 +166,15 @@ pub(crate) fn check_sensing(
             "see scenes/README.md, sensing.gps",
         );
         c.model(
-            &sensing_path.field("gps"),
-            gps_common.validate(),
-            "see scenes/README.md, sensing.gps",
-        );
-        c.model(
             &sensing_path.field("compass"),
             compass.validate(),
             "see scenes/README.md, sensing.compass",
         );
     }
-
     ClusterSensing {
         robots: pose_sensing,
         obstacles: obstacle_sensing,
         sonar,
-        tracker,
         gps_compass,
-        gps_common,
     }
 }
