@@ -2,6 +2,8 @@
 
 use bevy::prelude::*;
 use nalgebra::{Point2, Vector2};
+use rstar::primitives::{GeomWithData, Rectangle};
+use rstar::{AABB, RTree};
 
 use super::{
     Cluster, ClusterControlState, ClusterEstimate, ClusterReference, ControlStatus,
@@ -104,6 +106,45 @@ struct SeenOutline {
     gain: Option<f64>,
 }
 
+/// The outlines one kind of sensing sees, with an R*-tree over their bounding boxes for
+/// the clusters that look only within a detection radius.
+struct SeenWorld {
+    outlines: Vec<SeenOutline>,
+    index: RTree<GeomWithData<Rectangle<[f64; 2]>, usize>>,
+}
+
+impl SeenWorld {
+    fn new(outlines: Vec<SeenOutline>) -> Self {
+        let boxes = outlines
+            .iter()
+            .enumerate()
+            .map(|(k, s)| {
+                let (lo, hi) = s.outline.bounding_box();
+                GeomWithData::new(Rectangle::from_corners([lo.x, lo.y], [hi.x, hi.y]), k)
+            })
+            .collect();
+        Self {
+            outlines,
+            index: RTree::bulk_load(boxes),
+        }
+    }
+
+    /// The outlines that may lie within `radius_m` of `p` (all of them without a radius).
+    fn near(&self, p: Point2<f64>, radius_m: Option<f64>) -> Vec<&SeenOutline> {
+        match radius_m {
+            None => self.outlines.iter().collect(),
+            Some(r) => self
+                .index
+                .locate_in_envelope_intersecting(AABB::from_corners(
+                    [p.x - r, p.y - r],
+                    [p.x + r, p.y + r],
+                ))
+                .map(|b| &self.outlines[b.data])
+                .collect(),
+        }
+    }
+}
+
 /// What [`compute_cluster_avoidance`] reads of every robot, for the other clusters.
 type RobotBodyItem = (
     Entity,
@@ -165,7 +206,7 @@ fn seen_outlines(
 
 /// The obstacle points robot `me` of a cluster with robots `own` sees, world frame, per
 /// the cluster's sensing: the nearest point of every outline in `seen` (obstacles and
-/// other clusters' robots), or its sonar echoes.
+/// other clusters' robots) that may be within `radius_m`, or its sonar echoes.
 #[allow(clippy::too_many_arguments)]
 fn obstacle_points(
     sensing: ObstacleSensing,
@@ -173,14 +214,18 @@ fn obstacle_points(
     own: [Entity; 2],
     partner: Option<(MeasuredPose, f64)>,
     sonar: Option<(&SonarRing, &SonarReadings)>,
-    seen: &[SeenOutline],
+    seen: Option<&SeenWorld>,
+    radius_m: Option<f64>,
     now_s: f64,
     out: &mut Vec<ObstaclePoint>,
 ) {
     out.clear();
     match sensing {
         ObstacleSensing::GroundTruth | ObstacleSensing::Vision => {
-            for s in seen {
+            let Some(seen) = seen else {
+                return;
+            };
+            for s in seen.near(me.position_m, radius_m) {
                 if s.robot.is_some_and(|r| own.contains(&r)) {
                     continue;
                 }
@@ -300,8 +345,8 @@ pub fn compute_cluster_avoidance(
 ) {
     let now_s = state_time_s(&time);
     // What is there to see, by each kind of sensing, computed once a tick when needed.
-    let mut truth: Option<Vec<SeenOutline>> = None;
-    let mut vision: Option<Vec<SeenOutline>> = None;
+    let mut truth: Option<SeenWorld> = None;
+    let mut vision: Option<SeenWorld> = None;
     for (cluster, estimate, mut state) in &mut clusters {
         if !state.due {
             continue;
@@ -317,14 +362,14 @@ pub fn compute_cluster_avoidance(
         };
         let robot_poses = [a, b];
         let sensing = cluster.controller.obstacle_sensing;
-        let seen: &[SeenOutline] = match sensing {
-            ObstacleSensing::GroundTruth => {
-                truth.get_or_insert_with(|| seen_outlines(sensing, &obstacles, &bodies))
-            }
-            ObstacleSensing::Vision => {
-                vision.get_or_insert_with(|| seen_outlines(sensing, &obstacles, &bodies))
-            }
-            ObstacleSensing::Sonar => &[],
+        let seen: Option<&SeenWorld> = match sensing {
+            ObstacleSensing::GroundTruth => Some(truth.get_or_insert_with(|| {
+                SeenWorld::new(seen_outlines(sensing, &obstacles, &bodies))
+            })),
+            ObstacleSensing::Vision => Some(vision.get_or_insert_with(|| {
+                SeenWorld::new(seen_outlines(sensing, &obstacles, &bodies))
+            })),
+            ObstacleSensing::Sonar => None,
         };
         let radii = cluster
             .robots
@@ -341,6 +386,7 @@ pub fn compute_cluster_avoidance(
                 Some((robot_poses[1 - i], radii[1 - i])),
                 sonar,
                 seen,
+                params.detection_radius_m,
                 now_s,
                 &mut state.obstacle_points[i],
             );
@@ -437,4 +483,55 @@ fn drive_commands(
         ));
     }
     (drives, scale)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::math::{NoiseStream, Shape};
+
+    #[test]
+    fn the_index_finds_every_outline_within_the_radius() {
+        let mut stream = NoiseStream::new(5, "index", 0);
+        let outlines: Vec<SeenOutline> = (0..400)
+            .map(|k| SeenOutline {
+                robot: None,
+                outline: PlacedShape {
+                    shape: if k % 2 == 0 {
+                        Shape::Circle {
+                            radius_m: 0.05 + 0.2 * stream.uniform(),
+                        }
+                    } else {
+                        Shape::Box {
+                            half_extents_m: Vector2::new(0.3 * stream.uniform() + 0.01, 0.05),
+                        }
+                    },
+                    position_m: Point2::new(20.0 * stream.uniform(), 20.0 * stream.uniform()),
+                    rotation_rad: 3.0 * stream.uniform(),
+                },
+                gain: None,
+            })
+            .collect();
+        let world = SeenWorld::new(outlines.clone());
+        for _ in 0..200 {
+            let p = Point2::new(20.0 * stream.uniform(), 20.0 * stream.uniform());
+            let radius = 0.2 + 2.0 * stream.uniform();
+            let near: Vec<Point2<f64>> = world
+                .near(p, Some(radius))
+                .iter()
+                .map(|s| s.outline.position_m)
+                .collect();
+            for s in &outlines {
+                let within = (s.outline.nearest_surface_point(p) - p).norm() <= radius;
+                if within {
+                    assert!(
+                        near.contains(&s.outline.position_m),
+                        "missed an outline within {radius} m"
+                    );
+                }
+            }
+            assert!(near.len() < outlines.len(), "the index must prune");
+        }
+        assert_eq!(world.near(Point2::origin(), None).len(), outlines.len());
+    }
 }

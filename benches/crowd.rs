@@ -1,0 +1,69 @@
+//! Wall-clock cost of a crowd: two-robot clusters in two groups that cross a room towards
+//! each other (ground-truth sensing, the avoidance law with a 1 m detection radius), with
+//! every system of the tick: sensors, controller, chassis, Rapier, metrics. One sample is
+//! 0.1 s of simulated time (24 ticks at 240 Hz), after a 1 s warm-up.
+
+use clusterspace::math::ClusterSpacePose;
+use clusterspace::runner::HeadlessSim;
+use clusterspace::scene::{AngularSpec, AvoidanceSpec, ClusterBlueprint, MissionSpec};
+use divan::Bencher;
+
+fn main() {
+    divan::main();
+}
+
+/// Simulated time per sample, s.
+const SAMPLE_S: f64 = 0.1;
+
+/// `clusters` pairs (half from the west moving east, half from the east moving west) in
+/// lanes 1.5 m apart, 2 m between ranks, the two groups 4 m apart at the start.
+fn crowd(clusters: usize) -> HeadlessSim {
+    let mut sim = HeadlessSim::new(240.0);
+    let per_side = clusters / 2;
+    let lanes = (per_side as f64).sqrt().ceil() as usize;
+    for k in 0..clusters {
+        let (side, i) = (k % 2, k / 2);
+        let (lane, rank) = (i % lanes, i / lanes);
+        let direction = if side == 0 { 1.0 } else { -1.0 };
+        let x = -direction * (2.0 + 2.0 * rank as f64);
+        // The groups' lanes are offset by half a lane, so that they meet staggered.
+        let y = 1.5 * lane as f64 + 0.75 * side as f64;
+        let blueprint = ClusterBlueprint {
+            mission: MissionSpec::Velocity {
+                centroid_velocity_m_s: (0.1 * direction, 0.0),
+                d_m: 0.25,
+                theta_c_deg: 0.0,
+                phi1_deg: 0.0,
+                phi2_deg: 0.0,
+            },
+            avoidance: AvoidanceSpec {
+                enabled: true,
+                gain: 0.03,
+                exponent: 2.0,
+                angular: AngularSpec::Normalised { gain: 1.0 },
+                detection_radius_m: Some(1.0),
+                ..Default::default()
+            },
+            ..ClusterBlueprint::placed(
+                &format!("pair{k}"),
+                "omnibot",
+                ClusterSpacePose {
+                    xc: x,
+                    yc: y,
+                    d: 0.25,
+                    ..Default::default()
+                },
+            )
+        };
+        sim.spawn_cluster(&blueprint)
+            .unwrap_or_else(|e| panic!("{e}"));
+    }
+    sim.run_for(1.0);
+    sim
+}
+
+#[divan::bench(args = [10, 50, 500], sample_count = 10)]
+fn a_tenth_of_a_simulated_second(bencher: Bencher, clusters: usize) {
+    let mut sim = crowd(clusters);
+    bencher.bench_local(|| sim.run_for(SAMPLE_S));
+}
