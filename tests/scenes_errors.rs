@@ -139,6 +139,33 @@ fn a_cluster_of_three_robots_is_refused() {
 }
 
 #[test]
+fn a_clusters_robot_with_a_path_of_its_own_is_refused() {
+    let (source, errors) = errors_with(
+        r#"(name: "b", chassis: "omnibot", pose: (x: 2.0, y: 4.0)),"#,
+        r#"(name: "b", chassis: "omnibot", pose: (x: 2.0, y: 4.0), path: (waypoints: [(3.0, 4.0)], speed_m_s: 0.1)),"#,
+    );
+    assert_error(
+        &errors,
+        line_of(&source, r#"["a", "b"]"#),
+        &["clusters[0].robots[1]", "path of its own"],
+    );
+    let (source, errors) = errors_with(
+        r#"(name: "b", chassis: "omnibot", pose: (x: 2.0, y: 4.0)),"#,
+        r#"(name: "b", chassis: "omnibot", pose: (x: 2.0, y: 4.0)),
+        (name: "c", chassis: "omnibot", pose: (x: 8.0, y: 8.0), path: (waypoints: [(30.0, 4.0)], speed_m_s: 0.0)),"#,
+    );
+    assert_error(
+        &errors,
+        line_of(&source, "30.0"),
+        &["robots[2].path", "not inside the world"],
+    );
+    assert!(
+        errors.to_string().contains("robots[2].path.speed_m_s"),
+        "{errors}"
+    );
+}
+
+#[test]
 fn a_robot_in_two_clusters_is_refused() {
     let second = r#"    )],
 )"#;

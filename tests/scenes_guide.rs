@@ -1,12 +1,14 @@
 //! Tests that every `ron` code block of the scene authoring guide (scenes/README.md) is
 //! what the parser accepts: a whole scene parses and passes every check, and a block for
-//! one field (fenced as ```` ```ron mission ````, `avoidance`, `sensing` or `tracker`)
+//! one field (fenced as ```` ```ron mission ````, `avoidance`, `sensing`, `tracker` or
+//! `robots`)
 //! passes every check in place of that field of the guide's first, complete example (of
 //! its first cluster, for a cluster's fields).
 #![cfg(feature = "sim")]
 
 use clusterspace::scene::{
-    AvoidanceSpec, MissionSpec, SceneFile, SensingSpec, VisionSpec, parse_scene, scene_to_ron,
+    AvoidanceSpec, MissionSpec, RobotSpec, SceneFile, SensingSpec, VisionSpec, parse_scene,
+    scene_to_ron,
 };
 use serde::de::DeserializeOwned;
 
@@ -70,13 +72,14 @@ fn every_ron_block_of_the_guide_is_accepted() {
             }
             "sensing" => file.clusters[0].sensing = field_value::<SensingSpec>(tag, block, *line),
             "tracker" => file.tracker = field_value::<VisionSpec>(tag, block, *line),
+            "robots" => file.robots = field_value::<Vec<RobotSpec>>(tag, block, *line),
             other => panic!("scenes/README.md:{line}: no check for a `ron {other}` block"),
         }
         parse_scene(&scene_to_ron(&file), &format!("scenes/README.md:{line}"))
             .unwrap_or_else(|e| panic!("the {tag} block in the example: {e}"));
         kinds.push(tag.clone());
     }
-    for kind in ["mission", "avoidance", "sensing", "tracker"] {
+    for kind in ["mission", "avoidance", "sensing", "tracker", "robots"] {
         assert!(kinds.iter().any(|k| k == kind), "no {kind} block checked");
     }
 }

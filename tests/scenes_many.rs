@@ -150,3 +150,69 @@ fn a_parked_robot_is_an_obstacle_to_every_cluster() {
     );
     assert_eq!(blind.collisions_by_kind.robot_obstacle, 0);
 }
+
+#[test]
+fn a_robot_on_its_own_path_is_a_moving_obstacle_the_cluster_avoids() {
+    // A pair drives east along y = 2; a robot shuttles north and south across its path
+    // at x = 2.5, reaching its line as the pair does.
+    let source = r#"Scene(
+    name: "crossing_traffic",
+    duration_s: 60.0,
+    world: (min: (0.0, 0.0), max: (6.0, 4.0)),
+    robots: [
+        (name: "a1", chassis: "omnibot", pose: (x: 0.5, y: 2.25)),
+        (name: "a2", chassis: "omnibot", pose: (x: 0.5, y: 1.75)),
+        (
+            name: "shuttle",
+            chassis: "omnibot",
+            pose: (x: 2.5, y: 0.4, heading_deg: 90.0),
+            path: (waypoints: [(2.5, 3.6), (2.5, 0.4)], speed_m_s: 0.1),
+        ),
+    ],
+    clusters: [(
+        robots: ["a1", "a2"],
+        mission: Velocity(centroid_velocity_m_s: (0.1, 0.0), d_m: 0.25),
+        controller: (rate_hz: 4.0, gains: (d: 0.5, theta_c: 0.3, phi1: 0.5, phi2: 0.5)),
+        avoidance: (enabled: true, gain: 0.03, exponent: 2.0, detection_radius_m: 1.0),
+    )],
+)"#;
+    let scene = parse_scene(source, "crossing_traffic.ron").unwrap_or_else(|e| panic!("{e}"));
+    let shuttle = scene
+        .robots
+        .iter()
+        .position(|r| r.name == "shuttle")
+        .unwrap();
+    let mut sim = clusterspace::runner::HeadlessSim::from_scene(&scene);
+    let entity = sim.scene_entities().unwrap().robots[shuttle];
+    let mut ys = Vec::new();
+    for _ in 0..600 {
+        sim.run_for(0.1);
+        ys.push(
+            sim.world()
+                .get::<bevy::prelude::Transform>(entity)
+                .unwrap()
+                .translation
+                .y,
+        );
+    }
+    let (lowest, highest) = ys
+        .iter()
+        .fold((f32::MAX, f32::MIN), |(a, b), &y| (a.min(y), b.max(y)));
+    assert!(
+        highest > 3.4 && lowest < 0.6 && ys.last().unwrap() < &3.4,
+        "the shuttle went up and back: {lowest}..{highest}"
+    );
+    let report = sim.report("crossing_traffic");
+    assert_eq!(report.collisions, 0, "{:?}", report.collisions_by_kind);
+    assert!(
+        report.cluster.final_centroid[0] > 4.5,
+        "{:?}",
+        report.cluster
+    );
+    let blind = run(&without_avoidance(scene)).report;
+    assert!(
+        blind.collisions_by_kind.between_clusters > 0,
+        "{:?}",
+        blind.collisions_by_kind
+    );
+}

@@ -174,6 +174,22 @@ pub struct Cluster {
 #[reflect(Component)]
 pub struct ClusterMember(pub Entity);
 
+/// A path a robot in no cluster drives on its own, at its own speed (a moving obstacle for
+/// the clusters): [`drive_robot_paths`] steers it, from its true pose, to each point in
+/// turn.
+#[derive(Component, Debug, Clone, PartialEq, Reflect)]
+#[reflect(Component)]
+pub struct RobotPath {
+    /// The points it drives to in turn, (x, y), m.
+    pub waypoints: Vec<[f64; 2]>,
+    /// Its speed, m/s.
+    pub speed_m_s: f64,
+    /// Whether it starts again from the first point after the last (else it stops).
+    pub looped: bool,
+    /// The point it drives to now.
+    pub next: usize,
+}
+
 /// A robot's measured pose.
 #[derive(Debug, Clone, Copy, PartialEq, Reflect)]
 #[reflect(opaque, Clone, Debug, PartialEq)]

@@ -4,8 +4,9 @@ use bevy::prelude::*;
 
 use super::{
     Cluster, ClusterControlState, ClusterEstimate, ClusterMember, CustomControlLaw, Obstacle,
-    PilotInput, PilotSettings, PoseSensing, apply_proportional_law, command_cluster_robots,
-    compute_cluster_avoidance, estimate_clusters, update_cluster_references,
+    PilotInput, PilotSettings, PoseSensing, RobotPath, apply_proportional_law,
+    command_cluster_robots, compute_cluster_avoidance, drive_robot_paths, estimate_clusters,
+    update_cluster_references,
 };
 use crate::sim::{TickSystems, tick_schedule};
 
@@ -40,6 +41,7 @@ impl Plugin for ControlPlugin {
             .register_type::<ClusterControlState>()
             .register_type::<CustomControlLaw>()
             .register_type::<ClusterMember>()
+            .register_type::<RobotPath>()
             .configure_sets(
                 schedule,
                 (
@@ -58,7 +60,7 @@ impl Plugin for ControlPlugin {
                     update_cluster_references.in_set(ControlSystems::Reference),
                     apply_proportional_law.in_set(ControlSystems::Law),
                     compute_cluster_avoidance.in_set(ControlSystems::Avoidance),
-                    command_cluster_robots.in_set(ControlSystems::Command),
+                    (command_cluster_robots, drive_robot_paths).in_set(ControlSystems::Command),
                 ),
             );
     }

@@ -111,6 +111,15 @@ impl ClusterBlueprint {
             );
         }
         let robots = check::check_robot_list(&mut c, &self.robots, None, &[]);
+        for (i, robot) in self.robots.iter().enumerate() {
+            if robot.path.is_some() {
+                c.fail(
+                    &root.field("robots").index(i).field("path"),
+                    "a cluster's robot has a path of its own",
+                    "a cluster's robots follow the cluster; leave `path` out",
+                );
+            }
+        }
         let sensing = check::check_sensing(&mut c, &root.field("sensing"), &self.sensing);
         let controller = check::check_controller(
             &mut c,

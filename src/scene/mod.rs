@@ -32,7 +32,9 @@ use std::fmt;
 use std::path::Path;
 
 use crate::chassis::{ChassisModel, Floor};
-use crate::control::{ClusterControllerConfig, ClusterReference, ObstacleSensing, PoseSensing};
+use crate::control::{
+    ClusterControllerConfig, ClusterReference, ObstacleSensing, PoseSensing, RobotPath,
+};
 use crate::math::PlacedShape;
 use crate::sensors::{Compass, GpsCommonError, GpsReceiver, OverheadTracker, SonarRing};
 
@@ -104,6 +106,8 @@ pub struct SceneRobot {
     pub position_m: (f64, f64),
     /// Starting heading, rad.
     pub heading_rad: f64,
+    /// The path it drives on its own, if it has one (robots in no cluster).
+    pub path: Option<RobotPath>,
 }
 
 /// An obstacle of a checked scene.

@@ -250,6 +250,26 @@ pub struct RobotSpec {
     pub overrides: ChassisOverrides,
     /// Starting pose.
     pub pose: PoseSpec,
+    /// A path it drives on its own, as a moving obstacle (robots in no cluster only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub path: Option<RobotPathSpec>,
+}
+
+/// A path a robot in no cluster drives on its own: a moving obstacle for the clusters.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename = "Path", deny_unknown_fields)]
+pub struct RobotPathSpec {
+    /// The points it drives to in turn, (x, y), m.
+    pub waypoints: Vec<(f64, f64)>,
+    /// Its speed, m/s.
+    pub speed_m_s: f64,
+    /// Whether it starts again from the first point after the last (else it stops there).
+    #[serde(default = "default_true")]
+    pub looped: bool,
+}
+
+fn default_true() -> bool {
+    true
 }
 
 impl Default for RobotSpec {
@@ -272,6 +292,7 @@ impl RobotSpec {
                 y: position_m.1,
                 heading_deg,
             },
+            path: None,
         }
     }
 }

@@ -72,6 +72,9 @@ fn spawn_robot(
             entity.insert((gps, compass));
         }
     }
+    if let Some(path) = &robot.path {
+        entity.insert(path.clone());
+    }
     if tracked || sensing.is_some_and(|s| s.robots == PoseSensing::Vision) {
         entity.insert(VisionTarget::Robot);
     }

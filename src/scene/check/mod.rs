@@ -212,6 +212,15 @@ pub(crate) fn check_scene(file: SceneFile, origin: &str) -> Result<Scene, SpecEr
         let Some(indices) = indices else {
             continue;
         };
+        for (j, &i) in indices.iter().enumerate() {
+            if robots[i].path.is_some() {
+                c.fail(
+                    &path.field("robots").index(j),
+                    format!("robot {:?} has a path of its own", robots[i].name),
+                    "a cluster's robots follow the cluster; give paths to robots in no cluster",
+                );
+            }
+        }
         taken.extend(indices);
         let reference = cluster::check_mission(
             &mut c,

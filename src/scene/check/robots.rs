@@ -6,8 +6,10 @@ use super::obstacles::{PlacedCollider, overlap, pose};
 use super::world::inside_world;
 use super::{Checker, root};
 use crate::chassis::{ChassisModel, PRESET_NAMES, preset};
+use crate::control::RobotPath;
+use crate::scene::FieldPath;
 use crate::scene::SceneRobot;
-use crate::scene::schema::{ChassisOverrides, RobotSpec, SceneFile, WorldSpec};
+use crate::scene::schema::{ChassisOverrides, RobotPathSpec, RobotSpec, SceneFile, WorldSpec};
 
 fn apply_overrides(model: &mut ChassisModel, o: &ChassisOverrides) {
     if let Some(v) = o.mass_kg {
@@ -44,6 +46,43 @@ fn apply_overrides(model: &mut ChassisModel, o: &ChassisOverrides) {
     }
     if let Some(v) = o.body_friction {
         model.body_friction = v;
+    }
+}
+
+/// Checks a robot's own path at `path`: some points, finite and (with a `world`) inside it
+/// by the robot's `radius`, and a speed above zero.
+fn check_path(
+    c: &mut Checker,
+    path: &FieldPath,
+    spec: &RobotPathSpec,
+    world: Option<&WorldSpec>,
+    radius: f64,
+) -> RobotPath {
+    if spec.waypoints.is_empty() {
+        c.fail(
+            &path.field("waypoints"),
+            "a path with no points",
+            "give at least one point (x, y), m",
+        );
+    }
+    for (k, &(x, y)) in spec.waypoints.iter().enumerate() {
+        let ok = x.is_finite()
+            && y.is_finite()
+            && world.is_none_or(|w| inside_world(w, Point2::new(x, y), radius));
+        if !ok {
+            c.fail(
+                &path.field("waypoints").index(k),
+                format!("the point ({x}, {y}) is not inside the world"),
+                "keep the robot's whole body inside the world at every point",
+            );
+        }
+    }
+    c.positive(&path.field("speed_m_s"), spec.speed_m_s, false);
+    RobotPath {
+        waypoints: spec.waypoints.iter().map(|&(x, y)| [x, y]).collect(),
+        speed_m_s: spec.speed_m_s,
+        looped: spec.looped,
+        next: 0,
     }
 }
 
@@ -153,11 +192,16 @@ pub(crate) fn check_robot_list(
                 );
             }
         }
+        let path = spec
+            .path
+            .as_ref()
+            .map(|p| check_path(c, &path.field("path"), p, world, radius));
         robots.push(SceneRobot {
             name: spec.name.clone(),
             model,
             position_m: (x, y),
             heading_rad: heading,
+            path,
         });
     }
     robots
