@@ -4,6 +4,8 @@
 //! clusterspace run [SCENE] [--seed N] [--duration S] [--report FILE.json] [--csv DIR]
 //!                  [--plots DIR] [--check]
 //! clusterspace check SCENE
+//! clusterspace generate field [--seed N] [--posts N] [--boxes N] [--width W] [--height H]
+//!                             [--min-gap M] [--keep-out R] [--out FILE.ron]
 //! clusterspace view [SCENE] [--edit] [--screenshot FILE.png --frames N]   (feature `render`)
 //! ```
 //! With no scene, `run` and `view` play the embedded default: the paper's omniwheel run
@@ -42,6 +44,43 @@ enum Command {
     },
     /// Open a scene in a window (needs a build with `--features render` and a display).
     View(ViewArgs),
+    /// Write a new scene.
+    #[command(subcommand)]
+    Generate(Generate),
+}
+
+#[derive(Subcommand)]
+enum Generate {
+    /// A random field of posts and boxes that an omnibot pair drives through.
+    Field(FieldArgs),
+}
+
+#[derive(clap::Args)]
+struct FieldArgs {
+    /// Seed of the layout.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Posts to place.
+    #[arg(long, default_value_t = 12)]
+    posts: usize,
+    /// Boxes to place.
+    #[arg(long, default_value_t = 4)]
+    boxes: usize,
+    /// Room width (x), m.
+    #[arg(long, default_value_t = 10.0)]
+    width: f64,
+    /// Room height (y), m.
+    #[arg(long, default_value_t = 6.0)]
+    height: f64,
+    /// Smallest free distance between two obstacles' bounding circles, m.
+    #[arg(long, default_value_t = 0.8)]
+    min_gap: f64,
+    /// Radius of the zone round the cluster's start kept clear, m.
+    #[arg(long, default_value_t = 1.5)]
+    keep_out: f64,
+    /// Where to write the scene (default: standard output).
+    #[arg(long, value_name = "FILE.ron")]
+    out: Option<PathBuf>,
 }
 
 #[derive(clap::Args, Default)]
@@ -57,6 +96,48 @@ struct ViewArgs {
     /// Open in editing mode (the run paused at its start; `M` toggles it).
     #[arg(long)]
     edit: bool,
+}
+
+/// `generate field`: writes a checked scene with a random obstacle field.
+fn generate_field(args: FieldArgs) -> ExitCode {
+    let defaults = clusterspace::scene::FieldParams::default();
+    let params = clusterspace::scene::FieldParams {
+        seed: args.seed,
+        size_m: (args.width, args.height),
+        posts: args.posts,
+        boxes: args.boxes,
+        min_gap_m: args.min_gap,
+        keep_out_m: args.keep_out,
+        ..defaults
+    };
+    let file = match clusterspace::scene::obstacle_field(&params) {
+        Ok(file) => file,
+        Err(message) => {
+            eprintln!("error: generate field: {message}");
+            return ExitCode::from(2);
+        }
+    };
+    let text = clusterspace::scene::scene_to_ron(&file);
+    if let Err(errors) = parse_scene(&text, "<generated>") {
+        eprintln!("error: the generated scene does not check (a bug):\n{errors}");
+        return ExitCode::from(2);
+    }
+    match args.out {
+        Some(path) => match std::fs::write(&path, &text) {
+            Ok(()) => {
+                println!("wrote {}", path.display());
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("error: cannot write {}: {e}", path.display());
+                ExitCode::from(2)
+            }
+        },
+        None => {
+            print!("{text}");
+            ExitCode::SUCCESS
+        }
+    }
 }
 
 /// Whether a display server is reachable for a window.
@@ -245,6 +326,7 @@ fn main() -> ExitCode {
         None => default_command(),
         Some(Command::Run(args)) => run(args),
         Some(Command::View(args)) => view(args),
+        Some(Command::Generate(Generate::Field(args))) => generate_field(args),
         Some(Command::Check { scene }) => match load(Some(&scene)) {
             Ok(scene) => {
                 println!(
