@@ -78,7 +78,7 @@ pub fn obstacle_field(params: &FieldParams) -> Result<SceneFile, String> {
         ("box sides", params.box_side_m),
     ] {
         positive(name, lo)?;
-        if !(hi >= lo) {
+        if hi.is_nan() || hi < lo {
             return Err(format!(
                 "{name}: the largest, {hi}, is below the smallest, {lo}"
             ));
