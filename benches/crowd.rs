@@ -5,7 +5,7 @@
 
 use clusterspace::math::ClusterSpacePose;
 use clusterspace::runner::HeadlessSim;
-use clusterspace::scene::{AngularSpec, AvoidanceSpec, ClusterBlueprint, MissionSpec};
+use clusterspace::scene::{AvoidanceSpec, ClusterBlueprint, MissionSpec};
 use divan::Bencher;
 
 fn main() {
@@ -31,19 +31,14 @@ fn crowd(clusters: usize) -> HeadlessSim {
         let blueprint = ClusterBlueprint {
             mission: MissionSpec::Velocity {
                 centroid_velocity_m_s: (0.1 * direction, 0.0),
-                d_m: 0.25,
+                d_m: Some(0.25),
                 theta_c_deg: 0.0,
                 phi1_deg: 0.0,
                 phi2_deg: 0.0,
+                scale: None,
+                phi_deg: None,
             },
-            avoidance: AvoidanceSpec {
-                enabled: true,
-                gain: 0.03,
-                exponent: 2.0,
-                angular: AngularSpec::Normalised { gain: 1.0 },
-                detection_radius_m: Some(1.0),
-                ..Default::default()
-            },
+            avoidance: AvoidanceSpec::normalised_r2(0.03, 1.0),
             ..ClusterBlueprint::placed(
                 &format!("pair{k}"),
                 "omnibot",

@@ -2,9 +2,9 @@
 //! and the avoidance law for 2 robots seeing 10, 100 and 1,000 obstacle points each.
 
 use clusterspace::math::{
-    AngularLaw, AvoidanceParams, ClusterController, ClusterSpacePose, ClusterSpaceVelocity,
-    ObstaclePoint, ProportionalGains, RateLimits, RobotObstacles, RobotSpacePose,
-    cluster_repulsion, forward_jacobian, forward_kinematics, inverse_jacobian, inverse_kinematics,
+    AngularLaw, AvoidanceParams, ClusterController, ClusterKind, ClusterSpacePose, ClusterVector,
+    ObstaclePoint, RigidFormation, RobotObstacles, RobotSpacePose, cluster_repulsion,
+    forward_jacobian, forward_kinematics, inverse_jacobian, inverse_kinematics,
 };
 use divan::{Bencher, black_box};
 use nalgebra::Point2;
@@ -51,19 +51,20 @@ fn forward_jacobian_matrix(bencher: Bencher) {
 
 #[divan::bench]
 fn proportional_control_law(bencher: Bencher) {
-    let controller = ClusterController {
-        gains: ProportionalGains::uniform(0.5),
-        limits: RateLimits::none(),
-    };
-    let measured = cluster();
-    let desired = ClusterSpacePose {
-        xc: 2.0,
-        ..measured
-    };
-    let rate = ClusterSpaceVelocity::default();
+    let kind = ClusterKind::Pair;
+    let controller = ClusterController::uniform(&kind, 0.5);
+    let measured = ClusterVector::from(cluster());
+    let mut desired = measured.clone();
+    desired[0] = 2.0;
+    let rate = ClusterVector::zeros(6);
     bencher.bench(|| {
         controller
-            .command(black_box(&desired), black_box(&rate), black_box(&measured))
+            .command(
+                &kind,
+                black_box(&desired),
+                black_box(&rate),
+                black_box(&measured),
+            )
             .unwrap()
     });
 }
@@ -105,4 +106,47 @@ fn avoidance_law_two_robots(bencher: Bencher, points_per_robot: usize) {
         )
         .unwrap()
     });
+}
+
+/// The cluster kinds the generic path serves, with robots placed by their kinematics:
+/// the paper's pair, a triangle, and a five-robot rigid formation.
+fn kinds() -> [(&'static str, ClusterKind, ClusterVector); 3] {
+    use std::f64::consts::FRAC_PI_3;
+    let five = RigidFormation::new(&[
+        [0.0, 0.7],
+        [0.4, 0.35],
+        [-0.4, 0.35],
+        [0.8, 0.0],
+        [-0.8, 0.0],
+    ])
+    .unwrap();
+    [
+        ("pair", ClusterKind::Pair, ClusterVector::from(cluster())),
+        (
+            "triangle",
+            ClusterKind::Triangle,
+            ClusterVector(vec![1.0, 2.0, 0.3, 0.0, 0.0, 0.0, 0.8, 0.9, FRAC_PI_3]),
+        ),
+        (
+            "rigid5",
+            ClusterKind::Rigid(five),
+            ClusterVector(vec![1.0, 2.0, 0.3, 0.0, 0.0, 0.0, 0.0, 0.0, 1.2]),
+        ),
+    ]
+}
+
+/// Every kind's forward Jacobian at its robots (for the triangle, the analytic 9x9; for
+/// the formation, the least-squares fit's derivative).
+#[divan::bench(args = ["pair", "triangle", "rigid5"])]
+fn kind_forward_jacobian(bencher: Bencher, name: &str) {
+    let (_, kind, c) = kinds().into_iter().find(|k| k.0 == name).unwrap();
+    let robots = kind.inverse_kinematics(&c).unwrap();
+    bencher.bench(|| kind.forward_jacobian(black_box(&robots)).unwrap());
+}
+
+/// Every kind's inverse Jacobian (the triangle's by inverting its forward Jacobian).
+#[divan::bench(args = ["pair", "triangle", "rigid5"])]
+fn kind_inverse_jacobian(bencher: Bencher, name: &str) {
+    let (_, kind, c) = kinds().into_iter().find(|k| k.0 == name).unwrap();
+    bencher.bench(|| kind.inverse_jacobian(black_box(&c)).unwrap());
 }

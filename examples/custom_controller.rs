@@ -19,7 +19,7 @@ use clusterspace::ClusterSpacePlugins;
 use clusterspace::control::{
     Cluster, ClusterControlState, ClusterEstimate, ControlSystems, CustomControlLaw,
 };
-use clusterspace::math::{ClusterSpacePose, ClusterSpaceVelocity};
+use clusterspace::math::{ClusterSpacePose, ClusterVector};
 use clusterspace::scene::{ClusterBlueprint, MissionSpec, SpawnClusterExt};
 
 const RATE_HZ: f64 = 240.0;
@@ -53,10 +53,12 @@ fn pair(name: &str, yc: f64) -> ClusterBlueprint {
     );
     blueprint.mission = MissionSpec::Velocity {
         centroid_velocity_m_s: (0.0, 0.0),
-        d_m: 0.4,
+        d_m: Some(0.4),
         theta_c_deg: 0.0,
         phi1_deg: 0.0,
         phi2_deg: 0.0,
+        scale: None,
+        phi_deg: None,
     };
     blueprint.controller.gains.d = 0.2;
     blueprint
@@ -81,18 +83,19 @@ fn scheduled_law(
     >,
 ) {
     for (cluster, estimate, mut state) in &mut clusters {
-        let (true, Some(measured)) = (state.due, estimate.pose) else {
+        let (true, Some(measured)) = (state.due, &estimate.pose) else {
             continue;
         };
-        let error = state.desired.difference(&measured);
-        let g = &cluster.controller.law.gains;
-        let kp = [g.xc, g.yc, g.d, g.theta_c, g.phi1, g.phi2];
-        let rate = state.desired_rate.to_vector();
-        let command = nalgebra::Vector6::from_fn(|i, _| {
-            let schedule = 1.0 + (error[i].abs() / ERROR_FOR_DOUBLE_GAIN).min(3.0);
-            rate[i] + kp[i] * schedule * error[i]
-        });
-        state.proportional = ClusterSpaceVelocity::from_vector(&command);
+        let state = &mut *state;
+        let error = cluster.kind.difference(&state.desired, measured);
+        let kp = &cluster.controller.law.gains_per_s;
+        let command = (0..error.0.len())
+            .map(|i| {
+                let schedule = 1.0 + (error[i].abs() / ERROR_FOR_DOUBLE_GAIN).min(3.0);
+                state.desired_rate[i] + kp[i] * schedule * error[i]
+            })
+            .collect();
+        state.proportional = ClusterVector(command);
     }
 }
 
@@ -104,7 +107,11 @@ fn print_separations(time: Res<Time>, clusters: Query<(&Name, &ClusterEstimate)>
     }
     let line: Vec<String> = clusters
         .iter()
-        .filter_map(|(name, e)| e.pose.map(|c| format!("{name}: {:.3} m", 2.0 * c.d)))
+        .filter_map(|(name, e)| {
+            e.pose
+                .as_ref()
+                .map(|c| format!("{name}: {:.3} m", 2.0 * c[2]))
+        })
         .collect();
     if line.is_empty() {
         return;

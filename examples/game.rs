@@ -21,9 +21,7 @@ use clusterspace::ClusterSpacePlugins;
 use clusterspace::chassis::Chassis;
 use clusterspace::control::{Cluster, Obstacle, PilotInput};
 use clusterspace::math::{ClusterSpacePose, ClusterSpaceVelocity, Shape};
-use clusterspace::scene::{
-    AngularSpec, AvoidanceSpec, ClusterBlueprint, ObstacleSpec, SpawnClusterExt,
-};
+use clusterspace::scene::{AvoidanceSpec, ClusterBlueprint, ObstacleSpec, SpawnClusterExt};
 use clusterspace::sim::heading_rad;
 
 /// The game's physics rate, Hz (the game's choice; the plugins keep it).
@@ -122,14 +120,7 @@ fn build_course(mut commands: Commands) {
             .unwrap_or_else(|e| panic!("{e}"));
     }
     let player = ClusterBlueprint {
-        avoidance: AvoidanceSpec {
-            enabled: true,
-            gain: 0.03,
-            exponent: 2.0,
-            angular: AngularSpec::Normalised { gain: 1.0 },
-            detection_radius_m: Some(0.8),
-            ..Default::default()
-        },
+        avoidance: AvoidanceSpec::normalised_r2(0.03, 0.8),
         ..ClusterBlueprint::placed(
             "player",
             "omnibot",
@@ -168,7 +159,7 @@ fn drive_from_keyboard(keys: Res<ButtonInput<KeyCode>>, mut pilots: Query<&mut P
         ..Default::default()
     };
     for mut pilot in &mut pilots {
-        pilot.0 = rates;
+        pilot.0 = rates.into();
     }
 }
 
@@ -204,13 +195,12 @@ fn draw_robots(
         gizmos.line_2d(p, p + heading * reach * 1.4, Color::WHITE);
     }
     for cluster in &clusters {
-        if let Ok([a, b]) = transforms.get_many(cluster.robots) {
-            gizmos.line_2d(
-                a.translation.truncate(),
-                b.translation.truncate(),
-                Color::srgb(0.7, 0.7, 0.7),
-            );
-        }
+        let points = cluster
+            .robots
+            .iter()
+            .filter_map(|r| transforms.get(*r).ok())
+            .map(|t| t.translation.truncate());
+        gizmos.linestrip_2d(points, Color::srgb(0.7, 0.7, 0.7));
     }
 }
 

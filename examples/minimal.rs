@@ -14,7 +14,7 @@ use clusterspace::ClusterSpacePlugins;
 use clusterspace::control::ClusterEstimate;
 use clusterspace::math::ClusterSpacePose;
 use clusterspace::scene::{
-    AngularSpec, AvoidanceSpec, ClusterBlueprint, MissionSpec, ObstacleSpec, SpawnClusterExt,
+    AvoidanceSpec, ClusterBlueprint, MissionSpec, ObstacleSpec, SpawnClusterExt,
 };
 
 /// The physics rate, Hz: one app update is one tick of 1/240 s.
@@ -45,19 +45,14 @@ fn build_the_world(mut commands: Commands) {
     let pair = ClusterBlueprint {
         mission: MissionSpec::Velocity {
             centroid_velocity_m_s: (0.1, 0.0),
-            d_m: 0.2,
+            d_m: Some(0.2),
             theta_c_deg: 0.0,
             phi1_deg: 0.0,
             phi2_deg: 0.0,
+            scale: None,
+            phi_deg: None,
         },
-        avoidance: AvoidanceSpec {
-            enabled: true,
-            gain: 0.005,
-            exponent: 2.0,
-            angular: AngularSpec::Normalised { gain: 1.0 },
-            detection_radius_m: Some(0.6),
-            ..Default::default()
-        },
+        avoidance: AvoidanceSpec::normalised_r2(0.005, 0.6),
         ..ClusterBlueprint::placed(
             "pair",
             "omnibot",
@@ -80,7 +75,7 @@ fn print_the_cluster(time: Res<Time>, clusters: Query<(&Name, &ClusterEstimate)>
         return;
     }
     for (name, estimate) in &clusters {
-        if let Some(c) = estimate.pose {
+        if let Some(c) = estimate.pose.as_ref().and_then(|c| c.pair_pose()) {
             println!(
                 "t = {:4.1} s  {name}: centroid ({:.3}, {:.3}) m  theta_c = {:6.2} deg  d = {:.4} m",
                 time.elapsed_secs_f64(),

@@ -329,12 +329,19 @@ fn main() -> ExitCode {
         Some(Command::Generate(Generate::Field(args))) => generate_field(args),
         Some(Command::Check { scene }) => match load(Some(&scene)) {
             Ok(scene) => {
+                let mut kinds: Vec<&str> = scene.clusters.iter().map(|c| c.kind.name()).collect();
+                kinds.sort_unstable();
+                kinds.dedup();
+                let count = |n: usize, one: &str, many: &str| {
+                    format!("{n} {}", if n == 1 { one } else { many })
+                };
                 println!(
-                    "{}: ok ({} clusters, {} robots, {} obstacles, {:.0} s)",
+                    "{}: ok ({} ({}), {}, {}, {:.0} s)",
                     scene.origin,
-                    scene.clusters.len(),
-                    scene.robots.len(),
-                    scene.obstacles.len(),
+                    count(scene.clusters.len(), "cluster", "clusters"),
+                    kinds.join(", "),
+                    count(scene.robots.len(), "robot", "robots"),
+                    count(scene.obstacles.len(), "obstacle", "obstacles"),
                     scene.file.duration_s
                 );
                 ExitCode::SUCCESS

@@ -44,13 +44,7 @@ use crate::sim::{RapierSetup, SimulationPlugin};
 ///         .unwrap();
 ///     // Two omnibots 0.5 m apart about the origin, driving +x at 0.1 m/s, avoiding.
 ///     let pair = ClusterBlueprint {
-///         mission: MissionSpec::Velocity {
-///             centroid_velocity_m_s: (0.1, 0.0),
-///             d_m: 0.25,
-///             theta_c_deg: 0.0,
-///             phi1_deg: 0.0,
-///             phi2_deg: 0.0,
-///         },
+///         mission: MissionSpec::pair_velocity((0.1, 0.0), 0.25),
 ///         avoidance: AvoidanceSpec {
 ///             enabled: true,
 ///             gain: 0.01,

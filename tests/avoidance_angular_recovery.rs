@@ -50,12 +50,11 @@ fn one_post_run(angular: &str) -> RunOutcome {
 /// Whether both robots' centres are farther than the detection radius from the post's
 /// surface at this sample, past it.
 fn post_left_behind(row: &clusterspace::metrics::SeriesRow) -> bool {
-    let r = &row.true_robots;
     let surface = |x: f64, y: f64| (x - POST.0).hypot(y - POST.1) - 0.05;
-    r.x1 > POST.0
-        && r.x2 > POST.0
-        && surface(r.x1, r.y1) > DETECTION_RADIUS_M
-        && surface(r.x2, r.y2) > DETECTION_RADIUS_M
+    row.true_robots.iter().all(|r| {
+        let p = r.position_m;
+        p.x > POST.0 && surface(p.x, p.y) > DETECTION_RADIUS_M
+    })
 }
 
 #[test]
@@ -71,7 +70,7 @@ fn the_normalised_term_turns_past_one_post_and_recovers_once_it_is_out_of_range(
         .first_rows()
         .iter()
         .filter(|r| post_left_behind(r))
-        .map(|r| (r.true_cluster.theta_c - r.desired.theta_c).to_degrees())
+        .map(|r| (r.true_cluster[3] - r.desired[3]).to_degrees())
         .collect();
     assert!(after.len() > 300, "the run must go on past the post");
     let worst = after.iter().fold(0.0f64, |m, e| m.max(e.abs()));

@@ -65,19 +65,16 @@ fn worked_example_pins_the_sign_for_r_1_and_r_2_under_both_angular_laws() {
             out.theta_c_rate_rad_s > 0.0,
             "{law:?}: the blocked robot 1 must swing back: theta_c grows (clockwise)"
         );
-        let c_dot = out.to_cluster_velocity();
+        let c_dot = out.to_cluster_vector(&clusterspace::math::ClusterKind::Pair);
         assert_eq!(
-            (c_dot.xc_dot, c_dot.yc_dot, c_dot.theta_c_dot),
+            (c_dot[0], c_dot[1], c_dot[3]),
             (
                 out.translation_m_s.x,
                 out.translation_m_s.y,
                 out.theta_c_rate_rad_s
             )
         );
-        assert_eq!(
-            (c_dot.d_dot, c_dot.phi1_dot, c_dot.phi2_dot),
-            (0.0, 0.0, 0.0)
-        );
+        assert_eq!((c_dot[2], c_dot[4], c_dot[5]), (0.0, 0.0, 0.0));
     }
 }
 

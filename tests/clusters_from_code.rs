@@ -16,10 +16,12 @@ fn pair(name: &str, x: f64, y: f64, speed_m_s: f64) -> ClusterBlueprint {
     ClusterBlueprint {
         mission: MissionSpec::Velocity {
             centroid_velocity_m_s: (speed_m_s, 0.0),
-            d_m: 0.3,
+            d_m: Some(0.3),
             theta_c_deg: 0.0,
             phi1_deg: 0.0,
             phi2_deg: 0.0,
+            scale: None,
+            phi_deg: None,
         },
         ..ClusterBlueprint::placed(
             name,
@@ -100,14 +102,22 @@ fn two_clusters_spawned_from_code_are_both_in_the_report() {
         (south.final_centroid[0] - 0.5).abs() < 0.1 && (south.final_centroid[1] + 2.0).abs() < 0.05,
         "{south:?}"
     );
-    assert!(north.max_abs_separation_error_m < 0.02 && south.max_abs_separation_error_m < 0.02);
+    assert!(
+        north.max_abs_separation_error_m < Some(0.02)
+            && south.max_abs_separation_error_m < Some(0.02)
+    );
     // Their state is readable as components.
     for cluster in [a.cluster, b.cluster] {
         let estimate = sim.world().get::<ClusterEstimate>(cluster).unwrap();
-        assert!(estimate.pose.is_some_and(|c| (c.d - 0.3).abs() < 0.01));
+        assert!(
+            estimate
+                .pose
+                .as_ref()
+                .is_some_and(|c| (c[2] - 0.3).abs() < 0.01)
+        );
         let state = sim.world().get::<ClusterControlState>(cluster).unwrap();
         assert!(state.updates >= 19, "{} controller updates", state.updates);
-        assert!(state.command.xc_dot > 0.0);
+        assert!(state.command[0] > 0.0);
     }
     // And in the time series, one per cluster.
     let series = sim.series();
@@ -168,7 +178,8 @@ fn drive_from_stick(stick: Res<Stick>, mut pilots: Query<&mut PilotInput, With<C
         pilot.0 = ClusterSpaceVelocity {
             yc_dot: 0.1 * stick.0,
             ..Default::default()
-        };
+        }
+        .into();
     }
 }
 
@@ -187,8 +198,9 @@ fn an_apps_own_input_system_pilots_a_cluster() {
             .get::<ClusterEstimate>(entities.cluster)
             .unwrap()
             .pose
+            .as_ref()
             .unwrap()
-            .yc
+            .yc()
     };
     assert!(
         yc(&sim).abs() < 0.01,

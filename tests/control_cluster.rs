@@ -13,9 +13,9 @@ use clusterspace::control::{
     Obstacle, ObstacleSensing, PoseSensing,
 };
 use clusterspace::math::{
-    AngularLaw, AvoidanceParams, ClusterController, ClusterSpacePose, ClusterSpaceVelocity,
-    Mission, PlacedShape, ProportionalGains, RateLimits, RobotSpacePose, Shape, Waypoint,
-    angle_difference, forward_kinematics, inverse_kinematics,
+    AngularLaw, AvoidanceParams, ClusterController, ClusterKind, ClusterSpacePose,
+    ClusterSpaceVelocity, Mission, PlacedShape, RobotSpacePose, Shape, Waypoint, angle_difference,
+    forward_kinematics, inverse_kinematics,
 };
 use clusterspace::sim::DEFAULT_PHYSICS_RATE_HZ;
 use common::*;
@@ -35,25 +35,22 @@ fn spawn_cluster(
     let [h1, h2] = r.headings_rad();
     let a = spawn_robot(app, model.clone(), r.x1 as f32, r.y1 as f32, h1 as f32);
     let b = spawn_robot(app, model, r.x2 as f32, r.y2 as f32, h2 as f32);
-    let gains = ProportionalGains {
-        xc: 0.0,
-        yc: 0.0,
-        ..ProportionalGains::uniform(0.4)
-    };
+    let mut law = ClusterController::uniform(&ClusterKind::Pair, 0.4);
+    law.gains_per_s[0] = 0.0;
+    law.gains_per_s[1] = 0.0;
     let cluster = app
         .world_mut()
         .spawn(Cluster {
-            robots: [a, b],
+            kind: ClusterKind::Pair,
+            robots: vec![a, b],
             reference: ClusterReference::Mission(Mission::VelocityRegulation {
-                start,
+                start: start.into(),
                 centroid_velocity_m_s: velocity,
             }),
             controller: ClusterControllerConfig {
                 rate_hz,
-                law: ClusterController {
-                    gains,
-                    limits: RateLimits::none(),
-                },
+                law,
+                formation_gain_per_s: 0.0,
                 avoidance,
                 obstacle_sensing: ObstacleSensing::GroundTruth,
                 point_offset_m: 0.2,
@@ -124,9 +121,9 @@ fn omni_robots_holding_phi_turn_with_their_cluster() {
         .get_mut::<Cluster>(cluster)
         .unwrap()
         .reference = ClusterReference::Mission(Mission::Waypoints {
-        start,
+        start: start.into(),
         waypoints: vec![Waypoint {
-            pose: turned,
+            pose: turned.into(),
             speed_m_s: 0.05,
         }],
     });
@@ -168,18 +165,21 @@ fn a_command_beyond_the_wheels_is_scaled_as_one_and_keeps_the_separation() {
     app.world_mut()
         .get_mut::<Cluster>(cluster)
         .unwrap()
-        .reference = ClusterReference::Pilot { start };
+        .reference = ClusterReference::Pilot {
+        start: start.into(),
+    };
     // Robot 1 is asked for (0.5 + d * 0.6, 0.4) = (0.8, 0.4) m/s, robot 2 for (0.2, 0.4):
     // robot 1 beyond the omnibot's wheels, robot 2 within them. Clipped robot by robot,
     // robot 1 would fall behind across the separation line and d would shrink.
-    app.world_mut()
-        .entity_mut(cluster)
-        .insert(PilotInput(ClusterSpaceVelocity {
+    app.world_mut().entity_mut(cluster).insert(PilotInput(
+        ClusterSpaceVelocity {
             xc_dot: 0.5,
             yc_dot: 0.4,
             theta_c_dot: 0.6,
             ..Default::default()
-        }));
+        }
+        .into(),
+    ));
     // Clipped robot by robot the separation strays by 17 cm in these 4 s; scaled as one,
     // by 2 cm while robot 1 accelerates at its torque limit and about 1 cm after.
     let mut worst_separation_error: f64 = 0.0;
@@ -401,19 +401,22 @@ fn a_pilots_rates_drive_the_cluster_in_cluster_space() {
     let (cluster, a, b) = spawn_cluster(&mut app, omnibot(), start, [0.0, 0.0], 2.0, None);
     {
         let mut c = app.world_mut().get_mut::<Cluster>(cluster).unwrap();
-        c.reference = ClusterReference::Pilot { start };
-        c.controller.law.gains.xc = 0.5;
-        c.controller.law.gains.yc = 0.5;
+        c.reference = ClusterReference::Pilot {
+            start: start.into(),
+        };
+        c.controller.law.gains_per_s[0] = 0.5;
+        c.controller.law.gains_per_s[1] = 0.5;
     }
     // Forward in +y, turning theta_c at 0.05 rad/s, growing d at 0.01 m/s, for 10 s.
-    app.world_mut()
-        .entity_mut(cluster)
-        .insert(PilotInput(ClusterSpaceVelocity {
+    app.world_mut().entity_mut(cluster).insert(PilotInput(
+        ClusterSpaceVelocity {
             yc_dot: 0.1,
             theta_c_dot: 0.05,
             d_dot: 0.01,
             ..Default::default()
-        }));
+        }
+        .into(),
+    ));
     step(&mut app, ticks(10.0));
     let c = true_cluster(&app, a, b);
     assert!(

@@ -328,7 +328,7 @@ fn the_cluster_start_moves_turns_and_changes_its_separation_as_one() {
     else {
         panic!("a velocity mission");
     };
-    assert!(close(start.xc, 1.6) && close(start.yc, 2.286));
+    assert!(close(start.xc(), 1.6) && close(start.yc(), 2.286));
 
     // Keys: a quarter turn counter-clockwise back to theta_c = 0, half the separation.
     assert!(editor.rotate_selected(90.0));
@@ -367,7 +367,7 @@ fn waypoints_are_added_dragged_shaped_and_deleted() {
     assert!(
         waypoints
             .iter()
-            .all(|w| w.d_m == 0.18415 && w.speed_m_s == 0.0254)
+            .all(|w| w.d_m == Some(0.18415) && w.speed_m_s == 0.0254)
     );
     assert_valid(&editor);
 
@@ -381,11 +381,14 @@ fn waypoints_are_added_dragged_shaped_and_deleted() {
     );
     drag(&mut editor, EditTool::Select, handle, at(2.9, 2.0));
     let w = editor.waypoints()[0];
-    assert_eq!((w.xc, w.yc, w.d_m, w.theta_c_deg), (3.0, 2.0, 0.2, -90.0));
+    assert_eq!(
+        (w.xc, w.yc, w.d_m, w.theta_c_deg),
+        (3.0, 2.0, Some(0.2), -90.0)
+    );
     assert!(editor.rotate_selected(-45.0), "clockwise: theta_c grows");
     assert!(editor.resize_selected(2.0));
     let w = editor.waypoints()[0];
-    assert_eq!((w.theta_c_deg, w.d_m), (-45.0, 0.4));
+    assert_eq!((w.theta_c_deg, w.d_m), (-45.0, Some(0.4)));
     assert_valid(&editor);
     let ClusterReference::Mission(Mission::Waypoints { waypoints, .. }) =
         &editor.scene().clusters[0].reference
@@ -393,8 +396,8 @@ fn waypoints_are_added_dragged_shaped_and_deleted() {
         panic!("a waypoint mission");
     };
     assert!(
-        close(waypoints[0].pose.d, 0.4)
-            && close(waypoints[0].pose.theta_c, -std::f64::consts::FRAC_PI_4)
+        close(waypoints[0].pose[2], 0.4)
+            && close(waypoints[0].pose[3], -std::f64::consts::FRAC_PI_4)
     );
 
     assert_eq!(editor.delete_selected(), Ok(true));

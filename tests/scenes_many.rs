@@ -52,7 +52,10 @@ fn ten_clusters_swap_places_across_the_room_without_a_collision() {
             "{} ended {miss} m from its target",
             cluster.name
         );
-        assert!(cluster.max_abs_separation_error_m < 0.05, "{cluster:?}");
+        assert!(
+            cluster.max_abs_separation_error_m < Some(0.05),
+            "{cluster:?}"
+        );
     }
     // They do meet: without avoidance they run into each other.
     let blind = run_scene(&without_avoidance(scene), |_| {});

@@ -47,7 +47,7 @@ fn paper_iv_a_diffdrive_holds_theta_c_and_separation_past_the_cardboard() {
         "theta_c within +-4 deg: {c:?}"
     );
     assert!(
-        c.max_abs_separation_error_m < 0.5,
+        c.max_abs_separation_error_m.unwrap() < 0.5,
         "separation within +-0.5 m: {c:?}"
     );
     assert!(
@@ -86,12 +86,13 @@ fn centroid_y_at_the_posts(outcome: &RunOutcome) -> f64 {
         .first_rows()
         .iter()
         .min_by(|a, b| {
-            let gap = |r: &clusterspace::metrics::SeriesRow| (r.true_cluster.xc - POSTS_X_M).abs();
+            let gap =
+                |r: &clusterspace::metrics::SeriesRow| (r.true_cluster.xc() - POSTS_X_M).abs();
             gap(a).total_cmp(&gap(b))
         })
         .expect("a series")
         .true_cluster
-        .yc
+        .yc()
 }
 
 #[test]
@@ -102,11 +103,11 @@ fn paper_iv_b_translational_moves_as_one_evenly_through_the_two_posts() {
     assert_eq!(outcome.report.collisions, 0);
     assert!(c.max_abs_theta_c_error_deg < 5.0, "theta_c held: {c:?}");
     assert!(
-        c.max_abs_separation_error_m < 0.01,
+        c.max_abs_separation_error_m.unwrap() < 0.01,
         "separation held: {c:?}"
     );
     // It starts 0.20 m off the gap's middle and crosses the posts' line near it.
-    let start_y = outcome.first_rows()[0].true_cluster.yc;
+    let start_y = outcome.first_rows()[0].true_cluster.yc();
     assert!((start_y - GAP_MIDDLE_Y_M - 0.2).abs() < 1e-3, "{start_y}");
     let y = centroid_y_at_the_posts(&outcome);
     assert!(
@@ -131,7 +132,7 @@ fn paper_iv_b_rotational_reorients_through_the_centre_and_recovers() {
     );
     assert!(c.final_theta_c_error_deg.abs() < 5.0, "and recover: {c:?}");
     assert!(
-        c.max_abs_separation_error_m < 0.01,
+        c.max_abs_separation_error_m.unwrap() < 0.01,
         "holding its shape: {c:?}"
     );
     // Robot 1 is blocked by post_a (above): it swings back, a counter-clockwise turn, so
@@ -139,7 +140,7 @@ fn paper_iv_b_rotational_reorients_through_the_centre_and_recovers() {
     let most_turned = rotational
         .first_rows()
         .iter()
-        .map(|r| r.true_cluster.theta_c)
+        .map(|r| r.true_cluster[3])
         .min_by(f64::total_cmp)
         .unwrap();
     assert!(most_turned < -30f64.to_radians(), "{most_turned}");

@@ -66,9 +66,11 @@ fn the_default_scene_renders_background_robots_and_obstacles_in_place() {
         let (n, cx, cy) = pixels_of(&rgba, width, color, 20, free);
         // A 0.15 m disc is about 24 px across: over 300 px of it must show.
         assert!(n > 300, "{name}: only {n} px of its colour");
-        // It starts at x = 0.6 m and moves at 1 in/s: within 0.5 m of its start.
+        // It starts at x = 0.6 m and moves at 1 in/s, the simulation in step with the
+        // wall clock: after 200 frames (20 to 35 s of software rendering, depending on the
+        // machine) it is past its start and short of the posts at x = 2 m.
         let (px0, py0) = to_px(0.6, y);
-        let (px1, _) = to_px(1.1, y);
+        let (px1, _) = to_px(1.8, y);
         assert!(
             cx > px0 - 15.0 && cx < px1,
             "{name} at x = {cx} px, expected {px0} to {px1}"

@@ -27,8 +27,8 @@ use bevy::prelude::*;
 use nalgebra::Point2;
 
 use crate::math::{
-    AvoidanceParams, ClusterController, ClusterRepulsion, ClusterSpacePose, ClusterSpaceVelocity,
-    Mission, ObstaclePoint, PlacedShape, RobotSpaceVelocity,
+    AvoidanceParams, ClusterController, ClusterKind, ClusterRepulsion, ClusterVector, Mission,
+    ObstaclePoint, PlacedShape, VariableRole,
 };
 use crate::sim::SampleClock;
 
@@ -77,17 +77,18 @@ pub enum ClusterReference {
     Mission(Mission),
     /// The cluster's pilot's rates ([`PilotInput`]), integrated from `start`.
     Pilot {
-        /// The desired pose when piloting starts.
-        start: ClusterSpacePose,
+        /// The desired state when piloting starts.
+        start: ClusterVector,
     },
 }
 
 /// A cluster's pilot: the cluster-space rates its reference moves at while it follows
-/// [`ClusterReference::Pilot`]. Every [`Cluster`] has one; an app's own input system
-/// writes it (the viewer's keyboard does).
-#[derive(Component, Debug, Clone, Copy, PartialEq, Default, Reflect)]
+/// [`ClusterReference::Pilot`], in its kind's variable order (empty: no motion). Every
+/// [`Cluster`] has one; an app's own input system writes it (the viewer's keyboard does,
+/// through [`PilotSettings::rates`]).
+#[derive(Component, Debug, Clone, PartialEq, Default, Reflect)]
 #[reflect(Component)]
-pub struct PilotInput(pub ClusterSpaceVelocity);
+pub struct PilotInput(pub ClusterVector);
 
 /// A pilot's stick deflections, each in [-1, 1].
 #[derive(Debug, Clone, Copy, PartialEq, Default, Reflect)]
@@ -98,7 +99,7 @@ pub struct PilotSticks {
     pub up: f64,
     /// theta_c, clockwise positive (the paper's sense).
     pub turn_clockwise: f64,
-    /// Separation: positive grows it.
+    /// Size: positive grows the shape (d; p and q; a formation's scale).
     pub grow: f64,
 }
 
@@ -110,33 +111,49 @@ pub struct PilotSettings {
     pub speed_m_s: f64,
     /// theta_c rate, rad/s.
     pub turn_rate_rad_s: f64,
-    /// Half-separation rate, m/s.
+    /// Rate the robots move apart at when the shape grows, m/s (the half-separation's
+    /// rate for a pair).
     pub growth_m_s: f64,
 }
 
 impl PilotSettings {
-    /// Rates that suit a cluster of half-separation `d_m` whose robots reach
-    /// `top_speed_m_s`: a quarter of the top speed, the same tangential speed for turns,
-    /// and a tenth of it for the separation.
-    pub fn for_cluster(d_m: f64, top_speed_m_s: f64) -> Self {
+    /// Rates that suit a cluster whose farthest robot is `arm_m` from the centroid and
+    /// whose robots reach `top_speed_m_s`: a quarter of the top speed, the same
+    /// tangential speed for turns, and a tenth of it for the shape's growth.
+    pub fn for_cluster(arm_m: f64, top_speed_m_s: f64) -> Self {
         let speed = 0.25 * top_speed_m_s;
         Self {
             speed_m_s: speed,
-            turn_rate_rad_s: speed / d_m.max(0.05),
+            turn_rate_rad_s: speed / arm_m.max(0.05),
             growth_m_s: 0.1 * speed,
         }
     }
 
-    /// The cluster-space rates for `sticks` (each clamped to [-1, 1]).
-    pub fn rates(&self, sticks: &PilotSticks) -> ClusterSpaceVelocity {
+    /// The cluster-space rates of a `kind` cluster at `at` for `sticks` (each clamped to
+    /// [-1, 1]): the centroid, theta_c, and growth on the shape's lengths (d; p and q)
+    /// or a formation's scale, at `growth_m_s` of robot speed.
+    pub fn rates(
+        &self,
+        kind: &ClusterKind,
+        at: &ClusterVector,
+        sticks: &PilotSticks,
+    ) -> ClusterVector {
         let c = |v: f64| v.clamp(-1.0, 1.0);
-        ClusterSpaceVelocity {
-            xc_dot: c(sticks.right) * self.speed_m_s,
-            yc_dot: c(sticks.up) * self.speed_m_s,
-            d_dot: c(sticks.grow) * self.growth_m_s,
-            theta_c_dot: c(sticks.turn_clockwise) * self.turn_rate_rad_s,
-            ..Default::default()
+        let mut rates = ClusterVector::zeros(kind.dimension());
+        rates[0] = c(sticks.right) * self.speed_m_s;
+        rates[1] = c(sticks.up) * self.speed_m_s;
+        rates[kind.theta_c_index()] = c(sticks.turn_clockwise) * self.turn_rate_rad_s;
+        let speeds = kind.robot_speed_per_unit_rate(at);
+        for k in 0..kind.dimension() {
+            if matches!(
+                kind.role(k),
+                VariableRole::ShapeLength | VariableRole::ShapeScale
+            ) && speeds[k] > 0.0
+            {
+                rates[k] = c(sticks.grow) * self.growth_m_s / speeds[k];
+            }
         }
+        rates
     }
 }
 
@@ -147,6 +164,10 @@ pub struct ClusterControllerConfig {
     pub rate_hz: f64,
     /// Proportional gains and saturation.
     pub law: ClusterController,
+    /// For a rigid formation, the rate, 1/s, at which each robot is pulled to its slot in
+    /// the formation fitted to the robots (the part of robot space the cluster variables
+    /// do not reach); unused by the other kinds.
+    pub formation_gain_per_s: f64,
     /// The avoidance law's parameters; `None` to switch avoidance off.
     pub avoidance: Option<AvoidanceParams>,
     /// Obstacle sensing.
@@ -155,13 +176,15 @@ pub struct ClusterControllerConfig {
     pub point_offset_m: f64,
 }
 
-/// A two-robot cluster: its robots (robot 1 first), reference and controller.
+/// A cluster: its kind, its robots (robot 1 first), reference and controller.
 #[derive(Component, Debug, Clone, PartialEq, Reflect)]
 #[reflect(Component)]
 #[require(ClusterEstimate, ClusterControlState, PilotInput)]
 pub struct Cluster {
-    /// Robot 1 and robot 2, in the paper's order.
-    pub robots: [Entity; 2],
+    /// Its definition: the paper's pair, a triangle or a rigid formation.
+    pub kind: ClusterKind,
+    /// Its robots, robot 1 first, as many as its kind has.
+    pub robots: Vec<Entity>,
     /// The reference to track.
     pub reference: ClusterReference,
     /// The controller.
@@ -201,13 +224,13 @@ pub struct MeasuredPose {
 }
 
 /// The cluster state as the controller knows it.
-#[derive(Component, Debug, Clone, Copy, PartialEq, Default, Reflect)]
+#[derive(Component, Debug, Clone, PartialEq, Default, Reflect)]
 #[reflect(Component)]
 pub struct ClusterEstimate {
     /// Each robot's measured pose, `None` while its sensors have nothing (fresh) to give.
-    pub robots: [Option<MeasuredPose>; 2],
-    /// C from the measured poses by forward kinematics, when both are known.
-    pub pose: Option<ClusterSpacePose>,
+    pub robots: Vec<Option<MeasuredPose>>,
+    /// C from the measured poses by forward kinematics, when every one is known.
+    pub pose: Option<ClusterVector>,
 }
 
 /// Why the controller last did what it did.
@@ -220,6 +243,18 @@ pub enum ControlStatus {
     Tracking,
     /// No estimate of the cluster: the robots were told to stop.
     NoEstimate,
+    /// The estimate is at a singular configuration of the cluster's kind (coincident
+    /// robots, a triangle's robot 1 at its centroid): the robots were told to stop.
+    Singular,
+}
+
+/// One robot's commanded velocity in the world frame.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Reflect)]
+pub struct RobotRate {
+    /// Velocity (x, y), m/s.
+    pub velocity_m_s: [f64; 2],
+    /// Yaw rate, rad/s, counter-clockwise positive (a body's sense).
+    pub yaw_rate_rad_s: f64,
 }
 
 /// Marks a cluster whose nominal control law is the app's own: the built-in P law leaves
@@ -246,26 +281,27 @@ pub struct ClusterControlState {
     pub due: bool,
     /// Why it did what it did.
     pub status: ControlStatus,
-    /// The desired pose C_des.
-    pub desired: ClusterSpacePose,
+    /// The desired state C_des.
+    pub desired: ClusterVector,
     /// The desired rate C_dot_des.
-    pub desired_rate: ClusterSpaceVelocity,
+    pub desired_rate: ClusterVector,
     /// The nominal law's output: `C_dot_des + Kp (C_des - C)` saturated, or what the
     /// app's own law wrote ([`CustomControlLaw`]).
-    pub proportional: ClusterSpaceVelocity,
+    pub proportional: ClusterVector,
     /// The avoidance law's output, when on.
     pub avoidance: Option<ClusterRepulsion>,
     /// The factor in (0, 1] the sum of the P law and avoidance was multiplied by so that
     /// every robot's wheels stay within their speed limit (1: not scaled).
     pub command_scale: f64,
     /// The total cluster-space command: `command_scale * (proportional + avoidance)`.
-    pub command: ClusterSpaceVelocity,
-    /// The robot-space velocities from the inverse Jacobian, for `command`.
-    pub robot_velocity: RobotSpaceVelocity,
+    pub command: ClusterVector,
+    /// Each robot's velocity from the inverse Jacobian for `command` (plus, for a rigid
+    /// formation, the pull to its slot), scaled with it.
+    pub robot_velocity: Vec<RobotRate>,
     /// Controller updates whose command was scaled down (`command_scale < 1`).
     pub scaled_updates: u64,
     /// The obstacle points each robot saw at this update.
-    pub obstacle_points: [Vec<ObstaclePoint>; 2],
+    pub obstacle_points: Vec<Vec<ObstaclePoint>>,
 }
 
 impl Default for ClusterControlState {
@@ -278,15 +314,15 @@ impl Default for ClusterControlState {
             updates: 0,
             due: false,
             status: ControlStatus::Idle,
-            desired: ClusterSpacePose::default(),
-            desired_rate: ClusterSpaceVelocity::default(),
-            proportional: ClusterSpaceVelocity::default(),
+            desired: ClusterVector::default(),
+            desired_rate: ClusterVector::default(),
+            proportional: ClusterVector::default(),
             avoidance: None,
             command_scale: 1.0,
-            command: ClusterSpaceVelocity::default(),
-            robot_velocity: RobotSpaceVelocity::default(),
+            command: ClusterVector::default(),
+            robot_velocity: Vec::new(),
             scaled_updates: 0,
-            obstacle_points: Default::default(),
+            obstacle_points: Vec::new(),
         }
     }
 }
@@ -300,22 +336,29 @@ mod tests {
         let settings = PilotSettings::for_cluster(0.2, 0.6);
         assert!((settings.speed_m_s - 0.15).abs() < 1e-12);
         assert!((settings.turn_rate_rad_s - 0.75).abs() < 1e-12);
-        let rates = settings.rates(&PilotSticks {
+        let sticks = PilotSticks {
             right: 1.0,
             up: -0.5,
             turn_clockwise: 3.0,
             grow: -1.0,
-        });
+        };
+        let at = ClusterVector(vec![0.0, 0.0, 0.2, 0.0, 0.0, 0.0]);
+        let rates = settings.rates(&ClusterKind::Pair, &at, &sticks);
         let close = |a: f64, b: f64| (a - b).abs() < 1e-12;
         assert!(
-            close(rates.xc_dot, 0.15) && close(rates.yc_dot, -0.075),
+            close(rates[0], 0.15) && close(rates[1], -0.075),
             "{rates:?}"
         );
+        assert!(close(rates[3], 0.75), "deflection clamped to 1: {rates:?}");
+        assert!(close(rates[2], -0.015), "{rates:?}");
+        assert_eq!((rates[4], rates[5]), (0.0, 0.0));
+        // A triangle grows both sides from robot 1; beta is left alone.
+        let tri = ClusterVector(vec![0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0]);
+        let rates = settings.rates(&ClusterKind::Triangle, &tri, &sticks);
         assert!(
-            close(rates.theta_c_dot, 0.75),
-            "deflection clamped to 1: {rates:?}"
+            close(rates[6], -0.015) && close(rates[7], -0.015) && rates[8] == 0.0,
+            "{rates:?}"
         );
-        assert!(close(rates.d_dot, -0.015), "{rates:?}");
-        assert_eq!((rates.phi1_dot, rates.phi2_dot), (0.0, 0.0));
+        assert!(close(rates[2], 0.75), "{rates:?}");
     }
 }

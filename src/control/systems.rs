@@ -8,12 +8,12 @@ use rstar::{AABB, RTree};
 use super::{
     Cluster, ClusterControlState, ClusterEstimate, ClusterReference, ControlStatus,
     CustomControlLaw, MeasuredPose, Obstacle, ObstacleSensing, PilotInput, PoseSensing, RobotPath,
+    RobotRate,
 };
 use crate::chassis::{Chassis, DriveCommand, DriveKind};
 use crate::math::{
-    BodyVelocity, ClusterSpaceVelocity, ObstaclePoint, PlacedShape, RobotObstacles, RobotSpacePose,
-    RobotSpaceVelocity, cluster_repulsion, forward_kinematics, holonomic_command,
-    point_offset_command, robot_space_velocity, wheel_speed_headroom,
+    BodyVelocity, ClusterKind, ClusterVector, ObstaclePoint, PlacedShape, RobotObstacles,
+    RobotPose, cluster_repulsion, holonomic_command, point_offset_command, wheel_speed_headroom,
 };
 use crate::sensors::{CompassReading, GpsFix, SonarReadings, SonarRing, VisionFix};
 use crate::sim::{SampleClock, heading_rad, state_time_s};
@@ -67,26 +67,29 @@ pub fn estimate_clusters(
     robots: Query<RobotSensorsItem>,
 ) {
     for (cluster, mut estimate) in &mut clusters {
-        let measured = cluster
-            .robots
-            .map(|robot| robots.get(robot).ok().and_then(measured_pose));
-        let pose = match measured {
-            [Some(a), Some(b)] => forward_kinematics(&RobotSpacePose::from_headings(
-                [a.position_m, b.position_m],
-                [a.heading_rad, b.heading_rad],
-            ))
-            .ok(),
-            _ => None,
-        };
-        *estimate = ClusterEstimate {
-            robots: measured,
-            pose,
-        };
+        let estimate = &mut *estimate;
+        estimate.robots.clear();
+        estimate.robots.extend(
+            cluster
+                .robots
+                .iter()
+                .map(|robot| robots.get(*robot).ok().and_then(measured_pose)),
+        );
+        estimate.pose = robot_poses(&estimate.robots)
+            .and_then(|poses| cluster.kind.forward_kinematics(&poses).ok());
     }
 }
 
-/// Margin around the partner robot's outline inside which a sonar echo is taken to be the
-/// partner itself and ignored, m.
+/// Every robot's pose in robot space, when every one is measured.
+pub fn robot_poses(measured: &[Option<MeasuredPose>]) -> Option<Vec<RobotPose>> {
+    measured
+        .iter()
+        .map(|m| m.map(|m| RobotPose::from_heading(m.position_m.x, m.position_m.y, m.heading_rad)))
+        .collect()
+}
+
+/// Margin around a partner robot's outline inside which a sonar echo is taken to be that
+/// partner and ignored, m.
 const PARTNER_ECHO_MARGIN_M: f64 = 0.15;
 
 /// What the control systems read and write of each robot.
@@ -206,13 +209,14 @@ fn seen_outlines(
 
 /// The obstacle points robot `me` of a cluster with robots `own` sees, world frame, per
 /// the cluster's sensing: the nearest point of every outline in `seen` (obstacles and
-/// other clusters' robots) that may be within `radius_m`, or its sonar echoes.
+/// other clusters' robots) that may be within `radius_m`, or its sonar echoes less those
+/// off its `partners` (the cluster's other robots: measured pose, bounding radius, m).
 #[allow(clippy::too_many_arguments)]
 fn obstacle_points(
     sensing: ObstacleSensing,
     me: MeasuredPose,
-    own: [Entity; 2],
-    partner: Option<(MeasuredPose, f64)>,
+    own: &[Entity],
+    partners: &[(MeasuredPose, f64)],
     sonar: Option<(&SonarRing, &SonarReadings)>,
     seen: Option<&SeenWorld>,
     radius_m: Option<f64>,
@@ -252,7 +256,7 @@ fn obstacle_points(
                 // pose.
                 let (bx, by) = (f64::from(echo.x), f64::from(echo.y));
                 let point = me.position_m + Vector2::new(c * bx - s * by, s * bx + c * by);
-                let is_partner = partner.is_some_and(|(p, radius)| {
+                let is_partner = partners.iter().any(|(p, radius)| {
                     (point - p.position_m).norm() < radius + PARTNER_ECHO_MARGIN_M
                 });
                 if !is_partner {
@@ -291,18 +295,23 @@ pub fn update_cluster_references(
         let control_dt = previous_s.map_or(0.0, |p| now_s - p);
         state.updated_at_s = Some(now_s);
         state.updates += 1;
+        let n = cluster.kind.dimension();
         match &cluster.reference {
             ClusterReference::Mission(mission) => {
-                (state.desired, state.desired_rate) = mission.reference(now_s - start_s);
+                (state.desired, state.desired_rate) =
+                    mission.reference(&cluster.kind, now_s - start_s);
             }
             ClusterReference::Pilot { start } => {
-                if previous_s.is_none() {
-                    state.desired = *start;
+                if previous_s.is_none() || state.desired.0.len() != n {
+                    state.desired = start.clone();
+                    state.desired_rate = ClusterVector::zeros(n);
                 }
-                state.desired = (state.desired.to_vector()
-                    + state.desired_rate.to_vector() * control_dt)
-                    .into();
-                state.desired_rate = pilot.0;
+                state.desired = state.desired.plus(&state.desired_rate.scaled(control_dt));
+                state.desired_rate = if pilot.0.0.len() == n {
+                    pilot.0.clone()
+                } else {
+                    ClusterVector::zeros(n)
+                };
             }
         }
     }
@@ -320,15 +329,16 @@ pub fn apply_proportional_law(
     >,
 ) {
     for (cluster, estimate, mut state) in &mut clusters {
-        let (true, Some(measured)) = (state.due, estimate.pose) else {
+        let (true, Some(measured)) = (state.due, &estimate.pose) else {
             continue;
         };
         let state = &mut *state;
+        let kind = &cluster.kind;
         state.proportional = cluster
             .controller
             .law
-            .command(&state.desired, &state.desired_rate, &measured)
-            .unwrap_or_default();
+            .command(kind, &state.desired, &state.desired_rate, measured)
+            .unwrap_or_else(|_| ClusterVector::zeros(kind.dimension()));
     }
 }
 
@@ -353,14 +363,13 @@ pub fn compute_cluster_avoidance(
         }
         let state = &mut *state;
         state.avoidance = None;
-        let (Some(params), Some(measured), [Some(a), Some(b)]) = (
+        let (Some(params), Some(measured), Some(robot_poses)) = (
             &cluster.controller.avoidance,
-            estimate.pose,
-            estimate.robots,
+            &estimate.pose,
+            estimate.robots.iter().copied().collect::<Option<Vec<_>>>(),
         ) else {
             continue;
         };
-        let robot_poses = [a, b];
         let sensing = cluster.controller.obstacle_sensing;
         let seen: Option<&SeenWorld> = match sensing {
             ObstacleSensing::GroundTruth => Some(truth.get_or_insert_with(|| {
@@ -371,19 +380,35 @@ pub fn compute_cluster_avoidance(
             })),
             ObstacleSensing::Sonar => None,
         };
-        let radii = cluster
+        let partners: Vec<(MeasuredPose, f64)> = cluster
             .robots
-            .map(|r| robots.get(r).map_or(0.0, |(c, ..)| c.0.bounding_radius_m()));
-        for i in 0..2 {
+            .iter()
+            .zip(&robot_poses)
+            .map(|(r, pose)| {
+                let radius = robots
+                    .get(*r)
+                    .map_or(0.0, |(c, ..)| c.0.bounding_radius_m());
+                (*pose, radius)
+            })
+            .collect();
+        let n = cluster.robots.len();
+        state.obstacle_points.resize_with(n, Vec::new);
+        for (i, (robot, pose)) in cluster.robots.iter().zip(&robot_poses).enumerate() {
             let sonar = robots
-                .get(cluster.robots[i])
+                .get(*robot)
                 .ok()
                 .and_then(|(_, ring, readings, _)| ring.zip(readings));
+            let others: Vec<(MeasuredPose, f64)> = partners
+                .iter()
+                .enumerate()
+                .filter(|(k, _)| *k != i)
+                .map(|(_, p)| *p)
+                .collect();
             obstacle_points(
                 sensing,
-                robot_poses[i],
-                cluster.robots,
-                Some((robot_poses[1 - i], radii[1 - i])),
+                *pose,
+                &cluster.robots,
+                &others,
                 sonar,
                 seen,
                 params.detection_radius_m,
@@ -391,12 +416,13 @@ pub fn compute_cluster_avoidance(
                 &mut state.obstacle_points[i],
             );
         }
-        let robots_seen = [0, 1].map(|i| RobotObstacles {
-            position: robot_poses[i].position_m,
-            obstacles: &state.obstacle_points[i],
-        });
-        state.avoidance =
-            cluster_repulsion(params, Point2::new(measured.xc, measured.yc), &robots_seen).ok();
+        let robots_seen: Vec<RobotObstacles> = (0..n)
+            .map(|i| RobotObstacles {
+                position: robot_poses[i].position_m,
+                obstacles: &state.obstacle_points[i],
+            })
+            .collect();
+        state.avoidance = cluster_repulsion(params, measured.centroid(), &robots_seen).ok();
     }
 }
 
@@ -415,31 +441,48 @@ pub fn command_cluster_robots(
             continue;
         }
         let state = &mut *state;
-        let Some(measured) = estimate.pose else {
-            state.status = ControlStatus::NoEstimate;
-            for robot in cluster.robots {
-                if let Ok((.., mut drive)) = robots.get_mut(robot) {
-                    drive.0 = Default::default();
+        let kind = &cluster.kind;
+        let rates = estimate
+            .pose
+            .as_ref()
+            .ok_or(ControlStatus::NoEstimate)
+            .and_then(|measured| {
+                let unscaled = match &state.avoidance {
+                    Some(a) => state.proportional.plus(&a.to_cluster_vector(kind)),
+                    None => state.proportional.clone(),
+                };
+                let rates = robot_rates(cluster, estimate, measured, &unscaled)
+                    .ok_or(ControlStatus::Singular)?;
+                Ok((unscaled, rates))
+            });
+        let (unscaled, rates) = match rates {
+            Ok(ok) => ok,
+            Err(status) => {
+                state.status = status;
+                for robot in &cluster.robots {
+                    if let Ok((.., mut drive)) = robots.get_mut(*robot) {
+                        drive.0 = Default::default();
+                    }
                 }
+                continue;
             }
-            continue;
         };
-        let unscaled = state.proportional
-            + state
-                .avoidance
-                .as_ref()
-                .map_or(ClusterSpaceVelocity::default(), |a| a.to_cluster_velocity());
-        let r_dot = robot_space_velocity(&measured, &unscaled).unwrap_or_default();
-        let (drives, scale) = drive_commands(&r_dot, estimate, cluster, &robots);
+        let (drives, scale) = drive_commands(&rates, estimate, cluster, &robots);
         state.command_scale = scale;
         if scale < 1.0 {
             state.scaled_updates += 1;
         }
-        state.command = (unscaled.to_vector() * scale).into();
-        state.robot_velocity = (r_dot.to_vector() * scale).into();
+        state.command = unscaled.scaled(scale);
+        state.robot_velocity = rates
+            .iter()
+            .map(|r| RobotRate {
+                velocity_m_s: [r.velocity_m_s[0] * scale, r.velocity_m_s[1] * scale],
+                yaw_rate_rad_s: r.yaw_rate_rad_s * scale,
+            })
+            .collect();
         state.status = ControlStatus::Tracking;
-        for (robot, drive) in cluster.robots.into_iter().zip(drives) {
-            if let Ok((.., mut command)) = robots.get_mut(robot) {
+        for (robot, drive) in cluster.robots.iter().zip(drives) {
+            if let Ok((.., mut command)) = robots.get_mut(*robot) {
                 command.0 = drive.scaled(scale);
             }
         }
@@ -498,30 +541,62 @@ pub fn drive_robot_paths(
     }
 }
 
-/// Each robot's body-frame command for the robot-space velocity `r_dot` (omniwheels
-/// directly, differential drives by the point-offset mapping), and the factor in (0, 1]
-/// that keeps every robot's wheels within their speed limit. Every command is linear in
-/// `r_dot`, so multiplying them all by that one factor keeps the cluster's shape while the
+/// Each robot's velocity for the cluster-space command `c_dot` at the estimate
+/// `measured`: the inverse Jacobian's, plus for a rigid formation the pull of each robot
+/// to its slot at the formation gain. `None` at a singular configuration.
+fn robot_rates(
+    cluster: &Cluster,
+    estimate: &ClusterEstimate,
+    measured: &ClusterVector,
+    c_dot: &ClusterVector,
+) -> Option<Vec<RobotRate>> {
+    let kind = &cluster.kind;
+    let r_dot = kind.inverse_jacobian(measured).ok()? * c_dot.to_dvector();
+    let residual = match kind {
+        ClusterKind::Rigid(_) => kind
+            .formation_residual(&robot_poses(&estimate.robots)?)
+            .ok()?,
+        _ => vec![Vector2::zeros(); kind.robot_count()],
+    };
+    let k = cluster.controller.formation_gain_per_s;
+    Some(
+        residual
+            .iter()
+            .enumerate()
+            .map(|(i, e)| RobotRate {
+                velocity_m_s: [r_dot[3 * i] + k * e.x, r_dot[3 * i + 1] + k * e.y],
+                // The paper's yaw rates are clockwise; a body turns counter-clockwise.
+                yaw_rate_rad_s: -r_dot[3 * i + 2],
+            })
+            .collect(),
+    )
+}
+
+/// Each robot's body-frame command for its velocity in `rates` (omniwheels directly,
+/// differential drives by the point-offset mapping), and the factor in (0, 1] that keeps
+/// every robot's wheels within their speed limit. Every command is linear in the rates,
+/// so multiplying them all by that one factor keeps the cluster's shape while the
 /// fastest wheel is at its limit.
 fn drive_commands(
-    r_dot: &RobotSpaceVelocity,
+    rates: &[RobotRate],
     estimate: &ClusterEstimate,
     cluster: &Cluster,
     robots: &Query<RobotActuatorItem>,
-) -> ([BodyVelocity; 2], f64) {
-    // The paper's yaw rates are clockwise; a body turns counter-clockwise positive.
-    let [yaw_rate_1, yaw_rate_2] = r_dot.yaw_rates_rad_s();
-    let per_robot = [
-        (Vector2::new(r_dot.x1_dot, r_dot.y1_dot), yaw_rate_1),
-        (Vector2::new(r_dot.x2_dot, r_dot.y2_dot), yaw_rate_2),
-    ];
-    let mut drives = [BodyVelocity::default(); 2];
+) -> (Vec<BodyVelocity>, f64) {
+    let mut drives = vec![BodyVelocity::default(); rates.len()];
     let mut scale: f64 = 1.0;
-    for (i, (velocity, yaw_rate)) in per_robot.into_iter().enumerate() {
+    for (i, rate) in rates.iter().enumerate() {
+        let velocity = Vector2::new(rate.velocity_m_s[0], rate.velocity_m_s[1]);
+        let yaw_rate = rate.yaw_rate_rad_s;
         let Ok((Chassis(model), ..)) = robots.get(cluster.robots[i]) else {
             continue;
         };
-        let heading = estimate.robots[i].map_or(0.0, |r| r.heading_rad);
+        let heading = estimate
+            .robots
+            .get(i)
+            .copied()
+            .flatten()
+            .map_or(0.0, |r| r.heading_rad);
         drives[i] = match model.drive {
             DriveKind::Omni => holonomic_command(velocity, yaw_rate, heading),
             DriveKind::Differential => {

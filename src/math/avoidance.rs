@@ -24,8 +24,8 @@
 
 use nalgebra::{Point2, Vector2};
 
+use super::cluster_kind::{ClusterKind, ClusterVector};
 use super::error::{MathError, MathResult, finite, positive};
-use super::pose::ClusterSpaceVelocity;
 
 /// The optional angular term of eq. (5).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -204,14 +204,14 @@ pub struct ClusterRepulsion {
 }
 
 impl ClusterRepulsion {
-    /// The repulsion as a cluster-space velocity to add to the controller's command.
-    pub fn to_cluster_velocity(&self) -> ClusterSpaceVelocity {
-        ClusterSpaceVelocity {
-            xc_dot: self.translation_m_s.x,
-            yc_dot: self.translation_m_s.y,
-            theta_c_dot: self.theta_c_rate_rad_s,
-            ..Default::default()
-        }
+    /// The repulsion as a cluster-space velocity of a `kind` cluster, to add to the
+    /// controller's command: the centroid's rate and theta_c's, zero on the rest.
+    pub fn to_cluster_vector(&self, kind: &ClusterKind) -> ClusterVector {
+        let mut v = ClusterVector::zeros(kind.dimension());
+        v[0] = self.translation_m_s.x;
+        v[1] = self.translation_m_s.y;
+        v[kind.theta_c_index()] = self.theta_c_rate_rad_s;
+        v
     }
 }
 

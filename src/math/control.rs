@@ -1,218 +1,201 @@
-//! The proportional cluster-space control law: `C_dot_cmd = C_dot_des + Kp (C_des - C)`.
+//! The proportional cluster-space control law: `C_dot_cmd = C_dot_des + Kp (C_des - C)`,
+//! for a cluster of any [`ClusterKind`].
 
-use super::error::{MathResult, positive};
-use super::pose::{ClusterSpacePose, ClusterSpaceVelocity};
+use super::cluster_kind::{ClusterKind, ClusterVector};
+use super::error::{MathError, MathResult, positive};
 
-/// Proportional gains per cluster variable, 1/s, in the order of [`ClusterSpacePose`].
-#[derive(Debug, Clone, Copy, PartialEq)]
-#[cfg_attr(feature = "sim", derive(bevy::reflect::Reflect))]
-pub struct ProportionalGains {
-    /// Gain on the centroid x error, 1/s.
-    pub xc: f64,
-    /// Gain on the centroid y error, 1/s.
-    pub yc: f64,
-    /// Gain on the half-separation error, 1/s.
-    pub d: f64,
-    /// Gain on the cluster heading error, 1/s.
-    pub theta_c: f64,
-    /// Gain on robot 1's relative yaw error, 1/s.
-    pub phi1: f64,
-    /// Gain on robot 2's relative yaw error, 1/s.
-    pub phi2: f64,
-}
-
-impl ProportionalGains {
-    /// The same gain, 1/s, on every cluster variable.
-    pub fn uniform(gain_per_s: f64) -> Self {
-        Self {
-            xc: gain_per_s,
-            yc: gain_per_s,
-            d: gain_per_s,
-            theta_c: gain_per_s,
-            phi1: gain_per_s,
-            phi2: gain_per_s,
-        }
-    }
-
-    fn as_array(&self) -> [f64; 6] {
-        [self.xc, self.yc, self.d, self.theta_c, self.phi1, self.phi2]
-    }
-}
-
-/// Largest commanded magnitude per cluster variable (m/s or rad/s); `f64::INFINITY` for none.
-#[derive(Debug, Clone, Copy, PartialEq)]
-#[cfg_attr(feature = "sim", derive(bevy::reflect::Reflect))]
-pub struct RateLimits(pub ClusterSpaceVelocity);
-
-impl RateLimits {
-    /// No saturation on any variable.
-    pub fn none() -> Self {
-        Self(ClusterSpaceVelocity::from_vector(
-            &nalgebra::Vector6::repeat(f64::INFINITY),
-        ))
-    }
-}
-
-const GAIN_NAMES: [&str; 6] = [
-    "proportional gain Kp for xc (1/s)",
-    "proportional gain Kp for yc (1/s)",
-    "proportional gain Kp for d (1/s)",
-    "proportional gain Kp for theta_c (1/s)",
-    "proportional gain Kp for phi1 (1/s)",
-    "proportional gain Kp for phi2 (1/s)",
-];
-
-const LIMIT_NAMES: [&str; 6] = [
-    "rate limit for xc (m/s)",
-    "rate limit for yc (m/s)",
-    "rate limit for d (m/s)",
-    "rate limit for theta_c (rad/s)",
-    "rate limit for phi1 (rad/s)",
-    "rate limit for phi2 (rad/s)",
-];
-
-/// A proportional controller in cluster space with per-variable saturation.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// A proportional controller in cluster space with per-variable saturation, its gains
+/// and limits in the order of its cluster kind's variables ([`ClusterKind::variables`]).
+#[derive(Debug, Clone, PartialEq)]
 #[cfg_attr(feature = "sim", derive(bevy::reflect::Reflect))]
 pub struct ClusterController {
-    /// Proportional gains, 1/s.
-    pub gains: ProportionalGains,
-    /// Saturation applied to each component of the command.
-    pub limits: RateLimits,
+    /// Proportional gain per cluster variable, 1/s.
+    pub gains_per_s: Vec<f64>,
+    /// Largest commanded magnitude per variable (m/s for lengths, rad/s for angles, 1/s
+    /// for a scale); `f64::INFINITY` for none.
+    pub rate_limits: Vec<f64>,
 }
 
 impl ClusterController {
-    /// Checks the gains (finite, >= 0) and limits (> 0, infinity allowed), naming the first
-    /// one out of range.
-    pub fn validate(&self) -> MathResult<()> {
-        for (gain, name) in self.gains.as_array().into_iter().zip(GAIN_NAMES) {
-            positive(name, gain, true)?;
+    /// The same gain, 1/s, on every variable of `kind`, and no saturation.
+    pub fn uniform(kind: &ClusterKind, gain_per_s: f64) -> Self {
+        Self {
+            gains_per_s: vec![gain_per_s; kind.dimension()],
+            rate_limits: vec![f64::INFINITY; kind.dimension()],
         }
-        for (limit, name) in self.limits.0.to_vector().iter().zip(LIMIT_NAMES) {
+    }
+
+    /// Checks there is a gain and a limit for each variable of `kind`, gains finite and
+    /// >= 0, limits > 0 (infinity allowed), naming the first one out of range.
+    pub fn validate(&self, kind: &ClusterKind) -> MathResult<()> {
+        for (what, len) in [
+            ("controller gains", self.gains_per_s.len()),
+            ("controller rate limits", self.rate_limits.len()),
+        ] {
+            if len != kind.dimension() {
+                return Err(MathError::WrongSize {
+                    quantity: what,
+                    kind: kind.name(),
+                    found: len,
+                    expected: kind.dimension(),
+                });
+            }
+        }
+        for gain in &self.gains_per_s {
+            positive("proportional gain Kp (1/s)", *gain, true)?;
+        }
+        for limit in &self.rate_limits {
             if *limit != f64::INFINITY {
-                positive(name, *limit, false)?;
+                positive("controller rate limit", *limit, false)?;
             }
         }
         Ok(())
     }
 
     /// The cluster-space velocity command for `measured` tracking `desired` moving at
-    /// `desired_rate`. Angle errors (theta_c, phi1, phi2) take the short way round; each
+    /// `desired_rate`. Angle errors (theta_c, phi_i, beta) take the short way round; each
     /// component is then clamped to its limit.
     pub fn command(
         &self,
-        desired: &ClusterSpacePose,
-        desired_rate: &ClusterSpaceVelocity,
-        measured: &ClusterSpacePose,
-    ) -> MathResult<ClusterSpaceVelocity> {
-        self.validate()?;
-        desired.check_finite()?;
-        desired_rate.check_finite()?;
-        measured.check_finite()?;
-        let error = desired.difference(measured);
-        let rate = desired_rate.to_vector();
-        let limits = self.limits.0.to_vector();
-        let gains = self.gains.as_array();
-        let command = nalgebra::Vector6::from_fn(|i, _| {
-            (rate[i] + gains[i] * error[i]).clamp(-limits[i], limits[i])
-        });
-        Ok(command.into())
+        kind: &ClusterKind,
+        desired: &ClusterVector,
+        desired_rate: &ClusterVector,
+        measured: &ClusterVector,
+    ) -> MathResult<ClusterVector> {
+        self.validate(kind)?;
+        for (what, v) in [
+            ("desired cluster state", desired),
+            ("desired cluster rate", desired_rate),
+            ("measured cluster state", measured),
+        ] {
+            if v.0.len() != kind.dimension() {
+                return Err(MathError::WrongSize {
+                    quantity: what,
+                    kind: kind.name(),
+                    found: v.0.len(),
+                    expected: kind.dimension(),
+                });
+            }
+            if !v.is_finite() {
+                return Err(MathError::NonFinite {
+                    quantity: what,
+                    value: v
+                        .0
+                        .iter()
+                        .copied()
+                        .find(|x| !x.is_finite())
+                        .unwrap_or(f64::NAN),
+                });
+            }
+        }
+        let error = kind.difference(desired, measured);
+        Ok(ClusterVector(
+            (0..kind.dimension())
+                .map(|i| {
+                    let limit = self.rate_limits[i];
+                    (desired_rate[i] + self.gains_per_s[i] * error[i]).clamp(-limit, limit)
+                })
+                .collect(),
+        ))
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::math::ClusterSpacePose;
     use std::f64::consts::PI;
 
-    fn controller(gain: f64) -> ClusterController {
-        ClusterController {
-            gains: ProportionalGains::uniform(gain),
-            limits: RateLimits::none(),
+    fn pair(xc: f64, d: f64, theta_c: f64, phi1: f64) -> ClusterVector {
+        ClusterSpacePose {
+            xc,
+            d,
+            theta_c,
+            phi1,
+            ..Default::default()
         }
+        .into()
     }
 
     #[test]
     fn command_is_feedforward_plus_proportional_error() {
-        let desired = ClusterSpacePose {
-            xc: 2.0,
-            d: 1.5,
-            ..Default::default()
-        };
-        let measured = ClusterSpacePose {
-            xc: 1.0,
-            d: 1.0,
-            ..Default::default()
-        };
-        let rate = ClusterSpaceVelocity {
-            xc_dot: 0.1,
-            ..Default::default()
-        };
-        let cmd = controller(0.5).command(&desired, &rate, &measured).unwrap();
-        assert!((cmd.xc_dot - 0.6).abs() < 1e-15, "{cmd:?}");
-        assert!((cmd.d_dot - 0.25).abs() < 1e-15, "{cmd:?}");
-        assert_eq!(cmd.yc_dot, 0.0);
+        let kind = ClusterKind::Pair;
+        let mut rate = ClusterVector::zeros(6);
+        rate[0] = 0.1;
+        let cmd = ClusterController::uniform(&kind, 0.5)
+            .command(
+                &kind,
+                &pair(2.0, 1.5, 0.0, 0.0),
+                &rate,
+                &pair(1.0, 1.0, 0.0, 0.0),
+            )
+            .unwrap();
+        assert!((cmd[0] - 0.6).abs() < 1e-15, "{cmd:?}");
+        assert!((cmd[2] - 0.25).abs() < 1e-15, "{cmd:?}");
+        assert_eq!(cmd[1], 0.0);
     }
 
     #[test]
     fn angle_errors_take_the_short_way_round() {
-        let desired = ClusterSpacePose {
-            theta_c: PI - 0.1,
-            phi1: -PI + 0.05,
-            ..Default::default()
-        };
-        let measured = ClusterSpacePose {
-            theta_c: -PI + 0.1,
-            phi1: PI - 0.05,
-            ..Default::default()
-        };
-        let cmd = controller(1.0)
-            .command(&desired, &ClusterSpaceVelocity::default(), &measured)
+        let kind = ClusterKind::Pair;
+        let cmd = ClusterController::uniform(&kind, 1.0)
+            .command(
+                &kind,
+                &pair(0.0, 1.0, PI - 0.1, -PI + 0.05),
+                &ClusterVector::zeros(6),
+                &pair(0.0, 1.0, -PI + 0.1, PI - 0.05),
+            )
             .unwrap();
-        assert!((cmd.theta_c_dot + 0.2).abs() < 1e-12, "{cmd:?}");
-        assert!((cmd.phi1_dot - 0.1).abs() < 1e-12, "{cmd:?}");
+        assert!((cmd[3] + 0.2).abs() < 1e-12, "{cmd:?}");
+        assert!((cmd[4] - 0.1).abs() < 1e-12, "{cmd:?}");
+        // A triangle's beta is an angle too.
+        let tri = ClusterKind::Triangle;
+        let mut desired = ClusterVector::zeros(9);
+        let mut measured = ClusterVector::zeros(9);
+        desired[8] = PI - 0.1;
+        measured[8] = -PI + 0.1;
+        let cmd = ClusterController::uniform(&tri, 1.0)
+            .command(&tri, &desired, &ClusterVector::zeros(9), &measured)
+            .unwrap();
+        assert!((cmd[8] + 0.2).abs() < 1e-12, "{cmd:?}");
     }
 
     #[test]
     fn each_variable_saturates_at_its_own_limit() {
-        let mut c = controller(10.0);
-        c.limits.0.xc_dot = 0.3;
-        c.limits.0.theta_c_dot = 0.2;
-        let desired = ClusterSpacePose {
-            xc: -5.0,
-            yc: 1.0,
-            theta_c: 1.0,
-            ..Default::default()
-        };
+        let kind = ClusterKind::Pair;
+        let mut c = ClusterController::uniform(&kind, 10.0);
+        c.rate_limits[0] = 0.3;
+        c.rate_limits[3] = 0.2;
+        let mut desired = pair(-5.0, 0.0, 1.0, 0.0);
+        desired[1] = 1.0;
         let cmd = c
             .command(
+                &kind,
                 &desired,
-                &ClusterSpaceVelocity::default(),
-                &ClusterSpacePose::default(),
+                &ClusterVector::zeros(6),
+                &ClusterVector::zeros(6),
             )
             .unwrap();
-        assert_eq!(cmd.xc_dot, -0.3);
-        assert_eq!(cmd.theta_c_dot, 0.2);
-        assert_eq!(cmd.yc_dot, 10.0, "yc has no limit");
+        assert_eq!((cmd[0], cmd[3], cmd[1]), (-0.3, 0.2, 10.0));
     }
 
     #[test]
-    fn bad_gains_and_limits_are_errors() {
-        let mut c = controller(1.0);
-        c.gains.d = -1.0;
-        let message = c.validate().unwrap_err().to_string();
-        assert!(message.contains("Kp for d"), "{message}");
-        let mut c = controller(1.0);
-        c.limits.0.phi2_dot = 0.0;
-        let message = c.validate().unwrap_err().to_string();
-        assert!(message.contains("phi2"), "{message}");
-        let nan_pose = ClusterSpacePose {
-            yc: f64::NAN,
-            ..Default::default()
-        };
+    fn bad_gains_limits_and_sizes_are_errors() {
+        let kind = ClusterKind::Pair;
+        let mut c = ClusterController::uniform(&kind, 1.0);
+        c.gains_per_s[2] = -1.0;
+        let message = c.validate(&kind).unwrap_err().to_string();
+        assert!(message.contains("Kp"), "{message}");
+        let mut c = ClusterController::uniform(&kind, 1.0);
+        c.rate_limits[5] = 0.0;
+        assert!(c.validate(&kind).is_err());
+        let c = ClusterController::uniform(&kind, 1.0);
+        let message = c.validate(&ClusterKind::Triangle).unwrap_err().to_string();
+        assert!(message.contains("must have 9"), "{message}");
+        let mut nan = ClusterVector::zeros(6);
+        nan[1] = f64::NAN;
         assert!(
-            controller(1.0)
-                .command(&nan_pose, &ClusterSpaceVelocity::default(), &nan_pose)
+            c.command(&kind, &nan, &ClusterVector::zeros(6), &nan)
                 .is_err()
         );
     }

@@ -24,6 +24,26 @@ pub enum MathError {
         /// The smallest half-separation accepted, m.
         min_m: f64,
     },
+    /// A cluster is at (or near) a singular configuration of its kind.
+    #[error("{kind} cluster is singular: {why}")]
+    SingularCluster {
+        /// The cluster kind (`pair`, `triangle`, `rigid`).
+        kind: &'static str,
+        /// Which configuration, with the values found.
+        why: String,
+    },
+    /// A state has the wrong number of robots or variables for its cluster kind.
+    #[error("{quantity} of a {kind} cluster has {found} entries, but must have {expected}")]
+    WrongSize {
+        /// What was given.
+        quantity: &'static str,
+        /// The cluster kind.
+        kind: &'static str,
+        /// How many were given.
+        found: usize,
+        /// How many the kind has.
+        expected: usize,
+    },
     /// The avoidance exponent r of eq. (3) is below one.
     #[error("avoidance exponent r = {r} must be >= 1 (paper eq. 3: closer obstacles repel more)")]
     ExponentBelowOne {

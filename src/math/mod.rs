@@ -6,6 +6,7 @@
 //! | item | paper |
 //! |---|---|
 //! | [`RobotSpacePose`], [`ClusterSpacePose`] | eqs. (1), (2) |
+//! | [`ClusterKind`]: pair, triangle, rigid formation | eq. (2) for n robots: kinematics and Jacobians of any cluster |
 //! | [`forward_kinematics`], [`inverse_kinematics`] | appendix |
 //! | [`inverse_jacobian`], [`forward_jacobian`] | appendix |
 //! | [`robot_repulsion`], [`cluster_repulsion`] | eqs. (3) to (5) |
@@ -19,6 +20,7 @@
 
 mod angle;
 mod avoidance;
+mod cluster_kind;
 mod control;
 mod error;
 mod geometry;
@@ -32,6 +34,7 @@ mod wheels;
 
 pub use angle::*;
 pub use avoidance::*;
+pub use cluster_kind::*;
 pub use control::*;
 pub use error::{MathError, MathResult};
 #[cfg(feature = "sim")]

@@ -6,7 +6,9 @@
 //! | collisions | contact starts between a robot and an obstacle or another robot, by kind: robot-obstacle, within a cluster, between clusters |
 //! | clearance | smallest distance between a robot's body and any obstacle (parry) |
 //! | theta_c error | true theta_c minus the reference's, the short way round |
-//! | separation error | true 2d minus the reference's 2d |
+//! | separation error | a pair's true 2d minus the reference's 2d |
+//! | shape variable errors | each shape variable of the cluster's kind (d; p, q, beta; scale) against the reference |
+//! | shape error | the largest distance from a robot to where the reference's shape, placed at the true centroid and heading, puts it, m (any kind) |
 //! | path length | length of the centroid's path |
 //! | saturated fraction | share of controller updates whose command was scaled to the wheels' limits |
 //!
@@ -24,9 +26,7 @@ use crate::chassis::Chassis;
 use crate::control::{
     Cluster, ClusterControlState, ClusterEstimate, ClusterMember, ClusterReference, Obstacle,
 };
-use crate::math::{
-    ClusterSpacePose, ClusterSpaceVelocity, RobotSpacePose, angle_difference, forward_kinematics,
-};
+use crate::math::{ClusterKind, ClusterVector, RobotPose};
 use crate::sim::{ResetSimulation, SampleClock, TickSystems, heading_rad, tick_schedule};
 
 /// Running totals of a run's metrics: the world's, and each cluster's.
@@ -80,10 +80,49 @@ impl Default for RunMetrics {
 pub struct CollisionCounts {
     /// A robot and an obstacle.
     pub robot_obstacle: u32,
-    /// The two robots of one cluster.
+    /// Two robots of one cluster.
     pub within_cluster: u32,
     /// Robots of two clusters, or a robot and one in no cluster.
     pub between_clusters: u32,
+}
+
+/// Running statistics of one error over a run.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Reflect)]
+pub struct ErrorStats {
+    /// Largest |error| so far.
+    pub max_abs: f64,
+    /// Sum of squared errors.
+    sum_sq: f64,
+    /// Samples so far.
+    samples: u64,
+    /// The error at the last sample.
+    pub last: f64,
+}
+
+impl ErrorStats {
+    /// Adds one sample.
+    pub fn add(&mut self, error: f64) {
+        self.max_abs = self.max_abs.max(error.abs());
+        self.sum_sq += error * error;
+        self.samples += 1;
+        self.last = error;
+    }
+
+    /// RMS over the samples (0 before the first).
+    pub fn rms(&self) -> f64 {
+        (self.sum_sq / self.samples.max(1) as f64).sqrt()
+    }
+}
+
+/// The error statistics of one shape variable of a cluster's kind.
+#[derive(Debug, Clone, PartialEq, Reflect)]
+pub struct ShapeVariableMetrics {
+    /// The variable's name (`d`, `p`, `q`, `beta`, `scale`).
+    pub variable: String,
+    /// Its SI unit (`m`, `rad`, `1`).
+    pub unit: &'static str,
+    /// Its error against the reference.
+    pub error: ErrorStats,
 }
 
 /// One cluster's running metrics, from ground truth against its reference.
@@ -93,8 +132,14 @@ pub struct ClusterMetrics {
     pub cluster: Entity,
     /// Its name.
     pub name: String,
+    /// Its kind's name (`pair`, `triangle`, `rigid`; empty before the first tick).
+    pub kind: String,
     /// Ticks recorded for it.
     pub steps: u64,
+    /// Each shape variable's error, in the kind's order.
+    pub shape_variables: Vec<ShapeVariableMetrics>,
+    /// The largest distance from a robot to its place in the reference's shape, m.
+    pub shape_error_m: ErrorStats,
     /// Largest |theta_c error| so far, rad.
     pub max_abs_theta_c_error_rad: f64,
     /// Sum of squared theta_c errors, rad².
@@ -123,7 +168,10 @@ impl ClusterMetrics {
         Self {
             cluster,
             name,
+            kind: String::new(),
             steps: 0,
+            shape_variables: Vec::new(),
+            shape_error_m: ErrorStats::default(),
             max_abs_theta_c_error_rad: 0.0,
             sum_sq_theta_c_error: 0.0,
             max_abs_separation_error_m: 0.0,
@@ -153,18 +201,45 @@ impl ClusterMetrics {
         self.scaled_updates as f64 / self.controller_updates.max(1) as f64
     }
 
-    /// Adds one tick of `true_cluster` against `desired`, and the controller's counts.
+    /// Adds one tick of `true_cluster` against `desired` of a `kind` cluster, and the
+    /// controller's counts.
     fn record(
         &mut self,
-        true_cluster: &ClusterSpacePose,
-        desired: &ClusterSpacePose,
+        kind: &ClusterKind,
+        true_cluster: &ClusterVector,
+        desired: &ClusterVector,
         state: &ClusterControlState,
     ) {
-        let theta_error = angle_difference(true_cluster.theta_c, desired.theta_c);
-        let separation_error = 2.0 * (true_cluster.d - desired.d);
+        let error = kind.difference(true_cluster, desired);
+        let theta_error = error[kind.theta_c_index()];
+        // A pair's separation is 2d: twice its d error.
+        let separation_error = match kind {
+            ClusterKind::Pair => 2.0 * error[2],
+            _ => 0.0,
+        };
+        if self.kind.is_empty() {
+            self.kind = kind.name().to_string();
+            self.shape_variables = kind
+                .variables()
+                .into_iter()
+                .filter(|v| v.role.is_shape())
+                .map(|v| ShapeVariableMetrics {
+                    variable: v.name,
+                    unit: v.role.unit(),
+                    error: ErrorStats::default(),
+                })
+                .collect();
+        }
+        let shape_indices = (0..kind.dimension()).filter(|k| kind.role(*k).is_shape());
+        for (metrics, k) in self.shape_variables.iter_mut().zip(shape_indices) {
+            metrics.error.add(error[k]);
+        }
+        if let Ok(distance) = kind.shape_error_m(true_cluster, desired) {
+            self.shape_error_m.add(distance);
+        }
         if self.steps > 0 {
-            self.path_length_m += (true_cluster.xc - self.final_centroid_m[0])
-                .hypot(true_cluster.yc - self.final_centroid_m[1]);
+            self.path_length_m += (true_cluster.xc() - self.final_centroid_m[0])
+                .hypot(true_cluster.yc() - self.final_centroid_m[1]);
         }
         self.steps += 1;
         self.max_abs_theta_c_error_rad = self.max_abs_theta_c_error_rad.max(theta_error.abs());
@@ -174,31 +249,31 @@ impl ClusterMetrics {
         self.sum_sq_separation_error += separation_error * separation_error;
         self.final_theta_c_error_rad = theta_error;
         self.final_separation_error_m = separation_error;
-        self.final_centroid_m = [true_cluster.xc, true_cluster.yc];
+        self.final_centroid_m = [true_cluster.xc(), true_cluster.yc()];
         self.controller_updates = state.updates;
         self.scaled_updates = state.scaled_updates;
     }
 }
 
-/// One sample of the run's time series.
-#[derive(Debug, Clone, Copy, PartialEq, Reflect)]
+/// One sample of the run's time series; cluster-space values in the kind's order.
+#[derive(Debug, Clone, PartialEq, Reflect)]
 pub struct SeriesRow {
     /// Simulated time, s.
     pub time_s: f64,
-    /// True robot-space pose.
-    pub true_robots: RobotSpacePose,
-    /// True cluster pose.
-    pub true_cluster: ClusterSpacePose,
-    /// The controller's estimate of the cluster pose, if it has one.
-    pub measured_cluster: Option<ClusterSpacePose>,
+    /// Each robot's true pose, robot 1 first.
+    pub true_robots: Vec<RobotPose>,
+    /// True cluster state.
+    pub true_cluster: ClusterVector,
+    /// The controller's estimate of the cluster state, if it has one.
+    pub measured_cluster: Option<ClusterVector>,
     /// The reference C_des.
-    pub desired: ClusterSpacePose,
+    pub desired: ClusterVector,
     /// The P law's command.
-    pub proportional: ClusterSpaceVelocity,
+    pub proportional: ClusterVector,
     /// The avoidance law's cluster velocity (zero when off).
-    pub avoidance: ClusterSpaceVelocity,
+    pub avoidance: ClusterVector,
     /// The total cluster-space command, after scaling to the wheels' limits.
-    pub command: ClusterSpaceVelocity,
+    pub command: ClusterVector,
     /// The factor the command was scaled by (1: not scaled).
     pub command_scale: f64,
     /// Smallest robot-obstacle distance at this sample, m.
@@ -212,6 +287,8 @@ pub struct ClusterSeries {
     pub cluster: Entity,
     /// Its name.
     pub name: String,
+    /// Its kind (set at its first sample).
+    pub kind: ClusterKind,
     /// The samples.
     #[reflect(ignore)]
     pub rows: Vec<SeriesRow>,
@@ -248,6 +325,7 @@ impl RunSeries {
                 self.clusters.push(ClusterSeries {
                     cluster,
                     name: name.to_string(),
+                    kind: ClusterKind::Pair,
                     rows: Vec::new(),
                 });
                 self.clusters.len() - 1
@@ -405,38 +483,57 @@ pub fn record_run(
         .get_or_insert_with(|| SampleClock::new(rate, now_s))
         .due(now_s);
     for (entity, name, cluster, estimate, state) in &clusters {
-        let Ok([(t1, _), (t2, _)]) = bodies.get_many(cluster.robots) else {
+        let kind = &cluster.kind;
+        let Some(true_robots) = cluster
+            .robots
+            .iter()
+            .map(|r| {
+                bodies.get(*r).ok().map(|(t, _)| {
+                    let p = position(t);
+                    RobotPose::from_heading(p.x, p.y, heading_rad(t))
+                })
+            })
+            .collect::<Option<Vec<_>>>()
+        else {
             continue;
         };
-        let true_robots = RobotSpacePose::from_headings(
-            [position(t1), position(t2)],
-            [heading_rad(t1), heading_rad(t2)],
-        );
-        let Ok(true_cluster) = forward_kinematics(&true_robots) else {
+        let Ok(true_cluster) = kind.forward_kinematics(&true_robots) else {
             continue;
         };
+        let n = kind.dimension();
         let desired = match (&cluster.reference, state.started_at_s) {
             (ClusterReference::Mission(mission), Some(started_s)) => {
-                mission.reference(now_s - started_s).0
+                mission.reference(kind, now_s - started_s).0
             }
-            _ => state.desired,
+            _ if state.desired.0.len() == n => state.desired.clone(),
+            (ClusterReference::Pilot { start }, _) => start.clone(),
+            (ClusterReference::Mission(mission), None) => mission.reference(kind, 0.0).0,
         };
         let name = cluster_name(entity, name);
         m.entry(entity, &name)
-            .record(&true_cluster, &desired, state);
+            .record(kind, &true_cluster, &desired, state);
         if sample {
-            series.entry(entity, &name).rows.push(SeriesRow {
+            let same = |v: &ClusterVector| {
+                if v.0.len() == n {
+                    v.clone()
+                } else {
+                    ClusterVector::zeros(n)
+                }
+            };
+            let entry = series.entry(entity, &name);
+            entry.kind = kind.clone();
+            entry.rows.push(SeriesRow {
                 time_s: now_s,
                 true_robots,
                 true_cluster,
-                measured_cluster: estimate.pose,
+                measured_cluster: estimate.pose.clone(),
                 desired,
-                proportional: state.proportional,
+                proportional: same(&state.proportional),
                 avoidance: state
                     .avoidance
                     .as_ref()
-                    .map_or(ClusterSpaceVelocity::default(), |a| a.to_cluster_velocity()),
-                command: state.command,
+                    .map_or(ClusterVector::zeros(n), |a| a.to_cluster_vector(kind)),
+                command: same(&state.command),
                 command_scale: state.command_scale,
                 clearance_m: clearance,
             });

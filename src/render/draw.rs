@@ -29,10 +29,11 @@ const SONAR_MISS: Color = Color::srgba(0.6, 0.6, 0.6, 0.15);
 const VISION: Color = Color::srgb(1.0, 1.0, 1.0);
 
 fn robot_color(index: usize) -> Color {
-    if index == 0 {
-        ROBOT_1_COLOR
-    } else {
-        ROBOT_2_COLOR
+    match index {
+        0 => ROBOT_1_COLOR,
+        1 => ROBOT_2_COLOR,
+        // Robots 3 and on of a triangle or a formation.
+        _ => Color::srgb(0.35, 0.75, 0.35),
     }
 }
 
@@ -141,17 +142,17 @@ pub fn add_meshes(world: &mut World) {
             .entity_mut(*entity)
             .insert((Mesh2d(handle), MeshMaterial2d(obstacle_material.clone())));
     }
-    let cluster_robots: Vec<[Entity; 2]> = entities
+    let cluster_robots: Vec<Vec<Entity>> = entities
         .clusters
         .iter()
-        .filter_map(|c| world.get::<Cluster>(*c).map(|c| c.robots))
+        .filter_map(|c| world.get::<Cluster>(*c).map(|c| c.robots.clone()))
         .collect();
     for (entity, robot) in entities.robots.iter().zip(&scene.robots) {
         let mesh = robot.model.footprint.mesh();
-        // Robot 1 of every cluster blue, robot 2 (and parked robots) red.
+        // Robot 1 of every cluster blue, robot 2 (and parked robots) red, the rest green.
         let index = cluster_robots
             .iter()
-            .find_map(|pair| pair.iter().position(|r| r == entity))
+            .find_map(|robots| robots.iter().position(|r| r == entity))
             .unwrap_or(1);
         let handle = world.resource_mut::<Assets<Mesh>>().add(mesh);
         let material = world
@@ -201,9 +202,8 @@ pub fn camera_controls(
     }
     if playback.follow
         && let Some(cluster) = clusters.iter().next()
-        && let Ok([a, b]) = bodies.get_many(cluster.robots)
+        && let Some(centroid) = centroid_of(&cluster.robots, &bodies)
     {
-        let centroid = (a.translation + b.translation).truncate() / 2.0;
         let target = centroid + Vec2::new(PANEL_WIDTH_PX * 0.5 * ortho.scale, 0.0);
         transform.translation = target.extend(transform.translation.z);
     }
@@ -280,18 +280,30 @@ pub fn draw_world(
         if !overlays.paths || rows.len() < 2 {
             continue;
         }
-        let path1 = rows
-            .iter()
-            .map(|r| Vec2::new(r.true_robots.x1 as f32, r.true_robots.y1 as f32));
-        gizmos.linestrip_2d(path1, ROBOT_1_COLOR.with_alpha(0.6));
-        let path2 = rows
-            .iter()
-            .map(|r| Vec2::new(r.true_robots.x2 as f32, r.true_robots.y2 as f32));
-        gizmos.linestrip_2d(path2, ROBOT_2_COLOR.with_alpha(0.6));
+        for i in 0..rows[0].true_robots.len() {
+            let path = rows.iter().filter_map(|r| {
+                let p = r.true_robots.get(i)?.position_m;
+                Some(Vec2::new(p.x as f32, p.y as f32))
+            });
+            gizmos.linestrip_2d(path, robot_color(i).with_alpha(0.6));
+        }
     }
 }
 
-/// The cluster frame (centroid, separation line, theta_c) and the avoidance vectors.
+/// The centroid of `robots`' bodies, when every one is found.
+fn centroid_of(
+    robots: &[Entity],
+    bodies: &Query<&Transform, (With<Chassis>, Without<Camera2d>)>,
+) -> Option<Vec2> {
+    let points: Vec<Vec2> = robots
+        .iter()
+        .map(|r| bodies.get(*r).ok().map(|t| t.translation.truncate()))
+        .collect::<Option<_>>()?;
+    Some(points.iter().sum::<Vec2>() / points.len().max(1) as f32)
+}
+
+/// The cluster frame (centroid, the outline through its robots, theta_c from the
+/// centroid toward robot 1) and the avoidance vectors, for clusters of any kind.
 pub fn draw_cluster(
     mut gizmos: Gizmos,
     overlays: Res<Overlays>,
@@ -299,26 +311,39 @@ pub fn draw_cluster(
     bodies: Query<&Transform, With<Chassis>>,
 ) {
     for (cluster, state) in &clusters {
-        let Ok([a, b]) = bodies.get_many(cluster.robots) else {
+        let Some(points) = cluster
+            .robots
+            .iter()
+            .map(|r| bodies.get(*r).ok().map(|t| t.translation.truncate()))
+            .collect::<Option<Vec<Vec2>>>()
+        else {
             continue;
         };
-        let (p1, p2) = (a.translation.truncate(), b.translation.truncate());
-        let centroid = (p1 + p2) / 2.0;
+        let centroid = points.iter().sum::<Vec2>() / points.len().max(1) as f32;
+        let arm = points
+            .iter()
+            .map(|p| p.distance(centroid))
+            .fold(0.0, f32::max);
         if overlays.cluster_frame {
-            gizmos.line_2d(p1, p2, FRAME.with_alpha(0.7));
+            // The separation line of a pair; the closed outline of three robots and more.
+            let mut outline = points.clone();
+            if outline.len() > 2 {
+                outline.push(outline[0]);
+            }
+            gizmos.linestrip_2d(outline, FRAME.with_alpha(0.7));
             gizmos.circle_2d(
                 Isometry2d::from_translation(centroid),
-                0.02 * (p1 - p2).length().max(0.5),
+                0.04 * arm.max(0.25),
                 FRAME,
             );
-            // theta_c points from robot 2 to robot 1 (from +y, clockwise).
-            let dir = (p1 - p2).normalize_or_zero();
-            gizmos.arrow_2d(centroid, centroid + dir * (p1 - p2).length() * 0.25, FRAME);
+            // theta_c points from the centroid toward robot 1 (from +y, clockwise).
+            let dir = (points[0] - centroid).normalize_or_zero();
+            gizmos.arrow_2d(centroid, centroid + dir * arm * 0.5, FRAME);
         }
         if overlays.avoidance
             && let Some(avoid) = &state.avoidance
         {
-            for (p, v) in [p1, p2].into_iter().zip(&avoid.robot_repulsion_m_s) {
+            for (p, v) in points.iter().copied().zip(&avoid.robot_repulsion_m_s) {
                 let v = Vec2::new(v.x as f32, v.y as f32);
                 if v.length() > 1e-6 {
                     gizmos.arrow_2d(p, p + v * VECTOR_LOOKAHEAD_S, AVOID);

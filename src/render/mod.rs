@@ -249,11 +249,12 @@ fn spawn_viewed_scene(world: &mut World) {
         .iter()
         .map(|r| r.model.top_speed_m_s())
         .fold(f64::INFINITY, f64::min);
-    let d = match &plan.reference {
-        ClusterReference::Pilot { start } => start.d,
-        ClusterReference::Mission(mission) => mission.reference(0.0).0.d,
+    let start = match &plan.reference {
+        ClusterReference::Pilot { start } => start.clone(),
+        ClusterReference::Mission(mission) => mission.reference(&plan.kind, 0.0).0,
     };
-    world.insert_resource(PilotSettings::for_cluster(d, top_speed));
+    let arm = plan.kind.largest_arm_m(&start);
+    world.insert_resource(PilotSettings::for_cluster(arm, top_speed));
     let editing = world.get_resource::<Editing>().is_some_and(|e| e.on);
     if matches!(plan.reference, ClusterReference::Pilot { .. }) && !editing {
         world.resource_mut::<Playback>().piloting = true;

@@ -312,8 +312,12 @@ fn draw_waypoints(
             WAYPOINT
         };
         gizmos.circle_2d(Isometry2d::from_translation(*c), radius, color);
+        // A pair's waypoint shows its two robots; other kinds' only the centroid.
+        let Some(d_m) = w.d_m else {
+            continue;
+        };
         let t = w.theta_c_deg.to_radians();
-        let offset = Vec2::new(t.sin() as f32, t.cos() as f32) * w.d_m as f32;
+        let offset = Vec2::new(t.sin() as f32, t.cos() as f32) * d_m as f32;
         gizmos.line_2d(*c - offset, *c + offset, color.with_alpha(0.5));
         for (end, reach) in [*c + offset, *c - offset].into_iter().zip(reach) {
             gizmos.circle_2d(

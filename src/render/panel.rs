@@ -100,7 +100,7 @@ pub fn pilot_from_keyboard(
     let is_piloted = matches!(cluster.reference, ClusterReference::Pilot { .. });
     if playback.piloting && !is_piloted {
         cluster.reference = ClusterReference::Pilot {
-            start: state.desired,
+            start: state.desired.clone(),
         };
     } else if !playback.piloting && is_piloted {
         cluster.reference = scene.0.clusters[0].reference.clone();
@@ -128,7 +128,11 @@ pub fn pilot_from_keyboard(
         turn_clockwise: axis(&[KeyCode::KeyE], &[KeyCode::KeyQ]),
         grow: axis(&[KeyCode::KeyX], &[KeyCode::KeyZ]),
     };
-    pilot.0 = settings.rates(&sticks);
+    pilot.0 = if state.desired.0.len() == cluster.kind.dimension() {
+        settings.rates(&cluster.kind, &state.desired, &sticks)
+    } else {
+        Default::default()
+    };
 }
 
 fn plot_line(name: &str, points: Vec<[f64; 2]>) -> Line<'static> {
@@ -354,7 +358,9 @@ fn selection_fields(
             changed |= field(ui, "xc", &mut w.xc, " m", 0.01);
             changed |= field(ui, "yc", &mut w.yc, " m", 0.01);
             ui.end_row();
-            changed |= field(ui, "d", &mut w.d_m, " m", 0.005);
+            if let Some(d_m) = w.d_m.as_mut() {
+                changed |= field(ui, "d", d_m, " m", 0.005);
+            }
             changed |= field(ui, "theta_c", &mut w.theta_c_deg, " deg", 1.0);
             ui.end_row();
             changed |= field(ui, "speed", &mut w.speed_m_s, " m/s", 0.001);
@@ -491,18 +497,15 @@ pub fn side_panel(
                         "controller: {:?}, {} updates",
                         state.status, state.updates
                     ));
+                    let cluster = &mut *cluster;
+                    let cluster_kind = cluster.kind.clone();
                     let controller = &mut cluster.controller;
                     egui::CollapsingHeader::new("Gains Kp (1/s)").show(ui, |ui| {
-                        let g = &mut controller.law.gains;
-                        for (name, value) in [
-                            ("xc", &mut g.xc),
-                            ("yc", &mut g.yc),
-                            ("d", &mut g.d),
-                            ("theta_c", &mut g.theta_c),
-                            ("phi1", &mut g.phi1),
-                            ("phi2", &mut g.phi2),
-                        ] {
-                            ui.add(egui::Slider::new(value, 0.0..=2.0).text(name));
+                        let names = cluster_kind.variables();
+                        for (variable, value) in
+                            names.iter().zip(controller.law.gains_per_s.iter_mut())
+                        {
+                            ui.add(egui::Slider::new(value, 0.0..=2.0).text(&variable.name));
                         }
                     });
                     egui::CollapsingHeader::new("Avoidance")
@@ -568,6 +571,18 @@ pub fn side_panel(
                 ui.separator();
 
                 let rows = series.first_rows();
+                let first_kind = series
+                    .clusters
+                    .first()
+                    .map(|c| c.kind.clone())
+                    .unwrap_or_default();
+                let theta_index = first_kind.theta_c_index();
+                let (size_name, size_index) = first_kind
+                    .variables()
+                    .into_iter()
+                    .enumerate()
+                    .find(|(_, v)| v.role.is_shape())
+                    .map_or(("d".to_string(), 2), |(k, v)| (v.name, k));
                 let pick = |f: &dyn Fn(&crate::metrics::SeriesRow) -> f64| -> Vec<[f64; 2]> {
                     rows.iter().map(|r| [r.time_s, f(r)]).collect()
                 };
@@ -578,20 +593,20 @@ pub fn side_panel(
                     .show(ui, |plot| {
                         plot.line(plot_line(
                             "true",
-                            pick(&|r| r.true_cluster.theta_c.to_degrees()),
+                            pick(&|r| r.true_cluster[theta_index].to_degrees()),
                         ));
                         plot.line(plot_line(
                             "commanded",
-                            pick(&|r| r.desired.theta_c.to_degrees()),
+                            pick(&|r| r.desired[theta_index].to_degrees()),
                         ));
                     });
-                ui.label("d (m)");
+                ui.label(format!("{size_name} (the cluster's size)"));
                 Plot::new("d")
                     .height(120.0)
                     .legend(Legend::default())
                     .show(ui, |plot| {
-                        plot.line(plot_line("true", pick(&|r| r.true_cluster.d)));
-                        plot.line(plot_line("commanded", pick(&|r| r.desired.d)));
+                        plot.line(plot_line("true", pick(&|r| r.true_cluster[size_index])));
+                        plot.line(plot_line("commanded", pick(&|r| r.desired[size_index])));
                     });
                 ui.label("clearance (m) and speed (m/s)");
                 Plot::new("clearance")
@@ -607,7 +622,7 @@ pub fn side_panel(
                         ));
                         plot.line(plot_line(
                             "centroid speed cmd",
-                            pick(&|r| r.command.xc_dot.hypot(r.command.yc_dot)),
+                            pick(&|r| r.command[0].hypot(r.command[1])),
                         ));
                         plot.line(plot_line(
                             "centroid speed",
@@ -615,7 +630,7 @@ pub fn side_panel(
                                 .map(|w| {
                                     let (a, b) = (&w[0].true_cluster, &w[1].true_cluster);
                                     let dt = w[1].time_s - w[0].time_s;
-                                    [w[1].time_s, (b.xc - a.xc).hypot(b.yc - a.yc) / dt]
+                                    [w[1].time_s, (b.xc() - a.xc()).hypot(b.yc() - a.yc()) / dt]
                                 })
                                 .collect(),
                         ));

@@ -28,7 +28,7 @@ use crate::sensors::{SensorSeed, VisionTarget};
 /// use clusterspace::math::ClusterSpacePose;
 /// use clusterspace::runner::HeadlessSim;
 /// use clusterspace::scene::{
-///     AngularSpec, AvoidanceSpec, ClusterBlueprint, ExpectationsSpec, MissionSpec, ObstacleSpec,
+///     AvoidanceSpec, ClusterBlueprint, ExpectationsSpec, MissionSpec, ObstacleSpec,
 /// };
 ///
 /// let mut sim = HeadlessSim::new(240.0);
@@ -37,21 +37,8 @@ use crate::sensors::{SensorSeed, VisionTarget};
 ///     sim.spawn_obstacle(&ObstacleSpec::post((1.5, y), 0.05)).unwrap();
 /// }
 /// let pair = ClusterBlueprint {
-///     mission: MissionSpec::Velocity {
-///         centroid_velocity_m_s: (0.1, 0.0),
-///         d_m: 0.18,
-///         theta_c_deg: 0.0,
-///         phi1_deg: 0.0,
-///         phi2_deg: 0.0,
-///     },
-///     avoidance: AvoidanceSpec {
-///         enabled: true,
-///         gain: 0.005,
-///         exponent: 2.0,
-///         angular: AngularSpec::Normalised { gain: 1.0 },
-///         detection_radius_m: Some(0.6),
-///         ..Default::default()
-///     },
+///     mission: MissionSpec::pair_velocity((0.1, 0.0), 0.18),
+///     avoidance: AvoidanceSpec::normalised_r2(0.005, 0.6),
 ///     ..ClusterBlueprint::placed("pair", "omnibot", ClusterSpacePose { d: 0.18, ..Default::default() })
 /// };
 /// sim.spawn_cluster(&pair).unwrap();

@@ -30,23 +30,50 @@ pub struct ExpectationResult {
     pub passed: bool,
 }
 
+/// One shape variable's errors in a [`ClusterReport`].
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ShapeErrorReport {
+    /// The variable (`d`, `p`, `q`, `beta`, `scale`).
+    pub variable: String,
+    /// The unit of the errors (`m`, `deg`, `1`).
+    pub unit: String,
+    /// Largest |error|.
+    pub max_abs: f64,
+    /// RMS of the error.
+    pub rms: f64,
+    /// The error at the end.
+    #[serde(rename = "final")]
+    pub final_error: f64,
+}
+
 /// One cluster's part of a [`RunReport`].
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ClusterReport {
     /// The cluster's name.
     pub name: String,
+    /// Its kind: `pair`, `triangle` or `rigid`.
+    pub kind: String,
+    /// Each shape variable's errors against the reference, in the kind's own variables.
+    pub shape_errors: Vec<ShapeErrorReport>,
+    /// Largest distance from a robot to where the reference's shape, placed at the true
+    /// centroid and heading, puts it, m (any kind; |d - d_des| for a pair).
+    pub max_shape_error_m: f64,
+    /// RMS of that distance, m.
+    pub rms_shape_error_m: f64,
+    /// That distance at the end, m.
+    pub final_shape_error_m: f64,
     /// Largest |theta_c - theta_c_des|, deg.
     pub max_abs_theta_c_error_deg: f64,
     /// RMS of theta_c - theta_c_des, deg.
     pub rms_theta_c_error_deg: f64,
-    /// Largest |2d - 2d_des|, m.
-    pub max_abs_separation_error_m: f64,
-    /// RMS of 2d - 2d_des, m.
-    pub rms_separation_error_m: f64,
+    /// A pair's largest |2d - 2d_des|, m (null for other kinds).
+    pub max_abs_separation_error_m: Option<f64>,
+    /// A pair's RMS of 2d - 2d_des, m (null for other kinds).
+    pub rms_separation_error_m: Option<f64>,
     /// theta_c - theta_c_des at the end, deg.
     pub final_theta_c_error_deg: f64,
-    /// 2d - 2d_des at the end, m.
-    pub final_separation_error_m: f64,
+    /// A pair's 2d - 2d_des at the end, m (null for other kinds).
+    pub final_separation_error_m: Option<f64>,
     /// The true centroid at the end [x, y], m.
     pub final_centroid: [f64; 2],
     /// Length of the centroid's path, m.
@@ -118,6 +145,9 @@ pub fn judge(e: &ExpectationsSpec, report: &RunReport) -> Vec<ExpectationResult>
         &report.clusters
     };
     let largest = |f: fn(&ClusterReport) -> f64| clusters.iter().map(f).fold(f64::MIN, f64::max);
+    // Separation is a pair's; the check refuses its expectations in a scene without one.
+    let largest_of_pairs =
+        |f: fn(&ClusterReport) -> Option<f64>| clusters.iter().filter_map(f).fold(0.0, f64::max);
     let smallest = |f: fn(&ClusterReport) -> f64| clusters.iter().map(f).fold(f64::MAX, f64::min);
     let at_most = |name: &str, limit: Option<f64>, value: f64| {
         limit.map(|limit| ExpectationResult {
@@ -154,7 +184,7 @@ pub fn judge(e: &ExpectationsSpec, report: &RunReport) -> Vec<ExpectationResult>
         at_most(
             "max_separation_error_m",
             e.max_separation_error_m,
-            largest(|c| c.max_abs_separation_error_m),
+            largest_of_pairs(|c| c.max_abs_separation_error_m),
         ),
         at_least(
             "min_peak_theta_c_error_deg",
@@ -169,7 +199,17 @@ pub fn judge(e: &ExpectationsSpec, report: &RunReport) -> Vec<ExpectationResult>
         at_most(
             "max_final_separation_error_m",
             e.max_final_separation_error_m,
-            largest(|c| c.final_separation_error_m.abs()),
+            largest_of_pairs(|c| c.final_separation_error_m.map(f64::abs)),
+        ),
+        at_most(
+            "max_shape_error_m",
+            e.max_shape_error_m,
+            largest(|c| c.max_shape_error_m),
+        ),
+        at_most(
+            "max_final_shape_error_m",
+            e.max_final_shape_error_m,
+            largest(|c| c.final_shape_error_m),
         ),
         at_least(
             "min_final_centroid_x_m",
@@ -185,14 +225,37 @@ pub fn judge(e: &ExpectationsSpec, report: &RunReport) -> Vec<ExpectationResult>
 impl ClusterReport {
     /// The report of one cluster's metrics.
     pub fn of(m: &ClusterMetrics) -> Self {
+        let pair = m.kind == "pair";
+        let shape_errors = m
+            .shape_variables
+            .iter()
+            .map(|v| {
+                let (unit, k) = match v.unit {
+                    "rad" => ("deg", 1f64.to_degrees()),
+                    unit => (unit, 1.0),
+                };
+                ShapeErrorReport {
+                    variable: v.variable.clone(),
+                    unit: unit.to_string(),
+                    max_abs: v.error.max_abs * k,
+                    rms: v.error.rms() * k,
+                    final_error: v.error.last * k,
+                }
+            })
+            .collect();
         Self {
             name: m.name.clone(),
+            kind: m.kind.clone(),
+            shape_errors,
+            max_shape_error_m: m.shape_error_m.max_abs,
+            rms_shape_error_m: m.shape_error_m.rms(),
+            final_shape_error_m: m.shape_error_m.last,
             max_abs_theta_c_error_deg: m.max_abs_theta_c_error_rad.to_degrees(),
             rms_theta_c_error_deg: m.rms_theta_c_error_rad().to_degrees(),
-            max_abs_separation_error_m: m.max_abs_separation_error_m,
-            rms_separation_error_m: m.rms_separation_error_m(),
+            max_abs_separation_error_m: pair.then_some(m.max_abs_separation_error_m),
+            rms_separation_error_m: pair.then(|| m.rms_separation_error_m()),
             final_theta_c_error_deg: m.final_theta_c_error_rad.to_degrees(),
-            final_separation_error_m: m.final_separation_error_m,
+            final_separation_error_m: pair.then_some(m.final_separation_error_m),
             final_centroid: m.final_centroid_m,
             path_length_m: m.path_length_m,
             saturated_fraction: m.saturated_fraction(),

@@ -11,8 +11,8 @@ use std::sync::Once;
 use plotters::prelude::*;
 use plotters::style::FontStyle;
 
-use super::RunReport;
-use crate::math::{PlacedShape, Shape, inverse_kinematics};
+use super::{ClusterReport, RunReport};
+use crate::math::{ClusterKind, ClusterVector, PlacedShape, RobotPose, Shape};
 use crate::metrics::{ClusterSeries, SeriesRow};
 use crate::scene::Scene;
 
@@ -49,19 +49,25 @@ pub fn summary_rows(report: &RunReport) -> Vec<(&'static str, String)> {
                 c.max_abs_theta_c_error_deg, c.rms_theta_c_error_deg
             ),
         ),
+        ("kind", c.kind.clone()),
         (
             "separation error max / rms",
-            format!(
-                "{:.3} / {:.3} m",
-                c.max_abs_separation_error_m, c.rms_separation_error_m
-            ),
+            match (c.max_abs_separation_error_m, c.rms_separation_error_m) {
+                (Some(max), Some(rms)) => format!("{max:.3} / {rms:.3} m"),
+                _ => "not a pair".into(),
+            },
         ),
         (
-            "final errors theta_c / sep.",
+            "shape error max / rms / final",
             format!(
-                "{:.2} deg / {:.3} m",
-                c.final_theta_c_error_deg, c.final_separation_error_m
+                "{:.3} / {:.3} / {:.3} m",
+                c.max_shape_error_m, c.rms_shape_error_m, c.final_shape_error_m
             ),
+        ),
+        ("shape variables max error", shape_errors_line(c)),
+        (
+            "final theta_c error",
+            format!("{:.2} deg", c.final_theta_c_error_deg),
         ),
         (
             "final centroid",
@@ -75,6 +81,22 @@ pub fn summary_rows(report: &RunReport) -> Vec<(&'static str, String)> {
     ]
 }
 
+/// Each shape variable's largest error, as `d 0.012 m, beta 1.50 deg`.
+fn shape_errors_line(c: &ClusterReport) -> String {
+    c.shape_errors
+        .iter()
+        .map(|e| {
+            let unit = if e.unit == "1" {
+                String::new()
+            } else {
+                format!(" {}", e.unit)
+            };
+            format!("{} {:.3}{unit}", e.variable, e.max_abs)
+        })
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
 /// The summary table printed after a run: the first cluster's rows, then a line for
 /// each further cluster.
 pub fn summary_table(report: &RunReport) -> String {
@@ -85,10 +107,12 @@ pub fn summary_table(report: &RunReport) -> String {
     for c in report.clusters.iter().skip(1) {
         let _ = writeln!(
             out,
-            "  {:<30} theta_c max {:.2} deg, separation max {:.3} m, ends at ({:.3}, {:.3}) m",
+            "  {:<30} {}: theta_c max {:.2} deg, shape max {:.3} m ({}), ends at ({:.3}, {:.3}) m",
             format!("cluster {}", c.name),
+            c.kind,
             c.max_abs_theta_c_error_deg,
-            c.max_abs_separation_error_m,
+            c.max_shape_error_m,
+            shape_errors_line(c),
             c.final_centroid[0],
             c.final_centroid[1]
         );
@@ -115,15 +139,60 @@ pub fn write_json_report(path: &Path, report: &RunReport) -> std::io::Result<()>
     std::fs::write(path, json + "\n")
 }
 
-const CSV_HEADER: &str = "t_s,\
-true_x1_m,true_x2_m,true_y1_m,true_y2_m,true_theta1_rad,true_theta2_rad,\
-true_xc_m,true_yc_m,true_d_m,true_theta_c_rad,true_phi1_rad,true_phi2_rad,\
-meas_x1_m,meas_x2_m,meas_y1_m,meas_y2_m,meas_theta1_rad,meas_theta2_rad,\
-meas_xc_m,meas_yc_m,meas_d_m,meas_theta_c_rad,meas_phi1_rad,meas_phi2_rad,\
-des_xc_m,des_yc_m,des_d_m,des_theta_c_rad,des_phi1_rad,des_phi2_rad,\
-cmd_xc_dot_m_s,cmd_yc_dot_m_s,cmd_d_dot_m_s,cmd_theta_c_dot_rad_s,cmd_phi1_dot_rad_s,cmd_phi2_dot_rad_s,\
-p_xc_dot_m_s,p_yc_dot_m_s,p_d_dot_m_s,p_theta_c_dot_rad_s,\
-avoid_xc_dot_m_s,avoid_yc_dot_m_s,avoid_theta_c_dot_rad_s,command_scale,clearance_m";
+/// A CSV column's unit suffix for a variable of SI unit `unit` (`m`, `rad`, `1`), as a
+/// value or (`rate`) per second.
+fn unit_suffix(unit: &str, rate: bool) -> &'static str {
+    match (unit, rate) {
+        ("m", false) => "_m",
+        ("m", true) => "_dot_m_s",
+        ("rad", false) => "_rad",
+        ("rad", true) => "_dot_rad_s",
+        (_, false) => "",
+        (_, true) => "_dot_per_s",
+    }
+}
+
+/// The CSV header of a `kind` cluster's time series.
+pub fn csv_header(kind: &ClusterKind) -> String {
+    let variables = kind.variables();
+    let mut columns = vec!["t_s".to_string()];
+    for prefix in ["true", "meas"] {
+        for i in 1..=kind.robot_count() {
+            columns.extend([
+                format!("{prefix}_x{i}_m"),
+                format!("{prefix}_y{i}_m"),
+                format!("{prefix}_theta{i}_rad"),
+            ]);
+        }
+        for v in &variables {
+            columns.push(format!(
+                "{prefix}_{}{}",
+                v.name,
+                unit_suffix(v.role.unit(), false)
+            ));
+        }
+    }
+    for (prefix, rate) in [("des", false), ("cmd", true), ("p", true)] {
+        for v in &variables {
+            columns.push(format!(
+                "{prefix}_{}{}",
+                v.name,
+                unit_suffix(v.role.unit(), rate)
+            ));
+        }
+    }
+    columns.extend(
+        [
+            "avoid_xc_dot_m_s",
+            "avoid_yc_dot_m_s",
+            "avoid_theta_c_dot_rad_s",
+            "command_scale",
+            "clearance_m",
+        ]
+        .map(String::from),
+    );
+    columns.join(",")
+}
 
 /// The file name for cluster `k` called `name`: `{stem}.{ext}` for the first cluster,
 /// `{stem}_{name}.{ext}` (with anything but letters, digits, `-` and `_` as `_`) after it.
@@ -154,37 +223,45 @@ pub fn write_csv(dir: &Path, series: &[ClusterSeries]) -> std::io::Result<Vec<Pa
         .enumerate()
         .map(|(k, cluster)| {
             let path = dir.join(cluster_file("timeseries", "csv", k, &cluster.name));
-            write_cluster_csv(&path, &cluster.rows).map(|()| path)
+            write_cluster_csv(&path, cluster).map(|()| path)
         })
         .collect()
 }
 
-fn write_cluster_csv(path: &Path, series: &[SeriesRow]) -> std::io::Result<()> {
+fn write_cluster_csv(path: &Path, cluster: &ClusterSeries) -> std::io::Result<()> {
+    let kind = &cluster.kind;
     let mut out = std::io::BufWriter::new(std::fs::File::create(path)?);
-    writeln!(out, "{CSV_HEADER}")?;
-    for row in series {
+    writeln!(out, "{}", csv_header(kind))?;
+    let robots = |poses: &[RobotPose]| -> Vec<Option<f64>> {
+        poses
+            .iter()
+            .flat_map(|r| [r.position_m.x, r.position_m.y, r.theta_rad].map(Some))
+            .collect()
+    };
+    let all = |v: &ClusterVector| v.0.iter().map(|x| Some(*x)).collect::<Vec<_>>();
+    for row in &cluster.rows {
         // Every column in header order; `None` for a value the run does not have.
         let mut cells: Vec<Option<f64>> = vec![Some(row.time_s)];
-        let all = |v: nalgebra::Vector6<f64>| v.iter().map(|x| Some(*x)).collect::<Vec<_>>();
-        cells.extend(all(row.true_robots.to_vector()));
-        cells.extend(all(row.true_cluster.to_vector()));
-        match row.measured_cluster {
-            Some(c) => {
-                let r = inverse_kinematics(&c)
-                    .map(|r| r.to_vector())
-                    .unwrap_or_default();
-                cells.extend(all(r));
-                cells.extend(all(c.to_vector()));
+        cells.extend(robots(&row.true_robots));
+        cells.extend(all(&row.true_cluster));
+        match row
+            .measured_cluster
+            .as_ref()
+            .and_then(|c| kind.inverse_kinematics(c).ok().map(|r| (c, r)))
+        {
+            Some((c, r)) => {
+                cells.extend(robots(&r));
+                cells.extend(all(c));
             }
-            None => cells.extend([None; 12]),
+            None => cells.extend(vec![None; 3 * kind.robot_count() + kind.dimension()]),
         }
-        cells.extend(all(row.desired.to_vector()));
-        cells.extend(all(row.command.to_vector()));
-        cells.extend(all(row.proportional.to_vector()).into_iter().take(4));
+        cells.extend(all(&row.desired));
+        cells.extend(all(&row.command));
+        cells.extend(all(&row.proportional));
         cells.extend([
-            Some(row.avoidance.xc_dot),
-            Some(row.avoidance.yc_dot),
-            Some(row.avoidance.theta_c_dot),
+            Some(row.avoidance[0]),
+            Some(row.avoidance[1]),
+            Some(row.avoidance[kind.theta_c_index()]),
             Some(row.command_scale),
             Some(row.clearance_m).filter(|c| c.is_finite()),
         ]);
@@ -260,10 +337,13 @@ const FRAME: RGBColor = RGBColor(90, 90, 90);
 fn overhead_plot(path: &Path, scene: &Scene, clusters: &[ClusterSeries]) -> PlotResult {
     let mut xs: Vec<f64> = Vec::new();
     let mut ys: Vec<f64> = Vec::new();
-    for row in clusters.iter().flat_map(|c| &c.rows) {
-        let r = &row.true_robots;
-        xs.extend([r.x1, r.x2]);
-        ys.extend([r.y1, r.y2]);
+    for r in clusters
+        .iter()
+        .flat_map(|c| &c.rows)
+        .flat_map(|row| &row.true_robots)
+    {
+        xs.push(r.position_m.x);
+        ys.push(r.position_m.y);
     }
     for o in &scene.obstacles {
         for (x, y) in outline_points(&o.outline) {
@@ -320,33 +400,45 @@ fn overhead_plot(path: &Path, scene: &Scene, clusters: &[ClusterSeries]) -> Plot
     Ok(())
 }
 
+/// Colours of robot 1, robot 2 and the robots after them on the overhead view.
+const ROBOT_COLOURS: [RGBColor; 5] = [
+    ROBOT_1,
+    ROBOT_2,
+    RGBColor(44, 160, 44),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+];
+
 /// One cluster's track on the overhead view: its frame every tenth of the run (the
-/// separation line and the centroid) and its robots' paths, labelled when `labelled`.
+/// outline through its robots and the centroid) and its robots' paths, labelled when
+/// `labelled`.
 fn draw_cluster_track(chart: &mut Chart<'_>, series: &[SeriesRow], labelled: bool) -> PlotResult {
     let step = (series.len() / 10).max(1);
     for row in series.iter().step_by(step) {
-        let r = &row.true_robots;
-        chart.draw_series(LineSeries::new(
-            [(r.x1, r.y1), (r.x2, r.y2)],
-            FRAME.stroke_width(1),
-        ))?;
+        let mut outline: Vec<(f64, f64)> = row
+            .true_robots
+            .iter()
+            .map(|r| (r.position_m.x, r.position_m.y))
+            .collect();
+        if outline.len() > 2 {
+            outline.push(outline[0]);
+        }
+        chart.draw_series(LineSeries::new(outline, FRAME.stroke_width(1)))?;
         chart.draw_series(std::iter::once(Circle::new(
-            (row.true_cluster.xc, row.true_cluster.yc),
+            (row.true_cluster.xc(), row.true_cluster.yc()),
             3,
             FRAME.filled(),
         )))?;
     }
-    for (name, color, pick) in [("robot 1", ROBOT_1, 0usize), ("robot 2", ROBOT_2, 1usize)] {
+    let robots = series.first().map_or(0, |row| row.true_robots.len());
+    for i in 0..robots {
+        let color = ROBOT_COLOURS[i % ROBOT_COLOURS.len()];
         let points = series.iter().map(|row| {
-            let r = &row.true_robots;
-            if pick == 0 {
-                (r.x1, r.y1)
-            } else {
-                (r.x2, r.y2)
-            }
+            let p = row.true_robots[i].position_m;
+            (p.x, p.y)
         });
         if labelled {
-            labelled_line(chart, name, points, color)?;
+            labelled_line(chart, &format!("robot {}", i + 1), points, color)?;
         } else {
             chart.draw_series(LineSeries::new(points, color.stroke_width(2)))?;
         }
@@ -360,7 +452,7 @@ fn time_plot(
     title: &str,
     y_label: &str,
     series: &[SeriesRow],
-    value: impl Fn(&crate::math::ClusterSpacePose) -> f64,
+    value: impl Fn(&ClusterVector) -> f64,
 ) -> PlotResult {
     let truth: Vec<(f64, f64)> = series
         .iter()
@@ -372,7 +464,7 @@ fn time_plot(
         .collect();
     let measured: Vec<(f64, f64)> = series
         .iter()
-        .filter_map(|r| r.measured_cluster.map(|m| (r.time_s, value(&m))))
+        .filter_map(|r| r.measured_cluster.as_ref().map(|m| (r.time_s, value(m))))
         .collect();
     let all = truth.iter().chain(&desired).chain(&measured).map(|p| p.1);
     let (lo, hi) = all.fold((f64::MAX, f64::MIN), |(a, b), v| (a.min(v), b.max(v)));
@@ -406,9 +498,10 @@ fn time_plot(
     Ok(())
 }
 
-/// Writes `overhead.png` (every cluster) and, per cluster, `theta_c.png` and `d.png`
-/// (`theta_c_<name>.png` and `d_<name>.png` after the first) into `dir`; returns their
-/// paths.
+/// Writes `overhead.png` (every cluster) and, per cluster, `theta_c.png` and one plot
+/// per shape variable of its kind (`d.png` for a pair; `p.png`, `q.png`, `beta.png` for
+/// a triangle; `scale.png` for a formation), named `<variable>_<name>.png` after the
+/// first cluster, into `dir`; returns their paths.
 pub fn write_plots(
     dir: &Path,
     scene: &Scene,
@@ -425,23 +518,45 @@ pub fn write_plots(
         } else {
             format!("{} ({})", scene.file.name, cluster.name)
         };
+        let kind = &cluster.kind;
         let theta = dir.join(cluster_file("theta_c", "png", k, &cluster.name));
-        let d = dir.join(cluster_file("d", "png", k, &cluster.name));
+        let theta_index = kind.theta_c_index();
         time_plot(
             &theta,
             &format!("{title}: cluster heading theta_c"),
             "theta_c (deg)",
             &cluster.rows,
-            |c| c.theta_c.to_degrees(),
+            |c| c[theta_index].to_degrees(),
         )?;
-        time_plot(
-            &d,
-            &format!("{title}: cluster size d (half the separation)"),
-            "d (m)",
-            &cluster.rows,
-            |c| c.d,
-        )?;
-        paths.extend([theta, d]);
+        paths.push(theta);
+        for (index, variable) in kind.variables().into_iter().enumerate() {
+            if !variable.role.is_shape() {
+                continue;
+            }
+            let file = dir.join(cluster_file(&variable.name, "png", k, &cluster.name));
+            let (what, label, factor) = match variable.name.as_str() {
+                "d" => (
+                    "cluster size d (half the separation)",
+                    "d (m)".to_string(),
+                    1.0,
+                ),
+                "beta" => (
+                    "angle beta at robot 1",
+                    "beta (deg)".to_string(),
+                    1f64.to_degrees(),
+                ),
+                "scale" => ("formation scale", "scale".to_string(), 1.0),
+                name => ("side from robot 1", format!("{name} (m)"), 1.0),
+            };
+            time_plot(
+                &file,
+                &format!("{title}: {what} {}", variable.name),
+                &label,
+                &cluster.rows,
+                |c| c[index] * factor,
+            )?;
+            paths.push(file);
+        }
     }
     Ok(paths)
 }

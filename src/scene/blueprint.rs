@@ -5,14 +5,15 @@ use bevy::prelude::*;
 
 use super::check::{self, Checker, obstacle_outline};
 use super::schema::{
-    AvoidanceSpec, ControllerSpec, MissionSpec, ObstacleSpec, RobotSpec, SensingSpec,
+    AvoidanceSpec, ClusterKindSpec, ControllerSpec, MissionSpec, ObstacleSpec, RobotSpec,
+    SensingSpec,
 };
 use super::spawn::{ClusterEntities, obstacle_bundle, spawn_cluster_as};
 use super::{ClusterPlan, FieldPath, SceneObstacle, SpecErrors};
 use crate::math::{ClusterSpacePose, inverse_kinematics};
 use crate::sensors::VisionTarget;
 
-/// A two-robot cluster described in code: its robots, mission, controller, avoidance law
+/// A cluster described in code: its kind, robots, mission, controller, avoidance law
 /// and sensing, in the types of the scene files (`scenes/README.md` documents every
 /// field). [`ClusterBlueprint::check`] applies the scene files' rules and reports every
 /// problem with its field path (`robots[1].pose.x`, `controller.rate_hz`, ...).
@@ -25,10 +26,12 @@ use crate::sensors::VisionTarget;
 /// let pair = ClusterBlueprint {
 ///     mission: MissionSpec::Velocity {
 ///         centroid_velocity_m_s: (0.05, 0.0),
-///         d_m: 0.3,
+///         d_m: Some(0.3),
+///         scale: None,
 ///         theta_c_deg: 0.0,
 ///         phi1_deg: 0.0,
 ///         phi2_deg: 0.0,
+///         phi_deg: None,
 ///     },
 ///     ..ClusterBlueprint::placed(
 ///         "pair",
@@ -48,8 +51,10 @@ use crate::sensors::VisionTarget;
 pub struct ClusterBlueprint {
     /// The cluster's name (its entity's `Name`, and its entry in the report).
     pub name: String,
-    /// Robot 1 and robot 2.
-    pub robots: [RobotSpec; 2],
+    /// Its definition: the paper's pair, a triangle or a rigid formation.
+    pub kind: ClusterKindSpec,
+    /// Its robots, robot 1 first, as many as its kind has.
+    pub robots: Vec<RobotSpec>,
     /// What it does.
     pub mission: MissionSpec,
     /// Its cluster-space controller.
@@ -85,7 +90,8 @@ impl ClusterBlueprint {
         let [h1, h2] = r.headings_rad();
         Self {
             name: name.into(),
-            robots: [
+            kind: ClusterKindSpec::Pair,
+            robots: vec![
                 RobotSpec::new(&format!("{name}1"), chassis, (r.x1, r.y1), h1.to_degrees()),
                 RobotSpec::new(&format!("{name}2"), chassis, (r.x2, r.y2), h2.to_degrees()),
             ],
@@ -120,30 +126,52 @@ impl ClusterBlueprint {
                 );
             }
         }
+        let kind = check::check_kind(&mut c, &root.field("kind"), &self.kind);
+        if let Some(kind) = &kind
+            && self.robots.len() != kind.robot_count()
+        {
+            c.fail(
+                &root.field("robots"),
+                format!(
+                    "a {} cluster has {} robots, the blueprint {}",
+                    kind.name(),
+                    kind.robot_count(),
+                    self.robots.len()
+                ),
+                "give one robot spec per robot of the kind",
+            );
+        }
         let sensing = check::check_sensing(&mut c, &root.field("sensing"), &self.sensing);
+        let Some(kind) = kind else {
+            return Err(c.into_errors());
+        };
         let controller = check::check_controller(
             &mut c,
             &root.field("controller"),
             &self.controller,
+            &kind,
             None,
             &root.field("avoidance"),
             &self.avoidance,
             sensing.obstacles,
         );
-        // An invalid robot has been reported; the mission needs both.
-        let [Some(robot1), Some(robot2)] = [robots.first(), robots.get(1)] else {
+        // An invalid robot has been reported; the mission needs them all.
+        if robots.len() != self.robots.len() || robots.len() != kind.robot_count() {
             return Err(c.into_errors());
-        };
+        }
+        let members: Vec<_> = robots.iter().collect();
         let reference = check::check_mission(
             &mut c,
             &root.field("mission"),
             &self.mission,
-            [robot1, robot2],
+            &kind,
+            &self.kind,
+            &members,
             None,
         );
-        let robots = [robot1.clone(), robot2.clone()];
         c.finish(ClusterPlan {
             name: self.name.clone(),
+            kind,
             robots,
             reference,
             controller,
@@ -174,7 +202,7 @@ pub fn check_obstacle(spec: &ObstacleSpec) -> Result<SceneObstacle, SpecErrors> 
 
 /// Spawning clusters and obstacles described in code through [`Commands`].
 pub trait SpawnClusterExt {
-    /// Checks `blueprint` and, if it passes, spawns the cluster and its two robots with
+    /// Checks `blueprint` and, if it passes, spawns the cluster and its robots with
     /// their sensors (robots then carry `Chassis`, the cluster `Cluster`: what the
     /// controller, the metrics and the viewer look for). Returns the cluster's entity, or
     /// every problem; nothing is spawned then.

@@ -266,7 +266,8 @@ impl SceneEditor {
         self.pick_radius_m
     }
 
-    /// Indices in `robots` of the cluster's robot 1 and robot 2.
+    /// Indices in `robots` of the first cluster's robot 1 and robot 2, when it is a pair
+    /// (the editor's cluster grips are a pair's).
     pub fn cluster_robots(&self) -> Option<[usize; 2]> {
         cluster_indices(&self.draft)
     }
@@ -352,11 +353,12 @@ impl SceneEditor {
             Some(EditTarget::Waypoint(k)) => self
                 .waypoints()
                 .get(k)
-                .map(|w| {
-                    vec![(
+                .and_then(|w| {
+                    let d_m = w.d_m?;
+                    Some(vec![(
                         Grip::Separation,
-                        Point2::new(w.xc, w.yc) + theta_c_unit(w.theta_c_deg) * 0.5 * w.d_m,
-                    )]
+                        Point2::new(w.xc, w.yc) + theta_c_unit(w.theta_c_deg) * 0.5 * d_m,
+                    )])
                 })
                 .unwrap_or_default(),
             _ => Vec::new(),
@@ -528,8 +530,11 @@ impl SceneEditor {
                 }
             }
             EditTarget::Waypoint(k) => {
-                if let Some(w) = waypoints_of(&mut self.draft).get_mut(k) {
-                    w.d_m = mm((w.d_m * factor).max(MIN_SIZE_M));
+                if let Some(d_m) = waypoints_of(&mut self.draft)
+                    .get_mut(k)
+                    .and_then(|w| w.d_m.as_mut())
+                {
+                    *d_m = mm((*d_m * factor).max(MIN_SIZE_M));
                 }
             }
         }
@@ -648,8 +653,12 @@ impl SceneEditor {
             EditTarget::Waypoint(k) => {
                 let w = self.waypoints().get(k)?;
                 format!(
-                    "waypoints[{k}]: ({:.3}, {:.3}), d {:.3} m, theta_c {:.1} deg, {:.3} m/s",
-                    w.xc, w.yc, w.d_m, w.theta_c_deg, w.speed_m_s
+                    "waypoints[{k}]: ({:.3}, {:.3}), {}theta_c {:.1} deg, {:.3} m/s",
+                    w.xc,
+                    w.yc,
+                    w.d_m.map_or(String::new(), |d| format!("d {d:.3} m, ")),
+                    w.theta_c_deg,
+                    w.speed_m_s
                 )
             }
         })
@@ -692,18 +701,22 @@ impl SceneEditor {
             MissionSpec::Velocity {
                 centroid_velocity_m_s,
                 d_m,
+                scale,
                 theta_c_deg,
                 phi1_deg,
                 phi2_deg,
+                phi_deg,
             } => {
                 let speed = centroid_velocity_m_s.0.hypot(centroid_velocity_m_s.1);
                 let template = WaypointSpec {
                     xc,
                     yc,
                     d_m: *d_m,
+                    scale: *scale,
                     theta_c_deg: *theta_c_deg,
                     phi1_deg: *phi1_deg,
                     phi2_deg: *phi2_deg,
+                    phi_deg: *phi_deg,
                     speed_m_s: if speed > 0.0 { speed } else { 0.1 },
                 };
                 *mission = MissionSpec::Waypoints {
@@ -719,15 +732,13 @@ impl SceneEditor {
         let waypoint = WaypointSpec {
             xc,
             yc,
-            ..template.unwrap_or(WaypointSpec {
+            ..template.unwrap_or(WaypointSpec::pair(
                 xc,
                 yc,
-                d_m: mm(d_m),
-                theta_c_deg: tenth_deg(theta_c_deg),
-                phi1_deg: 0.0,
-                phi2_deg: 0.0,
-                speed_m_s: 0.1,
-            })
+                mm(d_m),
+                tenth_deg(theta_c_deg),
+                0.1,
+            ))
         };
         let waypoints = waypoints_mut(&mut self.draft).expect("a waypoint mission by now");
         waypoints.push(waypoint);
@@ -904,9 +915,11 @@ fn apply_grip(draft: &mut SceneFile, target: EditTarget, grip: Grip, p: Point2<f
             }
         }
         (EditTarget::Waypoint(k), Grip::Separation) => {
-            if let Some(w) = waypoints_of(draft).get_mut(k) {
+            if let Some(w) = waypoints_of(draft).get_mut(k)
+                && w.d_m.is_some()
+            {
                 let v = p - Point2::new(w.xc, w.yc);
-                w.d_m = mm((2.0 * v.norm()).max(MIN_SIZE_M));
+                w.d_m = Some(mm((2.0 * v.norm()).max(MIN_SIZE_M)));
                 w.theta_c_deg = tenth_deg(theta_c_deg_of(v));
             }
         }

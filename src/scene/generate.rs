@@ -3,7 +3,7 @@
 //! round the start, that `check` accepts.
 
 use super::schema::{
-    AngularSpec, AvoidanceSpec, ClusterSpec, ControllerSpec, ExpectationsSpec, GainsSpec,
+    AvoidanceSpec, ClusterKindSpec, ClusterSpec, ControllerSpec, ExpectationsSpec, GainsSpec,
     MissionSpec, ObstacleSpec, RobotSpec, SceneFile, SensingSpec, ShapeSpec, VisionSpec, WorldSpec,
 };
 use crate::math::NoiseStream;
@@ -164,14 +164,9 @@ pub fn obstacle_field(params: &FieldParams) -> Result<SceneFile, String> {
         ],
         clusters: vec![ClusterSpec {
             name: "pair".into(),
+            kind: ClusterKindSpec::Pair,
             robots: vec!["pair1".into(), "pair2".into()],
-            mission: MissionSpec::Velocity {
-                centroid_velocity_m_s: (0.1, 0.0),
-                d_m: PAIR_D_M,
-                theta_c_deg: 0.0,
-                phi1_deg: 0.0,
-                phi2_deg: 0.0,
-            },
+            mission: MissionSpec::pair_velocity((0.1, 0.0), PAIR_D_M),
             controller: ControllerSpec {
                 rate_hz: 4.0,
                 gains: GainsSpec {
@@ -181,17 +176,11 @@ pub fn obstacle_field(params: &FieldParams) -> Result<SceneFile, String> {
                     theta_c: 0.3,
                     phi1: 0.5,
                     phi2: 0.5,
+                    ..GainsSpec::default()
                 },
                 ..ControllerSpec::default()
             },
-            avoidance: AvoidanceSpec {
-                enabled: true,
-                gain: 0.03,
-                exponent: 2.0,
-                angular: AngularSpec::Normalised { gain: 1.0 },
-                detection_radius_m: Some(1.0),
-                ..AvoidanceSpec::default()
-            },
+            avoidance: AvoidanceSpec::normalised_r2(0.03, 1.0),
             sensing: SensingSpec::default(),
         }],
         tracker: VisionSpec::default(),

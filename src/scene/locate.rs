@@ -22,6 +22,13 @@ impl FieldPath {
         Self(steps)
     }
 
+    /// The path without its last step (the root stays the root).
+    pub fn parent(&self) -> Self {
+        let mut steps = self.0.clone();
+        steps.pop();
+        Self(steps)
+    }
+
     /// The path with list index `index` appended.
     pub fn index(&self, index: usize) -> Self {
         let mut steps = self.0.clone();

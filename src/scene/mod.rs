@@ -37,7 +37,7 @@ use crate::chassis::{ChassisModel, Floor};
 use crate::control::{
     ClusterControllerConfig, ClusterReference, ObstacleSensing, PoseSensing, RobotPath,
 };
-use crate::math::PlacedShape;
+use crate::math::{ClusterKind, PlacedShape};
 use crate::sensors::{Compass, GpsCommonError, GpsReceiver, OverheadTracker, SonarRing};
 
 /// One problem with a scene, located in its file.
@@ -136,13 +136,15 @@ pub struct ClusterSensing {
     pub gps_compass: Option<(GpsReceiver, Compass)>,
 }
 
-/// A checked cluster, ready to spawn: its two robots, reference, controller and sensing.
+/// A checked cluster, ready to spawn: its kind, robots, reference, controller and sensing.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ClusterPlan {
     /// Its name (the cluster entity's `Name`).
     pub name: String,
-    /// Robot 1 and robot 2.
-    pub robots: [SceneRobot; 2],
+    /// Its definition.
+    pub kind: ClusterKind,
+    /// Its robots, robot 1 first.
+    pub robots: Vec<SceneRobot>,
     /// The reference it tracks.
     pub reference: ClusterReference,
     /// The controller with avoidance.
@@ -166,8 +168,8 @@ pub struct Scene {
     pub obstacles: Vec<SceneObstacle>,
     /// The clusters, in file order.
     pub clusters: Vec<ClusterPlan>,
-    /// Per cluster, the indices into `robots` of its robot 1 and robot 2.
-    pub cluster_robots: Vec<[usize; 2]>,
+    /// Per cluster, the indices into `robots` of its robots, robot 1 first.
+    pub cluster_robots: Vec<Vec<usize>>,
     /// The overhead tracker every cluster that senses by vision shares.
     pub tracker: OverheadTracker,
     /// The GPS error every receiver shares.

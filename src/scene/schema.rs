@@ -305,19 +305,45 @@ pub struct WaypointSpec {
     pub xc: f64,
     /// Centroid y, m.
     pub yc: f64,
-    /// Half-separation d, m.
-    pub d_m: f64,
+    /// Half-separation d, m (a pair's; required for a pair, refused for other kinds).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub d_m: Option<f64>,
+    /// A rigid formation's scale (default 1; other kinds hold the shape of their `kind`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scale: Option<f64>,
     /// Cluster heading, deg (from +y, clockwise).
     #[serde(default)]
     pub theta_c_deg: f64,
-    /// Robot 1's yaw relative to the cluster, deg.
+    /// Robot 1's yaw relative to the cluster, deg (a pair's).
     #[serde(default)]
     pub phi1_deg: f64,
-    /// Robot 2's yaw relative to the cluster, deg.
+    /// Robot 2's yaw relative to the cluster, deg (a pair's).
     #[serde(default)]
     pub phi2_deg: f64,
+    /// Every robot's yaw relative to the cluster, deg (a triangle's or formation's;
+    /// default 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub phi_deg: Option<f64>,
     /// Speed of the leg to this waypoint, m/s.
     pub speed_m_s: f64,
+}
+
+impl WaypointSpec {
+    /// A pair's waypoint: centroid `(xc, yc)`, m, half-separation `d_m`, heading
+    /// `theta_c_deg`, robots' relative yaws 0, reached at `speed_m_s`.
+    pub fn pair(xc: f64, yc: f64, d_m: f64, theta_c_deg: f64, speed_m_s: f64) -> Self {
+        Self {
+            xc,
+            yc,
+            d_m: Some(d_m),
+            scale: None,
+            theta_c_deg,
+            phi1_deg: 0.0,
+            phi2_deg: 0.0,
+            phi_deg: None,
+            speed_m_s,
+        }
+    }
 }
 
 /// What the cluster does.
@@ -328,17 +354,24 @@ pub enum MissionSpec {
     Velocity {
         /// Centroid velocity (x, y), m/s.
         centroid_velocity_m_s: (f64, f64),
-        /// Half-separation d, m.
-        d_m: f64,
+        /// Half-separation d, m (a pair's; required for a pair, refused for other kinds).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        d_m: Option<f64>,
+        /// A rigid formation's scale (default 1).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        scale: Option<f64>,
         /// Cluster heading, deg (from +y, clockwise).
         #[serde(default)]
         theta_c_deg: f64,
-        /// Robot 1's yaw relative to the cluster, deg.
+        /// Robot 1's yaw relative to the cluster, deg (a pair's).
         #[serde(default)]
         phi1_deg: f64,
-        /// Robot 2's yaw relative to the cluster, deg.
+        /// Robot 2's yaw relative to the cluster, deg (a pair's).
         #[serde(default)]
         phi2_deg: f64,
+        /// Every robot's yaw relative to the cluster, deg (a triangle's or formation's).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        phi_deg: Option<f64>,
     },
     /// Go through waypoints from the starting pose.
     Waypoints {
@@ -349,6 +382,22 @@ pub enum MissionSpec {
     Pilot,
 }
 
+impl MissionSpec {
+    /// A pair's velocity mission: the centroid at `centroid_velocity_m_s` (x, y), m/s,
+    /// half-separation `d_m`, theta_c and the relative yaws 0.
+    pub fn pair_velocity(centroid_velocity_m_s: (f64, f64), d_m: f64) -> Self {
+        Self::Velocity {
+            centroid_velocity_m_s,
+            d_m: Some(d_m),
+            scale: None,
+            theta_c_deg: 0.0,
+            phi1_deg: 0.0,
+            phi2_deg: 0.0,
+            phi_deg: None,
+        }
+    }
+}
+
 /// A cluster of a scene: its robots, mission, controller, avoidance law and sensing.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(rename = "Cluster", deny_unknown_fields)]
@@ -357,7 +406,12 @@ pub struct ClusterSpec {
     /// `cluster2`, `cluster3`, ...).
     #[serde(default, skip_serializing_if = "String::is_empty")]
     pub name: String,
-    /// Robot 1 and robot 2, by name.
+    /// Its cluster definition: the paper's pair (default), a triangle or a rigid
+    /// formation.
+    #[serde(default, skip_serializing_if = "ClusterKindSpec::is_pair")]
+    pub kind: ClusterKindSpec,
+    /// Its robots by name, robot 1 first: two for a pair, three for a triangle, one per
+    /// offset for a rigid formation.
     pub robots: Vec<String>,
     /// What it does.
     pub mission: MissionSpec,
@@ -382,7 +436,40 @@ impl ClusterSpec {
     }
 }
 
-/// Proportional gains per cluster variable, 1/s.
+/// A cluster's definition ([`crate::math::ClusterKind`]).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(rename = "Kind", deny_unknown_fields)]
+pub enum ClusterKindSpec {
+    /// Two robots: the paper's (xc, yc, d, theta_c, phi1, phi2).
+    #[default]
+    Pair,
+    /// Three robots: (xc, yc, theta_c, phi1..phi3, p, q, beta), held at this shape.
+    Triangle {
+        /// Side p, robot 1 to robot 2, m.
+        p_m: f64,
+        /// Side q, robot 1 to robot 3, m.
+        q_m: f64,
+        /// Angle at robot 1 from side p to side q, deg, clockwise positive.
+        beta_deg: f64,
+    },
+    /// Robots at fixed offsets in the cluster frame (x right, y along theta_c), m, at
+    /// scale 1, taken about their mean: (xc, yc, theta_c, phi1..phin, scale).
+    Rigid {
+        /// Each robot's offset (x, y), m, robot 1 first.
+        offsets_m: Vec<(f64, f64)>,
+    },
+}
+
+impl ClusterKindSpec {
+    /// Whether this is the paper's pair (left out of saved files).
+    pub fn is_pair(&self) -> bool {
+        matches!(self, Self::Pair)
+    }
+}
+
+/// Proportional gains per cluster variable, 1/s; each kind uses its own (a pair: xc, yc,
+/// d, theta_c, phi1, phi2; a triangle: xc, yc, theta_c, phi, p, q, beta; a rigid
+/// formation: xc, yc, theta_c, phi, scale, formation).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 #[serde(rename = "Gains", deny_unknown_fields)]
 pub struct GainsSpec {
@@ -404,6 +491,28 @@ pub struct GainsSpec {
     /// On phi2.
     #[serde(default)]
     pub phi2: f64,
+    /// On every robot's relative yaw (triangle, rigid).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub phi: f64,
+    /// On a triangle's side p.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub p: f64,
+    /// On a triangle's side q.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub q: f64,
+    /// On a triangle's angle beta.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub beta: f64,
+    /// On a rigid formation's scale.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub scale: f64,
+    /// A rigid formation's pull of each robot to its slot, 1/s.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub formation: f64,
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 /// Largest commanded rate per cluster variable; absent means no limit.
@@ -428,6 +537,21 @@ pub struct LimitsSpec {
     /// On phi2_dot, deg/s.
     #[serde(default)]
     pub phi2_deg_s: Option<f64>,
+    /// On every phi_i_dot, deg/s (triangle, rigid).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub phi_deg_s: Option<f64>,
+    /// On a triangle's p_dot, m/s.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub p_m_s: Option<f64>,
+    /// On a triangle's q_dot, m/s.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub q_m_s: Option<f64>,
+    /// On a triangle's beta_dot, deg/s.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub beta_deg_s: Option<f64>,
+    /// On a rigid formation's scale rate, 1/s.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scale_per_s: Option<f64>,
 }
 
 /// The cluster-space controller.
@@ -458,6 +582,7 @@ impl Default for ControllerSpec {
                 theta_c: 0.5,
                 phi1: 0.5,
                 phi2: 0.5,
+                ..GainsSpec::default()
             },
             limits: LimitsSpec::default(),
             point_offset_m: default_point_offset_m(),
@@ -522,6 +647,21 @@ impl Default for AvoidanceSpec {
             detection_radius_m: None,
             max_speed_m_s: None,
             min_distance_m: default_min_distance_m(),
+        }
+    }
+}
+
+impl AvoidanceSpec {
+    /// The law new scenes start from: on, r = 2 (magnitude `gain_m2_s / |P|`), the
+    /// normalised angular term with k_w = 1, points beyond `detection_radius_m` ignored.
+    pub fn normalised_r2(gain_m2_s: f64, detection_radius_m: f64) -> Self {
+        Self {
+            enabled: true,
+            gain: gain_m2_s,
+            exponent: 2.0,
+            angular: AngularSpec::Normalised { gain: 1.0 },
+            detection_radius_m: Some(detection_radius_m),
+            ..Self::default()
         }
     }
 }
@@ -706,7 +846,7 @@ pub struct ExpectationsSpec {
     /// Largest |theta_c - theta_c_des| over the run, deg.
     #[serde(default)]
     pub max_theta_c_error_deg: Option<f64>,
-    /// Largest |2d - 2d_des| over the run, m.
+    /// Largest |2d - 2d_des| over the run, m (pairs).
     #[serde(default)]
     pub max_separation_error_m: Option<f64>,
     /// theta_c must leave its command by at least this at some point, deg.
@@ -715,9 +855,16 @@ pub struct ExpectationsSpec {
     /// |theta_c - theta_c_des| at the end, deg.
     #[serde(default)]
     pub max_final_theta_c_error_deg: Option<f64>,
-    /// |2d - 2d_des| at the end, m.
+    /// |2d - 2d_des| at the end, m (pairs).
     #[serde(default)]
     pub max_final_separation_error_m: Option<f64>,
+    /// Largest distance from a robot to its place in the reference's shape over the
+    /// run, m (any kind).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_shape_error_m: Option<f64>,
+    /// That distance at the end, m.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_final_shape_error_m: Option<f64>,
     /// The centroid's x at the end must be at least this, m.
     #[serde(default)]
     pub min_final_centroid_x_m: Option<f64>,

@@ -23,12 +23,12 @@ pub struct SceneEntities {
 }
 
 /// The entities of one spawned cluster.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq)]
 pub struct ClusterEntities {
     /// The cluster entity (with [`Cluster`] and its state).
     pub cluster: Entity,
-    /// Robot 1 and robot 2.
-    pub robots: [Entity; 2],
+    /// Its robots, robot 1 first.
+    pub robots: Vec<Entity>,
 }
 
 /// The components of an obstacle called `name`: its outline for the controller, and a
@@ -81,14 +81,15 @@ fn spawn_robot(
     entity.id()
 }
 
-/// Makes `cluster` the cluster entity of `plan` over its two robots.
-fn insert_cluster(world: &mut World, plan: &ClusterPlan, cluster: Entity, robots: [Entity; 2]) {
-    for robot in robots {
-        world.entity_mut(robot).insert(ClusterMember(cluster));
+/// Makes `cluster` the cluster entity of `plan` over its robots.
+fn insert_cluster(world: &mut World, plan: &ClusterPlan, cluster: Entity, robots: Vec<Entity>) {
+    for robot in &robots {
+        world.entity_mut(*robot).insert(ClusterMember(cluster));
     }
     world.entity_mut(cluster).insert((
         Name::new(plan.name.clone()),
         Cluster {
+            kind: plan.kind.clone(),
             robots,
             reference: plan.reference.clone(),
             controller: plan.controller.clone(),
@@ -96,7 +97,7 @@ fn insert_cluster(world: &mut World, plan: &ClusterPlan, cluster: Entity, robots
     ));
 }
 
-/// Spawns a checked cluster into `world`: its two robots with their sensors and the
+/// Spawns a checked cluster into `world`: its robots with their sensors and the
 /// cluster entity. The tracker and the shared GPS error are the world's resources
 /// (`OverheadTracker`, `GpsCommonError`).
 pub fn spawn_cluster(world: &mut World, plan: &ClusterPlan) -> ClusterEntities {
@@ -110,11 +111,12 @@ pub(crate) fn spawn_cluster_as(
     plan: &ClusterPlan,
     cluster: Entity,
 ) -> ClusterEntities {
-    let robots = plan
+    let robots: Vec<Entity> = plan
         .robots
-        .each_ref()
-        .map(|r| spawn_robot(world, r, Some(&plan.sensing), true));
-    insert_cluster(world, plan, cluster, robots);
+        .iter()
+        .map(|r| spawn_robot(world, r, Some(&plan.sensing), true))
+        .collect();
+    insert_cluster(world, plan, cluster, robots.clone());
     ClusterEntities { cluster, robots }
 }
 
@@ -153,7 +155,7 @@ pub fn spawn_scene(world: &mut World, scene: &Scene) -> SceneEntities {
             let sensing = scene
                 .cluster_robots
                 .iter()
-                .position(|pair| pair.contains(&i))
+                .position(|members| members.contains(&i))
                 .map(|k| &scene.clusters[k].sensing);
             spawn_robot(world, r, sensing, tracked)
         })
@@ -164,7 +166,12 @@ pub fn spawn_scene(world: &mut World, scene: &Scene) -> SceneEntities {
         .zip(&scene.cluster_robots)
         .map(|(plan, indices)| {
             let cluster = world.spawn_empty().id();
-            insert_cluster(world, plan, cluster, indices.map(|i| robots[i]));
+            insert_cluster(
+                world,
+                plan,
+                cluster,
+                indices.iter().map(|&i| robots[i]).collect(),
+            );
             cluster
         })
         .collect();

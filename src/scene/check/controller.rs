@@ -1,23 +1,21 @@
 //! The controller section: the cluster-space P law, its saturation, the differential
 //! drives' mapping, and the avoidance law.
 
-use nalgebra::Vector6;
-
 use super::Checker;
 use crate::control::{ClusterControllerConfig, ObstacleSensing};
-use crate::math::{
-    AngularLaw, AvoidanceParams, ClusterController, ClusterSpaceVelocity, ProportionalGains,
-    RateLimits,
-};
+use crate::math::{AngularLaw, AvoidanceParams, ClusterController, ClusterKind};
 use crate::scene::FieldPath;
 use crate::scene::schema::{AngularSpec, AvoidanceSpec, ControllerSpec};
 
-/// Checks the controller at `path` (no faster than `physics_rate_hz`, when known) and the
-/// avoidance law at `avoidance_path`, and returns the controller's settings.
+/// Checks the controller of a `kind` cluster at `path` (no faster than
+/// `physics_rate_hz`, when known; only the gains and limits of the kind's variables) and
+/// the avoidance law at `avoidance_path`, and returns the controller's settings.
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn check_controller(
     c: &mut Checker,
     path: &FieldPath,
     spec: &ControllerSpec,
+    kind: &ClusterKind,
     physics_rate_hz: Option<f64>,
     avoidance_path: &FieldPath,
     avoidance: &AvoidanceSpec,
@@ -38,48 +36,112 @@ pub(crate) fn check_controller(
     }
     c.positive(&path.field("point_offset_m"), spec.point_offset_m, false);
     let g = &spec.gains;
+    let l = &spec.limits;
     let gains_path = path.field("gains");
-    for (name, value) in [
-        ("xc", g.xc),
-        ("yc", g.yc),
+    let limits_path = path.field("limits");
+    let deg = 1f64.to_radians();
+    // Each variable's gain and limit field (and the limit's unit), in the kind's order.
+    type Field = (&'static str, f64, &'static str, Option<f64>, f64);
+    let centroid: [Field; 2] = [
+        ("xc", g.xc, "xc_m_s", l.xc_m_s, 1.0),
+        ("yc", g.yc, "yc_m_s", l.yc_m_s, 1.0),
+    ];
+    let theta_c: Field = ("theta_c", g.theta_c, "theta_c_deg_s", l.theta_c_deg_s, deg);
+    let phi: Field = ("phi", g.phi, "phi_deg_s", l.phi_deg_s, deg);
+    let mut fields: Vec<Field> = centroid.to_vec();
+    match kind {
+        ClusterKind::Pair => fields.extend([
+            ("d", g.d, "d_m_s", l.d_m_s, 1.0),
+            theta_c,
+            ("phi1", g.phi1, "phi1_deg_s", l.phi1_deg_s, deg),
+            ("phi2", g.phi2, "phi2_deg_s", l.phi2_deg_s, deg),
+        ]),
+        ClusterKind::Triangle => {
+            fields.push(theta_c);
+            fields.extend([phi; 3]);
+            fields.extend([
+                ("p", g.p, "p_m_s", l.p_m_s, 1.0),
+                ("q", g.q, "q_m_s", l.q_m_s, 1.0),
+                ("beta", g.beta, "beta_deg_s", l.beta_deg_s, deg),
+            ]);
+        }
+        ClusterKind::Rigid(_) => {
+            fields.push(theta_c);
+            fields.extend(std::iter::repeat_n(phi, kind.robot_count()));
+            fields.push(("scale", g.scale, "scale_per_s", l.scale_per_s, 1.0));
+        }
+    }
+    // Gains and limits a kind does not have are refused, not silently ignored.
+    let all_gains = [
         ("d", g.d),
-        ("theta_c", g.theta_c),
         ("phi1", g.phi1),
         ("phi2", g.phi2),
-    ] {
-        c.positive(&gains_path.field(name), value, true);
-    }
-    let l = &spec.limits;
-    let limits_path = path.field("limits");
-    let limit = |c: &mut Checker, name: &'static str, value: Option<f64>, scale: f64| match value {
-        Some(v) => {
-            c.positive(&limits_path.field(name), v, false);
-            v * scale
+        ("phi", g.phi),
+        ("p", g.p),
+        ("q", g.q),
+        ("beta", g.beta),
+        ("scale", g.scale),
+        ("formation", g.formation),
+    ];
+    let all_limits = [
+        ("d_m_s", l.d_m_s),
+        ("phi1_deg_s", l.phi1_deg_s),
+        ("phi2_deg_s", l.phi2_deg_s),
+        ("phi_deg_s", l.phi_deg_s),
+        ("p_m_s", l.p_m_s),
+        ("q_m_s", l.q_m_s),
+        ("beta_deg_s", l.beta_deg_s),
+        ("scale_per_s", l.scale_per_s),
+    ];
+    let own_gains: Vec<&str> = fields.iter().map(|f| f.0).collect();
+    let own_limits: Vec<&str> = fields.iter().map(|f| f.2).collect();
+    let formation = matches!(kind, ClusterKind::Rigid(_));
+    for (name, value) in all_gains {
+        let own = own_gains.contains(&name) || (formation && name == "formation");
+        if !own && value != 0.0 {
+            c.fail(
+                &gains_path.field(name),
+                format!("a {} cluster has no gain `{name}`", kind.name()),
+                format!(
+                    "its gains are {}",
+                    own_gains.join(", ") + if formation { ", formation" } else { "" }
+                ),
+            );
         }
-        None => f64::INFINITY,
-    };
-    let deg = 1f64.to_radians();
-    let limits = RateLimits(ClusterSpaceVelocity::from_vector(&Vector6::new(
-        limit(c, "xc_m_s", l.xc_m_s, 1.0),
-        limit(c, "yc_m_s", l.yc_m_s, 1.0),
-        limit(c, "d_m_s", l.d_m_s, 1.0),
-        limit(c, "theta_c_deg_s", l.theta_c_deg_s, deg),
-        limit(c, "phi1_deg_s", l.phi1_deg_s, deg),
-        limit(c, "phi2_deg_s", l.phi2_deg_s, deg),
-    )));
+    }
+    for (name, value) in all_limits {
+        if !own_limits.contains(&name) && value.is_some() {
+            c.fail(
+                &limits_path.field(name),
+                format!("a {} cluster has no limit `{name}`", kind.name()),
+                format!("its limits are {}", own_limits.join(", ")),
+            );
+        }
+    }
+    let mut gains_per_s = Vec::new();
+    let mut rate_limits = Vec::new();
+    for (i, &(gain_name, gain, limit_name, limit, unit)) in fields.iter().enumerate() {
+        // A shared field (phi, phi_deg_s) is checked once.
+        let first = fields[..i].iter().all(|f| f.0 != gain_name);
+        if first {
+            c.positive(&gains_path.field(gain_name), gain, true);
+            if let Some(v) = limit {
+                c.positive(&limits_path.field(limit_name), v, false);
+            }
+        }
+        gains_per_s.push(gain);
+        rate_limits.push(limit.map_or(f64::INFINITY, |v| v * unit));
+    }
+    if formation {
+        c.positive(&gains_path.field("formation"), g.formation, true);
+    }
     ClusterControllerConfig {
         rate_hz: spec.rate_hz,
         law: ClusterController {
-            gains: ProportionalGains {
-                xc: g.xc,
-                yc: g.yc,
-                d: g.d,
-                theta_c: g.theta_c,
-                phi1: g.phi1,
-                phi2: g.phi2,
-            },
-            limits,
+            gains_per_s,
+            rate_limits,
         },
+        formation_gain_per_s: g.formation,
         avoidance: check_avoidance(c, avoidance_path, avoidance),
         obstacle_sensing,
         point_offset_m: spec.point_offset_m,

@@ -23,7 +23,7 @@ mod robots;
 mod sensing;
 mod world;
 
-pub(crate) use cluster::check_mission;
+pub(crate) use cluster::{check_kind, check_mission};
 pub(crate) use controller::check_controller;
 pub(crate) use obstacles::obstacle_outline;
 pub(crate) use robots::check_robot_list;
@@ -33,7 +33,7 @@ use std::fmt;
 
 use super::locate::{FieldPath, locate};
 use super::schema::SceneFile;
-use super::{Scene, SceneError, SceneErrors};
+use super::{Scene, SceneError, SceneErrors, SceneRobot};
 use crate::math::MathResult;
 
 /// One problem with a spec: the field at fault, what is wrong and how to fix it.
@@ -111,10 +111,18 @@ impl Checker {
         });
     }
 
-    /// Fails unless `value` is finite and above zero (or at least zero).
-    pub(crate) fn positive(&mut self, path: &FieldPath, value: f64, allow_zero: bool) {
+    /// Fails unless `value` is finite and above zero (or at least zero); the value when
+    /// it passes.
+    pub(crate) fn positive(
+        &mut self,
+        path: &FieldPath,
+        value: f64,
+        allow_zero: bool,
+    ) -> Option<f64> {
         let ok = value.is_finite() && (value > 0.0 || (allow_zero && value == 0.0));
-        if !ok {
+        if ok {
+            Some(value)
+        } else {
             let allowed = if allow_zero {
                 "a number >= 0"
             } else {
@@ -125,6 +133,7 @@ impl Checker {
                 format!("{value} is not allowed"),
                 format!("use {allowed}"),
             );
+            None
         }
     }
 
@@ -198,12 +207,23 @@ pub(crate) fn check_scene(file: SceneFile, origin: &str) -> Result<Scene, SpecEr
     let mut taken = Vec::new();
     for (k, spec) in file.clusters.iter().enumerate() {
         let path = root().field("clusters").index(k);
-        let indices = cluster::cluster_robot_indices(&mut c, &path, spec, &robots, &taken);
+        let Some(kind) = cluster::check_kind(&mut c, &path.field("kind"), &spec.kind) else {
+            continue;
+        };
+        let indices = cluster::cluster_robot_indices(
+            &mut c,
+            &path,
+            spec,
+            kind.robot_count(),
+            &robots,
+            &taken,
+        );
         let sensing = sensing::check_sensing(&mut c, &path.field("sensing"), &spec.sensing);
         let controller = controller::check_controller(
             &mut c,
             &path.field("controller"),
             &spec.controller,
+            &kind,
             Some(file.physics_rate_hz),
             &path.field("avoidance"),
             &spec.avoidance,
@@ -221,17 +241,21 @@ pub(crate) fn check_scene(file: SceneFile, origin: &str) -> Result<Scene, SpecEr
                 );
             }
         }
-        taken.extend(indices);
+        taken.extend(indices.iter().copied());
+        let members: Vec<&SceneRobot> = indices.iter().map(|&i| &robots[i]).collect();
         let reference = cluster::check_mission(
             &mut c,
             &path.field("mission"),
             &spec.mission,
-            indices.map(|i| &robots[i]),
+            &kind,
+            &spec.kind,
+            &members,
             Some(&file.world),
         );
         clusters.push(super::ClusterPlan {
             name: spec.name_at(k),
-            robots: indices.map(|i| robots[i].clone()),
+            kind,
+            robots: indices.iter().map(|&i| robots[i].clone()).collect(),
             reference,
             controller,
             sensing,
@@ -252,7 +276,10 @@ pub(crate) fn check_scene(file: SceneFile, origin: &str) -> Result<Scene, SpecEr
     );
     let gps_common =
         sensing::check_gps_bias(&mut c, &root().field("gps_bias"), &file.gps_bias, uses_gps);
-    expectations::check_expectations(&mut c, &file.expectations);
+    let has_pair = clusters
+        .iter()
+        .any(|p| p.kind == crate::math::ClusterKind::Pair);
+    expectations::check_expectations(&mut c, &file.expectations, has_pair);
     c.finish(Scene {
         origin: origin.to_string(),
         floor,
