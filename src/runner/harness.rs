@@ -3,9 +3,11 @@
 
 use std::time::Duration;
 
+use bevy::ecs::message::message_update_system;
 use bevy::ecs::schedule::SingleThreadedExecutor;
+use bevy::ecs::system::SystemId;
 use bevy::prelude::*;
-use bevy::time::TimeUpdateStrategy;
+use bevy::time::{TimeUpdateStrategy, run_fixed_main_schedule};
 
 use super::{ExpectationResult, RunReport, judge};
 use crate::ClusterSpacePlugins;
@@ -18,7 +20,10 @@ use crate::sensors::{SensorSeed, VisionTarget};
 
 /// A headless simulation for tests: [`ClusterSpacePlugins`] on Bevy's single-threaded
 /// executor with a manual clock, so that every [`HeadlessSim::step`] is one physics tick
-/// and a run is the same on every machine. Spawn clusters and obstacles from code or a
+/// and a run is the same on every machine. A step runs the fixed schedule (`FixedMain`,
+/// `FixedFirst` to `FixedLast`, with the tick's systems in `FixedUpdate`) and nothing of the
+/// app's other schedules: systems an app adds for every tick belong in `FixedUpdate`;
+/// [`HeadlessSim::update`] runs one whole frame (`Main`) instead. Spawn clusters and obstacles from code or a
 /// whole scene, step it by ticks or simulated seconds, and read its metrics, its report
 /// and the expectations it meets.
 ///
@@ -54,6 +59,7 @@ use crate::sensors::{SensorSeed, VisionTarget};
 /// ```
 pub struct HeadlessSim {
     app: App,
+    update_messages: SystemId<(), ()>,
 }
 
 impl HeadlessSim {
@@ -76,7 +82,11 @@ impl HeadlessSim {
             schedule.set_executor(SingleThreadedExecutor::new());
         }
         app.update();
-        Self { app }
+        let update_messages = app.world_mut().register_system(message_update_system);
+        Self {
+            app,
+            update_messages,
+        }
     }
 
     /// The world of `scene`, spawned (its obstacles, robots and cluster), at its physics
@@ -137,8 +147,29 @@ impl HeadlessSim {
     /// Runs `ticks` physics ticks.
     pub fn step(&mut self, ticks: u64) {
         for _ in 0..ticks {
-            self.app.update();
+            self.tick();
         }
+    }
+
+    /// One physics tick, as a frame of the whole app runs it with a manual clock of one
+    /// timestep a frame, without the frame's other schedules: the virtual clock advances
+    /// one timestep, Bevy's `run_fixed_main_schedule` runs `FixedMain` once for it, then
+    /// messages are swapped and change trackers cleared as at the end of a frame.
+    fn tick(&mut self) {
+        let world = self.app.world_mut();
+        let timestep = world.resource::<Time<Fixed>>().timestep();
+        world.resource_mut::<Time<Virtual>>().advance_by(timestep);
+        run_fixed_main_schedule(world);
+        world
+            .run_system(self.update_messages)
+            .expect("the message update system is registered in HeadlessSim::new");
+        world.clear_trackers();
+    }
+
+    /// Runs one whole frame of the app (`Main`, with every schedule an app added systems
+    /// to): one physics tick, as the clock advances one timestep a frame.
+    pub fn update(&mut self) {
+        self.app.update();
     }
 
     /// Runs the ticks of `seconds` of simulated time (rounded to whole ticks).
