@@ -25,7 +25,12 @@ pub use presets::*;
 use bevy::prelude::*;
 use bevy_rapier2d::prelude::*;
 
-use crate::math::{BodyVelocity, GroundForces, WheelSpeedLoop};
+use nalgebra::Vector2;
+
+use crate::math::{
+    BodyMotion, BodyVelocity, GroundForces, WheelGroundStep, WheelSpeedLoop, step_wheels_on_ground,
+    wheel_speed_targets, world_to_body,
+};
 use crate::sim::SampleClock;
 
 /// The floor every wheel stands on.
@@ -83,6 +88,8 @@ pub struct WheelStates {
     pub loop_clock: SampleClock,
     /// The ground forces of the last tick, body frame.
     pub ground: GroundForces,
+    /// Each wheel's normal load in the last tick, N.
+    pub normal_load_n: Vec<f64>,
 }
 
 impl WheelStates {
@@ -97,7 +104,81 @@ impl WheelStates {
             loops: vec![WheelSpeedLoop::default(); wheel_count],
             loop_clock: SampleClock::new(model.wheel_loop_rate_hz, 0.0),
             ground: GroundForces::default(),
+            normal_load_n: vec![0.0; wheel_count],
         }
+    }
+
+    /// At simulated time `now_s`, if the loop clock is due: inverse wheel kinematics of
+    /// `command` to wheel-speed targets, then each wheel's PI on its encoder speed to a
+    /// motor torque command, held until the next loop update.
+    pub fn run_speed_loops(&mut self, model: &ChassisModel, command: &BodyVelocity, now_s: f64) {
+        let previous_s = self.loop_clock.last_sample_s;
+        if !self.loop_clock.due(now_s) {
+            return;
+        }
+        let loop_dt_s = previous_s.map_or(self.loop_clock.period_s, |p| now_s - p);
+        wheel_speed_targets(
+            &model.wheels,
+            command,
+            model.max_wheel_speed_rad_s,
+            &mut self.target_rad_s,
+        );
+        for (i, wheel) in model.wheels.iter().enumerate() {
+            self.torque_command_n_m[i] = self.loops[i].update(
+                &model.wheel_speed_gains,
+                self.target_rad_s[i],
+                self.spin_rad_s[i],
+                wheel.motor.stall_torque_n_m,
+                loop_dt_s,
+            );
+        }
+    }
+
+    /// One tick of `dt_s` of the wheels on `floor` for a body heading `heading_rad` with
+    /// world velocity `linear_m_s` and yaw rate `angular_rad_s`: the motors deliver what
+    /// their limits allow of the torque commands, the wheels spin up and slip, and the net
+    /// ground force (world frame, N) and torque (N m) on the body are returned.
+    pub fn push_on_ground(
+        &mut self,
+        model: &ChassisModel,
+        floor: &Floor,
+        heading_rad: f64,
+        linear_m_s: Vec2,
+        angular_rad_s: f32,
+        dt_s: f64,
+    ) -> (Vec2, f32) {
+        let (sin_h, cos_h) = heading_rad.sin_cos();
+        let world_velocity = Vector2::new(f64::from(linear_m_s.x), f64::from(linear_m_s.y));
+        let motion = BodyMotion {
+            velocity_m_s: world_to_body(world_velocity, heading_rad),
+            yaw_rate_rad_s: f64::from(angular_rad_s),
+        };
+        for (i, wheel) in model.wheels.iter().enumerate() {
+            self.delivered_torque_n_m[i] = wheel
+                .motor
+                .available_torque(self.torque_command_n_m[i], self.spin_rad_s[i]);
+        }
+        self.normal_load_n.clear();
+        self.normal_load_n.resize(
+            model.wheels.len(),
+            model.wheel_normal_load_n(floor.gravity_m_s2),
+        );
+        let step = WheelGroundStep {
+            body: &model.body,
+            motion: &motion,
+            wheels: &model.wheels,
+            normal_load_n: &self.normal_load_n,
+            mu: floor.friction_coefficient,
+            motor_torque_n_m: &self.delivered_torque_n_m,
+            dt_s,
+        };
+        step_wheels_on_ground(&step, &mut self.spin_rad_s, &mut self.ground);
+        let f = self.ground.force_n;
+        let force = Vec2::new(
+            (cos_h * f.x - sin_h * f.y) as f32,
+            (sin_h * f.x + cos_h * f.y) as f32,
+        );
+        (force, self.ground.torque_n_m as f32)
     }
 }
 
