@@ -3,11 +3,12 @@
 
 use std::time::Duration;
 
+use bevy::app::FixedMainScheduleOrder;
 use bevy::ecs::message::message_update_system;
 use bevy::ecs::schedule::SingleThreadedExecutor;
 use bevy::ecs::system::SystemId;
 use bevy::prelude::*;
-use bevy::time::{TimeUpdateStrategy, run_fixed_main_schedule};
+use bevy::time::TimeUpdateStrategy;
 
 use super::{ExpectationResult, RunReport, judge};
 use crate::ClusterSpacePlugins;
@@ -60,6 +61,11 @@ use crate::sensors::{SensorSeed, VisionTarget};
 pub struct HeadlessSim {
     app: App,
     update_messages: SystemId<(), ()>,
+    /// The fixed schedules (`FixedFirst` to `FixedLast`, in `FixedMainScheduleOrder`),
+    /// held out of the world's `Schedules` while stepping: taking a schedule out of the
+    /// world and putting it back costs more than the tick's systems. They go back before
+    /// the app is lent out mutably.
+    held_fixed: Vec<Schedule>,
 }
 
 impl HeadlessSim {
@@ -86,6 +92,7 @@ impl HeadlessSim {
         Self {
             app,
             update_messages,
+            held_fixed: Vec::new(),
         }
     }
 
@@ -102,8 +109,9 @@ impl HeadlessSim {
         &self.app
     }
 
-    /// The app, mutably.
+    /// The app, mutably, with all its schedules in place (to add systems, say).
     pub fn app_mut(&mut self) -> &mut App {
+        self.release_fixed_schedules();
         &mut self.app
     }
 
@@ -112,8 +120,9 @@ impl HeadlessSim {
         self.app.world()
     }
 
-    /// The world, mutably.
+    /// The world, mutably, with all its schedules in place.
     pub fn world_mut(&mut self) -> &mut World {
+        self.release_fixed_schedules();
         self.app.world_mut()
     }
 
@@ -152,23 +161,61 @@ impl HeadlessSim {
     }
 
     /// One physics tick, as a frame of the whole app runs it with a manual clock of one
-    /// timestep a frame, without the frame's other schedules: the virtual clock advances
-    /// one timestep, Bevy's `run_fixed_main_schedule` runs `FixedMain` once for it, then
-    /// messages are swapped and change trackers cleared as at the end of a frame.
+    /// timestep a frame (Bevy's `run_fixed_main_schedule`), without the frame's other
+    /// schedules: the virtual clock advances one timestep and the fixed clock takes it,
+    /// the fixed schedules run with the fixed clock as `Time`, then messages are swapped
+    /// and change trackers cleared as at the end of a frame.
     fn tick(&mut self) {
+        self.hold_fixed_schedules();
         let world = self.app.world_mut();
         let timestep = world.resource::<Time<Fixed>>().timestep();
         world.resource_mut::<Time<Virtual>>().advance_by(timestep);
-        run_fixed_main_schedule(world);
+        world
+            .resource_mut::<Time<Fixed>>()
+            .accumulate_overstep(timestep);
+        while world.resource::<Time<Fixed>>().overstep() >= timestep {
+            let mut fixed = world.resource_mut::<Time<Fixed>>();
+            fixed.discard_overstep(timestep);
+            fixed.advance_by(timestep);
+            let generic = fixed.as_generic();
+            *world.resource_mut::<Time>() = generic;
+            for schedule in &mut self.held_fixed {
+                schedule.run(world);
+            }
+        }
+        *world.resource_mut::<Time>() = world.resource::<Time<Virtual>>().as_generic();
         world
             .run_system(self.update_messages)
             .expect("the message update system is registered in HeadlessSim::new");
         world.clear_trackers();
     }
 
+    /// Takes the fixed schedules out of the world, in their order, to run them directly.
+    fn hold_fixed_schedules(&mut self) {
+        if !self.held_fixed.is_empty() {
+            return;
+        }
+        let world = self.app.world_mut();
+        let labels = world.resource::<FixedMainScheduleOrder>().labels.clone();
+        let mut schedules = world.resource_mut::<Schedules>();
+        self.held_fixed = labels
+            .into_iter()
+            .filter_map(|label| schedules.remove(label))
+            .collect();
+    }
+
+    /// Puts the fixed schedules back into the world.
+    fn release_fixed_schedules(&mut self) {
+        let mut schedules = self.app.world_mut().resource_mut::<Schedules>();
+        for schedule in self.held_fixed.drain(..) {
+            schedules.insert(schedule);
+        }
+    }
+
     /// Runs one whole frame of the app (`Main`, with every schedule an app added systems
     /// to): one physics tick, as the clock advances one timestep a frame.
     pub fn update(&mut self) {
+        self.release_fixed_schedules();
         self.app.update();
     }
 
