@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-use clusterspace::runner::run_scene;
+use clusterspace::runner::{run_scene, run_scenes};
 use clusterspace::scene::load_scene;
 use divan::Bencher;
 
@@ -25,4 +25,28 @@ fn ten_simulated_seconds(bencher: Bencher, scene: &str) {
     let mut scene = load_scene(&path).unwrap_or_else(|e| panic!("{e}"));
     scene.file.duration_s = SIMULATED_S;
     bencher.bench_local(|| run_scene(&scene, |_| {}));
+}
+
+/// Runs per batch in the parallel benchmark.
+const BATCH_RUNS: usize = 8;
+
+/// `BATCH_RUNS` runs of 10 s of the IV.B rotational scene (seeds 1 to 8) on a thread pool of
+/// `threads` threads: the speed-up of 2 threads over 1 is the parallel scaling.
+#[divan::bench(args = [1, 2], sample_count = 5)]
+fn eight_runs_on_threads(bencher: Bencher, threads: usize) {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/paper_iv_b_rotational.ron");
+    let base = load_scene(&path).unwrap_or_else(|e| panic!("{e}"));
+    let scenes: Vec<_> = (1..=BATCH_RUNS as u64)
+        .map(|seed| {
+            let mut scene = base.clone();
+            scene.file.seed = seed;
+            scene.file.duration_s = SIMULATED_S;
+            scene
+        })
+        .collect();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap();
+    bencher.bench_local(|| pool.install(|| run_scenes(&scenes)));
 }

@@ -10,6 +10,7 @@ pub use output::*;
 use std::time::Instant;
 
 use bevy::prelude::*;
+use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::metrics::{
@@ -319,4 +320,16 @@ pub fn run_scene(scene: &Scene, mut progress: impl FnMut(f64)) -> RunOutcome {
     let series = std::mem::take(&mut world.resource_mut::<RunSeries>().clusters);
     let report = report_of(scene, &metrics, wall_time_s);
     RunOutcome { report, series }
+}
+
+/// Plays every scene of `scenes` for its duration, in parallel on rayon's current thread
+/// pool (all cores unless the caller installs a smaller one), and returns their outcomes in
+/// the order of `scenes`. Each run is its own single-threaded app on one thread (Rapier
+/// without its parallel solver), so a run's report and series are those of
+/// [`run_scene`] alone, whatever the threads.
+pub fn run_scenes(scenes: &[Scene]) -> Vec<RunOutcome> {
+    scenes
+        .par_iter()
+        .map(|scene| run_scene(scene, |_| {}))
+        .collect()
 }
