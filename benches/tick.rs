@@ -3,7 +3,9 @@
 //! loops and wheel-ground model (`WheelStates`), the same integration parameters and rate.
 //! The raw loop holds each robot's drive command where the plugin's controller had put it;
 //! the plugin's tick also senses, estimates, controls, avoids and records, which is the
-//! overhead measured. `cargo bench --bench tick` prints both and their ratio.
+//! overhead measured. `cargo bench --bench tick` prints both and their ratio, and the
+//! plugin's tick run as whole frames of the app (`HeadlessSim::update`, how `HeadlessSim`
+//! stepped before it ran the fixed schedules alone).
 //!
 //! Cases: the paper's IV.B rotational scene (two omnibots, vision, 240 Hz) and a crowd of
 //! 500 two-robot clusters (1,000 robots, ground truth, a 1 m detection radius). One sample
@@ -245,11 +247,15 @@ fn print_ratios() {
         let mut raw = RawWorld::from_sim(&mut sim);
         let raw_s = per_tick_s(5, || (0..TICKS).for_each(|_| raw.tick()));
         let plugin_s = per_tick_s(5, || sim.step(TICKS));
+        let frames_s = per_tick_s(5, || (0..TICKS).for_each(|_| sim.update()));
         println!(
-            "  {name}: raw {:.2} us, plugin {:.2} us, ratio {:.2}",
+            "  {name}: raw {:.2} us, plugin {:.2} us (ratio {:.2}), \
+             whole frames {:.2} us (ratio {:.2})",
             raw_s * 1e6,
             plugin_s * 1e6,
-            plugin_s / raw_s
+            plugin_s / raw_s,
+            frames_s * 1e6,
+            frames_s / raw_s
         );
     }
 }

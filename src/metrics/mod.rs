@@ -18,9 +18,12 @@
 //!
 //! [`TickSystems::Record`]: crate::sim::TickSystems::Record
 
+use bevy::ecs::system::SystemParam;
 use bevy::prelude::*;
 use bevy_rapier2d::parry;
 use bevy_rapier2d::prelude::*;
+use rstar::RTree;
+use rstar::primitives::{GeomWithData, Rectangle};
 
 use crate::chassis::Chassis;
 use crate::control::{
@@ -45,20 +48,62 @@ pub struct RunMetrics {
     pub min_clearance_m: f64,
     /// Each cluster's metrics, in the order the clusters were spawned.
     pub clusters: Vec<ClusterMetrics>,
+    /// Where each cluster's entry is in `clusters`.
+    #[reflect(ignore)]
+    index: ClusterIndex,
 }
 
 impl RunMetrics {
     /// The metrics of `cluster`, added (as `name`) if it has none yet.
     pub fn entry(&mut self, cluster: Entity, name: &str) -> &mut ClusterMetrics {
-        let k = match self.clusters.iter().position(|c| c.cluster == cluster) {
-            Some(k) => k,
-            None => {
-                self.clusters
-                    .push(ClusterMetrics::new(cluster, name.to_string()));
-                self.clusters.len() - 1
-            }
-        };
+        self.entry_named(cluster, || name.to_string())
+    }
+
+    /// The metrics of `cluster`, added (named by `name`) if it has none yet.
+    fn entry_named(
+        &mut self,
+        cluster: Entity,
+        name: impl FnOnce() -> String,
+    ) -> &mut ClusterMetrics {
+        let k = self.index.find(
+            cluster,
+            &mut self.clusters,
+            |c| c.cluster,
+            || ClusterMetrics::new(cluster, name()),
+        );
         &mut self.clusters[k]
+    }
+}
+
+/// Where each cluster's entry is in a per-cluster list, so that a tick finds every
+/// cluster's in constant time; a list changed behind its back is searched instead.
+#[derive(Debug, Clone, Default, PartialEq)]
+struct ClusterIndex(bevy::platform::collections::HashMap<Entity, usize>);
+
+impl ClusterIndex {
+    /// The position of `cluster`'s entry in `list` (whose entries name their cluster by
+    /// `of`), pushing `new()` if it has none.
+    fn find<T>(
+        &mut self,
+        cluster: Entity,
+        list: &mut Vec<T>,
+        of: impl Fn(&T) -> Entity,
+        new: impl FnOnce() -> T,
+    ) -> usize {
+        if let Some(&k) = self.0.get(&cluster)
+            && list.get(k).is_some_and(|entry| of(entry) == cluster)
+        {
+            return k;
+        }
+        let k = list
+            .iter()
+            .position(|entry| of(entry) == cluster)
+            .unwrap_or_else(|| {
+                list.push(new());
+                list.len() - 1
+            });
+        self.0.insert(cluster, k);
+        k
     }
 }
 
@@ -71,6 +116,7 @@ impl Default for RunMetrics {
             collisions_by_kind: CollisionCounts::default(),
             min_clearance_m: f64::INFINITY,
             clusters: Vec::new(),
+            index: ClusterIndex::default(),
         }
     }
 }
@@ -303,6 +349,9 @@ pub struct RunSeries {
     /// Each cluster's samples, in the order the clusters were spawned.
     pub clusters: Vec<ClusterSeries>,
     clock: Option<SampleClock>,
+    /// Where each cluster's entry is in `clusters`.
+    #[reflect(ignore)]
+    index: ClusterIndex,
 }
 
 impl Default for RunSeries {
@@ -312,6 +361,7 @@ impl Default for RunSeries {
             series_rate_hz: 10.0,
             clusters: Vec::new(),
             clock: None,
+            index: ClusterIndex::default(),
         }
     }
 }
@@ -319,18 +369,26 @@ impl Default for RunSeries {
 impl RunSeries {
     /// The series of `cluster`, added (as `name`) if it has none yet.
     pub fn entry(&mut self, cluster: Entity, name: &str) -> &mut ClusterSeries {
-        let k = match self.clusters.iter().position(|c| c.cluster == cluster) {
-            Some(k) => k,
-            None => {
-                self.clusters.push(ClusterSeries {
-                    cluster,
-                    name: name.to_string(),
-                    kind: ClusterKind::Pair,
-                    rows: Vec::new(),
-                });
-                self.clusters.len() - 1
-            }
-        };
+        self.entry_named(cluster, || name.to_string())
+    }
+
+    /// The series of `cluster`, added (named by `name`) if it has none yet.
+    fn entry_named(
+        &mut self,
+        cluster: Entity,
+        name: impl FnOnce() -> String,
+    ) -> &mut ClusterSeries {
+        let k = self.index.find(
+            cluster,
+            &mut self.clusters,
+            |c| c.cluster,
+            || ClusterSeries {
+                cluster,
+                name: name(),
+                kind: ClusterKind::Pair,
+                rows: Vec::new(),
+            },
+        );
         &mut self.clusters[k]
     }
 
@@ -449,30 +507,108 @@ fn position(t: &Transform) -> nalgebra::Point2<f64> {
     nalgebra::Point2::new(f64::from(t.translation.x), f64::from(t.translation.y))
 }
 
+/// The obstacles' bounding boxes in an R*-tree, for the clearance: rebuilt when an
+/// obstacle is added, moved or removed.
+#[derive(Default)]
+pub struct ObstacleBoxes {
+    tree: RTree<GeomWithData<Rectangle<[f64; 2]>, Entity>>,
+    count: usize,
+}
+
+/// Slack, m, by which a pair's lower bound must exceed the best distance so far before the
+/// pair is skipped, far above parry's rounding, so that the smallest distance found is
+/// exactly the one every pair would give.
+const CLEARANCE_PRUNE_SLACK_M: f64 = 1e-3;
+
+/// What the clearance reads of each obstacle.
+type ObstacleItem = (Entity, &'static Transform, &'static Collider);
+
+/// Obstacles added, moved or reshaped since the last tick.
+type ObstacleMoved = (With<Obstacle>, Or<(Changed<Transform>, Changed<Collider>)>);
+
+/// The obstacles and their boxes' index, for [`record_run`]'s clearance.
+#[derive(SystemParam)]
+pub struct ObstacleClearance<'w, 's> {
+    obstacles: Query<'w, 's, ObstacleItem, With<Obstacle>>,
+    moved: Query<'w, 's, (), ObstacleMoved>,
+    boxes: Local<'s, ObstacleBoxes>,
+}
+
+impl ObstacleClearance<'_, '_> {
+    /// The smallest distance between a robot's body and an obstacle this tick, m
+    /// (infinite without obstacles): for each robot, obstacles in order of their boxes'
+    /// distance from the robot's bounding circle, until that lower bound passes the best
+    /// so far.
+    fn tick_clearance_m(&mut self, bodies: &Query<(&Transform, &Collider), With<Chassis>>) -> f64 {
+        self.refresh_boxes();
+        let mut clearance = f64::INFINITY;
+        for (body_pose, body) in bodies {
+            let body_pose = parry_pose(body_pose);
+            let sphere = body.raw.compute_bounding_sphere(&body_pose);
+            let centre = [f64::from(sphere.center.x), f64::from(sphere.center.y)];
+            let radius = f64::from(sphere.radius);
+            for (near, distance_2) in self
+                .boxes
+                .tree
+                .nearest_neighbor_iter_with_distance_2(centre)
+            {
+                if distance_2.sqrt() - radius > clearance + CLEARANCE_PRUNE_SLACK_M {
+                    break;
+                }
+                let Ok((_, obstacle_pose, obstacle)) = self.obstacles.get(near.data) else {
+                    continue;
+                };
+                if let Ok(d) = parry::query::distance(
+                    &body_pose,
+                    body.raw.as_ref(),
+                    &parry_pose(obstacle_pose),
+                    obstacle.raw.as_ref(),
+                ) {
+                    clearance = clearance.min(f64::from(d));
+                }
+            }
+        }
+        clearance
+    }
+
+    /// Rebuilds the boxes' index if an obstacle was added, moved, reshaped or removed
+    /// since the last tick.
+    fn refresh_boxes(&mut self) {
+        let count = self.obstacles.iter().len();
+        if count == self.boxes.count && self.moved.is_empty() {
+            return;
+        }
+        let rectangles = self
+            .obstacles
+            .iter()
+            .map(|(entity, pose, collider)| {
+                let aabb = collider.raw.compute_aabb(&parry_pose(pose));
+                GeomWithData::new(
+                    Rectangle::from_corners(
+                        [f64::from(aabb.mins.x), f64::from(aabb.mins.y)],
+                        [f64::from(aabb.maxs.x), f64::from(aabb.maxs.y)],
+                    ),
+                    entity,
+                )
+            })
+            .collect();
+        self.boxes.tree = RTree::bulk_load(rectangles);
+        self.boxes.count = count;
+    }
+}
+
 /// Updates the metrics with the tick's ground truth, and samples the series, for every
 /// cluster.
 pub fn record_run(
     time: Res<Time>,
     clusters: Query<ClusterItem>,
     bodies: Query<(&Transform, &Collider), With<Chassis>>,
-    obstacles: Query<(&Transform, &Collider), With<Obstacle>>,
+    mut obstacles: ObstacleClearance,
     mut metrics: ResMut<RunMetrics>,
     mut series: ResMut<RunSeries>,
 ) {
     let now_s = time.elapsed_secs_f64();
-    let mut clearance = f64::INFINITY;
-    for (body_pose, body) in &bodies {
-        for (obstacle_pose, obstacle) in &obstacles {
-            if let Ok(d) = parry::query::distance(
-                &parry_pose(body_pose),
-                body.raw.as_ref(),
-                &parry_pose(obstacle_pose),
-                obstacle.raw.as_ref(),
-            ) {
-                clearance = clearance.min(f64::from(d));
-            }
-        }
-    }
+    let clearance = obstacles.tick_clearance_m(&bodies);
     let m = &mut *metrics;
     m.steps += 1;
     m.sim_time_s = now_s;
@@ -509,9 +645,12 @@ pub fn record_run(
             (ClusterReference::Pilot { start }, _) => start.clone(),
             (ClusterReference::Mission(mission), None) => mission.reference(kind, 0.0).0,
         };
-        let name = cluster_name(entity, name);
-        m.entry(entity, &name)
-            .record(kind, &true_cluster, &desired, state);
+        m.entry_named(entity, || cluster_name(entity, name)).record(
+            kind,
+            &true_cluster,
+            &desired,
+            state,
+        );
         if sample {
             let same = |v: &ClusterVector| {
                 if v.0.len() == n {
@@ -520,7 +659,7 @@ pub fn record_run(
                     ClusterVector::zeros(n)
                 }
             };
-            let entry = series.entry(entity, &name);
+            let entry = series.entry_named(entity, || cluster_name(entity, name));
             entry.kind = kind.clone();
             entry.rows.push(SeriesRow {
                 time_s: now_s,

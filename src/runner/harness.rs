@@ -5,8 +5,8 @@ use std::time::Duration;
 
 use bevy::app::FixedMainScheduleOrder;
 use bevy::ecs::message::message_update_system;
+use bevy::ecs::schedule::ScheduleLabel;
 use bevy::ecs::schedule::SingleThreadedExecutor;
-use bevy::ecs::system::SystemId;
 use bevy::prelude::*;
 use bevy::time::TimeUpdateStrategy;
 
@@ -60,13 +60,19 @@ use crate::sensors::{SensorSeed, VisionTarget};
 /// ```
 pub struct HeadlessSim {
     app: App,
-    update_messages: SystemId<(), ()>,
+    /// Bevy's message update (swapping every message queue's buffers), which a frame runs
+    /// in `First`, in a schedule of its own run after each tick.
+    update_messages: Schedule,
     /// The fixed schedules (`FixedFirst` to `FixedLast`, in `FixedMainScheduleOrder`),
     /// held out of the world's `Schedules` while stepping: taking a schedule out of the
     /// world and putting it back costs more than the tick's systems. They go back before
     /// the app is lent out mutably.
     held_fixed: Vec<Schedule>,
 }
+
+/// The label of [`HeadlessSim`]'s message update schedule.
+#[derive(ScheduleLabel, Debug, Clone, PartialEq, Eq, Hash)]
+struct UpdateMessages;
 
 impl HeadlessSim {
     /// An empty world ticking at `physics_rate_hz`, past the first update (which runs no
@@ -88,7 +94,10 @@ impl HeadlessSim {
             schedule.set_executor(SingleThreadedExecutor::new());
         }
         app.update();
-        let update_messages = app.world_mut().register_system(message_update_system);
+        let mut update_messages = Schedule::new(UpdateMessages);
+        update_messages
+            .set_executor(SingleThreadedExecutor::new())
+            .add_systems(message_update_system);
         Self {
             app,
             update_messages,
@@ -184,9 +193,7 @@ impl HeadlessSim {
             }
         }
         *world.resource_mut::<Time>() = world.resource::<Time<Virtual>>().as_generic();
-        world
-            .run_system(self.update_messages)
-            .expect("the message update system is registered in HeadlessSim::new");
+        self.update_messages.run(world);
         world.clear_trackers();
     }
 
