@@ -22,6 +22,7 @@
 //! Being implicit, the model is stable at any physics rate.
 
 use nalgebra::Vector2;
+use smallvec::SmallVec;
 
 use super::wheels::{Wheel, WheelKind};
 
@@ -90,6 +91,44 @@ fn perp(r: &Vector2<f64>) -> Vector2<f64> {
     Vector2::new(-r.y, r.x)
 }
 
+/// One wheel's contact row in the solve: what stays the same through its iterations.
+struct ContactRow {
+    /// The wheel's lateral direction.
+    lateral: Vector2<f64>,
+    /// Its position turned a quarter turn: the contact velocity per unit yaw rate.
+    perp_position: Vector2<f64>,
+    /// The largest friction impulse, N s (the friction circle of a standard wheel, the
+    /// rolling direction of an omni wheel).
+    limit: f64,
+    /// An omni wheel's largest impulse across its rollers, N s (`None`: a standard wheel).
+    side_limit: Option<f64>,
+    /// Effective inverse mass along the rolling direction, wheel spin included, 1/kg.
+    k_long: f64,
+    /// Effective inverse mass along the lateral direction, 1/kg.
+    k_lat: f64,
+}
+
+impl ContactRow {
+    fn new(w: &Wheel, load_n: f64, mu: f64, dt_s: f64, inv_m: f64, inv_i: f64) -> Self {
+        let e = w.rolling_direction;
+        let n = w.lateral_direction();
+        let r = w.position_m;
+        Self {
+            lateral: n,
+            perp_position: perp(&r),
+            limit: mu * load_n * dt_s,
+            side_limit: match w.kind {
+                WheelKind::Standard => None,
+                WheelKind::Omni { roller_friction } => Some(roller_friction * load_n * dt_s),
+            },
+            k_long: inv_m
+                + r.perp(&e).powi(2) * inv_i
+                + w.radius_m * w.radius_m / w.motor.spin_inertia_kg_m2,
+            k_lat: inv_m + r.perp(&n).powi(2) * inv_i,
+        }
+    }
+}
+
 /// The inputs of one step of the wheels on the ground; slices are in the order of `wheels`.
 #[derive(Debug, Clone, Copy)]
 pub struct WheelGroundStep<'a> {
@@ -141,33 +180,33 @@ pub fn step_wheels_on_ground(
     let mut omega = motion.yaw_rate_rad_s;
     out.wheels.clear();
     out.wheels.resize(wheels.len(), WheelContact::default());
+    // What each wheel's contact row keeps through the iterations.
+    let rows: SmallVec<[ContactRow; 4]> = wheels
+        .iter()
+        .zip(normal_load_n)
+        .map(|(w, load)| ContactRow::new(w, *load, mu, dt_s, inv_m, inv_i))
+        .collect();
     // Accumulated impulses (N s) live in out.wheels' force fields until the end.
     for _ in 0..CONTACT_SOLVER_ITERATIONS {
         let mut largest_change: f64 = 0.0;
-        for (i, w) in wheels.iter().enumerate() {
+        for (i, (w, row)) in wheels.iter().zip(&rows).enumerate() {
             let e = w.rolling_direction;
-            let n = w.lateral_direction();
+            let n = row.lateral;
             let r = w.position_m;
-            let limit = mu * normal_load_n[i] * dt_s;
-            let contact_velocity = v + perp(&r) * omega;
+            let contact_velocity = v + row.perp_position * omega;
             let slip = w.radius_m * spin_rad_s[i] - contact_velocity.dot(&e);
             let side_slip = contact_velocity.dot(&n);
-            let k_long = inv_m
-                + r.perp(&e).powi(2) * inv_i
-                + w.radius_m * w.radius_m / w.motor.spin_inertia_kg_m2;
-            let k_lat = inv_m + r.perp(&n).powi(2) * inv_i;
             let old = Vector2::new(out.wheels[i].longitudinal_n, out.wheels[i].lateral_n);
-            let mut new = old + Vector2::new(slip / k_long, -side_slip / k_lat);
-            match w.kind {
-                WheelKind::Standard => {
+            let mut new = old + Vector2::new(slip / row.k_long, -side_slip / row.k_lat);
+            match row.side_limit {
+                None => {
                     let norm = new.norm();
-                    if norm > limit {
-                        new *= limit / norm;
+                    if norm > row.limit {
+                        new *= row.limit / norm;
                     }
                 }
-                WheelKind::Omni { roller_friction } => {
-                    let side_limit = roller_friction * normal_load_n[i] * dt_s;
-                    new.x = new.x.clamp(-limit, limit);
+                Some(side_limit) => {
+                    new.x = new.x.clamp(-row.limit, row.limit);
                     new.y = new.y.clamp(-side_limit, side_limit);
                 }
             }

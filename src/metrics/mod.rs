@@ -542,6 +542,9 @@ impl ObstacleClearance<'_, '_> {
     fn tick_clearance_m(&mut self, bodies: &Query<(&Transform, &Collider), With<Chassis>>) -> f64 {
         self.refresh_boxes();
         let mut clearance = f64::INFINITY;
+        if self.boxes.count == 0 {
+            return clearance;
+        }
         for (body_pose, body) in bodies {
             let body_pose = parry_pose(body_pose);
             let sphere = body.raw.compute_bounding_sphere(&body_pose);
