@@ -283,3 +283,12 @@ fn crowd_1000_plugin(bencher: Bencher) {
     let mut sim = crowd::crowd(500);
     bencher.bench_local(|| sim.step(TICKS));
 }
+
+/// The tick of a world with nothing in it: the schedule's own cost (every system of the
+/// tick with empty queries, and Rapier's step of an empty world), per 240 ticks.
+#[divan::bench(sample_count = 10)]
+fn empty_world_plugin(bencher: Bencher) {
+    let mut sim = HeadlessSim::new(240.0);
+    sim.step(TICKS);
+    bencher.bench_local(|| sim.step(TICKS));
+}
