@@ -5,21 +5,14 @@
 //! with the field named.
 #![cfg(feature = "sim")]
 
-use std::path::Path;
+mod common;
 
 use clusterspace::control::{Cluster, ControlStatus};
 use clusterspace::math::ClusterKind;
-use clusterspace::runner::{HeadlessSim, RunOutcome, csv_header, run_scene};
-use clusterspace::scene::{Scene, load_scene, parse_scene};
+use common::shipped;
 
-fn shipped(file: &str) -> Scene {
-    load_scene(
-        &Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("scenes")
-            .join(file),
-    )
-    .unwrap_or_else(|e| panic!("{e}"))
-}
+use clusterspace::runner::{HeadlessSim, RunOutcome, csv_header, run_scene};
+use clusterspace::scene::parse_scene;
 
 fn assert_passed(outcome: &RunOutcome) {
     let failed: Vec<_> = outcome

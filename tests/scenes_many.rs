@@ -3,19 +3,12 @@
 //! kind; the shipped crossing scene swaps ten clusters across a room.
 #![cfg(feature = "sim")]
 
-use std::path::Path;
+mod common;
+
+use common::shipped;
 
 use clusterspace::runner::{RunOutcome, run_scene};
-use clusterspace::scene::{Scene, load_scene, parse_scene};
-
-fn shipped(file: &str) -> Scene {
-    load_scene(
-        &Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("scenes")
-            .join(file),
-    )
-    .unwrap_or_else(|e| panic!("{e}"))
-}
+use clusterspace::scene::{Scene, parse_scene};
 
 fn without_avoidance(mut scene: Scene) -> Scene {
     for cluster in &mut scene.clusters {

@@ -188,3 +188,13 @@ pub fn pixels_of(
         });
     (n, sx / n.max(1) as f64, sy / n.max(1) as f64)
 }
+
+/// A shipped scene from `scenes/`, loaded and checked.
+pub fn shipped(file: &str) -> clusterspace::scene::Scene {
+    clusterspace::scene::load_scene(
+        &std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("scenes")
+            .join(file),
+    )
+    .unwrap_or_else(|e| panic!("{e}"))
+}
