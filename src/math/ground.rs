@@ -127,6 +127,23 @@ impl ContactRow {
             k_lat: inv_m + r.perp(&n).powi(2) * inv_i,
         }
     }
+
+    /// The impulse (rolling, lateral; N s) held to the wheel's friction limits.
+    fn project(&self, mut impulse: Vector2<f64>) -> Vector2<f64> {
+        match self.side_limit {
+            None => {
+                let norm = impulse.norm();
+                if norm > self.limit {
+                    impulse *= self.limit / norm;
+                }
+            }
+            Some(side_limit) => {
+                impulse.x = impulse.x.clamp(-self.limit, self.limit);
+                impulse.y = impulse.y.clamp(-side_limit, side_limit);
+            }
+        }
+        impulse
+    }
 }
 
 /// The inputs of one step of the wheels on the ground; slices are in the order of `wheels`.
@@ -150,6 +167,11 @@ pub struct WheelGroundStep<'a> {
 
 /// Advances the wheels one step and writes into `out` the ground forces to apply to the
 /// body over that step. `spin_rad_s` (in, out) is each wheel's spin, rad/s.
+///
+/// The solve starts from the forces already in `out` when it holds one contact per wheel
+/// (the last step's, held to this step's friction limits: a warm start, so that a steady
+/// drive converges in a sweep or two), and from zero otherwise. Either start ends at the
+/// same solution within [`CONTACT_SOLVER_TOLERANCE_N_S`].
 pub fn step_wheels_on_ground(
     step: &WheelGroundStep<'_>,
     spin_rad_s: &mut [f64],
@@ -178,15 +200,35 @@ pub fn step_wheels_on_ground(
     let inv_i = 1.0 / body.yaw_inertia_kg_m2;
     let mut v = motion.velocity_m_s;
     let mut omega = motion.yaw_rate_rad_s;
-    out.wheels.clear();
-    out.wheels.resize(wheels.len(), WheelContact::default());
     // What each wheel's contact row keeps through the iterations.
     let rows: SmallVec<[ContactRow; 4]> = wheels
         .iter()
         .zip(normal_load_n)
         .map(|(w, load)| ContactRow::new(w, *load, mu, dt_s, inv_m, inv_i))
         .collect();
-    // Accumulated impulses (N s) live in out.wheels' force fields until the end.
+    // Accumulated impulses (N s) live in out.wheels' force fields until the end. They start
+    // from the last step's (warm start), held to this step's limits, and applied.
+    if out.wheels.len() == wheels.len() {
+        for ((w, row), (contact, spin)) in wheels
+            .iter()
+            .zip(&rows)
+            .zip(out.wheels.iter_mut().zip(spin_rad_s.iter_mut()))
+        {
+            let start = row.project(Vector2::new(
+                contact.longitudinal_n * dt_s,
+                contact.lateral_n * dt_s,
+            ));
+            let impulse = w.rolling_direction * start.x + row.lateral * start.y;
+            v += impulse * inv_m;
+            omega += w.position_m.perp(&impulse) * inv_i;
+            *spin -= w.radius_m * start.x / w.motor.spin_inertia_kg_m2;
+            contact.longitudinal_n = start.x;
+            contact.lateral_n = start.y;
+        }
+    } else {
+        out.wheels.clear();
+        out.wheels.resize(wheels.len(), WheelContact::default());
+    }
     for _ in 0..CONTACT_SOLVER_ITERATIONS {
         let mut largest_change: f64 = 0.0;
         for (i, (w, row)) in wheels.iter().zip(&rows).enumerate() {
@@ -197,19 +239,7 @@ pub fn step_wheels_on_ground(
             let slip = w.radius_m * spin_rad_s[i] - contact_velocity.dot(&e);
             let side_slip = contact_velocity.dot(&n);
             let old = Vector2::new(out.wheels[i].longitudinal_n, out.wheels[i].lateral_n);
-            let mut new = old + Vector2::new(slip / row.k_long, -side_slip / row.k_lat);
-            match row.side_limit {
-                None => {
-                    let norm = new.norm();
-                    if norm > row.limit {
-                        new *= row.limit / norm;
-                    }
-                }
-                Some(side_limit) => {
-                    new.x = new.x.clamp(-row.limit, row.limit);
-                    new.y = new.y.clamp(-side_limit, side_limit);
-                }
-            }
+            let new = row.project(old + Vector2::new(slip / row.k_long, -side_slip / row.k_lat));
             let delta = new - old;
             largest_change = largest_change.max(delta.amax());
             let impulse = e * delta.x + n * delta.y;
