@@ -381,4 +381,42 @@ mod tests {
         }
         assert!(out.force_n.y < 0.0);
     }
+
+    #[test]
+    fn warm_start_ends_at_the_cold_start_solution() {
+        let wheels = diff_drive();
+        let motion = BodyMotion {
+            velocity_m_s: Vector2::new(0.3, 0.02),
+            yaw_rate_rad_s: 0.4,
+        };
+        let mut step = step(&wheels, &motion, &[15.0; 2], 0.8);
+        step.motor_torque_n_m = &[0.05, -0.02];
+        let (mut cold_spin, mut warm_spin) = (vec![5.0, 7.0], vec![5.0, 7.0]);
+        let mut cold = GroundForces::default();
+        // A warm start far from the answer, with one force beyond the friction limit.
+        let mut warm = GroundForces {
+            wheels: vec![
+                WheelContact {
+                    longitudinal_n: 40.0,
+                    lateral_n: -3.0,
+                    ..Default::default()
+                },
+                WheelContact {
+                    longitudinal_n: -2.0,
+                    lateral_n: 1.0,
+                    ..Default::default()
+                },
+            ],
+            ..Default::default()
+        };
+        step_wheels_on_ground(&step, &mut cold_spin, &mut cold);
+        step_wheels_on_ground(&step, &mut warm_spin, &mut warm);
+        for (c, w) in cold.wheels.iter().zip(&warm.wheels) {
+            assert!((c.longitudinal_n - w.longitudinal_n).abs() < 1e-5, "{c:?} {w:?}");
+            assert!((c.lateral_n - w.lateral_n).abs() < 1e-5, "{c:?} {w:?}");
+        }
+        for (c, w) in cold_spin.iter().zip(&warm_spin) {
+            assert!((c - w).abs() < 1e-7, "spins {cold_spin:?} {warm_spin:?}");
+        }
+    }
 }
