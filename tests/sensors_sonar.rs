@@ -1,13 +1,18 @@
 //! Tests for the sonar ring: ranges to a wall within the noise bound, maximum range,
-//! specular loss, never seeing its own robot, cone sampling, the firing schedule, and
-//! seeded, independent noise.
+//! specular loss, never seeing its own robot, cone sampling, the firing schedule,
+//! seeded, independent noise, and each ray ending where Rapier's own ray cast hits.
 #![cfg(feature = "sim")]
 
 mod common;
 
+use bevy::ecs::system::RunSystemOnce;
 use bevy::prelude::*;
+use bevy_rapier2d::prelude::*;
 use clusterspace::chassis::amigobot;
-use clusterspace::sensors::{GpsReceiver, SensorSeed, SonarReadings, SonarRing, Transducer};
+use clusterspace::math::NoiseStream;
+use clusterspace::sensors::{
+    GpsReceiver, SensorSeed, SonarDebugRays, SonarReadings, SonarRing, Transducer,
+};
 use common::*;
 
 /// Forward transducer position on the body, m.
@@ -280,4 +285,73 @@ fn same_seed_same_readings_and_other_sensors_do_not_change_them() {
         noisy_ranges(12, 0.5),
         "another seed gives other noise"
     );
+}
+
+#[test]
+fn every_ray_ends_where_rapiers_own_ray_cast_hits_among_many_obstacles() {
+    let mut app = sensor_app();
+    let ring = SonarRing {
+        ground_truth: true,
+        ..SonarRing::amigobot()
+    };
+    let robot = robot_with(&mut app, ring, 0.3);
+    // Posts, boxes turned at random and a second robot, scattered within sonar range.
+    let mut place = NoiseStream::new(7, "sonar cone test", 0);
+    let mut coordinate = move || place.uniform_in(-5.5, 5.5) as f32;
+    for i in 0..400 {
+        let (x, y) = (coordinate(), coordinate());
+        if x.hypot(y) < 0.5 {
+            continue;
+        }
+        let collider = if i % 3 == 0 {
+            Collider::cuboid(0.2, 0.05)
+        } else {
+            Collider::ball(0.05)
+        };
+        let turn = Quat::from_rotation_z(x * y);
+        app.world_mut().spawn((
+            RigidBody::Fixed,
+            collider,
+            Transform::from_xyz(x, y, 0.0).with_rotation(turn),
+        ));
+    }
+    spawn_robot(&mut app, amigobot(), 0.0, 0.45, 0.0);
+    step(&mut app, 3);
+    let rays = app.world().get::<SonarDebugRays>(robot).unwrap().0.clone();
+    assert_eq!(rays.len(), 8 * 7, "every ray of every transducer");
+    let expected: Vec<Vec2> = app
+        .world_mut()
+        .run_system_once(move |context: ReadRapierContext| {
+            let context = context.single().unwrap();
+            let filter = QueryFilter::default()
+                .exclude_rigid_body(robot)
+                .exclude_sensors();
+            rays.iter()
+                .map(|ray| {
+                    let dir = (ray.end_m - ray.origin_m).normalize();
+                    context
+                        .cast_ray_and_get_normal(ray.origin_m, dir, 5.0, false, filter)
+                        .map_or(ray.origin_m + dir * 5.0, |(_, hit)| hit.point)
+                })
+                .collect::<Vec<Vec2>>()
+        })
+        .unwrap();
+    let rays = &app.world().get::<SonarDebugRays>(robot).unwrap().0;
+    let hits = rays
+        .iter()
+        .zip(&expected)
+        .filter(|(ray, _)| ray.origin_m.distance(ray.end_m) < 4.99)
+        .count();
+    assert!(
+        hits > 20,
+        "the field should stop most rays, {hits} of 56 did"
+    );
+    for (ray, end) in rays.iter().zip(&expected) {
+        assert!(
+            ray.end_m.distance(*end) < 1e-4,
+            "ray from {:?} ended at {:?}, Rapier's cast hits {end:?}",
+            ray.origin_m,
+            ray.end_m
+        );
+    }
 }

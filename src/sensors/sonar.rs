@@ -2,6 +2,12 @@
 
 use bevy::prelude::*;
 use bevy_rapier2d::prelude::*;
+use bevy_rapier2d::rapier::dynamics::RigidBodyHandle;
+use bevy_rapier2d::rapier::math::Pose;
+use bevy_rapier2d::rapier::parry::bounding_volume::Aabb;
+use bevy_rapier2d::rapier::parry::query::{Ray, RayIntersection};
+use bevy_rapier2d::rapier::parry::shape::Shape;
+use smallvec::SmallVec;
 
 use super::{SensorSeed, noise_stream};
 use crate::math::{MathError, MathResult, NoiseStream, positive, probability};
@@ -219,12 +225,38 @@ pub struct DebugRay {
 #[reflect(Component)]
 pub struct SonarDebugRays(pub Vec<DebugRay>);
 
+/// A collider that one of a cone's rays may hit, with the circle that bounds it.
+struct ConeCandidate<'a> {
+    pose: &'a Pose,
+    shape: &'a dyn Shape,
+    centre: Vec2,
+    /// Bounding radius with a margin for rounding, m.
+    radius: f32,
+}
+
+impl ConeCandidate<'_> {
+    /// Whether the ray from `origin` along unit `dir` may meet the collider before
+    /// `max_range`: the bounding circle's test, which never rejects a hit.
+    fn may_meet(&self, origin: Vec2, dir: Vec2, max_range: f32) -> bool {
+        let to_centre = self.centre - origin;
+        let along = to_centre.dot(dir);
+        let across = to_centre.perp_dot(dir);
+        along >= -self.radius && along - self.radius <= max_range && across.abs() <= self.radius
+    }
+}
+
 /// The nearest echo across one transducer's cone, before noise: (range, body-frame
-/// axis), with every ray drawn into `debug`.
+/// axis), with every ray drawn into `debug`. The colliders of `own_body` (the robot's)
+/// are not seen.
+///
+/// The colliders whose boxes meet the box of the cone's rays are found once, in the query
+/// pipeline's tree; each ray then tests the few of them its line passes near, nearest hit
+/// first kept, as the pipeline's own ray cast does with the whole tree.
 fn cast_cone(
     ring: &SonarRing,
     transducer: &Transducer,
     pose: &Transform,
+    own_body: Option<RigidBodyHandle>,
     pipeline: &RapierQueryPipeline<'_>,
     debug: &mut Vec<DebugRay>,
 ) -> Option<f64> {
@@ -232,22 +264,57 @@ fn cast_cone(
         .transform_point(transducer.position_m.extend(0.0))
         .truncate();
     let heading = heading_rad(pose) as f32;
+    let max_range = transducer.max_range_m as f32;
+    let directions: SmallVec<[Vec2; 16]> = transducer
+        .ray_offsets_rad(ring.rays_per_beam)
+        .map(|offset| Vec2::from_angle(heading + transducer.azimuth_rad + offset as f32))
+        .collect();
+    let (mut mins, mut maxs) = (origin, origin);
+    for dir in &directions {
+        let end = origin + *dir * max_range;
+        mins = mins.min(end);
+        maxs = maxs.max(end);
+    }
+    let candidates: SmallVec<[ConeCandidate; 16]> = pipeline
+        .query_pipeline
+        .intersect_aabb_conservative(Aabb::new(mins, maxs))
+        .filter(|(_, collider)| own_body.is_none() || collider.parent() != own_body)
+        .map(|(_, collider)| {
+            let bound = collider
+                .shape()
+                .compute_bounding_sphere(collider.position());
+            ConeCandidate {
+                pose: collider.position(),
+                shape: collider.shape(),
+                centre: bound.center,
+                radius: bound.radius * (1.0 + 1e-4) + 1e-5,
+            }
+        })
+        .collect();
     let mut nearest: Option<f64> = None;
-    for offset in transducer.ray_offsets_rad(ring.rays_per_beam) {
-        let angle = heading + transducer.azimuth_rad + offset as f32;
-        let dir = Vec2::from_angle(angle);
-        let max_range = transducer.max_range_m as f32;
-        let hit = pipeline.cast_ray_and_get_normal(origin, dir, max_range, false);
-        let echo = hit.and_then(|(_, hit)| {
+    for dir in directions {
+        let ray = Ray::new(origin, dir);
+        let mut hit: Option<RayIntersection> = None;
+        for candidate in &candidates {
+            let best = hit.map_or(max_range, |h| h.time_of_impact);
+            if !candidate.may_meet(origin, dir, best) {
+                continue;
+            }
+            if let Some(h) = candidate
+                .shape
+                .cast_ray_and_get_normal(candidate.pose, &ray, best, false)
+                .filter(|h| h.time_of_impact < best)
+            {
+                hit = Some(h);
+            }
+        }
+        let echo = hit.and_then(|hit| {
             let incidence = f64::from((-dir).dot(hit.normal).clamp(-1.0, 1.0)).acos();
             let range = f64::from(hit.time_of_impact);
             let specular_loss = !ring.ground_truth && incidence > ring.effects.max_incidence_rad;
             (!specular_loss && range >= transducer.min_range_m).then_some(range)
         });
-        let end = match hit {
-            Some((_, hit)) => hit.point,
-            None => origin + dir * max_range,
-        };
+        let end = origin + dir * hit.map_or(max_range, |h| h.time_of_impact);
         debug.push(DebugRay {
             origin_m: origin,
             end_m: end,
@@ -287,6 +354,7 @@ type SonarRingItem = (
     Option<&'static Name>,
     &'static SonarRing,
     &'static Transform,
+    Option<&'static RapierRigidBodyHandle>,
     &'static mut SonarReadings,
     &'static mut SonarDebugRays,
 );
@@ -301,32 +369,33 @@ pub fn fire_sonar_rings(
 ) -> Result {
     let context = context.single()?;
     let now_s = state_time_s(&time);
-    for (entity, name, ring, pose, mut readings, mut debug) in &mut rings {
-        let readings = &mut *readings;
-        readings.latest.resize(ring.transducers.len(), None);
-        let clock = readings
-            .clock
-            .get_or_insert_with(|| SampleClock::new(1.0 / ring.firing_interval_s, now_s));
-        let firing: Vec<usize> = if ring.ground_truth {
-            (0..ring.transducers.len()).collect()
-        } else if clock.due(now_s) {
-            let index = readings.next_transducer % ring.transducers.len();
-            readings.next_transducer = (index + 1) % ring.transducers.len();
-            vec![index]
-        } else {
-            continue;
-        };
-        let stream = readings
-            .stream
-            .get_or_insert_with(|| noise_stream(&seed, "sonar", entity, name));
-        let filter = QueryFilter::default()
-            .exclude_rigid_body(entity)
-            .exclude_sensors();
-        debug.0.clear();
-        context.with_query_pipeline(filter, |pipeline| {
+    // One query pipeline a tick for every ring; each ring leaves out its own body's
+    // colliders when it gathers a cone's candidates.
+    context.with_query_pipeline(QueryFilter::default().exclude_sensors(), |pipeline| {
+        for (entity, name, ring, pose, body, mut readings, mut debug) in &mut rings {
+            let readings = &mut *readings;
+            let count = ring.transducers.len();
+            readings.latest.resize(count, None);
+            let clock = readings
+                .clock
+                .get_or_insert_with(|| SampleClock::new(1.0 / ring.firing_interval_s, now_s));
+            let firing = if ring.ground_truth {
+                0..count
+            } else if clock.due(now_s) {
+                let index = readings.next_transducer % count;
+                readings.next_transducer = (index + 1) % count;
+                index..index + 1
+            } else {
+                continue;
+            };
+            let stream = readings
+                .stream
+                .get_or_insert_with(|| noise_stream(&seed, "sonar", entity, name));
+            let own_body = body.map(|handle| handle.0);
+            debug.0.clear();
             for index in firing {
                 let transducer = &ring.transducers[index];
-                let truth = cast_cone(ring, transducer, pose, &pipeline, &mut debug.0);
+                let truth = cast_cone(ring, transducer, pose, own_body, &pipeline, &mut debug.0);
                 let range = if ring.ground_truth {
                     truth
                 } else {
@@ -342,7 +411,7 @@ pub fn fire_sonar_rings(
                     echo_world_m: echo_body.map(|p| pose.transform_point(p.extend(0.0)).truncate()),
                 });
             }
-        });
-    }
+        }
+    });
     Ok(())
 }
