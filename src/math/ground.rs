@@ -102,10 +102,13 @@ struct ContactRow {
     limit: f64,
     /// An omni wheel's largest impulse across its rollers, N s (`None`: a standard wheel).
     side_limit: Option<f64>,
-    /// Effective inverse mass along the rolling direction, wheel spin included, 1/kg.
-    k_long: f64,
-    /// Effective inverse mass along the lateral direction, 1/kg.
-    k_lat: f64,
+    /// Effective mass along the rolling direction, wheel spin included, kg: the impulse
+    /// that cancels a unit of slip.
+    mass_long_kg: f64,
+    /// Effective mass along the lateral direction, kg.
+    mass_lat_kg: f64,
+    /// Change of wheel spin per unit rolling impulse, rad/s per N s (R / J).
+    spin_per_impulse: f64,
 }
 
 impl ContactRow {
@@ -121,10 +124,12 @@ impl ContactRow {
                 WheelKind::Standard => None,
                 WheelKind::Omni { roller_friction } => Some(roller_friction * load_n * dt_s),
             },
-            k_long: inv_m
-                + r.perp(&e).powi(2) * inv_i
-                + w.radius_m * w.radius_m / w.motor.spin_inertia_kg_m2,
-            k_lat: inv_m + r.perp(&n).powi(2) * inv_i,
+            mass_long_kg: 1.0
+                / (inv_m
+                    + r.perp(&e).powi(2) * inv_i
+                    + w.radius_m * w.radius_m / w.motor.spin_inertia_kg_m2),
+            mass_lat_kg: 1.0 / (inv_m + r.perp(&n).powi(2) * inv_i),
+            spin_per_impulse: w.radius_m / w.motor.spin_inertia_kg_m2,
         }
     }
 
@@ -221,7 +226,7 @@ pub fn step_wheels_on_ground(
             let impulse = w.rolling_direction * start.x + row.lateral * start.y;
             v += impulse * inv_m;
             omega += w.position_m.perp(&impulse) * inv_i;
-            *spin -= w.radius_m * start.x / w.motor.spin_inertia_kg_m2;
+            *spin -= row.spin_per_impulse * start.x;
             contact.longitudinal_n = start.x;
             contact.lateral_n = start.y;
         }
@@ -239,13 +244,14 @@ pub fn step_wheels_on_ground(
             let slip = w.radius_m * spin_rad_s[i] - contact_velocity.dot(&e);
             let side_slip = contact_velocity.dot(&n);
             let old = Vector2::new(out.wheels[i].longitudinal_n, out.wheels[i].lateral_n);
-            let new = row.project(old + Vector2::new(slip / row.k_long, -side_slip / row.k_lat));
+            let new = row
+                .project(old + Vector2::new(slip * row.mass_long_kg, -side_slip * row.mass_lat_kg));
             let delta = new - old;
             largest_change = largest_change.max(delta.amax());
             let impulse = e * delta.x + n * delta.y;
             v += impulse * inv_m;
             omega += r.perp(&impulse) * inv_i;
-            spin_rad_s[i] -= w.radius_m * delta.x / w.motor.spin_inertia_kg_m2;
+            spin_rad_s[i] -= row.spin_per_impulse * delta.x;
             out.wheels[i].longitudinal_n = new.x;
             out.wheels[i].lateral_n = new.y;
         }
@@ -412,7 +418,10 @@ mod tests {
         step_wheels_on_ground(&step, &mut cold_spin, &mut cold);
         step_wheels_on_ground(&step, &mut warm_spin, &mut warm);
         for (c, w) in cold.wheels.iter().zip(&warm.wheels) {
-            assert!((c.longitudinal_n - w.longitudinal_n).abs() < 1e-5, "{c:?} {w:?}");
+            assert!(
+                (c.longitudinal_n - w.longitudinal_n).abs() < 1e-5,
+                "{c:?} {w:?}"
+            );
             assert!((c.lateral_n - w.lateral_n).abs() < 1e-5, "{c:?} {w:?}");
         }
         for (c, w) in cold_spin.iter().zip(&warm_spin) {
