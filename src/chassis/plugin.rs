@@ -4,7 +4,7 @@ use bevy::prelude::*;
 
 use super::systems::{apply_wheel_ground_forces, run_wheel_speed_loops};
 use super::{Chassis, DriveCommand, Floor, WheelStates};
-use crate::sim::{TickSystems, tick_schedule};
+use crate::sim::{RobotParallelism, TickSystems, tick_schedule};
 
 /// The chassis phases inside [`TickSystems::Actuate`], in order.
 #[derive(SystemSet, Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -26,7 +26,9 @@ impl Plugin for ChassisPlugin {
             .register_type::<Chassis>()
             .register_type::<DriveCommand>()
             .register_type::<WheelStates>()
+            .register_type::<RobotParallelism>()
             .init_resource::<Floor>()
+            .init_resource::<RobotParallelism>()
             .configure_sets(
                 schedule,
                 (

@@ -4,25 +4,47 @@ use bevy::prelude::*;
 use bevy_rapier2d::prelude::*;
 
 use super::{Chassis, DriveCommand, Floor, WheelStates};
-use crate::sim::{heading_rad, state_time_s};
+use crate::sim::{RobotParallelism, heading_rad, state_time_s};
 
 /// Runs each robot's wheel-speed loops when their period has elapsed
 /// ([`WheelStates::run_speed_loops`]).
 pub fn run_wheel_speed_loops(
     time: Res<Time>,
+    parallelism: Res<RobotParallelism>,
     mut robots: Query<(&Chassis, &DriveCommand, &mut WheelStates)>,
 ) {
     let now_s = state_time_s(&time);
-    for (Chassis(model), DriveCommand(command), mut wheels) in &mut robots {
+    let run = |(Chassis(model), DriveCommand(command), mut wheels): RobotLoops| {
         wheels.run_speed_loops(model, command, now_s);
+    };
+    if parallelism.splits(robots.iter().len()) {
+        robots
+            .par_iter_mut()
+            .batching_strategy(parallelism.batches())
+            .for_each(run);
+    } else {
+        robots.iter_mut().for_each(run);
     }
 }
+
+/// What [`run_wheel_speed_loops`] reads and writes of a robot.
+type RobotLoops<'a> = (&'a Chassis, &'a DriveCommand, Mut<'a, WheelStates>);
+
+/// What [`apply_wheel_ground_forces`] reads and writes of a robot.
+type RobotOnGround<'a> = (
+    &'a Chassis,
+    &'a Transform,
+    &'a Velocity,
+    Mut<'a, WheelStates>,
+    Mut<'a, ExternalForce>,
+);
 
 /// Applies each robot's motor torques to its wheels, solves the wheel-ground contacts and
 /// writes the net ground force and torque on the body into its [`ExternalForce`]
 /// ([`WheelStates::push_on_ground`]).
 pub fn apply_wheel_ground_forces(
     time: Res<Time>,
+    parallelism: Res<RobotParallelism>,
     floor: Res<Floor>,
     mut robots: Query<(
         &Chassis,
@@ -36,7 +58,7 @@ pub fn apply_wheel_ground_forces(
     if dt_s <= 0.0 {
         return;
     }
-    for (Chassis(model), transform, velocity, mut wheels, mut external) in &mut robots {
+    let push = |(Chassis(model), transform, velocity, mut wheels, mut external): RobotOnGround| {
         let (force, torque) = wheels.push_on_ground(
             model,
             &floor,
@@ -47,5 +69,13 @@ pub fn apply_wheel_ground_forces(
         );
         external.force = force;
         external.torque = torque;
+    };
+    if parallelism.splits(robots.iter().len()) {
+        robots
+            .par_iter_mut()
+            .batching_strategy(parallelism.batches())
+            .for_each(push);
+    } else {
+        robots.iter_mut().for_each(push);
     }
 }

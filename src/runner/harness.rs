@@ -3,7 +3,7 @@
 
 use std::time::Duration;
 
-use bevy::app::FixedMainScheduleOrder;
+use bevy::app::{FixedMainScheduleOrder, TaskPoolThreadAssignmentPolicy};
 use bevy::ecs::message::message_update_system;
 use bevy::ecs::schedule::ScheduleLabel;
 use bevy::ecs::schedule::SingleThreadedExecutor;
@@ -79,8 +79,20 @@ impl HeadlessSim {
     /// tick), so that the first [`HeadlessSim::step`] is the tick at t = 0.
     pub fn new(physics_rate_hz: f64) -> Self {
         let mut app = App::new();
+        // The compute pool gets every core (Bevy's default leaves it one of two), for the
+        // per-robot loops that large worlds split (`sim::RobotParallelism`).
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let task_pools = TaskPoolPlugin {
+            task_pool_options: TaskPoolOptions {
+                compute: TaskPoolThreadAssignmentPolicy {
+                    min_threads: cores,
+                    ..TaskPoolOptions::default().compute
+                },
+                ..default()
+            },
+        };
         app.add_plugins((
-            MinimalPlugins,
+            MinimalPlugins.set(task_pools),
             ClusterSpacePlugins::default().with_physics_rate_hz(physics_rate_hz),
         ))
         .insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_secs_f64(

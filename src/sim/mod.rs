@@ -12,6 +12,7 @@ mod clock;
 
 pub use clock::*;
 
+use bevy::ecs::batching::BatchingStrategy;
 use bevy::ecs::schedule::{InternedScheduleLabel, ScheduleLabel};
 use bevy::prelude::*;
 use bevy_rapier2d::prelude::*;
@@ -21,6 +22,38 @@ use bevy_rapier2d::rapier::dynamics::IntegrationParameters;
 pub fn heading_rad(transform: &Transform) -> f64 {
     let q = transform.rotation;
     2.0 * f64::from(q.z).atan2(f64::from(q.w))
+}
+
+/// When a per-robot system (the chassis' wheel-speed loops and wheel-ground solve) splits
+/// its loop over Bevy's compute task pool (`ComputeTaskPool`). Each robot's work reads and
+/// writes only its own components, so the split changes no result; with one compute
+/// thread (Bevy's default on two cores; `HeadlessSim` gives the pool every core) the loop
+/// stays on the system's thread whatever the size.
+#[derive(Resource, Debug, Clone, Copy, PartialEq, Eq, Reflect)]
+#[reflect(Resource)]
+pub struct RobotParallelism {
+    /// Robots from which the loop splits, in batches of at least half as many: a smaller
+    /// world loops on the system's own thread, where starting tasks would cost more than
+    /// the split saves. `usize::MAX` never splits.
+    pub min_robots: usize,
+}
+
+impl Default for RobotParallelism {
+    fn default() -> Self {
+        Self { min_robots: 1024 }
+    }
+}
+
+impl RobotParallelism {
+    /// Whether a loop over `robots` robots splits.
+    pub fn splits(&self, robots: usize) -> bool {
+        robots >= self.min_robots
+    }
+
+    /// The batches a split loop runs in.
+    pub fn batches(&self) -> BatchingStrategy {
+        BatchingStrategy::new().min_batch_size(self.min_robots.div_ceil(2).max(1))
+    }
 }
 
 /// Default fixed tick (physics) rate, Hz.
