@@ -24,6 +24,7 @@ use clusterspace::chassis::{Chassis, DriveCommand, Floor, WheelStates};
 use clusterspace::control::Obstacle;
 use clusterspace::math::BodyVelocity;
 use clusterspace::runner::HeadlessSim;
+use clusterspace::scene::SensingSpec;
 use clusterspace::scene::load_scene;
 use clusterspace::sim::heading_rad;
 use divan::Bencher;
@@ -239,17 +240,27 @@ fn per_tick_s(samples: usize, mut run: impl FnMut()) -> f64 {
 
 /// Prints, for each case, the raw loop's and the plugin's cost per tick and their ratio.
 fn print_ratios() {
-    println!("plugin tick / raw rapier2d loop (fastest of 5 samples of {TICKS} ticks):");
-    for (name, mut sim) in [
-        ("IV.B rotational (2 robots)", paper_scene()),
-        ("crowd (1,000 robots)", crowd::crowd(500)),
+    println!("plugin tick / raw rapier2d loop (fastest of N samples of {TICKS} ticks):");
+    for (name, samples, make) in [
+        (
+            "IV.B rotational (2 robots)",
+            5,
+            paper_scene as fn() -> HeadlessSim,
+        ),
+        ("crowd (1,000 robots)", 5, || {
+            crowd::crowd(500, &SensingSpec::default())
+        }),
+        ("crowd (10,000 robots)", 1, || {
+            crowd::crowd(5000, &SensingSpec::default())
+        }),
     ] {
+        let mut sim = make();
         let mut raw = RawWorld::from_sim(&mut sim);
-        let raw_s = per_tick_s(5, || (0..TICKS).for_each(|_| raw.tick()));
-        let plugin_s = per_tick_s(5, || sim.step(TICKS));
-        let frames_s = per_tick_s(5, || (0..TICKS).for_each(|_| sim.update()));
+        let raw_s = per_tick_s(samples, || (0..TICKS).for_each(|_| raw.tick()));
+        let plugin_s = per_tick_s(samples, || sim.step(TICKS));
+        let frames_s = per_tick_s(samples, || (0..TICKS).for_each(|_| sim.update()));
         println!(
-            "  {name}: raw {:.2} us, plugin {:.2} us (ratio {:.2}), \
+            "  {name}, N = {samples}: raw {:.2} us, plugin {:.2} us (ratio {:.2}), \
              whole frames {:.2} us (ratio {:.2})",
             raw_s * 1e6,
             plugin_s * 1e6,
@@ -274,13 +285,13 @@ fn paper_plugin(bencher: Bencher) {
 
 #[divan::bench(sample_count = 5)]
 fn crowd_1000_raw_rapier(bencher: Bencher) {
-    let mut raw = RawWorld::from_sim(&mut crowd::crowd(500));
+    let mut raw = RawWorld::from_sim(&mut crowd::crowd(500, &SensingSpec::default()));
     bencher.bench_local(|| (0..TICKS).for_each(|_| raw.tick()));
 }
 
 #[divan::bench(sample_count = 5)]
 fn crowd_1000_plugin(bencher: Bencher) {
-    let mut sim = crowd::crowd(500);
+    let mut sim = crowd::crowd(500, &SensingSpec::default());
     bencher.bench_local(|| sim.step(TICKS));
 }
 

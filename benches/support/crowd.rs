@@ -1,14 +1,15 @@
 //! The crowd the benchmarks share: two-robot clusters in two groups crossing a room
-//! towards each other (omnibots, ground-truth sensing, the avoidance law with a 1 m
-//! detection radius).
+//! towards each other (omnibots, the avoidance law with a 1 m detection radius), sensing
+//! as asked.
 
 use clusterspace::math::ClusterSpacePose;
 use clusterspace::runner::HeadlessSim;
-use clusterspace::scene::{AvoidanceSpec, ClusterBlueprint, MissionSpec};
+use clusterspace::scene::{AvoidanceSpec, ClusterBlueprint, MissionSpec, SensingSpec};
 
 /// `clusters` pairs (half from the west moving east, half from the east moving west) in
-/// lanes 1.5 m apart, 2 m between ranks, the two groups 4 m apart at the start.
-pub fn crowd(clusters: usize) -> HeadlessSim {
+/// lanes 1.5 m apart, 2 m between ranks, the two groups 4 m apart at the start, each
+/// cluster sensing with `sensing`; 1 s simulated before it is handed back.
+pub fn crowd(clusters: usize, sensing: &SensingSpec) -> HeadlessSim {
     let mut sim = HeadlessSim::new(240.0);
     let per_side = clusters / 2;
     let lanes = (per_side as f64).sqrt().ceil() as usize;
@@ -30,6 +31,7 @@ pub fn crowd(clusters: usize) -> HeadlessSim {
                 phi_deg: None,
             },
             avoidance: AvoidanceSpec::normalised_r2(0.03, 1.0),
+            sensing: sensing.clone(),
             ..ClusterBlueprint::placed(
                 &format!("pair{k}"),
                 "omnibot",
