@@ -1,6 +1,8 @@
 //! Finding a field of a scene file in its source text, so that errors found after parsing
 //! (a robot inside an obstacle, r < 1) can name a line and column too.
 
+use std::collections::HashMap;
+
 /// One step of a path into the scene: a field name or a list index.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum PathStep {
@@ -172,42 +174,95 @@ fn find_field(code: &[Option<u8>], start: usize, end: usize, name: &str) -> Opti
     None
 }
 
-/// The span of element `index` of the list (or tuple) value at [start, end).
-fn find_index(
-    code: &[Option<u8>],
-    start: usize,
-    end: usize,
-    index: usize,
-) -> Option<(usize, usize)> {
-    let body = inside(code, start, end, b'[').or_else(|| inside(code, start, end, b'('))?;
+/// The spans of the elements of the list (or tuple) value at [start, end), in order
+/// (empty when the value is not a list).
+fn element_spans(code: &[Option<u8>], start: usize, end: usize) -> Vec<(usize, usize)> {
+    let Some(body) = inside(code, start, end, b'[').or_else(|| inside(code, start, end, b'('))
+    else {
+        return Vec::new();
+    };
+    let mut spans = Vec::new();
     let mut element_start = skip_space(code, body, end);
-    for _ in 0..index {
+    loop {
         let element_end = value_end(code, element_start, end);
+        spans.push((element_start, element_end));
         if element_end >= end || code[element_end] != Some(b',') {
-            return None;
+            return spans;
         }
         element_start = skip_space(code, element_end + 1, end);
     }
-    let element_end = value_end(code, element_start, end);
-    (element_end > element_start).then_some((element_start, element_end))
+}
+
+/// A byte span [start, end) of the source.
+type Span = (usize, usize);
+
+/// A scene source indexed for many lookups: its code bytes and line starts, and each
+/// struct's fields and list's elements as they are first found, so that locating every
+/// error of a long list costs time linear in the source, not quadratic.
+pub struct SourceLocator<'a> {
+    source: &'a str,
+    code: Vec<Option<u8>>,
+    line_starts: Vec<usize>,
+    /// Field `name` of the struct at a span: its value's span, if it has one.
+    fields: HashMap<(Span, &'static str), Option<Span>>,
+    /// The element spans of the list at a span.
+    elements: HashMap<Span, Vec<Span>>,
+}
+
+impl<'a> SourceLocator<'a> {
+    /// `source`, indexed.
+    pub fn new(source: &'a str) -> Self {
+        let line_starts = std::iter::once(0)
+            .chain(source.match_indices('\n').map(|(i, _)| i + 1))
+            .collect();
+        Self {
+            source,
+            code: code_bytes(source),
+            line_starts,
+            fields: HashMap::new(),
+            elements: HashMap::new(),
+        }
+    }
+
+    /// The 1-based line and column where `path` starts, as near as it can be found (the
+    /// deepest step of the path that exists).
+    pub fn locate(&mut self, path: &FieldPath) -> (usize, usize) {
+        let (mut start, mut end) = (0, self.code.len());
+        for step in &path.0 {
+            let found = match step {
+                PathStep::Field(name) => *self
+                    .fields
+                    .entry(((start, end), name))
+                    .or_insert_with(|| find_field(&self.code, start, end, name)),
+                PathStep::Index(index) => self
+                    .elements
+                    .entry((start, end))
+                    .or_insert_with(|| element_spans(&self.code, start, end))
+                    .get(*index)
+                    .copied()
+                    .filter(|(s, e)| e > s),
+            };
+            match found {
+                Some(span) => (start, end) = span,
+                None => break,
+            }
+        }
+        self.line_column(skip_space(&self.code, start, end))
+    }
+
+    /// 1-based line and column of byte `offset`.
+    fn line_column(&self, offset: usize) -> (usize, usize) {
+        let offset = offset.min(self.source.len());
+        let line = self.line_starts.partition_point(|&s| s <= offset);
+        (line, offset - self.line_starts[line - 1] + 1)
+    }
 }
 
 /// The 1-based line and column where `path` starts in `source`, as near as it can be
-/// found (the deepest step of the path that exists).
+/// found (the deepest step of the path that exists). For many paths into one source, use
+/// a [`SourceLocator`].
 pub fn locate(source: &str, path: &FieldPath) -> (usize, usize) {
-    let code = code_bytes(source);
-    let (mut start, mut end) = (0, code.len());
-    for step in &path.0 {
-        let found = match step {
-            PathStep::Field(name) => find_field(&code, start, end, name),
-            PathStep::Index(index) => find_index(&code, start, end, *index),
-        };
-        match found {
-            Some(span) => (start, end) = span,
-            None => break,
-        }
-    }
-    line_column(source, skip_space(&code, start, end))
+    SourceLocator::new(source).locate(path)
 }
 
 /// 1-based line and column of byte `offset`.

@@ -25,7 +25,7 @@ pub use check::{SpecError, SpecErrors};
 pub use editor_model::*;
 pub use file_edits::*;
 pub use generate::*;
-pub use locate::{FieldPath, PathStep, line_column, locate};
+pub use locate::{FieldPath, PathStep, SourceLocator, line_column, locate};
 pub use schema::*;
 pub use spawn::*;
 pub use watch::*;

@@ -31,7 +31,7 @@ pub(crate) use sensing::check_sensing;
 
 use std::fmt;
 
-use super::locate::{FieldPath, locate};
+use super::locate::{FieldPath, SourceLocator};
 use super::schema::SceneFile;
 use super::{Scene, SceneError, SceneErrors, SceneRobot};
 use crate::math::MathResult;
@@ -72,11 +72,12 @@ impl std::error::Error for SpecErrors {}
 impl SpecErrors {
     /// The errors located in the scene file `source`, named `origin` in messages.
     pub fn located(self, source: &str, origin: &str) -> SceneErrors {
+        let mut locator = SourceLocator::new(source);
         SceneErrors(
             self.0
                 .into_iter()
                 .map(|e| {
-                    let (line, column) = locate(source, &e.path);
+                    let (line, column) = locator.locate(&e.path);
                     SceneError {
                         file: origin.to_string(),
                         line,
