@@ -21,7 +21,9 @@ use std::time::Instant;
 
 use clap::{Parser, Subcommand};
 use clusterspace::runner::{run_scene, summary_table, write_csv, write_json_report, write_plots};
-use clusterspace::scene::{DEFAULT_SCENE, DEFAULT_SCENE_ORIGIN, Scene, load_scene, parse_scene};
+use clusterspace::scene::{
+    DEFAULT_SCENE, DEFAULT_SCENE_ORIGIN, MAX_DURATION_S, Scene, load_scene, parse_scene,
+};
 
 #[derive(Parser)]
 #[command(
@@ -271,8 +273,11 @@ fn run(args: RunArgs) -> ExitCode {
         scene.file.seed = seed;
     }
     if let Some(duration) = args.duration {
-        if !(duration.is_finite() && duration > 0.0) {
-            eprintln!("error: --duration {duration} must be a positive number of seconds");
+        if !(duration.is_finite() && duration > 0.0 && duration <= MAX_DURATION_S) {
+            eprintln!(
+                "error: --duration {duration} must be a number of seconds above 0 and at most \
+                 {MAX_DURATION_S:e}"
+            );
             return ExitCode::from(2);
         }
         scene.file.duration_s = duration;

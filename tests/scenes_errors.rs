@@ -329,3 +329,28 @@ fn the_example_in_scenes_readme_is_valid_and_meets_its_expectations() {
     let outcome = clusterspace::runner::run_scene(&scene, |_| {});
     assert!(outcome.report.passed(), "{:?}", outcome.report.expectations);
 }
+
+#[test]
+fn a_run_longer_than_a_million_seconds_is_refused() {
+    let (source, errors) = errors_with("duration_s: 5.0,", "duration_s: 1e12,");
+    assert_error(
+        &errors,
+        line_of(&source, "duration_s"),
+        &["duration_s", "longer than a run may be", "at most 1e6 s"],
+    );
+}
+
+#[test]
+fn a_physics_rate_above_ten_kilohertz_is_refused() {
+    let (source, errors) =
+        errors_with("duration_s: 5.0,", "duration_s: 5.0, physics_rate_hz: 1e7,");
+    assert_error(
+        &errors,
+        line_of(&source, "physics_rate_hz"),
+        &[
+            "physics_rate_hz",
+            "faster than the physics may tick",
+            "at most 10000 Hz",
+        ],
+    );
+}

@@ -21,7 +21,7 @@ mod spawn;
 mod watch;
 
 pub use blueprint::*;
-pub use check::{SpecError, SpecErrors};
+pub use check::{MAX_DURATION_S, MAX_PHYSICS_RATE_HZ, SpecError, SpecErrors};
 pub use editor_model::*;
 pub use file_edits::*;
 pub use generate::*;

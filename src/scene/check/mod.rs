@@ -23,6 +23,8 @@ mod robots;
 mod sensing;
 mod world;
 
+pub use world::{MAX_DURATION_S, MAX_PHYSICS_RATE_HZ};
+
 pub(crate) use cluster::{check_kind, check_mission};
 pub(crate) use controller::check_controller;
 pub(crate) use obstacles::obstacle_outline;

@@ -6,14 +6,37 @@ use super::{Checker, root};
 use crate::chassis::Floor;
 use crate::scene::schema::{SceneFile, WorldSpec};
 
+/// The longest run a scene may ask for, simulated s (about 11.6 days: at 240 Hz, 2.4e8
+/// ticks and hours of wall time for two robots).
+pub const MAX_DURATION_S: f64 = 1e6;
+
+/// The highest physics rate a scene may ask for, Hz: a 0.1 ms step already resolves the
+/// wheel loops and contacts, and shorter f32 steps lose the time's precision.
+pub const MAX_PHYSICS_RATE_HZ: f64 = 10_000.0;
+
 /// Checks the run's length and rate and the world, and returns its floor.
 pub(super) fn check_world(c: &mut Checker, file: &SceneFile) -> Floor {
-    c.positive(&root().field("duration_s"), file.duration_s, false);
-    c.positive(
-        &root().field("physics_rate_hz"),
-        file.physics_rate_hz,
-        false,
-    );
+    let duration = root().field("duration_s");
+    if c.positive(&duration, file.duration_s, false).is_some() && file.duration_s > MAX_DURATION_S {
+        c.fail(
+            &duration,
+            format!("{} s is longer than a run may be", file.duration_s),
+            format!("use at most {MAX_DURATION_S:e} s, or split the run"),
+        );
+    }
+    let rate = root().field("physics_rate_hz");
+    if c.positive(&rate, file.physics_rate_hz, false).is_some()
+        && file.physics_rate_hz > MAX_PHYSICS_RATE_HZ
+    {
+        c.fail(
+            &rate,
+            format!(
+                "{} Hz is faster than the physics may tick",
+                file.physics_rate_hz
+            ),
+            format!("use at most {MAX_PHYSICS_RATE_HZ} Hz (240 Hz is the default)"),
+        );
+    }
     let world = &file.world;
     let world_path = root().field("world");
     let world_valid = [world.min.0, world.min.1, world.max.0, world.max.1]
