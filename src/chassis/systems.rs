@@ -14,30 +14,13 @@ pub fn run_wheel_speed_loops(
     mut robots: Query<(&Chassis, &DriveCommand, &mut WheelStates)>,
 ) {
     let now_s = state_time_s(&time);
-    let run = |(Chassis(model), DriveCommand(command), mut wheels): RobotLoops| {
-        wheels.run_speed_loops(model, command, now_s);
-    };
-    if parallelism.splits(robots.iter().len()) {
-        robots
-            .par_iter_mut()
-            .batching_strategy(parallelism.batches())
-            .for_each(run);
-    } else {
-        robots.iter_mut().for_each(run);
-    }
+    parallelism.for_each(
+        &mut robots,
+        |(Chassis(model), DriveCommand(command), mut wheels)| {
+            wheels.run_speed_loops(model, command, now_s);
+        },
+    );
 }
-
-/// What [`run_wheel_speed_loops`] reads and writes of a robot.
-type RobotLoops<'a> = (&'a Chassis, &'a DriveCommand, Mut<'a, WheelStates>);
-
-/// What [`apply_wheel_ground_forces`] reads and writes of a robot.
-type RobotOnGround<'a> = (
-    &'a Chassis,
-    &'a Transform,
-    &'a Velocity,
-    Mut<'a, WheelStates>,
-    Mut<'a, ExternalForce>,
-);
 
 /// Applies each robot's motor torques to its wheels, solves the wheel-ground contacts and
 /// writes the net ground force and torque on the body into its [`ExternalForce`]
@@ -58,24 +41,19 @@ pub fn apply_wheel_ground_forces(
     if dt_s <= 0.0 {
         return;
     }
-    let push = |(Chassis(model), transform, velocity, mut wheels, mut external): RobotOnGround| {
-        let (force, torque) = wheels.push_on_ground(
-            model,
-            &floor,
-            heading_rad(transform),
-            velocity.linear,
-            velocity.angular,
-            dt_s,
-        );
-        external.force = force;
-        external.torque = torque;
-    };
-    if parallelism.splits(robots.iter().len()) {
-        robots
-            .par_iter_mut()
-            .batching_strategy(parallelism.batches())
-            .for_each(push);
-    } else {
-        robots.iter_mut().for_each(push);
-    }
+    parallelism.for_each(
+        &mut robots,
+        |(Chassis(model), transform, velocity, mut wheels, mut external)| {
+            let (force, torque) = wheels.push_on_ground(
+                model,
+                &floor,
+                heading_rad(transform),
+                velocity.linear,
+                velocity.angular,
+                dt_s,
+            );
+            external.force = force;
+            external.torque = torque;
+        },
+    );
 }

@@ -133,6 +133,22 @@ impl ContactRow {
         }
     }
 
+    /// Applies a change `delta` (rolling, lateral; N s) of `wheel`'s contact impulse to the
+    /// body's `motion` (inverse mass and yaw inertia `inv_m_i`) and to the wheel's `spin`.
+    fn push(
+        &self,
+        wheel: &Wheel,
+        delta: Vector2<f64>,
+        (inv_m, inv_i): (f64, f64),
+        motion: &mut BodyMotion,
+        spin: &mut f64,
+    ) {
+        let impulse = wheel.rolling_direction * delta.x + self.lateral * delta.y;
+        motion.velocity_m_s += impulse * inv_m;
+        motion.yaw_rate_rad_s += wheel.position_m.perp(&impulse) * inv_i;
+        *spin -= self.spin_per_impulse * delta.x;
+    }
+
     /// The impulse (rolling, lateral; N s) held to the wheel's friction limits.
     fn project(&self, mut impulse: Vector2<f64>) -> Vector2<f64> {
         match self.side_limit {
@@ -203,8 +219,7 @@ pub fn step_wheels_on_ground(
 
     let inv_m = 1.0 / body.mass_kg;
     let inv_i = 1.0 / body.yaw_inertia_kg_m2;
-    let mut v = motion.velocity_m_s;
-    let mut omega = motion.yaw_rate_rad_s;
+    let mut now = *motion;
     // What each wheel's contact row keeps through the iterations.
     let rows: SmallVec<[ContactRow; 4]> = wheels
         .iter()
@@ -223,10 +238,7 @@ pub fn step_wheels_on_ground(
                 contact.longitudinal_n * dt_s,
                 contact.lateral_n * dt_s,
             ));
-            let impulse = w.rolling_direction * start.x + row.lateral * start.y;
-            v += impulse * inv_m;
-            omega += w.position_m.perp(&impulse) * inv_i;
-            *spin -= row.spin_per_impulse * start.x;
+            row.push(w, start, (inv_m, inv_i), &mut now, spin);
             contact.longitudinal_n = start.x;
             contact.lateral_n = start.y;
         }
@@ -239,8 +251,7 @@ pub fn step_wheels_on_ground(
         for (i, (w, row)) in wheels.iter().zip(&rows).enumerate() {
             let e = w.rolling_direction;
             let n = row.lateral;
-            let r = w.position_m;
-            let contact_velocity = v + row.perp_position * omega;
+            let contact_velocity = now.velocity_m_s + row.perp_position * now.yaw_rate_rad_s;
             let slip = w.radius_m * spin_rad_s[i] - contact_velocity.dot(&e);
             let side_slip = contact_velocity.dot(&n);
             let old = Vector2::new(out.wheels[i].longitudinal_n, out.wheels[i].lateral_n);
@@ -248,10 +259,7 @@ pub fn step_wheels_on_ground(
                 .project(old + Vector2::new(slip * row.mass_long_kg, -side_slip * row.mass_lat_kg));
             let delta = new - old;
             largest_change = largest_change.max(delta.amax());
-            let impulse = e * delta.x + n * delta.y;
-            v += impulse * inv_m;
-            omega += r.perp(&impulse) * inv_i;
-            spin_rad_s[i] -= row.spin_per_impulse * delta.x;
+            row.push(w, delta, (inv_m, inv_i), &mut now, &mut spin_rad_s[i]);
             out.wheels[i].longitudinal_n = new.x;
             out.wheels[i].lateral_n = new.y;
         }
@@ -272,7 +280,7 @@ pub fn step_wheels_on_ground(
             + w.lateral_direction() * contact.lateral_n;
         out.force_n += force;
         out.torque_n_m += w.position_m.perp(&force);
-        let contact_velocity = v + perp(&w.position_m) * omega;
+        let contact_velocity = now.velocity_m_s + perp(&w.position_m) * now.yaw_rate_rad_s;
         contact.slip_m_s = w.radius_m * spin - contact_velocity.dot(&w.rolling_direction);
         contact.side_slip_m_s = contact_velocity.dot(&w.lateral_direction());
     }

@@ -13,6 +13,7 @@ mod clock;
 pub use clock::*;
 
 use bevy::ecs::batching::BatchingStrategy;
+use bevy::ecs::query::{ArchetypeFilter, ArchetypeQueryData, IterQueryData, QueryItem};
 use bevy::ecs::schedule::{InternedScheduleLabel, ScheduleLabel};
 use bevy::prelude::*;
 use bevy_rapier2d::prelude::*;
@@ -53,6 +54,27 @@ impl RobotParallelism {
     /// The batches a split loop runs in.
     pub fn batches(&self) -> BatchingStrategy {
         BatchingStrategy::new().min_batch_size(self.min_robots.div_ceil(2).max(1))
+    }
+
+    /// Runs `work` on every item of `robots`: split over the compute task pool when the
+    /// query has at least [`RobotParallelism::min_robots`] items, on this thread otherwise.
+    pub fn for_each<D, F>(
+        &self,
+        robots: &mut Query<D, F>,
+        work: impl Fn(QueryItem<'_, '_, D>) + Send + Sync + Clone,
+    ) where
+        D: IterQueryData,
+        D::ReadOnly: ArchetypeQueryData,
+        F: ArchetypeFilter,
+    {
+        if self.splits(robots.iter().len()) {
+            robots
+                .par_iter_mut()
+                .batching_strategy(self.batches())
+                .for_each(work);
+        } else {
+            robots.iter_mut().for_each(work);
+        }
     }
 }
 
