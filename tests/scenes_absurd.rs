@@ -3,34 +3,21 @@
 //! posts stacked on one spot, a 0.1 mm robot, gains, speeds and radii near f64's limit.
 #![cfg(feature = "sim")]
 
+mod common;
+
 use bevy::prelude::*;
 use clusterspace::chassis::Chassis;
 use clusterspace::runner::HeadlessSim;
 use clusterspace::scene::parse_scene;
+use common::SMALL_SCENE;
 
-const SCENE: &str = r#"Scene(
-    name: "absurd",
-    duration_s: 5.0,
-    world: (min: (0.0, 0.0), max: (10.0, 10.0)),
-    obstacles: [
-        (shape: Circle(radius_m: 0.5), position: (5.0, 5.0)),
-    ],
-    robots: [
-        (name: "a", chassis: "omnibot", pose: (x: 2.0, y: 6.0)),
-        (name: "b", chassis: "omnibot", pose: (x: 2.0, y: 4.0)),
-    ],
-    clusters: [(
-        robots: ["a", "b"],
-        mission: Waypoints(waypoints: [(xc: 8.0, yc: 5.0, d_m: 1.0, speed_m_s: 0.2)]),
-        controller: (rate_hz: 2.0, gains: (d: 0.5, theta_c: 0.5)),
-        avoidance: (enabled: true, gain: 0.01, exponent: 2.0, detection_radius_m: 1.0),
-    )],
-)
-"#;
-
-/// `SCENE` with each `(from, to)` replacement made.
+/// The small scene with a 1 m detection radius and each `(from, to)` replacement made.
 fn variant(edits: &[(&str, &str)]) -> String {
-    let mut text = SCENE.to_string();
+    let mut text = SMALL_SCENE.replacen(
+        "exponent: 2.0)",
+        "exponent: 2.0, detection_radius_m: 1.0)",
+        1,
+    );
     for (from, to) in edits {
         assert!(text.contains(from), "{from:?} is not in the scene");
         text = text.replacen(from, to, 1);

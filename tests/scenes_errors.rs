@@ -2,30 +2,14 @@
 //! and the field at fault.
 #![cfg(feature = "sim")]
 
+mod common;
+
 use std::process::Command;
 
 use clusterspace::scene::{SceneErrors, parse_scene};
 
-const GOOD: &str = r#"// A small valid scene for the error tests.
-Scene(
-    name: "errors",
-    duration_s: 5.0,
-    world: (min: (0.0, 0.0), max: (10.0, 10.0)),
-    obstacles: [
-        (shape: Circle(radius_m: 0.5), position: (5.0, 5.0)),
-    ],
-    robots: [
-        (name: "a", chassis: "omnibot", pose: (x: 2.0, y: 6.0)),
-        (name: "b", chassis: "omnibot", pose: (x: 2.0, y: 4.0)),
-    ],
-    clusters: [(
-        robots: ["a", "b"],
-        mission: Waypoints(waypoints: [(xc: 8.0, yc: 5.0, d_m: 1.0, speed_m_s: 0.2)]),
-        controller: (rate_hz: 2.0, gains: (d: 0.5, theta_c: 0.5)),
-        avoidance: (enabled: true, gain: 0.01, exponent: 2.0),
-    )],
-)
-"#;
+/// The small valid scene the error tests edit.
+const GOOD: &str = common::SMALL_SCENE;
 
 /// The 1-based line of the first line of `source` containing `needle`.
 fn line_of(source: &str, needle: &str) -> usize {

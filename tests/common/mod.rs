@@ -198,3 +198,26 @@ pub fn shipped(file: &str) -> clusterspace::scene::Scene {
     )
     .unwrap_or_else(|e| panic!("{e}"))
 }
+
+/// A small valid scene (two omnibots, one post, waypoints) that the error and absurd-input
+/// tests edit.
+pub const SMALL_SCENE: &str = r#"// A small valid scene for the error tests.
+Scene(
+    name: "errors",
+    duration_s: 5.0,
+    world: (min: (0.0, 0.0), max: (10.0, 10.0)),
+    obstacles: [
+        (shape: Circle(radius_m: 0.5), position: (5.0, 5.0)),
+    ],
+    robots: [
+        (name: "a", chassis: "omnibot", pose: (x: 2.0, y: 6.0)),
+        (name: "b", chassis: "omnibot", pose: (x: 2.0, y: 4.0)),
+    ],
+    clusters: [(
+        robots: ["a", "b"],
+        mission: Waypoints(waypoints: [(xc: 8.0, yc: 5.0, d_m: 1.0, speed_m_s: 0.2)]),
+        controller: (rate_hz: 2.0, gains: (d: 0.5, theta_c: 0.5)),
+        avoidance: (enabled: true, gain: 0.01, exponent: 2.0),
+    )],
+)
+"#;
