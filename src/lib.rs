@@ -13,6 +13,7 @@
 //! | `sim` | `sim` | the fixed tick, its phases (`sim::TickSystems`) and the Rapier world |
 //! | `chassis` | `sim` | differential-drive and omniwheel bodies driven by wheel forces with friction and slip |
 //! | `control` | `sim` | the cluster-space estimator and controller with the avoidance law |
+//! | `faults` | `sim` | faults a scene injects (motors, sensors, shoves, obstacles, lost controllers) and the guard against non-finite numbers |
 //! | `metrics` | `sim` | what a run did, from ground truth: collisions, clearance, cluster errors, series |
 //! | `render` | `render` | the interactive viewer: window, overlays, side panel |
 //! | `runner` | `sim` | the headless runner: report, CSV, plots |
@@ -25,6 +26,8 @@
 pub mod chassis;
 #[cfg(feature = "sim")]
 pub mod control;
+#[cfg(feature = "sim")]
+pub mod faults;
 pub mod math;
 #[cfg(feature = "sim")]
 pub mod metrics;

@@ -12,7 +12,8 @@
 //! with the angular avoidance term. With no command at all, `view` when this build has a
 //! window and a display is available, `run` otherwise (saying why). Exit status: 0 on
 //! success, 1 when `--check` finds a failed expectation, 2 for a bad scene or an
-//! unwritable output, 3 when a window is asked for but cannot be had.
+//! unwritable output, 3 when the run halted at a number that was not finite (its report,
+//! CSV and plots cover the ticks before), 4 when a window is asked for but cannot be had.
 
 use std::io::{IsTerminal, Write};
 use std::path::PathBuf;
@@ -156,7 +157,7 @@ fn view(args: ViewArgs) -> ExitCode {
             "clusterspace view: no display (neither DISPLAY nor WAYLAND_DISPLAY is set); \
              use `clusterspace run` for a headless run, or xvfb-run for a virtual display"
         );
-        return ExitCode::from(3);
+        return ExitCode::from(4);
     }
     let scene = match load(args.scene.as_ref()) {
         Ok(scene) => scene,
@@ -180,7 +181,7 @@ fn view(_: ViewArgs) -> ExitCode {
         "clusterspace view: this build has no window; rebuild with \
          `cargo run --release --features render -- view`, or use `clusterspace run` headless"
     );
-    ExitCode::from(3)
+    ExitCode::from(4)
 }
 
 /// No command: the window when there can be one, else a headless run of the default.
@@ -319,11 +320,17 @@ fn run(args: RunArgs) -> ExitCode {
             }
         }
     }
-    if args.check && !outcome.report.passed() {
+    let status = outcome.report.exit_status(args.check);
+    if let Some(halt) = &outcome.report.halt {
+        eprintln!(
+            "error: the run halted at a number that is not finite: {}\n  \
+             the report, CSV and plots hold the ticks before it",
+            halt.message
+        );
+    } else if status != 0 {
         eprintln!("clusterspace: expectations failed");
-        return ExitCode::from(1);
     }
-    ExitCode::SUCCESS
+    ExitCode::from(status)
 }
 
 fn main() -> ExitCode {

@@ -5,6 +5,7 @@ use bevy::ecs::schedule::ScheduleLabel;
 
 use crate::chassis::ChassisPlugin;
 use crate::control::ControlPlugin;
+use crate::faults::FaultPlugin;
 use crate::metrics::MetricsPlugin;
 use crate::sensors::SensorPlugin;
 use crate::sim::{RapierSetup, SimulationPlugin};
@@ -18,6 +19,7 @@ use crate::sim::{RapierSetup, SimulationPlugin};
 /// | [`ChassisPlugin`] | wheel-speed loops and wheel-ground forces ([`crate::sim::TickSystems::Actuate`]) |
 /// | [`SensorPlugin`] | sonar, overhead tracker, GPS, compass ([`crate::sim::TickSystems::Sense`]) |
 /// | [`ControlPlugin`] | estimator and controller ([`crate::sim::TickSystems::Estimate`], [`crate::sim::TickSystems::Control`]) |
+/// | [`FaultPlugin`] | the scene's faults ([`crate::sim::TickSystems::Faults`]) and the non-finite guard ([`crate::sim::TickSystems::Guard`]) |
 /// | [`MetricsPlugin`] | collisions, clearance, cluster errors ([`crate::sim::TickSystems::Record`]) |
 ///
 /// By default the tick runs in `FixedUpdate` at 240 Hz and the group adds Rapier with zero
@@ -89,6 +91,7 @@ impl PluginGroup for ClusterSpacePlugins {
             .add(ChassisPlugin)
             .add(SensorPlugin)
             .add(ControlPlugin)
+            .add(FaultPlugin)
             .add(MetricsPlugin)
     }
 }

@@ -113,7 +113,7 @@ fn without_a_display_the_main_command_says_so_and_plays_the_default_headless() {
         .env_remove("WAYLAND_DISPLAY")
         .output()
         .unwrap();
-    assert_eq!(out.status.code(), Some(3), "{out:?}");
+    assert_eq!(out.status.code(), Some(4), "{out:?}");
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(
         stderr.contains("no display") && stderr.contains("clusterspace run"),

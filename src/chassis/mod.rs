@@ -69,6 +69,44 @@ pub struct Chassis(pub ChassisModel);
 #[reflect(Component)]
 pub struct DriveCommand(pub BodyVelocity);
 
+/// A robot's watchdog on its drive command, as on the robots' own boards (ARCOS stops an
+/// AmigoBot whose client has been silent for its watchdog time): when no new
+/// [`DriveCommand`] has been written for `timeout_s`, the wheel-speed loops aim at zero
+/// until one is. A cluster's robots get one of three controller periods.
+#[derive(Component, Debug, Clone, Copy, PartialEq, Reflect)]
+#[reflect(Component)]
+pub struct CommandWatchdog {
+    /// Longest time a command is held without a new one, s.
+    pub timeout_s: f64,
+    /// When the last new command was seen (state time), s; `None` before the first.
+    pub last_command_s: Option<f64>,
+    /// Whether the watchdog is stopping the robot now.
+    pub tripped: bool,
+}
+
+impl CommandWatchdog {
+    /// A watchdog that stops the robot `timeout_s` after its last command.
+    pub fn new(timeout_s: f64) -> Self {
+        Self {
+            timeout_s,
+            last_command_s: None,
+            tripped: false,
+        }
+    }
+
+    /// Notes a new command at `now_s` if `fresh`, and returns whether the command may
+    /// still be followed (else the robot is to stop).
+    pub fn allows(&mut self, fresh: bool, now_s: f64) -> bool {
+        if fresh {
+            self.last_command_s = Some(now_s);
+        }
+        self.tripped = self
+            .last_command_s
+            .is_some_and(|t| now_s - t > self.timeout_s + 1e-9);
+        !self.tripped
+    }
+}
+
 /// The state of a robot's wheels and their speed loops; the slices follow the model's
 /// wheel order.
 #[derive(Component, Debug, Clone, PartialEq, Reflect)]
@@ -90,6 +128,9 @@ pub struct WheelStates {
     pub ground: GroundForces,
     /// Each wheel's normal load in the last tick, N.
     pub normal_load_n: Vec<f64>,
+    /// The share of each motor's available torque that reaches its wheel: 1 healthy, 0 a
+    /// motor that is off (the wheel rolls freely); set by `faults`.
+    pub motor_torque_fraction: Vec<f64>,
 }
 
 impl WheelStates {
@@ -105,6 +146,7 @@ impl WheelStates {
             loop_clock: SampleClock::new(model.wheel_loop_rate_hz, 0.0),
             ground: GroundForces::default(),
             normal_load_n: vec![0.0; wheel_count],
+            motor_torque_fraction: vec![1.0; wheel_count],
         }
     }
 
@@ -156,7 +198,8 @@ impl WheelStates {
         for (i, wheel) in model.wheels.iter().enumerate() {
             self.delivered_torque_n_m[i] = wheel
                 .motor
-                .available_torque(self.torque_command_n_m[i], self.spin_rad_s[i]);
+                .available_torque(self.torque_command_n_m[i], self.spin_rad_s[i])
+                * self.motor_torque_fraction[i];
         }
         self.normal_load_n.clear();
         self.normal_load_n.resize(

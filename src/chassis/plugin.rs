@@ -3,7 +3,7 @@
 use bevy::prelude::*;
 
 use super::systems::{apply_wheel_ground_forces, run_wheel_speed_loops};
-use super::{Chassis, DriveCommand, Floor, WheelStates};
+use super::{Chassis, CommandWatchdog, DriveCommand, Floor, WheelStates};
 use crate::sim::{RobotParallelism, TickSystems, tick_schedule};
 
 /// The chassis phases inside [`TickSystems::Actuate`], in order.
@@ -25,6 +25,7 @@ impl Plugin for ChassisPlugin {
         app.register_type::<Floor>()
             .register_type::<Chassis>()
             .register_type::<DriveCommand>()
+            .register_type::<CommandWatchdog>()
             .register_type::<WheelStates>()
             .register_type::<RobotParallelism>()
             .init_resource::<Floor>()

@@ -3,21 +3,34 @@
 use bevy::prelude::*;
 use bevy_rapier2d::prelude::*;
 
-use super::{Chassis, DriveCommand, Floor, WheelStates};
+use super::{Chassis, CommandWatchdog, DriveCommand, Floor, WheelStates};
+use crate::math::BodyVelocity;
 use crate::sim::{RobotParallelism, heading_rad, state_time_s};
 
 /// Runs each robot's wheel-speed loops when their period has elapsed
-/// ([`WheelStates::run_speed_loops`]).
+/// ([`WheelStates::run_speed_loops`]), on its drive command, or on a stop when its
+/// [`CommandWatchdog`] has seen no new command for its timeout.
 pub fn run_wheel_speed_loops(
     time: Res<Time>,
     parallelism: Res<RobotParallelism>,
-    mut robots: Query<(&Chassis, &DriveCommand, &mut WheelStates)>,
+    mut robots: Query<(
+        &Chassis,
+        Ref<DriveCommand>,
+        &mut WheelStates,
+        Option<&mut CommandWatchdog>,
+    )>,
 ) {
     let now_s = state_time_s(&time);
     parallelism.for_each(
         &mut robots,
-        |(Chassis(model), DriveCommand(command), mut wheels)| {
-            wheels.run_speed_loops(model, command, now_s);
+        |(Chassis(model), command, mut wheels, watchdog)| {
+            let follow = watchdog.is_none_or(|mut w| w.allows(command.is_changed(), now_s));
+            let command = if follow {
+                command.0
+            } else {
+                BodyVelocity::default()
+            };
+            wheels.run_speed_loops(model, &command, now_s);
         },
     );
 }

@@ -246,6 +246,9 @@ pub enum ControlStatus {
     /// The estimate is at a singular configuration of the cluster's kind (coincident
     /// robots, a triangle's robot 1 at its centroid): the robots were told to stop.
     Singular,
+    /// A robot's sonar ring has not pinged for a whole cycle, so the cluster cannot see
+    /// obstacles: the robots were told to stop.
+    ObstaclesUnseen,
 }
 
 /// One robot's commanded velocity in the world frame.
@@ -302,6 +305,8 @@ pub struct ClusterControlState {
     pub scaled_updates: u64,
     /// The obstacle points each robot saw at this update.
     pub obstacle_points: Vec<Vec<ObstaclePoint>>,
+    /// Whether, at this update, some robot's sonar had not pinged for a whole cycle.
+    pub obstacle_sensing_lost: bool,
 }
 
 impl Default for ClusterControlState {
@@ -323,6 +328,7 @@ impl Default for ClusterControlState {
             robot_velocity: Vec::new(),
             scaled_updates: 0,
             obstacle_points: Vec::new(),
+            obstacle_sensing_lost: false,
         }
     }
 }

@@ -11,6 +11,7 @@ use super::{
     RobotRate,
 };
 use crate::chassis::{Chassis, DriveCommand, DriveKind};
+use crate::faults::ControllerLost;
 use crate::math::{
     BodyVelocity, ClusterKind, ClusterVector, ObstaclePoint, PlacedShape, RobotObstacles,
     RobotPose, cluster_repulsion, holonomic_command, point_offset_command, wheel_speed_headroom,
@@ -43,8 +44,8 @@ fn measured_pose(
             heading_rad: heading_rad(pose),
         }),
         PoseSensing::GpsCompass => {
-            let fix = gps?.latest?;
-            let heading = compass?.latest?;
+            let fix = gps.filter(|g| !g.stale)?.latest?;
+            let heading = compass.filter(|c| !c.stale)?.latest?;
             Some(MeasuredPose {
                 position_m: Point2::new(f64::from(fix.position_m.x), f64::from(fix.position_m.y)),
                 heading_rad: heading.heading_rad,
@@ -271,23 +272,29 @@ fn obstacle_points(
 }
 
 /// [`ControlSystems::Reference`]: decides which clusters' controllers run this tick (at
-/// each controller's rate) and updates their reference C_des, C_dot_des from the mission
+/// each controller's rate, none while [`ControllerLost`]) and updates their reference C_des, C_dot_des from the mission
 /// or the pilot.
 ///
 /// [`ControlSystems::Reference`]: super::ControlSystems::Reference
 pub fn update_cluster_references(
     time: Res<Time>,
-    mut clusters: Query<(&Cluster, &PilotInput, &mut ClusterControlState)>,
+    mut clusters: Query<(
+        &Cluster,
+        &PilotInput,
+        &mut ClusterControlState,
+        Has<ControllerLost>,
+    )>,
 ) {
     let now_s = state_time_s(&time);
-    for (cluster, pilot, mut state) in &mut clusters {
+    for (cluster, pilot, mut state, lost) in &mut clusters {
         let state = &mut *state;
         let previous_s = state.updated_at_s;
         let rate_hz = cluster.controller.rate_hz;
         let clock = state
             .clock
             .get_or_insert_with(|| SampleClock::new(rate_hz, now_s));
-        state.due = clock.due(now_s);
+        // A lost controller keeps its clock but sends nothing.
+        state.due = clock.due(now_s) && !lost;
         if !state.due {
             continue;
         }
@@ -363,6 +370,7 @@ pub fn compute_cluster_avoidance(
         }
         let state = &mut *state;
         state.avoidance = None;
+        state.obstacle_sensing_lost = false;
         let (Some(params), Some(measured), Some(robot_poses)) = (
             &cluster.controller.avoidance,
             &estimate.pose,
@@ -371,6 +379,16 @@ pub fn compute_cluster_avoidance(
             continue;
         };
         let sensing = cluster.controller.obstacle_sensing;
+        if sensing == ObstacleSensing::Sonar
+            && cluster.robots.iter().any(|r| {
+                robots.get(*r).is_ok_and(|(_, ring, readings, _)| {
+                    !sonar_heard_within_cycle(ring, readings, now_s)
+                })
+            })
+        {
+            state.obstacle_sensing_lost = true;
+            continue;
+        }
         let seen: Option<&SeenWorld> = match sensing {
             ObstacleSensing::GroundTruth => Some(truth.get_or_insert_with(|| {
                 SeenWorld::new(seen_outlines(sensing, &obstacles, &bodies))
@@ -426,10 +444,28 @@ pub fn compute_cluster_avoidance(
     }
 }
 
+/// Whether a robot's sonar ring has pinged within its last cycle (every transducer once):
+/// a ring that has not is blind, or missing.
+fn sonar_heard_within_cycle(
+    ring: Option<&SonarRing>,
+    readings: Option<&SonarReadings>,
+    now_s: f64,
+) -> bool {
+    let (Some(ring), Some(readings)) = (ring, readings) else {
+        return false;
+    };
+    let cycle_s = ring.firing_interval_s * ring.transducers.len() as f64;
+    readings
+        .latest
+        .iter()
+        .flatten()
+        .any(|r| r.time_s >= now_s - cycle_s - 1e-9)
+}
+
 /// [`ControlSystems::Command`]: for every due cluster, the law's output plus the
 /// avoidance, scaled as one to the wheels' limits, through the inverse Jacobian to each
 /// robot's [`DriveCommand`], held until the next update; robots of a cluster without an
-/// estimate are told to stop.
+/// estimate, or whose sonar has gone quiet, are told to stop.
 ///
 /// [`ControlSystems::Command`]: super::ControlSystems::Command
 pub fn command_cluster_robots(
@@ -447,6 +483,9 @@ pub fn command_cluster_robots(
             .as_ref()
             .ok_or(ControlStatus::NoEstimate)
             .and_then(|measured| {
+                if state.obstacle_sensing_lost {
+                    return Err(ControlStatus::ObstaclesUnseen);
+                }
                 let unscaled = match &state.avoidance {
                     Some(a) => state.proportional.plus(&a.to_cluster_vector(kind)),
                     None => state.proportional.clone(),

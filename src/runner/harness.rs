@@ -18,6 +18,7 @@ use crate::scene::{
     SpecErrors, check_obstacle, obstacle_bundle, spawn_cluster, spawn_scene,
 };
 use crate::sensors::{SensorSeed, VisionTarget};
+use crate::sim::{NonFiniteValue, SimulationHalt};
 
 /// A headless simulation for tests: [`ClusterSpacePlugins`] on Bevy's single-threaded
 /// executor with a manual clock, so that every [`HeadlessSim::step`] is one physics tick
@@ -174,11 +175,29 @@ impl HeadlessSim {
             .id())
     }
 
-    /// Runs `ticks` physics ticks.
+    /// Runs `ticks` physics ticks, or fewer if the run halts at a number that is not
+    /// finite ([`HeadlessSim::halted`]): no tick runs after that.
     pub fn step(&mut self, ticks: u64) {
         for _ in 0..ticks {
+            if self.halted() {
+                return;
+            }
             self.tick();
         }
+    }
+
+    /// Whether the run has halted at a number that is not finite; [`HeadlessSim::halt`]
+    /// says where.
+    pub fn halted(&self) -> bool {
+        self.halt().is_some()
+    }
+
+    /// Where the run halted at a number that was not finite, if it has.
+    pub fn halt(&self) -> Option<&NonFiniteValue> {
+        self.app
+            .world()
+            .get_resource::<SimulationHalt>()
+            .and_then(|h| h.0.as_ref())
     }
 
     /// One physics tick, as a frame of the whole app runs it with a manual clock of one
@@ -264,10 +283,12 @@ impl HeadlessSim {
         self.app.world().get_resource::<SceneEntities>()
     }
 
-    /// The report so far, named `name`, without expectations.
+    /// The report so far, named `name`, without expectations, with the faults that have
+    /// fired and where the run halted, if it has.
     pub fn report(&self, name: &str) -> RunReport {
         let seed = self.app.world().resource::<SensorSeed>().0;
         RunReport::from_metrics(name, seed, self.metrics(), 0.0)
+            .with_faults_and_halt(self.app.world())
     }
 
     /// `expectations` judged on the run so far (on its first cluster).

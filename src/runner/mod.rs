@@ -13,10 +13,12 @@ use bevy::prelude::*;
 use rayon::prelude::*;
 use serde::Serialize;
 
+use crate::faults::FaultSchedule;
 use crate::metrics::{
     ClusterMetrics, ClusterSeries, CollisionCounts, RunMetrics, RunSeries, SeriesRow,
 };
 use crate::scene::{ExpectationsSpec, Scene};
+use crate::sim::{NonFiniteValue, SimulationHalt};
 
 /// One expectation's outcome.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -111,12 +113,102 @@ pub struct RunReport {
     pub clusters: Vec<ClusterReport>,
     /// The scene's expectations and how the run met them.
     pub expectations: Vec<ExpectationResult>,
+    /// The faults that fired, in the scene's order.
+    pub faults: Vec<FaultReport>,
+    /// Where the run stopped at a number that was not finite, if it did; the report and
+    /// the series cover the ticks before it.
+    pub halt: Option<HaltReport>,
+}
+
+/// A fault that fired, in a [`RunReport`].
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct FaultReport {
+    /// Its kind as in the scene file (`DeadWheel`, `Blackout`, ...).
+    pub kind: String,
+    /// What it was: `dead wheel 0 of robot "left"`.
+    pub fault: String,
+    /// When it started, s.
+    pub fired_at_s: f64,
+    /// When it ended, s (null: it lasted to the end of the run).
+    pub ended_at_s: Option<f64>,
+}
+
+/// Where a run halted, in a [`RunReport`].
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct HaltReport {
+    /// The tick whose result held the value, counted from 1.
+    pub tick: u64,
+    /// Simulated time at the end of that tick, s.
+    pub time_s: f64,
+    /// What held it: `robot "left"`.
+    pub entity: String,
+    /// The quantity, with its unit.
+    pub quantity: String,
+    /// The value, as text (`NaN`, `inf`, `-inf`): JSON has no number for it.
+    pub value: String,
+    /// The whole message.
+    pub message: String,
+}
+
+impl HaltReport {
+    /// The report of `halt`.
+    pub fn of(halt: &NonFiniteValue) -> Self {
+        Self {
+            tick: halt.tick,
+            time_s: halt.time_s,
+            entity: halt.holder.clone(),
+            quantity: halt.quantity.clone(),
+            value: halt.value.to_string(),
+            message: halt.to_string(),
+        }
+    }
+}
+
+/// The faults of `schedule` that have fired.
+pub fn fault_reports(schedule: &FaultSchedule) -> Vec<FaultReport> {
+    schedule
+        .0
+        .iter()
+        .filter_map(|f| {
+            f.fired_at_s.map(|fired_at_s| FaultReport {
+                kind: f.kind.to_string(),
+                fault: f.label.clone(),
+                fired_at_s,
+                ended_at_s: f.ended_at_s,
+            })
+        })
+        .collect()
 }
 
 impl RunReport {
     /// Whether every expectation passed.
     pub fn passed(&self) -> bool {
         self.expectations.iter().all(|e| e.passed)
+    }
+
+    /// The CLI's exit status for this run: 3 when it halted at a number that was not
+    /// finite, 1 when `check` is asked for and an expectation failed, else 0.
+    pub fn exit_status(&self, check: bool) -> u8 {
+        if self.halt.is_some() {
+            3
+        } else if check && !self.passed() {
+            1
+        } else {
+            0
+        }
+    }
+
+    /// The same report with the faults of `world` that fired and where it halted, if it
+    /// did.
+    pub fn with_faults_and_halt(mut self, world: &World) -> Self {
+        if let Some(schedule) = world.get_resource::<FaultSchedule>() {
+            self.faults = fault_reports(schedule);
+        }
+        self.halt = world
+            .get_resource::<SimulationHalt>()
+            .and_then(|h| h.0.as_ref())
+            .map(HaltReport::of);
+        self
     }
 }
 
@@ -287,6 +379,8 @@ impl RunReport {
             cluster,
             clusters,
             expectations: Vec::new(),
+            faults: Vec::new(),
+            halt: None,
         }
     }
 }
@@ -301,14 +395,29 @@ pub fn report_of(scene: &Scene, metrics: &RunMetrics, wall_time_s: f64) -> RunRe
 }
 
 /// Plays `scene` for its duration, calling `progress` with the fraction done about a
-/// hundred times along the way.
-pub fn run_scene(scene: &Scene, mut progress: impl FnMut(f64)) -> RunOutcome {
+/// hundred times along the way; a run that halts at a number that is not finite stops
+/// there, its report saying where ([`RunReport::halt`]).
+pub fn run_scene(scene: &Scene, progress: impl FnMut(f64)) -> RunOutcome {
+    run_scene_with(scene, |_| {}, progress)
+}
+
+/// [`run_scene`], with `setup` given the simulation before the first tick (to add an
+/// app's own systems, say).
+pub fn run_scene_with(
+    scene: &Scene,
+    setup: impl FnOnce(&mut HeadlessSim),
+    mut progress: impl FnMut(f64),
+) -> RunOutcome {
     let started = Instant::now();
     let mut sim = HeadlessSim::from_scene(scene);
+    setup(&mut sim);
     let steps = (scene.file.duration_s * scene.file.physics_rate_hz).round() as u64;
     let every = (steps / 100).max(1);
     for step in 0..steps {
         sim.step(1);
+        if sim.halted() {
+            break;
+        }
         if step % every == 0 {
             progress(step as f64 / steps as f64);
         }
@@ -318,7 +427,7 @@ pub fn run_scene(scene: &Scene, mut progress: impl FnMut(f64)) -> RunOutcome {
     let world = sim.world_mut();
     let metrics = world.resource::<RunMetrics>().clone();
     let series = std::mem::take(&mut world.resource_mut::<RunSeries>().clusters);
-    let report = report_of(scene, &metrics, wall_time_s);
+    let report = report_of(scene, &metrics, wall_time_s).with_faults_and_halt(world);
     RunOutcome { report, series }
 }
 

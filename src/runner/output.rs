@@ -20,7 +20,7 @@ use crate::scene::Scene;
 /// the viewer's panel shows them.
 pub fn summary_rows(report: &RunReport) -> Vec<(&'static str, String)> {
     let c = &report.cluster;
-    vec![
+    let mut rows = vec![
         ("scene", report.scene.clone()),
         ("seed", report.seed.to_string()),
         ("simulated time", format!("{:.1} s", report.sim_time_s)),
@@ -78,7 +78,20 @@ pub fn summary_rows(report: &RunReport) -> Vec<(&'static str, String)> {
             "commands scaled to the wheels",
             format!("{:.1} % of updates", 100.0 * c.saturated_fraction),
         ),
-    ]
+    ];
+    for fault in &report.faults {
+        let until = fault
+            .ended_at_s
+            .map_or("the end".to_string(), |t| format!("{t:.2} s"));
+        rows.push((
+            "fault",
+            format!("{} ({:.2} s to {until})", fault.fault, fault.fired_at_s),
+        ));
+    }
+    if let Some(halt) = &report.halt {
+        rows.push(("HALTED", halt.message.clone()));
+    }
+    rows
 }
 
 /// Each shape variable's largest error, as `d 0.012 m, beta 1.50 deg`.
@@ -230,8 +243,8 @@ pub fn write_csv(dir: &Path, series: &[ClusterSeries]) -> std::io::Result<Vec<Pa
 
 fn write_cluster_csv(path: &Path, cluster: &ClusterSeries) -> std::io::Result<()> {
     let kind = &cluster.kind;
-    let mut out = std::io::BufWriter::new(std::fs::File::create(path)?);
-    writeln!(out, "{}", csv_header(kind))?;
+    // Every line first, so that a value that is not finite leaves no file half-written.
+    let mut lines = vec![csv_header(kind)];
     let robots = |poses: &[RobotPose]| -> Vec<Option<f64>> {
         poses
             .iter()
@@ -265,11 +278,31 @@ fn write_cluster_csv(path: &Path, cluster: &ClusterSeries) -> std::io::Result<()
             Some(row.command_scale),
             Some(row.clearance_m).filter(|c| c.is_finite()),
         ]);
+        if let Some(k) = cells.iter().position(|c| c.is_some_and(|v| !v.is_finite())) {
+            let column = csv_header(kind)
+                .split(',')
+                .nth(k)
+                .unwrap_or("?")
+                .to_string();
+            return Err(std::io::Error::new(
+                std::io::ErrorKind::InvalidData,
+                format!(
+                    "{}: column {column} at t = {} s is not finite; nothing non-finite is \
+                     written",
+                    path.display(),
+                    row.time_s
+                ),
+            ));
+        }
         let line: Vec<String> = cells
             .iter()
             .map(|c| c.map_or(String::new(), |v| v.to_string()))
             .collect();
-        writeln!(out, "{}", line.join(","))?;
+        lines.push(line.join(","));
+    }
+    let mut out = std::io::BufWriter::new(std::fs::File::create(path)?);
+    for line in lines {
+        writeln!(out, "{line}")?;
     }
     out.flush()
 }

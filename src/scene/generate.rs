@@ -144,6 +144,7 @@ pub fn obstacle_field(params: &FieldParams) -> Result<SceneFile, String> {
         });
     }
     Ok(SceneFile {
+        faults: Vec::new(),
         name: format!("field_{}", params.seed),
         description: format!(
             "A generated field of {} posts and {} boxes (seed {}, gap {} m)",

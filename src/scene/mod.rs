@@ -21,7 +21,10 @@ mod spawn;
 mod watch;
 
 pub use blueprint::*;
-pub use check::{MAX_DURATION_S, MAX_PHYSICS_RATE_HZ, SpecError, SpecErrors};
+pub use check::{
+    MAX_DURATION_S, MAX_PHYSICS_RATE_HZ, MAX_SHOVE_SPEED_CHANGE_M_S,
+    MAX_SHOVE_YAW_RATE_CHANGE_RAD_S, SpecError, SpecErrors,
+};
 pub use editor_model::*;
 pub use file_edits::*;
 pub use generate::*;
@@ -174,6 +177,9 @@ pub struct Scene {
     pub tracker: OverheadTracker,
     /// The GPS error every receiver shares.
     pub gps_common: GpsCommonError,
+    /// The faults, in file order, naming robots by their index into `robots` and
+    /// clusters by theirs into `clusters`.
+    pub faults: Vec<crate::faults::Fault<usize>>,
 }
 
 /// Parses and checks the scene in `source`; `origin` names it in messages.

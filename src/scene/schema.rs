@@ -58,6 +58,9 @@ pub struct SceneFile {
     /// Limits that `run --check` turns into a pass/fail exit status.
     #[serde(default)]
     pub expectations: ExpectationsSpec,
+    /// Faults injected into the run, each in its own time window.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub faults: Vec<FaultSpec>,
     /// The one-cluster form of earlier files (now inside `clusters`); refused, with how to
     /// move it.
     #[serde(default, skip_serializing)]
@@ -868,4 +871,93 @@ pub struct ExpectationsSpec {
     /// The centroid's x at the end must be at least this, m.
     #[serde(default)]
     pub min_final_centroid_x_m: Option<f64>,
+}
+
+/// A fault injected into the run, acting from `from_s` until `until_s`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename = "Fault", deny_unknown_fields)]
+pub struct FaultSpec {
+    /// What goes wrong.
+    pub kind: FaultKindSpec,
+    /// When it starts, s of simulated time.
+    pub from_s: f64,
+    /// When it ends, s (absent: it lasts to the end of the run; a shove is instantaneous
+    /// and has none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub until_s: Option<f64>,
+}
+
+/// What a [`FaultSpec`] breaks.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename = "FaultKind", deny_unknown_fields)]
+pub enum FaultKindSpec {
+    /// A wheel's motor is off: it delivers no torque and the wheel rolls freely.
+    DeadWheel {
+        /// The robot, by name.
+        robot: String,
+        /// The wheel, an index into its chassis's wheels (0 first).
+        wheel: usize,
+    },
+    /// A wheel's motor delivers only a fraction of the torque asked of it.
+    WeakWheel {
+        /// The robot, by name.
+        robot: String,
+        /// The wheel, an index into its chassis's wheels.
+        wheel: usize,
+        /// The share of the torque that reaches the wheel, in [0, 1].
+        torque_fraction: f64,
+    },
+    /// A sensor gives nothing: no new readings.
+    Blackout {
+        /// Which sensor.
+        sensor: FaultSensorSpec,
+        /// The robot whose sensor fails (absent: every robot's; for vision, the whole
+        /// camera, obstacles included).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        robot: Option<String>,
+    },
+    /// A sensor repeats its last reading, with fresh timestamps.
+    Frozen {
+        /// Which sensor.
+        sensor: FaultSensorSpec,
+        /// The robot whose sensor freezes (absent: every robot's; for vision, the whole
+        /// camera).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        robot: Option<String>,
+    },
+    /// An impulse on a robot at `from_s`, as from a kick or a collision with something
+    /// unmodelled.
+    Shove {
+        /// The robot, by name.
+        robot: String,
+        /// The impulse (x, y), world frame, N s.
+        impulse_n_s: (f64, f64),
+        /// An angular impulse, N m s, counter-clockwise positive.
+        #[serde(default)]
+        angular_impulse_n_m_s: f64,
+    },
+    /// An obstacle that appears at `from_s` (and goes at `until_s`, if given).
+    Obstacle {
+        /// The obstacle.
+        obstacle: ObstacleSpec,
+    },
+    /// A cluster's controller sends no commands: its robots' watchdogs stop them.
+    LostController {
+        /// The cluster, by name.
+        cluster: String,
+    },
+}
+
+/// The sensors a fault can take out.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename = "Sensor")]
+pub enum FaultSensorSpec {
+    /// The overhead vision tracker.
+    Vision,
+    /// GPS receivers.
+    Gps,
+    /// Compasses.
+    Compass,
+    /// Sonar rings.
+    Sonar,
 }

@@ -5,8 +5,9 @@ use bevy::prelude::*;
 use bevy_rapier2d::prelude::*;
 
 use super::{ClusterPlan, ClusterSensing, Scene, SceneObstacle, SceneRobot};
-use crate::chassis::chassis_bundle;
+use crate::chassis::{CommandWatchdog, chassis_bundle};
 use crate::control::{Cluster, ClusterMember, Obstacle, ObstacleSensing, PoseSensing};
+use crate::faults::{FaultAction, FaultSchedule};
 use crate::sensors::{SensorSeed, VisionTarget};
 use crate::shapes::obstacle_collider;
 
@@ -81,10 +82,19 @@ fn spawn_robot(
     entity.id()
 }
 
+/// Controller periods a cluster's robot holds its last command for before its watchdog
+/// stops it.
+pub const WATCHDOG_CONTROLLER_PERIODS: f64 = 3.0;
+
 /// Makes `cluster` the cluster entity of `plan` over its robots.
+/// Each robot gets a [`CommandWatchdog`] of [`WATCHDOG_CONTROLLER_PERIODS`] of the
+/// cluster's controller.
 fn insert_cluster(world: &mut World, plan: &ClusterPlan, cluster: Entity, robots: Vec<Entity>) {
+    let timeout_s = WATCHDOG_CONTROLLER_PERIODS / plan.controller.rate_hz;
     for robot in &robots {
-        world.entity_mut(*robot).insert(ClusterMember(cluster));
+        world
+            .entity_mut(*robot)
+            .insert((ClusterMember(cluster), CommandWatchdog::new(timeout_s)));
     }
     world.entity_mut(cluster).insert((
         Name::new(plan.name.clone()),
@@ -121,8 +131,8 @@ pub(crate) fn spawn_cluster_as(
 }
 
 /// Spawns `scene` into `world`: its floor, tracker, shared GPS error and seed, obstacles,
-/// robots (in file order) with their clusters' sensors, and the clusters; records the
-/// entities in a [`SceneEntities`] resource.
+/// robots (in file order) with their clusters' sensors, and the clusters; schedules its
+/// faults ([`FaultSchedule`]); records the entities in a [`SceneEntities`] resource.
 pub fn spawn_scene(world: &mut World, scene: &Scene) -> SceneEntities {
     world.insert_resource(scene.floor);
     world.insert_resource(SensorSeed(scene.file.seed));
@@ -160,7 +170,7 @@ pub fn spawn_scene(world: &mut World, scene: &Scene) -> SceneEntities {
             spawn_robot(world, r, sensing, tracked)
         })
         .collect();
-    let clusters = scene
+    let clusters: Vec<Entity> = scene
         .clusters
         .iter()
         .zip(&scene.cluster_robots)
@@ -175,6 +185,18 @@ pub fn spawn_scene(world: &mut World, scene: &Scene) -> SceneEntities {
             cluster
         })
         .collect();
+    world.insert_resource(FaultSchedule(
+        scene
+            .faults
+            .iter()
+            .map(|fault| {
+                fault.map(|i| match fault.action {
+                    FaultAction::LostController { .. } => clusters[i],
+                    _ => robots[i],
+                })
+            })
+            .collect(),
+    ));
     let entities = SceneEntities {
         robots,
         obstacles,

@@ -5,6 +5,7 @@
 use bevy::prelude::*;
 
 use super::{DelayLine, SensorSeed, noise_stream};
+use crate::faults::{FaultSensor, SensorFaults, SensorHealth, sensor_health};
 use crate::math::{GaussMarkov, MathResult, NoiseStream, positive, wrap_angle};
 use crate::sim::{SampleClock, heading_rad, state_time_s};
 
@@ -49,6 +50,12 @@ impl Default for GpsReceiver {
 }
 
 impl GpsReceiver {
+    /// Age beyond which a fix is stale and not used, s: its latency plus two fix periods
+    /// (a fix has been missed).
+    pub fn stale_after_s(&self) -> f64 {
+        self.latency_s + 2.0 / self.rate_hz
+    }
+
     /// Checks every parameter, naming the first one out of range.
     pub fn validate(&self) -> MathResult<()> {
         positive("GPS rate (Hz)", self.rate_hz, false)?;
@@ -72,6 +79,12 @@ impl GpsCommonError {
 }
 
 impl Compass {
+    /// Age beyond which a reading is stale and not used, s: its latency plus two reading
+    /// periods.
+    pub fn stale_after_s(&self) -> f64 {
+        self.latency_s + 2.0 / self.rate_hz
+    }
+
     /// Checks every parameter, naming the first one out of range.
     pub fn validate(&self) -> MathResult<()> {
         positive("compass rate (Hz)", self.rate_hz, false)?;
@@ -134,6 +147,9 @@ pub struct GpsMeasurement {
 pub struct GpsFix {
     /// The latest fix that has arrived, `None` before the first.
     pub latest: Option<GpsMeasurement>,
+    /// True when `latest` is older than the receiver's [`GpsReceiver::stale_after_s`], or
+    /// missing.
+    pub stale: bool,
     #[reflect(ignore)]
     in_flight: DelayLine<GpsMeasurement>,
     clock: Option<SampleClock>,
@@ -183,6 +199,9 @@ pub struct CompassMeasurement {
 pub struct CompassReading {
     /// The latest reading that has arrived, `None` before the first.
     pub latest: Option<CompassMeasurement>,
+    /// True when `latest` is older than the compass's [`Compass::stale_after_s`], or
+    /// missing.
+    pub stale: bool,
     #[reflect(ignore)]
     in_flight: DelayLine<CompassMeasurement>,
     clock: Option<SampleClock>,
@@ -213,92 +232,151 @@ pub fn drift_gps_common_bias(
     bias.value_m = Vec2::new(x as f32, y as f32);
 }
 
-/// Takes a fix on every receiver that is due, and delivers the fixes whose latency has
-/// passed.
+/// What [`take_gps_fixes`] reads and writes of each receiver.
+type GpsReceiverItem = (
+    Entity,
+    Option<&'static Name>,
+    &'static GpsReceiver,
+    &'static Transform,
+    &'static mut GpsFix,
+    Option<&'static SensorFaults>,
+);
+
+/// What [`read_compasses`] reads and writes of each compass.
+type CompassItem = (
+    Entity,
+    Option<&'static Name>,
+    &'static Compass,
+    &'static Transform,
+    &'static mut CompassReading,
+    Option<&'static SensorFaults>,
+);
+
+/// What a receiver or compass reports now of `value`, given its health: the value, the
+/// last reported one again (frozen), or nothing (blackout).
+fn as_reported<T: Copy>(health: SensorHealth, value: T, last: Option<T>) -> Option<T> {
+    match health {
+        SensorHealth::Working => Some(value),
+        SensorHealth::Frozen => Some(last.unwrap_or(value)),
+        SensorHealth::Blackout => None,
+    }
+}
+
+/// Whether a measurement taken at `taken_s` (none: never) is stale at `now_s`.
+fn is_stale(taken_s: Option<f64>, now_s: f64, stale_after_s: f64) -> bool {
+    taken_s.is_none_or(|t| now_s - t > stale_after_s + 1e-9)
+}
+
+/// Takes a fix on every receiver that is due, delivers the fixes whose latency has
+/// passed, and marks old ones stale; a receiver in a blackout takes none, a frozen one
+/// repeats its last position ([`SensorFaults`]).
 pub fn take_gps_fixes(
     time: Res<Time>,
     seed: Res<SensorSeed>,
     bias: Res<GpsCommonBias>,
-    mut receivers: Query<(Entity, Option<&Name>, &GpsReceiver, &Transform, &mut GpsFix)>,
+    mut receivers: Query<GpsReceiverItem>,
 ) {
     let now_s = state_time_s(&time);
-    for (entity, name, receiver, pose, mut fix) in &mut receivers {
+    for (entity, name, receiver, pose, mut fix, faults) in &mut receivers {
         let fix = &mut *fix;
+        let health = sensor_health(faults, FaultSensor::Gps);
+        let last = fix.latest.map(|m| m.position_m);
         let truth = pose.translation.truncate();
         let clock = fix
             .clock
             .get_or_insert_with(|| SampleClock::new(receiver.rate_hz, now_s));
         if receiver.ground_truth {
-            fix.latest = Some(GpsMeasurement {
-                position_m: truth,
-                time_s: now_s,
-            });
-            continue;
-        }
-        if clock.due(now_s) {
-            let stream = fix
-                .stream
-                .get_or_insert_with(|| noise_stream(&seed, "gps", entity, name));
-            let own = Vec2::new(
-                stream.normal(receiver.sigma_m) as f32,
-                stream.normal(receiver.sigma_m) as f32,
-            );
-            fix.in_flight.send(
-                now_s + receiver.latency_s,
-                GpsMeasurement {
-                    position_m: truth + bias.value_m + own,
+            if let Some(position_m) = as_reported(health, truth, last) {
+                fix.latest = Some(GpsMeasurement {
+                    position_m,
                     time_s: now_s,
-                },
-            );
+                });
+            }
+        } else {
+            if clock.due(now_s) {
+                let stream = fix
+                    .stream
+                    .get_or_insert_with(|| noise_stream(&seed, "gps", entity, name));
+                let own = Vec2::new(
+                    stream.normal(receiver.sigma_m) as f32,
+                    stream.normal(receiver.sigma_m) as f32,
+                );
+                if let Some(position_m) = as_reported(health, truth + bias.value_m + own, last) {
+                    fix.in_flight.send(
+                        now_s + receiver.latency_s,
+                        GpsMeasurement {
+                            position_m,
+                            time_s: now_s,
+                        },
+                    );
+                }
+            }
+            if let Some(arrived) = fix.in_flight.arrived(now_s).last() {
+                fix.latest = Some(arrived);
+            }
         }
-        if let Some(arrived) = fix.in_flight.arrived(now_s).last() {
-            fix.latest = Some(arrived);
+        let stale = is_stale(
+            fix.latest.map(|m| m.time_s),
+            now_s,
+            receiver.stale_after_s(),
+        );
+        if fix.stale != stale {
+            fix.stale = stale;
         }
     }
 }
 
-/// Takes a reading on every compass that is due, and delivers the readings whose latency
-/// has passed.
+/// Takes a reading on every compass that is due, delivers the readings whose latency has
+/// passed, and marks old ones stale; a compass in a blackout takes none, a frozen one
+/// repeats its last heading ([`SensorFaults`]).
 pub fn read_compasses(
     time: Res<Time>,
     seed: Res<SensorSeed>,
-    mut compasses: Query<(
-        Entity,
-        Option<&Name>,
-        &Compass,
-        &Transform,
-        &mut CompassReading,
-    )>,
+    mut compasses: Query<CompassItem>,
 ) {
     let now_s = state_time_s(&time);
-    for (entity, name, compass, pose, mut reading) in &mut compasses {
+    for (entity, name, compass, pose, mut reading, faults) in &mut compasses {
         let reading = &mut *reading;
+        let health = sensor_health(faults, FaultSensor::Compass);
+        let last = reading.latest.map(|m| m.heading_rad);
         let truth = heading_rad(pose);
         let clock = reading
             .clock
             .get_or_insert_with(|| SampleClock::new(compass.rate_hz, now_s));
         if compass.ground_truth {
-            reading.latest = Some(CompassMeasurement {
-                heading_rad: truth,
-                time_s: now_s,
-            });
-            continue;
-        }
-        if clock.due(now_s) {
-            let noise = reading
-                .stream
-                .get_or_insert_with(|| noise_stream(&seed, "compass", entity, name))
-                .normal(compass.sigma_rad);
-            reading.in_flight.send(
-                now_s + compass.latency_s,
-                CompassMeasurement {
-                    heading_rad: wrap_angle(truth + noise),
+            if let Some(heading_rad) = as_reported(health, truth, last) {
+                reading.latest = Some(CompassMeasurement {
+                    heading_rad,
                     time_s: now_s,
-                },
-            );
+                });
+            }
+        } else {
+            if clock.due(now_s) {
+                let noise = reading
+                    .stream
+                    .get_or_insert_with(|| noise_stream(&seed, "compass", entity, name))
+                    .normal(compass.sigma_rad);
+                if let Some(heading_rad) = as_reported(health, wrap_angle(truth + noise), last) {
+                    reading.in_flight.send(
+                        now_s + compass.latency_s,
+                        CompassMeasurement {
+                            heading_rad,
+                            time_s: now_s,
+                        },
+                    );
+                }
+            }
+            if let Some(arrived) = reading.in_flight.arrived(now_s).last() {
+                reading.latest = Some(arrived);
+            }
         }
-        if let Some(arrived) = reading.in_flight.arrived(now_s).last() {
-            reading.latest = Some(arrived);
+        let stale = is_stale(
+            reading.latest.map(|m| m.time_s),
+            now_s,
+            compass.stale_after_s(),
+        );
+        if reading.stale != stale {
+            reading.stale = stale;
         }
     }
 }

@@ -10,6 +10,7 @@ use bevy_rapier2d::rapier::parry::shape::Shape;
 use smallvec::SmallVec;
 
 use super::{SensorSeed, noise_stream};
+use crate::faults::{FaultSensor, SensorFaults, SensorHealth, sensor_health};
 use crate::math::{MathError, MathResult, NoiseStream, positive, probability};
 use crate::sim::{SampleClock, heading_rad, state_time_s};
 
@@ -357,10 +358,12 @@ type SonarRingItem = (
     Option<&'static RapierRigidBodyHandle>,
     &'static mut SonarReadings,
     &'static mut SonarDebugRays,
+    Option<&'static SensorFaults>,
 );
 
 /// Fires each ring's transducers on schedule (all of them every tick in ground-truth
-/// mode) and records their readings and rays.
+/// mode) and records their readings and rays; a ring in a blackout does not fire, a frozen
+/// one repeats each transducer's last reading with a fresh time ([`SensorFaults`]).
 pub fn fire_sonar_rings(
     time: Res<Time>,
     seed: Res<SensorSeed>,
@@ -372,7 +375,7 @@ pub fn fire_sonar_rings(
     // One query pipeline a tick for every ring; each ring leaves out its own body's
     // colliders when it gathers a cone's candidates.
     context.with_query_pipeline(QueryFilter::default().exclude_sensors(), |pipeline| {
-        for (entity, name, ring, pose, body, mut readings, mut debug) in &mut rings {
+        for (entity, name, ring, pose, body, mut readings, mut debug, faults) in &mut rings {
             let readings = &mut *readings;
             let count = ring.transducers.len();
             readings.latest.resize(count, None);
@@ -388,6 +391,19 @@ pub fn fire_sonar_rings(
             } else {
                 continue;
             };
+            let health = sensor_health(faults, FaultSensor::Sonar);
+            if health == SensorHealth::Blackout {
+                debug.0.clear();
+                continue;
+            }
+            if health == SensorHealth::Frozen {
+                for index in firing {
+                    if let Some(reading) = &mut readings.latest[index] {
+                        reading.time_s = now_s;
+                    }
+                }
+                continue;
+            }
             let stream = readings
                 .stream
                 .get_or_insert_with(|| noise_stream(&seed, "sonar", entity, name));

@@ -4,6 +4,7 @@
 use bevy::prelude::*;
 
 use super::{DelayLine, SensorSeed};
+use crate::faults::{FaultSensor, SensorFaults, SensorHealth, sensor_health};
 use crate::math::{MathError, MathResult, NoiseStream, positive, probability};
 use crate::sim::{SampleClock, heading_rad, state_time_s};
 
@@ -141,7 +142,13 @@ pub fn run_overhead_tracker(
     seed: Res<SensorSeed>,
     tracker: Res<OverheadTracker>,
     mut state: ResMut<TrackerState>,
-    mut targets: Query<(Entity, &VisionTarget, &Transform, &mut VisionFix)>,
+    mut targets: Query<(
+        Entity,
+        &VisionTarget,
+        &Transform,
+        &mut VisionFix,
+        Option<&SensorFaults>,
+    )>,
 ) {
     let now_s = state_time_s(&time);
     let state = &mut *state;
@@ -158,12 +165,17 @@ pub fn run_overhead_tracker(
         let stream = state
             .stream
             .get_or_insert_with(|| NoiseStream::new(seed.0, "vision", 0));
-        let mut order: Vec<(Entity, &VisionTarget, &Transform)> =
-            targets.iter().map(|(e, t, p, _)| (e, t, p)).collect();
+        let mut order: Vec<_> = targets
+            .iter()
+            .map(|(e, t, p, fix, faults)| {
+                let last = fix.latest.map(|m| (m.position_m, m.heading_rad));
+                (e, t, p, sensor_health(faults, FaultSensor::Vision), last)
+            })
+            .collect();
         // Frame order follows entity order, so that the noise drawn for a target does not
         // depend on query iteration order.
-        order.sort_by_key(|(e, _, _)| *e);
-        for (entity, target, pose) in order {
+        order.sort_by_key(|(e, ..)| *e);
+        for (entity, target, pose, health, last) in order {
             let truth = pose.translation.truncate();
             // Draw for every target every frame, seen or not, so that one target leaving the
             // footprint does not change another's noise.
@@ -173,24 +185,36 @@ pub fn run_overhead_tracker(
                 stream.normal(tracker.position_sigma_m) as f32,
             );
             let heading_noise = stream.normal(tracker.heading_sigma_rad);
-            if !tracker.sees(truth) || (missed && !tracker.ground_truth) {
+            if health == SensorHealth::Blackout
+                || !tracker.sees(truth)
+                || (missed && !tracker.ground_truth)
+            {
                 continue;
             }
             let exact = tracker.ground_truth;
             let heading = heading_rad(pose);
+            let measured = (
+                if exact { truth } else { truth + noise },
+                (*target == VisionTarget::Robot).then(|| {
+                    crate::math::wrap_angle(if exact {
+                        heading
+                    } else {
+                        heading + heading_noise
+                    })
+                }),
+            );
+            // A frozen view repeats the target's last measurement as a fresh one.
+            let (position_m, heading_rad) = match (health, last) {
+                (SensorHealth::Frozen, Some(last)) => last,
+                _ => measured,
+            };
             state.in_flight.send(
                 now_s + latency_s,
                 InFlight {
                     target: entity,
                     measurement: VisionMeasurement {
-                        position_m: if exact { truth } else { truth + noise },
-                        heading_rad: (*target == VisionTarget::Robot).then(|| {
-                            crate::math::wrap_angle(if exact {
-                                heading
-                            } else {
-                                heading + heading_noise
-                            })
-                        }),
+                        position_m,
+                        heading_rad,
                         captured_at_s: now_s,
                         delivered_at_s: now_s + latency_s,
                     },
@@ -199,11 +223,11 @@ pub fn run_overhead_tracker(
         }
     }
     for next in state.in_flight.arrived(now_s) {
-        if let Ok((_, _, _, mut fix)) = targets.get_mut(next.target) {
+        if let Ok((_, _, _, mut fix, _)) = targets.get_mut(next.target) {
             fix.latest = Some(next.measurement);
         }
     }
-    for (_, _, _, mut fix) in &mut targets {
+    for (_, _, _, mut fix, _) in &mut targets {
         let stale = fix
             .latest
             .is_none_or(|m| now_s - m.captured_at_s > tracker.stale_after_s + 1e-9);

@@ -4,9 +4,12 @@
 //! model), added by [`SimulationPlugin`] or by the app ([`RapierSetup`]).
 //!
 //! ```text
-//! FixedUpdate: Sense -> Estimate -> Control -> Actuate -> [Rapier: SyncBackend ->
-//!              StepSimulation -> Writeback] -> Record
+//! FixedUpdate: Faults -> Sense -> Estimate -> Control -> Actuate -> [Rapier: SyncBackend
+//!              -> StepSimulation -> Writeback] -> Guard -> Record
 //! ```
+//!
+//! When the guard finds a number that is not finite it sets [`SimulationHalt`]: Record
+//! skips that tick and every later one, and runners stop stepping.
 
 mod clock;
 
@@ -84,6 +87,8 @@ pub const DEFAULT_PHYSICS_RATE_HZ: f64 = 240.0;
 /// The phases of one fixed tick, in the order they run (`docs/conventions.md`, "The tick").
 #[derive(SystemSet, Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum TickSystems {
+    /// The faults a scene declares start and end (`faults::FaultSchedule`).
+    Faults,
     /// Sensors take measurements (sonar, vision tracker, GPS, compass).
     Sense,
     /// Measured robot poses become the cluster state by forward kinematics.
@@ -92,8 +97,58 @@ pub enum TickSystems {
     Control,
     /// Robot-level velocity control: wheel-speed loops and wheel forces on the bodies.
     Actuate,
-    /// After Rapier's step: ground truth, measurements and metrics are recorded.
+    /// After Rapier's step: every robot's and cluster's numbers are checked to be finite
+    /// (`faults::guard_non_finite`), or the run halts ([`SimulationHalt`]).
+    Guard,
+    /// After the guard: ground truth, measurements and metrics are recorded, unless the
+    /// run has halted.
     Record,
+}
+
+/// A number that is not finite, where the guard found it.
+#[derive(Debug, Clone, PartialEq, Reflect)]
+pub struct NonFiniteValue {
+    /// The tick it was found after, counted from 1.
+    pub tick: u64,
+    /// Simulated time at the end of that tick, s.
+    pub time_s: f64,
+    /// The entity that holds it.
+    pub entity: Entity,
+    /// What the entity is: `robot "left"`, `cluster "pair"`.
+    pub holder: String,
+    /// The quantity, with its unit: `drive command forward speed (m/s)`.
+    pub quantity: String,
+    /// The value (NaN or an infinity).
+    pub value: f64,
+}
+
+impl std::fmt::Display for NonFiniteValue {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "tick {} (t = {:.4} s): {} has a {} of {}",
+            self.tick, self.time_s, self.holder, self.quantity, self.value
+        )
+    }
+}
+
+/// Why the simulation stopped itself, if it has: the first number that was not finite.
+/// Once set, [`TickSystems::Record`] no longer runs, so nothing that is not finite reaches
+/// the metrics, the series or the files written from them.
+#[derive(Resource, Debug, Clone, PartialEq, Default, Reflect)]
+#[reflect(Resource)]
+pub struct SimulationHalt(pub Option<NonFiniteValue>);
+
+impl SimulationHalt {
+    /// Whether the run has halted.
+    pub fn halted(&self) -> bool {
+        self.0.is_some()
+    }
+}
+
+/// Run condition: the run has not halted.
+pub fn running(halt: Option<Res<SimulationHalt>>) -> bool {
+    halt.is_none_or(|h| !h.halted())
 }
 
 /// Starts the fixed tick afresh at `physics_rate_hz` (elapsed time zero) with Rapier
@@ -197,7 +252,12 @@ impl Plugin for SimulationPlugin {
             app.add_plugins(TransformPlugin);
         }
         app.insert_resource(TickSchedule(self.schedule))
-            .init_schedule(ResetSimulation);
+            .register_type::<SimulationHalt>()
+            .init_resource::<SimulationHalt>()
+            .init_schedule(ResetSimulation)
+            .add_systems(ResetSimulation, |mut halt: ResMut<SimulationHalt>| {
+                halt.0 = None;
+            });
         if self.rapier == RapierSetup::Owned {
             let planar_world = RapierContextInitialization::InitializeDefaultRapierContext {
                 integration_parameters: IntegrationParameters::default(),
@@ -216,6 +276,7 @@ impl Plugin for SimulationPlugin {
         app.configure_sets(
             self.schedule,
             (
+                TickSystems::Faults,
                 TickSystems::Sense,
                 TickSystems::Estimate,
                 TickSystems::Control,
@@ -226,7 +287,9 @@ impl Plugin for SimulationPlugin {
         )
         .configure_sets(
             self.schedule,
-            TickSystems::Record.after(PhysicsSet::Writeback),
+            (TickSystems::Guard, TickSystems::Record.run_if(running))
+                .chain()
+                .after(PhysicsSet::Writeback),
         );
     }
 

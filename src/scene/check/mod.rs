@@ -10,6 +10,7 @@
 //! | `controller` | rate, gains, limits, point offset; the avoidance law |
 //! | `sensing` | sonar, tracker, GPS and compass settings |
 //! | `expectations` | limits that are numbers of the right sign |
+//! | `faults` | windows that start at 0 or later and end after they start; robots, wheels, sensors and clusters that exist; shoves that push, not launch; appearing obstacles inside the world |
 //!
 //! Every problem is a [`SpecError`] with the [`FieldPath`] of the field at fault. Code that
 //! builds specs gets these directly; [`super::parse_scene`] adds the file, line and column
@@ -18,11 +19,13 @@
 mod cluster;
 mod controller;
 mod expectations;
+mod faults;
 mod obstacles;
 mod robots;
 mod sensing;
 mod world;
 
+pub use faults::{MAX_SHOVE_SPEED_CHANGE_M_S, MAX_SHOVE_YAW_RATE_CHANGE_RAD_S};
 pub use world::{MAX_DURATION_S, MAX_PHYSICS_RATE_HZ};
 
 pub(crate) use cluster::{check_kind, check_mission};
@@ -283,7 +286,21 @@ pub(crate) fn check_scene(file: SceneFile, origin: &str) -> Result<Scene, SpecEr
         .iter()
         .any(|p| p.kind == crate::math::ClusterKind::Pair);
     expectations::check_expectations(&mut c, &file.expectations, has_pair);
+    let faults = faults::check_faults(
+        &mut c,
+        &file.faults,
+        &faults::FaultContext {
+            world: &file.world,
+            robots: &robots,
+            clusters: &clusters,
+            cluster_robots: &cluster_robots,
+            tracks_every_robot: clusters
+                .iter()
+                .any(|p| p.sensing.obstacles == crate::control::ObstacleSensing::Vision),
+        },
+    );
     c.finish(Scene {
+        faults,
         origin: origin.to_string(),
         floor,
         robots,
