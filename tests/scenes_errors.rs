@@ -338,3 +338,130 @@ fn a_physics_rate_above_ten_kilohertz_is_refused() {
         ],
     );
 }
+
+/// Parses `GOOD` with `faults` as its faults' list, expecting errors.
+fn fault_errors(faults: &str) -> (String, SceneErrors) {
+    errors_with(
+        "    )],\n)",
+        &format!("    )],\n    faults: [\n{faults}\n    ],\n)"),
+    )
+}
+
+#[test]
+fn a_fault_on_a_missing_robot_or_wheel_is_refused_at_its_line() {
+    let (source, errors) =
+        fault_errors(r#"        (kind: DeadWheel(robot: "c", wheel: 0), from_s: 1.0),"#);
+    assert_error(
+        &errors,
+        line_of(&source, "DeadWheel"),
+        &[
+            "faults[0].kind.robot",
+            r#"no robot is called "c""#,
+            r#"["a", "b"]"#,
+        ],
+    );
+    let (source, errors) = fault_errors(
+        r#"        (kind: DeadWheel(robot: "a", wheel: 0), from_s: 1.0),
+        (kind: WeakWheel(robot: "b", wheel: 7, torque_fraction: 0.5), from_s: 1.0),"#,
+    );
+    assert_error(
+        &errors,
+        line_of(&source, "WeakWheel"),
+        &["faults[1].kind.wheel", "there is no wheel 7", "from 0 to"],
+    );
+}
+
+#[test]
+fn a_torque_fraction_outside_zero_to_one_is_refused() {
+    let (source, errors) = fault_errors(
+        r#"        (kind: WeakWheel(robot: "a", wheel: 0, torque_fraction: 1.5), from_s: 1.0),"#,
+    );
+    assert_error(
+        &errors,
+        line_of(&source, "torque_fraction"),
+        &["torque_fraction", "1.5", "[0, 1]"],
+    );
+}
+
+#[test]
+fn a_fault_window_must_start_at_zero_or_later_and_end_after_it_starts() {
+    let (source, errors) =
+        fault_errors(r#"        (kind: DeadWheel(robot: "a", wheel: 0), from_s: -1.0),"#);
+    assert_error(
+        &errors,
+        line_of(&source, "from_s"),
+        &["faults[0].from_s", ">= 0"],
+    );
+    let (source, errors) = fault_errors(
+        r#"        (kind: DeadWheel(robot: "a", wheel: 0), from_s: 3.0, until_s: 2.0),"#,
+    );
+    assert_error(
+        &errors,
+        line_of(&source, "until_s"),
+        &["faults[0].until_s", "not after it starts at 3 s"],
+    );
+}
+
+#[test]
+fn a_sensor_fault_on_a_sensor_the_robot_lacks_is_refused() {
+    let (source, errors) =
+        fault_errors(r#"        (kind: Blackout(sensor: Gps, robot: "a"), from_s: 1.0),"#);
+    assert_error(
+        &errors,
+        line_of(&source, "Blackout"),
+        &[
+            "faults[0].kind.sensor",
+            r#"robot "a" has no GPS"#,
+            "sensing",
+        ],
+    );
+    let (source, errors) = fault_errors(r#"        (kind: Frozen(sensor: Vision), from_s: 1.0),"#);
+    assert_error(
+        &errors,
+        line_of(&source, "Frozen"),
+        &["no robot of the scene has no vision"],
+    );
+}
+
+#[test]
+fn a_shove_that_would_launch_a_robot_or_has_an_end_is_refused() {
+    let (source, errors) = fault_errors(
+        r#"        (kind: Shove(robot: "a", impulse_n_s: (1e300, 0.0)), from_s: 1.0),"#,
+    );
+    assert_error(
+        &errors,
+        line_of(&source, "Shove"),
+        &["faults[0].kind.impulse_n_s", "a shove is a push", "50 m/s"],
+    );
+    let (source, errors) = fault_errors(
+        r#"        (kind: Shove(robot: "a", impulse_n_s: (1.0, 0.0)), from_s: 1.0, until_s: 2.0),"#,
+    );
+    assert_error(
+        &errors,
+        line_of(&source, "Shove"),
+        &["faults[0].until_s", "instantaneous", "remove until_s"],
+    );
+}
+
+#[test]
+fn an_appearing_obstacle_outside_the_world_and_a_missing_cluster_are_refused() {
+    let (source, errors) = fault_errors(
+        r#"        (kind: Obstacle(obstacle: (shape: Circle(radius_m: 0.5), position: (9.8, 5.0))), from_s: 1.0),"#,
+    );
+    assert_error(
+        &errors,
+        line_of(&source, "Obstacle"),
+        &["faults[0].kind.obstacle.position", "outside the world"],
+    );
+    let (source, errors) =
+        fault_errors(r#"        (kind: LostController(cluster: "pair"), from_s: 1.0),"#);
+    assert_error(
+        &errors,
+        line_of(&source, "LostController"),
+        &[
+            "faults[0].kind.cluster",
+            r#"no cluster is called "pair""#,
+            r#"["cluster"]"#,
+        ],
+    );
+}

@@ -232,6 +232,19 @@ impl<T: Copy> Fault<T> {
 #[derive(Resource, Debug, Clone, PartialEq, Default)]
 pub struct FaultSchedule(pub Vec<Fault<Entity>>);
 
+/// Forgets the run's faults, despawning the obstacles they brought, for a fresh run.
+fn clear_faults(mut faults: ResMut<FaultSchedule>, mut commands: Commands) {
+    for fault in faults.0.drain(..) {
+        if let FaultAction::Obstacle {
+            spawned: Some(entity),
+            ..
+        } = fault.action
+        {
+            commands.entity(entity).despawn();
+        }
+    }
+}
+
 /// Faults and the non-finite guard: [`apply_faults`] in
 /// [`TickSystems::Faults`], [`guard_non_finite`] in [`TickSystems::Guard`].
 #[derive(Debug, Default, Clone, Copy)]
@@ -243,10 +256,7 @@ impl Plugin for FaultPlugin {
         app.register_type::<SensorFaults>()
             .register_type::<ControllerLost>()
             .init_resource::<FaultSchedule>()
-            .add_systems(
-                crate::sim::ResetSimulation,
-                |mut faults: ResMut<FaultSchedule>| faults.0.clear(),
-            )
+            .add_systems(crate::sim::ResetSimulation, clear_faults)
             .add_systems(
                 schedule,
                 (

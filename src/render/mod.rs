@@ -33,7 +33,7 @@ use bevy_egui::EguiPlugin;
 use crate::ClusterSpacePlugins;
 use crate::control::{ClusterReference, PilotSettings};
 use crate::scene::{Scene, SceneChange, SceneEntities, SceneWatcher, spawn_scene};
-use crate::sim::{ResetSimulation, restart_clock};
+use crate::sim::{ResetSimulation, SimulationHalt, restart_clock};
 
 /// The window's background colour.
 pub const BACKGROUND: Color = Color::srgb(0.11, 0.12, 0.14);
@@ -207,6 +207,7 @@ pub fn run_viewer(scene: Scene, options: ViewOptions) -> AppExit {
                 mouse_editing::edit_keys,
                 mouse_editing::show_edited_scene,
                 apply_playback,
+                pause_on_halt,
                 draw::refit_view,
                 draw::camera_controls,
                 (
@@ -258,6 +259,17 @@ fn spawn_viewed_scene(world: &mut World) {
     let editing = world.get_resource::<Editing>().is_some_and(|e| e.on);
     if matches!(plan.reference, ClusterReference::Pilot { .. }) && !editing {
         world.resource_mut::<Playback>().piloting = true;
+    }
+}
+
+/// Pauses the run when it halts at a number that is not finite (the panel says where);
+/// `R` starts it afresh.
+fn pause_on_halt(halt: Res<SimulationHalt>, mut time: ResMut<Time<Virtual>>) {
+    if halt.is_changed()
+        && let Some(value) = &halt.0
+    {
+        error!("the run halted at a number that is not finite: {value}");
+        time.pause();
     }
 }
 

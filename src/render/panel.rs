@@ -10,10 +10,12 @@ use super::{Overlays, Playback, SceneFileState, ViewedScene};
 use crate::control::{
     Cluster, ClusterControlState, ClusterReference, PilotInput, PilotSettings, PilotSticks,
 };
+use crate::faults::FaultSchedule;
 use crate::math::{AngularLaw, AvoidanceParams};
 use crate::metrics::{RunMetrics, RunSeries};
 use crate::scene::{SceneEditor, SceneEntities};
 use crate::sensors::{Compass, GpsReceiver, OverheadTracker, SonarRing};
+use crate::sim::SimulationHalt;
 
 /// Speeds offered, times real time.
 const SPEEDS: [f64; 7] = [0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0];
@@ -398,6 +400,7 @@ pub fn side_panel(
     (mut tracker, mut sonars, mut gps, mut compasses): SensorSwitches,
     mut file: ResMut<SceneFileState>,
     mut editing: ResMut<Editing>,
+    (faults, halt): (Res<FaultSchedule>, Res<SimulationHalt>),
 ) -> Result {
     let ctx = contexts.ctx_mut()?;
     let mut root = egui::Ui::new(
@@ -546,7 +549,8 @@ pub fn side_panel(
                 ui.separator();
 
                 ui.label("Metrics (ground truth, as `run` reports them; expectations so far)");
-                let report = crate::runner::report_of(&scene.0, &metrics, 0.0);
+                let report = crate::runner::report_of(&scene.0, &metrics, 0.0)
+                    .with_faults_and_halt(Some(&faults), Some(&halt));
                 egui::Grid::new("metrics").striped(true).show(ui, |ui| {
                     for (name, value) in crate::runner::summary_rows(&report) {
                         if matches!(name, "scene" | "seed" | "wall time") {

@@ -12,6 +12,7 @@ use bevy::time::TimeUpdateStrategy;
 
 use super::{ExpectationResult, RunReport, judge};
 use crate::ClusterSpacePlugins;
+use crate::faults::FaultSchedule;
 use crate::metrics::{RunMetrics, RunSeries};
 use crate::scene::{
     ClusterBlueprint, ClusterEntities, ExpectationsSpec, ObstacleSpec, Scene, SceneEntities,
@@ -287,8 +288,11 @@ impl HeadlessSim {
     /// fired and where the run halted, if it has.
     pub fn report(&self, name: &str) -> RunReport {
         let seed = self.app.world().resource::<SensorSeed>().0;
-        RunReport::from_metrics(name, seed, self.metrics(), 0.0)
-            .with_faults_and_halt(self.app.world())
+        let world = self.app.world();
+        RunReport::from_metrics(name, seed, self.metrics(), 0.0).with_faults_and_halt(
+            world.get_resource::<FaultSchedule>(),
+            world.get_resource::<SimulationHalt>(),
+        )
     }
 
     /// `expectations` judged on the run so far (on its first cluster).

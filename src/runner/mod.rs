@@ -2,6 +2,7 @@
 //! with Bevy's single-threaded executor and no renderer, and reports what happened.
 
 mod harness;
+
 mod output;
 
 pub use harness::*;
@@ -198,18 +199,25 @@ impl RunReport {
         }
     }
 
-    /// The same report with the faults of `world` that fired and where it halted, if it
-    /// did.
-    pub fn with_faults_and_halt(mut self, world: &World) -> Self {
-        if let Some(schedule) = world.get_resource::<FaultSchedule>() {
-            self.faults = fault_reports(schedule);
-        }
-        self.halt = world
-            .get_resource::<SimulationHalt>()
-            .and_then(|h| h.0.as_ref())
-            .map(HaltReport::of);
+    /// The same report with the faults of `faults` that fired and where `halt` says the
+    /// run halted, if it did.
+    pub fn with_faults_and_halt(
+        mut self,
+        faults: Option<&FaultSchedule>,
+        halt: Option<&SimulationHalt>,
+    ) -> Self {
+        self.faults = faults.map(fault_reports).unwrap_or_default();
+        self.halt = halt.and_then(|h| h.0.as_ref()).map(HaltReport::of);
         self
     }
+}
+
+/// [`RunReport::with_faults_and_halt`] with the resources of `world`.
+fn with_world_faults(report: RunReport, world: &World) -> RunReport {
+    report.with_faults_and_halt(
+        world.get_resource::<FaultSchedule>(),
+        world.get_resource::<SimulationHalt>(),
+    )
 }
 
 /// A finished run.
@@ -427,7 +435,7 @@ pub fn run_scene_with(
     let world = sim.world_mut();
     let metrics = world.resource::<RunMetrics>().clone();
     let series = std::mem::take(&mut world.resource_mut::<RunSeries>().clusters);
-    let report = report_of(scene, &metrics, wall_time_s).with_faults_and_halt(world);
+    let report = with_world_faults(report_of(scene, &metrics, wall_time_s), world);
     RunOutcome { report, series }
 }
 

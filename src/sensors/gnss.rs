@@ -329,11 +329,7 @@ pub fn take_gps_fixes(
 /// Takes a reading on every compass that is due, delivers the readings whose latency has
 /// passed, and marks old ones stale; a compass in a blackout takes none, a frozen one
 /// repeats its last heading ([`SensorFaults`]).
-pub fn read_compasses(
-    time: Res<Time>,
-    seed: Res<SensorSeed>,
-    mut compasses: Query<CompassItem>,
-) {
+pub fn read_compasses(time: Res<Time>, seed: Res<SensorSeed>, mut compasses: Query<CompassItem>) {
     let now_s = state_time_s(&time);
     for (entity, name, compass, pose, mut reading, faults) in &mut compasses {
         let reading = &mut *reading;
