@@ -419,7 +419,7 @@ fn a_sensor_fault_on_a_sensor_the_robot_lacks_is_refused() {
     assert_error(
         &errors,
         line_of(&source, "Frozen"),
-        &["no robot of the scene has no vision"],
+        &["no robot of the scene has vision to fail"],
     );
 }
 

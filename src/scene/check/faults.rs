@@ -163,14 +163,14 @@ pub(super) fn check_faults(
                 };
                 index.and_then(|index| {
                     if !cx.carries(index, sensor) {
-                        let whom = name
-                            .as_ref()
-                            .map_or("no robot of the scene".to_string(), |n| {
-                                format!("robot {n:?}")
-                            });
+                        let what = sensor_name(sensor);
+                        let message = name.as_ref().map_or_else(
+                            || format!("no robot of the scene has {what} to fail"),
+                            |n| format!("robot {n:?} has no {what} to fail"),
+                        );
                         c.fail(
                             &kind_path.field("sensor"),
-                            format!("{whom} has no {} to fail", sensor_name(sensor)),
+                            message,
                             "name a sensor the robot's cluster measures with (its `sensing`), \
                              or a robot whose cluster has it",
                         );
