@@ -21,7 +21,10 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use clap::{Parser, Subcommand};
-use clusterspace::runner::{run_scene, summary_table, write_csv, write_json_report, write_plots};
+use clusterspace::metrics::RunSeries;
+use clusterspace::runner::{
+    run_scene_with, summary_table, write_csv, write_json_report, write_plots,
+};
 use clusterspace::scene::{
     DEFAULT_SCENE, DEFAULT_SCENE_ORIGIN, MAX_DURATION_S, Scene, load_scene, parse_scene,
 };
@@ -287,7 +290,14 @@ fn run(args: RunArgs) -> ExitCode {
         "clusterspace: {} ({}), {:.0} s at {} Hz",
         scene.file.name, scene.origin, scene.file.duration_s, scene.file.physics_rate_hz
     );
-    let outcome = run_scene(&scene, progress_bar());
+    // The series is kept only for the files made from it, so that a long run's memory
+    // stays flat.
+    let keep_series = args.csv.is_some() || args.plots.is_some();
+    let outcome = run_scene_with(
+        &scene,
+        |sim| sim.world_mut().resource_mut::<RunSeries>().recording = keep_series,
+        progress_bar(),
+    );
     print!("{}", summary_table(&outcome.report));
     if let Some(path) = &args.report {
         if let Err(e) = write_json_report(path, &outcome.report) {

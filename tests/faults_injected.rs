@@ -538,3 +538,19 @@ fn a_fault_after_the_end_of_the_run_does_not_fire_or_appear_in_the_report() {
     let json = serde_json::to_string(&outcome.report).unwrap();
     assert!(json.contains(r#""faults":[]"#), "{json}");
 }
+
+#[test]
+fn an_obstacle_leaving_while_a_camera_fault_is_scheduled_is_not_given_sensor_faults() {
+    // Regression: when the crate left, the faults' states were set again over every
+    // tracked target, the leaving crate among them, and inserting into it panicked.
+    let scene = scene(
+        "(robots: Vision, obstacles: Vision)",
+        r#"(kind: Frozen(sensor: Vision), from_s: 1.0, until_s: 2.0),
+           (kind: Obstacle(obstacle: (shape: Circle(radius_m: 0.2), position: (9.0, 9.0))), from_s: 1.5, until_s: 3.0)"#,
+    );
+    let mut sim = HeadlessSim::from_scene(&scene);
+    sim.run_for(4.0);
+    let report = sim.report("faults");
+    assert_eq!(report.faults.len(), 2);
+    assert!(report.faults.iter().all(|f| f.ended_at_s.is_some()));
+}

@@ -45,12 +45,10 @@ pub fn apply_faults(
                     impulse_n_s,
                     angular_impulse_n_m_s,
                 } => {
-                    if let Ok(mut entity) = commands.get_entity(*robot) {
-                        entity.insert(ExternalImpulse {
-                            impulse: *impulse_n_s,
-                            torque_impulse: *angular_impulse_n_m_s,
-                        });
-                    }
+                    commands.entity(*robot).try_insert(ExternalImpulse {
+                        impulse: *impulse_n_s,
+                        torque_impulse: *angular_impulse_n_m_s,
+                    });
                     fault.ended_at_s = Some(now_s);
                 }
                 FaultAction::Obstacle { obstacle, spawned } => {
@@ -114,9 +112,7 @@ fn set_fault_states(
                 }
             }
             FaultAction::LostController { cluster } => {
-                if let Ok(mut entity) = commands.get_entity(*cluster) {
-                    entity.remove::<ControllerLost>();
-                }
+                commands.entity(*cluster).try_remove::<ControllerLost>();
             }
             FaultAction::Shove { .. } | FaultAction::Obstacle { .. } => {}
         }
@@ -144,17 +140,14 @@ fn set_fault_states(
                 }
             }
             FaultAction::LostController { cluster } => {
-                if let Ok(mut entity) = commands.get_entity(*cluster) {
-                    entity.insert(ControllerLost);
-                }
+                commands.entity(*cluster).try_insert(ControllerLost);
             }
             FaultAction::Shove { .. } | FaultAction::Obstacle { .. } => {}
         }
     }
+    // `try_insert`: an obstacle that leaves in this tick is still in the query.
     for (entity, faults) in sensors {
-        if let Ok(mut entity) = commands.get_entity(entity) {
-            entity.insert(faults);
-        }
+        commands.entity(entity).try_insert(faults);
     }
 }
 

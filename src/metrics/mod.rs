@@ -346,6 +346,9 @@ pub struct ClusterSeries {
 pub struct RunSeries {
     /// Samples per second, Hz.
     pub series_rate_hz: f64,
+    /// Whether samples are kept. A run that writes no CSV or plot can switch this off,
+    /// so that its memory stays flat however long it runs.
+    pub recording: bool,
     /// Each cluster's samples, in the order the clusters were spawned.
     pub clusters: Vec<ClusterSeries>,
     clock: Option<SampleClock>,
@@ -355,10 +358,11 @@ pub struct RunSeries {
 }
 
 impl Default for RunSeries {
-    /// Ten samples per second.
+    /// Ten samples per second, recorded.
     fn default() -> Self {
         Self {
             series_rate_hz: 10.0,
+            recording: true,
             clusters: Vec::new(),
             clock: None,
             index: ClusterIndex::default(),
@@ -620,7 +624,8 @@ pub fn record_run(
     let sample = series
         .clock
         .get_or_insert_with(|| SampleClock::new(rate, now_s))
-        .due(now_s);
+        .due(now_s)
+        && series.recording;
     for (entity, name, cluster, estimate, state) in &clusters {
         let kind = &cluster.kind;
         let Some(true_robots) = cluster

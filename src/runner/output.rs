@@ -80,13 +80,12 @@ pub fn summary_rows(report: &RunReport) -> Vec<(&'static str, String)> {
         ),
     ];
     for fault in &report.faults {
-        let until = fault
-            .ended_at_s
-            .map_or("the end".to_string(), |t| format!("{t:.2} s"));
-        rows.push((
-            "fault",
-            format!("{} ({:.2} s to {until})", fault.fault, fault.fired_at_s),
-        ));
+        let when = match fault.ended_at_s {
+            Some(t) if t == fault.fired_at_s => format!("at {t:.2} s"),
+            Some(t) => format!("{:.2} s to {t:.2} s", fault.fired_at_s),
+            None => format!("{:.2} s to the end", fault.fired_at_s),
+        };
+        rows.push(("fault", format!("{} ({when})", fault.fault)));
     }
     if let Some(halt) = &report.halt {
         rows.push(("HALTED", halt.message.clone()));
