@@ -140,7 +140,7 @@ fn an_hour_of_a_thousand_robots_stays_finite_with_flat_memory() {
     let mut last_report = Instant::now();
     while sim.time_s() + 1e-6 < duration_s && !sim.halted() {
         sim.run_for(60.0f64.min(duration_s - sim.time_s()));
-        if last_report.elapsed().as_secs() >= 60 {
+        if last_report.elapsed().as_secs() >= 60 || std::env::var_os("LONG_RUN_VERBOSE").is_some() {
             let (peak, rss) = rss_kib();
             eprintln!(
                 "t = {:.0} s, wall {:.0} s, peak RSS {peak} KiB, RSS {rss} KiB",

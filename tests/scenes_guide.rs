@@ -1,13 +1,13 @@
 //! Tests that every `ron` code block of the scene authoring guide (scenes/README.md) is
 //! what the parser accepts: a whole scene parses and passes every check, and a block for
-//! one field (fenced as ```` ```ron mission ````, `avoidance`, `sensing`, `tracker` or
-//! `robots`)
+//! one field (fenced as ```` ```ron mission ````, `avoidance`, `sensing`, `tracker`,
+//! `robots` or `faults`)
 //! passes every check in place of that field of the guide's first, complete example (of
 //! its first cluster, for a cluster's fields).
 #![cfg(feature = "sim")]
 
 use clusterspace::scene::{
-    AvoidanceSpec, MissionSpec, RobotSpec, SceneFile, SensingSpec, VisionSpec, parse_scene,
+    AvoidanceSpec, FaultSpec, MissionSpec, RobotSpec, SceneFile, SensingSpec, VisionSpec, parse_scene,
     scene_to_ron,
 };
 use serde::de::DeserializeOwned;
@@ -73,13 +73,14 @@ fn every_ron_block_of_the_guide_is_accepted() {
             "sensing" => file.clusters[0].sensing = field_value::<SensingSpec>(tag, block, *line),
             "tracker" => file.tracker = field_value::<VisionSpec>(tag, block, *line),
             "robots" => file.robots = field_value::<Vec<RobotSpec>>(tag, block, *line),
+            "faults" => file.faults = field_value::<Vec<FaultSpec>>(tag, block, *line),
             other => panic!("scenes/README.md:{line}: no check for a `ron {other}` block"),
         }
         parse_scene(&scene_to_ron(&file), &format!("scenes/README.md:{line}"))
             .unwrap_or_else(|e| panic!("the {tag} block in the example: {e}"));
         kinds.push(tag.clone());
     }
-    for kind in ["mission", "avoidance", "sensing", "tracker", "robots"] {
+    for kind in ["mission", "avoidance", "sensing", "tracker", "robots", "faults"] {
         assert!(kinds.iter().any(|k| k == kind), "no {kind} block checked");
     }
 }
