@@ -16,9 +16,9 @@ use clusterspace::chassis::Chassis;
 use clusterspace::metrics::RunSeries;
 use clusterspace::runner::HeadlessSim;
 use clusterspace::scene::{
-    AvoidanceSpec, ClusterKindSpec, ClusterSpec, ControllerSpec, GainsSpec, MissionSpec,
-    ObstacleSensingSpec, RobotSensingSpec, RobotSpec, SceneFile, SensingSpec, WaypointSpec,
-    WorldSpec, parse_scene, scene_to_ron,
+    AvoidanceSpec, ClusterKindSpec, ClusterSpec, ControllerSpec, MissionSpec, ObstacleSensingSpec,
+    RobotSensingSpec, RobotSpec, SceneFile, SensingSpec, WaypointSpec, WorldSpec, parse_scene,
+    scene_to_ron,
 };
 
 /// Pairs along each side of the grid, and its pitch, m.
@@ -58,17 +58,9 @@ fn long_run_scene(duration_s: f64) -> SceneFile {
             kind: ClusterKindSpec::Pair,
             robots: vec![a, b],
             mission: MissionSpec::Waypoints { waypoints },
+            // 0.5/s on every variable.
             controller: ControllerSpec {
                 rate_hz: 4.0,
-                gains: GainsSpec {
-                    xc: 0.5,
-                    yc: 0.5,
-                    d: 0.5,
-                    theta_c: 0.5,
-                    phi1: 0.5,
-                    phi2: 0.5,
-                    ..GainsSpec::default()
-                },
                 ..ControllerSpec::default()
             },
             avoidance: AvoidanceSpec::normalised_r2(0.03, 1.0),

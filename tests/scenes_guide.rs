@@ -7,8 +7,8 @@
 #![cfg(feature = "sim")]
 
 use clusterspace::scene::{
-    AvoidanceSpec, FaultSpec, MissionSpec, RobotSpec, SceneFile, SensingSpec, VisionSpec, parse_scene,
-    scene_to_ron,
+    AvoidanceSpec, FaultSpec, MissionSpec, RobotSpec, SceneFile, SensingSpec, VisionSpec,
+    parse_scene, scene_to_ron,
 };
 use serde::de::DeserializeOwned;
 
@@ -80,7 +80,14 @@ fn every_ron_block_of_the_guide_is_accepted() {
             .unwrap_or_else(|e| panic!("the {tag} block in the example: {e}"));
         kinds.push(tag.clone());
     }
-    for kind in ["mission", "avoidance", "sensing", "tracker", "robots", "faults"] {
+    for kind in [
+        "mission",
+        "avoidance",
+        "sensing",
+        "tracker",
+        "robots",
+        "faults",
+    ] {
         assert!(kinds.iter().any(|k| k == kind), "no {kind} block checked");
     }
 }

@@ -251,6 +251,16 @@ pub enum ControlStatus {
     ObstaclesUnseen,
 }
 
+/// A cluster as the systems after the step read it (the metrics, the non-finite guard):
+/// its entity, name, definition, estimate and controller state.
+pub type ClusterReadItem = (
+    Entity,
+    Option<&'static Name>,
+    &'static Cluster,
+    &'static ClusterEstimate,
+    &'static ClusterControlState,
+);
+
 /// One robot's commanded velocity in the world frame.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Reflect)]
 pub struct RobotRate {

@@ -6,7 +6,7 @@ use bevy::prelude::*;
 use bevy_rapier2d::prelude::*;
 
 use crate::chassis::{DriveCommand, WheelStates};
-use crate::control::{Cluster, ClusterControlState, ClusterEstimate};
+use crate::control::{Cluster, ClusterControlState, ClusterEstimate, ClusterReadItem};
 use crate::math::ClusterVector;
 use crate::sim::{NonFiniteValue, SimulationHalt};
 
@@ -18,15 +18,6 @@ type RobotItem = (
     Option<&'static Velocity>,
     &'static DriveCommand,
     &'static WheelStates,
-);
-
-/// What the guard reads of each cluster.
-type ClusterItem = (
-    Entity,
-    Option<&'static Name>,
-    &'static Cluster,
-    &'static ClusterEstimate,
-    &'static ClusterControlState,
 );
 
 /// A robot's checked quantities, with their names and units, in the order they are
@@ -158,7 +149,7 @@ pub fn guard_non_finite(
     time: Res<Time>,
     mut halt: ResMut<SimulationHalt>,
     robots: Query<RobotItem>,
-    clusters: Query<ClusterItem>,
+    clusters: Query<ClusterReadItem>,
 ) {
     if halt.halted() {
         return;

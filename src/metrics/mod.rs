@@ -27,7 +27,7 @@ use rstar::primitives::{GeomWithData, Rectangle};
 
 use crate::chassis::Chassis;
 use crate::control::{
-    Cluster, ClusterControlState, ClusterEstimate, ClusterMember, ClusterReference, Obstacle,
+    Cluster, ClusterControlState, ClusterMember, ClusterReadItem, ClusterReference, Obstacle,
 };
 use crate::math::{ClusterKind, ClusterVector, RobotPose};
 use crate::sim::{ResetSimulation, SampleClock, TickSystems, heading_rad, tick_schedule};
@@ -498,15 +498,6 @@ fn parry_pose(transform: &Transform) -> parry::math::Pose {
     )
 }
 
-/// What [`record_run`] reads of each cluster.
-type ClusterItem = (
-    Entity,
-    Option<&'static Name>,
-    &'static Cluster,
-    &'static ClusterEstimate,
-    &'static ClusterControlState,
-);
-
 fn position(t: &Transform) -> nalgebra::Point2<f64> {
     nalgebra::Point2::new(f64::from(t.translation.x), f64::from(t.translation.y))
 }
@@ -608,7 +599,7 @@ impl ObstacleClearance<'_, '_> {
 /// cluster.
 pub fn record_run(
     time: Res<Time>,
-    clusters: Query<ClusterItem>,
+    clusters: Query<ClusterReadItem>,
     bodies: Query<(&Transform, &Collider), With<Chassis>>,
     mut obstacles: ObstacleClearance,
     mut metrics: ResMut<RunMetrics>,
