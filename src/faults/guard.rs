@@ -31,6 +31,15 @@ fn robot_quantities(
     let mut q = vec![
         ("x (m)".to_string(), f64::from(transform.translation.x)),
         ("y (m)".to_string(), f64::from(transform.translation.y)),
+        ("z (m)".to_string(), f64::from(transform.translation.z)),
+        (
+            "rotation quaternion x".to_string(),
+            f64::from(transform.rotation.x),
+        ),
+        (
+            "rotation quaternion y".to_string(),
+            f64::from(transform.rotation.y),
+        ),
         (
             "rotation quaternion z".to_string(),
             f64::from(transform.rotation.z),
@@ -107,6 +116,12 @@ fn cluster_quantities(
     q
 }
 
+/// Whether every value is finite, without a branch per value: `x * 0` is 0 for a finite
+/// `x` and NaN for an infinity or a NaN, and a NaN stays in the sum.
+fn all_finite<'a>(values: impl IntoIterator<Item = &'a f64>) -> bool {
+    values.into_iter().fold(0.0, |sum, x| sum + x * 0.0) == 0.0
+}
+
 /// Whether every number a robot's guard checks is finite, without naming them.
 fn robot_is_finite(
     (_, _, transform, velocity, command, wheels): &<RobotItem as bevy::ecs::query::QueryData>::Item<
@@ -115,31 +130,28 @@ fn robot_is_finite(
     >,
 ) -> bool {
     let c = command.0;
+    let g = &wheels.ground;
     transform.translation.is_finite()
         && transform.rotation.is_finite()
         && velocity.is_none_or(|v| v.linear.is_finite() && v.angular.is_finite())
-        && [c.forward_m_s, c.lateral_m_s, c.yaw_rate_rad_s]
-            .iter()
-            .chain(&wheels.spin_rad_s)
-            .chain(&wheels.torque_command_n_m)
-            .chain([
-                &wheels.ground.force_n.x,
-                &wheels.ground.force_n.y,
-                &wheels.ground.torque_n_m,
-            ])
-            .all(|x| x.is_finite())
+        && all_finite(&[
+            c.forward_m_s,
+            c.lateral_m_s,
+            c.yaw_rate_rad_s,
+            g.force_n.x,
+            g.force_n.y,
+            g.torque_n_m,
+        ])
+        && all_finite(&wheels.spin_rad_s)
+        && all_finite(&wheels.torque_command_n_m)
 }
 
 /// Whether every number a cluster's guard checks is finite, without naming them.
 fn cluster_is_finite(estimate: &ClusterEstimate, state: &ClusterControlState) -> bool {
-    estimate
-        .pose
-        .iter()
-        .flat_map(|p| &p.0)
-        .chain(&state.proportional.0)
-        .chain(&state.command.0)
-        .chain([&state.command_scale])
-        .all(|x| x.is_finite())
+    estimate.pose.as_ref().is_none_or(|p| all_finite(&p.0))
+        && all_finite(&state.proportional.0)
+        && all_finite(&state.command.0)
+        && state.command_scale.is_finite()
 }
 
 /// `TickSystems::Guard`: halts the run at the first robot or cluster holding a number
@@ -180,27 +192,36 @@ pub fn guard_non_finite(
             |n| format!("{kind} {:?}", n.as_str()),
         )
     };
-    let mut bad_robots: Vec<_> = robots.iter().filter(|r| !robot_is_finite(r)).collect();
-    bad_robots.sort_by_key(|r| r.0);
-    if let Some(robot) = bad_robots.first() {
+    // The first in entity order, so that the message does not depend on query order.
+    let first_bad =
+        |bad: Option<Entity>, entity: Entity| Some(bad.map_or(entity, |b| b.min(entity)));
+    let mut bad_robot = None;
+    for robot in &robots {
+        if !robot_is_finite(&robot) {
+            bad_robot = first_bad(bad_robot, robot.0);
+        }
+    }
+    if let Some(robot) = bad_robot.and_then(|e| robots.get(e).ok()) {
         halt.0 = found(
             robot.0,
             label("robot", robot.0, robot.1),
-            robot_quantities(robot),
+            robot_quantities(&robot),
         );
         return;
     }
-    let mut bad_clusters: Vec<_> = clusters
-        .iter()
-        .filter(|(_, _, _, estimate, state)| !cluster_is_finite(estimate, state))
-        .filter_map(|(entity, name, cluster, estimate, state)| {
-            found(
-                entity,
-                label("cluster", entity, name),
-                cluster_quantities(cluster, estimate, state),
-            )
-        })
-        .collect();
-    bad_clusters.sort_by_key(|v| v.entity);
-    halt.0 = bad_clusters.into_iter().next();
+    let mut bad_cluster = None;
+    for (entity, _, _, estimate, state) in &clusters {
+        if !cluster_is_finite(estimate, state) {
+            bad_cluster = first_bad(bad_cluster, entity);
+        }
+    }
+    if let Some((entity, name, cluster, estimate, state)) =
+        bad_cluster.and_then(|e| clusters.get(e).ok())
+    {
+        halt.0 = found(
+            entity,
+            label("cluster", entity, name),
+            cluster_quantities(cluster, estimate, state),
+        );
+    }
 }
