@@ -357,8 +357,12 @@ fn main() -> ExitCode {
                 let count = |n: usize, one: &str, many: &str| {
                     format!("{n} {}", if n == 1 { one } else { many })
                 };
+                let faults = match scene.faults.len() {
+                    0 => String::new(),
+                    n => format!(", {}", count(n, "fault", "faults")),
+                };
                 println!(
-                    "{}: ok ({} ({}), {}, {}, {:.0} s)",
+                    "{}: ok ({} ({}), {}, {}{faults}, {:.0} s)",
                     scene.origin,
                     count(scene.clusters.len(), "cluster", "clusters"),
                     kinds.join(", "),

@@ -554,3 +554,47 @@ fn an_obstacle_leaving_while_a_camera_fault_is_scheduled_is_not_given_sensor_fau
     assert_eq!(report.faults.len(), 2);
     assert!(report.faults.iter().all(|f| f.ended_at_s.is_some()));
 }
+
+#[test]
+fn the_cli_checks_and_runs_the_faults_demo_and_reports_every_fault_that_fired() {
+    let exe = env!("CARGO_BIN_EXE_clusterspace");
+    let scene = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/faults_demo.ron");
+    let check = std::process::Command::new(exe)
+        .args(["check", scene])
+        .output()
+        .unwrap();
+    assert!(check.status.success(), "{check:?}");
+    assert!(String::from_utf8_lossy(&check.stdout).contains("5 faults"));
+    let report = std::env::temp_dir().join(format!("faults-demo-{}.json", std::process::id()));
+    let run = std::process::Command::new(exe)
+        .args(["run", scene, "--check", "--report"])
+        .arg(&report)
+        .output()
+        .unwrap();
+    assert_eq!(run.status.code(), Some(0), "{run:?}");
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    assert!(
+        stdout.contains("shove of (0, 2) N s on robot \"right\" (at 20.00 s)"),
+        "{stdout}"
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    let kinds: Vec<&str> = json["faults"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| f["kind"].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        kinds,
+        [
+            "WeakWheel",
+            "Shove",
+            "Blackout",
+            "Obstacle",
+            "LostController"
+        ]
+    );
+    assert!(json["halt"].is_null());
+    std::fs::remove_file(&report).ok();
+}
