@@ -11,6 +11,7 @@
 //! |---|---|---|
 //! | [`math`] | always | Bevy-free kinematics, Jacobians, avoidance law and control law |
 //! | `sim` | `sim` | the fixed tick, its phases (`sim::TickSystems`) and the Rapier world |
+//! | `sweep` | `sim` | sweeps: a scene over a grid or random samples of its fields, in parallel and in shards, into one table |
 //! | `chassis` | `sim` | differential-drive and omniwheel bodies driven by wheel forces with friction and slip |
 //! | `control` | `sim` | the cluster-space estimator and controller with the avoidance law |
 //! | `faults` | `sim` | faults a scene injects (motors, sensors, shoves, obstacles, lost controllers) and the guard against non-finite numbers |
@@ -45,6 +46,8 @@ pub mod sensors;
 pub mod shapes;
 #[cfg(feature = "sim")]
 pub mod sim;
+#[cfg(feature = "sim")]
+pub mod sweep;
 
 #[cfg(feature = "sim")]
 pub use plugins::ClusterSpacePlugins;

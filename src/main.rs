@@ -6,6 +6,8 @@
 //! clusterspace check SCENE
 //! clusterspace generate field [--seed N] [--posts N] [--boxes N] [--width W] [--height H]
 //!                             [--min-gap M] [--keep-out R] [--out FILE.ron]
+//! clusterspace sweep SWEEP.ron [--out DIR] [--shard I/N] [--shards N] [--threads N]
+//! clusterspace sweep merge DIR
 //! clusterspace view [SCENE] [--edit] [--screenshot FILE.png --frames N]   (feature `render`)
 //! ```
 //! With no scene, `run` and `view` play the embedded default: the paper's omniwheel run
@@ -15,10 +17,9 @@
 //! unwritable output, 3 when the run halted at a number that was not finite (its report,
 //! CSV and plots cover the ticks before), 4 when a window is asked for but cannot be had.
 
-use std::io::{IsTerminal, Write};
+use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::time::Instant;
 
 use clap::{Parser, Subcommand};
 use clusterspace::metrics::RunSeries;
@@ -53,6 +54,115 @@ enum Command {
     /// Write a new scene.
     #[command(subcommand)]
     Generate(Generate),
+    /// Run a scene over a grid or random samples of its fields, in parallel (docs/sweeps.md).
+    Sweep(SweepArgs),
+}
+
+#[derive(clap::Args)]
+#[command(args_conflicts_with_subcommands = true)]
+struct SweepArgs {
+    #[command(subcommand)]
+    action: Option<SweepAction>,
+    /// The sweep file.
+    file: Option<PathBuf>,
+    /// The folder for the table, the plots and each run's result (default:
+    /// `sweep_<file name>` here).
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// Run only shard I of N (0-based): the runs k with k mod N = I. Without it, an array
+    /// job's environment gives it (SLURM_ARRAY_TASK_ID, JOB_COMPLETION_INDEX).
+    #[arg(long, value_name = "I/N")]
+    shard: Option<String>,
+    /// The number of shards of a Kubernetes Indexed Job (its completions).
+    #[arg(long, value_name = "N")]
+    shards: Option<u64>,
+    /// Threads to run on (default: every core).
+    #[arg(long)]
+    threads: Option<usize>,
+}
+
+#[derive(Subcommand)]
+enum SweepAction {
+    /// Join the shards' tables in a sweep's folder into sweep.csv, as one machine writes it.
+    Merge {
+        /// The sweep's folder.
+        dir: PathBuf,
+    },
+}
+
+/// `sweep FILE` and `sweep merge DIR`.
+fn sweep(args: SweepArgs) -> ExitCode {
+    let fail = |message: String| {
+        eprintln!("error: {message}");
+        ExitCode::from(2)
+    };
+    if let Some(SweepAction::Merge { dir }) = args.action {
+        return match clusterspace::sweep::merge_shards(&dir) {
+            Ok((table, rows)) => {
+                println!("merged {} runs into {}", rows.len(), table.display());
+                ExitCode::SUCCESS
+            }
+            Err(e) => fail(e),
+        };
+    }
+    let Some(file) = args.file else {
+        return fail(
+            "give a sweep file (clusterspace sweep SWEEP.ron) or `sweep merge DIR`".into(),
+        );
+    };
+    let sweep = match clusterspace::sweep::load_sweep(&file) {
+        Ok(sweep) => sweep,
+        Err(e) => return fail(e),
+    };
+    let shard = match args.shard.as_deref().map(clusterspace::sweep::Shard::parse) {
+        Some(Ok(shard)) => shard,
+        Some(Err(e)) => return fail(e),
+        None => {
+            match clusterspace::sweep::Shard::from_env(args.shards, |v| std::env::var(v).ok()) {
+                Ok(shard) => shard.unwrap_or(clusterspace::sweep::Shard::WHOLE),
+                Err(e) => return fail(e),
+            }
+        }
+    };
+    let out = args.out.unwrap_or_else(|| {
+        let stem = file
+            .file_stem()
+            .map_or("sweep".into(), |s| s.to_string_lossy().into_owned());
+        PathBuf::from(format!("sweep_{stem}"))
+    });
+    let mut pool = rayon::ThreadPoolBuilder::new();
+    if let Some(threads) = args.threads {
+        pool = pool.num_threads(threads.max(1));
+    }
+    let pool = match pool.build() {
+        Ok(pool) => pool,
+        Err(e) => return fail(format!("cannot start the threads: {e}")),
+    };
+    println!(
+        "clusterspace sweep: {} ({} points x {} seeds = {} runs), shard {}/{}, {} threads, into {}",
+        sweep.origin,
+        sweep.points.len(),
+        sweep.file.seeds_per_point,
+        sweep.run_count(),
+        shard.index,
+        shard.count,
+        pool.current_num_threads(),
+        out.display()
+    );
+    let terminal = std::io::stderr().is_terminal();
+    match pool.install(|| clusterspace::sweep::run_sweep(&sweep, shard, &out, terminal)) {
+        Ok(outcome) => {
+            println!(
+                "  {} runs ({} ran now, {} already done): {}",
+                outcome.rows.len(),
+                outcome.ran,
+                outcome.skipped,
+                outcome.table.display()
+            );
+            ExitCode::SUCCESS
+        }
+        Err(e) => fail(e),
+    }
 }
 
 #[derive(Subcommand)]
@@ -241,30 +351,19 @@ fn load(path: Option<&PathBuf>) -> Result<Scene, ExitCode> {
     })
 }
 
-/// A progress bar on stderr, shown only on a terminal and once a run has taken a second.
+/// A progress bar on stderr (`indicatif`: drawn only on a terminal), with the time left.
 fn progress_bar() -> impl FnMut(f64) {
-    let started = Instant::now();
-    let terminal = std::io::stderr().is_terminal();
-    let mut shown = false;
+    let bar = indicatif::ProgressBar::new(1000);
+    if let Ok(style) =
+        indicatif::ProgressStyle::with_template("  {bar:40} {percent:>3} %, {eta} left")
+    {
+        bar.set_style(style);
+    }
     move |fraction: f64| {
-        if !terminal || (!shown && started.elapsed().as_secs_f64() < 1.0) {
-            return;
-        }
-        shown = true;
-        let width = 40;
-        let filled = (fraction * width as f64).round() as usize;
-        let mut err = std::io::stderr();
-        let _ = write!(
-            err,
-            "\r  [{}{}] {:>3.0} %",
-            "#".repeat(filled),
-            ".".repeat(width - filled),
-            fraction * 100.0
-        );
+        bar.set_position((fraction * 1000.0).round() as u64);
         if fraction >= 1.0 {
-            let _ = writeln!(err);
+            bar.finish_and_clear();
         }
-        let _ = err.flush();
     }
 }
 
@@ -349,6 +448,7 @@ fn main() -> ExitCode {
         Some(Command::Run(args)) => run(args),
         Some(Command::View(args)) => view(args),
         Some(Command::Generate(Generate::Field(args))) => generate_field(args),
+        Some(Command::Sweep(args)) => sweep(args),
         Some(Command::Check { scene }) => match load(Some(&scene)) {
             Ok(scene) => {
                 let mut kinds: Vec<&str> = scene.clusters.iter().map(|c| c.kind.name()).collect();

@@ -6,6 +6,7 @@ mod harness;
 mod output;
 
 pub use harness::*;
+pub(crate) use output::register_plot_font;
 pub use output::*;
 
 use std::time::Instant;

@@ -308,7 +308,8 @@ fn write_cluster_csv(path: &Path, cluster: &ClusterSeries) -> std::io::Result<()
 
 static FONT: Once = Once::new();
 
-fn register_font() {
+/// Registers the embedded font the plots draw their text with (once).
+pub(crate) fn register_plot_font() {
     FONT.call_once(|| {
         plotters::style::register_font(
             "sans-serif",
@@ -539,7 +540,7 @@ pub fn write_plots(
     scene: &Scene,
     clusters: &[ClusterSeries],
 ) -> Result<Vec<PathBuf>, Box<dyn Error>> {
-    register_font();
+    register_plot_font();
     std::fs::create_dir_all(dir)?;
     let overhead = dir.join("overhead.png");
     overhead_plot(&overhead, scene, clusters)?;

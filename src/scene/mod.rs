@@ -199,6 +199,13 @@ pub fn parse_scene(source: &str, origin: &str) -> Result<Scene, SceneErrors> {
     check::check_scene(file, origin).map_err(|errors| errors.located(source, origin))
 }
 
+/// Checks a scene built or changed in code (a sweep's run, say) completely, as
+/// [`parse_scene`] checks a file's; `origin` names it in messages. The errors name the
+/// field at fault (there is no text to locate them in).
+pub fn check_scene_file(file: SceneFile, origin: &str) -> Result<Scene, SpecErrors> {
+    check::check_scene(file, origin)
+}
+
 /// Reads, parses and checks the scene file at `path`.
 pub fn load_scene(path: &Path) -> Result<Scene, SceneErrors> {
     let origin = path.display().to_string();
