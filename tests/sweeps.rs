@@ -208,3 +208,54 @@ fn bad_fields_and_values_are_refused_before_anything_runs() {
     assert!(error.contains("6 of 12 runs are missing"), "{error}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn the_shipped_sweeps_and_the_guides_example_load_with_every_run_checked() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    for entry in std::fs::read_dir(root.join("sweeps")).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "ron") {
+            load_sweep(&path).unwrap_or_else(|e| panic!("{e}"));
+        }
+    }
+    let guide = include_str!("../docs/sweeps.md");
+    let block = guide
+        .split("```ron\n")
+        .nth(1)
+        .and_then(|rest| rest.split("```").next())
+        .expect("docs/sweeps.md has a ron example");
+    let file: clusterspace::sweep::SweepFile = ron::Options::default()
+        .with_default_extension(ron::extensions::Extensions::IMPLICIT_SOME)
+        .from_str(block)
+        .unwrap_or_else(|e| panic!("docs/sweeps.md: {e}"));
+    let base =
+        clusterspace::scene::load_scene(&root.join("scenes/paper_iv_b_rotational.ron")).unwrap();
+    let sweep = clusterspace::sweep::plan(file, "docs/sweeps.md".into(), base).unwrap();
+    assert_eq!(sweep.run_count(), 12);
+}
+
+#[test]
+fn fields_reach_through_enum_variants_and_set_optional_numbers() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let scene =
+        clusterspace::scene::load_scene(&root.join("scenes/paper_iv_b_rotational.ron")).unwrap();
+    let fields = [
+        "clusters[0].avoidance.angular.gain".to_string(),
+        "clusters[0].mission.centroid_velocity_m_s[0]".to_string(),
+        "clusters[0].avoidance.max_speed_m_s".to_string(),
+    ];
+    let file = clusterspace::sweep::with_values(&scene.file, &fields, &[0.5, 0.03, 0.2]).unwrap();
+    let cluster = &file.clusters[0];
+    assert_eq!(
+        cluster.avoidance.angular,
+        clusterspace::scene::AngularSpec::Normalised { gain: 0.5 }
+    );
+    assert!(matches!(
+        cluster.mission,
+        clusterspace::scene::MissionSpec::Velocity {
+            centroid_velocity_m_s: (0.03, _),
+            ..
+        }
+    ));
+    assert_eq!(cluster.avoidance.max_speed_m_s, Some(0.2));
+}
