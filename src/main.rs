@@ -2,7 +2,7 @@
 //!
 //! ```text
 //! clusterspace run [SCENE] [--seed N] [--duration S] [--report FILE.json] [--csv DIR]
-//!                  [--plots DIR] [--check]
+//!                  [--plots DIR] [--record FILE.mcap [--record-rate HZ]] [--check]
 //! clusterspace check SCENE
 //! clusterspace generate field [--seed N] [--posts N] [--boxes N] [--width W] [--height H]
 //!                             [--min-gap M] [--keep-out R] [--out FILE.ron]
@@ -24,7 +24,8 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 use clusterspace::metrics::RunSeries;
 use clusterspace::runner::{
-    run_scene_with, summary_table, write_csv, write_json_report, write_plots,
+    McapRecording, install_mcap_recording, run_scene_with, summary_table, write_csv,
+    write_json_report, write_plots,
 };
 use clusterspace::scene::{
     DEFAULT_SCENE, DEFAULT_SCENE_ORIGIN, MAX_DURATION_S, Scene, load_scene, parse_scene,
@@ -338,6 +339,13 @@ struct RunArgs {
     /// Exit with status 1 if an expectation of the scene fails.
     #[arg(long)]
     check: bool,
+    /// Record the run as an MCAP file (Foxglove's schemas; open it in Foxglove or
+    /// Lichtblick).
+    #[arg(long, value_name = "FILE.mcap")]
+    record: Option<PathBuf>,
+    /// Samples per second of the record.
+    #[arg(long, value_name = "HZ", default_value_t = clusterspace::runner::DEFAULT_RECORD_RATE_HZ)]
+    record_rate: f64,
 }
 
 fn load(path: Option<&PathBuf>) -> Result<Scene, ExitCode> {
@@ -392,11 +400,38 @@ fn run(args: RunArgs) -> ExitCode {
     // The series is kept only for the files made from it, so that a long run's memory
     // stays flat.
     let keep_series = args.csv.is_some() || args.plots.is_some();
+    let recording = match args
+        .record
+        .as_ref()
+        .map(|path| McapRecording::create(path, args.record_rate))
+        .transpose()
+    {
+        Ok(recording) => recording,
+        Err(e) => {
+            eprintln!("error: --record: {e}");
+            return ExitCode::from(2);
+        }
+    };
     let outcome = run_scene_with(
         &scene,
-        |sim| sim.world_mut().resource_mut::<RunSeries>().recording = keep_series,
+        |sim| {
+            sim.world_mut().resource_mut::<RunSeries>().recording = keep_series;
+            if let Some(recording) = recording {
+                install_mcap_recording(sim.app_mut(), recording);
+            }
+        },
         progress_bar(),
     );
+    match (&outcome.record, &args.record) {
+        (Some(Ok(samples)), Some(path)) => {
+            println!("  record: {} ({samples} samples)", path.display());
+        }
+        (Some(Err(e)), Some(path)) => {
+            eprintln!("error: cannot finish the record {}: {e}", path.display());
+            return ExitCode::from(2);
+        }
+        _ => {}
+    }
     print!("{}", summary_table(&outcome.report));
     if let Some(path) = &args.report {
         if let Err(e) = write_json_report(path, &outcome.report) {

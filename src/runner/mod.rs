@@ -4,10 +4,12 @@
 mod harness;
 
 mod output;
+mod record;
 
 pub use harness::*;
 pub(crate) use output::register_plot_font;
 pub use output::*;
+pub use record::*;
 
 use std::time::Instant;
 
@@ -228,6 +230,9 @@ pub struct RunOutcome {
     pub report: RunReport,
     /// Each cluster's time series, in the order of the report's `clusters`.
     pub series: Vec<ClusterSeries>,
+    /// How an MCAP recording of the run ended, if there was one: its samples, or why
+    /// the file could not be finished.
+    pub record: Option<Result<u64, String>>,
 }
 
 impl RunOutcome {
@@ -437,7 +442,15 @@ pub fn run_scene_with(
     let metrics = world.resource::<RunMetrics>().clone();
     let series = std::mem::take(&mut world.resource_mut::<RunSeries>().clusters);
     let report = with_world_faults(report_of(scene, &metrics, wall_time_s), world);
-    RunOutcome { report, series }
+    let record = world.remove_resource::<McapRecording>().map(|recording| {
+        let samples = recording.samples;
+        recording.close().map(|()| samples)
+    });
+    RunOutcome {
+        report,
+        series,
+        record,
+    }
 }
 
 /// Plays every scene of `scenes` for its duration, in parallel on rayon's current thread
