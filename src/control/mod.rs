@@ -28,7 +28,7 @@ use nalgebra::Point2;
 
 use crate::math::{
     AvoidanceParams, ClusterController, ClusterKind, ClusterRepulsion, ClusterVector, Mission,
-    ObstaclePoint, PlacedShape, VariableRole,
+    MissionSchedule, ObstaclePoint, PlacedShape, VariableRole,
 };
 use crate::sim::SampleClock;
 
@@ -317,6 +317,9 @@ pub struct ClusterControlState {
     pub obstacle_points: Vec<Vec<ObstaclePoint>>,
     /// Whether, at this update, some robot's sonar had not pinged for a whole cycle.
     pub obstacle_sensing_lost: bool,
+    /// The mission timed for the cluster's kind, kept while its mission is unchanged
+    /// (`None` for a pilot's reference).
+    pub schedule: Option<MissionSchedule>,
 }
 
 impl Default for ClusterControlState {
@@ -339,6 +342,7 @@ impl Default for ClusterControlState {
             scaled_updates: 0,
             obstacle_points: Vec::new(),
             obstacle_sensing_lost: false,
+            schedule: None,
         }
     }
 }

@@ -279,7 +279,7 @@ fn obstacle_points(
 pub fn update_cluster_references(
     time: Res<Time>,
     mut clusters: Query<(
-        &Cluster,
+        Ref<Cluster>,
         &PilotInput,
         &mut ClusterControlState,
         Has<ControllerLost>,
@@ -288,6 +288,13 @@ pub fn update_cluster_references(
     let now_s = state_time_s(&time);
     for (cluster, pilot, mut state, lost) in &mut clusters {
         let state = &mut *state;
+        // The mission's legs, timed again only when the cluster (its mission) changes.
+        if cluster.is_changed() || state.schedule.is_none() {
+            state.schedule = match &cluster.reference {
+                ClusterReference::Mission(mission) => Some(mission.schedule(&cluster.kind)),
+                ClusterReference::Pilot { .. } => None,
+            };
+        }
         let previous_s = state.updated_at_s;
         let rate_hz = cluster.controller.rate_hz;
         let clock = state
@@ -305,8 +312,10 @@ pub fn update_cluster_references(
         let n = cluster.kind.dimension();
         match &cluster.reference {
             ClusterReference::Mission(mission) => {
-                (state.desired, state.desired_rate) =
-                    mission.reference(&cluster.kind, now_s - start_s);
+                (state.desired, state.desired_rate) = match &state.schedule {
+                    Some(schedule) => schedule.reference(now_s - start_s),
+                    None => mission.reference(&cluster.kind, now_s - start_s),
+                };
             }
             ClusterReference::Pilot { start } => {
                 if previous_s.is_none() || state.desired.0.len() != n {

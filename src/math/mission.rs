@@ -40,25 +40,27 @@ pub enum Mission {
 }
 
 impl Mission {
-    /// The desired state and rate of a `kind` cluster at time `t_s`.
+    /// The desired state and rate of a `kind` cluster at time `t_s`. Each call times every
+    /// leg again; a caller that asks every tick keeps the [`Mission::schedule`] instead.
     pub fn reference(&self, kind: &ClusterKind, t_s: f64) -> (ClusterVector, ClusterVector) {
+        self.schedule(kind).reference(t_s)
+    }
+
+    /// The mission timed for a `kind` cluster: each leg's start, end, state and rate.
+    pub fn schedule(&self, kind: &ClusterKind) -> MissionSchedule {
         let n = kind.dimension();
         match self {
             Mission::VelocityRegulation {
                 start,
-                centroid_velocity_m_s: [vx, vy],
-            } => {
-                let mut pose = start.clone();
-                pose[0] += vx * t_s;
-                pose[1] += vy * t_s;
-                let mut rate = ClusterVector::zeros(n);
-                rate[0] = *vx;
-                rate[1] = *vy;
-                (pose, rate)
-            }
+                centroid_velocity_m_s,
+            } => MissionSchedule::Velocity {
+                start: start.clone(),
+                centroid_velocity_m_s: *centroid_velocity_m_s,
+            },
             Mission::Waypoints { start, waypoints } => {
                 let mut from = start.clone();
                 let mut t0 = 0.0;
+                let mut legs = Vec::with_capacity(waypoints.len());
                 for w in waypoints {
                     let delta = kind.difference(&w.pose, &from);
                     let weights_from = kind.robot_speed_per_unit_rate(&from);
@@ -67,15 +69,84 @@ impl Mission {
                         .map(|k| weights_from[k].max(weights_to[k]) * delta[k].abs())
                         .fold(delta[0].hypot(delta[1]), f64::max);
                     let duration = path / w.speed_m_s;
-                    if duration > 0.0 && t_s < t0 + duration {
-                        let rate = delta.scaled(1.0 / duration);
-                        let pose = from.plus(&rate.scaled(t_s - t0));
-                        return (pose, rate);
+                    if duration > 0.0 {
+                        legs.push(Leg {
+                            start_s: t0,
+                            end_s: t0 + duration,
+                            rate: delta.scaled(1.0 / duration),
+                            from,
+                        });
                     }
                     t0 += duration;
                     from = w.pose.clone();
                 }
-                (from, ClusterVector::zeros(n))
+                MissionSchedule::Legs { legs, end: from }
+            }
+        }
+    }
+}
+
+/// One timed leg of a waypoint mission.
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "sim", derive(bevy::reflect::Reflect))]
+pub struct Leg {
+    /// When it starts, s from the mission's start.
+    pub start_s: f64,
+    /// When it ends, s.
+    pub end_s: f64,
+    /// The state it starts from.
+    pub from: ClusterVector,
+    /// Its constant rate.
+    pub rate: ClusterVector,
+}
+
+/// A [`Mission`] timed for one cluster kind ([`Mission::schedule`]), so that finding the
+/// reference at a time is a binary search over the legs instead of timing each again.
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "sim", derive(bevy::reflect::Reflect))]
+pub enum MissionSchedule {
+    /// Velocity regulation from `start`.
+    Velocity {
+        /// The desired state at t = 0.
+        start: ClusterVector,
+        /// Centroid velocity, world frame, m/s.
+        centroid_velocity_m_s: [f64; 2],
+    },
+    /// Waypoint legs (those that take time), then `end` held.
+    Legs {
+        /// The legs, in order.
+        legs: Vec<Leg>,
+        /// The last waypoint's state.
+        end: ClusterVector,
+    },
+}
+
+impl MissionSchedule {
+    /// The desired state and rate at time `t_s` from the mission's start.
+    pub fn reference(&self, t_s: f64) -> (ClusterVector, ClusterVector) {
+        match self {
+            MissionSchedule::Velocity {
+                start,
+                centroid_velocity_m_s: [vx, vy],
+            } => {
+                let mut pose = start.clone();
+                pose[0] += vx * t_s;
+                pose[1] += vy * t_s;
+                let mut rate = ClusterVector::zeros(start.0.len());
+                rate[0] = *vx;
+                rate[1] = *vy;
+                (pose, rate)
+            }
+            MissionSchedule::Legs { legs, end } => {
+                // The first leg that has not ended by t_s (the legs' ends only grow).
+                let k = legs.partition_point(|leg| leg.end_s <= t_s);
+                match legs.get(k) {
+                    Some(leg) => (
+                        leg.from.plus(&leg.rate.scaled(t_s - leg.start_s)),
+                        leg.rate.clone(),
+                    ),
+                    None => (end.clone(), ClusterVector::zeros(end.0.len())),
+                }
             }
         }
     }
@@ -160,5 +231,68 @@ mod tests {
         let (_, v) = mission.reference(&kind, 0.0);
         let arm = 1.0 / 3f64.sqrt();
         assert!((v[2] - 0.1 / arm).abs() < 1e-9, "{v:?}");
+    }
+
+    #[test]
+    fn the_schedule_finds_each_leg_of_a_long_tour_as_walking_the_legs_does() {
+        // A square toured 50 times: 200 legs of 20 s each at 0.1 m/s, with a zero-length
+        // leg (a repeated corner) every lap.
+        let kind = ClusterKind::Pair;
+        let corners = [(2.0, 0.0), (2.0, 2.0), (0.0, 2.0), (0.0, 0.0), (0.0, 0.0)];
+        let waypoints: Vec<Waypoint> = (0..50)
+            .flat_map(|_| corners)
+            .map(|(x, y)| Waypoint {
+                pose: pose(x, y, 0.25, 0.0),
+                speed_m_s: 0.1,
+            })
+            .collect();
+        let mission = Mission::Waypoints {
+            start: pose(0.0, 0.0, 0.25, 0.0),
+            waypoints,
+        };
+        let schedule = mission.schedule(&kind);
+        let MissionSchedule::Legs { legs, .. } = &schedule else {
+            panic!("a waypoint mission has legs");
+        };
+        assert_eq!(
+            legs.len(),
+            200,
+            "zero-length legs take no time and are left out"
+        );
+        for t in [
+            0.0, 0.05, 19.99, 20.0, 20.01, 1234.5, 3999.9, 4000.0, 5000.0,
+        ] {
+            let (p, v) = schedule.reference(t);
+            // Walk the legs: leg k runs from 20 k s to 20 (k + 1) s.
+            let k = (t / 20.0).floor() as usize;
+            if k >= 200 {
+                assert_eq!(
+                    (p[0], p[1], v[0], v[1]),
+                    (0.0, 0.0, 0.0, 0.0),
+                    "held at {t}"
+                );
+                continue;
+            }
+            // Leg k goes from corner k - 1 (the origin for the first of a lap) to corner k.
+            let start = if k.is_multiple_of(4) {
+                (0.0, 0.0)
+            } else {
+                corners[k % 4 - 1]
+            };
+            let target = corners[k % 4];
+            let u = (t - 20.0 * k as f64) / 20.0;
+            let expected = (
+                start.0 + u * (target.0 - start.0),
+                start.1 + u * (target.1 - start.1),
+            );
+            assert!(
+                (p[0] - expected.0).abs() < 1e-9 && (p[1] - expected.1).abs() < 1e-9,
+                "at {t} s: {:?} against {expected:?}",
+                (p[0], p[1])
+            );
+            assert!((v[0].hypot(v[1]) - 0.1).abs() < 1e-12);
+            let (direct, _) = mission.reference(&kind, t);
+            assert_eq!(direct, p);
+        }
     }
 }

@@ -637,9 +637,10 @@ pub fn record_run(
         };
         let n = kind.dimension();
         let desired = match (&cluster.reference, state.started_at_s) {
-            (ClusterReference::Mission(mission), Some(started_s)) => {
-                mission.reference(kind, now_s - started_s).0
-            }
+            (ClusterReference::Mission(mission), Some(started_s)) => match &state.schedule {
+                Some(schedule) => schedule.reference(now_s - started_s).0,
+                None => mission.reference(kind, now_s - started_s).0,
+            },
             _ if state.desired.0.len() == n => state.desired.clone(),
             (ClusterReference::Pilot { start }, _) => start.clone(),
             (ClusterReference::Mission(mission), None) => mission.reference(kind, 0.0).0,
