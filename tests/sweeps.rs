@@ -224,8 +224,7 @@ fn the_shipped_sweeps_and_the_guides_example_load_with_every_run_checked() {
         .nth(1)
         .and_then(|rest| rest.split("```").next())
         .expect("docs/sweeps.md has a ron example");
-    let file: clusterspace::sweep::SweepFile = ron::Options::default()
-        .with_default_extension(ron::extensions::Extensions::IMPLICIT_SOME)
+    let file: clusterspace::sweep::SweepFile = clusterspace::scene::ron_options()
         .from_str(block)
         .unwrap_or_else(|e| panic!("docs/sweeps.md: {e}"));
     let base =

@@ -10,9 +10,8 @@ use bevy::ecs::schedule::SingleThreadedExecutor;
 use bevy::prelude::*;
 use bevy::time::TimeUpdateStrategy;
 
-use super::{ExpectationResult, RunReport, judge};
+use super::{ExpectationResult, RunReport, judge, with_world_faults};
 use crate::ClusterSpacePlugins;
-use crate::faults::FaultSchedule;
 use crate::metrics::{RunMetrics, RunSeries};
 use crate::scene::{
     ClusterBlueprint, ClusterEntities, ExpectationsSpec, ObstacleSpec, Scene, SceneEntities,
@@ -288,10 +287,9 @@ impl HeadlessSim {
     /// fired and where the run halted, if it has.
     pub fn report(&self, name: &str) -> RunReport {
         let seed = self.app.world().resource::<SensorSeed>().0;
-        let world = self.app.world();
-        RunReport::from_metrics(name, seed, self.metrics(), 0.0).with_faults_and_halt(
-            world.get_resource::<FaultSchedule>(),
-            world.get_resource::<SimulationHalt>(),
+        with_world_faults(
+            RunReport::from_metrics(name, seed, self.metrics(), 0.0),
+            self.app.world(),
         )
     }
 

@@ -216,7 +216,7 @@ impl RunReport {
 }
 
 /// [`RunReport::with_faults_and_halt`] with the resources of `world`.
-fn with_world_faults(report: RunReport, world: &World) -> RunReport {
+pub(crate) fn with_world_faults(report: RunReport, world: &World) -> RunReport {
     report.with_faults_and_halt(
         world.get_resource::<FaultSchedule>(),
         world.get_resource::<SimulationHalt>(),

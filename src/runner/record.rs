@@ -146,9 +146,8 @@ pub fn install_mcap_recording(app: &mut App, recording: McapRecording) {
     );
 }
 
-/// Simulated time `t_s` as a Foxglove timestamp.
-fn stamp(t_s: f64) -> Timestamp {
-    let nanos = (t_s.max(0.0) * 1e9).round() as u64;
+/// `nanos` of simulated time as a Foxglove timestamp.
+fn stamp(nanos: u64) -> Timestamp {
     Timestamp::new(
         (nanos / 1_000_000_000) as u32,
         (nanos % 1_000_000_000) as u32,
@@ -211,7 +210,7 @@ pub fn record_run_to_mcap(
         return;
     }
     let nanos = (now_s.max(0.0) * 1e9).round() as u64;
-    let ts = stamp(now_s);
+    let ts = stamp(nanos);
     let name_of = |entity: Entity, name: Option<&Name>| {
         name.map_or_else(|| format!("{entity}"), |n| n.to_string())
     };

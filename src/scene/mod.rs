@@ -182,11 +182,15 @@ pub struct Scene {
     pub faults: Vec<crate::faults::Fault<usize>>,
 }
 
+/// The RON options scene and sweep files are read with: optional values written plainly
+/// (`gain: 0.01` for `Some(0.01)`).
+pub fn ron_options() -> ron::Options {
+    ron::Options::default().with_default_extension(ron::extensions::Extensions::IMPLICIT_SOME)
+}
+
 /// Parses and checks the scene in `source`; `origin` names it in messages.
 pub fn parse_scene(source: &str, origin: &str) -> Result<Scene, SceneErrors> {
-    let options =
-        ron::Options::default().with_default_extension(ron::extensions::Extensions::IMPLICIT_SOME);
-    let file: SceneFile = options.from_str(source).map_err(|e| {
+    let file: SceneFile = ron_options().from_str(source).map_err(|e| {
         SceneErrors(vec![SceneError {
             file: origin.to_string(),
             line: e.span.start.line,

@@ -17,7 +17,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::math::NoiseStream;
-use crate::scene::{Scene, SceneFile, check_scene_file, load_scene};
+use crate::scene::{Scene, SceneFile, check_scene_file, load_scene, ron_options};
 
 fn default_seeds() -> u64 {
     1
@@ -240,9 +240,7 @@ fn field_slot<'a>(
 pub fn load_sweep(path: &Path) -> Result<Sweep, String> {
     let origin = path.display().to_string();
     let text = std::fs::read_to_string(path).map_err(|e| format!("{origin}: cannot read: {e}"))?;
-    let options =
-        ron::Options::default().with_default_extension(ron::extensions::Extensions::IMPLICIT_SOME);
-    let file: SweepFile = options.from_str(&text).map_err(|e| {
+    let file: SweepFile = ron_options().from_str(&text).map_err(|e| {
         format!(
             "{origin}:{}:{}: {} (docs/sweeps.md has the format)",
             e.span.start.line, e.span.start.col, e.code
