@@ -17,6 +17,7 @@
 //! | `faults` | `sim` | faults a scene injects (motors, sensors, shoves, obstacles, lost controllers) and the guard against non-finite numbers |
 //! | `metrics` | `sim` | what a run did, from ground truth: collisions, clearance, cluster errors, series |
 //! | `render` | `render` | the interactive viewer: window, overlays, side panel |
+//! | `replay` | `sim` | run records read back: the saved state restored, replays and branches from any moment |
 //! | `runner` | `sim` | the headless runner: report, CSV, plots |
 //! | `scene` | `sim` | scene files: parsing, checking with located errors, spawning |
 //! | `sensors` | `sim` | sonar ray casts, overhead vision tracker, GPS and compass, seeded |
@@ -36,6 +37,8 @@ pub mod metrics;
 mod plugins;
 #[cfg(feature = "render")]
 pub mod render;
+#[cfg(feature = "sim")]
+pub mod replay;
 #[cfg(feature = "sim")]
 pub mod runner;
 #[cfg(feature = "sim")]

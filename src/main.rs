@@ -2,13 +2,15 @@
 //!
 //! ```text
 //! clusterspace run [SCENE] [--seed N] [--duration S] [--report FILE.json] [--csv DIR]
-//!                  [--plots DIR] [--record FILE.mcap [--record-rate HZ]] [--check]
+//!                  [--plots DIR] [--record FILE.mcap [--record-rate HZ] [--keyframe-period S]]
+//!                  [--check]
 //! clusterspace check SCENE
 //! clusterspace generate field [--seed N] [--posts N] [--boxes N] [--width W] [--height H]
 //!                             [--min-gap M] [--keep-out R] [--out FILE.ron]
 //! clusterspace sweep SWEEP.ron [--out DIR] [--shard I/N] [--shards N] [--threads N]
 //! clusterspace sweep merge DIR
 //! clusterspace view [SCENE] [--edit] [--screenshot FILE.png --frames N]   (feature `render`)
+//! clusterspace view --replay FILE.mcap [--screenshot FILE.png --frames N]
 //! ```
 //! With no scene, `run` and `view` play the embedded default: the paper's omniwheel run
 //! with the angular avoidance term. With no command at all, `view` when this build has a
@@ -211,8 +213,11 @@ struct ViewArgs {
     #[arg(long, default_value_t = 300)]
     frames: u32,
     /// Open in editing mode (the run paused at its start; `M` toggles it).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "replay")]
     edit: bool,
+    /// Replay a run record (`run --record`) with a time slider, and branch from it.
+    #[arg(long, value_name = "FILE.mcap", conflicts_with = "scene")]
+    replay: Option<PathBuf>,
 }
 
 /// `generate field`: writes a checked scene with a random obstacle field.
@@ -346,6 +351,10 @@ struct RunArgs {
     /// Samples per second of the record.
     #[arg(long, value_name = "HZ", default_value_t = clusterspace::runner::DEFAULT_RECORD_RATE_HZ)]
     record_rate: f64,
+    /// Simulated seconds between the record's state keyframes, which `view --replay`
+    /// restores to scrub and branch.
+    #[arg(long, value_name = "S", default_value_t = clusterspace::replay::DEFAULT_KEYFRAME_PERIOD_S)]
+    keyframe_period: f64,
 }
 
 fn load(path: Option<&PathBuf>) -> Result<Scene, ExitCode> {
@@ -403,7 +412,9 @@ fn run(args: RunArgs) -> ExitCode {
     let recording = match args
         .record
         .as_ref()
-        .map(|path| McapRecording::create(path, args.record_rate))
+        .map(|path| {
+            McapRecording::create(path, args.record_rate)?.with_scene(&scene, args.keyframe_period)
+        })
         .transpose()
     {
         Ok(recording) => recording,

@@ -65,7 +65,9 @@ impl Default for Floor {
 pub struct Chassis(pub ChassisModel);
 
 /// The body-frame velocity the robot's own controller is asked to hold.
-#[derive(Component, Debug, Clone, Copy, PartialEq, Default, Reflect)]
+#[derive(
+    Component, Debug, Clone, Copy, PartialEq, Default, Reflect, serde::Serialize, serde::Deserialize,
+)]
 #[reflect(Component)]
 pub struct DriveCommand(pub BodyVelocity);
 
@@ -73,7 +75,9 @@ pub struct DriveCommand(pub BodyVelocity);
 /// AmigoBot whose client has been silent for its watchdog time): when no new
 /// [`DriveCommand`] has been written for `timeout_s`, the wheel-speed loops aim at zero
 /// until one is. A cluster's robots get one of three controller periods.
-#[derive(Component, Debug, Clone, Copy, PartialEq, Reflect)]
+#[derive(
+    Component, Debug, Clone, Copy, PartialEq, Reflect, serde::Serialize, serde::Deserialize,
+)]
 #[reflect(Component)]
 pub struct CommandWatchdog {
     /// Longest time a command is held without a new one, s.
@@ -109,7 +113,7 @@ impl CommandWatchdog {
 
 /// The state of a robot's wheels and their speed loops; the slices follow the model's
 /// wheel order.
-#[derive(Component, Debug, Clone, PartialEq, Reflect)]
+#[derive(Component, Debug, Clone, PartialEq, Reflect, serde::Serialize, serde::Deserialize)]
 #[reflect(Component)]
 pub struct WheelStates {
     /// Wheel spin, rad/s; the encoders read it exactly.

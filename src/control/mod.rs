@@ -86,7 +86,9 @@ pub enum ClusterReference {
 /// [`ClusterReference::Pilot`], in its kind's variable order (empty: no motion). Every
 /// [`Cluster`] has one; an app's own input system writes it (the viewer's keyboard does,
 /// through [`PilotSettings::rates`]).
-#[derive(Component, Debug, Clone, PartialEq, Default, Reflect)]
+#[derive(
+    Component, Debug, Clone, PartialEq, Default, Reflect, serde::Serialize, serde::Deserialize,
+)]
 #[reflect(Component)]
 pub struct PilotInput(pub ClusterVector);
 
@@ -214,7 +216,7 @@ pub struct RobotPath {
 }
 
 /// A robot's measured pose.
-#[derive(Debug, Clone, Copy, PartialEq, Reflect)]
+#[derive(Debug, Clone, Copy, PartialEq, Reflect, serde::Serialize, serde::Deserialize)]
 #[reflect(opaque, Clone, Debug, PartialEq)]
 pub struct MeasuredPose {
     /// Position, world frame, m.
@@ -224,7 +226,9 @@ pub struct MeasuredPose {
 }
 
 /// The cluster state as the controller knows it.
-#[derive(Component, Debug, Clone, PartialEq, Default, Reflect)]
+#[derive(
+    Component, Debug, Clone, PartialEq, Default, Reflect, serde::Serialize, serde::Deserialize,
+)]
 #[reflect(Component)]
 pub struct ClusterEstimate {
     /// Each robot's measured pose, `None` while its sensors have nothing (fresh) to give.
@@ -234,7 +238,9 @@ pub struct ClusterEstimate {
 }
 
 /// Why the controller last did what it did.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Reflect)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Default, Reflect, serde::Serialize, serde::Deserialize,
+)]
 pub enum ControlStatus {
     /// Not run yet.
     #[default]
@@ -262,7 +268,7 @@ pub type ClusterReadItem = (
 );
 
 /// One robot's commanded velocity in the world frame.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Reflect)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Reflect, serde::Serialize, serde::Deserialize)]
 pub struct RobotRate {
     /// Velocity (x, y), m/s.
     pub velocity_m_s: [f64; 2],
@@ -279,7 +285,7 @@ pub struct RobotRate {
 pub struct CustomControlLaw;
 
 /// What the controller computed at its last update.
-#[derive(Component, Debug, Clone, PartialEq, Reflect)]
+#[derive(Component, Debug, Clone, PartialEq, Reflect, serde::Serialize, serde::Deserialize)]
 #[reflect(Component)]
 pub struct ClusterControlState {
     clock: Option<SampleClock>,
@@ -318,7 +324,8 @@ pub struct ClusterControlState {
     /// Whether, at this update, some robot's sonar had not pinged for a whole cycle.
     pub obstacle_sensing_lost: bool,
     /// The mission timed for the cluster's kind, kept while its mission is unchanged
-    /// (`None` for a pilot's reference).
+    /// (`None` for a pilot's reference); not saved with the state, it is timed again.
+    #[serde(skip)]
     pub schedule: Option<MissionSchedule>,
 }
 

@@ -1,11 +1,12 @@
 //! [`apply_faults`]: starts and ends the scheduled faults.
 
+use bevy::ecs::system::SystemState;
 use bevy::prelude::*;
 use bevy_rapier2d::prelude::*;
 
 use super::{ControllerLost, FaultAction, FaultSchedule, FaultSensor, SensorFaults};
 use crate::chassis::WheelStates;
-use crate::scene::obstacle_bundle;
+use crate::scene::{SceneObstacle, obstacle_bundle};
 use crate::sensors::{Compass, GpsReceiver, SonarRing, VisionTarget};
 use crate::sim::state_time_s;
 
@@ -52,15 +53,7 @@ pub fn apply_faults(
                     fault.ended_at_s = Some(now_s);
                 }
                 FaultAction::Obstacle { obstacle, spawned } => {
-                    let name = obstacle
-                        .name
-                        .clone()
-                        .unwrap_or_else(|| "appearing obstacle".into());
-                    *spawned = Some(
-                        commands
-                            .spawn((obstacle_bundle(obstacle, name), VisionTarget::Obstacle))
-                            .id(),
-                    );
+                    *spawned = Some(commands.spawn(appearing_obstacle(obstacle)).id());
                 }
                 _ => {}
             }
@@ -77,6 +70,36 @@ pub fn apply_faults(
     if changed {
         set_fault_states(&schedule, now_s, &mut commands, &mut wheels, &carriers);
     }
+}
+
+/// The entity of an obstacle that a fault brings: the scene's obstacle, tracked by the
+/// overhead camera.
+pub(crate) fn appearing_obstacle(obstacle: &SceneObstacle) -> impl Bundle {
+    let name = obstacle
+        .name
+        .clone()
+        .unwrap_or_else(|| "appearing obstacle".into());
+    (obstacle_bundle(obstacle, name), VisionTarget::Obstacle)
+}
+
+/// What [`set_fault_states`] reads and writes, as one system parameter.
+type FaultStateParams = (
+    Res<'static, FaultSchedule>,
+    Commands<'static, 'static>,
+    Query<'static, 'static, &'static mut WheelStates>,
+    Query<'static, 'static, SensorCarrier>,
+);
+
+/// Sets every motor's torque share, every sensor's health and every lost controller again
+/// from the faults of [`FaultSchedule`] acting at `now_s`, as [`apply_faults`] does when
+/// one starts or ends: for a world whose faults' progress was set from saved state.
+pub fn reapply_fault_states(world: &mut World, now_s: f64) {
+    let mut state: SystemState<FaultStateParams> = SystemState::new(world);
+    let Ok((schedule, mut commands, mut wheels, carriers)) = state.get_mut(world) else {
+        return;
+    };
+    set_fault_states(&schedule, now_s, &mut commands, &mut wheels, &carriers);
+    state.apply(world);
 }
 
 /// Sets every motor's torque share, every sensor's health and every lost controller that

@@ -160,6 +160,7 @@ impl AvoidanceParams {
     derive(bevy::reflect::Reflect),
     reflect(opaque, Clone, Debug, PartialEq)
 )]
+#[cfg_attr(feature = "sim", derive(serde::Serialize, serde::Deserialize))]
 pub struct ObstaclePoint {
     /// Position in the world frame, m.
     pub position: Point2<f64>,
@@ -193,6 +194,7 @@ pub struct RobotObstacles<'a> {
     derive(bevy::reflect::Reflect),
     reflect(opaque, Clone, Debug, PartialEq)
 )]
+#[cfg_attr(feature = "sim", derive(serde::Serialize, serde::Deserialize))]
 pub struct ClusterRepulsion {
     /// Net repulsive velocity of each robot, eq. (4) after the cap, m/s, in input order.
     pub robot_repulsion_m_s: Vec<Vector2<f64>>,

@@ -68,6 +68,7 @@ impl RobotPose {
 /// A cluster-space state (a pose, a rate or an error) in its kind's variable order.
 #[derive(Debug, Clone, PartialEq, Default)]
 #[cfg_attr(feature = "sim", derive(bevy::reflect::Reflect))]
+#[cfg_attr(feature = "sim", derive(serde::Serialize, serde::Deserialize))]
 pub struct ClusterVector(pub Vec<f64>);
 
 impl ClusterVector {

@@ -59,6 +59,7 @@ pub struct BodyMotion {
 /// What one wheel's contact did in a step.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 #[cfg_attr(feature = "sim", derive(bevy::reflect::Reflect))]
+#[cfg_attr(feature = "sim", derive(serde::Serialize, serde::Deserialize))]
 pub struct WheelContact {
     /// Force on the body along the rolling direction, N.
     pub longitudinal_n: f64,
@@ -78,6 +79,7 @@ pub struct WheelContact {
     derive(bevy::reflect::Reflect),
     reflect(opaque, Clone, Debug, PartialEq)
 )]
+#[cfg_attr(feature = "sim", derive(serde::Serialize, serde::Deserialize))]
 pub struct GroundForces {
     /// Net force on the body, body frame, N.
     pub force_n: Vector2<f64>,

@@ -12,6 +12,7 @@
     derive(bevy::reflect::Reflect),
     reflect(opaque, Clone, Debug, PartialEq)
 )]
+#[cfg_attr(feature = "sim", derive(serde::Serialize, serde::Deserialize))]
 pub struct NoiseStream {
     state: [u64; 4],
     spare_normal: Option<f64>,
@@ -108,6 +109,7 @@ impl NoiseStream {
 /// standard deviation `sigma` and correlation time `correlation_time_s`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "sim", derive(bevy::reflect::Reflect))]
+#[cfg_attr(feature = "sim", derive(serde::Serialize, serde::Deserialize))]
 pub struct GaussMarkov {
     /// Stationary standard deviation (same unit as the value).
     pub sigma: f64,

@@ -120,6 +120,7 @@ impl Wheel {
 /// yaw rate. A differential drive cannot follow `lateral_m_s`; its wheels simply ignore it.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 #[cfg_attr(feature = "sim", derive(bevy::reflect::Reflect))]
+#[cfg_attr(feature = "sim", derive(serde::Serialize, serde::Deserialize))]
 pub struct BodyVelocity {
     /// Forward speed (body x), m/s.
     pub forward_m_s: f64,
@@ -203,6 +204,7 @@ pub struct WheelSpeedGains {
 /// saturates in the direction of the error).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 #[cfg_attr(feature = "sim", derive(bevy::reflect::Reflect))]
+#[cfg_attr(feature = "sim", derive(serde::Serialize, serde::Deserialize))]
 pub struct WheelSpeedLoop {
     /// Integral of the speed error, rad.
     pub integral_rad: f64,

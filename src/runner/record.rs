@@ -9,6 +9,8 @@
 //! | `/avoidance` | `foxglove.SceneUpdate` | an arrow per robot: its repulsive velocity (eq. 4), 10 s of it |
 //! | `/sonar` | `foxglove.SceneUpdate` | a sphere at every sonar echo of the last ring cycle |
 //! | `/cluster/<name>` | JSON | the cluster's variables (true, measured, desired), commands, errors and status, for plots |
+//! | `/clusterspace/scene` | JSON | the scene file the run played, once at t = 0 ([`McapRecording::with_scene`]) |
+//! | `/clusterspace/state` | JSON | the world's whole state once a simulated second, for replay and branching (`replay::SimState`) |
 
 use std::fs::File;
 use std::io::BufWriter;
@@ -26,7 +28,8 @@ use foxglove::{Channel, Context, McapWriterHandle, PartialMetadata, RawChannel, 
 use crate::chassis::Chassis;
 use crate::control::{ClusterReadItem, Obstacle};
 use crate::math::{RobotPose, wrap_angle};
-use crate::scene::SceneEntities;
+use crate::replay::{SCENE_TOPIC, STATE_TOPIC, SavedScene, capture_state};
+use crate::scene::{Scene, SceneEntities};
 use crate::sensors::{SonarReadings, SonarRing};
 use crate::sim::{SampleClock, TickSchedule, TickSystems, heading_rad};
 
@@ -48,8 +51,12 @@ pub struct McapRecording {
     clock: Option<SampleClock>,
     rate_hz: f64,
     published_obstacles: Vec<Entity>,
+    /// The state keyframes' channel and clock, once a scene is saved.
+    keyframes: Option<(Arc<RawChannel>, SampleClock)>,
     /// Samples written so far.
     pub samples: u64,
+    /// State keyframes written so far.
+    pub keyframes_written: u64,
 }
 
 impl McapRecording {
@@ -77,8 +84,40 @@ impl McapRecording {
             clock: None,
             rate_hz,
             published_obstacles: Vec::new(),
+            keyframes: None,
             samples: 0,
+            keyframes_written: 0,
         })
+    }
+
+    /// The recording with `scene` saved in it, and the world's state every
+    /// `keyframe_period_s` of simulated time (from the first tick), so that `view
+    /// --replay` can play it and branch from it (`replay`).
+    pub fn with_scene(mut self, scene: &Scene, keyframe_period_s: f64) -> Result<Self, String> {
+        if !(keyframe_period_s.is_finite() && keyframe_period_s > 0.0) {
+            return Err(format!(
+                "a keyframe period of {keyframe_period_s} s: give a period above 0"
+            ));
+        }
+        let json_channel = |topic: &str, schema_name: &str| {
+            let schema = Schema::new(schema_name, "jsonschema", OBJECT_SCHEMA.as_bytes());
+            self.context
+                .channel_builder(topic)
+                .message_encoding("json")
+                .schema(schema)
+                .build_raw()
+                .map_err(|e| format!("cannot add the channel {topic}: {e}"))
+        };
+        let scene_channel = json_channel(SCENE_TOPIC, "clusterspace.Scene")?;
+        let state_channel = json_channel(STATE_TOPIC, "clusterspace.SimState")?;
+        let saved = serde_json::to_vec(&SavedScene::of(scene)).map_err(|e| e.to_string())?;
+        scene_channel.log_with_meta(&saved, PartialMetadata::with_log_time(0));
+        // Due at once: the clock starts at the first tick it is asked at.
+        self.keyframes = Some((
+            state_channel,
+            SampleClock::new(1.0 / keyframe_period_s, 0.0),
+        ));
+        Ok(self)
     }
 
     /// Finishes the file.
@@ -111,6 +150,9 @@ impl McapRecording {
     }
 }
 
+/// The JSON schema of the scene and state messages: objects (`replay` reads them).
+const OBJECT_SCHEMA: &str = r#"{"type": "object"}"#;
+
 /// The JSON schema of a `/cluster/<name>` message: objects of numbers by variable name.
 const CLUSTER_STATE_SCHEMA: &str = r#"{
   "type": "object",
@@ -140,10 +182,36 @@ pub fn install_mcap_recording(app: &mut App, recording: McapRecording) {
         .0;
     app.insert_resource(recording).add_systems(
         schedule,
-        record_run_to_mcap
+        (record_run_to_mcap, record_state_keyframes)
+            .chain()
             .in_set(TickSystems::Record)
             .after(crate::metrics::record_run),
     );
+}
+
+/// [`TickSystems::Record`], last, once a keyframe period when the recording saves its
+/// scene: the world's whole state ([`capture_state`]) on `/clusterspace/state`.
+pub fn record_state_keyframes(world: &mut World) {
+    let now_s = world.resource::<Time>().elapsed_secs_f64();
+    let Some(mut recording) = world.get_resource_mut::<McapRecording>() else {
+        return;
+    };
+    let Some((_, clock)) = recording.keyframes.as_mut() else {
+        return;
+    };
+    if !clock.due(now_s) {
+        return;
+    }
+    let Some(state) = capture_state(world) else {
+        return;
+    };
+    let nanos = state.elapsed_ns;
+    let bytes = serde_json::to_vec(&state).expect("a state has no maps, so it writes as JSON");
+    let mut recording = world.resource_mut::<McapRecording>();
+    if let Some((channel, _)) = &recording.keyframes {
+        channel.log_with_meta(&bytes, PartialMetadata::with_log_time(nanos));
+        recording.keyframes_written += 1;
+    }
 }
 
 /// `nanos` of simulated time as a Foxglove timestamp.

@@ -123,26 +123,32 @@ impl Default for GpsCommonError {
 }
 
 /// The shared bias's current value and its noise stream.
-#[derive(Resource, Debug, Default, Reflect)]
+#[derive(
+    Resource, Debug, Clone, PartialEq, Default, Reflect, serde::Serialize, serde::Deserialize,
+)]
 #[reflect(Resource)]
 pub struct GpsCommonBias {
     axes: Option<[GaussMarkov; 2]>,
     stream: Option<NoiseStream>,
     /// The bias now, world frame, m.
+    #[serde(with = "crate::sim::serde_vec2")]
     pub value_m: Vec2,
 }
 
 /// A GPS fix.
-#[derive(Debug, Clone, Copy, PartialEq, Reflect)]
+#[derive(Debug, Clone, Copy, PartialEq, Reflect, serde::Serialize, serde::Deserialize)]
 pub struct GpsMeasurement {
     /// Measured position, world frame, m.
+    #[serde(with = "crate::sim::serde_vec2")]
     pub position_m: Vec2,
     /// When it was taken (state time), s.
     pub time_s: f64,
 }
 
 /// A receiver's latest fix to have arrived, and its sampling state.
-#[derive(Component, Debug, Clone, PartialEq, Default, Reflect)]
+#[derive(
+    Component, Debug, Clone, PartialEq, Default, Reflect, serde::Serialize, serde::Deserialize,
+)]
 #[reflect(Component)]
 pub struct GpsFix {
     /// The latest fix that has arrived, `None` before the first.
@@ -185,7 +191,7 @@ impl Default for Compass {
 }
 
 /// A compass reading.
-#[derive(Debug, Clone, Copy, PartialEq, Reflect)]
+#[derive(Debug, Clone, Copy, PartialEq, Reflect, serde::Serialize, serde::Deserialize)]
 pub struct CompassMeasurement {
     /// Measured heading, rad, counter-clockwise from world +x.
     pub heading_rad: f64,
@@ -194,7 +200,9 @@ pub struct CompassMeasurement {
 }
 
 /// A compass's latest reading to have arrived, and its sampling state.
-#[derive(Component, Debug, Clone, PartialEq, Default, Reflect)]
+#[derive(
+    Component, Debug, Clone, PartialEq, Default, Reflect, serde::Serialize, serde::Deserialize,
+)]
 #[reflect(Component)]
 pub struct CompassReading {
     /// The latest reading that has arrived, `None` before the first.

@@ -32,7 +32,7 @@ use bevy::prelude::*;
 use crate::math::NoiseStream;
 
 /// Measurements on their way through a sensor's latency, in the order they were taken.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct DelayLine<T> {
     in_flight: VecDeque<(f64, T)>,
 }
@@ -61,6 +61,11 @@ impl<T> DelayLine<T> {
             .take_while(|(at, _)| *at <= now_s + 1e-9)
             .count();
         self.in_flight.drain(..due).map(|(_, m)| m)
+    }
+
+    /// The measurements in flight with their arrival times, oldest first.
+    pub fn iter(&self) -> impl Iterator<Item = &(f64, T)> + '_ {
+        self.in_flight.iter()
     }
 
     /// Measurements still in flight.

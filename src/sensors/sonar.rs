@@ -173,7 +173,7 @@ impl SonarRing {
 }
 
 /// One ping's result.
-#[derive(Debug, Clone, Copy, PartialEq, Reflect)]
+#[derive(Debug, Clone, Copy, PartialEq, Reflect, serde::Serialize, serde::Deserialize)]
 pub struct SonarReading {
     /// Which transducer, an index into [`SonarRing::transducers`].
     pub transducer: usize,
@@ -183,13 +183,17 @@ pub struct SonarReading {
     pub range_m: Option<f64>,
     /// The echo point on the beam axis at the measured range, body frame, m (the robot
     /// cannot tell where in the cone the echo came from).
+    #[serde(with = "crate::sim::serde_vec2::option")]
     pub echo_body_m: Option<Vec2>,
     /// The same point in the world frame, m.
+    #[serde(with = "crate::sim::serde_vec2::option")]
     pub echo_world_m: Option<Vec2>,
 }
 
 /// The latest reading of each transducer, and the sonar's sampling state.
-#[derive(Component, Debug, Clone, PartialEq, Default, Reflect)]
+#[derive(
+    Component, Debug, Clone, PartialEq, Default, Reflect, serde::Serialize, serde::Deserialize,
+)]
 #[reflect(Component)]
 pub struct SonarReadings {
     /// Per transducer, its latest reading (`None` before it first fires).

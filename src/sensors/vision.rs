@@ -96,9 +96,10 @@ pub enum VisionTarget {
 }
 
 /// One measurement of a target.
-#[derive(Debug, Clone, Copy, PartialEq, Reflect)]
+#[derive(Debug, Clone, Copy, PartialEq, Reflect, serde::Serialize, serde::Deserialize)]
 pub struct VisionMeasurement {
     /// Measured position, world frame, m.
+    #[serde(with = "crate::sim::serde_vec2")]
     pub position_m: Vec2,
     /// Measured heading, rad (robots only).
     pub heading_rad: Option<f64>,
@@ -109,7 +110,9 @@ pub struct VisionMeasurement {
 }
 
 /// The tracker's latest measurement of this target.
-#[derive(Component, Debug, Clone, Copy, PartialEq, Default, Reflect)]
+#[derive(
+    Component, Debug, Clone, Copy, PartialEq, Default, Reflect, serde::Serialize, serde::Deserialize,
+)]
 #[reflect(Component)]
 pub struct VisionFix {
     /// The latest delivered measurement, `None` until one arrives.
@@ -133,6 +136,54 @@ pub struct TrackerState {
     stream: Option<NoiseStream>,
     #[reflect(ignore)]
     in_flight: DelayLine<InFlight>,
+}
+
+/// [`TrackerState`] as saved with a simulation's state (`replay::SimState`): each
+/// measurement in flight names its target by a key `K` that outlives the entity.
+#[derive(Debug, Clone, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+pub struct SavedTracker<K> {
+    clock: Option<SampleClock>,
+    stream: Option<NoiseStream>,
+    /// The measurements in flight: when each arrives, s, its target and the measurement.
+    in_flight: Vec<(f64, K, VisionMeasurement)>,
+}
+
+impl TrackerState {
+    /// The state with each target named by `key`; measurements of a target `key` does
+    /// not name are left out.
+    pub fn save<K>(&self, key: impl Fn(Entity) -> Option<K>) -> SavedTracker<K> {
+        SavedTracker {
+            clock: self.clock,
+            stream: self.stream.clone(),
+            in_flight: self
+                .in_flight
+                .iter()
+                .filter_map(|(at, f)| key(f.target).map(|k| (*at, k, f.measurement)))
+                .collect(),
+        }
+    }
+
+    /// The state `saved` holds, its targets found by `entity`; measurements of a target
+    /// that is not found are left out.
+    pub fn restore<K>(saved: &SavedTracker<K>, entity: impl Fn(&K) -> Option<Entity>) -> Self {
+        let mut in_flight = DelayLine::default();
+        for (at, key, measurement) in &saved.in_flight {
+            if let Some(target) = entity(key) {
+                in_flight.send(
+                    *at,
+                    InFlight {
+                        target,
+                        measurement: *measurement,
+                    },
+                );
+            }
+        }
+        Self {
+            clock: saved.clock,
+            stream: saved.stream.clone(),
+            in_flight,
+        }
+    }
 }
 
 /// Captures a frame when one is due, delivers measurements whose latency has passed,

@@ -15,7 +15,7 @@ pub fn state_time_s(time: &Time) -> f64 {
 }
 
 /// When something periodic (a sensor, a control loop) is next due.
-#[derive(Debug, Clone, Copy, PartialEq, Reflect)]
+#[derive(Debug, Clone, Copy, PartialEq, Reflect, serde::Serialize, serde::Deserialize)]
 pub struct SampleClock {
     /// Time between samples, s.
     pub period_s: f64,

@@ -12,6 +12,7 @@
 //! skips that tick and every later one, and runners stop stepping.
 
 mod clock;
+pub mod serde_vec2;
 
 pub use clock::*;
 
