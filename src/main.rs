@@ -10,7 +10,7 @@
 //! clusterspace sweep SWEEP.ron [--out DIR] [--shard I/N] [--shards N] [--threads N]
 //! clusterspace sweep merge DIR
 //! clusterspace view [SCENE] [--edit] [--screenshot FILE.png --frames N]   (feature `render`)
-//! clusterspace view --replay FILE.mcap [--screenshot FILE.png --frames N]
+//! clusterspace view --replay FILE.mcap [--at S] [--screenshot FILE.png --frames N]
 //! ```
 //! With no scene, `run` and `view` play the embedded default: the paper's omniwheel run
 //! with the angular avoidance term. With no command at all, `view` when this build has a
@@ -218,6 +218,9 @@ struct ViewArgs {
     /// Replay a run record (`run --record`) with a time slider, and branch from it.
     #[arg(long, value_name = "FILE.mcap", conflicts_with = "scene")]
     replay: Option<PathBuf>,
+    /// Open the replay paused at this simulated time, s.
+    #[arg(long, value_name = "S", requires = "replay")]
+    at: Option<f64>,
 }
 
 /// `generate field`: writes a checked scene with a random obstacle field.
@@ -278,17 +281,48 @@ fn view(args: ViewArgs) -> ExitCode {
         );
         return ExitCode::from(4);
     }
-    let scene = match load(args.scene.as_ref()) {
-        Ok(scene) => scene,
-        Err(code) => return code,
-    };
     let options = clusterspace::render::ViewOptions {
         scene_path: args.scene.clone(),
         screenshot: args.screenshot,
         frames: args.frames,
         edit: args.edit,
     };
-    match clusterspace::render::run_viewer(scene, options) {
+    let exit = match &args.replay {
+        Some(path) => {
+            let run = match clusterspace::replay::RecordedRun::read(path) {
+                Ok(run) => run,
+                Err(e) => {
+                    eprintln!("error: --replay: {e}");
+                    return ExitCode::from(2);
+                }
+            };
+            if let Some(at) = args.at
+                && !(at.is_finite() && (0.0..=run.duration_s()).contains(&at))
+            {
+                eprintln!(
+                    "error: --at {at}: the record {} runs from 0 to {:.3} s; give a time in it",
+                    run.origin,
+                    run.duration_s()
+                );
+                return ExitCode::from(2);
+            }
+            match clusterspace::render::run_replay_viewer(run, options, args.at) {
+                Ok(exit) => exit,
+                Err(errors) => {
+                    eprintln!("error: --replay: the recorded scene does not check:\n{errors}");
+                    return ExitCode::from(2);
+                }
+            }
+        }
+        None => {
+            let scene = match load(args.scene.as_ref()) {
+                Ok(scene) => scene,
+                Err(code) => return code,
+            };
+            clusterspace::render::run_viewer(scene, options)
+        }
+    };
+    match exit {
         bevy::app::AppExit::Success => ExitCode::SUCCESS,
         bevy::app::AppExit::Error(code) => ExitCode::from(code.get()),
     }

@@ -1,7 +1,7 @@
 //! Tests that the window answers a user's mouse and keys: under Xvfb with Mesa's software
 //! Vulkan, `xdotool` (installed by `.ci/run`) drags a post, places a box and saves with
-//! `Ctrl+S`; pilots the cluster with the keyboard; and opens another scene; the last two
-//! checked on an `F12` screenshot.
+//! `Ctrl+S`; pilots the cluster with the keyboard; opens another scene; and branches a
+//! replay with a stronger repulsion; the last three checked on an `F12` screenshot.
 //! The pixel positions follow from the camera's fit of the 4.572 m IV.B room into the
 //! 950 x 800 px beside the panel (see `view_screenshot.rs`).
 #![cfg(feature = "render")]
@@ -139,8 +139,13 @@ fn load_default_robots() -> Vec<clusterspace::scene::SceneRobot> {
 /// Opens the default scene, runs `actions` (which end with `F12`), and returns the
 /// screenshot F12 saved in `dir`, decoded to RGBA, with its width.
 fn f12_screenshot(dir: &Path, actions: &str) -> (Vec<u8>, usize) {
+    f12_screenshot_of(dir, "", actions)
+}
+
+/// [`f12_screenshot`] of the viewer opened with `args`.
+fn f12_screenshot_of(dir: &Path, args: &str, actions: &str) -> (Vec<u8>, usize) {
     let saved = "ls clusterspace-*.png > /dev/null 2>&1 && sleep 1";
-    let out = under_xvfb(dir, &session("", actions, saved));
+    let out = under_xvfb(dir, &session(args, actions, saved));
     assert!(out.status.success(), "{out:?}");
     let shot = std::fs::read_dir(dir)
         .unwrap()
@@ -222,6 +227,62 @@ fn opening_another_scene_fits_the_camera_to_its_world() {
     assert!(
         (w - 880.0).abs() < 12.0 && (h - 587.0).abs() < 12.0,
         "the floor spans {w} x {h} px"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_replay_branched_with_a_stronger_repulsion_leaves_the_recordings_ghost() {
+    let dir = temp_dir("view-branch");
+    // 80 s of the default scene, recorded with its state: the pair comes up to the posts
+    // at 1 inch a second, robot 1 moving on in +x from 45 s to the end.
+    let mut file = clusterspace::scene::parse_scene(clusterspace::scene::DEFAULT_SCENE, "default")
+        .unwrap()
+        .file;
+    file.duration_s = 80.0;
+    let scene = clusterspace::scene::check_scene_file(file, "default").unwrap();
+    let record = dir.join("iv_b.mcap");
+    let recording = clusterspace::runner::McapRecording::create(&record, 30.0)
+        .unwrap()
+        .with_scene(&scene, 1.0)
+        .unwrap();
+    clusterspace::runner::run_scene_with(
+        &scene,
+        |sim| clusterspace::runner::install_mcap_recording(sim.app_mut(), recording),
+        |_| {},
+    );
+    let run = clusterspace::replay::RecordedRun::read(&record).unwrap();
+    let recorded_x: Vec<f64> = run
+        .poses
+        .iter()
+        .filter(|p| p.time_ns >= 45_000_000_000)
+        .map(|p| p.robots[0][0])
+        .collect();
+    assert!(
+        recorded_x.windows(2).all(|w| w[1] >= w[0] - 1e-4),
+        "robot 1 moves on in +x"
+    );
+
+    // Opened paused at 45 s: drag the panel's K slider to its top (0.5), press "Branch
+    // here", play 12 s, F12.
+    let actions = "sleep 3; xdotool mousemove 1035 482; sleep 0.3; xdotool mousedown 1; sleep 0.2
+         for x in 1045 1055 1065 1075; do xdotool mousemove $x 482; sleep 0.2; done
+         xdotool mouseup 1; sleep 0.5
+         xdotool mousemove 996 107; sleep 0.4; xdotool click 1; sleep 0.5
+         xdotool mousemove 400 600; sleep 0.3; xdotool click 1; sleep 0.3
+         xdotool key space; sleep 12
+         xdotool key F12";
+    let args = format!("--replay '{}' --at 45", record.display());
+    let (image, width) = f12_screenshot_of(&dir, &args, actions);
+    let blue = centre_of(&image, width, clusterspace::render::ROBOT_1_COLOR).expect("robot 1");
+    let (_, to_px) = camera();
+    let (px_45, _) = to_px(recorded_x[0], 2.6);
+    // A hundred and fifty times the recording's K pushes the pair back from the posts,
+    // where the recording (its ghost) went on toward them.
+    assert!(
+        blue.0 < px_45 - 25.0,
+        "robot 1 at x = {} px; the recording had it at {px_45} px at 45 s and on from there",
+        blue.0
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }

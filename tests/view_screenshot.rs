@@ -1,7 +1,8 @@
 //! Tests that the viewer draws the default scene: it opens a real window under Xvfb with
 //! Mesa's software Vulkan (`xvfb` and `mesa-vulkan-drivers`, which `.ci/run` installs),
 //! saves a screenshot, and the background, both robots and the obstacles appear in their
-//! colours where the camera puts them. And without a display the program says so.
+//! colours where the camera puts them; a replay opened at a moment of a record shows the
+//! recorded robots there. And without a display the program says so.
 #![cfg(feature = "render")]
 
 mod common;
@@ -88,6 +89,68 @@ fn the_default_scene_renders_background_robots_and_obstacles_in_place() {
     assert!(
         (cx - mx).abs() < 15.0 && (cy - my).abs() < 15.0,
         "the two posts' colour centres at ({cx}, {cy}) px, expected about ({mx}, {my})"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_replay_opened_at_a_moment_shows_the_robots_where_the_recording_has_them() {
+    let dir = std::env::temp_dir().join(format!("clusterspace-replay-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let record = dir.join("iv_b.mcap");
+    // 60 s of the default scene, recorded with its state.
+    let mut file = clusterspace::scene::parse_scene(clusterspace::scene::DEFAULT_SCENE, "default")
+        .unwrap()
+        .file;
+    file.duration_s = 60.0;
+    let scene = clusterspace::scene::check_scene_file(file, "default").unwrap();
+    let recording = clusterspace::runner::McapRecording::create(&record, 30.0)
+        .unwrap()
+        .with_scene(&scene, 1.0)
+        .unwrap();
+    clusterspace::runner::run_scene_with(
+        &scene,
+        |sim| clusterspace::runner::install_mcap_recording(sim.app_mut(), recording),
+        |_| {},
+    );
+    let at_s = 50.3;
+    let run = clusterspace::replay::RecordedRun::read(&record).unwrap();
+    let robot_1 = run.poses_at(at_s).unwrap().robots[0];
+    assert!(
+        robot_1[0] > 1.6,
+        "robot 1 has moved on from x = 0.6 m: {robot_1:?}"
+    );
+
+    let shot = dir.join("replay.png");
+    let out = Command::new("xvfb-run")
+        .args(["-a", "-s", "-screen 0 1280x800x24"])
+        .arg(env!("CARGO_BIN_EXE_clusterspace"))
+        .arg("view")
+        .arg("--replay")
+        .arg(&record)
+        .args(["--at", &at_s.to_string(), "--frames", "60", "--screenshot"])
+        .arg(&shot)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "the viewer failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let (rgba, width, _) = read_rgba(&shot);
+    let free = width - clusterspace::render::PANEL_WIDTH_PX as usize;
+    let s = (4.572 / 800.0f64).max(4.572 / free as f64) * 1.08;
+    let (px, py) = (
+        free as f64 / 2.0 + (robot_1[0] - 2.286) / s,
+        400.0 - (robot_1[1] - 2.286) / s,
+    );
+    let (n, cx, cy) = pixels_of(&rgba, width, clusterspace::render::ROBOT_1_COLOR, 20, free);
+    assert!(n > 200, "robot 1: only {n} px of its colour");
+    // Paused where the recording had it, under its ghost: within a few pixels (1 px is
+    // about 5 mm).
+    assert!(
+        (cx - px).abs() < 5.0 && (cy - py).abs() < 5.0,
+        "robot 1 drawn at ({cx}, {cy}) px, recorded at ({px}, {py}) px"
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }

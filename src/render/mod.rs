@@ -15,13 +15,17 @@
 //! `Z`/`X` shrink/grow the separation; the avoidance law assists the pilot, as in the
 //! paper. Editing (`M`): the left button places, drags and reshapes obstacles, robots, the
 //! cluster's start and waypoints through a [`crate::scene::SceneEditor`] (see `mouse_editing.rs`).
+//! Replay (`view --replay FILE.mcap`, [`run_replay_viewer`]): a time slider over a run
+//! record, the recording's ghost, and "Branch here" (see `replay.rs`).
 
 mod draw;
 mod mouse_editing;
 mod panel;
+mod replay;
 
 pub use draw::PANEL_WIDTH_PX;
 pub use mouse_editing::Editing;
+pub use replay::{ReplayMode, ReplayView};
 
 use std::path::PathBuf;
 
@@ -32,7 +36,8 @@ use bevy_egui::EguiPlugin;
 
 use crate::ClusterSpacePlugins;
 use crate::control::{ClusterReference, PilotSettings};
-use crate::scene::{Scene, SceneChange, SceneEntities, SceneWatcher, spawn_scene};
+use crate::replay::RecordedRun;
+use crate::scene::{Scene, SceneChange, SceneEntities, SceneErrors, SceneWatcher, spawn_scene};
 use crate::sim::{ResetSimulation, SimulationHalt, restart_clock};
 
 /// The window's background colour.
@@ -156,8 +161,42 @@ struct ScreenshotPlan {
 
 /// Opens a window on `scene` and runs until it is closed (or the screenshot is saved).
 pub fn run_viewer(scene: Scene, options: ViewOptions) -> AppExit {
-    let mut app = App::new();
     let title = format!("clusterspace: {}", scene.file.name);
+    viewer_app(scene, options, title).run()
+}
+
+/// Opens a window on the run record `run`: its scene replayed with a time slider, the
+/// recording's ghost and "Branch here", from its start or paused at `at_s`; runs until it
+/// is closed (or the screenshot is saved). The recorded scene's errors, if this version
+/// does not accept it, come back.
+pub fn run_replay_viewer(
+    run: RecordedRun,
+    options: ViewOptions,
+    at_s: Option<f64>,
+) -> Result<AppExit, SceneErrors> {
+    let scene = run.parse_scene()?;
+    let title = format!(
+        "clusterspace: replay of {} ({})",
+        run.origin, scene.file.name
+    );
+    let options = ViewOptions {
+        scene_path: None,
+        edit: false,
+        ..options
+    };
+    let mut app = viewer_app(scene, options, title);
+    let mut replay = ReplayView::new(run);
+    if let Some(at_s) = at_s {
+        replay.seek_to = Some(at_s);
+        app.world_mut().resource_mut::<Time<Virtual>>().pause();
+    }
+    app.insert_resource(replay);
+    Ok(app.run())
+}
+
+/// The viewer's app on `scene`, its window called `title`.
+fn viewer_app(scene: Scene, options: ViewOptions, title: String) -> App {
+    let mut app = App::new();
     let save_path = options.scene_path.clone().unwrap_or_else(|| {
         let scenes = std::path::Path::new("scenes");
         if scenes.is_dir() {
@@ -206,6 +245,7 @@ pub fn run_viewer(scene: Scene, options: ViewOptions) -> AppExit {
                 mouse_editing::edit_with_mouse,
                 mouse_editing::edit_keys,
                 mouse_editing::show_edited_scene,
+                replay::apply_replay,
                 apply_playback,
                 pause_on_halt,
                 draw::refit_view,
@@ -216,6 +256,7 @@ pub fn run_viewer(scene: Scene, options: ViewOptions) -> AppExit {
                     draw::draw_sensors,
                     draw::draw_wheels,
                     mouse_editing::draw_editor,
+                    replay::draw_ghost,
                 ),
             )
                 .chain(),
@@ -233,7 +274,7 @@ pub fn run_viewer(scene: Scene, options: ViewOptions) -> AppExit {
         })
         .add_systems(Last, take_screenshot);
     }
-    app.run()
+    app
 }
 
 /// Spawns the viewed scene and its meshes, and sets the pilot's stick rates for it.
@@ -285,28 +326,34 @@ fn apply_playback(world: &mut World) {
     }
     if playback.reset {
         world.resource_mut::<Playback>().reset = false;
-        if let Some(entities) = world.remove_resource::<SceneEntities>() {
-            for entity in entities
-                .robots
-                .iter()
-                .chain(&entities.obstacles)
-                .chain(&entities.clusters)
-            {
-                world.despawn(*entity);
-            }
-        }
-        let floors: Vec<Entity> = world
-            .query_filtered::<Entity, With<draw::FloorMarker>>()
-            .iter(world)
-            .collect();
-        for floor in floors {
-            world.despawn(floor);
-        }
-        world.run_schedule(ResetSimulation);
-        let rate_hz = world.resource::<ViewedScene>().0.file.physics_rate_hz;
-        restart_clock(world, rate_hz);
-        spawn_viewed_scene(world);
+        respawn_viewed_scene(world);
     }
+}
+
+/// Despawns the scene's entities and floor, resets the simulation's state and clock, and
+/// spawns the viewed scene afresh.
+fn respawn_viewed_scene(world: &mut World) {
+    if let Some(entities) = world.remove_resource::<SceneEntities>() {
+        for entity in entities
+            .robots
+            .iter()
+            .chain(&entities.obstacles)
+            .chain(&entities.clusters)
+        {
+            world.despawn(*entity);
+        }
+    }
+    let floors: Vec<Entity> = world
+        .query_filtered::<Entity, With<draw::FloorMarker>>()
+        .iter(world)
+        .collect();
+    for floor in floors {
+        world.despawn(floor);
+    }
+    world.run_schedule(ResetSimulation);
+    let rate_hz = world.resource::<ViewedScene>().0.file.physics_rate_hz;
+    restart_clock(world, rate_hz);
+    spawn_viewed_scene(world);
 }
 
 /// Polls the scene file twice a second; a good change replaces the scene and resets the

@@ -6,11 +6,14 @@ use egui_plot::{Legend, Line, Plot, PlotPoints};
 
 use super::draw::PANEL_WIDTH_PX;
 use super::mouse_editing::{Editing, KEY_GROW, KEY_TURN_DEG, TOOLS};
+use super::replay::{ReplayMode, ReplayView, replay_controls};
 use super::{Overlays, Playback, SceneFileState, ViewedScene};
 use crate::control::{
-    Cluster, ClusterControlState, ClusterReference, PilotInput, PilotSettings, PilotSticks,
+    Cluster, ClusterControlState, ClusterControllerConfig, ClusterReference, PilotInput,
+    PilotSettings, PilotSticks,
 };
 use crate::faults::FaultSchedule;
+use crate::math::ClusterKind;
 use crate::math::{AngularLaw, AvoidanceParams};
 use crate::metrics::{RunMetrics, RunSeries};
 use crate::scene::{SceneEditor, SceneEntities};
@@ -36,7 +39,12 @@ pub fn keyboard_shortcuts(
     mut file: ResMut<SceneFileState>,
     mut screenshots: Local<u32>,
     mut egui: EguiContexts,
+    replay: Option<Res<ReplayView>>,
 ) {
+    // Replaying, the world is the recording's: piloting and editing wait for a branch.
+    let replaying = replay
+        .as_ref()
+        .is_some_and(|r| r.mode == ReplayMode::Replaying);
     if egui
         .ctx_mut()
         .is_ok_and(|ctx| ctx.egui_wants_keyboard_input())
@@ -59,10 +67,10 @@ pub fn keyboard_shortcuts(
     if keys.just_pressed(KeyCode::KeyF) {
         playback.follow = !playback.follow;
     }
-    if keys.just_pressed(KeyCode::KeyP) && !editing.on {
+    if keys.just_pressed(KeyCode::KeyP) && !editing.on && !replaying {
         playback.piloting = !playback.piloting;
     }
-    if keys.just_pressed(KeyCode::KeyM) {
+    if keys.just_pressed(KeyCode::KeyM) && replay.is_none() {
         let on = !editing.on;
         editing.set_on(on, &mut time, &mut playback);
     }
@@ -401,6 +409,7 @@ pub fn side_panel(
     mut file: ResMut<SceneFileState>,
     mut editing: ResMut<Editing>,
     (faults, halt): (Res<FaultSchedule>, Res<SimulationHalt>),
+    mut replay: Option<ResMut<ReplayView>>,
 ) -> Result {
     let ctx = contexts.ctx_mut()?;
     let mut root = egui::Ui::new(
@@ -417,8 +426,13 @@ pub fn side_panel(
             egui::ScrollArea::vertical().show(ui, |ui| {
                 ui.heading(&scene.0.file.name);
                 ui.label(&scene.0.file.description);
-                scene_file_controls(ui, &mut file, &mut editing);
-                edit_controls(ui, &mut editing, &mut time, &mut playback, &mut file);
+                match replay.as_deref_mut() {
+                    Some(replay) => replay_controls(ui, replay, fixed.elapsed_secs_f64()),
+                    None => {
+                        scene_file_controls(ui, &mut file, &mut editing);
+                        edit_controls(ui, &mut editing, &mut time, &mut playback, &mut file);
+                    }
+                }
                 ui.separator();
 
                 ui.horizontal(|ui| {
@@ -441,9 +455,15 @@ pub fn side_panel(
                     }
                     ui.checkbox(&mut playback.follow, "Follow");
                 });
-                ui.checkbox(
-                    &mut playback.piloting,
-                    "Pilot (P): WASD/arrows move, Q/E turn, Z/X size",
+                let replaying = replay
+                    .as_ref()
+                    .is_some_and(|r| r.mode == ReplayMode::Replaying);
+                ui.add_enabled(
+                    !replaying,
+                    egui::Checkbox::new(
+                        &mut playback.piloting,
+                        "Pilot (P): WASD/arrows move, Q/E turn, Z/X size",
+                    ),
                 );
                 let mut speed = time.relative_speed_f64();
                 egui::ComboBox::from_label("speed")
@@ -463,10 +483,11 @@ pub fn side_panel(
                         scene.0.file.duration_s
                     ));
                     let mut seed = editing.editor.draft().seed;
-                    if ui
-                        .add(egui::DragValue::new(&mut seed).prefix("seed "))
-                        .on_hover_text("sensor noise seed: a new one restarts the run")
-                        .changed()
+                    if replay.is_none()
+                        && ui
+                            .add(egui::DragValue::new(&mut seed).prefix("seed "))
+                            .on_hover_text("sensor noise seed: a new one restarts the run")
+                            .changed()
                     {
                         editing.editor.set_seed(seed);
                     }
@@ -484,7 +505,11 @@ pub fn side_panel(
                     ui.checkbox(&mut overlays.paths, "paths");
                 });
                 let mut noise = !tracker.ground_truth;
-                if ui.checkbox(&mut noise, "sensor noise").changed() {
+                // Replaying, the world keeps the recording's sensors.
+                if ui
+                    .add_enabled(!replaying, egui::Checkbox::new(&mut noise, "sensor noise"))
+                    .changed()
+                {
                     tracker.ground_truth = !noise;
                     sonars.iter_mut().for_each(|mut s| s.ground_truth = !noise);
                     gps.iter_mut().for_each(|mut g| g.ground_truth = !noise);
@@ -500,148 +525,200 @@ pub fn side_panel(
                         "controller: {:?}, {} updates",
                         state.status, state.updates
                     ));
-                    let cluster = &mut *cluster;
-                    let cluster_kind = cluster.kind.clone();
-                    let controller = &mut cluster.controller;
-                    egui::CollapsingHeader::new("Gains Kp (1/s)").show(ui, |ui| {
-                        let names = cluster_kind.variables();
-                        for (variable, value) in
-                            names.iter().zip(controller.law.gains_per_s.iter_mut())
-                        {
-                            ui.add(egui::Slider::new(value, 0.0..=2.0).text(&variable.name));
+                    let kind = cluster.kind.clone();
+                    match replay.as_deref_mut() {
+                        Some(replay) if replay.mode == ReplayMode::Replaying => {
+                            ui.label("parameters for the next branch:");
+                            let controller = replay
+                                .branch_controller
+                                .get_or_insert_with(|| cluster.controller.clone());
+                            controller_controls(ui, &kind, controller);
                         }
-                    });
-                    egui::CollapsingHeader::new("Avoidance")
-                        .default_open(true)
-                        .show(ui, |ui| {
-                            let mut on = controller.avoidance.is_some();
-                            ui.checkbox(&mut on, "on");
-                            if on && controller.avoidance.is_none() {
-                                controller.avoidance =
-                                    Some(AvoidanceParams::paper(0.002, 2.0, AngularLaw::Off));
-                            }
-                            if !on {
-                                controller.avoidance = None;
-                            }
-                            if let Some(a) = &mut controller.avoidance {
-                                angular_law_picker(ui, &mut a.angular);
-                                ui.add(
-                                    egui::Slider::new(&mut a.gain, 0.0..=0.5)
-                                        .logarithmic(true)
-                                        .text("K"),
-                                );
-                                ui.add(egui::Slider::new(&mut a.exponent, 1.0..=3.0).text("r"));
-                                let mut limited = a.detection_radius_m.is_some();
-                                ui.checkbox(&mut limited, "detection radius");
-                                if limited {
-                                    let r = a.detection_radius_m.get_or_insert(1.0);
-                                    ui.add(
-                                        egui::Slider::new(r, 0.05..=20.0)
-                                            .logarithmic(true)
-                                            .text("radius (m)"),
-                                    );
-                                } else {
-                                    a.detection_radius_m = None;
-                                }
-                            }
-                        });
+                        _ => controller_controls(ui, &kind, &mut cluster.controller),
+                    }
                 }
                 ui.separator();
-
-                ui.label("Metrics (ground truth, as `run` reports them; expectations so far)");
-                let report = crate::runner::report_of(&scene.0, &metrics, 0.0)
-                    .with_faults_and_halt(Some(&faults), Some(&halt));
-                egui::Grid::new("metrics").striped(true).show(ui, |ui| {
-                    for (name, value) in crate::runner::summary_rows(&report) {
-                        if matches!(name, "scene" | "seed" | "wall time") {
-                            continue;
-                        }
-                        ui.label(name);
-                        ui.label(value);
-                        ui.end_row();
-                    }
-                    for e in &report.expectations {
-                        let (verdict, color) = if e.passed {
-                            ("pass", egui::Color32::from_rgb(140, 220, 140))
-                        } else {
-                            ("FAIL", egui::Color32::from_rgb(255, 110, 110))
-                        };
-                        ui.label(&e.name);
-                        ui.colored_label(color, format!("{verdict} {:.3}", e.value))
-                            .on_hover_text(format!("limit {}", e.limit));
-                        ui.end_row();
-                    }
-                });
-                ui.separator();
-
-                let rows = series.first_rows();
-                let first_kind = series
-                    .clusters
-                    .first()
-                    .map(|c| c.kind.clone())
-                    .unwrap_or_default();
-                let theta_index = first_kind.theta_c_index();
-                let (size_name, size_index) = first_kind
-                    .variables()
-                    .into_iter()
-                    .enumerate()
-                    .find(|(_, v)| v.role.is_shape())
-                    .map_or(("d".to_string(), 2), |(k, v)| (v.name, k));
-                let pick = |f: &dyn Fn(&crate::metrics::SeriesRow) -> f64| -> Vec<[f64; 2]> {
-                    rows.iter().map(|r| [r.time_s, f(r)]).collect()
-                };
-                ui.label("theta_c (deg)");
-                Plot::new("theta_c")
-                    .height(120.0)
-                    .legend(Legend::default())
-                    .show(ui, |plot| {
-                        plot.line(plot_line(
-                            "true",
-                            pick(&|r| r.true_cluster[theta_index].to_degrees()),
-                        ));
-                        plot.line(plot_line(
-                            "commanded",
-                            pick(&|r| r.desired[theta_index].to_degrees()),
-                        ));
-                    });
-                ui.label(format!("{size_name} (the cluster's size)"));
-                Plot::new("d")
-                    .height(120.0)
-                    .legend(Legend::default())
-                    .show(ui, |plot| {
-                        plot.line(plot_line("true", pick(&|r| r.true_cluster[size_index])));
-                        plot.line(plot_line("commanded", pick(&|r| r.desired[size_index])));
-                    });
-                ui.label("clearance (m) and speed (m/s)");
-                Plot::new("clearance")
-                    .height(120.0)
-                    .legend(Legend::default())
-                    .show(ui, |plot| {
-                        plot.line(plot_line(
-                            "clearance",
-                            rows.iter()
-                                .filter(|r| r.clearance_m.is_finite())
-                                .map(|r| [r.time_s, r.clearance_m])
-                                .collect(),
-                        ));
-                        plot.line(plot_line(
-                            "centroid speed cmd",
-                            pick(&|r| r.command[0].hypot(r.command[1])),
-                        ));
-                        plot.line(plot_line(
-                            "centroid speed",
-                            rows.windows(2)
-                                .map(|w| {
-                                    let (a, b) = (&w[0].true_cluster, &w[1].true_cluster);
-                                    let dt = w[1].time_s - w[0].time_s;
-                                    [w[1].time_s, (b.xc() - a.xc()).hypot(b.yc() - a.yc()) / dt]
-                                })
-                                .collect(),
-                        ));
-                    });
+                metrics_and_plots(
+                    ui,
+                    &scene,
+                    &metrics,
+                    &series,
+                    (&faults, &halt),
+                    replay.as_deref(),
+                );
             });
         });
     Ok(())
+}
+
+/// The first cluster's gains and avoidance law: `controller` of a cluster of `kind`.
+fn controller_controls(
+    ui: &mut egui::Ui,
+    cluster_kind: &ClusterKind,
+    controller: &mut ClusterControllerConfig,
+) {
+    egui::CollapsingHeader::new("Gains Kp (1/s)").show(ui, |ui| {
+        let names = cluster_kind.variables();
+        for (variable, value) in names.iter().zip(controller.law.gains_per_s.iter_mut()) {
+            ui.add(egui::Slider::new(value, 0.0..=2.0).text(&variable.name));
+        }
+    });
+    egui::CollapsingHeader::new("Avoidance")
+        .default_open(true)
+        .show(ui, |ui| {
+            let mut on = controller.avoidance.is_some();
+            ui.checkbox(&mut on, "on");
+            if on && controller.avoidance.is_none() {
+                controller.avoidance = Some(AvoidanceParams::paper(0.002, 2.0, AngularLaw::Off));
+            }
+            if !on {
+                controller.avoidance = None;
+            }
+            if let Some(a) = &mut controller.avoidance {
+                angular_law_picker(ui, &mut a.angular);
+                ui.add(
+                    egui::Slider::new(&mut a.gain, 0.0..=0.5)
+                        .logarithmic(true)
+                        .text("K"),
+                );
+                ui.add(egui::Slider::new(&mut a.exponent, 1.0..=3.0).text("r"));
+                let mut limited = a.detection_radius_m.is_some();
+                ui.checkbox(&mut limited, "detection radius");
+                if limited {
+                    let r = a.detection_radius_m.get_or_insert(1.0);
+                    ui.add(
+                        egui::Slider::new(r, 0.05..=20.0)
+                            .logarithmic(true)
+                            .text("radius (m)"),
+                    );
+                } else {
+                    a.detection_radius_m = None;
+                }
+            }
+        });
+}
+
+/// The run's metrics and expectations, and the plots of the first cluster's theta_c, size
+/// and clearance; a replay adds the recording's theta_c and size.
+fn metrics_and_plots(
+    ui: &mut egui::Ui,
+    scene: &ViewedScene,
+    metrics: &RunMetrics,
+    series: &RunSeries,
+    (faults, halt): (&FaultSchedule, &SimulationHalt),
+    replay: Option<&ReplayView>,
+) {
+    ui.label("Metrics (ground truth, as `run` reports them; expectations so far)");
+    if replay.is_some() {
+        ui.weak("counted from the last jump of the slider, or from the branch");
+    }
+    let report = crate::runner::report_of(&scene.0, metrics, 0.0)
+        .with_faults_and_halt(Some(faults), Some(halt));
+    egui::Grid::new("metrics").striped(true).show(ui, |ui| {
+        for (name, value) in crate::runner::summary_rows(&report) {
+            if matches!(name, "scene" | "seed" | "wall time") {
+                continue;
+            }
+            ui.label(name);
+            ui.label(value);
+            ui.end_row();
+        }
+        for e in &report.expectations {
+            let (verdict, color) = if e.passed {
+                ("pass", egui::Color32::from_rgb(140, 220, 140))
+            } else {
+                ("FAIL", egui::Color32::from_rgb(255, 110, 110))
+            };
+            ui.label(&e.name);
+            ui.colored_label(color, format!("{verdict} {:.3}", e.value))
+                .on_hover_text(format!("limit {}", e.limit));
+            ui.end_row();
+        }
+    });
+    ui.separator();
+
+    let rows = series.first_rows();
+    let first_kind = series
+        .clusters
+        .first()
+        .map(|c| c.kind.clone())
+        .unwrap_or_default();
+    let theta_index = first_kind.theta_c_index();
+    let (size_name, size_index) = first_kind
+        .variables()
+        .into_iter()
+        .enumerate()
+        .find(|(_, v)| v.role.is_shape())
+        .map_or(("d".to_string(), 2), |(k, v)| (v.name, k));
+    let pick = |f: &dyn Fn(&crate::metrics::SeriesRow) -> f64| -> Vec<[f64; 2]> {
+        rows.iter().map(|r| [r.time_s, f(r)]).collect()
+    };
+    let variable_names: Vec<String> = first_kind.variables().into_iter().map(|v| v.name).collect();
+    // The recording's true values of variable `index`, scaled by `scale`.
+    let recorded = |index: usize, scale: f64| -> Option<Line<'static>> {
+        let name = variable_names.get(index)?;
+        let points = replay?
+            .first_cluster_samples()
+            .iter()
+            .filter_map(|s| Some([s.time_s, scale * s.true_values.get(name)?]))
+            .collect();
+        Some(plot_line("recorded", points))
+    };
+    ui.label("theta_c (deg)");
+    Plot::new("theta_c")
+        .height(120.0)
+        .legend(Legend::default())
+        .show(ui, |plot| {
+            plot.line(plot_line(
+                "true",
+                pick(&|r| r.true_cluster[theta_index].to_degrees()),
+            ));
+            plot.line(plot_line(
+                "commanded",
+                pick(&|r| r.desired[theta_index].to_degrees()),
+            ));
+            if let Some(line) = recorded(theta_index, 180.0 / std::f64::consts::PI) {
+                plot.line(line);
+            }
+        });
+    ui.label(format!("{size_name} (the cluster's size)"));
+    Plot::new("d")
+        .height(120.0)
+        .legend(Legend::default())
+        .show(ui, |plot| {
+            plot.line(plot_line("true", pick(&|r| r.true_cluster[size_index])));
+            plot.line(plot_line("commanded", pick(&|r| r.desired[size_index])));
+            if let Some(line) = recorded(size_index, 1.0) {
+                plot.line(line);
+            }
+        });
+    ui.label("clearance (m) and speed (m/s)");
+    Plot::new("clearance")
+        .height(120.0)
+        .legend(Legend::default())
+        .show(ui, |plot| {
+            plot.line(plot_line(
+                "clearance",
+                rows.iter()
+                    .filter(|r| r.clearance_m.is_finite())
+                    .map(|r| [r.time_s, r.clearance_m])
+                    .collect(),
+            ));
+            plot.line(plot_line(
+                "centroid speed cmd",
+                pick(&|r| r.command[0].hypot(r.command[1])),
+            ));
+            plot.line(plot_line(
+                "centroid speed",
+                rows.windows(2)
+                    .map(|w| {
+                        let (a, b) = (&w[0].true_cluster, &w[1].true_cluster);
+                        let dt = w[1].time_s - w[0].time_s;
+                        [w[1].time_s, (b.xc() - a.xc()).hypot(b.yc() - a.yc()) / dt]
+                    })
+                    .collect(),
+            ));
+        });
 }
 
 /// The angular term's law (off, normalised, the paper's moment law) and its gain.

@@ -208,4 +208,91 @@ impl RecordedRun {
         let k = self.poses.partition_point(|p| p.time_ns <= ns);
         k.checked_sub(1).map(|k| &self.poses[k])
     }
+
+    /// The recorded poses taken within `tolerance_s` of `time_s`, if a sample was.
+    pub fn sample_near(&self, time_s: f64, tolerance_s: f64) -> Option<&RecordedPoses> {
+        self.poses_at(time_s + tolerance_s)
+            .filter(|p| (p.time_ns as f64 * 1e-9 - time_s).abs() <= tolerance_s)
+    }
+
+    /// Each robot's pose at `time_s`, linear between the samples either side (headings
+    /// the short way round); the first or last sample outside them.
+    pub fn poses_between_samples(&self, time_s: f64) -> Option<Vec<[f64; 3]>> {
+        let before = self.poses_at(time_s).or_else(|| self.poses.first())?;
+        let ns = (time_s.max(0.0) * 1e9).round() as u64;
+        let after = self
+            .poses
+            .get(self.poses.partition_point(|p| p.time_ns <= ns));
+        let Some(after) = after.filter(|a| a.time_ns > before.time_ns && ns > before.time_ns)
+        else {
+            return Some(before.robots.clone());
+        };
+        let f = (ns - before.time_ns) as f64 / (after.time_ns - before.time_ns) as f64;
+        Some(
+            before
+                .robots
+                .iter()
+                .zip(&after.robots)
+                .map(|(a, b)| {
+                    let turn = crate::math::wrap_angle(b[2] - a[2]);
+                    [
+                        a[0] + f * (b[0] - a[0]),
+                        a[1] + f * (b[1] - a[1]),
+                        a[2] + f * turn,
+                    ]
+                })
+                .collect(),
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn run_with_poses(poses: Vec<RecordedPoses>) -> RecordedRun {
+        RecordedRun {
+            origin: "test".into(),
+            scene: SavedScene {
+                origin: "test".into(),
+                ron: String::new(),
+            },
+            keyframes: Vec::new(),
+            poses,
+            clusters: BTreeMap::new(),
+        }
+    }
+
+    #[test]
+    fn poses_between_samples_are_linear_and_turn_the_short_way() {
+        let pi = std::f64::consts::PI;
+        let run = run_with_poses(vec![
+            RecordedPoses {
+                time_ns: 1_000_000_000,
+                robots: vec![[0.0, 0.0, pi - 0.1]],
+            },
+            RecordedPoses {
+                time_ns: 2_000_000_000,
+                robots: vec![[1.0, -2.0, -pi + 0.1]],
+            },
+        ]);
+        let half = run.poses_between_samples(1.5).unwrap()[0];
+        assert!((half[0] - 0.5).abs() < 1e-12 && (half[1] + 1.0).abs() < 1e-12);
+        // Through pi, not back through 0.
+        assert!((half[2] - pi).abs() < 1e-9, "{}", half[2]);
+        assert_eq!(
+            run.poses_between_samples(0.2).unwrap()[0][0],
+            0.0,
+            "before the first"
+        );
+        assert_eq!(
+            run.poses_between_samples(9.0).unwrap()[0][0],
+            1.0,
+            "after the last"
+        );
+        assert!(run.sample_near(2.0 + 1e-4, 2e-3).is_some());
+        assert!(run.sample_near(1.5, 2e-3).is_none());
+        assert_eq!(run.poses_at(1.999).unwrap().time_ns, 1_000_000_000);
+        assert!(run.poses_at(0.5).is_none());
+    }
 }
