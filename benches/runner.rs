@@ -1,9 +1,11 @@
 //! Wall-clock cost of the headless runner: 10 s of simulated time of each of the paper's
-//! scenes (chassis, sensors, controller, metrics, Rapier), from spawn to report.
+//! scenes (chassis, sensors, controller, metrics, Rapier), from spawn to report; and of
+//! replay's parts: saving the world's state, and a seek (spawn, restore, step to the time).
 
 use std::path::Path;
 
-use clusterspace::runner::{run_scene, run_scenes};
+use clusterspace::replay::{branch_sim, capture_state};
+use clusterspace::runner::{HeadlessSim, run_scene, run_scenes};
 use clusterspace::scene::load_scene;
 use divan::Bencher;
 
@@ -49,4 +51,33 @@ fn eight_runs_on_threads(bencher: Bencher, threads: usize) {
         .build()
         .unwrap();
     bencher.bench_local(|| pool.install(|| run_scenes(&scenes)));
+}
+
+/// The IV.B rotational scene's world after 50 s, its state saved.
+fn iv_b_at_50_s() -> (clusterspace::scene::Scene, HeadlessSim) {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/paper_iv_b_rotational.ron");
+    let scene = load_scene(&path).unwrap_or_else(|e| panic!("{e}"));
+    let mut sim = HeadlessSim::from_scene(&scene);
+    sim.run_for(50.0);
+    (scene, sim)
+}
+
+/// A state keyframe as the recorder writes it: captured and written as JSON.
+#[divan::bench(sample_count = 50)]
+fn save_a_state_keyframe(bencher: Bencher) {
+    let (_, mut sim) = iv_b_at_50_s();
+    bencher.bench_local(|| {
+        let state = capture_state(sim.world_mut()).unwrap();
+        serde_json::to_vec(&state).unwrap()
+    });
+}
+
+/// A replay's seek to `ticks_after` ticks past a keyframe: the scene spawned afresh, the
+/// keyframe restored, the ticks run (240 is the most a 1 s keyframe period asks).
+#[divan::bench(args = [0, 120, 240], sample_count = 20)]
+fn seek_past_a_keyframe(bencher: Bencher, ticks_after: u64) {
+    let (scene, mut sim) = iv_b_at_50_s();
+    let keyframe = capture_state(sim.world_mut()).unwrap();
+    let at_s = 50.0 + ticks_after as f64 / scene.file.physics_rate_hz;
+    bencher.bench_local(|| branch_sim(&scene, &keyframe, at_s).unwrap());
 }

@@ -5,6 +5,8 @@
 //! refused with what to do.
 #![cfg(feature = "sim")]
 
+mod common;
+
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -26,17 +28,8 @@ fn shortened(scene_file: &str, duration_s: f64) -> Scene {
 }
 
 /// Records `scene` to `path` with a sample every tick and keyframes every `period_s`.
-fn record(scene: &Scene, path: &Path, period_s: f64) {
-    let recording = McapRecording::create(path, scene.file.physics_rate_hz)
-        .unwrap()
-        .with_scene(scene, period_s)
-        .unwrap();
-    let outcome = run_scene_with(
-        scene,
-        |sim| install_mcap_recording(sim.app_mut(), recording),
-        |_| {},
-    );
-    outcome.record.expect("a record").expect("finished");
+fn record(scene: &Scene, path: &Path, period_s: f64) -> RecordedRun {
+    common::record_with_state(scene, path, scene.file.physics_rate_hz, period_s)
 }
 
 /// Steps `sim` to the end of `scene` while recording it to `path`, a sample every tick.
@@ -84,9 +77,7 @@ fn branching_reproduces(scene_file: &str, at_s: f64) {
     let name = Path::new(scene_file).file_stem().unwrap().to_str().unwrap();
     let original = temp(&format!("{name}-original.mcap"));
     let branched = temp(&format!("{name}-branch.mcap"));
-    record(&scene, &original, 1.0);
-
-    let run = RecordedRun::read(&original).unwrap();
+    let run = record(&scene, &original, 1.0);
     assert_eq!(
         run.parse_scene().unwrap().file,
         scene.file,
@@ -148,8 +139,7 @@ fn a_branch_with_a_stronger_repulsion_goes_another_way() {
     // The pair, at 1 inch a second, nears the posts after 40 s.
     let scene = shortened("scenes/paper_iv_b_rotational.ron", 60.0);
     let path = temp("stronger.mcap");
-    record(&scene, &path, 1.0);
-    let run = RecordedRun::read(&path).unwrap();
+    let run = record(&scene, &path, 1.0);
     let at_s = 40.0;
     let mut sim = branch_sim(&run.parse_scene().unwrap(), run.keyframe_at(at_s), at_s).unwrap();
     let cluster = sim.scene_entities().unwrap().clusters[0];
@@ -188,8 +178,7 @@ fn a_branch_with_a_stronger_repulsion_goes_another_way() {
 fn a_state_restored_into_another_scene_is_refused_with_what_differs() {
     let scene = shortened("scenes/paper_iv_b_rotational.ron", 6.0);
     let path = temp("mismatch.mcap");
-    record(&scene, &path, 5.0);
-    let run = RecordedRun::read(&path).unwrap();
+    let run = record(&scene, &path, 5.0);
     let state: SimState = run.keyframe_at(5.0).clone();
     std::fs::remove_file(path).ok();
 

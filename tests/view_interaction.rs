@@ -236,22 +236,8 @@ fn a_replay_branched_with_a_stronger_repulsion_leaves_the_recordings_ghost() {
     let dir = temp_dir("view-branch");
     // 80 s of the default scene, recorded with its state: the pair comes up to the posts
     // at 1 inch a second, robot 1 moving on in +x from 45 s to the end.
-    let mut file = clusterspace::scene::parse_scene(clusterspace::scene::DEFAULT_SCENE, "default")
-        .unwrap()
-        .file;
-    file.duration_s = 80.0;
-    let scene = clusterspace::scene::check_scene_file(file, "default").unwrap();
     let record = dir.join("iv_b.mcap");
-    let recording = clusterspace::runner::McapRecording::create(&record, 30.0)
-        .unwrap()
-        .with_scene(&scene, 1.0)
-        .unwrap();
-    clusterspace::runner::run_scene_with(
-        &scene,
-        |sim| clusterspace::runner::install_mcap_recording(sim.app_mut(), recording),
-        |_| {},
-    );
-    let run = clusterspace::replay::RecordedRun::read(&record).unwrap();
+    let run = common::record_with_state(&common::default_scene_for(80.0), &record, 30.0, 1.0);
     let recorded_x: Vec<f64> = run
         .poses
         .iter()

@@ -99,22 +99,8 @@ fn a_replay_opened_at_a_moment_shows_the_robots_where_the_recording_has_them() {
     std::fs::create_dir_all(&dir).unwrap();
     let record = dir.join("iv_b.mcap");
     // 60 s of the default scene, recorded with its state.
-    let mut file = clusterspace::scene::parse_scene(clusterspace::scene::DEFAULT_SCENE, "default")
-        .unwrap()
-        .file;
-    file.duration_s = 60.0;
-    let scene = clusterspace::scene::check_scene_file(file, "default").unwrap();
-    let recording = clusterspace::runner::McapRecording::create(&record, 30.0)
-        .unwrap()
-        .with_scene(&scene, 1.0)
-        .unwrap();
-    clusterspace::runner::run_scene_with(
-        &scene,
-        |sim| clusterspace::runner::install_mcap_recording(sim.app_mut(), recording),
-        |_| {},
-    );
+    let run = common::record_with_state(&common::default_scene_for(60.0), &record, 30.0, 1.0);
     let at_s = 50.3;
-    let run = clusterspace::replay::RecordedRun::read(&record).unwrap();
     let robot_1 = run.poses_at(at_s).unwrap().robots[0];
     assert!(
         robot_1[0] > 1.6,

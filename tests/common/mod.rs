@@ -221,3 +221,33 @@ Scene(
     )],
 )
 "#;
+
+/// The embedded default scene (IV.B rotational), run for `duration_s` only.
+pub fn default_scene_for(duration_s: f64) -> clusterspace::scene::Scene {
+    let mut file = clusterspace::scene::parse_scene(clusterspace::scene::DEFAULT_SCENE, "default")
+        .unwrap()
+        .file;
+    file.duration_s = duration_s;
+    clusterspace::scene::check_scene_file(file, "default").unwrap()
+}
+
+/// Runs `scene` recording it to `path` at `rate_hz` with its scene and a state keyframe
+/// every `keyframe_period_s`, and reads the record back.
+pub fn record_with_state(
+    scene: &clusterspace::scene::Scene,
+    path: &std::path::Path,
+    rate_hz: f64,
+    keyframe_period_s: f64,
+) -> clusterspace::replay::RecordedRun {
+    let recording = clusterspace::runner::McapRecording::create(path, rate_hz)
+        .unwrap()
+        .with_scene(scene, keyframe_period_s)
+        .unwrap();
+    let outcome = clusterspace::runner::run_scene_with(
+        scene,
+        |sim| clusterspace::runner::install_mcap_recording(sim.app_mut(), recording),
+        |_| {},
+    );
+    outcome.record.expect("a record").expect("finished");
+    clusterspace::replay::RecordedRun::read(path).unwrap()
+}
