@@ -7,9 +7,37 @@
 
 mod common;
 
+use std::path::Path;
 use std::process::Command;
 
 use common::{pixels_of, read_rgba};
+
+/// Runs the viewer with `args` under a 1280 x 800 Xvfb display until it has saved its
+/// `--screenshot` to `shot`.
+fn screenshot(args: &[&str], shot: &Path) {
+    let out = Command::new("xvfb-run")
+        .args(["-a", "-s", "-screen 0 1280x800x24"])
+        .arg(env!("CARGO_BIN_EXE_clusterspace"))
+        .args(args)
+        .arg("--screenshot")
+        .arg(shot)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "the viewer failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// Where world (x, y), m, lands in the 1280 x 800 px window: the camera fits the 4.572 m
+/// IV.B workspace into the 950 x 800 px beside the panel with 8 % margin, so
+/// px = 475 + (x - 2.286) / s, py = 400 - (y - 2.286) / s.
+fn to_px(x: f64, y: f64) -> (f64, f64) {
+    let free = 1280.0 - f64::from(clusterspace::render::PANEL_WIDTH_PX);
+    let s = (4.572 / 800.0f64).max(4.572 / free) * 1.08;
+    (free / 2.0 + (x - 2.286) / s, 400.0 - (y - 2.286) / s)
+}
 
 #[test]
 fn the_default_scene_renders_background_robots_and_obstacles_in_place() {
@@ -24,27 +52,11 @@ fn the_default_scene_renders_background_robots_and_obstacles_in_place() {
     let dir = std::env::temp_dir().join(format!("clusterspace-view-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let shot = dir.join("view.png");
-    let out = Command::new("xvfb-run")
-        .args(["-a", "-s", "-screen 0 1280x800x24"])
-        .arg(env!("CARGO_BIN_EXE_clusterspace"))
-        .args(["view", "--frames", "200", "--screenshot"])
-        .arg(&shot)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "the viewer failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    screenshot(&["view", "--frames", "200"], &shot);
 
     let (rgba, width, height) = read_rgba(&shot);
     assert_eq!((width, height), (1280, 800), "window size");
     let free = width - clusterspace::render::PANEL_WIDTH_PX as usize;
-
-    // The camera fits the 4.572 m workspace into the 950 x 800 px beside the panel with
-    // 8 % margin: world (x, y) lands at px = 475 + (x - 2.286) / s, py = 400 - (y - 2.286) / s.
-    let s = (4.572 / 800.0f64).max(4.572 / free as f64) * 1.08;
-    let to_px = |x: f64, y: f64| (free as f64 / 2.0 + (x - 2.286) / s, 400.0 - (y - 2.286) / s);
 
     let (background, ..) = pixels_of(&rgba, width, clusterspace::render::BACKGROUND, 6, free);
     assert!(
@@ -108,28 +120,15 @@ fn a_replay_opened_at_a_moment_shows_the_robots_where_the_recording_has_them() {
     );
 
     let shot = dir.join("replay.png");
-    let out = Command::new("xvfb-run")
-        .args(["-a", "-s", "-screen 0 1280x800x24"])
-        .arg(env!("CARGO_BIN_EXE_clusterspace"))
-        .arg("view")
-        .arg("--replay")
-        .arg(&record)
-        .args(["--at", &at_s.to_string(), "--frames", "60", "--screenshot"])
-        .arg(&shot)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "the viewer failed: {}",
-        String::from_utf8_lossy(&out.stderr)
+    let record = record.to_str().unwrap();
+    let at = at_s.to_string();
+    screenshot(
+        &["view", "--replay", record, "--at", &at, "--frames", "60"],
+        &shot,
     );
     let (rgba, width, _) = read_rgba(&shot);
     let free = width - clusterspace::render::PANEL_WIDTH_PX as usize;
-    let s = (4.572 / 800.0f64).max(4.572 / free as f64) * 1.08;
-    let (px, py) = (
-        free as f64 / 2.0 + (robot_1[0] - 2.286) / s,
-        400.0 - (robot_1[1] - 2.286) / s,
-    );
+    let (px, py) = to_px(robot_1[0], robot_1[1]);
     let (n, cx, cy) = pixels_of(&rgba, width, clusterspace::render::ROBOT_1_COLOR, 20, free);
     assert!(n > 200, "robot 1: only {n} px of its colour");
     // Paused where the recording had it, under its ghost: within a few pixels (1 px is

@@ -93,13 +93,15 @@ pub fn apply_replay(world: &mut World) {
     if !world.contains_resource::<ReplayView>() {
         return;
     }
-    if std::mem::take(&mut world.resource_mut::<Playback>().reset) {
+    if world.resource::<Playback>().reset {
+        world.resource_mut::<Playback>().reset = false;
         world.resource_mut::<ReplayView>().seek_to = Some(0.0);
     }
     if let Some(to_s) = world.resource_mut::<ReplayView>().seek_to.take() {
         seek(world, to_s);
     }
-    if std::mem::take(&mut world.resource_mut::<ReplayView>().branch_requested) {
+    if world.resource::<ReplayView>().branch_requested {
+        world.resource_mut::<ReplayView>().branch_requested = false;
         branch(world);
     }
     let now_s = world.resource::<Time<Fixed>>().elapsed_secs_f64();

@@ -99,17 +99,12 @@ impl McapRecording {
                 "a keyframe period of {keyframe_period_s} s: give a period above 0"
             ));
         }
-        let json_channel = |topic: &str, schema_name: &str| {
-            let schema = Schema::new(schema_name, "jsonschema", OBJECT_SCHEMA.as_bytes());
-            self.context
-                .channel_builder(topic)
-                .message_encoding("json")
-                .schema(schema)
-                .build_raw()
+        let channel = |topic: &str, schema_name: &str| {
+            json_channel(&self.context, topic, schema_name, OBJECT_SCHEMA)
                 .map_err(|e| format!("cannot add the channel {topic}: {e}"))
         };
-        let scene_channel = json_channel(SCENE_TOPIC, "clusterspace.Scene")?;
-        let state_channel = json_channel(STATE_TOPIC, "clusterspace.SimState")?;
+        let scene_channel = channel(SCENE_TOPIC, "clusterspace.Scene")?;
+        let state_channel = channel(STATE_TOPIC, "clusterspace.SimState")?;
         let saved = serde_json::to_vec(&SavedScene::of(scene)).map_err(|e| e.to_string())?;
         scene_channel.log_with_meta(&saved, PartialMetadata::with_log_time(0));
         // Due at once: the clock starts at the first tick it is asked at.
@@ -133,21 +128,31 @@ impl McapRecording {
         if let Some((_, channel)) = self.clusters.iter().find(|(e, _)| *e == entity) {
             return Some(channel.clone());
         }
-        let schema = Schema::new(
+        let channel = json_channel(
+            &self.context,
+            &format!("/cluster/{name}"),
             "clusterspace.ClusterState",
-            "jsonschema",
-            CLUSTER_STATE_SCHEMA.as_bytes(),
-        );
-        let channel = self
-            .context
-            .channel_builder(format!("/cluster/{name}"))
-            .message_encoding("json")
-            .schema(schema)
-            .build_raw()
-            .ok()?;
+            CLUSTER_STATE_SCHEMA,
+        )
+        .ok()?;
         self.clusters.push((entity, channel.clone()));
         Some(channel)
     }
+}
+
+/// A JSON channel on `topic` in `context`, its messages described by the JSON schema
+/// `schema` called `schema_name`.
+fn json_channel(
+    context: &Arc<Context>,
+    topic: &str,
+    schema_name: &str,
+    schema: &'static str,
+) -> Result<Arc<RawChannel>, foxglove::FoxgloveError> {
+    context
+        .channel_builder(topic)
+        .message_encoding("json")
+        .schema(Schema::new(schema_name, "jsonschema", schema.as_bytes()))
+        .build_raw()
 }
 
 /// The JSON schema of the scene and state messages: objects (`replay` reads them).
