@@ -17,6 +17,7 @@
 //! | `faults` | `sim` | faults a scene injects (motors, sensors, shoves, obstacles, lost controllers) and the guard against non-finite numbers |
 //! | `metrics` | `sim` | what a run did, from ground truth: collisions, clearance, cluster errors, series |
 //! | `render` | `render` | the interactive viewer: window, overlays, side panel |
+//! | `compare` | `sim` | one scene under each avoidance method (the cluster law and the robot-level baselines): table and plots |
 //! | `replay` | `sim` | run records read back: the saved state restored, replays and branches from any moment |
 //! | `runner` | `sim` | the headless runner: report, CSV, plots |
 //! | `scene` | `sim` | scene files: parsing, checking with located errors, spawning |
@@ -26,6 +27,8 @@
 
 #[cfg(feature = "sim")]
 pub mod chassis;
+#[cfg(feature = "sim")]
+pub mod compare;
 #[cfg(feature = "sim")]
 pub mod control;
 #[cfg(feature = "sim")]

@@ -9,6 +9,8 @@
 //!                             [--min-gap M] [--keep-out R] [--out FILE.ron]
 //! clusterspace sweep SWEEP.ron [--out DIR] [--shard I/N] [--shards N] [--threads N]
 //! clusterspace sweep merge DIR
+//! clusterspace compare [SCENE] [--methods M,...] [--seeds N] [--duration S] [--out DIR]
+//!                      [--threads N]
 //! clusterspace view [SCENE] [--edit] [--screenshot FILE.png --frames N]   (feature `render`)
 //! clusterspace view --replay FILE.mcap [--at S] [--screenshot FILE.png --frames N]
 //! ```
@@ -59,6 +61,113 @@ enum Command {
     Generate(Generate),
     /// Run a scene over a grid or random samples of its fields, in parallel (docs/sweeps.md).
     Sweep(SweepArgs),
+    /// Run a scene under each avoidance method, the paper's cluster law and the robot-level
+    /// baselines, and tabulate and plot what each did (docs/baselines.md).
+    Compare(CompareArgs),
+}
+
+#[derive(clap::Args)]
+struct CompareArgs {
+    /// The scene file (default: the embedded paper IV.B rotational scene).
+    scene: Option<PathBuf>,
+    /// The methods, comma-separated: cluster, cluster-normalised, cluster-moment,
+    /// robot-fields, orca, barrier (default: all).
+    #[arg(long, value_name = "M,...")]
+    methods: Option<String>,
+    /// Runs per method, seeds `scene seed + k`.
+    #[arg(long, default_value_t = 1)]
+    seeds: u64,
+    /// Simulated time of every run, s, replacing the scene's.
+    #[arg(long)]
+    duration: Option<f64>,
+    /// The folder for the table and plots (default: `compare_<scene name>` here).
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// Threads to run on (default: every core).
+    #[arg(long)]
+    threads: Option<usize>,
+}
+
+/// `compare SCENE`: every method's runs, the table printed and written with the plots.
+fn compare(args: CompareArgs) -> ExitCode {
+    use clusterspace::compare::{
+        Comparison, Method, summarise, summary_table, write_comparison_plots, write_runs_csv,
+    };
+    let fail = |message: String| {
+        eprintln!("error: compare: {message}");
+        ExitCode::from(2)
+    };
+    let mut scene = match load(args.scene.as_ref()) {
+        Ok(scene) => scene,
+        Err(code) => return code,
+    };
+    if let Some(duration) = args.duration {
+        if !(duration.is_finite() && duration > 0.0 && duration <= MAX_DURATION_S) {
+            return fail(format!(
+                "--duration {duration}: give a simulated time in (0, {MAX_DURATION_S:e}] s"
+            ));
+        }
+        scene.file.duration_s = duration;
+    }
+    if args.seeds == 0 {
+        return fail("--seeds 0: give at least one run per method".into());
+    }
+    let methods = match args.methods.as_deref().map(Method::parse_list) {
+        Some(Ok(methods)) => methods,
+        Some(Err(e)) => return fail(e),
+        None => Method::ALL.to_vec(),
+    };
+    let out = args
+        .out
+        .unwrap_or_else(|| PathBuf::from(format!("compare_{}", scene.file.name)));
+    let mut pool = rayon::ThreadPoolBuilder::new();
+    if let Some(threads) = args.threads {
+        pool = pool.num_threads(threads.max(1));
+    }
+    let pool = match pool.build() {
+        Ok(pool) => pool,
+        Err(e) => return fail(format!("cannot start the threads: {e}")),
+    };
+    let comparison = Comparison {
+        scene,
+        methods: methods.clone(),
+        seeds: args.seeds,
+    };
+    println!(
+        "clusterspace compare: {} under {} methods x {} seeds on {} threads, into {}",
+        comparison.scene.origin,
+        methods.len(),
+        args.seeds,
+        pool.current_num_threads(),
+        out.display()
+    );
+    let runs = match pool.install(|| comparison.run()) {
+        Ok(runs) => runs,
+        Err(e) => return fail(e),
+    };
+    let table = summary_table(&summarise(&methods, &runs));
+    print!("{table}");
+    if let Err(e) = std::fs::create_dir_all(&out) {
+        return fail(format!("cannot create {}: {e}", out.display()));
+    }
+    let written = std::fs::write(out.join("compare.md"), &table)
+        .map_err(|e| format!("cannot write {}: {e}", out.join("compare.md").display()))
+        .and_then(|()| write_runs_csv(&out.join("runs.csv"), &runs))
+        .and_then(|()| write_comparison_plots(&out, &runs).map_err(|e| e.to_string()));
+    match written {
+        Ok(plots) => {
+            println!(
+                "  table {}, runs {}",
+                out.join("compare.md").display(),
+                out.join("runs.csv").display()
+            );
+            for plot in plots {
+                println!("  plot {}", plot.display());
+            }
+            ExitCode::SUCCESS
+        }
+        Err(e) => fail(e),
+    }
 }
 
 #[derive(clap::Args)]
@@ -529,6 +638,7 @@ fn main() -> ExitCode {
         Some(Command::View(args)) => view(args),
         Some(Command::Generate(Generate::Field(args))) => generate_field(args),
         Some(Command::Sweep(args)) => sweep(args),
+        Some(Command::Compare(args)) => compare(args),
         Some(Command::Check { scene }) => match load(Some(&scene)) {
             Ok(scene) => {
                 let mut kinds: Vec<&str> = scene.clusters.iter().map(|c| c.kind.name()).collect();

@@ -64,6 +64,7 @@ fn long_run_scene(duration_s: f64) -> SceneFile {
                 ..ControllerSpec::default()
             },
             avoidance: AvoidanceSpec::normalised_r2(0.03, 1.0),
+            safety: None,
             sensing: SensingSpec {
                 robots: RobotSensingSpec::Vision,
                 obstacles: ObstacleSensingSpec::Vision,

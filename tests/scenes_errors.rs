@@ -465,3 +465,55 @@ fn an_appearing_obstacle_outside_the_world_and_a_missing_cluster_are_refused() {
         ],
     );
 }
+
+#[test]
+fn an_escape_with_a_robot_level_method_is_refused_at_the_avoidance() {
+    let (source, errors) = errors_with(
+        "avoidance: (enabled: true, gain: 0.01, exponent: 2.0),",
+        "avoidance: (enabled: true, gain: 0.01, exponent: 2.0, method: RobotFields,\n            escape: (field: Vortex(gain: 1.0))),",
+    );
+    assert_error(
+        &errors,
+        line_of(&source, "escape: (field"),
+        &[
+            "clusters[0].avoidance.escape",
+            "robot-level method",
+            "ClusterLaw",
+        ],
+    );
+}
+
+#[test]
+fn an_escape_with_a_bad_window_or_fraction_is_refused() {
+    let (source, errors) = errors_with(
+        "avoidance: (enabled: true, gain: 0.01, exponent: 2.0),",
+        "avoidance: (enabled: true, gain: 0.01, exponent: 2.0,\n            escape: (field: Dither(gain: 1.0), stall_fraction: 1.5)),",
+    );
+    assert_error(
+        &errors,
+        line_of(&source, "stall_fraction: 1.5"),
+        &["escape.stall_fraction", "[0, 1]"],
+    );
+}
+
+#[test]
+fn an_orca_horizon_or_a_safety_rate_that_is_not_positive_is_refused() {
+    let (source, errors) = errors_with(
+        "avoidance: (enabled: true, gain: 0.01, exponent: 2.0),",
+        "avoidance: (enabled: true, gain: 0.01, exponent: 2.0,\n            method: Orca(time_horizon_s: 0.0)),",
+    );
+    assert_error(
+        &errors,
+        line_of(&source, "time_horizon_s: 0.0"),
+        &["avoidance.method.time_horizon_s", "> 0"],
+    );
+    let (source, errors) = errors_with(
+        "avoidance: (enabled: true, gain: 0.01, exponent: 2.0),",
+        "avoidance: (enabled: true, gain: 0.01, exponent: 2.0),\n        safety: (rate_per_s: -1.0),",
+    );
+    assert_error(
+        &errors,
+        line_of(&source, "rate_per_s: -1.0"),
+        &["clusters[0].safety.rate_per_s", "> 0"],
+    );
+}

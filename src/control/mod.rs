@@ -27,8 +27,9 @@ use bevy::prelude::*;
 use nalgebra::Point2;
 
 use crate::math::{
-    AvoidanceParams, ClusterController, ClusterKind, ClusterRepulsion, ClusterVector, Mission,
-    MissionSchedule, ObstaclePoint, PlacedShape, VariableRole,
+    AvoidanceParams, BarrierParams, ClusterController, ClusterKind, ClusterRepulsion,
+    ClusterVector, EscapeParams, Mission, MissionSchedule, ObstaclePoint, OrcaParams, PlacedShape,
+    ProgressMonitor, VariableRole,
 };
 use crate::sim::SampleClock;
 
@@ -172,10 +173,57 @@ pub struct ClusterControllerConfig {
     pub formation_gain_per_s: f64,
     /// The avoidance law's parameters; `None` to switch avoidance off.
     pub avoidance: Option<AvoidanceParams>,
+    /// How the cluster avoids, while `avoidance` is on: the paper's cluster-level law, or
+    /// a robot-level baseline.
+    pub method: AvoidanceMethod,
+    /// Local-minimum escape, for the cluster-level law; `None` for none.
+    pub escape: Option<EscapeParams>,
+    /// The robot-level safety layer: a barrier filter on every robot's commanded velocity,
+    /// after the cluster law and any baseline; `None` for none.
+    pub safety: Option<BarrierParams>,
     /// Obstacle sensing.
     pub obstacle_sensing: ObstacleSensing,
     /// Look-ahead of the point-offset mapping for differential drives, m.
     pub point_offset_m: f64,
+}
+
+/// How a cluster avoids obstacles and other robots ([`ClusterControllerConfig::method`]).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Reflect)]
+pub enum AvoidanceMethod {
+    /// The paper's cluster-level law (eqs. 3 to 5): the robots' repulsions summed to a
+    /// cluster translation and, with an angular law, rotation, through the inverse
+    /// Jacobian.
+    #[default]
+    ClusterLaw,
+    /// Robot-level potential fields: each robot's own repulsion (eqs. 3 and 4) added to
+    /// its velocity from the formation controller.
+    RobotFields,
+    /// ORCA per robot, the formation controller's velocity its preferred one.
+    Orca(OrcaParams),
+    /// A barrier filter per robot on the formation controller's velocity, with no
+    /// repulsion.
+    Barrier(BarrierParams),
+}
+
+impl AvoidanceMethod {
+    /// Whether this is a robot-level baseline (not the cluster-level law).
+    pub fn is_robot_level(&self) -> bool {
+        !matches!(self, Self::ClusterLaw)
+    }
+}
+
+/// A cluster's escape from a local minimum while it is on ([`EscapeParams`]).
+#[derive(Debug, Clone, Copy, PartialEq, Reflect, serde::Serialize, serde::Deserialize)]
+pub struct EscapeState {
+    /// Its sense, +1 or -1, fixed when it started.
+    pub sense: f64,
+    /// A dither's unit direction (x, y).
+    pub dither: [f64; 2],
+    /// When a dither draws its next direction, state time, s.
+    pub next_draw_s: f64,
+    /// The escape's cluster velocity at the last update: centroid (x, y), m/s, and
+    /// theta_c rate, rad/s.
+    pub velocity: [f64; 3],
 }
 
 /// A cluster: its kind, its robots (robot 1 first), reference and controller.
@@ -309,6 +357,19 @@ pub struct ClusterControlState {
     pub proportional: ClusterVector,
     /// The avoidance law's output, when on.
     pub avoidance: Option<ClusterRepulsion>,
+    /// What a robot-level method ([`AvoidanceMethod`]) adds to each robot's velocity from
+    /// the inverse Jacobian at this update, (x, y) m/s (empty for the cluster law).
+    pub robot_avoidance_m_s: Vec<[f64; 2]>,
+    /// The escape, while one is on.
+    pub escape: Option<EscapeState>,
+    /// Escapes started so far.
+    pub escapes: u64,
+    /// The controller's own progress monitor, from its estimate, when the cluster has an
+    /// escape.
+    #[reflect(ignore)]
+    pub progress: Option<ProgressMonitor>,
+    /// Robot commands the safety layer changed so far (one per robot and update).
+    pub safety_interventions: u64,
     /// The factor in (0, 1] the sum of the P law and avoidance was multiplied by so that
     /// every robot's wheels stay within their speed limit (1: not scaled).
     pub command_scale: f64,
@@ -343,6 +404,11 @@ impl Default for ClusterControlState {
             desired_rate: ClusterVector::default(),
             proportional: ClusterVector::default(),
             avoidance: None,
+            robot_avoidance_m_s: Vec::new(),
+            escape: None,
+            escapes: 0,
+            progress: None,
+            safety_interventions: 0,
             command_scale: 1.0,
             command: ClusterVector::default(),
             robot_velocity: Vec::new(),

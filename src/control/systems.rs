@@ -6,17 +6,19 @@ use rstar::primitives::{GeomWithData, Rectangle};
 use rstar::{AABB, RTree};
 
 use super::{
-    Cluster, ClusterControlState, ClusterEstimate, ClusterReference, ControlStatus,
-    CustomControlLaw, MeasuredPose, Obstacle, ObstacleSensing, PilotInput, PoseSensing, RobotPath,
-    RobotRate,
+    AvoidanceMethod, Cluster, ClusterControlState, ClusterEstimate, ClusterReference,
+    ControlStatus, CustomControlLaw, EscapeState, MeasuredPose, Obstacle, ObstacleSensing,
+    PilotInput, PoseSensing, RobotPath, RobotRate,
 };
 use crate::chassis::{Chassis, DriveCommand, DriveKind};
 use crate::faults::ControllerLost;
 use crate::math::{
-    BodyVelocity, ClusterKind, ClusterVector, ObstaclePoint, PlacedShape, RobotObstacles,
-    RobotPose, cluster_repulsion, holonomic_command, point_offset_command, wheel_speed_headroom,
+    BarrierParams, BarrierShare, BodyVelocity, ClusterKind, ClusterVector, EscapeField,
+    EscapeParams, NoiseStream, ObstaclePoint, OrcaAgent, OrcaParams, PlacedShape, ProgressMonitor,
+    RobotObstacles, RobotPose, barrier_constraint, barrier_filter, cluster_repulsion,
+    holonomic_command, orca_polygon, orca_velocity, point_offset_command, wheel_speed_headroom,
 };
-use crate::sensors::{CompassReading, GpsFix, SonarReadings, SonarRing, VisionFix};
+use crate::sensors::{CompassReading, GpsFix, SensorSeed, SonarReadings, SonarRing, VisionFix};
 use crate::sim::{SampleClock, heading_rad, state_time_s};
 
 /// What [`estimate_clusters`] reads of each robot.
@@ -108,6 +110,11 @@ struct SeenOutline {
     robot: Option<Entity>,
     outline: PlacedShape,
     gain: Option<f64>,
+    /// A robot's bounding radius, m (0 for an obstacle).
+    radius_m: f64,
+    /// A robot's velocity as this sensing knows it, m/s (zero for an obstacle, and for a
+    /// robot the tracker sees: it measures no velocity).
+    velocity_m_s: Vector2<f64>,
 }
 
 /// The outlines one kind of sensing sees, with an R*-tree over their bounding boxes for
@@ -155,6 +162,7 @@ type RobotBodyItem = (
     &'static Transform,
     &'static Chassis,
     Option<&'static VisionFix>,
+    Option<&'static bevy_rapier2d::prelude::Velocity>,
 );
 
 /// Every obstacle's and robot's outline as `sensing` sees it: true outlines, or outlines
@@ -179,9 +187,11 @@ fn seen_outlines(
             robot: None,
             outline,
             gain: obstacle.gain,
+            radius_m: 0.0,
+            velocity_m_s: Vector2::zeros(),
         });
     }
-    for (entity, transform, Chassis(model), fix) in bodies {
+    for (entity, transform, Chassis(model), fix, velocity) in bodies {
         let (position, heading) = if vision {
             let Some(m) = tracked(fix) else {
                 continue;
@@ -199,10 +209,16 @@ fn seen_outlines(
                 heading_rad(transform),
             )
         };
+        let velocity_m_s = match (vision, velocity) {
+            (false, Some(v)) => Vector2::new(f64::from(v.linear.x), f64::from(v.linear.y)),
+            _ => Vector2::zeros(),
+        };
         seen.push(SeenOutline {
             robot: Some(entity),
             outline: model.footprint.placed(position, heading),
             gain: None,
+            radius_m: model.bounding_radius_m(),
+            velocity_m_s,
         });
     }
     seen
@@ -359,17 +375,24 @@ pub fn apply_proportional_law(
 }
 
 /// [`ControlSystems::Avoidance`]: the obstacle points each robot of a due cluster sees,
-/// and the cluster's repulsion (eqs. 3 to 5) into [`ClusterControlState::avoidance`].
+/// and what its avoidance method makes of them: the cluster's repulsion (eqs. 3 to 5) into
+/// [`ClusterControlState::avoidance`], with the escape when it is deadlocked, or a
+/// robot-level baseline's velocity for each robot into
+/// [`ClusterControlState::robot_avoidance_m_s`]. A cluster with only the safety layer
+/// gathers the points for it.
 ///
 /// [`ControlSystems::Avoidance`]: super::ControlSystems::Avoidance
+#[allow(clippy::too_many_arguments)]
 pub fn compute_cluster_avoidance(
     time: Res<Time>,
+    seed: Option<Res<SensorSeed>>,
     mut clusters: Query<(&Cluster, &ClusterEstimate, &mut ClusterControlState)>,
     robots: Query<RobotActuatorItem>,
     bodies: Query<RobotBodyItem>,
     obstacles: Query<(&Obstacle, Option<&VisionFix>)>,
 ) {
     let now_s = state_time_s(&time);
+    let seed = seed.map_or(0, |s| s.0);
     // What is there to see, by each kind of sensing, computed once a tick when needed.
     let mut truth: Option<SeenWorld> = None;
     let mut vision: Option<SeenWorld> = None;
@@ -379,15 +402,19 @@ pub fn compute_cluster_avoidance(
         }
         let state = &mut *state;
         state.avoidance = None;
+        state.robot_avoidance_m_s.clear();
         state.obstacle_sensing_lost = false;
-        let (Some(params), Some(measured), Some(robot_poses)) = (
-            &cluster.controller.avoidance,
+        let config = &cluster.controller;
+        let (Some(measured), Some(robot_poses)) = (
             &estimate.pose,
             estimate.robots.iter().copied().collect::<Option<Vec<_>>>(),
         ) else {
             continue;
         };
-        let sensing = cluster.controller.obstacle_sensing;
+        if config.avoidance.is_none() && config.safety.is_none() {
+            continue;
+        }
+        let sensing = config.obstacle_sensing;
         if sensing == ObstacleSensing::Sonar
             && cluster.robots.iter().any(|r| {
                 robots.get(*r).is_ok_and(|(_, ring, readings, _)| {
@@ -407,17 +434,8 @@ pub fn compute_cluster_avoidance(
             })),
             ObstacleSensing::Sonar => None,
         };
-        let partners: Vec<(MeasuredPose, f64)> = cluster
-            .robots
-            .iter()
-            .zip(&robot_poses)
-            .map(|(r, pose)| {
-                let radius = robots
-                    .get(*r)
-                    .map_or(0.0, |(c, ..)| c.0.bounding_radius_m());
-                (*pose, radius)
-            })
-            .collect();
+        let partners = partner_poses(cluster, &robot_poses, &robots);
+        let radius_m = config.avoidance.and_then(|a| a.detection_radius_m);
         let n = cluster.robots.len();
         state.obstacle_points.resize_with(n, Vec::new);
         for (i, (robot, pose)) in cluster.robots.iter().zip(&robot_poses).enumerate() {
@@ -438,19 +456,320 @@ pub fn compute_cluster_avoidance(
                 &others,
                 sonar,
                 seen,
-                params.detection_radius_m,
+                radius_m,
                 now_s,
                 &mut state.obstacle_points[i],
             );
         }
+        let Some(params) = &config.avoidance else {
+            continue;
+        };
         let robots_seen: Vec<RobotObstacles> = (0..n)
             .map(|i| RobotObstacles {
                 position: robot_poses[i].position_m,
                 obstacles: &state.obstacle_points[i],
             })
             .collect();
-        state.avoidance = cluster_repulsion(params, measured.centroid(), &robots_seen).ok();
+        let repulsion = cluster_repulsion(params, measured.centroid(), &robots_seen).ok();
+        match config.method {
+            AvoidanceMethod::ClusterLaw => {
+                state.avoidance = repulsion;
+                if let Some(escape) = &config.escape {
+                    let positions: Vec<Point2<f64>> =
+                        robot_poses.iter().map(|p| p.position_m).collect();
+                    update_escape(escape, cluster, &positions, measured, seed, now_s, state);
+                }
+            }
+            AvoidanceMethod::RobotFields => {
+                state.robot_avoidance_m_s = repulsion
+                    .map(|r| r.robot_repulsion_m_s.iter().map(|v| [v.x, v.y]).collect())
+                    .unwrap_or_default();
+            }
+            AvoidanceMethod::Orca(orca) => {
+                let Some(preferred) = robot_rates(cluster, estimate, measured, &state.proportional)
+                else {
+                    continue;
+                };
+                let world = OrcaWorld {
+                    params: &orca,
+                    partners: &partners,
+                    preferred: &preferred,
+                    last: &state.robot_velocity,
+                    seen,
+                    radius_m,
+                    time_step_s: 1.0 / config.rate_hz,
+                };
+                state.robot_avoidance_m_s = (0..n)
+                    .map(|i| {
+                        let top_speed = robots
+                            .get(cluster.robots[i])
+                            .map_or(f64::INFINITY, |(c, ..)| c.0.top_speed_m_s());
+                        let v = world.velocity(
+                            i,
+                            &cluster.robots,
+                            &state.obstacle_points[i],
+                            top_speed,
+                        );
+                        let p = preferred[i].velocity_m_s;
+                        [v.x - p[0], v.y - p[1]]
+                    })
+                    .collect();
+            }
+            AvoidanceMethod::Barrier(barrier) => {
+                let Some(preferred) = robot_rates(cluster, estimate, measured, &state.proportional)
+                else {
+                    continue;
+                };
+                state.robot_avoidance_m_s = (0..n)
+                    .map(|i| {
+                        let p = Vector2::from(preferred[i].velocity_m_s);
+                        let v =
+                            barrier_velocity(&barrier, i, &partners, &state.obstacle_points[i], p)
+                                .0;
+                        [v.x - p.x, v.y - p.y]
+                    })
+                    .collect();
+            }
+        }
     }
+}
+
+/// Each robot of `cluster` at its measured pose, with its bounding radius, m.
+fn partner_poses(
+    cluster: &Cluster,
+    poses: &[MeasuredPose],
+    robots: &Query<RobotActuatorItem>,
+) -> Vec<(MeasuredPose, f64)> {
+    cluster
+        .robots
+        .iter()
+        .zip(poses)
+        .map(|(r, pose)| {
+            let radius = robots
+                .get(*r)
+                .map_or(0.0, |(c, ..)| c.0.bounding_radius_m());
+            (*pose, radius)
+        })
+        .collect()
+}
+
+/// Robot `i`'s velocity nearest `nominal` that keeps the barrier of `params` to each of
+/// `points` (obstacles, other clusters' robots: all its own) and to each other robot of
+/// its cluster in `robots` (shared), and whether the filter changed it; a robot that
+/// cannot keep them all is stopped.
+fn barrier_velocity(
+    params: &BarrierParams,
+    i: usize,
+    robots: &[(MeasuredPose, f64)],
+    points: &[ObstaclePoint],
+    nominal: Vector2<f64>,
+) -> (Vector2<f64>, bool) {
+    let (me, radius) = robots[i];
+    let constraints: Vec<_> = points
+        .iter()
+        .filter_map(|p| {
+            barrier_constraint(
+                params,
+                me.position_m,
+                radius,
+                p.position,
+                0.0,
+                BarrierShare::Whole,
+            )
+        })
+        .chain(
+            robots
+                .iter()
+                .enumerate()
+                .filter(|(k, _)| *k != i)
+                .filter_map(|(_, (other, other_radius))| {
+                    barrier_constraint(
+                        params,
+                        me.position_m,
+                        radius,
+                        other.position_m,
+                        *other_radius,
+                        BarrierShare::Half,
+                    )
+                }),
+        )
+        .collect();
+    match barrier_filter(nominal, &constraints) {
+        Ok(out) => (out.velocity, out.intervened),
+        Err(_) => (Vector2::zeros(), true),
+    }
+}
+
+/// What ORCA sees around one cluster at an update.
+struct OrcaWorld<'a> {
+    params: &'a OrcaParams,
+    /// The cluster's robots at their measured poses, with their radii.
+    partners: &'a [(MeasuredPose, f64)],
+    /// Each robot's velocity from the formation controller.
+    preferred: &'a [RobotRate],
+    /// Each robot's velocity commanded at the last update (empty before the first).
+    last: &'a [RobotRate],
+    seen: Option<&'a SeenWorld>,
+    radius_m: Option<f64>,
+    time_step_s: f64,
+}
+
+impl OrcaWorld<'_> {
+    /// Robot `i`'s ORCA velocity, at most `top_speed_m_s`: the cluster's other robots
+    /// avoid reciprocally; obstacles are polygons, other clusters' robots agents that
+    /// leave the avoiding to it, and sonar echoes (`points`, when there is no seen world)
+    /// points that do.
+    fn velocity(
+        &self,
+        i: usize,
+        own: &[Entity],
+        points: &[ObstaclePoint],
+        top_speed_m_s: f64,
+    ) -> Vector2<f64> {
+        let velocity =
+            |k: usize| Vector2::from(self.last.get(k).unwrap_or(&self.preferred[k]).velocity_m_s);
+        let (pose, radius_m) = self.partners[i];
+        let me = OrcaAgent {
+            position_m: pose.position_m,
+            velocity_m_s: velocity(i),
+            radius_m,
+            responsibility: 1.0,
+        };
+        let mut neighbours: Vec<OrcaAgent> = self
+            .partners
+            .iter()
+            .enumerate()
+            .filter(|(k, _)| *k != i)
+            .map(|(k, (p, r))| OrcaAgent {
+                position_m: p.position_m,
+                velocity_m_s: velocity(k),
+                radius_m: *r,
+                responsibility: 1.0,
+            })
+            .collect();
+        let mut polygons = Vec::new();
+        match self.seen {
+            Some(seen) => {
+                for s in seen.near(pose.position_m, self.radius_m) {
+                    match s.robot {
+                        Some(r) if own.contains(&r) => {}
+                        Some(_) => neighbours.push(OrcaAgent {
+                            position_m: s.outline.position_m,
+                            velocity_m_s: s.velocity_m_s,
+                            radius_m: s.radius_m,
+                            responsibility: 0.0,
+                        }),
+                        None => polygons.push(orca_polygon(&s.outline)),
+                    }
+                }
+            }
+            None => neighbours.extend(points.iter().map(|p| OrcaAgent {
+                position_m: p.position,
+                velocity_m_s: Vector2::zeros(),
+                radius_m: 0.0,
+                responsibility: 0.0,
+            })),
+        }
+        let preferred = Vector2::from(self.preferred[i].velocity_m_s);
+        orca_velocity(
+            self.params,
+            &me,
+            &neighbours,
+            &polygons,
+            preferred,
+            top_speed_m_s.min(1e3),
+            self.time_step_s,
+        )
+        .unwrap_or_else(|_| Vector2::zeros())
+    }
+}
+
+/// An escape ends once the cluster has made this share of the commanded progress ...
+const ESCAPE_END_EFFICACY: f64 = 0.5;
+
+/// ... over this fraction of the escape's window.
+const ESCAPE_END_SPAN_DIVISOR: f64 = 5.0;
+
+/// Updates a cluster's escape at a controller update, from the controller's own progress
+/// monitor (the estimate `measured`, its robots at `positions`, and the nominal law's
+/// centroid command): an escape starts when the monitor finds a stall and ends when the
+/// cluster moves on again; while on, it gives the cluster velocity of `escape` for the
+/// repulsion this update found.
+#[allow(clippy::too_many_arguments)]
+fn update_escape(
+    escape: &EscapeParams,
+    cluster: &Cluster,
+    positions: &[Point2<f64>],
+    measured: &ClusterVector,
+    seed: u64,
+    now_s: f64,
+    state: &mut ClusterControlState,
+) {
+    let commanded = Vector2::new(state.proportional[0], state.proportional[1]);
+    let centroid = measured.centroid();
+    let monitor = state.progress.get_or_insert_with(|| {
+        ProgressMonitor::new(escape.window_s, escape.stall_fraction).unwrap_or_default()
+    });
+    let stalled = monitor.add(now_s, centroid, commanded);
+    let (arms, repulsion): (Vec<Vector2<f64>>, Vec<Vector2<f64>>) = match &state.avoidance {
+        Some(a) => positions
+            .iter()
+            .map(|p| p - centroid)
+            .zip(a.robot_repulsion_m_s.iter().copied())
+            .unzip(),
+        None => (Vec::new(), Vec::new()),
+    };
+    // A dither's direction: a fresh draw from the run's seed, the cluster and the time.
+    let draw = |t: f64| {
+        let index = cluster
+            .robots
+            .first()
+            .map_or(0, |r| u64::from(r.index_u32()));
+        let mut stream = NoiseStream::new(seed, "escape dither", index << 32 ^ (t * 1e3) as u64);
+        let angle = stream.uniform() * std::f64::consts::TAU;
+        [angle.cos(), angle.sin()]
+    };
+    match &mut state.escape {
+        None if stalled => {
+            let dither = draw(now_s);
+            state.escape = Some(EscapeState {
+                sense: escape.sense(&arms, &repulsion, commanded, Vector2::from(dither)),
+                dither,
+                next_draw_s: now_s,
+                velocity: [0.0; 3],
+            });
+            state.escapes += 1;
+        }
+        // Moving on again: half the commanded progress over the last fifth of the window.
+        Some(_)
+            if !stalled
+                && monitor
+                    .recent_efficacy(escape.window_s / ESCAPE_END_SPAN_DIVISOR)
+                    .is_some_and(|e| e >= ESCAPE_END_EFFICACY) =>
+        {
+            state.escape = None;
+            monitor.restart();
+        }
+        _ => {}
+    }
+    let Some(on) = &mut state.escape else {
+        return;
+    };
+    if let EscapeField::Dither { period_s, .. } = escape.field
+        && now_s >= on.next_draw_s
+    {
+        on.dither = draw(now_s);
+        on.next_draw_s = now_s + period_s;
+        on.sense = escape.sense(&arms, &repulsion, commanded, Vector2::from(on.dither));
+    }
+    let (translation, theta_rate) = escape.cluster_velocity(
+        &arms,
+        &repulsion,
+        commanded.norm(),
+        on.sense,
+        Vector2::from(on.dither),
+    );
+    on.velocity = [translation.x, translation.y, theta_rate];
 }
 
 /// Whether a robot's sonar ring has pinged within its last cycle (every transducer once):
@@ -495,12 +814,26 @@ pub fn command_cluster_robots(
                 if state.obstacle_sensing_lost {
                     return Err(ControlStatus::ObstaclesUnseen);
                 }
-                let unscaled = match &state.avoidance {
+                let mut unscaled = match &state.avoidance {
                     Some(a) => state.proportional.plus(&a.to_cluster_vector(kind)),
                     None => state.proportional.clone(),
                 };
-                let rates = robot_rates(cluster, estimate, measured, &unscaled)
+                if let Some(escape) = &state.escape {
+                    let [x, y, theta_rate] = escape.velocity;
+                    unscaled[0] += x;
+                    unscaled[1] += y;
+                    unscaled[kind.theta_c_index()] += theta_rate;
+                }
+                let mut rates = robot_rates(cluster, estimate, measured, &unscaled)
                     .ok_or(ControlStatus::Singular)?;
+                for (rate, [x, y]) in rates.iter_mut().zip(&state.robot_avoidance_m_s) {
+                    rate.velocity_m_s[0] += x;
+                    rate.velocity_m_s[1] += y;
+                }
+                if let Some(safety) = &cluster.controller.safety {
+                    state.safety_interventions +=
+                        apply_safety_layer(safety, cluster, estimate, state, &robots, &mut rates);
+                }
                 Ok((unscaled, rates))
             });
         let (unscaled, rates) = match rates {
@@ -535,6 +868,34 @@ pub fn command_cluster_robots(
             }
         }
     }
+}
+
+/// The safety layer: each robot's velocity in `rates` through the barrier filter of
+/// `params` against the obstacle points it saw at this update and the cluster's other
+/// robots; returns how many robots' velocities it changed.
+fn apply_safety_layer(
+    params: &BarrierParams,
+    cluster: &Cluster,
+    estimate: &ClusterEstimate,
+    state: &ClusterControlState,
+    robots: &Query<RobotActuatorItem>,
+    rates: &mut [RobotRate],
+) -> u64 {
+    let Some(poses) = estimate.robots.iter().copied().collect::<Option<Vec<_>>>() else {
+        return 0;
+    };
+    let partners = partner_poses(cluster, &poses, robots);
+    let mut changed = 0;
+    for (i, rate) in rates.iter_mut().enumerate() {
+        let points = state.obstacle_points.get(i).map_or(&[][..], Vec::as_slice);
+        let nominal = Vector2::from(rate.velocity_m_s);
+        let (v, intervened) = barrier_velocity(params, i, &partners, points, nominal);
+        if intervened {
+            rate.velocity_m_s = [v.x, v.y];
+            changed += 1;
+        }
+    }
+    changed
 }
 
 /// How close a robot on its own path comes to a point before it heads for the next, m.
@@ -685,6 +1046,8 @@ mod tests {
                     rotation_rad: 3.0 * stream.uniform(),
                 },
                 gain: None,
+                radius_m: 0.0,
+                velocity_m_s: Vector2::zeros(),
             })
             .collect();
         let world = SeenWorld::new(outlines.clone());

@@ -89,7 +89,6 @@ pub(crate) fn positive(quantity: &'static str, value: f64, allow_zero: bool) -> 
 }
 
 /// Checks that `value` is a probability, in [0, 1].
-#[cfg(feature = "sim")]
 pub(crate) fn probability(quantity: &'static str, value: f64) -> MathResult<f64> {
     if (0.0..=1.0).contains(&value) {
         Ok(value)

@@ -11,6 +11,8 @@
 //! | [`inverse_jacobian`], [`forward_jacobian`] | appendix |
 //! | [`robot_repulsion`], [`cluster_repulsion`] | eqs. (3) to (5) |
 //! | [`ClusterController`] | Fig. 1, proportional compensation |
+//! | [`barrier_filter`], [`orca_velocity`] | robot-level baselines and the safety layer (beyond the paper) |
+//! | [`ProgressMonitor`], [`EscapeParams`] | deadlock detection and local-minimum escape (the paper's section V) |
 //! | [`Mission`] | regulation and waypoint references C_des(t) |
 //! | [`wheel_speed_targets`], [`Motor`], [`WheelSpeedLoop`] | the robots' own velocity control |
 //! | [`step_wheels_on_ground`] | wheel friction and slip (docs/chassis.md) |
@@ -20,6 +22,7 @@
 
 mod angle;
 mod avoidance;
+mod baselines;
 mod cluster_kind;
 mod control;
 mod error;
@@ -29,11 +32,13 @@ mod kinematics;
 mod mission;
 mod noise;
 mod pose;
+mod progress;
 mod robot_command;
 mod wheels;
 
 pub use angle::*;
 pub use avoidance::*;
+pub use baselines::*;
 pub use cluster_kind::*;
 pub use control::*;
 pub use error::{MathError, MathResult};
@@ -45,5 +50,6 @@ pub use kinematics::*;
 pub use mission::*;
 pub use noise::*;
 pub use pose::*;
+pub use progress::*;
 pub use robot_command::*;
 pub use wheels::*;

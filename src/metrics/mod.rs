@@ -11,6 +11,9 @@
 //! | shape error | the largest distance from a robot to where the reference's shape, placed at the true centroid and heading, puts it, m (any kind) |
 //! | path length | length of the centroid's path |
 //! | saturated fraction | share of controller updates whose command was scaled to the wheels' limits |
+//! | progress, efficacy | the centroid's displacement along the nominal law's centroid command, and its ratio to the distance commanded (`math::ProgressMonitor`) |
+//! | deadlock time | time the cluster was deadlocked: progress below [`DEADLOCK_STALL_FRACTION`] of the commanded distance over the last [`DEADLOCK_WINDOW_S`] |
+//! | time to goal | a waypoint mission's: the first time, once the reference has reached the last waypoint, that the centroid is within [`goal_tolerance_m`] of it |
 //!
 //! The reference is the mission's C_des at the current time (the pilot's integrated pose
 //! for piloted runs). [`RunSeries`] keeps a time series at `series_rate_hz` for CSV files
@@ -29,7 +32,21 @@ use crate::chassis::Chassis;
 use crate::control::{
     Cluster, ClusterControlState, ClusterMember, ClusterReadItem, ClusterReference, Obstacle,
 };
-use crate::math::{ClusterKind, ClusterVector, RobotPose};
+use crate::math::{ClusterKind, ClusterVector, MissionSchedule, ProgressMonitor, RobotPose};
+
+/// The window the metrics judge a deadlock over, s.
+pub const DEADLOCK_WINDOW_S: f64 = crate::math::DEFAULT_DEADLOCK_WINDOW_S;
+
+/// The share of the commanded progress below which a window counts as deadlocked.
+pub const DEADLOCK_STALL_FRACTION: f64 = crate::math::DEFAULT_STALL_FRACTION;
+
+/// How close a waypoint mission's centroid must come to its last waypoint to have reached
+/// it, m: a tenth of the farthest robot's distance from the centroid there, and at least
+/// 2 cm.
+pub fn goal_tolerance_m(kind: &ClusterKind, goal: &ClusterVector) -> f64 {
+    let arm = kind.robot_speed_per_unit_rate(goal)[kind.theta_c_index()];
+    (0.1 * arm).max(0.02)
+}
 use crate::sim::{ResetSimulation, SampleClock, TickSystems, heading_rad, tick_schedule};
 
 /// Running totals of a run's metrics: the world's, and each cluster's.
@@ -206,6 +223,19 @@ pub struct ClusterMetrics {
     pub controller_updates: u64,
     /// Controller updates whose command was scaled down to the robots' wheel-speed limits.
     pub scaled_updates: u64,
+    /// Progress along the mission, from ground truth.
+    #[reflect(ignore)]
+    pub progress: ProgressMonitor,
+    /// Time deadlocked so far, s.
+    pub deadlock_s: f64,
+    /// When a waypoint mission's goal was reached, mission time, s.
+    pub time_to_goal_s: Option<f64>,
+    /// Escapes the controller started.
+    pub escapes: u64,
+    /// Robot commands the safety layer changed.
+    pub safety_interventions: u64,
+    /// State time of the last tick recorded, s.
+    last_time_s: Option<f64>,
 }
 
 impl ClusterMetrics {
@@ -228,6 +258,12 @@ impl ClusterMetrics {
             path_length_m: 0.0,
             controller_updates: 0,
             scaled_updates: 0,
+            progress: ProgressMonitor::default(),
+            deadlock_s: 0.0,
+            time_to_goal_s: None,
+            escapes: 0,
+            safety_interventions: 0,
+            last_time_s: None,
         }
     }
 
@@ -247,15 +283,17 @@ impl ClusterMetrics {
         self.scaled_updates as f64 / self.controller_updates.max(1) as f64
     }
 
-    /// Adds one tick of `true_cluster` against `desired` of a `kind` cluster, and the
-    /// controller's counts.
+    /// Adds one tick at `now_s` of `true_cluster` against `desired` of a `kind` cluster,
+    /// its progress against the nominal command, and the controller's counts.
     fn record(
         &mut self,
+        now_s: f64,
         kind: &ClusterKind,
         true_cluster: &ClusterVector,
         desired: &ClusterVector,
         state: &ClusterControlState,
     ) {
+        self.record_progress(now_s, kind, true_cluster, state);
         let error = kind.difference(true_cluster, desired);
         let theta_error = error[kind.theta_c_index()];
         // A pair's separation is 2d: twice its d error.
@@ -298,6 +336,45 @@ impl ClusterMetrics {
         self.final_centroid_m = [true_cluster.xc(), true_cluster.yc()];
         self.controller_updates = state.updates;
         self.scaled_updates = state.scaled_updates;
+        self.escapes = state.escapes;
+        self.safety_interventions = state.safety_interventions;
+    }
+
+    /// The tick's progress and deadlock time, and a waypoint mission's arrival.
+    fn record_progress(
+        &mut self,
+        now_s: f64,
+        kind: &ClusterKind,
+        true_cluster: &ClusterVector,
+        state: &ClusterControlState,
+    ) {
+        let centroid = true_cluster.centroid();
+        let commanded = match state.proportional.0.len() {
+            n if n == kind.dimension() => {
+                nalgebra::Vector2::new(state.proportional[0], state.proportional[1])
+            }
+            _ => nalgebra::Vector2::zeros(),
+        };
+        let deadlocked = self.progress.add(now_s, centroid, commanded);
+        if deadlocked && let Some(last) = self.last_time_s {
+            self.deadlock_s += now_s - last;
+        }
+        self.last_time_s = Some(now_s);
+        if self.time_to_goal_s.is_none()
+            && let (Some(MissionSchedule::Legs { legs, end }), Some(started_s)) =
+                (&state.schedule, state.started_at_s)
+        {
+            let t = now_s - started_s;
+            let arrived = (centroid - end.centroid()).norm() <= goal_tolerance_m(kind, end);
+            if arrived && t >= legs.last().map_or(0.0, |leg| leg.end_s) {
+                self.time_to_goal_s = Some(t);
+            }
+        }
+    }
+
+    /// Progress over commanded distance over the run (`None` before any command).
+    pub fn efficacy(&self) -> Option<f64> {
+        self.progress.efficacy()
     }
 }
 
@@ -646,6 +723,7 @@ pub fn record_run(
             (ClusterReference::Mission(mission), None) => mission.reference(kind, 0.0).0,
         };
         m.entry_named(entity, || cluster_name(entity, name)).record(
+            now_s,
             kind,
             &true_cluster,
             &desired,

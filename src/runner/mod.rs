@@ -7,8 +7,10 @@ mod output;
 mod record;
 
 pub use harness::*;
-pub(crate) use output::register_plot_font;
 pub use output::*;
+pub(crate) use output::{
+    Chart, OBSTACLE, PlotResult, draw_legend, labelled_line, outline_points, register_plot_font,
+};
 pub use record::*;
 
 use std::time::Instant;
@@ -88,6 +90,19 @@ pub struct ClusterReport {
     /// Fraction of controller updates whose command was scaled down, as one factor for the
     /// whole cluster command, so that every robot's wheels stay within their speed limit.
     pub saturated_fraction: f64,
+    /// Time deadlocked: progress below a fifth of the commanded distance over the last
+    /// 5 s while told to move, s.
+    pub deadlock_s: f64,
+    /// Progress along the nominal command over the distance it commanded (null before
+    /// any command).
+    pub efficacy: Option<f64>,
+    /// A waypoint mission's time to reach its last waypoint, s (null: not reached, or
+    /// not a waypoint mission).
+    pub time_to_goal_s: Option<f64>,
+    /// Escapes from a deadlock the controller started.
+    pub escapes: u64,
+    /// Robot commands the safety layer changed (one per robot and controller update).
+    pub safety_interventions: u64,
 }
 
 /// What a run did: the JSON report's content (keys documented in README.md).
@@ -318,6 +333,11 @@ pub fn judge(e: &ExpectationsSpec, report: &RunReport) -> Vec<ExpectationResult>
             e.max_final_shape_error_m,
             largest(|c| c.final_shape_error_m),
         ),
+        at_most(
+            "max_deadlock_s",
+            e.max_deadlock_s,
+            largest(|c| c.deadlock_s),
+        ),
         at_least(
             "min_final_centroid_x_m",
             e.min_final_centroid_x_m,
@@ -366,6 +386,11 @@ impl ClusterReport {
             final_centroid: m.final_centroid_m,
             path_length_m: m.path_length_m,
             saturated_fraction: m.saturated_fraction(),
+            deadlock_s: m.deadlock_s,
+            efficacy: m.efficacy(),
+            time_to_goal_s: m.time_to_goal_s,
+            escapes: m.escapes,
+            safety_interventions: m.safety_interventions,
         }
     }
 }

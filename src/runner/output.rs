@@ -78,7 +78,30 @@ pub fn summary_rows(report: &RunReport) -> Vec<(&'static str, String)> {
             "commands scaled to the wheels",
             format!("{:.1} % of updates", 100.0 * c.saturated_fraction),
         ),
+        (
+            "deadlocked / efficacy",
+            format!(
+                "{:.1} s / {}",
+                c.deadlock_s,
+                c.efficacy
+                    .map_or("no command".into(), |e| format!("{:.0} %", 100.0 * e))
+            ),
+        ),
+        (
+            "time to goal",
+            c.time_to_goal_s
+                .map_or("not reached (or no goal)".into(), |t| format!("{t:.1} s")),
+        ),
     ];
+    if c.escapes > 0 {
+        rows.push(("escapes from deadlock", c.escapes.to_string()));
+    }
+    if c.safety_interventions > 0 {
+        rows.push((
+            "safety layer interventions",
+            c.safety_interventions.to_string(),
+        ));
+    }
     for fault in &report.faults {
         let when = match fault.ended_at_s {
             Some(t) if t == fault.fired_at_s => format!("at {t:.2} s"),
@@ -321,7 +344,7 @@ pub(crate) fn register_plot_font() {
 }
 
 /// Outline points of an obstacle, for drawing, world frame.
-fn outline_points(outline: &PlacedShape) -> Vec<(f64, f64)> {
+pub(crate) fn outline_points(outline: &PlacedShape) -> Vec<(f64, f64)> {
     outline
         .outline_points(48)
         .into_iter()
@@ -329,16 +352,18 @@ fn outline_points(outline: &PlacedShape) -> Vec<(f64, f64)> {
         .collect()
 }
 
-type PlotResult = Result<(), Box<dyn Error>>;
+/// What drawing a plot gives.
+pub(crate) type PlotResult = Result<(), Box<dyn Error>>;
 
-type Chart<'a> = ChartContext<
+/// A plot's chart, in metres or seconds on both axes.
+pub(crate) type Chart<'a> = ChartContext<
     'a,
     BitMapBackend<'a>,
     Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
 >;
 
 /// Draws a labelled line of `points` in `color` onto `chart`.
-fn labelled_line(
+pub(crate) fn labelled_line(
     chart: &mut Chart<'_>,
     name: &str,
     points: impl IntoIterator<Item = (f64, f64)>,
@@ -352,7 +377,7 @@ fn labelled_line(
 }
 
 /// The legend box of a chart.
-fn draw_legend(chart: &mut Chart<'_>) -> PlotResult {
+pub(crate) fn draw_legend(chart: &mut Chart<'_>) -> PlotResult {
     chart
         .configure_series_labels()
         .label_font(("sans-serif", 15))
@@ -364,7 +389,8 @@ fn draw_legend(chart: &mut Chart<'_>) -> PlotResult {
 
 const ROBOT_1: RGBColor = RGBColor(31, 119, 180);
 const ROBOT_2: RGBColor = RGBColor(214, 39, 40);
-const OBSTACLE: RGBColor = RGBColor(230, 170, 20);
+/// Obstacles' colour on overhead views.
+pub(crate) const OBSTACLE: RGBColor = RGBColor(230, 170, 20);
 const FRAME: RGBColor = RGBColor(90, 90, 90);
 
 fn overhead_plot(path: &Path, scene: &Scene, clusters: &[ClusterSeries]) -> PlotResult {

@@ -6,7 +6,7 @@ use bevy::prelude::*;
 use super::check::{self, Checker, obstacle_outline};
 use super::schema::{
     AvoidanceSpec, ClusterKindSpec, ControllerSpec, MissionSpec, ObstacleSpec, RobotSpec,
-    SensingSpec,
+    SafetySpec, SensingSpec,
 };
 use super::spawn::{ClusterEntities, obstacle_bundle, spawn_cluster_as};
 use super::{ClusterPlan, FieldPath, SceneObstacle, SpecErrors};
@@ -63,6 +63,8 @@ pub struct ClusterBlueprint {
     pub avoidance: AvoidanceSpec,
     /// How it senses its robots and the obstacles.
     pub sensing: SensingSpec,
+    /// The robot-level safety layer (`None`: none).
+    pub safety: Option<SafetySpec>,
 }
 
 impl Default for ClusterBlueprint {
@@ -99,6 +101,7 @@ impl ClusterBlueprint {
             controller: ControllerSpec::default(),
             avoidance: AvoidanceSpec::default(),
             sensing: SensingSpec::default(),
+            safety: None,
         }
     }
 
@@ -154,6 +157,7 @@ impl ClusterBlueprint {
             &root.field("avoidance"),
             &self.avoidance,
             sensing.obstacles,
+            (&root.field("safety"), self.safety.as_ref()),
         );
         // An invalid robot has been reported; the mission needs them all.
         if robots.len() != self.robots.len() || robots.len() != kind.robot_count() {

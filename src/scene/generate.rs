@@ -183,6 +183,7 @@ pub fn obstacle_field(params: &FieldParams) -> Result<SceneFile, String> {
             },
             avoidance: AvoidanceSpec::normalised_r2(0.03, 1.0),
             sensing: SensingSpec::default(),
+            safety: None,
         }],
         tracker: VisionSpec::default(),
         gps_bias: Default::default(),

@@ -2,14 +2,21 @@
 //! drives' mapping, and the avoidance law.
 
 use super::Checker;
-use crate::control::{ClusterControllerConfig, ObstacleSensing};
-use crate::math::{AngularLaw, AvoidanceParams, ClusterController, ClusterKind};
+use crate::control::{AvoidanceMethod, ClusterControllerConfig, ObstacleSensing};
+use crate::math::{
+    AngularLaw, AvoidanceParams, BarrierParams, ClusterController, ClusterKind, EscapeField,
+    EscapeMotion, EscapeParams, OrcaParams,
+};
 use crate::scene::FieldPath;
-use crate::scene::schema::{AngularSpec, AvoidanceSpec, ControllerSpec};
+use crate::scene::schema::{
+    AngularSpec, AvoidanceSpec, ControllerSpec, EscapeFieldSpec, EscapeMotionSpec, EscapeSpec,
+    MethodSpec, SafetySpec,
+};
 
 /// Checks the controller of a `kind` cluster at `path` (no faster than
-/// `physics_rate_hz`, when known; only the gains and limits of the kind's variables) and
-/// the avoidance law at `avoidance_path`, and returns the controller's settings.
+/// `physics_rate_hz`, when known; only the gains and limits of the kind's variables), the
+/// avoidance law at `avoidance_path` and the safety layer at `safety_path`, and returns
+/// the controller's settings.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn check_controller(
     c: &mut Checker,
@@ -20,6 +27,7 @@ pub(crate) fn check_controller(
     avoidance_path: &FieldPath,
     avoidance: &AvoidanceSpec,
     obstacle_sensing: ObstacleSensing,
+    (safety_path, safety): (&FieldPath, Option<&SafetySpec>),
 ) -> ClusterControllerConfig {
     c.positive(&path.field("rate_hz"), spec.rate_hz, false);
     if let Some(physics) = physics_rate_hz
@@ -143,6 +151,9 @@ pub(crate) fn check_controller(
         },
         formation_gain_per_s: g.formation,
         avoidance: check_avoidance(c, avoidance_path, avoidance),
+        method: check_method(c, &avoidance_path.field("method"), &avoidance.method),
+        escape: check_escape(c, avoidance_path, avoidance),
+        safety: safety.map(|s| check_barrier(c, safety_path, s.min_distance_m, s.rate_per_s)),
         obstacle_sensing,
         point_offset_m: spec.point_offset_m,
     }
@@ -197,5 +208,99 @@ fn check_avoidance(
         detection_radius_m: a.detection_radius_m,
         max_robot_repulsion_m_s: a.max_speed_m_s,
         min_distance_m: a.min_distance_m,
+    })
+}
+
+/// Checks the avoidance method at `path`.
+fn check_method(c: &mut Checker, path: &FieldPath, method: &MethodSpec) -> AvoidanceMethod {
+    match *method {
+        MethodSpec::ClusterLaw => AvoidanceMethod::ClusterLaw,
+        MethodSpec::RobotFields => AvoidanceMethod::RobotFields,
+        MethodSpec::Orca {
+            time_horizon_s,
+            obstacle_time_horizon_s,
+            margin_m,
+        } => {
+            c.positive(&path.field("margin_m"), margin_m, true);
+            c.positive(&path.field("time_horizon_s"), time_horizon_s, false);
+            c.positive(
+                &path.field("obstacle_time_horizon_s"),
+                obstacle_time_horizon_s,
+                false,
+            );
+            AvoidanceMethod::Orca(OrcaParams {
+                time_horizon_s,
+                obstacle_time_horizon_s,
+                margin_m,
+            })
+        }
+        MethodSpec::Barrier {
+            min_distance_m,
+            rate_per_s,
+        } => AvoidanceMethod::Barrier(check_barrier(c, path, min_distance_m, rate_per_s)),
+    }
+}
+
+/// Checks a barrier filter's distance and rate at `path`.
+fn check_barrier(
+    c: &mut Checker,
+    path: &FieldPath,
+    min_distance_m: f64,
+    rate_per_s: f64,
+) -> BarrierParams {
+    c.positive(&path.field("min_distance_m"), min_distance_m, true);
+    c.positive(&path.field("rate_per_s"), rate_per_s, false);
+    BarrierParams {
+        min_distance_m,
+        rate_per_s,
+    }
+}
+
+/// Checks the escape of the avoidance law at `path`: it needs the law on, and the
+/// cluster-level method.
+fn check_escape(c: &mut Checker, path: &FieldPath, a: &AvoidanceSpec) -> Option<EscapeParams> {
+    let spec: &EscapeSpec = a.escape.as_ref()?;
+    let at = path.field("escape");
+    if !a.enabled {
+        c.fail(
+            &at,
+            "an escape with the avoidance law off",
+            "set `enabled: true`, or remove the escape",
+        );
+    }
+    if !a.method.is_cluster_law() {
+        c.fail(
+            &at,
+            "an escape with a robot-level method: it acts on the cluster-level law",
+            "use `method: ClusterLaw`, or remove the escape",
+        );
+    }
+    let field = match spec.field {
+        EscapeFieldSpec::Vortex { gain } => {
+            c.positive(&at.field("field").field("gain"), gain, false);
+            EscapeField::Vortex { gain }
+        }
+        EscapeFieldSpec::Dither { gain, period_s } => {
+            c.positive(&at.field("field").field("gain"), gain, false);
+            c.positive(&at.field("field").field("period_s"), period_s, false);
+            EscapeField::Dither { gain, period_s }
+        }
+    };
+    c.positive(&at.field("window_s"), spec.window_s, false);
+    if !(0.0..=1.0).contains(&spec.stall_fraction) {
+        c.fail(
+            &at.field("stall_fraction"),
+            format!("stall fraction {} is not in [0, 1]", spec.stall_fraction),
+            "use a share of the commanded progress, such as 0.2",
+        );
+    }
+    Some(EscapeParams {
+        field,
+        motion: match spec.motion {
+            EscapeMotionSpec::Translate => EscapeMotion::Translate,
+            EscapeMotionSpec::Rotate => EscapeMotion::Rotate,
+        },
+        window_s: spec.window_s,
+        stall_fraction: spec.stall_fraction,
     })
 }

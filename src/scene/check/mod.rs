@@ -234,6 +234,7 @@ pub(crate) fn check_scene(file: SceneFile, origin: &str) -> Result<Scene, SpecEr
             &path.field("avoidance"),
             &spec.avoidance,
             sensing.obstacles,
+            (&path.field("safety"), spec.safety.as_ref()),
         );
         let Some(indices) = indices else {
             continue;

@@ -1,0 +1,185 @@
+//! A comparison's plots: every method's run overlaid, one colour a method.
+
+use std::error::Error;
+use std::path::{Path, PathBuf};
+
+use plotters::prelude::*;
+
+use super::ComparedRun;
+use crate::math::ClusterVector;
+use crate::math::Shape;
+use crate::metrics::SeriesRow;
+use crate::runner::{
+    Chart, OBSTACLE, PlotResult, draw_legend, labelled_line, outline_points, register_plot_font,
+};
+
+/// One colour per method, in the table's order.
+const METHOD_COLOURS: [RGBColor; 6] = [
+    RGBColor(31, 119, 180),
+    RGBColor(44, 160, 44),
+    RGBColor(148, 103, 189),
+    RGBColor(214, 39, 40),
+    RGBColor(255, 127, 14),
+    RGBColor(140, 86, 75),
+];
+
+/// The first seed's run of each method, in order.
+fn first_runs(runs: &[ComparedRun]) -> Vec<&ComparedRun> {
+    let mut firsts: Vec<&ComparedRun> = Vec::new();
+    for run in runs {
+        if !firsts.iter().any(|r| r.method == run.method) {
+            firsts.push(run);
+        }
+    }
+    firsts
+}
+
+/// Writes `overhead.png` (each method's robot paths over the obstacles),
+/// `shape_error.png` and `theta_c_error.png` (the first cluster's errors over time), each
+/// method's first seed, into `dir`; returns their paths.
+pub fn write_comparison_plots(
+    dir: &Path,
+    runs: &[ComparedRun],
+) -> Result<Vec<PathBuf>, Box<dyn Error>> {
+    register_plot_font();
+    std::fs::create_dir_all(dir)?;
+    let firsts = first_runs(runs);
+    let overhead = dir.join("overhead.png");
+    overhead_plot(&overhead, &firsts)?;
+    let shape = dir.join("shape_error.png");
+    error_plot(&shape, &firsts, "shape error (m)", |row, kind| {
+        kind.shape_error_m(&row.true_cluster, &row.desired).ok()
+    })?;
+    let theta = dir.join("theta_c_error.png");
+    error_plot(&theta, &firsts, "theta_c error (deg)", |row, kind| {
+        let e: ClusterVector = kind.difference(&row.true_cluster, &row.desired);
+        Some(e[kind.theta_c_index()].to_degrees())
+    })?;
+    Ok(vec![overhead, shape, theta])
+}
+
+fn colour(k: usize) -> RGBColor {
+    METHOD_COLOURS[k % METHOD_COLOURS.len()]
+}
+
+fn overhead_plot(path: &Path, runs: &[&ComparedRun]) -> PlotResult {
+    let Some(first) = runs.first() else {
+        return Ok(());
+    };
+    let obstacles = &first.scene.obstacles;
+    let mut xs = Vec::new();
+    let mut ys = Vec::new();
+    for run in runs {
+        for r in run
+            .outcome
+            .series
+            .iter()
+            .flat_map(|c| &c.rows)
+            .flat_map(|row| &row.true_robots)
+        {
+            xs.push(r.position_m.x);
+            ys.push(r.position_m.y);
+        }
+    }
+    for (x, y) in obstacles.iter().flat_map(|o| outline_points(&o.outline)) {
+        xs.push(x);
+        ys.push(y);
+    }
+    let range = |v: &[f64]| {
+        v.iter()
+            .fold((f64::MAX, f64::MIN), |(a, b), &x| (a.min(x), b.max(x)))
+    };
+    let ((x0, x1), (y0, y1)) = (range(&xs), range(&ys));
+    let pad = 0.05 * (x1 - x0).max(y1 - y0).max(0.1);
+    let root = BitMapBackend::new(path, (1200, 800)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let mut chart: Chart = ChartBuilder::on(&root)
+        .caption(
+            format!("{}: robot paths by method", first.scene.file.name),
+            ("sans-serif", 22),
+        )
+        .margin(12)
+        .x_label_area_size(45)
+        .y_label_area_size(60)
+        .build_cartesian_2d(x0 - pad..x1 + pad, y0 - pad..y1 + pad)?;
+    chart
+        .configure_mesh()
+        .x_desc("x (m)")
+        .y_desc("y (m)")
+        .label_style(("sans-serif", 15))
+        .draw()?;
+    for o in obstacles {
+        let points = outline_points(&o.outline);
+        if !matches!(o.outline.shape, Shape::Segment { .. }) {
+            chart.draw_series(std::iter::once(Polygon::new(
+                points.clone(),
+                OBSTACLE.filled(),
+            )))?;
+        }
+        chart.draw_series(LineSeries::new(points, OBSTACLE.stroke_width(3)))?;
+    }
+    for (k, run) in runs.iter().enumerate() {
+        let colour = colour(k);
+        for cluster in &run.outcome.series {
+            let robots = cluster.rows.first().map_or(0, |r| r.true_robots.len());
+            for i in 0..robots {
+                let points = cluster.rows.iter().map(|row| {
+                    let p = row.true_robots[i].position_m;
+                    (p.x, p.y)
+                });
+                if i == 0 && std::ptr::eq(cluster, &run.outcome.series[0]) {
+                    labelled_line(&mut chart, run.method.name(), points, colour)?;
+                } else {
+                    chart.draw_series(LineSeries::new(points, colour.stroke_width(2)))?;
+                }
+            }
+        }
+    }
+    draw_legend(&mut chart)?;
+    root.present()?;
+    Ok(())
+}
+
+fn error_plot(
+    path: &Path,
+    runs: &[&ComparedRun],
+    label: &str,
+    error: impl Fn(&SeriesRow, &crate::math::ClusterKind) -> Option<f64>,
+) -> PlotResult {
+    let lines: Vec<Vec<(f64, f64)>> = runs
+        .iter()
+        .map(|run| {
+            run.outcome.series.first().map_or(Vec::new(), |c| {
+                c.rows
+                    .iter()
+                    .filter_map(|row| error(row, &c.kind).map(|e| (row.time_s, e)))
+                    .collect()
+            })
+        })
+        .collect();
+    let values = lines.iter().flatten().map(|p| p.1);
+    let (lo, hi) = values.fold((0.0f64, 0.0f64), |(a, b), v| (a.min(v), b.max(v)));
+    let pad = ((hi - lo) * 0.1).max(1e-4);
+    let t_end = lines.iter().flatten().map(|p| p.0).fold(1e-3, f64::max);
+    let name = runs.first().map_or("", |r| r.scene.file.name.as_str());
+    let root = BitMapBackend::new(path, (1000, 450)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let mut chart: Chart = ChartBuilder::on(&root)
+        .caption(format!("{name}: {label} by method"), ("sans-serif", 22))
+        .margin(12)
+        .x_label_area_size(45)
+        .y_label_area_size(70)
+        .build_cartesian_2d(0.0..t_end, lo - pad..hi + pad)?;
+    chart
+        .configure_mesh()
+        .x_desc("t (s)")
+        .y_desc(label)
+        .label_style(("sans-serif", 15))
+        .draw()?;
+    for (k, (run, points)) in runs.iter().zip(lines).enumerate() {
+        labelled_line(&mut chart, run.method.name(), points, colour(k))?;
+    }
+    draw_legend(&mut chart)?;
+    root.present()?;
+    Ok(())
+}
