@@ -73,30 +73,11 @@ fn the_board_centred_on_a_robots_path_deadlocks_the_cluster_law_without_an_escap
 }
 
 #[test]
-fn a_vortex_escape_translating_or_rotating_passes_the_centred_board() {
+fn a_vortex_escape_passes_the_centred_board() {
     let scene = common::shipped("deadlock_board.ron");
     let translating = run_scene(&scene, |_| {});
     assert_passed(&translating);
     assert!(translating.report.cluster.escapes > 0);
-    let rotating = run_scene(
-        &with_escape(
-            &scene,
-            escape(
-                EscapeFieldSpec::Vortex { gain: 1.0 },
-                EscapeMotionSpec::Rotate,
-            ),
-        ),
-        |_| {},
-    );
-    assert_passed(&rotating);
-    // Rotating turns the pair away from its heading to slip past; translating holds it.
-    assert!(
-        rotating.report.cluster.max_abs_theta_c_error_deg
-            > translating.report.cluster.max_abs_theta_c_error_deg + 5.0,
-        "{} vs {}",
-        rotating.report.cluster.max_abs_theta_c_error_deg,
-        translating.report.cluster.max_abs_theta_c_error_deg
-    );
 }
 
 #[test]
@@ -107,8 +88,8 @@ fn a_dither_escape_passes_the_centred_board() {
             &scene,
             escape(
                 EscapeFieldSpec::Dither {
-                    gain: 1.0,
-                    period_s: 4.0,
+                    gain: 2.0,
+                    period_s: 2.0,
                 },
                 EscapeMotionSpec::Translate,
             ),
@@ -118,6 +99,44 @@ fn a_dither_escape_passes_the_centred_board() {
     let c = &dither.report.cluster;
     assert_eq!(dither.report.collisions, 0, "{}", summary(&dither));
     assert!(c.final_centroid[0] > 30.0, "{}", summary(&dither));
+}
+
+#[test]
+fn rotating_threads_a_gap_too_narrow_abreast_where_translating_goes_round_the_wall() {
+    let scene = common::shipped("narrow_gap.ron");
+    let rotating = run_scene(&scene, |_| {});
+    assert_passed(&rotating);
+    let c = &rotating.report.cluster;
+    // Through the gap at y = 2 m: the centroid ends on its line, the pair turned about
+    // 90 deg on the way.
+    assert!(
+        (c.final_centroid[1] - 2.0).abs() < 0.3,
+        "{}",
+        summary(&rotating)
+    );
+    assert!(c.max_abs_theta_c_error_deg > 60.0, "{}", summary(&rotating));
+    let translating = run_scene(
+        &with_escape(
+            &scene,
+            escape(
+                EscapeFieldSpec::Vortex { gain: 1.0 },
+                EscapeMotionSpec::Translate,
+            ),
+        ),
+        |_| {},
+    );
+    let t = &translating.report.cluster;
+    assert!(
+        (t.final_centroid[1] - 2.0).abs() > 1.5,
+        "round the wall's end: {}",
+        summary(&translating)
+    );
+    let off = run_scene(&with_escape(&scene, None), |_| {});
+    assert!(
+        off.report.cluster.final_centroid[0] < 3.0,
+        "{}",
+        summary(&off)
+    );
 }
 
 #[test]

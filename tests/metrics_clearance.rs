@@ -3,6 +3,8 @@
 //! an obstacle moves.
 #![cfg(feature = "sim")]
 
+mod common;
+
 use bevy::prelude::*;
 use bevy_rapier2d::parry;
 use bevy_rapier2d::prelude::Collider;
@@ -81,4 +83,29 @@ fn indexed_clearance_equals_all_pairs_in_a_post_field_with_a_moved_post() {
     let all_pairs = sim.world().resource::<AllPairsClearance>().0;
     assert!(indexed.is_finite() && indexed < 0.5, "{indexed}");
     assert_eq!(indexed, all_pairs, "the index missed the nearest obstacle");
+}
+
+#[test]
+fn a_waypoint_mission_reports_its_time_to_goal_and_no_deadlock() {
+    // The small scene's pair: 6 m to its waypoint at 0.2 m/s, a 30 s leg; without the
+    // post in its way it arrives a little after the reference.
+    let source = common::SMALL_SCENE
+        .replace("duration_s: 5.0", "duration_s: 45.0")
+        .replace("(shape: Circle(radius_m: 0.5), position: (5.0, 5.0)),", "");
+    let scene = clusterspace::scene::parse_scene(&source, "small.ron").unwrap();
+    let report = clusterspace::runner::run_scene(&scene, |_| {}).report;
+    let c = &report.cluster;
+    let t = c.time_to_goal_s.expect("the goal is reached");
+    assert!((30.0..36.0).contains(&t), "time to goal {t} s");
+    assert_eq!(c.deadlock_s, 0.0);
+    let efficacy = c.efficacy.unwrap();
+    assert!((0.85..=1.05).contains(&efficacy), "efficacy {efficacy}");
+    // The same mission cut short never gets there.
+    let short = clusterspace::scene::parse_scene(
+        &source.replace("duration_s: 45.0", "duration_s: 20.0"),
+        "short.ron",
+    )
+    .unwrap();
+    let report = clusterspace::runner::run_scene(&short, |_| {}).report;
+    assert_eq!(report.cluster.time_to_goal_s, None);
 }

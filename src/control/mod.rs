@@ -215,6 +215,8 @@ impl AvoidanceMethod {
 /// A cluster's escape from a local minimum while it is on ([`EscapeParams`]).
 #[derive(Debug, Clone, Copy, PartialEq, Reflect, serde::Serialize, serde::Deserialize)]
 pub struct EscapeState {
+    /// When it started, state time, s.
+    pub started_s: f64,
     /// Its sense, +1 or -1, fixed when it started.
     pub sense: f64,
     /// A dither's unit direction (x, y).

@@ -14,9 +14,10 @@ use crate::chassis::{Chassis, DriveCommand, DriveKind};
 use crate::faults::ControllerLost;
 use crate::math::{
     BarrierParams, BarrierShare, BodyVelocity, ClusterKind, ClusterVector, EscapeField,
-    EscapeParams, NoiseStream, ObstaclePoint, OrcaAgent, OrcaParams, PlacedShape, ProgressMonitor,
-    RobotObstacles, RobotPose, barrier_constraint, barrier_filter, cluster_repulsion,
-    holonomic_command, orca_polygon, orca_velocity, point_offset_command, wheel_speed_headroom,
+    EscapeMotion, EscapeParams, NoiseStream, ObstaclePoint, OrcaAgent, OrcaParams, PlacedShape,
+    ProgressMonitor, RobotObstacles, RobotPose, barrier_constraint, barrier_filter,
+    cluster_repulsion, holonomic_command, orca_polygon, orca_velocity, point_offset_command,
+    wheel_speed_headroom,
 };
 use crate::sensors::{CompassReading, GpsFix, SensorSeed, SonarReadings, SonarRing, VisionFix};
 use crate::sim::{SampleClock, heading_rad, state_time_s};
@@ -684,11 +685,20 @@ impl OrcaWorld<'_> {
     }
 }
 
-/// An escape ends once the cluster has made this share of the commanded progress ...
-const ESCAPE_END_EFFICACY: f64 = 0.5;
+/// An escape ends once the cluster law's command, repulsion included, moves the centroid
+/// along the nominal command at this share of the nominal speed.
+const ESCAPE_END_SHARE: f64 = 0.5;
 
-/// ... over this fraction of the escape's window.
-const ESCAPE_END_SPAN_DIVISOR: f64 = 5.0;
+/// The share of the nominal centroid command `commanded` that is left along it once the
+/// repulsion `avoidance` is added (1 without repulsion, 0 or less when it cancels it).
+fn free_share(commanded: Vector2<f64>, avoidance: Option<&crate::math::ClusterRepulsion>) -> f64 {
+    let speed = commanded.norm();
+    if speed == 0.0 {
+        return 0.0;
+    }
+    let repulsion = avoidance.map_or(Vector2::zeros(), |a| a.translation_m_s);
+    (commanded + repulsion).dot(&commanded) / (speed * speed)
+}
 
 /// Updates a cluster's escape at a controller update, from the controller's own progress
 /// monitor (the estimate `measured`, its robots at `positions`, and the nominal law's
@@ -733,6 +743,7 @@ fn update_escape(
         None if stalled => {
             let dither = draw(now_s);
             state.escape = Some(EscapeState {
+                started_s: now_s,
                 sense: escape.sense(&arms, &repulsion, commanded, Vector2::from(dither)),
                 dither,
                 next_draw_s: now_s,
@@ -740,12 +751,13 @@ fn update_escape(
             });
             state.escapes += 1;
         }
-        // Moving on again: half the commanded progress over the last fifth of the window.
-        Some(_)
-            if !stalled
-                && monitor
-                    .recent_efficacy(escape.window_s / ESCAPE_END_SPAN_DIVISOR)
-                    .is_some_and(|e| e >= ESCAPE_END_EFFICACY) =>
+        // Free again: the law's own command, repulsion included, makes half the progress
+        // the nominal law asks for. A rotation is held a window at least: the P law on
+        // theta_c turns the cluster back the moment it stops.
+        Some(on)
+            if free_share(commanded, state.avoidance.as_ref()) >= ESCAPE_END_SHARE
+                && (escape.motion == EscapeMotion::Translate
+                    || now_s - on.started_s >= escape.window_s) =>
         {
             state.escape = None;
             monitor.restart();

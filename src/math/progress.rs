@@ -8,9 +8,12 @@
 //! `stall_fraction` of the commanded distance and the command asked it to move.
 //!
 //! An escape starts when the controller finds its own cluster deadlocked (from its
-//! estimate) and acts until the cluster moves on again: until, over the last fifth of the
-//! window, it makes at least half the progress commanded. The controller's monitor then
-//! starts a fresh window, so the next stall is found a whole window later:
+//! estimate) and acts until the field lets the cluster go: until the cluster law's own
+//! command, repulsion included, moves the centroid along the nominal command at half the
+//! nominal speed or more (the controller's test, in `control`, from the sensed obstacles
+//! rather than the noisy estimate) and, for a rotation, not before a window has passed.
+//! The controller's monitor then starts a fresh window,
+//! so the next stall is found a whole window later:
 //!
 //! | field | escape velocity of robot i |
 //! |---|---|
@@ -141,20 +144,6 @@ impl ProgressMonitor {
         let commanded = self.commanded_m - oldest.commanded_m;
         let progress = self.progress_m - oldest.progress_m;
         commanded > STILL_COMMAND_M && progress < self.stall_fraction * commanded
-    }
-
-    /// Progress over commanded distance over the last `span_s` (or since the oldest sample
-    /// kept, if later); `None` when nothing was commanded in it.
-    pub fn recent_efficacy(&self, span_s: f64) -> Option<f64> {
-        let (now_s, _) = self.last?;
-        let from = self
-            .samples
-            .iter()
-            .rev()
-            .find(|s| now_s - s.time_s >= span_s)
-            .or(self.samples.front())?;
-        let commanded = self.commanded_m - from.commanded_m;
-        (commanded > STILL_COMMAND_M).then(|| (self.progress_m - from.progress_m) / commanded)
     }
 
     /// Forgets the window (not the totals): a stall is judged again only once a whole
