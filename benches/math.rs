@@ -150,3 +150,77 @@ fn kind_inverse_jacobian(bencher: Bencher, name: &str) {
     let (_, kind, c) = kinds().into_iter().find(|k| k.0 == name).unwrap();
     bencher.bench(|| kind.inverse_jacobian(black_box(&c)).unwrap());
 }
+
+/// The barrier filter with one violated half-plane: the closed-form projection.
+#[divan::bench]
+fn barrier_filter_one_constraint(bencher: Bencher) {
+    use clusterspace::math::{VelocityConstraint, barrier_filter};
+    let wall = [VelocityConstraint {
+        normal: nalgebra::Vector2::new(-1.0, 0.0),
+        bound: -0.1,
+    }];
+    let nominal = nalgebra::Vector2::new(0.3, 0.2);
+    bencher.bench(|| barrier_filter(black_box(nominal), black_box(&wall)).unwrap());
+}
+
+/// The barrier filter in a corner of three half-planes: the QP (clarabel).
+#[divan::bench]
+fn barrier_filter_three_constraints_qp(bencher: Bencher) {
+    use clusterspace::math::{VelocityConstraint, barrier_filter};
+    let corner = [
+        VelocityConstraint {
+            normal: nalgebra::Vector2::new(-1.0, 0.0),
+            bound: -0.1,
+        },
+        VelocityConstraint {
+            normal: nalgebra::Vector2::new(0.0, -1.0),
+            bound: -0.1,
+        },
+        VelocityConstraint {
+            normal: -nalgebra::Vector2::new(1.0, 1.0).normalize(),
+            bound: -0.1,
+        },
+    ];
+    let nominal = nalgebra::Vector2::new(0.5, 0.5);
+    bencher.bench(|| barrier_filter(black_box(nominal), black_box(&corner)).unwrap());
+}
+
+/// One robot's ORCA velocity among 10 posts (16-gons) and one other robot.
+#[divan::bench]
+fn orca_velocity_ten_posts(bencher: Bencher) {
+    use clusterspace::math::{
+        OrcaAgent, OrcaParams, PlacedShape, Shape, orca_polygon, orca_velocity,
+    };
+    let posts: Vec<_> = (0..10)
+        .map(|k| {
+            orca_polygon(&PlacedShape {
+                shape: Shape::Circle { radius_m: 0.05 },
+                position_m: Point2::new(0.6 + 0.1 * k as f64, -0.5 + 0.3 * (k % 4) as f64),
+                rotation_rad: 0.0,
+            })
+        })
+        .collect();
+    let me = OrcaAgent {
+        position_m: Point2::origin(),
+        velocity_m_s: nalgebra::Vector2::new(0.1, 0.0),
+        radius_m: 0.15,
+        responsibility: 1.0,
+    };
+    let other = OrcaAgent {
+        position_m: Point2::new(0.0, 0.6),
+        ..me
+    };
+    let preferred = nalgebra::Vector2::new(0.1, 0.0);
+    bencher.bench(|| {
+        orca_velocity(
+            &OrcaParams::DEFAULT,
+            black_box(&me),
+            black_box(&[other]),
+            black_box(&posts),
+            preferred,
+            0.5,
+            0.25,
+        )
+        .unwrap()
+    });
+}

@@ -1,6 +1,7 @@
 //! Wall-clock cost of the headless runner: 10 s of simulated time of each of the paper's
 //! scenes (chassis, sensors, controller, metrics, Rapier), from spawn to report; and of
-//! replay's parts: saving the world's state, and a seek (spawn, restore, step to the time).
+//! replay's parts: saving the world's state, and a seek (spawn, restore, step to the time);
+//! and the dense post field's first 40 s under each avoidance method.
 
 use std::path::Path;
 
@@ -54,6 +55,22 @@ fn eight_runs_on_threads(bencher: Bencher, threads: usize) {
 }
 
 /// The IV.B rotational scene's world after 50 s, its state saved.
+/// The dense post field under `method` for 40 s: into the first row, stalled, and (for the
+/// cluster law) its escape; the safety layer on for every method.
+#[divan::bench(
+    args = ["cluster", "robot-fields", "orca", "barrier"],
+    sample_count = 5
+)]
+fn dense_posts_forty_seconds_by_method(bencher: Bencher, method: &str) {
+    use clusterspace::compare::Method;
+    let scene = load_scene(&Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/dense_posts.ron"))
+        .unwrap_or_else(|e| panic!("{e}"));
+    let mut file = Method::parse(method).unwrap().apply(scene.file.clone()).unwrap();
+    file.duration_s = 40.0;
+    let scene = clusterspace::scene::check_scene_file(file, &scene.origin).unwrap();
+    bencher.bench_local(|| run_scene(&scene, |_| {}));
+}
+
 fn iv_b_at_50_s() -> (clusterspace::scene::Scene, HeadlessSim) {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/paper_iv_b_rotational.ron");
     let scene = load_scene(&path).unwrap_or_else(|e| panic!("{e}"));

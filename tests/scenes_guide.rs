@@ -7,7 +7,8 @@
 #![cfg(feature = "sim")]
 
 use clusterspace::scene::{
-    AvoidanceSpec, FaultSpec, MissionSpec, RobotSpec, SceneFile, SensingSpec, VisionSpec,
+    AvoidanceSpec, FaultSpec, MissionSpec, RobotSpec, SafetySpec, SceneFile, SensingSpec,
+    VisionSpec,
     parse_scene, scene_to_ron,
 };
 use serde::de::DeserializeOwned;
@@ -71,6 +72,9 @@ fn every_ron_block_of_the_guide_is_accepted() {
                 file.clusters[0].avoidance = field_value::<AvoidanceSpec>(tag, block, *line)
             }
             "sensing" => file.clusters[0].sensing = field_value::<SensingSpec>(tag, block, *line),
+            "safety" => {
+                file.clusters[0].safety = Some(field_value::<SafetySpec>(tag, block, *line))
+            }
             "tracker" => file.tracker = field_value::<VisionSpec>(tag, block, *line),
             "robots" => file.robots = field_value::<Vec<RobotSpec>>(tag, block, *line),
             "faults" => file.faults = field_value::<Vec<FaultSpec>>(tag, block, *line),
@@ -84,6 +88,7 @@ fn every_ron_block_of_the_guide_is_accepted() {
         "mission",
         "avoidance",
         "sensing",
+        "safety",
         "tracker",
         "robots",
         "faults",
