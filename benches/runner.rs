@@ -65,7 +65,10 @@ fn dense_posts_forty_seconds_by_method(bencher: Bencher, method: &str) {
     use clusterspace::compare::Method;
     let scene = load_scene(&Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/dense_posts.ron"))
         .unwrap_or_else(|e| panic!("{e}"));
-    let mut file = Method::parse(method).unwrap().apply(scene.file.clone()).unwrap();
+    let mut file = Method::parse(method)
+        .unwrap()
+        .apply(scene.file.clone())
+        .unwrap();
     file.duration_s = 40.0;
     let scene = clusterspace::scene::check_scene_file(file, &scene.origin).unwrap();
     bencher.bench_local(|| run_scene(&scene, |_| {}));

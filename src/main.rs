@@ -88,6 +88,16 @@ struct CompareArgs {
     threads: Option<usize>,
 }
 
+/// A thread pool of `threads` threads (at least one), or of every core.
+fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool, String> {
+    let mut pool = rayon::ThreadPoolBuilder::new();
+    if let Some(threads) = threads {
+        pool = pool.num_threads(threads.max(1));
+    }
+    pool.build()
+        .map_err(|e| format!("cannot start the threads: {e}"))
+}
+
 /// `compare SCENE`: every method's runs, the table printed and written with the plots.
 fn compare(args: CompareArgs) -> ExitCode {
     use clusterspace::compare::{
@@ -120,13 +130,9 @@ fn compare(args: CompareArgs) -> ExitCode {
     let out = args
         .out
         .unwrap_or_else(|| PathBuf::from(format!("compare_{}", scene.file.name)));
-    let mut pool = rayon::ThreadPoolBuilder::new();
-    if let Some(threads) = args.threads {
-        pool = pool.num_threads(threads.max(1));
-    }
-    let pool = match pool.build() {
+    let pool = match thread_pool(args.threads) {
         Ok(pool) => pool,
-        Err(e) => return fail(format!("cannot start the threads: {e}")),
+        Err(e) => return fail(e),
     };
     let comparison = Comparison {
         scene,
@@ -242,13 +248,9 @@ fn sweep(args: SweepArgs) -> ExitCode {
             .map_or("sweep".into(), |s| s.to_string_lossy().into_owned());
         PathBuf::from(format!("sweep_{stem}"))
     });
-    let mut pool = rayon::ThreadPoolBuilder::new();
-    if let Some(threads) = args.threads {
-        pool = pool.num_threads(threads.max(1));
-    }
-    let pool = match pool.build() {
+    let pool = match thread_pool(args.threads) {
         Ok(pool) => pool,
-        Err(e) => return fail(format!("cannot start the threads: {e}")),
+        Err(e) => return fail(e),
     };
     println!(
         "clusterspace sweep: {} ({} points x {} seeds = {} runs), shard {}/{}, {} threads, into {}",

@@ -40,14 +40,7 @@ fn summary(outcome: &RunOutcome) -> String {
 }
 
 fn assert_passed(outcome: &RunOutcome) {
-    let failed: Vec<_> = outcome
-        .report
-        .expectations
-        .iter()
-        .filter(|e| !e.passed)
-        .map(|e| format!("{} = {} (limit {})", e.name, e.value, e.limit))
-        .collect();
-    assert!(failed.is_empty(), "{failed:?}: {}", summary(outcome));
+    common::assert_expectations_passed(outcome, &summary(outcome));
 }
 
 #[test]

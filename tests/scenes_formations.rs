@@ -15,13 +15,7 @@ use clusterspace::runner::{HeadlessSim, RunOutcome, csv_header, run_scene};
 use clusterspace::scene::parse_scene;
 
 fn assert_passed(outcome: &RunOutcome) {
-    let failed: Vec<_> = outcome
-        .report
-        .expectations
-        .iter()
-        .filter(|e| !e.passed)
-        .collect();
-    assert!(failed.is_empty(), "{failed:?}");
+    common::assert_expectations_passed(outcome, "");
 }
 
 #[test]

@@ -8,8 +8,7 @@
 
 use clusterspace::scene::{
     AvoidanceSpec, FaultSpec, MissionSpec, RobotSpec, SafetySpec, SceneFile, SensingSpec,
-    VisionSpec,
-    parse_scene, scene_to_ron,
+    VisionSpec, parse_scene, scene_to_ron,
 };
 use serde::de::DeserializeOwned;
 

@@ -6,22 +6,11 @@ use std::path::{Path, PathBuf};
 use plotters::prelude::*;
 
 use super::ComparedRun;
-use crate::math::ClusterVector;
-use crate::math::Shape;
+use crate::math::{ClusterKind, ClusterVector};
 use crate::metrics::SeriesRow;
 use crate::runner::{
-    Chart, OBSTACLE, PlotResult, draw_legend, labelled_line, outline_points, register_plot_font,
+    Chart, LINE_COLOURS, PlotResult, draw_legend, draw_obstacles, labelled_line, register_plot_font,
 };
-
-/// One colour per method, in the table's order.
-const METHOD_COLOURS: [RGBColor; 6] = [
-    RGBColor(31, 119, 180),
-    RGBColor(44, 160, 44),
-    RGBColor(148, 103, 189),
-    RGBColor(214, 39, 40),
-    RGBColor(255, 127, 14),
-    RGBColor(140, 86, 75),
-];
 
 /// The first seed's run of each method, in order.
 fn first_runs(runs: &[ComparedRun]) -> Vec<&ComparedRun> {
@@ -58,8 +47,9 @@ pub fn write_comparison_plots(
     Ok(vec![overhead, shape, theta])
 }
 
+/// Method `k`'s colour, in the table's order.
 fn colour(k: usize) -> RGBColor {
-    METHOD_COLOURS[k % METHOD_COLOURS.len()]
+    LINE_COLOURS[k % LINE_COLOURS.len()]
 }
 
 fn overhead_plot(path: &Path, runs: &[&ComparedRun]) -> PlotResult {
@@ -81,9 +71,10 @@ fn overhead_plot(path: &Path, runs: &[&ComparedRun]) -> PlotResult {
             ys.push(r.position_m.y);
         }
     }
-    for (x, y) in obstacles.iter().flat_map(|o| outline_points(&o.outline)) {
-        xs.push(x);
-        ys.push(y);
+    for o in obstacles {
+        let (lo, hi) = o.outline.bounding_box();
+        xs.extend([lo.x, hi.x]);
+        ys.extend([lo.y, hi.y]);
     }
     let range = |v: &[f64]| {
         v.iter()
@@ -108,16 +99,7 @@ fn overhead_plot(path: &Path, runs: &[&ComparedRun]) -> PlotResult {
         .y_desc("y (m)")
         .label_style(("sans-serif", 15))
         .draw()?;
-    for o in obstacles {
-        let points = outline_points(&o.outline);
-        if !matches!(o.outline.shape, Shape::Segment { .. }) {
-            chart.draw_series(std::iter::once(Polygon::new(
-                points.clone(),
-                OBSTACLE.filled(),
-            )))?;
-        }
-        chart.draw_series(LineSeries::new(points, OBSTACLE.stroke_width(3)))?;
-    }
+    draw_obstacles(&mut chart, obstacles)?;
     for (k, run) in runs.iter().enumerate() {
         let colour = colour(k);
         for cluster in &run.outcome.series {
@@ -144,7 +126,7 @@ fn error_plot(
     path: &Path,
     runs: &[&ComparedRun],
     label: &str,
-    error: impl Fn(&SeriesRow, &crate::math::ClusterKind) -> Option<f64>,
+    error: impl Fn(&SeriesRow, &ClusterKind) -> Option<f64>,
 ) -> PlotResult {
     let lines: Vec<Vec<(f64, f64)>> = runs
         .iter()

@@ -205,13 +205,6 @@ pub enum AvoidanceMethod {
     Barrier(BarrierParams),
 }
 
-impl AvoidanceMethod {
-    /// Whether this is a robot-level baseline (not the cluster-level law).
-    pub fn is_robot_level(&self) -> bool {
-        !matches!(self, Self::ClusterLaw)
-    }
-}
-
 /// A cluster's escape from a local minimum while it is on ([`EscapeParams`]).
 #[derive(Debug, Clone, Copy, PartialEq, Reflect, serde::Serialize, serde::Deserialize)]
 pub struct EscapeState {

@@ -13,9 +13,9 @@ use super::{
 use crate::chassis::{Chassis, DriveCommand, DriveKind};
 use crate::faults::ControllerLost;
 use crate::math::{
-    BarrierParams, BarrierShare, BodyVelocity, ClusterKind, ClusterVector, EscapeField,
-    EscapeMotion, EscapeParams, NoiseStream, ObstaclePoint, OrcaAgent, OrcaParams, PlacedShape,
-    ProgressMonitor, RobotObstacles, RobotPose, barrier_constraint, barrier_filter,
+    BarrierParams, BarrierShare, BodyVelocity, ClusterKind, ClusterRepulsion, ClusterVector,
+    EscapeField, EscapeMotion, EscapeParams, NoiseStream, ObstaclePoint, OrcaAgent, OrcaParams,
+    PlacedShape, ProgressMonitor, RobotObstacles, RobotPose, barrier_constraint, barrier_filter,
     cluster_repulsion, holonomic_command, orca_polygon, orca_velocity, point_offset_command,
     wheel_speed_headroom,
 };
@@ -383,7 +383,6 @@ pub fn apply_proportional_law(
 /// gathers the points for it.
 ///
 /// [`ControlSystems::Avoidance`]: super::ControlSystems::Avoidance
-#[allow(clippy::too_many_arguments)]
 pub fn compute_cluster_avoidance(
     time: Res<Time>,
     seed: Option<Res<SensorSeed>>,
@@ -601,6 +600,10 @@ fn barrier_velocity(
     }
 }
 
+/// The speed ORCA is held to for a chassis with no top speed of its own (no wheel rolls
+/// forward), m/s: ORCA needs a finite one.
+const ORCA_SPEED_CAP_M_S: f64 = 1e3;
+
 /// What ORCA sees around one cluster at an update.
 struct OrcaWorld<'a> {
     params: &'a OrcaParams,
@@ -678,7 +681,7 @@ impl OrcaWorld<'_> {
             &neighbours,
             &polygons,
             preferred,
-            top_speed_m_s.min(1e3),
+            top_speed_m_s.min(ORCA_SPEED_CAP_M_S),
             self.time_step_s,
         )
         .unwrap_or_else(|_| Vector2::zeros())
@@ -691,7 +694,7 @@ const ESCAPE_END_SHARE: f64 = 0.5;
 
 /// The share of the nominal centroid command `commanded` that is left along it once the
 /// repulsion `avoidance` is added (1 without repulsion, 0 or less when it cancels it).
-fn free_share(commanded: Vector2<f64>, avoidance: Option<&crate::math::ClusterRepulsion>) -> f64 {
+fn free_share(commanded: Vector2<f64>, avoidance: Option<&ClusterRepulsion>) -> f64 {
     let speed = commanded.norm();
     if speed == 0.0 {
         return 0.0;

@@ -12,7 +12,7 @@
 //! | path length | length of the centroid's path |
 //! | saturated fraction | share of controller updates whose command was scaled to the wheels' limits |
 //! | progress, efficacy | the centroid's displacement along the nominal law's centroid command, and its ratio to the distance commanded (`math::ProgressMonitor`) |
-//! | deadlock time | time the cluster was deadlocked: progress below [`DEADLOCK_STALL_FRACTION`] of the commanded distance over the last [`DEADLOCK_WINDOW_S`] |
+//! | deadlock time | time the cluster was deadlocked: progress below [`DEFAULT_STALL_FRACTION`] of the commanded distance over the last [`DEFAULT_DEADLOCK_WINDOW_S`] |
 //! | time to goal | a waypoint mission's: the first time, once the reference has reached the last waypoint, that the centroid is within [`goal_tolerance_m`] of it |
 //!
 //! The reference is the mission's C_des at the current time (the pilot's integrated pose
@@ -20,6 +20,8 @@
 //! and plots.
 //!
 //! [`TickSystems::Record`]: crate::sim::TickSystems::Record
+//! [`DEFAULT_STALL_FRACTION`]: crate::math::DEFAULT_STALL_FRACTION
+//! [`DEFAULT_DEADLOCK_WINDOW_S`]: crate::math::DEFAULT_DEADLOCK_WINDOW_S
 
 use bevy::ecs::system::SystemParam;
 use bevy::prelude::*;
@@ -33,12 +35,6 @@ use crate::control::{
     Cluster, ClusterControlState, ClusterMember, ClusterReadItem, ClusterReference, Obstacle,
 };
 use crate::math::{ClusterKind, ClusterVector, MissionSchedule, ProgressMonitor, RobotPose};
-
-/// The window the metrics judge a deadlock over, s.
-pub const DEADLOCK_WINDOW_S: f64 = crate::math::DEFAULT_DEADLOCK_WINDOW_S;
-
-/// The share of the commanded progress below which a window counts as deadlocked.
-pub const DEADLOCK_STALL_FRACTION: f64 = crate::math::DEFAULT_STALL_FRACTION;
 
 /// How close a waypoint mission's centroid must come to its last waypoint to have reached
 /// it, m: a tenth of the farthest robot's distance from the centroid there, and at least

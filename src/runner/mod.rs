@@ -9,7 +9,7 @@ mod record;
 pub use harness::*;
 pub use output::*;
 pub(crate) use output::{
-    Chart, OBSTACLE, PlotResult, draw_legend, labelled_line, outline_points, register_plot_font,
+    Chart, LINE_COLOURS, PlotResult, draw_legend, draw_obstacles, labelled_line, register_plot_font,
 };
 pub use record::*;
 

@@ -14,7 +14,7 @@ use plotters::style::FontStyle;
 use super::{ClusterReport, RunReport};
 use crate::math::{ClusterKind, ClusterVector, PlacedShape, RobotPose, Shape};
 use crate::metrics::{ClusterSeries, SeriesRow};
-use crate::scene::Scene;
+use crate::scene::{Scene, SceneObstacle};
 
 /// The summary's rows, name and value with units, as [`summary_table`] prints them and
 /// the viewer's panel shows them.
@@ -344,7 +344,7 @@ pub(crate) fn register_plot_font() {
 }
 
 /// Outline points of an obstacle, for drawing, world frame.
-pub(crate) fn outline_points(outline: &PlacedShape) -> Vec<(f64, f64)> {
+fn outline_points(outline: &PlacedShape) -> Vec<(f64, f64)> {
     outline
         .outline_points(48)
         .into_iter()
@@ -389,8 +389,7 @@ pub(crate) fn draw_legend(chart: &mut Chart<'_>) -> PlotResult {
 
 const ROBOT_1: RGBColor = RGBColor(31, 119, 180);
 const ROBOT_2: RGBColor = RGBColor(214, 39, 40);
-/// Obstacles' colour on overhead views.
-pub(crate) const OBSTACLE: RGBColor = RGBColor(230, 170, 20);
+const OBSTACLE: RGBColor = RGBColor(230, 170, 20);
 const FRAME: RGBColor = RGBColor(90, 90, 90);
 
 fn overhead_plot(path: &Path, scene: &Scene, clusters: &[ClusterSeries]) -> PlotResult {
@@ -440,17 +439,7 @@ fn overhead_plot(path: &Path, scene: &Scene, clusters: &[ClusterSeries]) -> Plot
         .y_desc("y (m)")
         .label_style(("sans-serif", 15))
         .draw()?;
-    for o in &scene.obstacles {
-        let points = outline_points(&o.outline);
-        if !matches!(o.outline.shape, Shape::Segment { .. }) {
-            chart.draw_series(std::iter::once(Polygon::new(
-                points.clone(),
-                OBSTACLE.filled(),
-            )))?;
-        }
-        // The outline too, so that thin obstacles (a 2 cm board in a 40 m view) show.
-        chart.draw_series(LineSeries::new(points, OBSTACLE.stroke_width(3)))?;
-    }
+    draw_obstacles(&mut chart, &scene.obstacles)?;
     for (k, cluster) in clusters.iter().enumerate() {
         draw_cluster_track(&mut chart, &cluster.rows, k == 0)?;
     }
@@ -458,6 +447,32 @@ fn overhead_plot(path: &Path, scene: &Scene, clusters: &[ClusterSeries]) -> Plot
     root.present()?;
     Ok(())
 }
+
+/// Draws `obstacles` onto an overhead `chart`: filled, and outlined too, so that thin
+/// ones (a 2 cm board in a 40 m view) show.
+pub(crate) fn draw_obstacles(chart: &mut Chart<'_>, obstacles: &[SceneObstacle]) -> PlotResult {
+    for o in obstacles {
+        let points = outline_points(&o.outline);
+        if !matches!(o.outline.shape, Shape::Segment { .. }) {
+            chart.draw_series(std::iter::once(Polygon::new(
+                points.clone(),
+                OBSTACLE.filled(),
+            )))?;
+        }
+        chart.draw_series(LineSeries::new(points, OBSTACLE.stroke_width(3)))?;
+    }
+    Ok(())
+}
+
+/// Colours of a plot's lines, one per series (a sweep's values, a comparison's methods).
+pub(crate) const LINE_COLOURS: [RGBColor; 6] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(148, 103, 189),
+    RGBColor(255, 127, 14),
+    RGBColor(23, 190, 207),
+];
 
 /// Colours of robot 1, robot 2 and the robots after them on the overhead view.
 const ROBOT_COLOURS: [RGBColor; 5] = [

@@ -9,7 +9,7 @@ use plotters::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::Sweep;
-use crate::runner::RunReport;
+use crate::runner::{LINE_COLOURS, RunReport};
 
 /// One run's row of a sweep's table.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -289,16 +289,6 @@ pub fn merge_shards(out: &Path) -> Result<(PathBuf, Vec<SweepRow>), String> {
 const PLOTTED: [(&str, &str); 2] = [
     ("min_clearance_m", "min clearance (m)"),
     ("cluster.max_shape_error_m", "largest shape error (m)"),
-];
-
-/// Colours of the plots' lines.
-const LINE_COLOURS: [RGBColor; 6] = [
-    RGBColor(31, 119, 180),
-    RGBColor(214, 39, 40),
-    RGBColor(44, 160, 44),
-    RGBColor(148, 103, 189),
-    RGBColor(255, 127, 14),
-    RGBColor(23, 190, 207),
 ];
 
 /// Writes `sweep_<key>.png` into `out` for each plotted report key: its mean over the

@@ -251,3 +251,20 @@ pub fn record_with_state(
     outcome.record.expect("a record").expect("finished");
     clusterspace::replay::RecordedRun::read(path).unwrap()
 }
+
+/// Asserts every expectation of `outcome`'s scene passed, naming the failures and
+/// `context`.
+pub fn assert_expectations_passed(outcome: &clusterspace::runner::RunOutcome, context: &str) {
+    let failed: Vec<String> = outcome
+        .report
+        .expectations
+        .iter()
+        .filter(|e| !e.passed)
+        .map(|e| format!("{} = {} (limit {})", e.name, e.value, e.limit))
+        .collect();
+    assert!(
+        failed.is_empty(),
+        "{}: {failed:?} {context}",
+        outcome.report.scene
+    );
+}
