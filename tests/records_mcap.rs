@@ -105,6 +105,12 @@ fn a_recorded_run_reads_back_with_its_channels_counts_and_last_pose() {
     let state: serde_json::Value = serde_json::from_slice(&last["/cluster/cluster"].1).unwrap();
     assert!((state["true"]["xc"].as_f64().unwrap() - centroid[0]).abs() < 1e-9);
     assert_eq!(state["status"], "Tracking");
+    assert_eq!(state["escaping"], false);
+    assert_eq!(state["escapes"], report.cluster.escapes);
+    assert_eq!(
+        state["safety_interventions"],
+        report.cluster.safety_interventions
+    );
     assert!(
         (state["shape_error_m"].as_f64().unwrap() - report.cluster.final_shape_error_m).abs()
             < 1e-9

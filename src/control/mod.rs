@@ -353,17 +353,24 @@ pub struct ClusterControlState {
     /// The avoidance law's output, when on.
     pub avoidance: Option<ClusterRepulsion>,
     /// What a robot-level method ([`AvoidanceMethod`]) adds to each robot's velocity from
-    /// the inverse Jacobian at this update, (x, y) m/s (empty for the cluster law).
+    /// the inverse Jacobian at this update, (x, y) m/s (empty for the cluster law). This
+    /// and the escape's and the safety layer's fields read as empty from the keyframes of
+    /// records made before them.
+    #[serde(default)]
     pub robot_avoidance_m_s: Vec<[f64; 2]>,
     /// The escape, while one is on.
+    #[serde(default)]
     pub escape: Option<EscapeState>,
     /// Escapes started so far.
+    #[serde(default)]
     pub escapes: u64,
     /// The controller's own progress monitor, from its estimate, when the cluster has an
     /// escape.
     #[reflect(ignore)]
+    #[serde(default)]
     pub progress: Option<ProgressMonitor>,
     /// Robot commands the safety layer changed so far (one per robot and update).
+    #[serde(default)]
     pub safety_interventions: u64,
     /// The factor in (0, 1] the sum of the P law and avoidance was multiplied by so that
     /// every robot's wheels stay within their speed limit (1: not scaled).
@@ -418,6 +425,29 @@ impl Default for ClusterControlState {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_keyframe_from_before_the_escape_and_safety_fields_still_reads() {
+        let state = ClusterControlState {
+            escapes: 3,
+            safety_interventions: 7,
+            ..Default::default()
+        };
+        let mut json = serde_json::to_value(&state).unwrap();
+        let fields = json.as_object_mut().unwrap();
+        for new in [
+            "robot_avoidance_m_s",
+            "escape",
+            "escapes",
+            "progress",
+            "safety_interventions",
+        ] {
+            assert!(fields.remove(new).is_some(), "{new} is saved");
+        }
+        let old: ClusterControlState = serde_json::from_value(json).unwrap();
+        assert_eq!((old.escapes, old.safety_interventions), (0, 0));
+        assert_eq!(old.escape, None);
+    }
 
     #[test]
     fn sticks_map_to_cluster_rates_at_their_settings() {

@@ -12,8 +12,8 @@
 //! command, repulsion included, moves the centroid along the nominal command at half the
 //! nominal speed or more (the controller's test, in `control`, from the sensed obstacles
 //! rather than the noisy estimate) and, for a rotation, not before a window has passed.
-//! The controller's monitor then starts a fresh window,
-//! so the next stall is found a whole window later:
+//! The controller's monitor then starts a fresh window, so the next stall is found a
+//! whole window later:
 //!
 //! | field | escape velocity of robot i |
 //! |---|---|

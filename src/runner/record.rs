@@ -172,7 +172,10 @@ const CLUSTER_STATE_SCHEMA: &str = r#"{
     "avoidance": {"type": "object", "additionalProperties": {"type": "number"}},
     "theta_c_error_deg": {"type": "number"},
     "shape_error_m": {"type": "number"},
-    "command_scale": {"type": "number"}
+    "command_scale": {"type": "number"},
+    "escaping": {"type": "boolean"},
+    "escapes": {"type": "integer"},
+    "safety_interventions": {"type": "integer"}
   }
 }"#;
 
@@ -427,6 +430,9 @@ pub fn record_run_to_mcap(
             "theta_c_error_deg": theta_error,
             "shape_error_m": shape_error,
             "command_scale": state.command_scale,
+            "escaping": state.escape.is_some(),
+            "escapes": state.escapes,
+            "safety_interventions": state.safety_interventions,
         });
         cluster_messages.push((entity, name, message));
     }
