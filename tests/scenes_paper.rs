@@ -3,6 +3,8 @@
 //! robots hit them), and that the JSON report has every documented key.
 #![cfg(feature = "sim")]
 
+mod common;
+
 use std::path::Path;
 
 use clusterspace::runner::{RunOutcome, run_scene};
@@ -19,20 +21,10 @@ fn run(file: &str) -> RunOutcome {
     run_scene(&load(file), |_| {})
 }
 
-/// Asserts every expectation of the run passed, listing the failures if not.
+/// Asserts every expectation of the run passed, listing the failures if not, and that
+/// the scene has some.
 fn assert_expectations(outcome: &RunOutcome) {
-    let failed: Vec<String> = outcome
-        .report
-        .expectations
-        .iter()
-        .filter(|e| !e.passed)
-        .map(|e| format!("{}: value {} vs limit {}", e.name, e.value, e.limit))
-        .collect();
-    assert!(
-        failed.is_empty(),
-        "{}: failed expectations: {failed:?}",
-        outcome.report.scene
-    );
+    common::assert_expectations_passed(outcome, "");
     assert!(!outcome.report.expectations.is_empty());
 }
 

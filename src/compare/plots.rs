@@ -9,7 +9,8 @@ use super::ComparedRun;
 use crate::math::{ClusterKind, ClusterVector};
 use crate::metrics::SeriesRow;
 use crate::runner::{
-    Chart, LINE_COLOURS, PlotResult, draw_legend, draw_obstacles, labelled_line, register_plot_font,
+    Chart, LINE_COLOURS, PlotResult, draw_legend, draw_obstacles, labelled_line,
+    register_plot_font, write_time_plot,
 };
 
 /// The first seed's run of each method, in order.
@@ -144,24 +145,12 @@ fn error_plot(
     let pad = ((hi - lo) * 0.1).max(1e-4);
     let t_end = lines.iter().flatten().map(|p| p.0).fold(1e-3, f64::max);
     let name = runs.first().map_or("", |r| r.scene.file.name.as_str());
-    let root = BitMapBackend::new(path, (1000, 450)).into_drawing_area();
-    root.fill(&WHITE)?;
-    let mut chart: Chart = ChartBuilder::on(&root)
-        .caption(format!("{name}: {label} by method"), ("sans-serif", 22))
-        .margin(12)
-        .x_label_area_size(45)
-        .y_label_area_size(70)
-        .build_cartesian_2d(0.0..t_end, lo - pad..hi + pad)?;
-    chart
-        .configure_mesh()
-        .x_desc("t (s)")
-        .y_desc(label)
-        .label_style(("sans-serif", 15))
-        .draw()?;
-    for (k, (run, points)) in runs.iter().zip(lines).enumerate() {
-        labelled_line(&mut chart, run.method.name(), points, colour(k))?;
-    }
-    draw_legend(&mut chart)?;
-    root.present()?;
-    Ok(())
+    let title = format!("{name}: {label} by method");
+    let lines = runs
+        .iter()
+        .zip(lines)
+        .enumerate()
+        .map(|(k, (run, points))| (run.method.name(), points, colour(k)))
+        .collect();
+    write_time_plot(path, &title, label, t_end, lo - pad..hi + pad, lines)
 }

@@ -464,16 +464,19 @@ pub fn compute_cluster_avoidance(
         let Some(params) = &config.avoidance else {
             continue;
         };
-        let robots_seen: Vec<RobotObstacles> = (0..n)
-            .map(|i| RobotObstacles {
-                position: robot_poses[i].position_m,
-                obstacles: &state.obstacle_points[i],
-            })
-            .collect();
-        let repulsion = cluster_repulsion(params, measured.centroid(), &robots_seen).ok();
+        // Eqs. (3) to (5), for the methods that use the repulsion.
+        let repulsion = |points: &[Vec<ObstaclePoint>]| {
+            let robots_seen: Vec<RobotObstacles> = (0..n)
+                .map(|i| RobotObstacles {
+                    position: robot_poses[i].position_m,
+                    obstacles: &points[i],
+                })
+                .collect();
+            cluster_repulsion(params, measured.centroid(), &robots_seen).ok()
+        };
         match config.method {
             AvoidanceMethod::ClusterLaw => {
-                state.avoidance = repulsion;
+                state.avoidance = repulsion(&state.obstacle_points);
                 if let Some(escape) = &config.escape {
                     let positions: Vec<Point2<f64>> =
                         robot_poses.iter().map(|p| p.position_m).collect();
@@ -481,7 +484,7 @@ pub fn compute_cluster_avoidance(
                 }
             }
             AvoidanceMethod::RobotFields => {
-                state.robot_avoidance_m_s = repulsion
+                state.robot_avoidance_m_s = repulsion(&state.obstacle_points)
                     .map(|r| r.robot_repulsion_m_s.iter().map(|v| [v.x, v.y]).collect())
                     .unwrap_or_default();
             }

@@ -520,6 +520,41 @@ fn draw_cluster_track(chart: &mut Chart<'_>, series: &[SeriesRow], labelled: boo
     Ok(())
 }
 
+/// A plot's line: its name, its points and its colour.
+pub(crate) type NamedLine<'a> = (&'a str, Vec<(f64, f64)>, RGBColor);
+
+/// Writes a 1000 x 450 plot over time to `path`, titled `title`: from 0 to `t_end` s, `y`
+/// in `y_label`, one labelled line per entry of `lines` (name, points, colour).
+pub(crate) fn write_time_plot(
+    path: &Path,
+    title: &str,
+    y_label: &str,
+    t_end: f64,
+    y: std::ops::Range<f64>,
+    lines: Vec<NamedLine<'_>>,
+) -> PlotResult {
+    let root = BitMapBackend::new(path, (1000, 450)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 22))
+        .margin(12)
+        .x_label_area_size(45)
+        .y_label_area_size(70)
+        .build_cartesian_2d(0.0..t_end, y)?;
+    chart
+        .configure_mesh()
+        .x_desc("t (s)")
+        .y_desc(y_label)
+        .label_style(("sans-serif", 15))
+        .draw()?;
+    for (name, points, color) in lines {
+        labelled_line(&mut chart, name, points, color)?;
+    }
+    draw_legend(&mut chart)?;
+    root.present()?;
+    Ok(())
+}
+
 /// A time plot of one cluster variable: true, measured and commanded.
 fn time_plot(
     path: &Path,
@@ -545,31 +580,12 @@ fn time_plot(
     let pad = ((hi - lo) * 0.1).max(1e-3);
     let t_end = series.last().map_or(1.0, |r| r.time_s).max(1e-3);
 
-    let root = BitMapBackend::new(path, (1000, 450)).into_drawing_area();
-    root.fill(&WHITE)?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, ("sans-serif", 22))
-        .margin(12)
-        .x_label_area_size(45)
-        .y_label_area_size(70)
-        .build_cartesian_2d(0.0..t_end, lo - pad..hi + pad)?;
-    chart
-        .configure_mesh()
-        .x_desc("t (s)")
-        .y_desc(y_label)
-        .label_style(("sans-serif", 15))
-        .draw()?;
-    let lines = [
+    let lines = vec![
         ("measured", measured, RGBColor(160, 160, 160)),
         ("commanded", desired, BLACK),
         ("true", truth, ROBOT_1),
     ];
-    for (name, points, color) in lines {
-        labelled_line(&mut chart, name, points, color)?;
-    }
-    draw_legend(&mut chart)?;
-    root.present()?;
-    Ok(())
+    write_time_plot(path, title, y_label, t_end, lo - pad..hi + pad, lines)
 }
 
 /// Writes `overhead.png` (every cluster) and, per cluster, `theta_c.png` and one plot
