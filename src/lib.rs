@@ -5,30 +5,27 @@
 //! Add `ClusterSpacePlugins` to a Bevy app, spawn clusters with
 //! `scene::SpawnClusterExt::spawn_cluster` or whole scene files with `scene::spawn_scene`,
 //! and test them headless with `runner::HeadlessSim` (feature `sim`, on by default). The
-//! smallest app is in `ClusterSpacePlugins`' documentation and in README.md.
+//! smallest app is in `ClusterSpacePlugins`' documentation and in README.md. The tools
+//! (the `clusterspace` command, run records, replay, sweeps, compare and the viewer)
+//! stand on this library in their own crate, `clusterspace-cli`: a game that adds the
+//! plugin compiles the simulation alone.
 //!
 //! | module | feature | responsibility |
 //! |---|---|---|
 //! | [`math`] | always | Bevy-free kinematics, Jacobians, avoidance law and control law |
 //! | `sim` | `sim` | the fixed tick, its phases (`sim::TickSystems`) and the Rapier world |
-//! | `sweep` | `sim` | sweeps: a scene over a grid or random samples of its fields, in parallel and in shards, into one table |
 //! | `chassis` | `sim` | differential-drive and omniwheel bodies driven by wheel forces with friction and slip |
 //! | `control` | `sim` | the cluster-space estimator and controller with the avoidance law |
 //! | `faults` | `sim` | faults a scene injects (motors, sensors, shoves, obstacles, lost controllers) and the guard against non-finite numbers |
 //! | `metrics` | `sim` | what a run did, from ground truth: collisions, clearance, cluster errors, series |
-//! | `render` | `render` | the interactive viewer: window, overlays, side panel |
-//! | `compare` | `sim` | one scene under each avoidance method (the cluster law and the robot-level baselines): table and plots |
-//! | `replay` | `sim` | run records read back: the saved state restored, replays and branches from any moment |
-//! | `runner` | `sim` | the headless runner: report, CSV, plots |
-//! | `scene` | `sim` | scene files: parsing, checking with located errors, spawning |
+//! | `runner` | `sim` | the headless runner: `runner::HeadlessSim`, the run's report and its expectations judged |
+//! | `scene` | `sim` | scene files: parsing, checking with located errors, spawning, writing |
 //! | `sensors` | `sim` | sonar ray casts, overhead vision tracker, GPS and compass, seeded |
 //! | `shapes` | `sim` | obstacle and robot outlines: colliders, meshes, polylines |
 #![warn(missing_docs)]
 
 #[cfg(feature = "sim")]
 pub mod chassis;
-#[cfg(feature = "sim")]
-pub mod compare;
 #[cfg(feature = "sim")]
 pub mod control;
 #[cfg(feature = "sim")]
@@ -38,10 +35,6 @@ pub mod math;
 pub mod metrics;
 #[cfg(feature = "sim")]
 mod plugins;
-#[cfg(feature = "render")]
-pub mod render;
-#[cfg(feature = "sim")]
-pub mod replay;
 #[cfg(feature = "sim")]
 pub mod runner;
 #[cfg(feature = "sim")]
@@ -52,13 +45,12 @@ pub mod sensors;
 pub mod shapes;
 #[cfg(feature = "sim")]
 pub mod sim;
-#[cfg(feature = "sim")]
-pub mod sweep;
 
 #[cfg(feature = "sim")]
 pub use plugins::ClusterSpacePlugins;
 
-/// What an app that adds cluster-space robots usually needs: `use clusterspace::prelude::*;`.
+/// What an app that adds cluster-space robots, and a test of it, usually needs:
+/// `use clusterspace::prelude::*;`.
 #[cfg(feature = "sim")]
 pub mod prelude {
     pub use crate::ClusterSpacePlugins;
@@ -66,10 +58,15 @@ pub mod prelude {
         Cluster, ClusterControlState, ClusterEstimate, ControlSystems, CustomControlLaw, PilotInput,
     };
     pub use crate::math::{ClusterSpacePose, ClusterSpaceVelocity};
-    pub use crate::runner::HeadlessSim;
+    pub use crate::metrics::RunMetrics;
+    pub use crate::runner::{
+        ExpectationResult, HeadlessSim, HeadlessSimBuilder, RunOutcome, RunReport, judge,
+        play_scene, report_of, run_scene, summary_table,
+    };
     pub use crate::scene::{
-        AngularSpec, AvoidanceSpec, ClusterBlueprint, ControllerSpec, ExpectationsSpec,
-        MissionSpec, ObstacleSpec, RobotSpec, SensingSpec, SpawnClusterExt,
+        AngularSpec, AvoidanceSpec, ClusterBlueprint, ClusterKindSpec, ControllerSpec,
+        ExpectationsSpec, GainsSpec, MissionSpec, ObstacleSpec, RobotSpec, Scene, SensingSpec,
+        SpawnClusterExt, load_scene, parse_scene,
     };
     pub use crate::sim::{RapierSetup, TickSystems};
 }

@@ -7,7 +7,6 @@ use crate::chassis::ChassisPlugin;
 use crate::control::ControlPlugin;
 use crate::faults::FaultPlugin;
 use crate::metrics::MetricsPlugin;
-use crate::replay::ReplayPlugin;
 use crate::sensors::SensorPlugin;
 use crate::sim::{RapierSetup, SimulationPlugin};
 
@@ -22,7 +21,6 @@ use crate::sim::{RapierSetup, SimulationPlugin};
 /// | [`ControlPlugin`] | estimator and controller ([`crate::sim::TickSystems::Estimate`], [`crate::sim::TickSystems::Control`]) |
 /// | [`FaultPlugin`] | the scene's faults ([`crate::sim::TickSystems::Faults`]) and the non-finite guard ([`crate::sim::TickSystems::Guard`]) |
 /// | [`MetricsPlugin`] | collisions, clearance, cluster errors ([`crate::sim::TickSystems::Record`]) |
-/// | [`ReplayPlugin`] | bodies restored from saved state exactly as Rapier held them ([`crate::replay`]) |
 ///
 /// By default the tick runs in `FixedUpdate` at 240 Hz and the group adds Rapier with zero
 /// gravity. [`ClusterSpacePlugins::with_app_rapier`] uses the app's own
@@ -95,6 +93,5 @@ impl PluginGroup for ClusterSpacePlugins {
             .add(ControlPlugin)
             .add(FaultPlugin)
             .add(MetricsPlugin)
-            .add(ReplayPlugin)
     }
 }

@@ -1,11 +1,11 @@
-//! One owner for the outlines of obstacles and robots and what each becomes: a Rapier
-//! collider, a mesh for the window (feature `render`), and a polyline for plots and
-//! gizmos ([`PlacedShape::outline_points`]).
+//! One owner for the outlines of obstacles and robots and what each becomes in the
+//! simulation: a Rapier collider, and a polyline for plots and gizmos
+//! ([`PlacedShape::outline_points`]). The viewer makes its meshes from the same outlines.
 //!
-//! | outline | collider | mesh | polyline |
-//! |---|---|---|---|
-//! | obstacle [`PlacedShape`] | [`obstacle_collider`] | [`obstacle_mesh`] | [`PlacedShape::outline_points`] |
-//! | robot [`Footprint`] | [`Footprint::collider`] | [`Footprint::mesh`] | [`Footprint::placed`] then the same |
+//! | outline | collider | polyline |
+//! |---|---|---|
+//! | obstacle [`PlacedShape`] | [`obstacle_collider`] | [`PlacedShape::outline_points`] |
+//! | robot [`Footprint`] | [`Footprint::collider`] | [`Footprint::placed`] then the same |
 
 use bevy::prelude::*;
 use bevy_rapier2d::prelude::Collider;
@@ -63,17 +63,6 @@ impl Footprint {
             rotation_rad: heading_rad,
         }
     }
-
-    /// A flat mesh of the outline, about the body's origin.
-    #[cfg(feature = "render")]
-    pub fn mesh(&self) -> Mesh {
-        match *self {
-            Footprint::Box { length_m, width_m } => {
-                Rectangle::new(length_m as f32, width_m as f32).into()
-            }
-            Footprint::Circle { radius_m } => Circle::new(radius_m as f32).into(),
-        }
-    }
 }
 
 fn v2(p: Point2<f64>) -> Vec2 {
@@ -94,29 +83,4 @@ pub fn obstacle_collider(outline: &PlacedShape) -> Collider {
         }
         Shape::Segment { a_m, b_m } => Collider::segment(v2(*a_m), v2(*b_m)),
     }
-}
-
-/// A flat mesh of an obstacle's outline in its own frame (a wall of no thickness is drawn
-/// 2 cm thick along its line), or `None` for a degenerate polygon.
-#[cfg(feature = "render")]
-pub fn obstacle_mesh(shape: &Shape) -> Option<Mesh> {
-    Some(match shape {
-        Shape::Circle { radius_m } => Circle::new(*radius_m as f32).into(),
-        Shape::Box { half_extents_m } => {
-            Rectangle::new(2.0 * half_extents_m.x as f32, 2.0 * half_extents_m.y as f32).into()
-        }
-        Shape::ConvexPolygon { vertices_m } => {
-            ConvexPolygon::new(vertices_m.iter().map(|p| v2(*p)))
-                .ok()?
-                .into()
-        }
-        Shape::Segment { a_m, b_m } => {
-            let (a, b) = (v2(*a_m), v2(*b_m));
-            let along = Vec2::from_angle((b - a).to_angle());
-            let across = along.perp() * 0.01;
-            ConvexPolygon::new([a - across, a + across, b + across, b - across])
-                .ok()?
-                .into()
-        }
-    })
 }

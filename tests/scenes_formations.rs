@@ -11,7 +11,7 @@ use clusterspace::control::{Cluster, ControlStatus};
 use clusterspace::math::ClusterKind;
 use common::shipped;
 
-use clusterspace::runner::{HeadlessSim, RunOutcome, csv_header, run_scene};
+use clusterspace::runner::{HeadlessSim, RunOutcome, run_scene};
 use clusterspace::scene::parse_scene;
 
 fn assert_passed(outcome: &RunOutcome) {
@@ -60,13 +60,6 @@ fn a_five_robot_formation_shrinks_through_the_corridor() {
     let smallest = rows.iter().map(scale).fold(f64::INFINITY, f64::min);
     assert!((smallest - 0.6).abs() < 0.02, "smallest scale {smallest}");
     assert!((scale(rows.last().unwrap()) - 1.0).abs() < 0.02);
-    // Its CSV has five robots' columns and the formation's variables.
-    let header = csv_header(&outcome.series[0].kind);
-    assert!(
-        header.contains("true_x5_m") && header.contains("des_scale,"),
-        "{header}"
-    );
-    assert!(!header.contains("true_d_m"), "{header}");
 }
 
 #[test]

@@ -1,6 +1,6 @@
 //! Tests that the paper's three experiments, as scenes, reproduce its results (section IV)
 //! headless, that their obstacles stand in the cluster's path (without avoidance the
-//! robots hit them), and that the JSON report has every documented key.
+//! robots hit them).
 #![cfg(feature = "sim")]
 
 mod common;
@@ -155,74 +155,6 @@ fn paper_iv_b_rotational_reorients_through_the_centre_and_recovers() {
 fn the_embedded_default_is_the_rotational_paper_scene() {
     let scene = parse_scene(DEFAULT_SCENE, DEFAULT_SCENE_ORIGIN).unwrap();
     assert_eq!(scene.file.name, "paper_iv_b_rotational");
-}
-
-#[test]
-fn the_json_report_has_every_documented_key() {
-    let mut scene = parse_scene(DEFAULT_SCENE, DEFAULT_SCENE_ORIGIN).unwrap();
-    scene.file.duration_s = 2.0;
-    let outcome = run_scene(&scene, |_| {});
-    let json: serde_json::Value = serde_json::to_value(&outcome.report).unwrap();
-    for key in [
-        "scene",
-        "seed",
-        "sim_time_s",
-        "wall_time_s",
-        "steps",
-        "collisions",
-        "min_clearance_m",
-        "cluster",
-        "expectations",
-    ] {
-        assert!(json.get(key).is_some(), "report lacks {key}: {json}");
-    }
-    for key in [
-        "max_abs_theta_c_error_deg",
-        "rms_theta_c_error_deg",
-        "max_abs_separation_error_m",
-        "rms_separation_error_m",
-        "final_centroid",
-        "path_length_m",
-        "saturated_fraction",
-    ] {
-        assert!(
-            json["cluster"].get(key).is_some(),
-            "report lacks cluster.{key}"
-        );
-    }
-    assert_eq!(json["steps"], 480);
-    let first = &json["expectations"][0];
-    for key in ["name", "limit", "value", "passed"] {
-        assert!(first.get(key).is_some(), "expectation lacks {key}: {first}");
-    }
-}
-
-#[test]
-fn the_csv_has_a_value_or_an_empty_cell_under_every_column() {
-    let mut scene = parse_scene(DEFAULT_SCENE, DEFAULT_SCENE_ORIGIN).unwrap();
-    scene.file.duration_s = 3.0;
-    let outcome = run_scene(&scene, |_| {});
-    let dir = std::env::temp_dir().join(format!("clusterspace-csv-{}", std::process::id()));
-    let paths = clusterspace::runner::write_csv(&dir, &outcome.series).unwrap();
-    assert_eq!(paths.len(), 1, "one cluster, one file");
-    let path = &paths[0];
-    let text = std::fs::read_to_string(path).unwrap();
-    std::fs::remove_dir_all(&dir).unwrap();
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let scale = header
-        .iter()
-        .position(|c| *c == "command_scale")
-        .expect("a command_scale column");
-    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
-    assert_eq!(rows.len(), outcome.first_rows().len());
-    for row in &rows {
-        assert_eq!(row.len(), header.len(), "{row:?}");
-        assert_eq!(
-            row[scale], "1",
-            "nothing near the wheels' limits in the first seconds"
-        );
-    }
 }
 
 #[test]

@@ -74,7 +74,7 @@ pub fn apply_faults(
 
 /// The entity of an obstacle that a fault brings: the scene's obstacle, tracked by the
 /// overhead camera.
-pub(crate) fn appearing_obstacle(obstacle: &SceneObstacle) -> impl Bundle {
+pub fn appearing_obstacle(obstacle: &SceneObstacle) -> impl Bundle {
     let name = obstacle
         .name
         .clone()

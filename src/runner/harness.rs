@@ -1,9 +1,7 @@
 //! [`HeadlessSim`]: a headless app that tests (the project's and its users') step and
 //! question.
 
-use std::time::Duration;
-
-use bevy::app::{FixedMainScheduleOrder, TaskPoolThreadAssignmentPolicy};
+use bevy::app::{FixedMainScheduleOrder, Plugins, PluginsState, TaskPoolThreadAssignmentPolicy};
 use bevy::ecs::message::message_update_system;
 use bevy::ecs::schedule::ScheduleLabel;
 use bevy::ecs::schedule::SingleThreadedExecutor;
@@ -79,28 +77,63 @@ impl HeadlessSim {
     /// An empty world ticking at `physics_rate_hz`, past the first update (which runs no
     /// tick), so that the first [`HeadlessSim::step`] is the tick at t = 0.
     pub fn new(physics_rate_hz: f64) -> Self {
-        let mut app = App::new();
-        // The compute pool gets every core (Bevy's default leaves it one of two), for the
-        // per-robot loops that large worlds split (`sim::RobotParallelism`).
-        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-        let task_pools = TaskPoolPlugin {
-            task_pool_options: TaskPoolOptions {
-                compute: TaskPoolThreadAssignmentPolicy {
-                    min_threads: cores,
-                    ..TaskPoolOptions::default().compute
-                },
-                ..default()
-            },
-        };
-        app.add_plugins((
-            MinimalPlugins.set(task_pools),
-            ClusterSpacePlugins::default().with_physics_rate_hz(physics_rate_hz),
-        ))
-        .insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_secs_f64(
-            1.0 / physics_rate_hz,
-        )));
-        app.finish();
-        app.cleanup();
+        Self::builder(physics_rate_hz).build()
+    }
+
+    /// The world of `scene`, spawned (its obstacles, robots and cluster), at its physics
+    /// rate.
+    pub fn from_scene(scene: &Scene) -> Self {
+        Self::scene_builder(scene).build()
+    }
+
+    /// A builder of an empty world at `physics_rate_hz`, to add plugins and systems to
+    /// before the app finishes ([`HeadlessSimBuilder`]).
+    pub fn builder(physics_rate_hz: f64) -> HeadlessSimBuilder {
+        HeadlessSimBuilder::new(physics_rate_hz)
+    }
+
+    /// A builder of the world of `scene` at its physics rate; the scene is spawned when
+    /// it builds, after the plugins added to it.
+    pub fn scene_builder(scene: &Scene) -> HeadlessSimBuilder {
+        HeadlessSimBuilder {
+            scene: Some(scene.clone()),
+            ..HeadlessSimBuilder::new(scene.file.physics_rate_hz)
+        }
+    }
+
+    /// A headless simulation over an app of your own, not yet finished: its plugins, its
+    /// Rapier and its systems, with [`ClusterSpacePlugins`] among them (or their members)
+    /// and Bevy's `MinimalPlugins` or their equivalent (time, task pools). The clock
+    /// becomes manual at the app's `Time<Fixed>` timestep, the app finishes, every
+    /// schedule gets the single-threaded executor, and the first update (which runs no
+    /// tick) is run, so that the first [`HeadlessSim::step`] is the tick at t = 0.
+    ///
+    /// ```
+    /// use bevy::prelude::*;
+    /// use bevy_rapier2d::prelude::*;
+    /// use clusterspace::prelude::*;
+    ///
+    /// let mut app = App::new();
+    /// app.add_plugins((
+    ///     MinimalPlugins,
+    ///     RapierPhysicsPlugin::<NoUserData>::default().in_fixed_schedule(),
+    ///     ClusterSpacePlugins::default().with_app_rapier(),
+    /// ));
+    /// let mut sim = HeadlessSim::from_app(app);
+    /// sim.spawn_cluster(&ClusterBlueprint::default()).unwrap();
+    /// sim.run_for(1.0);
+    /// assert!(sim.time_s() > 0.99);
+    /// ```
+    pub fn from_app(mut app: App) -> Self {
+        let timestep = app.world().resource::<Time<Fixed>>().timestep();
+        app.insert_resource(TimeUpdateStrategy::ManualDuration(timestep));
+        if app.plugins_state() != PluginsState::Cleaned {
+            while app.plugins_state() == PluginsState::Adding {
+                bevy::tasks::tick_global_task_pools_on_main_thread();
+            }
+            app.finish();
+            app.cleanup();
+        }
         // Single-threaded whatever features the build has, so that a run is reproducible
         // and costs one core.
         for (_, schedule) in app.world_mut().resource_mut::<Schedules>().iter_mut() {
@@ -118,20 +151,13 @@ impl HeadlessSim {
         }
     }
 
-    /// The world of `scene`, spawned (its obstacles, robots and cluster), at its physics
-    /// rate.
-    pub fn from_scene(scene: &Scene) -> Self {
-        let mut sim = Self::new(scene.file.physics_rate_hz);
-        spawn_scene(sim.app.world_mut(), scene);
-        sim
-    }
-
     /// The app, to add systems or read anything.
     pub fn app(&self) -> &App {
         &self.app
     }
 
-    /// The app, mutably, with all its schedules in place (to add systems, say).
+    /// The app, mutably, with all its schedules in place (to add systems, say; plugins go
+    /// in before it finishes: [`HeadlessSim::builder`] or [`HeadlessSim::from_app`]).
     pub fn app_mut(&mut self) -> &mut App {
         self.release_fixed_schedules();
         &mut self.app
@@ -296,5 +322,78 @@ impl HeadlessSim {
     /// `expectations` judged on the run so far (on its first cluster).
     pub fn check(&self, expectations: &ExpectationsSpec) -> Vec<ExpectationResult> {
         judge(expectations, &self.report(""))
+    }
+}
+
+/// Builds a [`HeadlessSim`] with an app's own plugins and systems, added before the app
+/// finishes (a plugin cannot be added after): from [`HeadlessSim::builder`] or
+/// [`HeadlessSim::scene_builder`].
+///
+/// ```
+/// use bevy::prelude::*;
+/// use clusterspace::prelude::*;
+///
+/// #[derive(Resource, Default)]
+/// struct Ticks(u32);
+///
+/// fn count(mut ticks: ResMut<Ticks>) {
+///     ticks.0 += 1;
+/// }
+///
+/// let mut sim = HeadlessSim::builder(240.0)
+///     .add_plugins(|app: &mut App| {
+///         app.init_resource::<Ticks>().add_systems(FixedUpdate, count);
+///     })
+///     .build();
+/// sim.step(10);
+/// assert_eq!(sim.world().resource::<Ticks>().0, 10);
+/// ```
+pub struct HeadlessSimBuilder {
+    app: App,
+    scene: Option<Scene>,
+}
+
+impl HeadlessSimBuilder {
+    /// `MinimalPlugins` (the compute pool on every core, for the per-robot loops that large
+    /// worlds split: `sim::RobotParallelism`) and [`ClusterSpacePlugins`] at
+    /// `physics_rate_hz`.
+    pub fn new(physics_rate_hz: f64) -> Self {
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let task_pools = TaskPoolPlugin {
+            task_pool_options: TaskPoolOptions {
+                compute: TaskPoolThreadAssignmentPolicy {
+                    min_threads: cores,
+                    ..TaskPoolOptions::default().compute
+                },
+                ..default()
+            },
+        };
+        let mut app = App::new();
+        app.add_plugins((
+            MinimalPlugins.set(task_pools),
+            ClusterSpacePlugins::default().with_physics_rate_hz(physics_rate_hz),
+        ));
+        Self { app, scene: None }
+    }
+
+    /// Adds `plugins` to the app.
+    pub fn add_plugins<M>(mut self, plugins: impl Plugins<M>) -> Self {
+        self.app.add_plugins(plugins);
+        self
+    }
+
+    /// The app before it finishes: to add plugins, systems or resources.
+    pub fn app_mut(&mut self) -> &mut App {
+        &mut self.app
+    }
+
+    /// The simulation: the app finished as [`HeadlessSim::from_app`] does, and the scene
+    /// spawned if the builder has one.
+    pub fn build(self) -> HeadlessSim {
+        let mut sim = HeadlessSim::from_app(self.app);
+        if let Some(scene) = &self.scene {
+            spawn_scene(sim.app.world_mut(), scene);
+        }
+        sim
     }
 }

@@ -2,21 +2,14 @@
 //! with Bevy's single-threaded executor and no renderer, and reports what happened.
 
 mod harness;
-
-mod output;
-mod record;
+mod summary;
 
 pub use harness::*;
-pub use output::*;
-pub(crate) use output::{
-    Chart, LINE_COLOURS, PlotResult, draw_legend, draw_obstacles, labelled_line, register_plot_font,
-};
-pub use record::*;
+pub use summary::*;
 
 use std::time::Instant;
 
 use bevy::prelude::*;
-use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::faults::FaultSchedule;
@@ -245,9 +238,6 @@ pub struct RunOutcome {
     pub report: RunReport,
     /// Each cluster's time series, in the order of the report's `clusters`.
     pub series: Vec<ClusterSeries>,
-    /// How an MCAP recording of the run ended, if there was one: its samples, or why
-    /// the file could not be finished.
-    pub record: Option<Result<u64, String>>,
 }
 
 impl RunOutcome {
@@ -437,19 +427,19 @@ pub fn report_of(scene: &Scene, metrics: &RunMetrics, wall_time_s: f64) -> RunRe
 /// hundred times along the way; a run that halts at a number that is not finite stops
 /// there, its report saying where ([`RunReport::halt`]).
 pub fn run_scene(scene: &Scene, progress: impl FnMut(f64)) -> RunOutcome {
-    run_scene_with(scene, |_| {}, progress)
+    play_scene(&mut HeadlessSim::from_scene(scene), scene, progress)
 }
 
-/// [`run_scene`], with `setup` given the simulation before the first tick (to add an
-/// app's own systems, say).
-pub fn run_scene_with(
+/// [`run_scene`] on `sim`, a simulation of `scene` (from [`HeadlessSim::from_scene`] or
+/// [`HeadlessSim::scene_builder`], with an app's own systems or plugins added):
+/// steps it for the scene's duration and takes its series. The world stays for the caller
+/// to read (a recording of the run to close, say).
+pub fn play_scene(
+    sim: &mut HeadlessSim,
     scene: &Scene,
-    setup: impl FnOnce(&mut HeadlessSim),
     mut progress: impl FnMut(f64),
 ) -> RunOutcome {
     let started = Instant::now();
-    let mut sim = HeadlessSim::from_scene(scene);
-    setup(&mut sim);
     let steps = (scene.file.duration_s * scene.file.physics_rate_hz).round() as u64;
     let every = (steps / 100).max(1);
     for step in 0..steps {
@@ -467,25 +457,5 @@ pub fn run_scene_with(
     let metrics = world.resource::<RunMetrics>().clone();
     let series = std::mem::take(&mut world.resource_mut::<RunSeries>().clusters);
     let report = with_world_faults(report_of(scene, &metrics, wall_time_s), world);
-    let record = world.remove_resource::<McapRecording>().map(|recording| {
-        let samples = recording.samples;
-        recording.close().map(|()| samples)
-    });
-    RunOutcome {
-        report,
-        series,
-        record,
-    }
-}
-
-/// Plays every scene of `scenes` for its duration, in parallel on rayon's current thread
-/// pool (all cores unless the caller installs a smaller one), and returns their outcomes in
-/// the order of `scenes`. Each run is its own single-threaded app on one thread (Rapier
-/// without its parallel solver), so a run's report and series are those of
-/// [`run_scene`] alone, whatever the threads.
-pub fn run_scenes(scenes: &[Scene]) -> Vec<RunOutcome> {
-    scenes
-        .par_iter()
-        .map(|scene| run_scene(scene, |_| {}))
-        .collect()
+    RunOutcome { report, series }
 }

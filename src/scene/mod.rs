@@ -7,31 +7,24 @@
 //! (robots inside obstacles or each other, r < 1, non-positive rates, a cluster naming
 //! missing robots, waypoints outside the world, ...). Every error names the file, line
 //! and column, the field and what is allowed. [`spawn_scene`] builds the world;
-//! [`scene_to_ron`] and the editing functions change and save scenes, and
-//! [`SceneWatcher`] reloads one when its file changes.
+//! [`scene_to_ron`] and [`save_scene`] write one back.
 
 mod blueprint;
 mod check;
-mod editor_model;
-mod file_edits;
-mod generate;
 mod locate;
 mod schema;
 mod spawn;
-mod watch;
+mod write;
 
 pub use blueprint::*;
 pub use check::{
     MAX_DURATION_S, MAX_PHYSICS_RATE_HZ, MAX_SHOVE_SPEED_CHANGE_M_S,
-    MAX_SHOVE_YAW_RATE_CHANGE_RAD_S, SpecError, SpecErrors,
+    MAX_SHOVE_YAW_RATE_CHANGE_RAD_S, SpecError, SpecErrors, obstacle_outline,
 };
-pub use editor_model::*;
-pub use file_edits::*;
-pub use generate::*;
 pub use locate::{FieldPath, PathStep, SourceLocator, line_column, locate};
 pub use schema::*;
 pub use spawn::*;
-pub use watch::*;
+pub use write::*;
 
 use std::fmt;
 use std::path::Path;

@@ -30,7 +30,7 @@ pub use world::{MAX_DURATION_S, MAX_PHYSICS_RATE_HZ};
 
 pub(crate) use cluster::{check_kind, check_mission};
 pub(crate) use controller::check_controller;
-pub(crate) use obstacles::obstacle_outline;
+pub use obstacles::obstacle_outline;
 pub(crate) use robots::check_robot_list;
 pub(crate) use sensing::check_sensing;
 

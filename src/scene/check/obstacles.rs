@@ -28,8 +28,9 @@ pub(super) fn overlap(
     parry::query::intersection_test(&a.1, a.0.raw.as_ref(), &b.1, b.0.raw.as_ref()).unwrap_or(false)
 }
 
-/// The obstacle's outline in the world, or a message saying why it has none.
-pub(crate) fn obstacle_outline(
+/// The obstacle's outline in the world, or why it has none: the field under the
+/// obstacle, what is wrong with it and the fix.
+pub fn obstacle_outline(
     spec: &ObstacleSpec,
 ) -> Result<PlacedShape, (&'static str, String, String)> {
     let shape = match &spec.shape {

@@ -1,0 +1,407 @@
+//! Comparisons: one scene under each avoidance method (the paper's cluster-level law with
+//! each angular law, and the robot-level baselines), over several seeds, in parallel; a
+//! table of what each did and plots of their runs overlaid (`docs/baselines.md`).
+//!
+//! A method is applied to every cluster of the scene whose avoidance is on, with the
+//! scene's own gain, exponent, detection radius and speed cap, so that the cluster law
+//! and robot-level potential fields see the same field; the scene's escape stays with the
+//! cluster law (the baselines have none) and its safety layer with every method.
+
+mod plots;
+
+pub use plots::*;
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use serde::Serialize;
+
+use crate::parallel::run_scenes;
+use clusterspace::runner::{ClusterReport, RunOutcome, RunReport};
+use clusterspace::scene::{AngularSpec, MethodSpec, Scene, SceneFile, check_scene_file};
+
+/// An avoidance method a comparison runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Method {
+    /// The paper's cluster-level law, translation only (its IV.A and Fig. 6).
+    Cluster,
+    /// The cluster-level law with the normalised angular law (the scene's k_w, else 1).
+    ClusterNormalised,
+    /// The cluster-level law with eq. (5)'s moment law as printed (the scene's K_w, else
+    /// 1 / m²: the law in metres).
+    ClusterMoment,
+    /// Robot-level potential fields on the formation controller.
+    RobotFields,
+    /// ORCA per robot (RVO2), the formation controller's velocity preferred.
+    Orca,
+    /// A barrier filter per robot on the formation controller's velocity.
+    Barrier,
+}
+
+impl Method {
+    /// Every method, in the table's order.
+    pub const ALL: [Method; 6] = [
+        Method::Cluster,
+        Method::ClusterNormalised,
+        Method::ClusterMoment,
+        Method::RobotFields,
+        Method::Orca,
+        Method::Barrier,
+    ];
+
+    /// Its name on the command line and in the table.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Method::Cluster => "cluster",
+            Method::ClusterNormalised => "cluster-normalised",
+            Method::ClusterMoment => "cluster-moment",
+            Method::RobotFields => "robot-fields",
+            Method::Orca => "orca",
+            Method::Barrier => "barrier",
+        }
+    }
+
+    /// The method called `name`.
+    pub fn parse(name: &str) -> Result<Self, String> {
+        Self::ALL
+            .into_iter()
+            .find(|m| m.name() == name.trim())
+            .ok_or_else(|| {
+                format!(
+                    "unknown method {name:?}: use one or more of {}",
+                    Self::ALL.map(|m| m.name()).join(", ")
+                )
+            })
+    }
+
+    /// The methods of a comma-separated list (`cluster,robot-fields`).
+    pub fn parse_list(list: &str) -> Result<Vec<Self>, String> {
+        let methods = list
+            .split(',')
+            .filter(|s| !s.trim().is_empty())
+            .map(Self::parse)
+            .collect::<Result<Vec<_>, _>>()?;
+        if methods.is_empty() {
+            return Err(format!("--methods {list:?} names no method"));
+        }
+        Ok(methods)
+    }
+
+    /// `file` with this method on every cluster whose avoidance is on; an error when no
+    /// cluster has avoidance on.
+    pub fn apply(&self, mut file: SceneFile) -> Result<SceneFile, String> {
+        let mut any = false;
+        for cluster in file.clusters.iter_mut().filter(|c| c.avoidance.enabled) {
+            any = true;
+            let a = &mut cluster.avoidance;
+            let scene_angular = a.angular;
+            a.method = match self {
+                Method::Cluster | Method::ClusterNormalised | Method::ClusterMoment => {
+                    MethodSpec::ClusterLaw
+                }
+                Method::RobotFields => MethodSpec::RobotFields,
+                Method::Orca => {
+                    let orca = clusterspace::math::OrcaParams::DEFAULT;
+                    MethodSpec::Orca {
+                        time_horizon_s: orca.time_horizon_s,
+                        obstacle_time_horizon_s: orca.obstacle_time_horizon_s,
+                        margin_m: orca.margin_m,
+                    }
+                }
+                Method::Barrier => MethodSpec::Barrier {
+                    min_distance_m: DEFAULT_BARRIER.min_distance_m,
+                    rate_per_s: DEFAULT_BARRIER.rate_per_s,
+                },
+            };
+            a.angular = match (self, scene_angular) {
+                (Method::ClusterNormalised, AngularSpec::Normalised { gain }) => {
+                    AngularSpec::Normalised { gain }
+                }
+                (Method::ClusterNormalised, _) => AngularSpec::Normalised { gain: 1.0 },
+                (Method::ClusterMoment, AngularSpec::PaperMoment { gain_per_m2 }) => {
+                    AngularSpec::PaperMoment { gain_per_m2 }
+                }
+                (Method::ClusterMoment, _) => AngularSpec::PaperMoment { gain_per_m2: 1.0 },
+                _ => AngularSpec::Off,
+            };
+            if !a.method.is_cluster_law() {
+                a.escape = None;
+            }
+        }
+        if !any {
+            return Err(format!(
+                "scene {:?} has no cluster with avoidance on: a comparison needs one \
+                 (set a cluster's `avoidance: (enabled: true, gain: ...)`)",
+                file.name
+            ));
+        }
+        Ok(file)
+    }
+}
+
+/// The barrier method's settings in a comparison.
+pub const DEFAULT_BARRIER: clusterspace::math::BarrierParams = clusterspace::math::BarrierParams {
+    min_distance_m: 0.05,
+    rate_per_s: 1.0,
+};
+
+/// What a comparison runs: methods, and seeds per method.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Comparison {
+    /// The scene as loaded.
+    pub scene: Scene,
+    /// The methods, in the table's order.
+    pub methods: Vec<Method>,
+    /// Runs per method, with seeds `scene seed + k`.
+    pub seeds: u64,
+}
+
+/// One run of a comparison.
+#[derive(Debug, Clone)]
+pub struct ComparedRun {
+    /// Its method.
+    pub method: Method,
+    /// Its seed.
+    pub seed: u64,
+    /// The scene it ran (the method applied).
+    pub scene: Scene,
+    /// What it did.
+    pub outcome: RunOutcome,
+}
+
+impl Comparison {
+    /// The scene of each method and seed, checked, in the order methods then seeds.
+    pub fn scenes(&self) -> Result<Vec<(Method, u64, Scene)>, String> {
+        let mut scenes = Vec::new();
+        for &method in &self.methods {
+            let file = method.apply(self.scene.file.clone())?;
+            for k in 0..self.seeds {
+                let mut file = file.clone();
+                file.seed = self.scene.file.seed + k;
+                let seed = file.seed;
+                let scene = check_scene_file(file, &self.scene.origin).map_err(|e| {
+                    format!(
+                        "{} under method {}: {}",
+                        self.scene.origin,
+                        method.name(),
+                        e.0.iter()
+                            .map(|e| e.to_string())
+                            .collect::<Vec<_>>()
+                            .join("; ")
+                    )
+                })?;
+                scenes.push((method, seed, scene));
+            }
+        }
+        Ok(scenes)
+    }
+
+    /// Runs every method and seed in parallel (rayon's current pool).
+    pub fn run(&self) -> Result<Vec<ComparedRun>, String> {
+        let planned = self.scenes()?;
+        let scenes: Vec<Scene> = planned.iter().map(|(_, _, s)| s.clone()).collect();
+        let outcomes = run_scenes(&scenes);
+        Ok(planned
+            .into_iter()
+            .zip(outcomes)
+            .map(|((method, seed, scene), outcome)| ComparedRun {
+                method,
+                seed,
+                scene,
+                outcome,
+            })
+            .collect())
+    }
+}
+
+/// One run's figures in a comparison's table: the worst of its clusters (largest error,
+/// most deadlocked, slowest to its goal), their mean efficacy.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RunFigures {
+    /// The method's name.
+    pub method: String,
+    /// The run's seed.
+    pub seed: u64,
+    /// Contact starts with obstacles and robots.
+    pub collisions: u32,
+    /// Smallest robot-obstacle distance, m (null without obstacles).
+    pub min_clearance_m: Option<f64>,
+    /// Largest distance from a robot to its place in the reference's shape, m.
+    pub max_shape_error_m: f64,
+    /// RMS of that distance, m (the clusters' root mean square).
+    pub rms_shape_error_m: f64,
+    /// Largest |theta_c error|, deg.
+    pub max_theta_c_error_deg: f64,
+    /// RMS of the theta_c error, deg.
+    pub rms_theta_c_error_deg: f64,
+    /// The last cluster's time to its goal, s (null: a cluster did not reach it, or has
+    /// no goal).
+    pub time_to_goal_s: Option<f64>,
+    /// The most time a cluster was deadlocked, s.
+    pub deadlock_s: f64,
+    /// Mean progress over commanded distance (null: nothing commanded).
+    pub efficacy: Option<f64>,
+    /// Robot commands the safety layer changed.
+    pub safety_interventions: u64,
+}
+
+impl RunFigures {
+    /// The figures of `report`, a run of `method`.
+    pub fn of(method: Method, report: &RunReport) -> Self {
+        let clusters: &[ClusterReport] = if report.clusters.is_empty() {
+            std::slice::from_ref(&report.cluster)
+        } else {
+            &report.clusters
+        };
+        let max = |f: fn(&ClusterReport) -> f64| clusters.iter().map(f).fold(0.0, f64::max);
+        let rms = |f: fn(&ClusterReport) -> f64| {
+            (clusters.iter().map(|c| f(c).powi(2)).sum::<f64>() / clusters.len().max(1) as f64)
+                .sqrt()
+        };
+        let efficacies: Vec<f64> = clusters.iter().filter_map(|c| c.efficacy).collect();
+        Self {
+            method: method.name().to_string(),
+            seed: report.seed,
+            collisions: report.collisions,
+            min_clearance_m: report.min_clearance_m,
+            max_shape_error_m: max(|c| c.max_shape_error_m),
+            rms_shape_error_m: rms(|c| c.rms_shape_error_m),
+            max_theta_c_error_deg: max(|c| c.max_abs_theta_c_error_deg),
+            rms_theta_c_error_deg: rms(|c| c.rms_theta_c_error_deg),
+            time_to_goal_s: clusters
+                .iter()
+                .map(|c| c.time_to_goal_s)
+                .collect::<Option<Vec<f64>>>()
+                .map(|t| t.into_iter().fold(0.0, f64::max)),
+            deadlock_s: max(|c| c.deadlock_s),
+            efficacy: (!efficacies.is_empty())
+                .then(|| efficacies.iter().sum::<f64>() / efficacies.len() as f64),
+            safety_interventions: clusters.iter().map(|c| c.safety_interventions).sum(),
+        }
+    }
+}
+
+/// One method's row of the table: its runs' figures combined (means over seeds; the
+/// smallest clearance; the time to goal over the runs that reached it).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MethodSummary {
+    /// The method's name.
+    pub method: String,
+    /// Its runs.
+    pub runs: usize,
+    /// Mean collisions per run.
+    pub collisions: f64,
+    /// Smallest clearance of any run, m.
+    pub min_clearance_m: Option<f64>,
+    /// Mean of the runs' largest shape errors, m.
+    pub max_shape_error_m: f64,
+    /// Mean RMS shape error, m.
+    pub rms_shape_error_m: f64,
+    /// Mean of the runs' largest theta_c errors, deg.
+    pub max_theta_c_error_deg: f64,
+    /// Mean RMS theta_c error, deg.
+    pub rms_theta_c_error_deg: f64,
+    /// Mean time to goal of the runs that reached it, s, and how many did.
+    pub time_to_goal_s: Option<f64>,
+    /// Runs that reached their goal.
+    pub reached_goal: usize,
+    /// Mean time deadlocked, s.
+    pub deadlock_s: f64,
+    /// Mean efficacy.
+    pub efficacy: Option<f64>,
+    /// Mean safety-layer interventions per run.
+    pub safety_interventions: f64,
+}
+
+impl MethodSummary {
+    /// The summary of `runs`, all of `method`.
+    pub fn of(method: Method, runs: &[RunFigures]) -> Self {
+        let n = runs.len().max(1) as f64;
+        let mean = |f: fn(&RunFigures) -> f64| runs.iter().map(f).sum::<f64>() / n;
+        let times: Vec<f64> = runs.iter().filter_map(|r| r.time_to_goal_s).collect();
+        let efficacies: Vec<f64> = runs.iter().filter_map(|r| r.efficacy).collect();
+        Self {
+            method: method.name().to_string(),
+            runs: runs.len(),
+            collisions: mean(|r| f64::from(r.collisions)),
+            min_clearance_m: runs
+                .iter()
+                .filter_map(|r| r.min_clearance_m)
+                .reduce(f64::min),
+            max_shape_error_m: mean(|r| r.max_shape_error_m),
+            rms_shape_error_m: mean(|r| r.rms_shape_error_m),
+            max_theta_c_error_deg: mean(|r| r.max_theta_c_error_deg),
+            rms_theta_c_error_deg: mean(|r| r.rms_theta_c_error_deg),
+            time_to_goal_s: (!times.is_empty())
+                .then(|| times.iter().sum::<f64>() / times.len() as f64),
+            reached_goal: times.len(),
+            deadlock_s: mean(|r| r.deadlock_s),
+            efficacy: (!efficacies.is_empty())
+                .then(|| efficacies.iter().sum::<f64>() / efficacies.len() as f64),
+            safety_interventions: mean(|r| r.safety_interventions as f64),
+        }
+    }
+}
+
+/// Each method's summary, in `methods`' order.
+pub fn summarise(methods: &[Method], runs: &[ComparedRun]) -> Vec<MethodSummary> {
+    methods
+        .iter()
+        .map(|&m| {
+            let figures: Vec<RunFigures> = runs
+                .iter()
+                .filter(|r| r.method == m)
+                .map(|r| RunFigures::of(m, &r.outcome.report))
+                .collect();
+            MethodSummary::of(m, &figures)
+        })
+        .collect()
+}
+
+/// The table as text (Markdown), one row per method.
+pub fn summary_table(summaries: &[MethodSummary]) -> String {
+    let opt =
+        |v: Option<f64>, digits: usize| v.map_or("-".to_string(), |v| format!("{v:.digits$}"));
+    let mut out = String::from(
+        "| method | runs | collisions | min clearance (m) | shape error max / rms (m) | \
+         theta_c error max / rms (deg) | time to goal (s) | deadlocked (s) | efficacy | \
+         safety interventions |\n|---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for s in summaries {
+        let goal = match s.time_to_goal_s {
+            Some(t) if s.reached_goal == s.runs => format!("{t:.1}"),
+            Some(t) => format!("{t:.1} ({} of {})", s.reached_goal, s.runs),
+            None => "-".into(),
+        };
+        let _ = writeln!(
+            out,
+            "| {} | {} | {:.1} | {} | {:.4} / {:.4} | {:.2} / {:.2} | {goal} | {:.1} | {} | {:.0} |",
+            s.method,
+            s.runs,
+            s.collisions,
+            opt(s.min_clearance_m, 3),
+            s.max_shape_error_m,
+            s.rms_shape_error_m,
+            s.max_theta_c_error_deg,
+            s.rms_theta_c_error_deg,
+            s.deadlock_s,
+            opt(s.efficacy, 2),
+            s.safety_interventions,
+        );
+    }
+    out
+}
+
+/// Writes every run's figures to `path` as CSV, one row per run.
+pub fn write_runs_csv(path: &Path, runs: &[ComparedRun]) -> Result<(), String> {
+    let mut writer = csv::Writer::from_path(path)
+        .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+    for run in runs {
+        writer
+            .serialize(RunFigures::of(run.method, &run.outcome.report))
+            .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+    }
+    writer
+        .flush()
+        .map_err(|e| format!("cannot write {}: {e}", path.display()))
+}

@@ -1,0 +1,676 @@
+//! `clusterspace`: play cluster-space scenes headless and report what happened.
+//!
+//! ```text
+//! clusterspace run [SCENE] [--seed N] [--duration S] [--report FILE.json] [--csv DIR]
+//!                  [--plots DIR] [--record FILE.mcap [--record-rate HZ] [--keyframe-period S]]
+//!                  [--check]
+//! clusterspace check SCENE
+//! clusterspace generate field [--seed N] [--posts N] [--boxes N] [--width W] [--height H]
+//!                             [--min-gap M] [--keep-out R] [--out FILE.ron]
+//! clusterspace sweep SWEEP.ron [--out DIR] [--shard I/N] [--shards N] [--threads N]
+//! clusterspace sweep merge DIR
+//! clusterspace compare [SCENE] [--methods M,...] [--seeds N] [--duration S] [--out DIR]
+//!                      [--threads N]
+//! clusterspace view [SCENE] [--edit] [--screenshot FILE.png --frames N]   (feature `render`)
+//! clusterspace view --replay FILE.mcap [--at S] [--screenshot FILE.png --frames N]
+//! ```
+//! With no scene, `run` and `view` play the embedded default: the paper's omniwheel run
+//! with the angular avoidance term. With no command at all, `view` when this build has a
+//! window and a display is available, `run` otherwise (saying why). Exit status: 0 on
+//! success, 1 when `--check` finds a failed expectation, 2 for a bad scene or an
+//! unwritable output, 3 when the run halted at a number that was not finite (its report,
+//! CSV and plots cover the ticks before), 4 when a window is asked for but cannot be had.
+
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+use clusterspace::metrics::RunSeries;
+use clusterspace::runner::{HeadlessSim, play_scene, summary_table};
+use clusterspace::scene::{
+    DEFAULT_SCENE, DEFAULT_SCENE_ORIGIN, MAX_DURATION_S, Scene, load_scene, parse_scene,
+};
+use clusterspace_cli::output::{write_csv, write_json_report, write_plots};
+use clusterspace_cli::record::{McapRecording, install_mcap_recording};
+
+#[derive(Parser)]
+#[command(
+    version,
+    about = "Two-robot cluster space control with collision avoidance, simulated"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Play a scene headless and print a summary.
+    Run(RunArgs),
+    /// Check a scene file without running it.
+    Check {
+        /// The scene file.
+        scene: PathBuf,
+    },
+    /// Open a scene in a window (needs a build with `--features render` and a display).
+    View(ViewArgs),
+    /// Write a new scene.
+    #[command(subcommand)]
+    Generate(Generate),
+    /// Run a scene over a grid or random samples of its fields, in parallel (docs/sweeps.md).
+    Sweep(SweepArgs),
+    /// Run a scene under each avoidance method, the paper's cluster law and the robot-level
+    /// baselines, and tabulate and plot what each did (docs/baselines.md).
+    Compare(CompareArgs),
+}
+
+#[derive(clap::Args)]
+struct CompareArgs {
+    /// The scene file (default: the embedded paper IV.B rotational scene).
+    scene: Option<PathBuf>,
+    /// The methods, comma-separated: cluster, cluster-normalised, cluster-moment,
+    /// robot-fields, orca, barrier (default: all).
+    #[arg(long, value_name = "M,...")]
+    methods: Option<String>,
+    /// Runs per method, seeds `scene seed + k`.
+    #[arg(long, default_value_t = 1)]
+    seeds: u64,
+    /// Simulated time of every run, s, replacing the scene's.
+    #[arg(long)]
+    duration: Option<f64>,
+    /// The folder for the table and plots (default: `compare_<scene name>` here).
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// Threads to run on (default: every core).
+    #[arg(long)]
+    threads: Option<usize>,
+}
+
+/// A thread pool of `threads` threads (at least one), or of every core.
+fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool, String> {
+    let mut pool = rayon::ThreadPoolBuilder::new();
+    if let Some(threads) = threads {
+        pool = pool.num_threads(threads.max(1));
+    }
+    pool.build()
+        .map_err(|e| format!("cannot start the threads: {e}"))
+}
+
+/// `compare SCENE`: every method's runs, the table printed and written with the plots.
+fn compare(args: CompareArgs) -> ExitCode {
+    use clusterspace_cli::compare::{
+        Comparison, Method, summarise, summary_table, write_comparison_plots, write_runs_csv,
+    };
+    let fail = |message: String| {
+        eprintln!("error: compare: {message}");
+        ExitCode::from(2)
+    };
+    let mut scene = match load(args.scene.as_ref()) {
+        Ok(scene) => scene,
+        Err(code) => return code,
+    };
+    if let Some(duration) = args.duration {
+        if !(duration.is_finite() && duration > 0.0 && duration <= MAX_DURATION_S) {
+            return fail(format!(
+                "--duration {duration}: give a simulated time in (0, {MAX_DURATION_S:e}] s"
+            ));
+        }
+        scene.file.duration_s = duration;
+    }
+    if args.seeds == 0 {
+        return fail("--seeds 0: give at least one run per method".into());
+    }
+    let methods = match args.methods.as_deref().map(Method::parse_list) {
+        Some(Ok(methods)) => methods,
+        Some(Err(e)) => return fail(e),
+        None => Method::ALL.to_vec(),
+    };
+    let out = args
+        .out
+        .unwrap_or_else(|| PathBuf::from(format!("compare_{}", scene.file.name)));
+    let pool = match thread_pool(args.threads) {
+        Ok(pool) => pool,
+        Err(e) => return fail(e),
+    };
+    let comparison = Comparison {
+        scene,
+        methods: methods.clone(),
+        seeds: args.seeds,
+    };
+    println!(
+        "clusterspace compare: {} under {} methods x {} seeds on {} threads, into {}",
+        comparison.scene.origin,
+        methods.len(),
+        args.seeds,
+        pool.current_num_threads(),
+        out.display()
+    );
+    let runs = match pool.install(|| comparison.run()) {
+        Ok(runs) => runs,
+        Err(e) => return fail(e),
+    };
+    let table = summary_table(&summarise(&methods, &runs));
+    print!("{table}");
+    if let Err(e) = std::fs::create_dir_all(&out) {
+        return fail(format!("cannot create {}: {e}", out.display()));
+    }
+    let written = std::fs::write(out.join("compare.md"), &table)
+        .map_err(|e| format!("cannot write {}: {e}", out.join("compare.md").display()))
+        .and_then(|()| write_runs_csv(&out.join("runs.csv"), &runs))
+        .and_then(|()| write_comparison_plots(&out, &runs).map_err(|e| e.to_string()));
+    match written {
+        Ok(plots) => {
+            println!(
+                "  table {}, runs {}",
+                out.join("compare.md").display(),
+                out.join("runs.csv").display()
+            );
+            for plot in plots {
+                println!("  plot {}", plot.display());
+            }
+            ExitCode::SUCCESS
+        }
+        Err(e) => fail(e),
+    }
+}
+
+#[derive(clap::Args)]
+#[command(args_conflicts_with_subcommands = true)]
+struct SweepArgs {
+    #[command(subcommand)]
+    action: Option<SweepAction>,
+    /// The sweep file.
+    file: Option<PathBuf>,
+    /// The folder for the table, the plots and each run's result (default:
+    /// `sweep_<file name>` here).
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// Run only shard I of N (0-based): the runs k with k mod N = I. Without it, an array
+    /// job's environment gives it (SLURM_ARRAY_TASK_ID, JOB_COMPLETION_INDEX).
+    #[arg(long, value_name = "I/N")]
+    shard: Option<String>,
+    /// The number of shards of a Kubernetes Indexed Job (its completions).
+    #[arg(long, value_name = "N")]
+    shards: Option<u64>,
+    /// Threads to run on (default: every core).
+    #[arg(long)]
+    threads: Option<usize>,
+}
+
+#[derive(Subcommand)]
+enum SweepAction {
+    /// Join the shards' tables in a sweep's folder into sweep.csv, as one machine writes it.
+    Merge {
+        /// The sweep's folder.
+        dir: PathBuf,
+    },
+}
+
+/// `sweep FILE` and `sweep merge DIR`.
+fn sweep(args: SweepArgs) -> ExitCode {
+    let fail = |message: String| {
+        eprintln!("error: {message}");
+        ExitCode::from(2)
+    };
+    if let Some(SweepAction::Merge { dir }) = args.action {
+        return match clusterspace_cli::sweep::merge_shards(&dir) {
+            Ok((table, rows)) => {
+                println!("merged {} runs into {}", rows.len(), table.display());
+                ExitCode::SUCCESS
+            }
+            Err(e) => fail(e),
+        };
+    }
+    let Some(file) = args.file else {
+        return fail(
+            "give a sweep file (clusterspace sweep SWEEP.ron) or `sweep merge DIR`".into(),
+        );
+    };
+    let sweep = match clusterspace_cli::sweep::load_sweep(&file) {
+        Ok(sweep) => sweep,
+        Err(e) => return fail(e),
+    };
+    let shard = match args
+        .shard
+        .as_deref()
+        .map(clusterspace_cli::sweep::Shard::parse)
+    {
+        Some(Ok(shard)) => shard,
+        Some(Err(e)) => return fail(e),
+        None => {
+            match clusterspace_cli::sweep::Shard::from_env(args.shards, |v| std::env::var(v).ok()) {
+                Ok(shard) => shard.unwrap_or(clusterspace_cli::sweep::Shard::WHOLE),
+                Err(e) => return fail(e),
+            }
+        }
+    };
+    let out = args.out.unwrap_or_else(|| {
+        let stem = file
+            .file_stem()
+            .map_or("sweep".into(), |s| s.to_string_lossy().into_owned());
+        PathBuf::from(format!("sweep_{stem}"))
+    });
+    let pool = match thread_pool(args.threads) {
+        Ok(pool) => pool,
+        Err(e) => return fail(e),
+    };
+    println!(
+        "clusterspace sweep: {} ({} points x {} seeds = {} runs), shard {}/{}, {} threads, into {}",
+        sweep.origin,
+        sweep.points.len(),
+        sweep.file.seeds_per_point,
+        sweep.run_count(),
+        shard.index,
+        shard.count,
+        pool.current_num_threads(),
+        out.display()
+    );
+    let terminal = std::io::stderr().is_terminal();
+    match pool.install(|| clusterspace_cli::sweep::run_sweep(&sweep, shard, &out, terminal)) {
+        Ok(outcome) => {
+            println!(
+                "  {} runs ({} ran now, {} already done): {}",
+                outcome.rows.len(),
+                outcome.ran,
+                outcome.skipped,
+                outcome.table.display()
+            );
+            ExitCode::SUCCESS
+        }
+        Err(e) => fail(e),
+    }
+}
+
+#[derive(Subcommand)]
+enum Generate {
+    /// A random field of posts and boxes that an omnibot pair drives through.
+    Field(FieldArgs),
+}
+
+#[derive(clap::Args)]
+struct FieldArgs {
+    /// Seed of the layout.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Posts to place.
+    #[arg(long, default_value_t = 12)]
+    posts: usize,
+    /// Boxes to place.
+    #[arg(long, default_value_t = 4)]
+    boxes: usize,
+    /// Room width (x), m.
+    #[arg(long, default_value_t = 10.0)]
+    width: f64,
+    /// Room height (y), m.
+    #[arg(long, default_value_t = 6.0)]
+    height: f64,
+    /// Smallest free distance between two obstacles' bounding circles, m.
+    #[arg(long, default_value_t = 0.8)]
+    min_gap: f64,
+    /// Radius of the zone round the cluster's start kept clear, m.
+    #[arg(long, default_value_t = 1.5)]
+    keep_out: f64,
+    /// Where to write the scene (default: standard output).
+    #[arg(long, value_name = "FILE.ron")]
+    out: Option<PathBuf>,
+}
+
+#[derive(clap::Args, Default)]
+struct ViewArgs {
+    /// The scene file (default: the embedded paper IV.B rotational scene).
+    scene: Option<PathBuf>,
+    /// Render `--frames` frames, save a screenshot to this PNG, and exit.
+    #[arg(long, value_name = "FILE.png")]
+    screenshot: Option<PathBuf>,
+    /// Frames to render before the screenshot.
+    #[arg(long, default_value_t = 300)]
+    frames: u32,
+    /// Open in editing mode (the run paused at its start; `M` toggles it).
+    #[arg(long, conflicts_with = "replay")]
+    edit: bool,
+    /// Replay a run record (`run --record`) with a time slider, and branch from it.
+    #[arg(long, value_name = "FILE.mcap", conflicts_with = "scene")]
+    replay: Option<PathBuf>,
+    /// Open the replay paused at this simulated time, s.
+    #[arg(long, value_name = "S", requires = "replay")]
+    at: Option<f64>,
+}
+
+/// `generate field`: writes a checked scene with a random obstacle field.
+fn generate_field(args: FieldArgs) -> ExitCode {
+    let defaults = clusterspace_cli::generate::FieldParams::default();
+    let params = clusterspace_cli::generate::FieldParams {
+        seed: args.seed,
+        size_m: (args.width, args.height),
+        posts: args.posts,
+        boxes: args.boxes,
+        min_gap_m: args.min_gap,
+        keep_out_m: args.keep_out,
+        ..defaults
+    };
+    let file = match clusterspace_cli::generate::obstacle_field(&params) {
+        Ok(file) => file,
+        Err(message) => {
+            eprintln!("error: generate field: {message}");
+            return ExitCode::from(2);
+        }
+    };
+    let text = clusterspace::scene::scene_to_ron(&file);
+    if let Err(errors) = parse_scene(&text, "<generated>") {
+        eprintln!("error: the generated scene does not check (a bug):\n{errors}");
+        return ExitCode::from(2);
+    }
+    match args.out {
+        Some(path) => match std::fs::write(&path, &text) {
+            Ok(()) => {
+                println!("wrote {}", path.display());
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("error: cannot write {}: {e}", path.display());
+                ExitCode::from(2)
+            }
+        },
+        None => {
+            print!("{text}");
+            ExitCode::SUCCESS
+        }
+    }
+}
+
+/// Whether a display server is reachable for a window.
+fn display_available() -> bool {
+    ["DISPLAY", "WAYLAND_DISPLAY"]
+        .iter()
+        .any(|v| std::env::var_os(v).is_some_and(|s| !s.is_empty()))
+}
+
+#[cfg(feature = "render")]
+fn view(args: ViewArgs) -> ExitCode {
+    if !display_available() {
+        eprintln!(
+            "clusterspace view: no display (neither DISPLAY nor WAYLAND_DISPLAY is set); \
+             use `clusterspace run` for a headless run, or xvfb-run for a virtual display"
+        );
+        return ExitCode::from(4);
+    }
+    let options = clusterspace_cli::render::ViewOptions {
+        scene_path: args.scene.clone(),
+        screenshot: args.screenshot,
+        frames: args.frames,
+        edit: args.edit,
+    };
+    let exit = match &args.replay {
+        Some(path) => {
+            let run = match clusterspace_cli::replay::RecordedRun::read(path) {
+                Ok(run) => run,
+                Err(e) => {
+                    eprintln!("error: --replay: {e}");
+                    return ExitCode::from(2);
+                }
+            };
+            if let Some(at) = args.at
+                && !(at.is_finite() && (0.0..=run.duration_s()).contains(&at))
+            {
+                eprintln!(
+                    "error: --at {at}: the record {} runs from 0 to {:.3} s; give a time in it",
+                    run.origin,
+                    run.duration_s()
+                );
+                return ExitCode::from(2);
+            }
+            match clusterspace_cli::render::run_replay_viewer(run, options, args.at) {
+                Ok(exit) => exit,
+                Err(errors) => {
+                    eprintln!("error: --replay: the recorded scene does not check:\n{errors}");
+                    return ExitCode::from(2);
+                }
+            }
+        }
+        None => {
+            let scene = match load(args.scene.as_ref()) {
+                Ok(scene) => scene,
+                Err(code) => return code,
+            };
+            clusterspace_cli::render::run_viewer(scene, options)
+        }
+    };
+    match exit {
+        bevy::app::AppExit::Success => ExitCode::SUCCESS,
+        bevy::app::AppExit::Error(code) => ExitCode::from(code.get()),
+    }
+}
+
+#[cfg(not(feature = "render"))]
+fn view(_: ViewArgs) -> ExitCode {
+    eprintln!(
+        "clusterspace view: this build has no window; rebuild with \
+         `cargo run --release --features render -- view`, or use `clusterspace run` headless"
+    );
+    ExitCode::from(4)
+}
+
+/// No command: the window when there can be one, else a headless run of the default.
+fn default_command() -> ExitCode {
+    if cfg!(feature = "render") && display_available() {
+        return view(ViewArgs::default());
+    }
+    if cfg!(feature = "render") {
+        println!(
+            "clusterspace: no display (neither DISPLAY nor WAYLAND_DISPLAY is set), so no \
+             window; running the default scene headless (`clusterspace run --help` for more)"
+        );
+    } else if display_available() {
+        println!(
+            "clusterspace: this build has no window; `cargo run --release --features render` \
+             opens the viewer. Running the default scene headless"
+        );
+    }
+    run(RunArgs::default())
+}
+
+#[derive(clap::Args, Default)]
+struct RunArgs {
+    /// The scene file (default: the embedded paper IV.B rotational scene).
+    scene: Option<PathBuf>,
+    /// Seed for all sensor noise, replacing the scene's.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Simulated time to run, s, replacing the scene's.
+    #[arg(long)]
+    duration: Option<f64>,
+    /// Write the JSON report here.
+    #[arg(long, value_name = "FILE.json")]
+    report: Option<PathBuf>,
+    /// Write the time series as CSV into this folder.
+    #[arg(long, value_name = "DIR")]
+    csv: Option<PathBuf>,
+    /// Write PNG plots into this folder.
+    #[arg(long, value_name = "DIR")]
+    plots: Option<PathBuf>,
+    /// Exit with status 1 if an expectation of the scene fails.
+    #[arg(long)]
+    check: bool,
+    /// Record the run as an MCAP file (Foxglove's schemas; open it in Foxglove or
+    /// Lichtblick).
+    #[arg(long, value_name = "FILE.mcap")]
+    record: Option<PathBuf>,
+    /// Samples per second of the record.
+    #[arg(long, value_name = "HZ", default_value_t = clusterspace_cli::record::DEFAULT_RECORD_RATE_HZ)]
+    record_rate: f64,
+    /// Simulated seconds between the record's state keyframes, which `view --replay`
+    /// restores to scrub and branch.
+    #[arg(long, value_name = "S", default_value_t = clusterspace_cli::replay::DEFAULT_KEYFRAME_PERIOD_S)]
+    keyframe_period: f64,
+}
+
+fn load(path: Option<&PathBuf>) -> Result<Scene, ExitCode> {
+    let scene = match path {
+        Some(path) => load_scene(path),
+        None => parse_scene(DEFAULT_SCENE, DEFAULT_SCENE_ORIGIN),
+    };
+    scene.map_err(|errors| {
+        eprintln!("{errors}");
+        ExitCode::from(2)
+    })
+}
+
+/// A progress bar on stderr (`indicatif`: drawn only on a terminal), with the time left.
+fn progress_bar() -> impl FnMut(f64) {
+    let bar = indicatif::ProgressBar::new(1000);
+    if let Ok(style) =
+        indicatif::ProgressStyle::with_template("  {bar:40} {percent:>3} %, {eta} left")
+    {
+        bar.set_style(style);
+    }
+    move |fraction: f64| {
+        bar.set_position((fraction * 1000.0).round() as u64);
+        if fraction >= 1.0 {
+            bar.finish_and_clear();
+        }
+    }
+}
+
+fn run(args: RunArgs) -> ExitCode {
+    let mut scene = match load(args.scene.as_ref()) {
+        Ok(scene) => scene,
+        Err(code) => return code,
+    };
+    if let Some(seed) = args.seed {
+        scene.file.seed = seed;
+    }
+    if let Some(duration) = args.duration {
+        if !(duration.is_finite() && duration > 0.0 && duration <= MAX_DURATION_S) {
+            eprintln!(
+                "error: --duration {duration} must be a number of seconds above 0 and at most \
+                 {MAX_DURATION_S:e}"
+            );
+            return ExitCode::from(2);
+        }
+        scene.file.duration_s = duration;
+    }
+    println!(
+        "clusterspace: {} ({}), {:.0} s at {} Hz",
+        scene.file.name, scene.origin, scene.file.duration_s, scene.file.physics_rate_hz
+    );
+    // The series is kept only for the files made from it, so that a long run's memory
+    // stays flat.
+    let keep_series = args.csv.is_some() || args.plots.is_some();
+    let recording = match args
+        .record
+        .as_ref()
+        .map(|path| {
+            McapRecording::create(path, args.record_rate)?.with_scene(&scene, args.keyframe_period)
+        })
+        .transpose()
+    {
+        Ok(recording) => recording,
+        Err(e) => {
+            eprintln!("error: --record: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let mut sim = HeadlessSim::from_scene(&scene);
+    sim.world_mut().resource_mut::<RunSeries>().recording = keep_series;
+    if let Some(recording) = recording {
+        install_mcap_recording(sim.app_mut(), recording);
+    }
+    let outcome = play_scene(&mut sim, &scene, progress_bar());
+    let record = sim
+        .world_mut()
+        .remove_resource::<McapRecording>()
+        .map(|recording| {
+            let samples = recording.samples;
+            recording.close().map(|()| samples)
+        });
+    match (&record, &args.record) {
+        (Some(Ok(samples)), Some(path)) => {
+            println!("  record: {} ({samples} samples)", path.display());
+        }
+        (Some(Err(e)), Some(path)) => {
+            eprintln!("error: cannot finish the record {}: {e}", path.display());
+            return ExitCode::from(2);
+        }
+        _ => {}
+    }
+    print!("{}", summary_table(&outcome.report));
+    if let Some(path) = &args.report {
+        if let Err(e) = write_json_report(path, &outcome.report) {
+            eprintln!("error: cannot write the report {}: {e}", path.display());
+            return ExitCode::from(2);
+        }
+        println!("  report: {}", path.display());
+    }
+    if let Some(dir) = &args.csv {
+        match write_csv(dir, &outcome.series) {
+            Ok(paths) => paths
+                .iter()
+                .for_each(|p| println!("  time series: {}", p.display())),
+            Err(e) => {
+                eprintln!("error: cannot write the CSV into {}: {e}", dir.display());
+                return ExitCode::from(2);
+            }
+        }
+    }
+    if let Some(dir) = &args.plots {
+        match write_plots(dir, &scene, &outcome.series) {
+            Ok(paths) => {
+                for path in paths {
+                    println!("  plot: {}", path.display());
+                }
+            }
+            Err(e) => {
+                eprintln!("error: cannot write the plots into {}: {e}", dir.display());
+                return ExitCode::from(2);
+            }
+        }
+    }
+    let status = outcome.report.exit_status(args.check);
+    if let Some(halt) = &outcome.report.halt {
+        eprintln!(
+            "error: the run halted at a number that is not finite: {}\n  \
+             the report, CSV and plots hold the ticks before it",
+            halt.message
+        );
+    } else if status != 0 {
+        eprintln!("clusterspace: expectations failed");
+    }
+    ExitCode::from(status)
+}
+
+fn main() -> ExitCode {
+    match Cli::parse().command {
+        None => default_command(),
+        Some(Command::Run(args)) => run(args),
+        Some(Command::View(args)) => view(args),
+        Some(Command::Generate(Generate::Field(args))) => generate_field(args),
+        Some(Command::Sweep(args)) => sweep(args),
+        Some(Command::Compare(args)) => compare(args),
+        Some(Command::Check { scene }) => match load(Some(&scene)) {
+            Ok(scene) => {
+                let mut kinds: Vec<&str> = scene.clusters.iter().map(|c| c.kind.name()).collect();
+                kinds.sort_unstable();
+                kinds.dedup();
+                let count = |n: usize, one: &str, many: &str| {
+                    format!("{n} {}", if n == 1 { one } else { many })
+                };
+                let faults = match scene.faults.len() {
+                    0 => String::new(),
+                    n => format!(", {}", count(n, "fault", "faults")),
+                };
+                println!(
+                    "{}: ok ({} ({}), {}, {}{faults}, {:.0} s)",
+                    scene.origin,
+                    count(scene.clusters.len(), "cluster", "clusters"),
+                    kinds.join(", "),
+                    count(scene.robots.len(), "robot", "robots"),
+                    count(scene.obstacles.len(), "obstacle", "obstacles"),
+                    scene.file.duration_s
+                );
+                ExitCode::SUCCESS
+            }
+            Err(code) => code,
+        },
+    }
+}

@@ -1,0 +1,298 @@
+//! [`RecordedRun`]: a run record (`run --record`) read back for replay and branching.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use foxglove::messages::PosesInFrame;
+use prost::Message as _;
+
+use super::{SCENE_TOPIC, STATE_TOPIC, SavedScene, SimState};
+use clusterspace::scene::{Scene, SceneErrors, parse_scene};
+
+/// Why a record cannot be replayed.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{file}: {message}; {help}")]
+pub struct RecordError {
+    /// The record's file.
+    pub file: String,
+    /// What is wrong.
+    pub message: String,
+    /// What to do about it.
+    pub help: String,
+}
+
+/// Every robot's recorded pose at one sample: (x m, y m, heading rad), scene order.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RecordedPoses {
+    /// Simulated time, ns.
+    pub time_ns: u64,
+    /// Each robot's (x, y, heading), m and rad.
+    pub robots: Vec<[f64; 3]>,
+}
+
+/// One sample of a cluster's recorded variables (`/cluster/<name>`), by variable name.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RecordedClusterSample {
+    /// Simulated time, s.
+    pub time_s: f64,
+    /// The true cluster variables.
+    pub true_values: BTreeMap<String, f64>,
+    /// The desired cluster variables.
+    pub desired: BTreeMap<String, f64>,
+}
+
+/// A run record read back: the scene it ran, its state keyframes, the robots' poses and
+/// each cluster's variables at every sample.
+#[derive(Debug, Clone)]
+pub struct RecordedRun {
+    /// The record's file, for messages.
+    pub origin: String,
+    /// The scene as the run used it.
+    pub scene: SavedScene,
+    /// The saved states, in time order.
+    pub keyframes: Vec<SimState>,
+    /// The robots' poses (`/robots`), in time order.
+    pub poses: Vec<RecordedPoses>,
+    /// Each cluster's samples (`/cluster/<name>`), by cluster name.
+    pub clusters: BTreeMap<String, Vec<RecordedClusterSample>>,
+}
+
+impl RecordedRun {
+    /// Reads the record at `path`.
+    pub fn read(path: &Path) -> Result<Self, RecordError> {
+        let origin = path.display().to_string();
+        let bytes = std::fs::read(path).map_err(|e| RecordError {
+            file: origin.clone(),
+            message: format!("cannot read it: {e}"),
+            help: "give the path of a file written by `clusterspace run --record`".into(),
+        })?;
+        Self::from_bytes(&bytes, &origin)
+    }
+
+    /// Reads a record from its bytes; `origin` names it in messages.
+    pub fn from_bytes(bytes: &[u8], origin: &str) -> Result<Self, RecordError> {
+        let error = |message: String, help: &str| RecordError {
+            file: origin.to_string(),
+            message,
+            help: help.to_string(),
+        };
+        let not_mcap = "give a file written by `clusterspace run --record`";
+        if !bytes.starts_with(mcap::MAGIC) {
+            return Err(error("it is not an MCAP file".into(), not_mcap));
+        }
+        let stream = mcap::MessageStream::new(bytes)
+            .map_err(|e| error(format!("it is not an MCAP file ({e})"), not_mcap))?;
+        let mut scene = None;
+        let mut keyframes = Vec::new();
+        let mut poses = Vec::new();
+        let mut clusters: BTreeMap<String, Vec<RecordedClusterSample>> = BTreeMap::new();
+        for message in stream {
+            let message = message
+                .map_err(|e| error(format!("it is damaged ({e})"), "record the run again"))?;
+            let topic = message.channel.topic.as_str();
+            let json = |what: &str| {
+                serde_json::from_slice::<serde_json::Value>(&message.data).map_err(|e| {
+                    error(
+                        format!(
+                            "a {what} message at {} ns is not JSON: {e}",
+                            message.log_time
+                        ),
+                        "record the run again",
+                    )
+                })
+            };
+            match topic {
+                SCENE_TOPIC => {
+                    scene = Some(serde_json::from_value(json("scene")?).map_err(|e| {
+                        error(format!("its scene message is not a scene: {e}"), "record the run again")
+                    })?)
+                }
+                STATE_TOPIC => keyframes.push(serde_json::from_value(json("state")?).map_err(|e| {
+                    error(
+                        format!(
+                            "its state at {} ns does not read as this version's state: {e}",
+                            message.log_time
+                        ),
+                        "replay it with the clusterspace version that recorded it, or record it again",
+                    )
+                })?),
+                "/robots" => {
+                    let p = PosesInFrame::decode(message.data.as_ref()).map_err(|e| {
+                        error(format!("a /robots message does not decode: {e}"), "record the run again")
+                    })?;
+                    poses.push(RecordedPoses {
+                        time_ns: message.log_time,
+                        robots: p
+                            .poses
+                            .iter()
+                            .map(|pose| {
+                                let at = pose.position.unwrap_or_default();
+                                let q = pose.orientation.unwrap_or_default();
+                                [at.x, at.y, 2.0 * q.z.atan2(q.w)]
+                            })
+                            .collect(),
+                    });
+                }
+                _ => {
+                    if let Some(name) = topic.strip_prefix("/cluster/") {
+                        let value = json("cluster")?;
+                        let numbers = |key: &str| -> BTreeMap<String, f64> {
+                            value[key]
+                                .as_object()
+                                .map(|o| {
+                                    o.iter()
+                                        .filter_map(|(k, v)| Some((k.clone(), v.as_f64()?)))
+                                        .collect()
+                                })
+                                .unwrap_or_default()
+                        };
+                        clusters.entry(name.to_string()).or_default().push(
+                            RecordedClusterSample {
+                                time_s: value["time_s"].as_f64().unwrap_or_default(),
+                                true_values: numbers("true"),
+                                desired: numbers("desired"),
+                            },
+                        );
+                    }
+                }
+            }
+        }
+        let scene: SavedScene = scene.ok_or_else(|| {
+            error(
+                "it has no scene (no /clusterspace/scene message), so it cannot be replayed".into(),
+                "record it with `clusterspace run SCENE --record FILE.mcap`, which saves the scene",
+            )
+        })?;
+        if keyframes.is_empty() {
+            return Err(error(
+                "it has no saved state (/clusterspace/state)".into(),
+                "record a run of at least one tick",
+            ));
+        }
+        keyframes.sort_by_key(|k: &SimState| k.elapsed_ns);
+        poses.sort_by_key(|p| p.time_ns);
+        Ok(Self {
+            origin: origin.to_string(),
+            scene,
+            keyframes,
+            poses,
+            clusters,
+        })
+    }
+
+    /// The recorded scene, parsed and checked.
+    pub fn parse_scene(&self) -> Result<Scene, SceneErrors> {
+        parse_scene(
+            &self.scene.ron,
+            &format!("{} (scene {})", self.origin, self.scene.origin),
+        )
+    }
+
+    /// The last simulated time recorded, s.
+    pub fn duration_s(&self) -> f64 {
+        let last_pose = self.poses.last().map_or(0, |p| p.time_ns);
+        let last_state = self.keyframes.last().map_or(0, |k| k.elapsed_ns);
+        last_pose.max(last_state) as f64 * 1e-9
+    }
+
+    /// The latest keyframe at or before `time_s` (the first, if `time_s` is before it).
+    pub fn keyframe_at(&self, time_s: f64) -> &SimState {
+        let ns = (time_s.max(0.0) * 1e9).round() as u64;
+        let k = self.keyframes.partition_point(|k| k.elapsed_ns <= ns);
+        &self.keyframes[k.saturating_sub(1)]
+    }
+
+    /// The latest recorded poses at or before `time_s`, if any sample is that early.
+    pub fn poses_at(&self, time_s: f64) -> Option<&RecordedPoses> {
+        let ns = (time_s.max(0.0) * 1e9).round() as u64;
+        let k = self.poses.partition_point(|p| p.time_ns <= ns);
+        k.checked_sub(1).map(|k| &self.poses[k])
+    }
+
+    /// The recorded poses taken within `tolerance_s` of `time_s`, if a sample was.
+    pub fn sample_near(&self, time_s: f64, tolerance_s: f64) -> Option<&RecordedPoses> {
+        self.poses_at(time_s + tolerance_s)
+            .filter(|p| (p.time_ns as f64 * 1e-9 - time_s).abs() <= tolerance_s)
+    }
+
+    /// Each robot's pose at `time_s`, linear between the samples either side (headings
+    /// the short way round); the first or last sample outside them.
+    pub fn poses_between_samples(&self, time_s: f64) -> Option<Vec<[f64; 3]>> {
+        let before = self.poses_at(time_s).or_else(|| self.poses.first())?;
+        let ns = (time_s.max(0.0) * 1e9).round() as u64;
+        let after = self
+            .poses
+            .get(self.poses.partition_point(|p| p.time_ns <= ns));
+        let Some(after) = after.filter(|a| a.time_ns > before.time_ns && ns > before.time_ns)
+        else {
+            return Some(before.robots.clone());
+        };
+        let f = (ns - before.time_ns) as f64 / (after.time_ns - before.time_ns) as f64;
+        Some(
+            before
+                .robots
+                .iter()
+                .zip(&after.robots)
+                .map(|(a, b)| {
+                    let turn = clusterspace::math::wrap_angle(b[2] - a[2]);
+                    [
+                        a[0] + f * (b[0] - a[0]),
+                        a[1] + f * (b[1] - a[1]),
+                        a[2] + f * turn,
+                    ]
+                })
+                .collect(),
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn run_with_poses(poses: Vec<RecordedPoses>) -> RecordedRun {
+        RecordedRun {
+            origin: "test".into(),
+            scene: SavedScene {
+                origin: "test".into(),
+                ron: String::new(),
+            },
+            keyframes: Vec::new(),
+            poses,
+            clusters: BTreeMap::new(),
+        }
+    }
+
+    #[test]
+    fn poses_between_samples_are_linear_and_turn_the_short_way() {
+        let pi = std::f64::consts::PI;
+        let run = run_with_poses(vec![
+            RecordedPoses {
+                time_ns: 1_000_000_000,
+                robots: vec![[0.0, 0.0, pi - 0.1]],
+            },
+            RecordedPoses {
+                time_ns: 2_000_000_000,
+                robots: vec![[1.0, -2.0, -pi + 0.1]],
+            },
+        ]);
+        let half = run.poses_between_samples(1.5).unwrap()[0];
+        assert!((half[0] - 0.5).abs() < 1e-12 && (half[1] + 1.0).abs() < 1e-12);
+        // Through pi, not back through 0.
+        assert!((half[2] - pi).abs() < 1e-9, "{}", half[2]);
+        assert_eq!(
+            run.poses_between_samples(0.2).unwrap()[0][0],
+            0.0,
+            "before the first"
+        );
+        assert_eq!(
+            run.poses_between_samples(9.0).unwrap()[0][0],
+            1.0,
+            "after the last"
+        );
+        assert!(run.sample_near(2.0 + 1e-4, 2e-3).is_some());
+        assert!(run.sample_near(1.5, 2e-3).is_none());
+        assert_eq!(run.poses_at(1.999).unwrap().time_ns, 1_000_000_000);
+        assert!(run.poses_at(0.5).is_none());
+    }
+}

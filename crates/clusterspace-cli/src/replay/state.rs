@@ -1,0 +1,370 @@
+//! [`SimState`]: everything a scene's world carries from one tick to the next, saved
+//! ([`capture_state`]) and put back into a fresh spawn of the same scene
+//! ([`restore_state`]), so that the run goes on from that tick as it went the first time.
+
+use std::time::Duration;
+
+use bevy::prelude::*;
+use bevy_rapier2d::parry::math::{Pose, Rotation};
+use bevy_rapier2d::plugin::RapierContextEntityLink;
+use bevy_rapier2d::plugin::context::RapierRigidBodySet;
+use bevy_rapier2d::prelude::{RapierRigidBodyHandle, Velocity};
+use serde::{Deserialize, Serialize};
+
+use clusterspace::chassis::{CommandWatchdog, DriveCommand, WheelStates};
+use clusterspace::control::{ClusterControlState, ClusterEstimate, PilotInput, RobotPath};
+use clusterspace::faults::{FaultAction, FaultSchedule, appearing_obstacle, reapply_fault_states};
+use clusterspace::scene::SceneEntities;
+use clusterspace::sensors::{
+    CompassReading, GpsCommonBias, GpsFix, SavedTracker, SonarReadings, TrackerState, VisionFix,
+};
+
+/// The state of a scene's world after a tick: the robots' bodies, wheel loops, drive
+/// commands and watchdogs, every sensor's clock, noise stream and measurements in flight,
+/// each controller's hold, clock and estimate, the faults' progress and the fixed clock.
+/// Robots, obstacles and clusters are listed in scene order. Rapier's contact caches
+/// are not saved (they only matter while bodies touch), nor are the metrics: a restored
+/// run's metrics count from the tick it was restored at.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SimState {
+    /// Simulated time after the tick, ns (the fixed clock's elapsed time, exactly).
+    pub elapsed_ns: u64,
+    /// The robots, in scene order.
+    pub robots: Vec<RobotState>,
+    /// The clusters, in scene order.
+    pub clusters: Vec<ClusterState>,
+    /// Each scene obstacle's latest tracker measurement, in scene order.
+    pub obstacles: Vec<Option<VisionFix>>,
+    /// Each fault's progress, in scene order.
+    pub faults: Vec<FaultProgress>,
+    /// The overhead tracker's clock, noise and measurements in flight.
+    pub tracker: SavedTracker<TargetKey>,
+    /// The GPS error all receivers share.
+    pub gps_common_bias: GpsCommonBias,
+}
+
+/// One robot's saved state.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RobotState {
+    /// Its name, checked against the scene's on restore.
+    pub name: String,
+    /// Position, world frame, m (the body's, as Rapier's writeback left it).
+    pub translation_m: [f32; 2],
+    /// Rotation about z as the quaternion's (z, w).
+    pub rotation_zw: [f32; 2],
+    /// Rotation as Rapier holds it, (cos, sin), when the body was in Rapier's world:
+    /// the quaternion's angle would put it back an ulp away.
+    pub body_rotation_cos_sin: Option<[f32; 2]>,
+    /// Velocity, world frame, m/s.
+    pub linear_velocity_m_s: [f32; 2],
+    /// Yaw rate, rad/s.
+    pub angular_velocity_rad_s: f32,
+    /// Wheel spins, speed loops and their clock.
+    pub wheels: WheelStates,
+    /// The velocity its own controller holds.
+    pub drive: DriveCommand,
+    /// Its command watchdog, if it has one.
+    pub watchdog: Option<CommandWatchdog>,
+    /// Its sonar's readings, clock and noise, if it has a ring.
+    pub sonar: Option<SonarReadings>,
+    /// Its GPS receiver's fix, clock, noise and fixes in flight.
+    pub gps: Option<GpsFix>,
+    /// Its compass's reading, clock, noise and readings in flight.
+    pub compass: Option<CompassReading>,
+    /// The tracker's latest measurement of it.
+    pub vision: Option<VisionFix>,
+    /// The next point of its own path, if it drives one.
+    pub path_next: Option<usize>,
+}
+
+/// One cluster's saved state.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ClusterState {
+    /// Its name, checked against the scene's on restore.
+    pub name: String,
+    /// The controller: its clock, the command it holds and what it computed last.
+    pub control: ClusterControlState,
+    /// The estimate the controller last formed.
+    pub estimate: ClusterEstimate,
+    /// The pilot's rates.
+    pub pilot: PilotInput,
+}
+
+/// What happened to one fault of the scene.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FaultProgress {
+    /// When it started, s.
+    pub fired_at_s: Option<f64>,
+    /// When it ended, s.
+    pub ended_at_s: Option<f64>,
+    /// For an obstacle that is in the world now, the tracker's latest measurement of it.
+    pub obstacle_vision: Option<VisionFix>,
+}
+
+/// A target of the overhead tracker, by its place in the scene.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum TargetKey {
+    /// The scene's robot k.
+    Robot(usize),
+    /// The scene's obstacle k.
+    Obstacle(usize),
+    /// The obstacle that fault k brought.
+    FaultObstacle(usize),
+}
+
+/// A body's pose as Rapier held it when its state was saved, for
+/// [`place_restored_bodies`] to set once Rapier has the body.
+#[derive(Component, Debug, Clone, Copy)]
+pub struct RestoredBody(pub Pose);
+
+/// Sets each [`RestoredBody`]'s pose in Rapier's world, after Rapier's sync (which
+/// creates the body, or moves it to its `Transform`) and before its step; then forgets it.
+pub fn place_restored_bodies(
+    mut commands: Commands,
+    restored: Query<(
+        Entity,
+        &RestoredBody,
+        &RapierRigidBodyHandle,
+        &RapierContextEntityLink,
+    )>,
+    mut sets: Query<&mut RapierRigidBodySet>,
+) {
+    for (entity, pose, handle, link) in &restored {
+        if let Ok(mut set) = sets.get_mut(link.0)
+            && let Some(body) = set.bodies.get_mut(handle.0)
+        {
+            body.set_position(pose.0, true);
+        }
+        commands.entity(entity).remove::<RestoredBody>();
+    }
+}
+
+/// Why a saved state does not fit a world.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("the saved state does not fit this scene: {0}")]
+pub struct StateMismatch(pub String);
+
+/// The state of the scene in `world` after its last tick, or `None` where no scene was
+/// spawned ([`SceneEntities`]).
+pub fn capture_state(world: &mut World) -> Option<SimState> {
+    let entities = world.get_resource::<SceneEntities>()?.clone();
+    let schedule = world.resource::<FaultSchedule>().clone();
+    let fault_obstacle = |k: usize| match &schedule.0[k].action {
+        FaultAction::Obstacle { spawned, .. } => *spawned,
+        _ => None,
+    };
+    let key = |entity: Entity| {
+        let find = |list: &[Entity]| list.iter().position(|e| *e == entity);
+        find(&entities.robots)
+            .map(TargetKey::Robot)
+            .or_else(|| find(&entities.obstacles).map(TargetKey::Obstacle))
+            .or_else(|| {
+                (0..schedule.0.len())
+                    .find(|k| fault_obstacle(*k) == Some(entity))
+                    .map(TargetKey::FaultObstacle)
+            })
+    };
+    let robots = entities
+        .robots
+        .iter()
+        .map(|&robot| {
+            let e = world.entity(robot);
+            let transform = e.get::<Transform>().copied().unwrap_or_default();
+            let velocity = e.get::<Velocity>().copied().unwrap_or_default();
+            let body_rotation = match (
+                e.get::<RapierRigidBodyHandle>(),
+                e.get::<RapierContextEntityLink>(),
+            ) {
+                (Some(handle), Some(link)) => world
+                    .get::<RapierRigidBodySet>(link.0)
+                    .and_then(|set| set.bodies.get(handle.0))
+                    .map(|body| {
+                        let r = body.position().rotation;
+                        [r.re, r.im]
+                    }),
+                _ => None,
+            };
+            RobotState {
+                name: e.get::<Name>().map_or_else(String::new, |n| n.to_string()),
+                translation_m: [transform.translation.x, transform.translation.y],
+                rotation_zw: [transform.rotation.z, transform.rotation.w],
+                body_rotation_cos_sin: body_rotation,
+                linear_velocity_m_s: velocity.linear.to_array(),
+                angular_velocity_rad_s: velocity.angular,
+                wheels: e.get::<WheelStates>().cloned().expect("a robot has wheels"),
+                drive: e.get::<DriveCommand>().copied().unwrap_or_default(),
+                watchdog: e.get::<CommandWatchdog>().copied(),
+                sonar: e.get::<SonarReadings>().cloned(),
+                gps: e.get::<GpsFix>().cloned(),
+                compass: e.get::<CompassReading>().cloned(),
+                vision: e.get::<VisionFix>().copied(),
+                path_next: e.get::<RobotPath>().map(|p| p.next),
+            }
+        })
+        .collect();
+    let clusters = entities
+        .clusters
+        .iter()
+        .map(|&cluster| {
+            let e = world.entity(cluster);
+            ClusterState {
+                name: e.get::<Name>().map_or_else(String::new, |n| n.to_string()),
+                control: e.get::<ClusterControlState>().cloned().unwrap_or_default(),
+                estimate: e.get::<ClusterEstimate>().cloned().unwrap_or_default(),
+                pilot: e.get::<PilotInput>().cloned().unwrap_or_default(),
+            }
+        })
+        .collect();
+    let obstacles = entities
+        .obstacles
+        .iter()
+        .map(|o| world.get::<VisionFix>(*o).copied())
+        .collect();
+    let faults = (0..schedule.0.len())
+        .map(|k| FaultProgress {
+            fired_at_s: schedule.0[k].fired_at_s,
+            ended_at_s: schedule.0[k].ended_at_s,
+            obstacle_vision: fault_obstacle(k).and_then(|o| world.get::<VisionFix>(o).copied()),
+        })
+        .collect();
+    Some(SimState {
+        elapsed_ns: world.resource::<Time<Fixed>>().elapsed().as_nanos() as u64,
+        robots,
+        clusters,
+        obstacles,
+        faults,
+        tracker: world.resource::<TrackerState>().save(key),
+        gps_common_bias: world.resource::<GpsCommonBias>().clone(),
+    })
+}
+
+/// Puts `state` into `world`, a fresh spawn of the scene it was saved from (with any
+/// changes to its parameters) that has not ticked yet: the next tick is the one after the
+/// saved tick. Every robot, cluster and fault must be there, with the same names.
+pub fn restore_state(world: &mut World, state: &SimState) -> Result<(), StateMismatch> {
+    let entities = world
+        .get_resource::<SceneEntities>()
+        .cloned()
+        .ok_or_else(|| StateMismatch("the world has no scene spawned".into()))?;
+    let count = |what: &str, saved: usize, here: usize| {
+        if saved == here {
+            Ok(())
+        } else {
+            Err(StateMismatch(format!(
+                "it has {saved} {what}, the scene {here}"
+            )))
+        }
+    };
+    count("robots", state.robots.len(), entities.robots.len())?;
+    count("clusters", state.clusters.len(), entities.clusters.len())?;
+    count("obstacles", state.obstacles.len(), entities.obstacles.len())?;
+    let fault_count = world.resource::<FaultSchedule>().0.len();
+    count("faults", state.faults.len(), fault_count)?;
+    let same_name = |world: &World, entity: Entity, saved: &str, what: &str| {
+        let name = world.get::<Name>(entity).map_or("", |n| n.as_str());
+        if name == saved {
+            Ok(())
+        } else {
+            Err(StateMismatch(format!(
+                "its {what} \"{saved}\" is \"{name}\" in the scene"
+            )))
+        }
+    };
+    for (saved, &robot) in state.robots.iter().zip(&entities.robots) {
+        same_name(world, robot, &saved.name, "robot")?;
+    }
+    for (saved, &cluster) in state.clusters.iter().zip(&entities.clusters) {
+        same_name(world, cluster, &saved.name, "cluster")?;
+    }
+
+    let timestep = world.resource::<Time<Fixed>>().timestep();
+    let mut fixed = Time::<Fixed>::from_duration(timestep);
+    fixed.advance_by(Duration::from_nanos(state.elapsed_ns));
+    world.insert_resource(fixed);
+
+    for (saved, &robot) in state.robots.iter().zip(&entities.robots) {
+        let [x, y] = saved.translation_m;
+        let [z, w] = saved.rotation_zw;
+        let transform =
+            Transform::from_xyz(x, y, 0.0).with_rotation(Quat::from_xyzw(0.0, 0.0, z, w));
+        let mut e = world.entity_mut(robot);
+        e.insert((
+            transform,
+            GlobalTransform::from(transform),
+            Velocity {
+                linear: Vec2::from_array(saved.linear_velocity_m_s),
+                angular: saved.angular_velocity_rad_s,
+            },
+            saved.wheels.clone(),
+            saved.drive,
+        ));
+        if let Some([cos, sin]) = saved.body_rotation_cos_sin {
+            e.insert(RestoredBody(Pose::from_parts(
+                Vec2::new(x, y),
+                Rotation::from_cos_sin_unchecked(cos, sin),
+            )));
+        }
+        if let Some(watchdog) = saved.watchdog {
+            e.insert(watchdog);
+        }
+        if let Some(sonar) = &saved.sonar {
+            e.insert(sonar.clone());
+        }
+        if let Some(gps) = &saved.gps {
+            e.insert(gps.clone());
+        }
+        if let Some(compass) = &saved.compass {
+            e.insert(compass.clone());
+        }
+        if let Some(vision) = saved.vision {
+            e.insert(vision);
+        }
+        if let (Some(next), Some(mut path)) = (saved.path_next, e.get_mut::<RobotPath>()) {
+            path.next = next;
+        }
+    }
+    for (saved, &cluster) in state.clusters.iter().zip(&entities.clusters) {
+        world.entity_mut(cluster).insert((
+            saved.control.clone(),
+            saved.estimate.clone(),
+            saved.pilot.clone(),
+        ));
+    }
+    for (vision, &obstacle) in state.obstacles.iter().zip(&entities.obstacles) {
+        if let Some(vision) = vision {
+            world.entity_mut(obstacle).insert(*vision);
+        }
+    }
+
+    // Each fault's progress, with the obstacles that are in the world at the saved tick.
+    let mut schedule = world.resource::<FaultSchedule>().clone();
+    for (fault, saved) in schedule.0.iter_mut().zip(&state.faults) {
+        fault.fired_at_s = saved.fired_at_s;
+        fault.ended_at_s = saved.ended_at_s;
+        if let FaultAction::Obstacle { obstacle, spawned } = &mut fault.action {
+            if let Some(old) = spawned.take() {
+                world.despawn(old);
+            }
+            if saved.fired_at_s.is_some() && saved.ended_at_s.is_none() {
+                let mut e = world.spawn(appearing_obstacle(obstacle));
+                if let Some(vision) = saved.obstacle_vision {
+                    e.insert(vision);
+                }
+                *spawned = Some(e.id());
+            }
+        }
+    }
+    let tracker = TrackerState::restore(&state.tracker, |key| match *key {
+        TargetKey::Robot(k) => entities.robots.get(k).copied(),
+        TargetKey::Obstacle(k) => entities.obstacles.get(k).copied(),
+        TargetKey::FaultObstacle(k) => match schedule.0.get(k).map(|f| &f.action) {
+            Some(FaultAction::Obstacle { spawned, .. }) => *spawned,
+            _ => None,
+        },
+    });
+    world.insert_resource(schedule);
+    world.insert_resource(tracker);
+    world.insert_resource(state.gps_common_bias.clone());
+    reapply_fault_states(world, state.elapsed_ns as f64 * 1e-9);
+    Ok(())
+}

@@ -1,0 +1,124 @@
+//! Tests for run records: an MCAP file read back with the `mcap` crate holds Foxglove's
+//! schemas on the documented topics, a message a sample, and the run's last pose.
+
+#[path = "../../../tests/common/mod.rs"]
+mod common;
+
+use std::collections::BTreeMap;
+
+use clusterspace::scene::parse_scene;
+use clusterspace_cli::record::{McapRecording, run_scene_recorded};
+use foxglove::messages::{FrameTransforms, PosesInFrame, SceneUpdate};
+use prost::Message as _;
+
+#[test]
+fn a_recorded_run_reads_back_with_its_channels_counts_and_last_pose() {
+    let scene = parse_scene(common::SMALL_SCENE, "small.ron").unwrap();
+    let path =
+        std::env::temp_dir().join(format!("clusterspace-record-{}.mcap", std::process::id()));
+    // One sample a tick, so that the last sample is the run's last tick.
+    let rate_hz = scene.file.physics_rate_hz;
+    let recording = McapRecording::create(&path, rate_hz).unwrap();
+    let (outcome, record) = run_scene_recorded(&scene, recording, |_| {});
+    let samples = record.expect("finished");
+    let ticks = outcome.report.steps;
+    assert_eq!(samples, ticks, "a sample a tick");
+
+    let bytes = std::fs::read(&path).unwrap();
+    let mut counts: BTreeMap<String, u64> = BTreeMap::new();
+    let mut schemas: BTreeMap<String, (String, String)> = BTreeMap::new();
+    let mut last: BTreeMap<String, (u64, Vec<u8>)> = BTreeMap::new();
+    let mut first_obstacles = None;
+    for message in mcap::MessageStream::new(&bytes).unwrap() {
+        let message = message.unwrap();
+        let topic = message.channel.topic.clone();
+        *counts.entry(topic.clone()).or_default() += 1;
+        let schema = message.channel.schema.as_ref().unwrap();
+        schemas.insert(
+            topic.clone(),
+            (
+                schema.name.clone(),
+                message.channel.message_encoding.clone(),
+            ),
+        );
+        if topic == "/obstacles" && first_obstacles.is_none() {
+            first_obstacles = Some(message.data.to_vec());
+        }
+        last.insert(topic, (message.log_time, message.data.to_vec()));
+    }
+    let expected = [
+        ("/tf", "foxglove.FrameTransforms", "protobuf"),
+        ("/robots", "foxglove.PosesInFrame", "protobuf"),
+        ("/obstacles", "foxglove.SceneUpdate", "protobuf"),
+        ("/avoidance", "foxglove.SceneUpdate", "protobuf"),
+        ("/sonar", "foxglove.SceneUpdate", "protobuf"),
+        ("/cluster/cluster", "clusterspace.ClusterState", "json"),
+    ];
+    for (topic, schema, encoding) in expected {
+        assert_eq!(
+            schemas.get(topic),
+            Some(&(schema.to_string(), encoding.to_string())),
+            "{topic}: {schemas:?}"
+        );
+    }
+    for topic in ["/tf", "/robots", "/avoidance", "/sonar", "/cluster/cluster"] {
+        assert_eq!(counts[topic], ticks, "{topic}: one message a sample");
+    }
+    assert_eq!(counts["/obstacles"], 1, "the obstacles do not change");
+    let obstacles = SceneUpdate::decode(first_obstacles.unwrap().as_slice()).unwrap();
+    assert_eq!(obstacles.entities.len(), 1);
+    assert!(
+        obstacles.entities[0].lines[0].points.len() > 40,
+        "the post's outline"
+    );
+
+    // The last poses are the run's end: their mean is the report's final centroid.
+    let report = &outcome.report;
+    let (log_time, data) = &last["/robots"];
+    assert!((*log_time as f64 * 1e-9 - report.sim_time_s).abs() < 1e-6);
+    let poses = PosesInFrame::decode(data.as_slice()).unwrap();
+    assert_eq!((poses.frame_id.as_str(), poses.poses.len()), ("world", 2));
+    let mean = |axis: fn(&foxglove::messages::Vector3) -> f64| {
+        poses
+            .poses
+            .iter()
+            .map(|p| axis(p.position.as_ref().unwrap()))
+            .sum::<f64>()
+            / 2.0
+    };
+    let centroid = report.cluster.final_centroid;
+    assert!(
+        (mean(|v| v.x) - centroid[0]).abs() < 1e-9 && (mean(|v| v.y) - centroid[1]).abs() < 1e-9,
+        "{centroid:?}"
+    );
+    let tf = FrameTransforms::decode(last["/tf"].1.as_slice()).unwrap();
+    let frames: Vec<&str> = tf
+        .transforms
+        .iter()
+        .map(|t| t.child_frame_id.as_str())
+        .collect();
+    assert_eq!(frames, ["robot/a", "robot/b", "cluster/cluster"]);
+    let state: serde_json::Value = serde_json::from_slice(&last["/cluster/cluster"].1).unwrap();
+    assert!((state["true"]["xc"].as_f64().unwrap() - centroid[0]).abs() < 1e-9);
+    assert_eq!(state["status"], "Tracking");
+    assert_eq!(state["escaping"], false);
+    assert_eq!(state["escapes"], report.cluster.escapes);
+    assert_eq!(
+        state["safety_interventions"],
+        report.cluster.safety_interventions
+    );
+    assert!(
+        (state["shape_error_m"].as_f64().unwrap() - report.cluster.final_shape_error_m).abs()
+            < 1e-9
+    );
+    std::fs::remove_file(&path).ok();
+}
+
+#[test]
+fn a_record_that_cannot_be_written_is_refused_before_the_run() {
+    let error = McapRecording::create(std::path::Path::new("/nonexistent/dir/run.mcap"), 30.0)
+        .err()
+        .expect("refused");
+    assert!(error.contains("/nonexistent/dir/run.mcap"), "{error}");
+    assert!(McapRecording::create(&std::env::temp_dir().join("x.mcap"), 0.0).is_err());
+}

@@ -1,0 +1,111 @@
+//! Tests for generated scenes: `generate field` writes obstacle fields that `check`
+//! accepts, keep their minimum gap and the keep-out zone round the start, are the same for
+//! the same seed, and refuse parameters that cannot be met.
+
+use clusterspace::scene::{ShapeSpec, parse_scene, scene_to_ron};
+use clusterspace_cli::generate::{FieldParams, obstacle_field};
+
+fn reach(shape: &ShapeSpec) -> f64 {
+    match shape {
+        ShapeSpec::Circle { radius_m } => *radius_m,
+        ShapeSpec::Box { length_m, width_m } => 0.5 * length_m.hypot(*width_m),
+        other => panic!("a generated field has posts and boxes, not {other:?}"),
+    }
+}
+
+#[test]
+fn generated_fields_check_and_keep_their_gaps() {
+    for seed in 0..30 {
+        let params = FieldParams {
+            seed,
+            ..FieldParams::default()
+        };
+        let file = obstacle_field(&params).unwrap_or_else(|e| panic!("seed {seed}: {e}"));
+        let scene = parse_scene(&scene_to_ron(&file), &format!("field_{seed}.ron"))
+            .unwrap_or_else(|e| panic!("seed {seed}: {e}"));
+        assert_eq!(scene.obstacles.len(), params.posts + params.boxes);
+        let start = (1.0, 0.5 * params.size_m.1);
+        let placed: Vec<((f64, f64), f64)> = file
+            .obstacles
+            .iter()
+            .map(|o| (o.position, reach(&o.shape)))
+            .collect();
+        for (i, &(p, r)) in placed.iter().enumerate() {
+            let to_start = (p.0 - start.0).hypot(p.1 - start.1);
+            assert!(
+                to_start > params.keep_out_m + r,
+                "seed {seed}: obstacle {i} in the keep-out"
+            );
+            for &(q, s) in &placed[..i] {
+                let gap = (p.0 - q.0).hypot(p.1 - q.1) - r - s;
+                assert!(
+                    gap > params.min_gap_m,
+                    "seed {seed}: gap {gap} < {}",
+                    params.min_gap_m
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn the_same_seed_gives_the_same_field_and_another_seed_another() {
+    let field = |seed| {
+        obstacle_field(&FieldParams {
+            seed,
+            ..FieldParams::default()
+        })
+        .unwrap()
+    };
+    assert_eq!(scene_to_ron(&field(7)), scene_to_ron(&field(7)));
+    assert_ne!(field(7).obstacles, field(8).obstacles);
+}
+
+#[test]
+fn a_field_too_crowded_for_its_room_is_refused_with_what_to_change() {
+    let error = obstacle_field(&FieldParams {
+        posts: 200,
+        ..FieldParams::default()
+    })
+    .unwrap_err();
+    assert!(
+        error.contains("no room") && error.contains("--min-gap"),
+        "{error}"
+    );
+    let error = obstacle_field(&FieldParams {
+        min_gap_m: -1.0,
+        ..FieldParams::default()
+    })
+    .unwrap_err();
+    assert!(error.contains("minimum gap"), "{error}");
+}
+
+#[test]
+fn the_cli_writes_a_scene_that_check_accepts() {
+    let dir = std::env::temp_dir().join(format!("clusterspace-field-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("field.ron");
+    let bin = env!("CARGO_BIN_EXE_clusterspace");
+    let out = std::process::Command::new(bin)
+        .args([
+            "generate", "field", "--seed", "3", "--posts", "8", "--boxes", "2", "--out",
+        ])
+        .arg(&path)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{out:?}");
+    let out = std::process::Command::new(bin)
+        .arg("check")
+        .arg(&path)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{out:?}");
+    assert!(String::from_utf8_lossy(&out.stdout).contains("10 obstacles"));
+    let out = std::process::Command::new(bin)
+        .args(["generate", "field", "--posts", "500"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no room"));
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -1,0 +1,25 @@
+//! Tests a game level the way a plugin user's CI would: the level's own plugin in a
+//! headless simulation, the cluster past its post without a contact, and the game's own
+//! state kept by its own system in the tick.
+
+use clusterspace::prelude::*;
+use plugin_user::{CourseLevel, Score};
+
+#[test]
+fn the_pair_passes_the_levels_post_without_a_contact_and_the_score_follows_it() {
+    let mut sim = HeadlessSim::builder(240.0).add_plugins(CourseLevel).build();
+    // The level spawns in Startup, which the builder's first update has run.
+    sim.run_for(30.0);
+    let report = sim.report("course level");
+    assert_eq!(report.collisions, 0, "{report:?}");
+    let clearance_m = report.min_clearance_m.expect("an obstacle");
+    assert!(clearance_m > 0.02, "clearance {clearance_m} m");
+    let centroid_x_m = report.cluster.final_centroid[0];
+    assert!(centroid_x_m > 2.5, "the pair ends at x = {centroid_x_m} m");
+    let score = sim.world().resource::<Score>();
+    assert!(
+        (score.farthest_x_m - centroid_x_m).abs() < 0.1,
+        "score {} m against the centroid's {centroid_x_m} m",
+        score.farthest_x_m
+    );
+}
