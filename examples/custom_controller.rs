@@ -42,7 +42,7 @@ fn main() {
 
 /// A pair at `yc` with its robots 0.35 m apart, asked to hold 0.8 m (d = 0.4 m).
 fn pair(name: &str, yc: f64) -> ClusterBlueprint {
-    let mut blueprint = ClusterBlueprint::placed(
+    let mut blueprint = ClusterBlueprint::pair(
         name,
         "omnibot",
         ClusterSpacePose {

@@ -53,7 +53,7 @@ fn build_the_world(mut commands: Commands) {
             phi_deg: None,
         },
         avoidance: AvoidanceSpec::normalised_r2(0.005, 0.6),
-        ..ClusterBlueprint::placed(
+        ..ClusterBlueprint::pair(
             "pair",
             "omnibot",
             ClusterSpacePose {

@@ -27,35 +27,54 @@ use crate::sim::{RapierSetup, SimulationPlugin};
 /// `RapierPhysicsPlugin` instead, leaving its gravity and clock alone; members can be
 /// disabled or replaced as in any plugin group.
 ///
-/// The smallest app (README.md, "Use it in your own Bevy app"):
+/// The smallest app (README.md, "Use it in your own Bevy app"), which runs 30 simulated
+/// seconds as fast as the machine allows and fails unless its pair has passed its post
+/// without a contact:
 ///
-/// ```no_run
+/// ```
+/// use std::time::Duration;
+///
 /// use bevy::prelude::*;
+/// use bevy::time::TimeUpdateStrategy;
 /// use clusterspace::prelude::*;
 ///
-/// fn main() {
+/// fn main() -> AppExit {
 ///     App::new()
 ///         .add_plugins((MinimalPlugins, ClusterSpacePlugins::default()))
+///         // Each update is one 1/240 s tick, as fast as the machine runs it.
+///         .insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_secs_f64(
+///             1.0 / 240.0,
+///         )))
 ///         .add_systems(Startup, spawn)
-///         .run();
+///         .add_systems(FixedUpdate, judge_at_30_s.after(TickSystems::Record))
+///         .run()
 /// }
 ///
 /// fn spawn(mut commands: Commands) {
 ///     commands
 ///         .spawn_obstacle(&ObstacleSpec::post((1.5, 0.3), 0.05))
 ///         .unwrap();
-///     // Two omnibots 0.5 m apart about the origin, driving +x at 0.1 m/s, avoiding.
+///     // Two omnibots 0.5 m apart about the origin, driving +x at 0.1 m/s; a pair's
+///     // defaults avoid the post in robot 1's path.
 ///     let pair = ClusterBlueprint {
 ///         mission: MissionSpec::pair_velocity((0.1, 0.0), 0.25),
-///         avoidance: AvoidanceSpec {
-///             enabled: true,
-///             gain: 0.01,
-///             exponent: 2.0,
-///             ..default()
-///         },
 ///         ..default()
 ///     };
 ///     commands.spawn_cluster(&pair).unwrap();
+/// }
+///
+/// /// At 30 s: the pair is past its post without a contact, or the app fails.
+/// fn judge_at_30_s(time: Res<Time>, metrics: Res<RunMetrics>, mut exit: MessageWriter<AppExit>) {
+///     if time.elapsed_secs_f64() < 30.0 {
+///         return;
+///     }
+///     let x_m = metrics.clusters[0].final_centroid_m[0];
+///     println!(
+///         "x = {x_m:.2} m, {} contacts, {:.3} m clear",
+///         metrics.collisions, metrics.min_clearance_m
+///     );
+///     let passed = metrics.collisions == 0 && x_m > 2.0;
+///     exit.write(if passed { AppExit::Success } else { AppExit::error() });
 /// }
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Default)]

@@ -22,7 +22,7 @@ fn crossing_pairs(min_robots: usize) -> HeadlessSim {
         let blueprint = ClusterBlueprint {
             mission: MissionSpec::pair_velocity((0.3 * direction, 0.0), 0.25),
             avoidance: AvoidanceSpec::normalised_r2(0.03, 1.0),
-            ..ClusterBlueprint::placed(
+            ..ClusterBlueprint::pair(
                 &format!("pair{k}"),
                 "omnibot",
                 ClusterSpacePose {

@@ -1,14 +1,16 @@
 //! Tests for clusters built in code: blueprints checked by the scene files' rules with
 //! field paths, spawned with one call from `Commands` or the test harness, measured in the
-//! report however many there are, and piloted by an app's own input system.
+//! report however many there are, piloted by an app's own input system, and placed and
+//! tuned per kind so that a pair, a triangle and a formation pass a post out of the box.
 #![cfg(feature = "sim")]
 
 use bevy::prelude::*;
 use clusterspace::control::{Cluster, ClusterControlState, ClusterEstimate, PilotInput};
 use clusterspace::math::{ClusterSpacePose, ClusterSpaceVelocity};
-use clusterspace::runner::HeadlessSim;
+use clusterspace::runner::{HeadlessSim, RunReport};
 use clusterspace::scene::{
-    AvoidanceSpec, ClusterBlueprint, MissionSpec, ObstacleSpec, SpawnClusterExt, parse_scene,
+    AvoidanceSpec, ClusterBlueprint, ControllerSpec, MissionSpec, ObstacleSpec, SpawnClusterExt,
+    parse_scene,
 };
 
 /// A pair called `name` abreast about (x, y), 0.6 m apart, driving +x at `speed_m_s`.
@@ -23,7 +25,7 @@ fn pair(name: &str, x: f64, y: f64, speed_m_s: f64) -> ClusterBlueprint {
             scale: None,
             phi_deg: None,
         },
-        ..ClusterBlueprint::placed(
+        ..ClusterBlueprint::pair(
             name,
             "omnibot",
             ClusterSpacePose {
@@ -164,7 +166,9 @@ fn clusters_and_obstacles_spawn_from_commands_and_avoid() {
     let mut sim = HeadlessSim::new(240.0);
     sim.spawn_obstacle(&ObstacleSpec::post((1.0, 0.42), 0.05))
         .unwrap();
-    sim.spawn_cluster(&pair("blind", 0.0, 0.0, 0.1)).unwrap();
+    let mut blind = pair("blind", 0.0, 0.0, 0.1);
+    blind.avoidance.enabled = false;
+    sim.spawn_cluster(&blind).unwrap();
     sim.run_for(20.0);
     assert!(sim.report("post").collisions > 0);
 }
@@ -213,5 +217,130 @@ fn an_apps_own_input_system_pilots_a_cluster() {
     assert!(
         (moved - 1.0).abs() < 0.15,
         "10 s at 0.1 m/s took it to y = {moved}"
+    );
+}
+
+/// A post of 5 cm radius at `post`, `blueprint` driving +x for `seconds`: the report.
+fn past_a_post(blueprint: &ClusterBlueprint, post: (f64, f64), seconds: f64) -> RunReport {
+    let mut sim = HeadlessSim::new(240.0);
+    sim.spawn_obstacle(&ObstacleSpec::post(post, 0.05)).unwrap();
+    sim.spawn_cluster(blueprint).unwrap();
+    sim.run_for(seconds);
+    sim.report("post")
+}
+
+/// Asserts that `report`'s cluster passed its post (at x = 1.5 m) with no contact.
+fn assert_passed_without_contact(report: &RunReport, what: &str) {
+    let clearance_m = report.min_clearance_m.expect("an obstacle");
+    let x_m = report.cluster.final_centroid[0];
+    assert!(
+        report.collisions == 0 && clearance_m > 0.02 && x_m > 2.0,
+        "{what}: {} contacts, {clearance_m:.3} m clear, ends at x = {x_m:.2} m",
+        report.collisions
+    );
+}
+
+#[test]
+fn a_pairs_defaults_take_it_round_a_post_anywhere_across_its_path() {
+    let pair = ClusterBlueprint {
+        mission: MissionSpec::pair_velocity((0.1, 0.0), 0.25),
+        ..ClusterBlueprint::default()
+    };
+    for y in [0.4, 0.3, 0.2, 0.15, 0.05, 0.0, -0.25] {
+        let report = past_a_post(&pair, (1.5, y), 30.0);
+        assert_passed_without_contact(&report, &format!("post at y = {y} m"));
+    }
+    // The same pair with a scene file's defaults (0.5/s on xc and yc, no avoidance)
+    // touches the post in robot 1's path.
+    let stiff = ClusterBlueprint {
+        controller: ControllerSpec::default(),
+        avoidance: AvoidanceSpec::default(),
+        ..pair
+    };
+    assert!(past_a_post(&stiff, (1.5, 0.3), 30.0).collisions > 0);
+}
+
+#[test]
+fn a_triangles_and_a_formations_defaults_take_them_round_a_post() {
+    let mut triangle =
+        ClusterBlueprint::triangle("tri", "omnibot", (0.8, 0.8, 60.0), (0.0, 0.0), 90.0).unwrap();
+    triangle.mission = MissionSpec::velocity((0.1, 0.0), 90.0);
+    // Posts off the centre line: one dead ahead of a lone leading robot is the symmetric
+    // field's local minimum (the limits the paper lists), which an `escape` gets out of.
+    for y in [0.1, 0.3, -0.3] {
+        let report = past_a_post(&triangle, (1.5, y), 40.0);
+        assert_passed_without_contact(&report, &format!("triangle, post at y = {y} m"));
+    }
+    let offsets = [
+        (0.0, 0.5),
+        (0.4, 0.0),
+        (-0.4, 0.0),
+        (0.4, -0.5),
+        (-0.4, -0.5),
+    ];
+    let mut formation =
+        ClusterBlueprint::formation("five", "omnibot", &offsets, (0.0, 0.0), 90.0).unwrap();
+    formation.mission = MissionSpec::velocity((0.1, 0.0), 90.0);
+    for y in [0.1, 0.45] {
+        let report = past_a_post(&formation, (1.5, y), 40.0);
+        assert_passed_without_contact(&report, &format!("formation, post at y = {y} m"));
+    }
+}
+
+#[test]
+fn triangle_and_formation_blueprints_place_their_robots_from_the_kinds_geometry() {
+    // An equilateral triangle of side 0.8 m heading +x (theta_c = 90 deg) about (1, 2):
+    // robot 1 leads by two thirds of the median, robots 2 and 3 trail 0.4 m either side.
+    let triangle =
+        ClusterBlueprint::triangle("tri", "omnibot", (0.8, 0.8, 60.0), (1.0, 2.0), 90.0).unwrap();
+    let plan = triangle.check().unwrap_or_else(|e| panic!("{e}"));
+    let median_m = 0.8 * 3f64.sqrt() / 2.0;
+    let [r1, r2, r3] = [0, 1, 2].map(|i| plan.robots[i].position_m);
+    assert!((r1.0 - (1.0 + 2.0 * median_m / 3.0)).abs() < 1e-9 && (r1.1 - 2.0).abs() < 1e-9);
+    assert!((r2.0 - r3.0).abs() < 1e-9 && (r2.1 - r3.1).abs() > 0.8 - 1e-9);
+    assert_eq!(triangle.robots[2].name, "tri3");
+    // A formation's robots land at its offsets, rotated by theta_c, about the centroid.
+    let formation = ClusterBlueprint::formation(
+        "line",
+        "omnibot",
+        &[(0.0, 0.6), (0.0, 0.0), (0.0, -0.6)],
+        (3.0, 1.0),
+        90.0,
+    )
+    .unwrap();
+    let plan = formation.check().unwrap_or_else(|e| panic!("{e}"));
+    let xs: Vec<f64> = plan.robots.iter().map(|r| r.position_m.0).collect();
+    assert!(
+        (xs[0] - 3.6).abs() < 1e-9 && (xs[2] - 2.4).abs() < 1e-9,
+        "{xs:?}"
+    );
+    // Shapes that place no robots are refused at the kind.
+    let flat = ClusterBlueprint::triangle("flat", "omnibot", (0.8, 0.8, 180.0), (0.0, 0.0), 0.0);
+    let errors = flat.unwrap_err();
+    assert_eq!(errors.0[0].path.to_string(), "kind", "{errors}");
+    let stacked =
+        ClusterBlueprint::formation("one", "omnibot", &[(0.0, 0.0), (0.0, 0.0)], (0.0, 0.0), 0.0);
+    assert!(
+        stacked.unwrap_err().0[0]
+            .path
+            .to_string()
+            .starts_with("kind")
+    );
+}
+
+#[test]
+fn a_triangle_given_a_pairs_gains_is_refused_naming_each_of_its_gains_once() {
+    let mut triangle =
+        ClusterBlueprint::triangle("tri", "omnibot", (0.8, 0.8, 60.0), (0.0, 0.0), 0.0).unwrap();
+    triangle.controller = ControllerSpec::default();
+    let errors = triangle.check().unwrap_err();
+    let d = errors
+        .0
+        .iter()
+        .find(|e| e.path.to_string() == "controller.gains.d")
+        .unwrap_or_else(|| panic!("{errors}"));
+    assert_eq!(
+        d.help, "its gains are xc, yc, theta_c, phi, p, q, beta",
+        "{errors}"
     );
 }

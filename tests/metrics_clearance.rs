@@ -56,7 +56,7 @@ fn indexed_clearance_equals_all_pairs_in_a_post_field_with_a_moved_post() {
     let pair = ClusterBlueprint {
         mission: MissionSpec::pair_velocity((0.2, 0.0), 0.25),
         avoidance: AvoidanceSpec::normalised_r2(0.01, 0.8),
-        ..ClusterBlueprint::placed(
+        ..ClusterBlueprint::pair(
             "pair",
             "omnibot",
             ClusterSpacePose {

@@ -9,7 +9,7 @@ fn the_readmes_smallest_app_is_the_doctested_one() {
     let start = README.find("```rust\n").expect("a rust block in README.md") + 8;
     let end = start + README[start..].find("```").unwrap();
     let readme_code: Vec<&str> = README[start..end].lines().collect();
-    let doc_start = PLUGINS.find("/// ```no_run\n").expect("the doctest") + 14;
+    let doc_start = PLUGINS.find("/// ```\n").expect("the doctest") + 8;
     let doc_end = doc_start + PLUGINS[doc_start..].find("/// ```").unwrap();
     let doc_code: Vec<String> = PLUGINS[doc_start..doc_end]
         .lines()

@@ -4,7 +4,9 @@
 
 use clusterspace::math::ClusterSpacePose;
 use clusterspace::runner::HeadlessSim;
-use clusterspace::scene::{AvoidanceSpec, ClusterBlueprint, MissionSpec, SensingSpec};
+use clusterspace::scene::{
+    AvoidanceSpec, ClusterBlueprint, ControllerSpec, MissionSpec, SensingSpec,
+};
 
 /// `clusters` pairs (half from the west moving east, half from the east moving west) in
 /// lanes 1.5 m apart, 2 m between ranks, the two groups 4 m apart at the start, each
@@ -31,8 +33,11 @@ pub fn crowd(clusters: usize, sensing: &SensingSpec) -> HeadlessSim {
                 phi_deg: None,
             },
             avoidance: AvoidanceSpec::normalised_r2(0.03, 1.0),
+            // The pair gains of a scene file (0.5/s on every variable), which the figures in
+            // BENCHMARKS.md were measured with.
+            controller: ControllerSpec::default(),
             sensing: sensing.clone(),
-            ..ClusterBlueprint::placed(
+            ..ClusterBlueprint::pair(
                 &format!("pair{k}"),
                 "omnibot",
                 ClusterSpacePose {

@@ -44,7 +44,7 @@ use crate::sim::{NonFiniteValue, SimulationHalt};
 /// let pair = ClusterBlueprint {
 ///     mission: MissionSpec::pair_velocity((0.1, 0.0), 0.18),
 ///     avoidance: AvoidanceSpec::normalised_r2(0.005, 0.6),
-///     ..ClusterBlueprint::placed("pair", "omnibot", ClusterSpacePose { d: 0.18, ..Default::default() })
+///     ..ClusterBlueprint::pair("pair", "omnibot", ClusterSpacePose { d: 0.18, ..Default::default() })
 /// };
 /// sim.spawn_cluster(&pair).unwrap();
 /// sim.run_for(25.0);

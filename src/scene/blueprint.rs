@@ -10,7 +10,9 @@ use super::schema::{
 };
 use super::spawn::{ClusterEntities, obstacle_bundle, spawn_cluster_as};
 use super::{ClusterPlan, FieldPath, SceneObstacle, SpecErrors};
-use crate::math::{ClusterSpacePose, inverse_kinematics};
+use nalgebra::Point2;
+
+use crate::math::{ClusterSpacePose, RobotPose, inverse_kinematics};
 use crate::sensors::VisionTarget;
 
 /// A cluster described in code: its kind, robots, mission, controller, avoidance law
@@ -33,7 +35,7 @@ use crate::sensors::VisionTarget;
 ///         phi2_deg: 0.0,
 ///         phi_deg: None,
 ///     },
-///     ..ClusterBlueprint::placed(
+///     ..ClusterBlueprint::pair(
 ///         "pair",
 ///         "omnibot",
 ///         ClusterSpacePose { xc: 1.0, yc: 2.0, d: 0.3, ..Default::default() },
@@ -68,11 +70,11 @@ pub struct ClusterBlueprint {
 }
 
 impl Default for ClusterBlueprint {
-    /// Two omnibots 0.5 m apart, abreast about the origin (robot 1 at +y), facing +x,
-    /// following a pilot ([`MissionSpec::Pilot`]), with the default controller, no
-    /// avoidance and ground-truth sensing.
+    /// [`ClusterBlueprint::pair`]: two omnibots 0.5 m apart, abreast about the origin
+    /// (robot 1 at +y), facing +x, following a pilot ([`MissionSpec::Pilot`]), with a
+    /// pair's default controller and avoidance law and ground-truth sensing.
     fn default() -> Self {
-        Self::placed(
+        Self::pair(
             "cluster",
             "omnibot",
             ClusterSpacePose {
@@ -84,24 +86,136 @@ impl Default for ClusterBlueprint {
 }
 
 impl ClusterBlueprint {
-    /// A piloted cluster called `name` of two `chassis` robots placed at the cluster pose
+    /// A piloted pair called `name` of two `chassis` robots placed at the cluster pose
     /// `start` (robot 1 is `name`1, robot 2 `name`2; their headings come from phi), with
-    /// the default controller, no avoidance and ground-truth sensing.
-    pub fn placed(name: &str, chassis: &str, start: ClusterSpacePose) -> Self {
+    /// the pair's controller ([`ControllerSpec::for_kind`]), the avoidance law blueprints
+    /// start with ([`AvoidanceSpec::blueprint_default`]) and ground-truth sensing.
+    pub fn pair(name: &str, chassis: &str, start: ClusterSpacePose) -> Self {
         let r = inverse_kinematics(&start).unwrap_or_default();
         let [h1, h2] = r.headings_rad();
+        Self::with_robots(
+            name,
+            chassis,
+            ClusterKindSpec::Pair,
+            &[
+                RobotPose::from_heading(r.x1, r.y1, h1),
+                RobotPose::from_heading(r.x2, r.y2, h2),
+            ],
+        )
+    }
+
+    /// A piloted triangle called `name` of three `chassis` robots: sides `p_m` (robot 1 to
+    /// 2) and `q_m` (robot 1 to 3), m, and the angle `beta_deg` between them at robot 1,
+    /// its centroid at `centroid_m`, heading `theta_c_deg` (from +y, clockwise), every
+    /// robot's relative yaw 0; the triangle's controller and the blueprints' avoidance law.
+    /// A triangle that cannot be placed is refused with the `kind` field at fault.
+    ///
+    /// ```
+    /// use clusterspace::scene::{ClusterBlueprint, MissionSpec};
+    ///
+    /// let mut triangle =
+    ///     ClusterBlueprint::triangle("tri", "omnibot", (0.8, 0.8, 60.0), (1.0, 2.0), 90.0).unwrap();
+    /// triangle.mission = MissionSpec::velocity((0.1, 0.0), 90.0);
+    /// let plan = triangle.check().unwrap();
+    /// // Robot 1 leads, 2/3 of the median ahead of the centroid along +x.
+    /// assert!((plan.robots[0].position_m.0 - (1.0 + 0.8 * 3f64.sqrt() / 3.0)).abs() < 1e-9);
+    /// assert!(ClusterBlueprint::triangle("flat", "omnibot", (0.8, 0.8, 180.0), (0.0, 0.0), 0.0).is_err());
+    /// ```
+    pub fn triangle(
+        name: &str,
+        chassis: &str,
+        (p_m, q_m, beta_deg): (f64, f64, f64),
+        centroid_m: (f64, f64),
+        theta_c_deg: f64,
+    ) -> Result<Self, SpecErrors> {
+        let spec = ClusterKindSpec::Triangle { p_m, q_m, beta_deg };
+        Self::placed_by_kind(
+            name,
+            chassis,
+            spec,
+            centroid_m,
+            theta_c_deg,
+            &[p_m, q_m, beta_deg.to_radians()],
+        )
+    }
+
+    /// A piloted rigid formation called `name` of one `chassis` robot per offset of
+    /// `offsets_m` ((x, y) in the cluster frame at scale 1, m, robot 1 first), its centroid
+    /// at `centroid_m`, heading `theta_c_deg`, every relative yaw 0; the formation's
+    /// controller and the blueprints' avoidance law. Offsets that make no formation are
+    /// refused with the `kind` field at fault.
+    pub fn formation(
+        name: &str,
+        chassis: &str,
+        offsets_m: &[(f64, f64)],
+        centroid_m: (f64, f64),
+        theta_c_deg: f64,
+    ) -> Result<Self, SpecErrors> {
+        let spec = ClusterKindSpec::Rigid {
+            offsets_m: offsets_m.to_vec(),
+        };
+        Self::placed_by_kind(name, chassis, spec, centroid_m, theta_c_deg, &[1.0])
+    }
+
+    /// The robots of a `spec` cluster where its kind's inverse kinematics puts them for
+    /// the centroid, heading and `shape` given, relative yaws 0.
+    fn placed_by_kind(
+        name: &str,
+        chassis: &str,
+        spec: ClusterKindSpec,
+        centroid_m: (f64, f64),
+        theta_c_deg: f64,
+        shape: &[f64],
+    ) -> Result<Self, SpecErrors> {
+        let mut c = Checker::default();
+        let Some(kind) = check::check_kind(&mut c, &FieldPath::default().field("kind"), &spec)
+        else {
+            return Err(c.into_errors());
+        };
+        let placed = kind
+            .state(
+                Point2::new(centroid_m.0, centroid_m.1),
+                theta_c_deg.to_radians(),
+                &vec![0.0; kind.robot_count()],
+                shape,
+            )
+            .and_then(|state| kind.inverse_kinematics(&state));
+        match placed {
+            Ok(robots) => Ok(Self::with_robots(name, chassis, spec, &robots)),
+            Err(e) => {
+                c.fail(
+                    &FieldPath::default().field("kind"),
+                    e.to_string(),
+                    "give a shape whose robots can be placed",
+                );
+                Err(c.into_errors())
+            }
+        }
+    }
+
+    /// A piloted cluster of `kind` whose robots `name`1, `name`2, ... stand at `robots`,
+    /// with the kind's controller, the blueprints' avoidance law and ground truth.
+    fn with_robots(name: &str, chassis: &str, kind: ClusterKindSpec, robots: &[RobotPose]) -> Self {
         Self {
             name: name.into(),
-            kind: ClusterKindSpec::Pair,
-            robots: vec![
-                RobotSpec::new(&format!("{name}1"), chassis, (r.x1, r.y1), h1.to_degrees()),
-                RobotSpec::new(&format!("{name}2"), chassis, (r.x2, r.y2), h2.to_degrees()),
-            ],
+            robots: robots
+                .iter()
+                .enumerate()
+                .map(|(i, r)| {
+                    RobotSpec::new(
+                        &format!("{name}{}", i + 1),
+                        chassis,
+                        (r.position_m.x, r.position_m.y),
+                        r.heading_rad().to_degrees(),
+                    )
+                })
+                .collect(),
             mission: MissionSpec::Pilot,
-            controller: ControllerSpec::default(),
-            avoidance: AvoidanceSpec::default(),
+            controller: ControllerSpec::for_kind(&kind),
+            avoidance: AvoidanceSpec::blueprint_default(),
             sensing: SensingSpec::default(),
             safety: None,
+            kind,
         }
     }
 

@@ -399,6 +399,20 @@ impl MissionSpec {
             phi_deg: None,
         }
     }
+
+    /// Constant centroid velocity `centroid_velocity_m_s` for a triangle or a formation,
+    /// holding the kind's own shape at heading `theta_c_deg`, every relative yaw 0.
+    pub fn velocity(centroid_velocity_m_s: (f64, f64), theta_c_deg: f64) -> Self {
+        Self::Velocity {
+            centroid_velocity_m_s,
+            d_m: None,
+            scale: None,
+            theta_c_deg,
+            phi1_deg: 0.0,
+            phi2_deg: 0.0,
+            phi_deg: Some(0.0),
+        }
+    }
 }
 
 /// A cluster of a scene: its robots, mission, controller, avoidance law and sensing.
@@ -576,8 +590,58 @@ pub struct ControllerSpec {
     pub point_offset_m: f64,
 }
 
+impl ControllerSpec {
+    /// The controller a cluster of `kind` starts from in code ([`GainsSpec::for_kind`]): 2 Hz
+    /// (the paper's omniwheel controller), no saturation.
+    pub fn for_kind(kind: &ClusterKindSpec) -> Self {
+        Self {
+            gains: GainsSpec::for_kind(kind),
+            ..Self::default()
+        }
+    }
+}
+
+impl GainsSpec {
+    /// The gains a cluster of `kind` starts from in code (blueprints), each of its kind's
+    /// variables and no other: 0.2/s on the centroid (xc, yc), soft enough that the
+    /// avoidance law can move the cluster round an obstacle in its path
+    /// ([`AvoidanceSpec::blueprint_default`]); 0.5/s on theta_c, the relative yaws and the
+    /// shape (d; p, q, beta; scale); 1/s pulling a formation's robots to their slots.
+    pub fn for_kind(kind: &ClusterKindSpec) -> Self {
+        let centroid = Self {
+            xc: 0.2,
+            yc: 0.2,
+            theta_c: 0.5,
+            ..Self::default()
+        };
+        match kind {
+            ClusterKindSpec::Pair => Self {
+                d: 0.5,
+                phi1: 0.5,
+                phi2: 0.5,
+                ..centroid
+            },
+            ClusterKindSpec::Triangle { .. } => Self {
+                phi: 0.5,
+                p: 0.5,
+                q: 0.5,
+                beta: 0.5,
+                ..centroid
+            },
+            ClusterKindSpec::Rigid { .. } => Self {
+                phi: 0.5,
+                scale: 0.5,
+                formation: 1.0,
+                ..centroid
+            },
+        }
+    }
+}
+
 impl Default for ControllerSpec {
-    /// 2 Hz (the paper's omniwheel controller), 0.5/s on every variable, no saturation.
+    /// 2 Hz (the paper's omniwheel controller), 0.5/s on each of a pair's variables (xc,
+    /// yc, d, theta_c, phi1, phi2), no saturation: what a scene file's pair gets where it
+    /// leaves gains out of a controller. Code starts from [`ControllerSpec::for_kind`].
     fn default() -> Self {
         Self {
             rate_hz: 2.0,
@@ -806,6 +870,21 @@ pub struct SafetySpec {
 }
 
 impl AvoidanceSpec {
+    /// The law a cluster described in code starts with (blueprints): on, the cluster-level
+    /// law with r = 2 and K = 0.05 m^2/s (magnitude K / |P|), points beyond 0.6 m ignored,
+    /// translational only. With [`GainsSpec::for_kind`] it takes a pair of omnibots 0.5 m
+    /// apart, driving at 0.1 m/s, round a 5 cm post anywhere across its path, 4 cm clear
+    /// (`tests/clusters_from_code.rs`).
+    pub fn blueprint_default() -> Self {
+        Self {
+            enabled: true,
+            gain: 0.05,
+            exponent: 2.0,
+            detection_radius_m: Some(0.6),
+            ..Self::default()
+        }
+    }
+
     /// The law new scenes start from: on, r = 2 (magnitude `gain_m2_s / |P|`), the
     /// normalised angular term with k_w = 1, points beyond `detection_radius_m` ignored.
     pub fn normalised_r2(gain_m2_s: f64, detection_radius_m: f64) -> Self {

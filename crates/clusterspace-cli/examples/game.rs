@@ -121,7 +121,7 @@ fn build_course(mut commands: Commands) {
     }
     let player = ClusterBlueprint {
         avoidance: AvoidanceSpec::normalised_r2(0.03, 0.8),
-        ..ClusterBlueprint::placed(
+        ..ClusterBlueprint::pair(
             "player",
             "omnibot",
             ClusterSpacePose {

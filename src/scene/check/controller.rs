@@ -101,8 +101,11 @@ pub(crate) fn check_controller(
         ("beta_deg_s", l.beta_deg_s),
         ("scale_per_s", l.scale_per_s),
     ];
-    let own_gains: Vec<&str> = fields.iter().map(|f| f.0).collect();
-    let own_limits: Vec<&str> = fields.iter().map(|f| f.2).collect();
+    // Each name once: the relative yaws share one `phi` gain and one `phi_deg_s` limit.
+    let mut own_gains: Vec<&str> = fields.iter().map(|f| f.0).collect();
+    own_gains.dedup();
+    let mut own_limits: Vec<&str> = fields.iter().map(|f| f.2).collect();
+    own_limits.dedup();
     let formation = matches!(kind, ClusterKind::Rigid(_));
     for (name, value) in all_gains {
         let own = own_gains.contains(&name) || (formation && name == "formation");

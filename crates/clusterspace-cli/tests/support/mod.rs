@@ -4,6 +4,9 @@
     reason = "each test binary uses its own subset of the helpers"
 )]
 
+#[cfg(feature = "render")]
+use bevy::prelude::Color;
+
 /// Runs `scene` recording it to `path` at `rate_hz` with its scene and a state keyframe
 /// every `keyframe_period_s`, and reads the record back.
 pub fn record_with_state(
