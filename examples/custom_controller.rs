@@ -71,7 +71,7 @@ fn spawn_two_pairs(mut commands: Commands) {
     let scheduled = commands
         .spawn_cluster(&pair("scheduled law", -1.0))
         .unwrap_or_else(|e| panic!("{e}"));
-    commands.entity(scheduled).insert(CustomControlLaw);
+    commands.entity(scheduled.cluster).insert(CustomControlLaw);
 }
 
 /// `C_dot_des + K(e) e` with `K(e) = Kp (1 + min(|e| / e0, 3))` per variable, for every

@@ -96,7 +96,9 @@ impl ClusterSpacePlugins {
     }
 
     /// Uses the `RapierPhysicsPlugin` the app adds, in the tick's schedule, instead of
-    /// adding one: the app's gravity, `Time<Fixed>` and Rapier settings are kept.
+    /// adding one: the app's gravity, `Time<Fixed>` and Rapier settings are kept. The app
+    /// finishing without a Rapier, or with one that steps in another schedule (bevy_rapier's
+    /// default is `PostUpdate`), panics with the fix.
     pub fn with_app_rapier(mut self) -> Self {
         self.simulation.rapier = RapierSetup::App;
         self

@@ -147,11 +147,18 @@ fn clusters_and_obstacles_spawn_from_commands_and_avoid() {
         };
         commands.spawn_cluster(&avoiding).unwrap()
     });
-    let cluster = spawn.unwrap();
-    assert!(
-        sim.world().get::<Cluster>(cluster).is_some(),
-        "spawned at once"
-    );
+    // The same entities as HeadlessSim::spawn_cluster returns: the cluster and its robots.
+    let entities = spawn.unwrap();
+    let cluster = sim
+        .world()
+        .get::<Cluster>(entities.cluster)
+        .expect("spawned at once");
+    assert_eq!(cluster.robots, entities.robots);
+    assert!(entities.robots.iter().all(|&r| {
+        sim.world()
+            .get::<clusterspace::chassis::Chassis>(r)
+            .is_some()
+    }));
     sim.run_for(20.0);
     let report = sim.report("post");
     assert_eq!(report.collisions, 0, "{report:?}");

@@ -146,6 +146,19 @@ fn asking_for_the_apps_rapier_without_one_says_so() {
     app.finish();
 }
 
+#[test]
+#[should_panic(expected = "steps in PostUpdate, not in the tick's schedule (FixedUpdate)")]
+fn an_apps_rapier_outside_the_ticks_schedule_is_refused_with_the_fix() {
+    let mut app = App::new();
+    app.add_plugins((
+        MinimalPlugins,
+        // bevy_rapier's default schedule is PostUpdate; the tick runs in FixedUpdate.
+        RapierPhysicsPlugin::<NoUserData>::default(),
+        ClusterSpacePlugins::default().with_app_rapier(),
+    ));
+    app.finish();
+}
+
 #[derive(ScheduleLabel, Debug, Clone, PartialEq, Eq, Hash)]
 struct StepRobots;
 

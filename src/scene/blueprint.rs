@@ -8,7 +8,7 @@ use super::schema::{
     AvoidanceSpec, ClusterKindSpec, ControllerSpec, MissionSpec, ObstacleSpec, RobotSpec,
     SafetySpec, SensingSpec,
 };
-use super::spawn::{ClusterEntities, obstacle_bundle, spawn_cluster_as};
+use super::spawn::{ClusterEntities, obstacle_bundle, spawn_cluster_into};
 use super::{ClusterPlan, FieldPath, SceneObstacle, SpecErrors};
 use nalgebra::Point2;
 
@@ -322,9 +322,13 @@ pub fn check_obstacle(spec: &ObstacleSpec) -> Result<SceneObstacle, SpecErrors> 
 pub trait SpawnClusterExt {
     /// Checks `blueprint` and, if it passes, spawns the cluster and its robots with
     /// their sensors (robots then carry `Chassis`, the cluster `Cluster`: what the
-    /// controller, the metrics and the viewer look for). Returns the cluster's entity, or
-    /// every problem; nothing is spawned then.
-    fn spawn_cluster(&mut self, blueprint: &ClusterBlueprint) -> Result<Entity, SpecErrors>;
+    /// controller, the metrics and the viewer look for). Returns the cluster's and its
+    /// robots' entities (as [`crate::runner::HeadlessSim::spawn_cluster`] does), or every
+    /// problem; nothing is spawned then.
+    fn spawn_cluster(
+        &mut self,
+        blueprint: &ClusterBlueprint,
+    ) -> Result<ClusterEntities, SpecErrors>;
 
     /// Checks `spec` and, if it passes, spawns the obstacle: its outline for the
     /// avoidance law, a fixed Rapier body and collider, and a target of the overhead
@@ -333,13 +337,21 @@ pub trait SpawnClusterExt {
 }
 
 impl SpawnClusterExt for Commands<'_, '_> {
-    fn spawn_cluster(&mut self, blueprint: &ClusterBlueprint) -> Result<Entity, SpecErrors> {
+    fn spawn_cluster(
+        &mut self,
+        blueprint: &ClusterBlueprint,
+    ) -> Result<ClusterEntities, SpecErrors> {
         let plan = blueprint.check()?;
         let cluster = self.spawn_empty().id();
-        self.queue(move |world: &mut World| {
-            let _: ClusterEntities = spawn_cluster_as(world, &plan, cluster);
-        });
-        Ok(cluster)
+        let robots = plan
+            .robots
+            .iter()
+            .map(|_| self.spawn_empty().id())
+            .collect();
+        let entities = ClusterEntities { cluster, robots };
+        let reserved = entities.clone();
+        self.queue(move |world: &mut World| spawn_cluster_into(world, &plan, &reserved));
+        Ok(entities)
     }
 
     fn spawn_obstacle(&mut self, spec: &ObstacleSpec) -> Result<Entity, SpecErrors> {

@@ -58,8 +58,22 @@ fn spawn_robot(
     sensing: Option<&ClusterSensing>,
     tracked: bool,
 ) -> Entity {
+    let entity = world.spawn_empty().id();
+    insert_robot(world, entity, robot, sensing, tracked);
+    entity
+}
+
+/// Makes the (empty) `entity` the robot of [`spawn_robot`].
+fn insert_robot(
+    world: &mut World,
+    entity: Entity,
+    robot: &SceneRobot,
+    sensing: Option<&ClusterSensing>,
+    tracked: bool,
+) {
     let position = Vec2::new(robot.position_m.0 as f32, robot.position_m.1 as f32);
-    let mut entity = world.spawn((
+    let mut entity = world.entity_mut(entity);
+    entity.insert((
         chassis_bundle(robot.model.clone(), position, robot.heading_rad as f32),
         Name::new(robot.name.clone()),
         ActiveEvents::COLLISION_EVENTS,
@@ -79,7 +93,6 @@ fn spawn_robot(
     if tracked || sensing.is_some_and(|s| s.robots == PoseSensing::Vision) {
         entity.insert(VisionTarget::Robot);
     }
-    entity.id()
 }
 
 /// Controller periods a cluster's robot holds its last command for before its watchdog
@@ -112,22 +125,27 @@ fn insert_cluster(world: &mut World, plan: &ClusterPlan, cluster: Entity, robots
 /// (`OverheadTracker`, `GpsCommonError`).
 pub fn spawn_cluster(world: &mut World, plan: &ClusterPlan) -> ClusterEntities {
     let cluster = world.spawn_empty().id();
-    spawn_cluster_as(world, plan, cluster)
-}
-
-/// [`spawn_cluster`] into the (empty) entity `cluster`, reserved earlier.
-pub(crate) fn spawn_cluster_as(
-    world: &mut World,
-    plan: &ClusterPlan,
-    cluster: Entity,
-) -> ClusterEntities {
-    let robots: Vec<Entity> = plan
+    let robots = plan
         .robots
         .iter()
-        .map(|r| spawn_robot(world, r, Some(&plan.sensing), true))
+        .map(|_| world.spawn_empty().id())
         .collect();
-    insert_cluster(world, plan, cluster, robots.clone());
-    ClusterEntities { cluster, robots }
+    let entities = ClusterEntities { cluster, robots };
+    spawn_cluster_into(world, plan, &entities);
+    entities
+}
+
+/// [`spawn_cluster`] into the (empty) entities `entities`, reserved earlier (by
+/// `Commands`), one robot entity per robot of the plan.
+pub(crate) fn spawn_cluster_into(
+    world: &mut World,
+    plan: &ClusterPlan,
+    entities: &ClusterEntities,
+) {
+    for (robot, &entity) in plan.robots.iter().zip(&entities.robots) {
+        insert_robot(world, entity, robot, Some(&plan.sensing), true);
+    }
+    insert_cluster(world, plan, entities.cluster, entities.robots.clone());
 }
 
 /// Spawns `scene` into `world`: its floor, tracker, shared GPS error and seed, obstacles,

@@ -303,6 +303,38 @@ impl Plugin for SimulationPlugin {
                  add one in the tick's schedule ({:?}), or use RapierSetup::Owned",
                 self.schedule
             );
+            if let Some(rapier_schedule) = app_rapier_elsewhere(app, self.schedule) {
+                panic!(
+                    "SimulationPlugin with RapierSetup::App: the app's RapierPhysicsPlugin \
+                     steps in {rapier_schedule:?}, not in the tick's schedule ({:?}), so the \
+                     wheel forces would meet Rapier's step out of order; add it with \
+                     `RapierPhysicsPlugin::<NoUserData>::default().in_schedule({:?})` (for \
+                     FixedUpdate: `.in_fixed_schedule()`), or run the tick in its schedule \
+                     with `ClusterSpacePlugins::default().in_schedule({rapier_schedule:?})`",
+                    self.schedule, self.schedule
+                );
+            }
         }
     }
+}
+
+/// The schedule an app's own Rapier steps in when it is not `tick`: the one whose
+/// graph holds Rapier's default set-up (its `RapierTransformPropagateSet`). `None` when
+/// the tick's schedule holds it, or when no schedule does (an app that wires Rapier's
+/// systems itself, `with_default_system_setup(false)`, is trusted to put them in order).
+fn app_rapier_elsewhere(app: &App, tick: InternedScheduleLabel) -> Option<InternedScheduleLabel> {
+    let schedules = app.world().resource::<Schedules>();
+    let holds_rapier = |schedule: &Schedule| {
+        schedule
+            .graph()
+            .system_sets
+            .contains(RapierTransformPropagateSet)
+    };
+    if schedules.get(tick).is_some_and(holds_rapier) {
+        return None;
+    }
+    schedules
+        .iter()
+        .find(|(_, schedule)| holds_rapier(schedule))
+        .map(|(_, schedule)| schedule.label())
 }
