@@ -105,3 +105,50 @@ fn positional_waypoints_are_refused() {
         "waypoints take named fields"
     );
 }
+
+/// The lines of `text` between the line `open` and the next line `close`.
+fn section<'a>(text: &'a str, open: &str, close: &str) -> Vec<&'a str> {
+    text.lines()
+        .skip_while(|l| *l != open)
+        .skip(1)
+        .take_while(|l| *l != close)
+        .collect()
+}
+
+#[test]
+fn a_written_scene_reads_like_the_guide_and_back_to_the_same_file() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes");
+    let mut files: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "ron"))
+        .collect();
+    files.sort();
+    assert!(files.len() >= 10, "{files:?}");
+    for path in files {
+        let scene = clusterspace::scene::load_scene(&path).unwrap_or_else(|e| panic!("{e}"));
+        let text = scene_to_ron(&scene.file);
+        let name = path.display();
+        // Defaults are left out: no field written as `None`, no empty sections.
+        assert!(!text.contains("None"), "{name}:\n{text}");
+        assert!(
+            !text.contains("Overrides(") && !text.contains("limits: ()"),
+            "{name}:\n{text}"
+        );
+        assert!(text.contains("\nScene(\n"), "{name}:\n{text}");
+        // One obstacle and one robot a line.
+        if !scene.file.obstacles.is_empty() {
+            let lines = section(&text, "    obstacles: [", "    ],");
+            assert_eq!(lines.len(), scene.file.obstacles.len(), "{name}:\n{text}");
+        }
+        let lines = section(&text, "    robots: [", "    ],");
+        assert_eq!(lines.len(), scene.file.robots.len(), "{name}:\n{text}");
+        // Each cluster's sections a line each, under its own `(`.
+        let cluster_lines = section(&text, "    clusters: [", "    ],");
+        let opened = cluster_lines.iter().filter(|l| **l == "        (").count();
+        assert_eq!(opened, scene.file.clusters.len(), "{name}:\n{text}");
+        let again = parse_scene(&text, &format!("{name} written"))
+            .unwrap_or_else(|e| panic!("{e}\n{text}"));
+        assert_eq!(again.file, scene.file, "{name}");
+    }
+}

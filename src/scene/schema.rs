@@ -3,6 +3,72 @@
 
 use serde::{Deserialize, Serialize};
 
+/// Whether `value` is its type's default: such a field is left out of a written scene,
+/// which reads it back the same.
+fn is_default<T: Default + PartialEq>(value: &T) -> bool {
+    *value == T::default()
+}
+
+fn is_default_barrier_distance_m(value: &f64) -> bool {
+    *value == default_barrier_distance_m()
+}
+
+fn is_default_barrier_rate_per_s(value: &f64) -> bool {
+    *value == default_barrier_rate_per_s()
+}
+
+fn is_default_dither_period_s(value: &f64) -> bool {
+    *value == default_dither_period_s()
+}
+
+fn is_default_escape_window_s(value: &f64) -> bool {
+    *value == default_escape_window_s()
+}
+
+fn is_default_exponent(value: &f64) -> bool {
+    *value == default_exponent()
+}
+
+fn is_default_floor_friction(value: &f64) -> bool {
+    *value == default_floor_friction()
+}
+
+fn is_default_min_distance_m(value: &f64) -> bool {
+    *value == default_min_distance_m()
+}
+
+fn is_default_one(value: &f64) -> bool {
+    *value == default_one()
+}
+
+fn is_default_orca_horizon_s(value: &f64) -> bool {
+    *value == default_orca_horizon_s()
+}
+
+fn is_default_orca_margin_m(value: &f64) -> bool {
+    *value == default_orca_margin_m()
+}
+
+fn is_default_orca_obstacle_horizon_s(value: &f64) -> bool {
+    *value == default_orca_obstacle_horizon_s()
+}
+
+fn is_default_physics_rate_hz(value: &f64) -> bool {
+    *value == default_physics_rate_hz()
+}
+
+fn is_default_point_offset_m(value: &f64) -> bool {
+    *value == default_point_offset_m()
+}
+
+fn is_default_stall_fraction(value: &f64) -> bool {
+    *value == default_stall_fraction()
+}
+
+fn is_default_true(value: &bool) -> bool {
+    *value == default_true()
+}
+
 fn default_physics_rate_hz() -> f64 {
     crate::sim::DEFAULT_PHYSICS_RATE_HZ
 }
@@ -30,33 +96,36 @@ pub struct SceneFile {
     /// Short name, used in reports.
     pub name: String,
     /// What the scene shows.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub description: String,
     /// Seed of all sensor noise.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub seed: u64,
     /// Simulated time to run, s.
     pub duration_s: f64,
     /// Physics (fixed tick) rate, Hz.
-    #[serde(default = "default_physics_rate_hz")]
+    #[serde(
+        default = "default_physics_rate_hz",
+        skip_serializing_if = "is_default_physics_rate_hz"
+    )]
     pub physics_rate_hz: f64,
     /// The world's extent and floor.
     pub world: WorldSpec,
     /// Fixed obstacles.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub obstacles: Vec<ObstacleSpec>,
     /// The robots: the clusters' and any others (parked).
     pub robots: Vec<RobotSpec>,
     /// The clusters, each with its robots, mission, controller, avoidance and sensing.
     pub clusters: Vec<ClusterSpec>,
     /// The overhead camera every cluster that senses by vision shares.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub tracker: VisionSpec,
     /// The GPS error every receiver of the scene shares.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub gps_bias: GpsBiasSpec,
     /// Limits that `run --check` turns into a pass/fail exit status.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub expectations: ExpectationsSpec,
     /// Faults injected into the run, each in its own time window.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
@@ -98,7 +167,10 @@ pub struct WorldSpec {
     /// Upper-right corner (x, y), m.
     pub max: (f64, f64),
     /// Tyre-floor friction coefficient.
-    #[serde(default = "default_floor_friction")]
+    #[serde(
+        default = "default_floor_friction",
+        skip_serializing_if = "is_default_floor_friction"
+    )]
     pub floor_friction: f64,
 }
 
@@ -138,18 +210,18 @@ pub enum ShapeSpec {
 #[serde(rename = "Obstacle", deny_unknown_fields)]
 pub struct ObstacleSpec {
     /// Optional name, for messages.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub name: Option<String>,
     /// Its outline.
     pub shape: ShapeSpec,
     /// Where the outline's origin sits (x, y), m.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub position: (f64, f64),
     /// Rotation of the outline, deg, counter-clockwise.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub rotation_deg: f64,
     /// This obstacle's avoidance gain K_j, m^r/s (default: the avoidance gain).
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub gain: Option<f64>,
 }
 
@@ -197,7 +269,7 @@ pub struct PoseSpec {
     /// Position y, m.
     pub y: f64,
     /// Heading, deg, counter-clockwise from +x.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub heading_deg: f64,
 }
 
@@ -206,37 +278,37 @@ pub struct PoseSpec {
 #[serde(rename = "Overrides", deny_unknown_fields)]
 pub struct ChassisOverrides {
     /// Mass, kg.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub mass_kg: Option<f64>,
     /// Yaw inertia, kg m².
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub yaw_inertia_kg_m2: Option<f64>,
     /// Wheel radius of every wheel, m.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub wheel_radius_m: Option<f64>,
     /// Wheel-speed target limit, rad/s.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub max_wheel_speed_rad_s: Option<f64>,
     /// Motor stall torque of every wheel, N m.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub stall_torque_n_m: Option<f64>,
     /// Motor no-load speed of every wheel, rad/s.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub no_load_speed_rad_s: Option<f64>,
     /// Wheel-speed loop rate, Hz.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub wheel_loop_rate_hz: Option<f64>,
     /// Wheel PI proportional gain, N m s/rad.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub wheel_kp: Option<f64>,
     /// Wheel PI integral gain, N m/rad.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub wheel_ki: Option<f64>,
     /// Share of the weight on the driven wheels, (0, 1].
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub driven_load_fraction: Option<f64>,
     /// Friction of the body against obstacles and robots.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub body_friction: Option<f64>,
 }
 
@@ -249,7 +321,7 @@ pub struct RobotSpec {
     /// Chassis preset: `amigobot` or `omnibot`.
     pub chassis: String,
     /// Changes to the preset.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub overrides: ChassisOverrides,
     /// Starting pose.
     pub pose: PoseSpec,
@@ -267,7 +339,7 @@ pub struct RobotPathSpec {
     /// Its speed, m/s.
     pub speed_m_s: f64,
     /// Whether it starts again from the first point after the last (else it stops there).
-    #[serde(default = "default_true")]
+    #[serde(default = "default_true", skip_serializing_if = "is_default_true")]
     pub looped: bool,
 }
 
@@ -315,13 +387,13 @@ pub struct WaypointSpec {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub scale: Option<f64>,
     /// Cluster heading, deg (from +y, clockwise).
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub theta_c_deg: f64,
     /// Robot 1's yaw relative to the cluster, deg (a pair's).
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub phi1_deg: f64,
     /// Robot 2's yaw relative to the cluster, deg (a pair's).
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub phi2_deg: f64,
     /// Every robot's yaw relative to the cluster, deg (a triangle's or formation's;
     /// default 0).
@@ -364,13 +436,13 @@ pub enum MissionSpec {
         #[serde(default, skip_serializing_if = "Option::is_none")]
         scale: Option<f64>,
         /// Cluster heading, deg (from +y, clockwise).
-        #[serde(default)]
+        #[serde(default, skip_serializing_if = "is_default")]
         theta_c_deg: f64,
         /// Robot 1's yaw relative to the cluster, deg (a pair's).
-        #[serde(default)]
+        #[serde(default, skip_serializing_if = "is_default")]
         phi1_deg: f64,
         /// Robot 2's yaw relative to the cluster, deg (a pair's).
-        #[serde(default)]
+        #[serde(default, skip_serializing_if = "is_default")]
         phi2_deg: f64,
         /// Every robot's yaw relative to the cluster, deg (a triangle's or formation's).
         #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -435,10 +507,10 @@ pub struct ClusterSpec {
     /// Its cluster-space controller.
     pub controller: ControllerSpec,
     /// Its avoidance law.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub avoidance: AvoidanceSpec,
     /// How it measures its robots and sees obstacles and other clusters.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub sensing: SensingSpec,
     /// The robot-level safety layer under the avoidance (absent: none).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -494,45 +566,41 @@ impl ClusterKindSpec {
 #[serde(rename = "Gains", deny_unknown_fields)]
 pub struct GainsSpec {
     /// On xc.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub xc: f64,
     /// On yc.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub yc: f64,
     /// On d.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub d: f64,
     /// On theta_c.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub theta_c: f64,
     /// On phi1.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub phi1: f64,
     /// On phi2.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub phi2: f64,
     /// On every robot's relative yaw (triangle, rigid).
-    #[serde(default, skip_serializing_if = "is_zero")]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub phi: f64,
     /// On a triangle's side p.
-    #[serde(default, skip_serializing_if = "is_zero")]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub p: f64,
     /// On a triangle's side q.
-    #[serde(default, skip_serializing_if = "is_zero")]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub q: f64,
     /// On a triangle's angle beta.
-    #[serde(default, skip_serializing_if = "is_zero")]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub beta: f64,
     /// On a rigid formation's scale.
-    #[serde(default, skip_serializing_if = "is_zero")]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub scale: f64,
     /// A rigid formation's pull of each robot to its slot, 1/s.
-    #[serde(default, skip_serializing_if = "is_zero")]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub formation: f64,
-}
-
-fn is_zero(v: &f64) -> bool {
-    *v == 0.0
 }
 
 /// Largest commanded rate per cluster variable; absent means no limit.
@@ -540,22 +608,22 @@ fn is_zero(v: &f64) -> bool {
 #[serde(rename = "Limits", deny_unknown_fields)]
 pub struct LimitsSpec {
     /// On xc_dot, m/s.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub xc_m_s: Option<f64>,
     /// On yc_dot, m/s.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub yc_m_s: Option<f64>,
     /// On d_dot, m/s.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub d_m_s: Option<f64>,
     /// On theta_c_dot, deg/s.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub theta_c_deg_s: Option<f64>,
     /// On phi1_dot, deg/s.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub phi1_deg_s: Option<f64>,
     /// On phi2_dot, deg/s.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub phi2_deg_s: Option<f64>,
     /// On every phi_i_dot, deg/s (triangle, rigid).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -583,10 +651,13 @@ pub struct ControllerSpec {
     /// Proportional gains, 1/s.
     pub gains: GainsSpec,
     /// Saturation of the P law's command.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub limits: LimitsSpec,
     /// Look-ahead of the differential drives' point-offset mapping, m.
-    #[serde(default = "default_point_offset_m")]
+    #[serde(
+        default = "default_point_offset_m",
+        skip_serializing_if = "is_default_point_offset_m"
+    )]
     pub point_offset_m: f64,
 }
 
@@ -684,26 +755,32 @@ pub enum AngularSpec {
 #[serde(rename = "Avoidance", deny_unknown_fields)]
 pub struct AvoidanceSpec {
     /// Whether avoidance is on.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub enabled: bool,
     /// Default obstacle gain K, m^r/s.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub gain: f64,
     /// Exponent r >= 1.
-    #[serde(default = "default_exponent")]
+    #[serde(
+        default = "default_exponent",
+        skip_serializing_if = "is_default_exponent"
+    )]
     pub exponent: f64,
     /// The angular term of eq. (5): off, normalised, or the paper's moment law.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub angular: AngularSpec,
     /// Obstacle points farther than this are ignored, m (absent: the paper's unlimited
     /// field).
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub detection_radius_m: Option<f64>,
     /// Cap on each robot's repulsive speed, m/s (absent: no cap).
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub max_speed_m_s: Option<f64>,
     /// Distances below this count as this in the field's magnitude, m.
-    #[serde(default = "default_min_distance_m")]
+    #[serde(
+        default = "default_min_distance_m",
+        skip_serializing_if = "is_default_min_distance_m"
+    )]
     pub min_distance_m: f64,
     /// How the cluster avoids: the paper's cluster-level law (default) or a robot-level
     /// baseline.
@@ -780,22 +857,37 @@ pub enum MethodSpec {
     /// ORCA per robot, the formation controller's velocity its preferred one.
     Orca {
         /// How far ahead collisions with other robots are avoided, s.
-        #[serde(default = "default_orca_horizon_s")]
+        #[serde(
+            default = "default_orca_horizon_s",
+            skip_serializing_if = "is_default_orca_horizon_s"
+        )]
         time_horizon_s: f64,
         /// How far ahead collisions with obstacles are avoided, s.
-        #[serde(default = "default_orca_obstacle_horizon_s")]
+        #[serde(
+            default = "default_orca_obstacle_horizon_s",
+            skip_serializing_if = "is_default_orca_obstacle_horizon_s"
+        )]
         obstacle_time_horizon_s: f64,
         /// Padding on every robot's radius, m.
-        #[serde(default = "default_orca_margin_m")]
+        #[serde(
+            default = "default_orca_margin_m",
+            skip_serializing_if = "is_default_orca_margin_m"
+        )]
         margin_m: f64,
     },
     /// A barrier filter per robot on the formation controller's velocity, no repulsion.
     Barrier {
         /// The distance kept from obstacles and other robots, m.
-        #[serde(default = "default_barrier_distance_m")]
+        #[serde(
+            default = "default_barrier_distance_m",
+            skip_serializing_if = "is_default_barrier_distance_m"
+        )]
         min_distance_m: f64,
         /// alpha of `dh/dt >= -alpha h`, 1/s.
-        #[serde(default = "default_barrier_rate_per_s")]
+        #[serde(
+            default = "default_barrier_rate_per_s",
+            skip_serializing_if = "is_default_barrier_rate_per_s"
+        )]
         rate_per_s: f64,
     },
 }
@@ -814,13 +906,19 @@ pub struct EscapeSpec {
     /// The escape's field: `Vortex(gain: k)` or `Dither(gain: k, period_s: T)`.
     pub field: EscapeFieldSpec,
     /// `Translate` (default) or `Rotate`.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub motion: EscapeMotionSpec,
     /// The window a stall is judged over, s (the escape lasts this long after one).
-    #[serde(default = "default_escape_window_s")]
+    #[serde(
+        default = "default_escape_window_s",
+        skip_serializing_if = "is_default_escape_window_s"
+    )]
     pub window_s: f64,
     /// The share of the commanded distance below which a window is a stall.
-    #[serde(default = "default_stall_fraction")]
+    #[serde(
+        default = "default_stall_fraction",
+        skip_serializing_if = "is_default_stall_fraction"
+    )]
     pub stall_fraction: f64,
 }
 
@@ -831,16 +929,19 @@ pub enum EscapeFieldSpec {
     /// Each robot's repulsion turned a quarter turn, times `gain`.
     Vortex {
         /// The circulatory speed over the repulsive speed.
-        #[serde(default = "default_one")]
+        #[serde(default = "default_one", skip_serializing_if = "is_default_one")]
         gain: f64,
     },
     /// A random push at `gain` times the commanded speed, redrawn every `period_s`.
     Dither {
         /// The push's speed over the commanded centroid speed.
-        #[serde(default = "default_one")]
+        #[serde(default = "default_one", skip_serializing_if = "is_default_one")]
         gain: f64,
         /// How long each direction is held, s.
-        #[serde(default = "default_dither_period_s")]
+        #[serde(
+            default = "default_dither_period_s",
+            skip_serializing_if = "is_default_dither_period_s"
+        )]
         period_s: f64,
     },
 }
@@ -862,10 +963,16 @@ pub enum EscapeMotionSpec {
 pub struct SafetySpec {
     /// The distance kept between a robot's bounding circle and obstacles or other
     /// robots, m.
-    #[serde(default = "default_barrier_distance_m")]
+    #[serde(
+        default = "default_barrier_distance_m",
+        skip_serializing_if = "is_default_barrier_distance_m"
+    )]
     pub min_distance_m: f64,
     /// alpha of `dh/dt >= -alpha h`, 1/s.
-    #[serde(default = "default_barrier_rate_per_s")]
+    #[serde(
+        default = "default_barrier_rate_per_s",
+        skip_serializing_if = "is_default_barrier_rate_per_s"
+    )]
     pub rate_per_s: f64,
 }
 
@@ -930,37 +1037,37 @@ pub enum ObstacleSensingSpec {
 #[serde(rename = "Sonar", deny_unknown_fields)]
 pub struct SonarSpec {
     /// Exact ranges every tick.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub ground_truth: bool,
     /// Rays per cone.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub rays_per_beam: Option<usize>,
     /// Cone angle of every transducer, deg.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub aperture_deg: Option<f64>,
     /// Minimum range, m.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub min_range_m: Option<f64>,
     /// Maximum range, m.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub max_range_m: Option<f64>,
     /// Time between pings, s.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub firing_interval_s: Option<f64>,
     /// Constant part of the range noise, m.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub range_sigma_m: Option<f64>,
     /// Range noise per metre of range.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub range_sigma_per_m: Option<f64>,
     /// Probability of no echo.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub dropout_probability: Option<f64>,
     /// Probability of a spurious range.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub outlier_probability: Option<f64>,
     /// Specular loss beyond this incidence, deg.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub max_incidence_deg: Option<f64>,
 }
 
@@ -969,28 +1076,28 @@ pub struct SonarSpec {
 #[serde(rename = "Vision", deny_unknown_fields)]
 pub struct VisionSpec {
     /// Exact poses every tick.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub ground_truth: bool,
     /// Footprint lower-left corner (x, y), m (default: the world's).
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub footprint_min: Option<(f64, f64)>,
     /// Footprint upper-right corner (x, y), m (default: the world's).
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub footprint_max: Option<(f64, f64)>,
     /// Frames per second.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub frame_rate_hz: Option<f64>,
     /// Latency, s.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub latency_s: Option<f64>,
     /// Position noise per axis, m.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub position_sigma_m: Option<f64>,
     /// Heading noise, deg.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub heading_sigma_deg: Option<f64>,
     /// Probability of missing a target in a frame.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub dropout_probability: Option<f64>,
 }
 
@@ -999,16 +1106,16 @@ pub struct VisionSpec {
 #[serde(rename = "Gps", deny_unknown_fields)]
 pub struct GpsSpec {
     /// Exact positions every tick.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub ground_truth: bool,
     /// Fixes per second.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub rate_hz: Option<f64>,
     /// Each receiver's own noise per axis, m.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub sigma_m: Option<f64>,
     /// Time from a fix to its arrival at the controller, s.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub latency_s: Option<f64>,
 }
 
@@ -1017,13 +1124,13 @@ pub struct GpsSpec {
 #[serde(rename = "GpsBias", deny_unknown_fields)]
 pub struct GpsBiasSpec {
     /// Whether the shared drifting bias is on.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub enabled: Option<bool>,
     /// The shared bias's sigma per axis, m.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub sigma_m: Option<f64>,
     /// The shared bias's correlation time, s.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub correlation_time_s: Option<f64>,
 }
 
@@ -1032,16 +1139,16 @@ pub struct GpsBiasSpec {
 #[serde(rename = "Compass", deny_unknown_fields)]
 pub struct CompassSpec {
     /// Exact headings every tick.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub ground_truth: bool,
     /// Readings per second.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub rate_hz: Option<f64>,
     /// Heading noise, deg.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub sigma_deg: Option<f64>,
     /// Time from a reading to its arrival at the controller, s.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub latency_s: Option<f64>,
 }
 
@@ -1050,19 +1157,19 @@ pub struct CompassSpec {
 #[serde(rename = "Sensing", deny_unknown_fields)]
 pub struct SensingSpec {
     /// Robot poses.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub robots: RobotSensingSpec,
     /// Obstacles.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub obstacles: ObstacleSensingSpec,
     /// Sonar settings (with `obstacles: Sonar`).
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub sonar: SonarSpec,
     /// GPS settings (with `robots: GpsCompass`).
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub gps: GpsSpec,
     /// Compass settings (with `robots: GpsCompass`).
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub compass: CompassSpec,
 }
 
@@ -1071,25 +1178,25 @@ pub struct SensingSpec {
 #[serde(rename = "Expectations", deny_unknown_fields)]
 pub struct ExpectationsSpec {
     /// Most contact starts between a robot and an obstacle or another robot.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub max_collisions: Option<u32>,
     /// Smallest allowed distance between a robot's body and an obstacle, m.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub min_clearance_m: Option<f64>,
     /// Largest |theta_c - theta_c_des| over the run, deg.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub max_theta_c_error_deg: Option<f64>,
     /// Largest |2d - 2d_des| over the run, m (pairs).
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub max_separation_error_m: Option<f64>,
     /// theta_c must leave its command by at least this at some point, deg.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub min_peak_theta_c_error_deg: Option<f64>,
     /// |theta_c - theta_c_des| at the end, deg.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub max_final_theta_c_error_deg: Option<f64>,
     /// |2d - 2d_des| at the end, m (pairs).
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub max_final_separation_error_m: Option<f64>,
     /// Largest distance from a robot to its place in the reference's shape over the
     /// run, m (any kind).
@@ -1103,7 +1210,7 @@ pub struct ExpectationsSpec {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub max_deadlock_s: Option<f64>,
     /// The centroid's x at the end must be at least this, m.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "is_default")]
     pub min_final_centroid_x_m: Option<f64>,
 }
 
@@ -1167,7 +1274,7 @@ pub enum FaultKindSpec {
         /// The impulse (x, y), world frame, N s.
         impulse_n_s: (f64, f64),
         /// An angular impulse, N m s, counter-clockwise positive.
-        #[serde(default)]
+        #[serde(default, skip_serializing_if = "is_default")]
         angular_impulse_n_m_s: f64,
     },
     /// An obstacle that appears at `from_s` (and goes at `until_s`, if given).

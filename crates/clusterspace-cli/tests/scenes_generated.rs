@@ -1,6 +1,6 @@
 //! Tests for generated scenes: `generate field` writes obstacle fields that `check`
 //! accepts, keep their minimum gap and the keep-out zone round the start, are the same for
-//! the same seed, and refuse parameters that cannot be met.
+//! the same seed, read like the guide's scenes, and refuse parameters that cannot be met.
 
 use clusterspace::scene::{ShapeSpec, parse_scene, scene_to_ron};
 use clusterspace_cli::generate::{FieldParams, obstacle_field};
@@ -108,4 +108,26 @@ fn the_cli_writes_a_scene_that_check_accepts() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("no room"));
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_generated_field_of_sixteen_obstacles_is_written_one_obstacle_a_line_without_defaults() {
+    let file = obstacle_field(&FieldParams {
+        posts: 10,
+        boxes: 6,
+        ..FieldParams::default()
+    })
+    .unwrap();
+    let text = scene_to_ron(&file);
+    // The scene's fields, 16 obstacle lines, two robot lines and the cluster's sections:
+    // 311 lines (79 of them `None`) before defaults were left out.
+    let lines = text.lines().count();
+    assert!(lines <= 45, "{lines} lines:\n{text}");
+    assert!(!text.contains("None"), "{text}");
+    let obstacle_lines = text
+        .lines()
+        .filter(|l| l.starts_with("        (name: \"post") || l.starts_with("        (name: \"box"))
+        .count();
+    assert_eq!(obstacle_lines, 16, "{text}");
+    assert_eq!(parse_scene(&text, "field.ron").unwrap().file, file);
 }

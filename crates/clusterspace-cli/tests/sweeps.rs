@@ -182,7 +182,10 @@ fn bad_fields_and_values_are_refused_before_anything_runs() {
     let error = write(
         r#"Sweep(scene: "small.ron", grid: [(field: "clusters[0].avoidance.gian", values: [1.0])])"#,
     );
-    assert!(error.contains(r#"no field "gian""#), "{error}");
+    assert!(
+        error.contains("unknown field `gian`") && error.contains("`gain`"),
+        "{error}"
+    );
     let error = write(
         r#"Sweep(scene: "small.ron", grid: [(field: "clusters[0].robots[0]", values: [1.0])])"#,
     );

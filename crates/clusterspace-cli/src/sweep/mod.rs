@@ -204,7 +204,9 @@ fn field_slot<'a>(
     field: &str,
 ) -> Result<&'a mut serde_json::Value, String> {
     let mut at = json;
-    for step in parse_path(field)? {
+    let steps = parse_path(field)?;
+    let last = steps.len().saturating_sub(1);
+    for (k, step) in steps.into_iter().enumerate() {
         // An enum's variant wraps its fields: `{"Waypoints": {"waypoints": [...]}}`.
         if let (Step::Key(key), serde_json::Value::Object(map)) = (&step, &*at)
             && !map.contains_key(key)
@@ -216,9 +218,18 @@ fn field_slot<'a>(
             at = at.as_object_mut().unwrap().values_mut().next().unwrap();
         }
         at = match (step, at) {
-            (Step::Key(key), serde_json::Value::Object(map)) => map
-                .get_mut(&key)
-                .ok_or_else(|| format!("{field:?}: the scene has no field {key:?} there"))?,
+            // A field at its default is left out of the serialised scene: it is added
+            // (a number to set, or a section to reach into), and reading the scene back
+            // refuses a name the scene does not have.
+            (Step::Key(key), serde_json::Value::Object(map)) => {
+                map.entry(key).or_insert_with(|| {
+                    if k == last {
+                        serde_json::Value::Null
+                    } else {
+                        serde_json::Value::Object(serde_json::Map::new())
+                    }
+                })
+            }
             (Step::Index(i), serde_json::Value::Array(list)) => {
                 let len = list.len();
                 list.get_mut(i)
