@@ -15,11 +15,11 @@ use crate::sim::{RapierSetup, SimulationPlugin};
 ///
 /// | plugin | responsibility |
 /// |---|---|
-/// | [`SimulationPlugin`] | the tick's schedule and phases ([`crate::sim::TickSystems`]) around Rapier's step; Rapier itself unless the app brings its own |
-/// | [`ChassisPlugin`] | wheel-speed loops and wheel-ground forces ([`crate::sim::TickSystems::Actuate`]) |
-/// | [`SensorPlugin`] | sonar, overhead tracker, GPS, compass ([`crate::sim::TickSystems::Sense`]) |
-/// | [`ControlPlugin`] | estimator and controller ([`crate::sim::TickSystems::Estimate`], [`crate::sim::TickSystems::Control`]) |
-/// | [`FaultPlugin`] | the scene's faults ([`crate::sim::TickSystems::Faults`]) and the non-finite guard ([`crate::sim::TickSystems::Guard`]) |
+/// | [`SimulationPlugin`] | the tick's schedule and phases ([`crate::sim::TickSystems`]) around Rapier's step; Rapier itself unless the app brings its own; the halt at a number that is not finite |
+/// | [`ChassisPlugin`] | wheel-speed loops and wheel-ground forces ([`crate::sim::TickSystems::Actuate`]); the robots' guard ([`crate::sim::TickSystems::Guard`]) |
+/// | [`SensorPlugin`] | sonar, overhead tracker, GPS, compass ([`crate::sim::TickSystems::Sense`]), each obeying its fault switch |
+/// | [`ControlPlugin`] | estimator and controller ([`crate::sim::TickSystems::Estimate`], [`crate::sim::TickSystems::Control`]); the clusters' guard, after the robots' |
+/// | [`FaultPlugin`] | the scene's faults ([`crate::sim::TickSystems::Faults`]), through the switches of the sensors, wheels and controllers |
 /// | [`MetricsPlugin`] | collisions, clearance, cluster errors ([`crate::sim::TickSystems::Record`]) |
 ///
 /// By default the tick runs in `FixedUpdate` at 240 Hz and the group adds Rapier with zero

@@ -13,11 +13,13 @@
 //!
 //! [`TickSystems::Actuate`]: crate::sim::TickSystems::Actuate
 
+mod guard;
 mod model;
 mod plugin;
 mod presets;
 mod systems;
 
+pub use guard::*;
 pub use model::*;
 pub use plugin::*;
 pub use presets::*;

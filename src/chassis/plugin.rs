@@ -3,7 +3,7 @@
 use bevy::prelude::*;
 
 use super::systems::{apply_wheel_ground_forces, run_wheel_speed_loops};
-use super::{Chassis, CommandWatchdog, DriveCommand, Floor, WheelStates};
+use super::{Chassis, CommandWatchdog, DriveCommand, Floor, WheelStates, guard_robots};
 use crate::sim::{RobotParallelism, TickSystems, tick_schedule};
 
 /// The chassis phases inside [`TickSystems::Actuate`], in order.
@@ -44,6 +44,7 @@ impl Plugin for ChassisPlugin {
                 (
                     run_wheel_speed_loops.in_set(ChassisSystems::WheelSpeedControl),
                     apply_wheel_ground_forces.in_set(ChassisSystems::GroundForces),
+                    guard_robots.in_set(TickSystems::Guard),
                 ),
             );
     }

@@ -17,13 +17,16 @@
 //! [`TickSystems::Control`]: crate::sim::TickSystems::Control
 //! [`DriveCommand`]: crate::chassis::DriveCommand
 
+mod guard;
 mod plugin;
 mod systems;
 
+pub use guard::*;
 pub use plugin::*;
 pub use systems::*;
 
 use bevy::prelude::*;
+use bevy_rapier2d::prelude::RigidBody;
 use nalgebra::Point2;
 
 use crate::math::{
@@ -31,6 +34,7 @@ use crate::math::{
     ClusterVector, EscapeParams, Mission, MissionSchedule, ObstaclePoint, OrcaParams, PlacedShape,
     ProgressMonitor, VariableRole,
 };
+use crate::shapes::obstacle_collider;
 use crate::sim::SampleClock;
 
 /// How a robot's pose is measured for the controller.
@@ -61,6 +65,12 @@ pub enum ObstacleSensing {
     Vision,
 }
 
+/// Marks a cluster whose controller is lost: it sends no commands while this is on (a
+/// scene's `LostController` fault sets it).
+#[derive(Component, Debug, Clone, Copy, PartialEq, Eq, Default, Reflect)]
+#[reflect(Component)]
+pub struct ControllerLost;
+
 /// An obstacle the controller may avoid: its true outline and optional gain K_j.
 #[derive(Component, Debug, Clone, PartialEq, Reflect)]
 #[reflect(Component)]
@@ -69,6 +79,37 @@ pub struct Obstacle {
     pub outline: PlacedShape,
     /// This obstacle's avoidance gain K_j, m^r/s; `None` for the controller's default.
     pub gain: Option<f64>,
+}
+
+/// An obstacle placed in the world: its name, outline and own gain. What a scene lists and
+/// a fault brings; [`PlacedObstacle::bundle`] makes its entity.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlacedObstacle {
+    /// Its name, if it has one.
+    pub name: Option<String>,
+    /// Its outline in the world.
+    pub outline: PlacedShape,
+    /// Its avoidance gain K_j, m^r/s, if it has its own.
+    pub gain: Option<f64>,
+}
+
+impl PlacedObstacle {
+    /// The components of the obstacle, called by its name or else `unnamed`: its outline
+    /// for the controller ([`Obstacle`]), and a fixed Rapier body and collider.
+    pub fn bundle(&self, unnamed: &str) -> impl Bundle + use<> {
+        let o = &self.outline;
+        (
+            Name::new(self.name.clone().unwrap_or_else(|| unnamed.to_string())),
+            Obstacle {
+                outline: o.clone(),
+                gain: self.gain,
+            },
+            RigidBody::Fixed,
+            obstacle_collider(o),
+            Transform::from_xyz(o.position_m.x as f32, o.position_m.y as f32, 0.0)
+                .with_rotation(Quat::from_rotation_z(o.rotation_rad as f32)),
+        )
+    }
 }
 
 /// Where the cluster's reference comes from.

@@ -3,10 +3,10 @@
 use bevy::prelude::*;
 
 use super::{
-    Cluster, ClusterControlState, ClusterEstimate, ClusterMember, CustomControlLaw, Obstacle,
-    PilotInput, PilotSettings, PoseSensing, RobotPath, apply_proportional_law,
+    Cluster, ClusterControlState, ClusterEstimate, ClusterMember, ControllerLost, CustomControlLaw,
+    Obstacle, PilotInput, PilotSettings, PoseSensing, RobotPath, apply_proportional_law,
     command_cluster_robots, compute_cluster_avoidance, drive_robot_paths, estimate_clusters,
-    update_cluster_references,
+    guard_clusters, update_cluster_references,
 };
 use crate::sim::{TickSystems, tick_schedule};
 
@@ -32,7 +32,8 @@ pub struct ControlPlugin;
 impl Plugin for ControlPlugin {
     fn build(&self, app: &mut App) {
         let schedule = tick_schedule(app);
-        app.register_type::<PoseSensing>()
+        app.register_type::<ControllerLost>()
+            .register_type::<PoseSensing>()
             .register_type::<Obstacle>()
             .register_type::<PilotInput>()
             .register_type::<PilotSettings>()
@@ -61,6 +62,9 @@ impl Plugin for ControlPlugin {
                     apply_proportional_law.in_set(ControlSystems::Law),
                     compute_cluster_avoidance.in_set(ControlSystems::Avoidance),
                     (command_cluster_robots, drive_robot_paths).in_set(ControlSystems::Command),
+                    guard_clusters
+                        .in_set(TickSystems::Guard)
+                        .after(crate::chassis::guard_robots),
                 ),
             );
     }

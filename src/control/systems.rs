@@ -7,11 +7,10 @@ use rstar::{AABB, RTree};
 
 use super::{
     AvoidanceMethod, Cluster, ClusterControlState, ClusterEstimate, ClusterReference,
-    ControlStatus, CustomControlLaw, EscapeState, MeasuredPose, Obstacle, ObstacleSensing,
-    PilotInput, PoseSensing, RobotPath, RobotRate,
+    ControlStatus, ControllerLost, CustomControlLaw, EscapeState, MeasuredPose, Obstacle,
+    ObstacleSensing, PilotInput, PoseSensing, RobotPath, RobotRate,
 };
 use crate::chassis::{Chassis, DriveCommand, DriveKind};
-use crate::faults::ControllerLost;
 use crate::math::{
     BarrierParams, BarrierShare, BodyVelocity, ClusterKind, ClusterRepulsion, ClusterVector,
     EscapeField, EscapeMotion, EscapeParams, NoiseStream, ObstaclePoint, OrcaAgent, OrcaParams,

@@ -1,4 +1,5 @@
-//! Faults and the guard against numbers that are not finite.
+//! Faults a scene injects, driving the concepts they break through those concepts' own
+//! switches.
 //!
 //! A scene's `faults` (scenes/README.md, "Faults") become a [`FaultSchedule`]; each tick,
 //! first of all ([`crate::sim::TickSystems::Faults`]), [`apply_faults`] starts the faults
@@ -7,99 +8,20 @@
 //! | fault | acts on | effect |
 //! |---|---|---|
 //! | dead wheel, weak wheel | [`crate::chassis::WheelStates::motor_torque_fraction`] | the motor delivers that share of its torque (0: off, the wheel rolls freely) |
-//! | blackout, frozen sensor | [`SensorFaults`] on robots (and obstacles, for the camera) | no new readings, or the last reading again with a fresh timestamp |
+//! | blackout, frozen sensor | [`crate::sensors::SensorFaults`] on robots (and obstacles, for the camera) | no new readings, or the last reading again with a fresh timestamp |
 //! | shove | the body's `ExternalImpulse` | an impulse at the window's start |
 //! | appearing obstacle | a new obstacle entity | there from the window's start to its end |
-//! | lost controller | [`ControllerLost`] on the cluster | no commands; each robot's [`crate::chassis::CommandWatchdog`] stops it |
-//!
-//! After Rapier's step, [`guard_non_finite`] ([`crate::sim::TickSystems::Guard`]) halts
-//! the run at the first number that is not finite ([`crate::sim::SimulationHalt`]).
+//! | lost controller | [`crate::control::ControllerLost`] on the cluster | no commands; each robot's [`crate::chassis::CommandWatchdog`] stops it |
 
-mod guard;
 mod systems;
 
-pub use guard::*;
 pub use systems::*;
 
 use bevy::prelude::*;
 
-use crate::scene::SceneObstacle;
+use crate::control::PlacedObstacle;
+use crate::sensors::{FaultSensor, SensorHealth};
 use crate::sim::TickSystems;
-
-/// How a sensor is doing.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Reflect)]
-pub enum SensorHealth {
-    /// It measures.
-    #[default]
-    Working,
-    /// It gives nothing.
-    Blackout,
-    /// It repeats its last reading, with fresh timestamps.
-    Frozen,
-}
-
-/// Which sensor a fault takes out.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Reflect)]
-pub enum FaultSensor {
-    /// The overhead tracker's view of the entity.
-    Vision,
-    /// The robot's GPS receiver.
-    Gps,
-    /// The robot's compass.
-    Compass,
-    /// The robot's sonar ring.
-    Sonar,
-}
-
-/// The health of an entity's sensors; absent means all working. The sensor systems read
-/// it: a robot's GPS, compass and sonar, and the tracker's view of a robot or obstacle.
-#[derive(Component, Debug, Clone, Copy, PartialEq, Eq, Default, Reflect)]
-#[reflect(Component)]
-pub struct SensorFaults {
-    /// The tracker's view of this entity.
-    pub vision: SensorHealth,
-    /// Its GPS receiver.
-    pub gps: SensorHealth,
-    /// Its compass.
-    pub compass: SensorHealth,
-    /// Its sonar ring.
-    pub sonar: SensorHealth,
-}
-
-impl SensorFaults {
-    /// The health of `sensor`.
-    pub fn of(&self, sensor: FaultSensor) -> SensorHealth {
-        match sensor {
-            FaultSensor::Vision => self.vision,
-            FaultSensor::Gps => self.gps,
-            FaultSensor::Compass => self.compass,
-            FaultSensor::Sonar => self.sonar,
-        }
-    }
-
-    fn set(&mut self, sensor: FaultSensor, health: SensorHealth) {
-        let slot = match sensor {
-            FaultSensor::Vision => &mut self.vision,
-            FaultSensor::Gps => &mut self.gps,
-            FaultSensor::Compass => &mut self.compass,
-            FaultSensor::Sonar => &mut self.sonar,
-        };
-        // A blackout outranks a frozen sensor when two faults overlap.
-        if health == SensorHealth::Blackout || *slot == SensorHealth::Working {
-            *slot = health;
-        }
-    }
-}
-
-/// The health of `sensor` on an entity with `faults`.
-pub fn sensor_health(faults: Option<&SensorFaults>, sensor: FaultSensor) -> SensorHealth {
-    faults.map_or(SensorHealth::Working, |f| f.of(sensor))
-}
-
-/// Marks a cluster whose controller is lost: it sends no commands while this is on.
-#[derive(Component, Debug, Clone, Copy, PartialEq, Eq, Default, Reflect)]
-#[reflect(Component)]
-pub struct ControllerLost;
 
 /// What a fault does, to robots and clusters named by `T`: indices into a scene's lists
 /// while it is planned, entities once spawned.
@@ -135,7 +57,7 @@ pub enum FaultAction<T> {
     /// An obstacle present during the window.
     Obstacle {
         /// The obstacle.
-        obstacle: SceneObstacle,
+        obstacle: PlacedObstacle,
         /// Its entity while it is there.
         spawned: Option<Entity>,
     },
@@ -245,24 +167,15 @@ fn clear_faults(mut faults: ResMut<FaultSchedule>, mut commands: Commands) {
     }
 }
 
-/// Faults and the non-finite guard: [`apply_faults`] in
-/// [`TickSystems::Faults`], [`guard_non_finite`] in [`TickSystems::Guard`].
+/// The scene's faults: [`apply_faults`] in [`TickSystems::Faults`].
 #[derive(Debug, Default, Clone, Copy)]
 pub struct FaultPlugin;
 
 impl Plugin for FaultPlugin {
     fn build(&self, app: &mut App) {
         let schedule = crate::sim::tick_schedule(app);
-        app.register_type::<SensorFaults>()
-            .register_type::<ControllerLost>()
-            .init_resource::<FaultSchedule>()
+        app.init_resource::<FaultSchedule>()
             .add_systems(crate::sim::ResetSimulation, clear_faults)
-            .add_systems(
-                schedule,
-                (
-                    apply_faults.in_set(TickSystems::Faults),
-                    guard_non_finite.in_set(TickSystems::Guard),
-                ),
-            );
+            .add_systems(schedule, apply_faults.in_set(TickSystems::Faults));
     }
 }

@@ -4,10 +4,11 @@ use bevy::ecs::system::SystemState;
 use bevy::prelude::*;
 use bevy_rapier2d::prelude::*;
 
-use super::{ControllerLost, FaultAction, FaultSchedule, FaultSensor, SensorFaults};
+use super::{FaultAction, FaultSchedule};
 use crate::chassis::WheelStates;
-use crate::scene::{SceneObstacle, obstacle_bundle};
+use crate::control::{ControllerLost, PlacedObstacle};
 use crate::sensors::{Compass, GpsReceiver, SonarRing, VisionTarget};
+use crate::sensors::{FaultSensor, SensorFaults};
 use crate::sim::state_time_s;
 
 /// What [`apply_faults`] reads of the entities a sensor fault with no robot acts on.
@@ -74,12 +75,11 @@ pub fn apply_faults(
 
 /// The entity of an obstacle that a fault brings: the scene's obstacle, tracked by the
 /// overhead camera.
-pub fn appearing_obstacle(obstacle: &SceneObstacle) -> impl Bundle {
-    let name = obstacle
-        .name
-        .clone()
-        .unwrap_or_else(|| "appearing obstacle".into());
-    (obstacle_bundle(obstacle, name), VisionTarget::Obstacle)
+pub fn appearing_obstacle(obstacle: &PlacedObstacle) -> impl Bundle {
+    (
+        obstacle.bundle("appearing obstacle"),
+        VisionTarget::Obstacle,
+    )
 }
 
 /// What [`set_fault_states`] reads and writes, as one system parameter.

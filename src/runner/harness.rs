@@ -13,7 +13,7 @@ use crate::ClusterSpacePlugins;
 use crate::metrics::{RunMetrics, RunSeries};
 use crate::scene::{
     ClusterBlueprint, ClusterEntities, ExpectationsSpec, ObstacleSpec, Scene, SceneEntities,
-    SpecErrors, check_obstacle, obstacle_bundle, spawn_cluster, spawn_scene,
+    SpecErrors, check_obstacle, spawn_cluster, spawn_scene,
 };
 use crate::sensors::{SensorSeed, VisionTarget};
 use crate::sim::{NonFiniteValue, SimulationHalt};
@@ -193,11 +193,10 @@ impl HeadlessSim {
     /// every problem.
     pub fn spawn_obstacle(&mut self, spec: &ObstacleSpec) -> Result<Entity, SpecErrors> {
         let obstacle = check_obstacle(spec)?;
-        let name = obstacle.name.clone().unwrap_or_else(|| "obstacle".into());
         Ok(self
             .app
             .world_mut()
-            .spawn((obstacle_bundle(&obstacle, name), VisionTarget::Obstacle))
+            .spawn((obstacle.bundle("obstacle"), VisionTarget::Obstacle))
             .id())
     }
 

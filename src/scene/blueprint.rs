@@ -8,8 +8,9 @@ use super::schema::{
     AvoidanceSpec, ClusterKindSpec, ControllerSpec, MissionSpec, ObstacleSpec, RobotSpec,
     SafetySpec, SensingSpec,
 };
-use super::spawn::{ClusterEntities, obstacle_bundle, spawn_cluster_into};
-use super::{ClusterPlan, FieldPath, SceneObstacle, SpecErrors};
+use super::spawn::{ClusterEntities, spawn_cluster_into};
+use super::{ClusterPlan, FieldPath, SpecErrors};
+use crate::control::PlacedObstacle;
 use nalgebra::Point2;
 
 use crate::math::{ClusterSpacePose, RobotPose, inverse_kinematics};
@@ -299,14 +300,14 @@ impl ClusterBlueprint {
 }
 
 /// Checks an obstacle described in code (shape and gain; paths from its fields).
-pub fn check_obstacle(spec: &ObstacleSpec) -> Result<SceneObstacle, SpecErrors> {
+pub fn check_obstacle(spec: &ObstacleSpec) -> Result<PlacedObstacle, SpecErrors> {
     let mut c = Checker::default();
     let root = FieldPath::default();
     if let Some(gain) = spec.gain {
         c.positive(&root.field("gain"), gain, true);
     }
     match obstacle_outline(spec) {
-        Ok(outline) => c.finish(SceneObstacle {
+        Ok(outline) => c.finish(PlacedObstacle {
             name: spec.name.clone(),
             outline,
             gain: spec.gain,
@@ -323,7 +324,7 @@ pub trait SpawnClusterExt {
     /// Checks `blueprint` and, if it passes, spawns the cluster and its robots with
     /// their sensors (robots then carry `Chassis`, the cluster `Cluster`: what the
     /// controller, the metrics and the viewer look for). Returns the cluster's and its
-    /// robots' entities (as [`crate::runner::HeadlessSim::spawn_cluster`] does), or every
+    /// robots' entities (as `HeadlessSim::spawn_cluster` does), or every
     /// problem; nothing is spawned then.
     fn spawn_cluster(
         &mut self,
@@ -356,9 +357,8 @@ impl SpawnClusterExt for Commands<'_, '_> {
 
     fn spawn_obstacle(&mut self, spec: &ObstacleSpec) -> Result<Entity, SpecErrors> {
         let obstacle = check_obstacle(spec)?;
-        let name = obstacle.name.clone().unwrap_or_else(|| "obstacle".into());
         Ok(self
-            .spawn((obstacle_bundle(&obstacle, name), VisionTarget::Obstacle))
+            .spawn((obstacle.bundle("obstacle"), VisionTarget::Obstacle))
             .id())
     }
 }

@@ -31,9 +31,10 @@ use std::path::Path;
 
 use crate::chassis::{ChassisModel, Floor};
 use crate::control::{
-    ClusterControllerConfig, ClusterReference, ObstacleSensing, PoseSensing, RobotPath,
+    ClusterControllerConfig, ClusterReference, ObstacleSensing, PlacedObstacle, PoseSensing,
+    RobotPath,
 };
-use crate::math::{ClusterKind, PlacedShape};
+use crate::math::ClusterKind;
 use crate::sensors::{Compass, GpsCommonError, GpsReceiver, OverheadTracker, SonarRing};
 
 /// One problem with a scene, located in its file.
@@ -108,17 +109,6 @@ pub struct SceneRobot {
     pub path: Option<RobotPath>,
 }
 
-/// An obstacle of a checked scene.
-#[derive(Debug, Clone, PartialEq)]
-pub struct SceneObstacle {
-    /// Its name, if it has one.
-    pub name: Option<String>,
-    /// Its outline in the world.
-    pub outline: PlacedShape,
-    /// Its avoidance gain K_j, if it has its own.
-    pub gain: Option<f64>,
-}
-
 /// How a cluster measures its robots and the obstacles, checked.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ClusterSensing {
@@ -161,7 +151,7 @@ pub struct Scene {
     /// The robots, in file order.
     pub robots: Vec<SceneRobot>,
     /// The obstacles, in file order.
-    pub obstacles: Vec<SceneObstacle>,
+    pub obstacles: Vec<PlacedObstacle>,
     /// The clusters, in file order.
     pub clusters: Vec<ClusterPlan>,
     /// Per cluster, the indices into `robots` of its robots, robot 1 first.

@@ -4,12 +4,11 @@
 use bevy::prelude::*;
 use bevy_rapier2d::prelude::*;
 
-use super::{ClusterPlan, ClusterSensing, Scene, SceneObstacle, SceneRobot};
+use super::{ClusterPlan, ClusterSensing, Scene, SceneRobot};
 use crate::chassis::{CommandWatchdog, chassis_bundle};
-use crate::control::{Cluster, ClusterMember, Obstacle, ObstacleSensing, PoseSensing};
+use crate::control::{Cluster, ClusterMember, ObstacleSensing, PoseSensing};
 use crate::faults::{FaultAction, FaultSchedule};
 use crate::sensors::{SensorSeed, VisionTarget};
-use crate::shapes::obstacle_collider;
 
 /// The entities a scene spawned.
 #[derive(Resource, Debug, Clone, PartialEq, Eq, Reflect)]
@@ -30,23 +29,6 @@ pub struct ClusterEntities {
     pub cluster: Entity,
     /// Its robots, robot 1 first.
     pub robots: Vec<Entity>,
-}
-
-/// The components of an obstacle called `name`: its outline for the controller, and a
-/// fixed Rapier body and collider.
-pub fn obstacle_bundle(obstacle: &SceneObstacle, name: String) -> impl Bundle {
-    let o = &obstacle.outline;
-    (
-        Name::new(name),
-        Obstacle {
-            outline: o.clone(),
-            gain: obstacle.gain,
-        },
-        RigidBody::Fixed,
-        obstacle_collider(o),
-        Transform::from_xyz(o.position_m.x as f32, o.position_m.y as f32, 0.0)
-            .with_rotation(Quat::from_rotation_z(o.rotation_rad as f32)),
-    )
 }
 
 /// Spawns a robot at its start pose with the sensors `sensing` gives it (none for a robot
@@ -167,8 +149,7 @@ pub fn spawn_scene(world: &mut World, scene: &Scene) -> SceneEntities {
         .iter()
         .enumerate()
         .map(|(j, o)| {
-            let name = o.name.clone().unwrap_or_else(|| format!("obstacle{j}"));
-            let mut entity = world.spawn(obstacle_bundle(o, name));
+            let mut entity = world.spawn(o.bundle(&format!("obstacle{j}")));
             if tracked {
                 entity.insert(VisionTarget::Obstacle);
             }

@@ -5,7 +5,7 @@
 use bevy::prelude::*;
 
 use super::{DelayLine, SensorSeed, noise_stream};
-use crate::faults::{FaultSensor, SensorFaults, SensorHealth, sensor_health};
+use super::{FaultSensor, SensorFaults, SensorHealth, sensor_health};
 use crate::math::{GaussMarkov, MathResult, NoiseStream, positive, wrap_angle};
 use crate::sim::{SampleClock, heading_rad, state_time_s};
 

@@ -9,18 +9,21 @@
 //! | GPS (IV.A) | [`GpsReceiver`] on a robot, [`GpsCommonError`] resource | [`GpsFix`] | [`SensorSystems::Gps`] |
 //! | compass (IV.A) | [`Compass`] on a robot | [`CompassReading`] | [`SensorSystems::Compass`] |
 //!
-//! Each configuration has a `ground_truth` switch: exact values, every tick. All noise
+//! Each configuration has a `ground_truth` switch: exact values, every tick. Each
+//! sensor obeys its fault switch in [`SensorFaults`] (out, or frozen at its last reading). All noise
 //! comes from [`NoiseStream`]s keyed by the scene's [`SensorSeed`], the sensor kind and the
 //! robot's [`Name`] (or entity index), so that no sensor's settings change another's noise.
 //!
 //! [`TickSystems::Sense`]: crate::sim::TickSystems::Sense
 
 mod gnss;
+mod health;
 mod plugin;
 mod sonar;
 mod vision;
 
 pub use gnss::*;
+pub use health::*;
 pub use plugin::*;
 pub use sonar::*;
 pub use vision::*;

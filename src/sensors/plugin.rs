@@ -4,8 +4,9 @@ use bevy::prelude::*;
 
 use super::{
     Compass, CompassReading, GpsCommonBias, GpsCommonError, GpsFix, GpsReceiver, OverheadTracker,
-    SensorSeed, SonarDebugRays, SonarReadings, SonarRing, TrackerState, VisionFix, VisionTarget,
-    drift_gps_common_bias, fire_sonar_rings, read_compasses, run_overhead_tracker, take_gps_fixes,
+    SensorFaults, SensorSeed, SonarDebugRays, SonarReadings, SonarRing, TrackerState, VisionFix,
+    VisionTarget, drift_gps_common_bias, fire_sonar_rings, read_compasses, run_overhead_tracker,
+    take_gps_fixes,
 };
 use crate::sim::{ResetSimulation, TickSystems, tick_schedule};
 
@@ -36,7 +37,8 @@ pub struct SensorPlugin;
 impl Plugin for SensorPlugin {
     fn build(&self, app: &mut App) {
         let schedule = tick_schedule(app);
-        app.register_type::<SonarRing>()
+        app.register_type::<SensorFaults>()
+            .register_type::<SonarRing>()
             .register_type::<SonarReadings>()
             .register_type::<SonarDebugRays>()
             .register_type::<GpsReceiver>()

@@ -10,7 +10,7 @@ use bevy_rapier2d::rapier::parry::shape::Shape;
 use smallvec::SmallVec;
 
 use super::{SensorSeed, noise_stream};
-use crate::faults::{FaultSensor, SensorFaults, SensorHealth, sensor_health};
+use super::{FaultSensor, SensorFaults, SensorHealth, sensor_health};
 use crate::math::{MathError, MathResult, NoiseStream, positive, probability};
 use crate::sim::{SampleClock, heading_rad, state_time_s};
 

@@ -4,7 +4,7 @@
 use bevy::prelude::*;
 
 use super::{DelayLine, SensorSeed};
-use crate::faults::{FaultSensor, SensorFaults, SensorHealth, sensor_health};
+use super::{FaultSensor, SensorFaults, SensorHealth, sensor_health};
 use crate::math::{MathError, MathResult, NoiseStream, positive, probability};
 use crate::sim::{SampleClock, heading_rad, state_time_s};
 

@@ -12,9 +12,11 @@
 //! skips that tick and every later one, and runners stop stepping.
 
 mod clock;
+mod guard;
 pub mod serde_vec2;
 
 pub use clock::*;
+pub use guard::*;
 
 use bevy::ecs::batching::BatchingStrategy;
 use bevy::ecs::query::{ArchetypeFilter, ArchetypeQueryData, IterQueryData, QueryItem};
@@ -99,7 +101,8 @@ pub enum TickSystems {
     /// Robot-level velocity control: wheel-speed loops and wheel forces on the bodies.
     Actuate,
     /// After Rapier's step: every robot's and cluster's numbers are checked to be finite
-    /// (`faults::guard_non_finite`), or the run halts ([`SimulationHalt`]).
+    /// (`chassis::guard_robots`, then `control::guard_clusters`), or the run halts
+    /// ([`SimulationHalt`]).
     Guard,
     /// After the guard: ground truth, measurements and metrics are recorded, unless the
     /// run has halted.

@@ -9,10 +9,11 @@ use std::sync::Once;
 use plotters::prelude::*;
 use plotters::style::FontStyle;
 
+use clusterspace::control::PlacedObstacle;
 use clusterspace::math::{ClusterKind, ClusterVector, PlacedShape, RobotPose, Shape};
 use clusterspace::metrics::{ClusterSeries, SeriesRow};
 use clusterspace::runner::RunReport;
-use clusterspace::scene::{Scene, SceneObstacle};
+use clusterspace::scene::Scene;
 
 /// Writes the report as JSON to `path`.
 pub fn write_json_report(path: &Path, report: &RunReport) -> std::io::Result<()> {
@@ -296,7 +297,7 @@ fn overhead_plot(path: &Path, scene: &Scene, clusters: &[ClusterSeries]) -> Plot
 
 /// Draws `obstacles` onto an overhead `chart`: filled, and outlined too, so that thin
 /// ones (a 2 cm board in a 40 m view) show.
-pub(crate) fn draw_obstacles(chart: &mut Chart<'_>, obstacles: &[SceneObstacle]) -> PlotResult {
+pub(crate) fn draw_obstacles(chart: &mut Chart<'_>, obstacles: &[PlacedObstacle]) -> PlotResult {
     for o in obstacles {
         let points = outline_points(&o.outline);
         if !matches!(o.outline.shape, Shape::Segment { .. }) {

@@ -5,9 +5,11 @@ use bevy::math::Vec2;
 use super::obstacles::obstacle_outline;
 use super::world::inside_world;
 use super::{Checker, root};
-use crate::faults::{Fault, FaultAction, FaultSensor, SensorHealth};
+use crate::control::PlacedObstacle;
+use crate::faults::{Fault, FaultAction};
 use crate::scene::schema::{FaultKindSpec, FaultSensorSpec, FaultSpec, WorldSpec};
-use crate::scene::{ClusterPlan, SceneObstacle, SceneRobot};
+use crate::scene::{ClusterPlan, SceneRobot};
+use crate::sensors::{FaultSensor, SensorHealth};
 
 /// Largest speed change a shove may give a robot, m/s: a push, not a launch.
 pub const MAX_SHOVE_SPEED_CHANGE_M_S: f64 = 50.0;
@@ -280,7 +282,7 @@ pub(super) fn check_faults(
                                     ),
                                 },
                                 FaultAction::Obstacle {
-                                    obstacle: SceneObstacle {
+                                    obstacle: PlacedObstacle {
                                         name,
                                         outline,
                                         gain: obstacle.gain,

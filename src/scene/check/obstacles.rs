@@ -7,8 +7,8 @@ use nalgebra::{Point2, Vector2};
 
 use super::world::inside_world;
 use super::{Checker, root};
+use crate::control::PlacedObstacle;
 use crate::math::{PlacedShape, Shape};
-use crate::scene::SceneObstacle;
 use crate::scene::schema::{ObstacleSpec, ShapeSpec, WorldSpec};
 use crate::shapes::obstacle_collider;
 
@@ -114,7 +114,7 @@ pub(super) fn check_obstacles(
     c: &mut Checker,
     world: &WorldSpec,
     specs: &[ObstacleSpec],
-) -> (Vec<SceneObstacle>, Vec<Option<PlacedCollider>>) {
+) -> (Vec<PlacedObstacle>, Vec<Option<PlacedCollider>>) {
     let mut obstacles = Vec::new();
     let mut colliders = Vec::new();
     for (j, spec) in specs.iter().enumerate() {
@@ -146,7 +146,7 @@ pub(super) fn check_obstacles(
                         placed.rotation_rad,
                     ),
                 )));
-                obstacles.push(SceneObstacle {
+                obstacles.push(PlacedObstacle {
                     name: spec.name.clone(),
                     outline: placed,
                     gain: spec.gain,
