@@ -17,13 +17,26 @@
 //! [`TickSystems::Control`]: crate::sim::TickSystems::Control
 //! [`DriveCommand`]: crate::chassis::DriveCommand
 
+mod avoidance;
+mod barrier;
+mod command;
+mod escape;
+mod estimation;
 mod guard;
+mod orca;
+mod perception;
 mod plugin;
-mod systems;
+mod reference;
+mod robot_paths;
+mod safety;
 
+pub use avoidance::*;
+pub use command::*;
+pub use estimation::*;
 pub use guard::*;
 pub use plugin::*;
-pub use systems::*;
+pub use reference::*;
+pub use robot_paths::*;
 
 use bevy::prelude::*;
 use bevy_rapier2d::prelude::RigidBody;

@@ -9,8 +9,8 @@ use bevy_rapier2d::rapier::parry::query::{Ray, RayIntersection};
 use bevy_rapier2d::rapier::parry::shape::Shape;
 use smallvec::SmallVec;
 
-use super::{SensorSeed, noise_stream};
 use super::{FaultSensor, SensorFaults, SensorHealth, sensor_health};
+use super::{SensorSeed, noise_stream};
 use crate::math::{MathError, MathResult, NoiseStream, positive, probability};
 use crate::sim::{SampleClock, heading_rad, state_time_s};
 

@@ -1,0 +1,218 @@
+//! [`super::ControlSystems::Avoidance`]: each cluster's avoidance by its method, the
+//! paper's cluster-level law (eqs. 3 to 5), robot-level potential fields, ORCA or the
+//! barrier filter, with the escape from a deadlock.
+
+use bevy::prelude::*;
+use nalgebra::{Point2, Vector2};
+
+use super::barrier::barrier_velocity;
+use super::command::{RobotActuatorItem, robot_rates};
+use super::escape::update_escape;
+use super::orca::OrcaWorld;
+use super::perception::{RobotBodyItem, SeenWorld, obstacle_points, seen_outlines};
+use super::{
+    AvoidanceMethod, Cluster, ClusterControlState, ClusterEstimate, MeasuredPose, Obstacle,
+    ObstacleSensing,
+};
+use crate::math::{ObstaclePoint, RobotObstacles, cluster_repulsion};
+use crate::sensors::{SensorSeed, SonarReadings, SonarRing, VisionFix};
+use crate::sim::state_time_s;
+
+/// [`ControlSystems::Avoidance`]: the obstacle points each robot of a due cluster sees,
+/// and what its avoidance method makes of them: the cluster's repulsion (eqs. 3 to 5) into
+/// [`ClusterControlState::avoidance`], with the escape when it is deadlocked, or a
+/// robot-level baseline's velocity for each robot into
+/// [`ClusterControlState::robot_avoidance_m_s`]. A cluster with only the safety layer
+/// gathers the points for it.
+///
+/// [`ControlSystems::Avoidance`]: super::ControlSystems::Avoidance
+pub fn compute_cluster_avoidance(
+    time: Res<Time>,
+    seed: Option<Res<SensorSeed>>,
+    mut clusters: Query<(&Cluster, &ClusterEstimate, &mut ClusterControlState)>,
+    robots: Query<RobotActuatorItem>,
+    bodies: Query<RobotBodyItem>,
+    obstacles: Query<(&Obstacle, Option<&VisionFix>)>,
+) {
+    let now_s = state_time_s(&time);
+    let seed = seed.map_or(0, |s| s.0);
+    // What is there to see, by each kind of sensing, computed once a tick when needed.
+    let mut truth: Option<SeenWorld> = None;
+    let mut vision: Option<SeenWorld> = None;
+    for (cluster, estimate, mut state) in &mut clusters {
+        if !state.due {
+            continue;
+        }
+        let state = &mut *state;
+        state.avoidance = None;
+        state.robot_avoidance_m_s.clear();
+        state.obstacle_sensing_lost = false;
+        let config = &cluster.controller;
+        let (Some(measured), Some(robot_poses)) = (
+            &estimate.pose,
+            estimate.robots.iter().copied().collect::<Option<Vec<_>>>(),
+        ) else {
+            continue;
+        };
+        if config.avoidance.is_none() && config.safety.is_none() {
+            continue;
+        }
+        let sensing = config.obstacle_sensing;
+        if sensing == ObstacleSensing::Sonar
+            && cluster.robots.iter().any(|r| {
+                robots.get(*r).is_ok_and(|(_, ring, readings, _)| {
+                    !sonar_heard_within_cycle(ring, readings, now_s)
+                })
+            })
+        {
+            state.obstacle_sensing_lost = true;
+            continue;
+        }
+        let seen: Option<&SeenWorld> = match sensing {
+            ObstacleSensing::GroundTruth => Some(truth.get_or_insert_with(|| {
+                SeenWorld::new(seen_outlines(sensing, &obstacles, &bodies))
+            })),
+            ObstacleSensing::Vision => Some(vision.get_or_insert_with(|| {
+                SeenWorld::new(seen_outlines(sensing, &obstacles, &bodies))
+            })),
+            ObstacleSensing::Sonar => None,
+        };
+        let partners = partner_poses(cluster, &robot_poses, &robots);
+        let radius_m = config.avoidance.and_then(|a| a.detection_radius_m);
+        let n = cluster.robots.len();
+        state.obstacle_points.resize_with(n, Vec::new);
+        for (i, (robot, pose)) in cluster.robots.iter().zip(&robot_poses).enumerate() {
+            let sonar = robots
+                .get(*robot)
+                .ok()
+                .and_then(|(_, ring, readings, _)| ring.zip(readings));
+            let others: Vec<(MeasuredPose, f64)> = partners
+                .iter()
+                .enumerate()
+                .filter(|(k, _)| *k != i)
+                .map(|(_, p)| *p)
+                .collect();
+            obstacle_points(
+                sensing,
+                *pose,
+                &cluster.robots,
+                &others,
+                sonar,
+                seen,
+                radius_m,
+                now_s,
+                &mut state.obstacle_points[i],
+            );
+        }
+        let Some(params) = &config.avoidance else {
+            continue;
+        };
+        // Eqs. (3) to (5), for the methods that use the repulsion.
+        let repulsion = |points: &[Vec<ObstaclePoint>]| {
+            let robots_seen: Vec<RobotObstacles> = (0..n)
+                .map(|i| RobotObstacles {
+                    position: robot_poses[i].position_m,
+                    obstacles: &points[i],
+                })
+                .collect();
+            cluster_repulsion(params, measured.centroid(), &robots_seen).ok()
+        };
+        match config.method {
+            AvoidanceMethod::ClusterLaw => {
+                state.avoidance = repulsion(&state.obstacle_points);
+                if let Some(escape) = &config.escape {
+                    let positions: Vec<Point2<f64>> =
+                        robot_poses.iter().map(|p| p.position_m).collect();
+                    update_escape(escape, cluster, &positions, measured, seed, now_s, state);
+                }
+            }
+            AvoidanceMethod::RobotFields => {
+                state.robot_avoidance_m_s = repulsion(&state.obstacle_points)
+                    .map(|r| r.robot_repulsion_m_s.iter().map(|v| [v.x, v.y]).collect())
+                    .unwrap_or_default();
+            }
+            AvoidanceMethod::Orca(orca) => {
+                let Some(preferred) = robot_rates(cluster, estimate, measured, &state.proportional)
+                else {
+                    continue;
+                };
+                let world = OrcaWorld {
+                    params: &orca,
+                    partners: &partners,
+                    preferred: &preferred,
+                    last: &state.robot_velocity,
+                    seen,
+                    radius_m,
+                    time_step_s: 1.0 / config.rate_hz,
+                };
+                state.robot_avoidance_m_s = (0..n)
+                    .map(|i| {
+                        let top_speed = robots
+                            .get(cluster.robots[i])
+                            .map_or(f64::INFINITY, |(c, ..)| c.0.top_speed_m_s());
+                        let v = world.velocity(
+                            i,
+                            &cluster.robots,
+                            &state.obstacle_points[i],
+                            top_speed,
+                        );
+                        let p = preferred[i].velocity_m_s;
+                        [v.x - p[0], v.y - p[1]]
+                    })
+                    .collect();
+            }
+            AvoidanceMethod::Barrier(barrier) => {
+                let Some(preferred) = robot_rates(cluster, estimate, measured, &state.proportional)
+                else {
+                    continue;
+                };
+                state.robot_avoidance_m_s = (0..n)
+                    .map(|i| {
+                        let p = Vector2::from(preferred[i].velocity_m_s);
+                        let v =
+                            barrier_velocity(&barrier, i, &partners, &state.obstacle_points[i], p)
+                                .0;
+                        [v.x - p.x, v.y - p.y]
+                    })
+                    .collect();
+            }
+        }
+    }
+}
+
+/// Each robot of `cluster` at its measured pose, with its bounding radius, m.
+pub(super) fn partner_poses(
+    cluster: &Cluster,
+    poses: &[MeasuredPose],
+    robots: &Query<RobotActuatorItem>,
+) -> Vec<(MeasuredPose, f64)> {
+    cluster
+        .robots
+        .iter()
+        .zip(poses)
+        .map(|(r, pose)| {
+            let radius = robots
+                .get(*r)
+                .map_or(0.0, |(c, ..)| c.0.bounding_radius_m());
+            (*pose, radius)
+        })
+        .collect()
+}
+
+/// Whether a robot's sonar ring has pinged within its last cycle (every transducer once):
+/// a ring that has not is blind, or missing.
+pub(super) fn sonar_heard_within_cycle(
+    ring: Option<&SonarRing>,
+    readings: Option<&SonarReadings>,
+    now_s: f64,
+) -> bool {
+    let (Some(ring), Some(readings)) = (ring, readings) else {
+        return false;
+    };
+    let cycle_s = ring.firing_interval_s * ring.transducers.len() as f64;
+    readings
+        .latest
+        .iter()
+        .flatten()
+        .any(|r| r.time_s >= now_s - cycle_s - 1e-9)
+}

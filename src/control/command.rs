@@ -1,0 +1,174 @@
+//! [`super::ControlSystems::Command`]: the cluster command through the inverse Jacobian to
+//! each robot's rates, scaled to the wheels' limits, as drive commands.
+
+use bevy::prelude::*;
+use nalgebra::Vector2;
+
+use super::estimation::robot_poses;
+use super::safety::apply_safety_layer;
+use super::{Cluster, ClusterControlState, ClusterEstimate, ControlStatus, RobotRate};
+use crate::chassis::{Chassis, DriveCommand, DriveKind};
+use crate::math::{
+    BodyVelocity, ClusterKind, ClusterVector, holonomic_command, point_offset_command,
+    wheel_speed_headroom,
+};
+use crate::sensors::{SonarReadings, SonarRing};
+
+/// What the control systems read and write of each robot.
+pub(super) type RobotActuatorItem = (
+    &'static Chassis,
+    Option<&'static SonarRing>,
+    Option<&'static SonarReadings>,
+    &'static mut DriveCommand,
+);
+
+/// [`ControlSystems::Command`]: for every due cluster, the law's output plus the
+/// avoidance, scaled as one to the wheels' limits, through the inverse Jacobian to each
+/// robot's [`DriveCommand`], held until the next update; robots of a cluster without an
+/// estimate, or whose sonar has gone quiet, are told to stop.
+///
+/// [`ControlSystems::Command`]: super::ControlSystems::Command
+pub fn command_cluster_robots(
+    mut clusters: Query<(&Cluster, &ClusterEstimate, &mut ClusterControlState)>,
+    mut robots: Query<RobotActuatorItem>,
+) {
+    for (cluster, estimate, mut state) in &mut clusters {
+        if !state.due {
+            continue;
+        }
+        let state = &mut *state;
+        let kind = &cluster.kind;
+        let rates = estimate
+            .pose
+            .as_ref()
+            .ok_or(ControlStatus::NoEstimate)
+            .and_then(|measured| {
+                if state.obstacle_sensing_lost {
+                    return Err(ControlStatus::ObstaclesUnseen);
+                }
+                let mut unscaled = match &state.avoidance {
+                    Some(a) => state.proportional.plus(&a.to_cluster_vector(kind)),
+                    None => state.proportional.clone(),
+                };
+                if let Some(escape) = &state.escape {
+                    let [x, y, theta_rate] = escape.velocity;
+                    unscaled[0] += x;
+                    unscaled[1] += y;
+                    unscaled[kind.theta_c_index()] += theta_rate;
+                }
+                let mut rates = robot_rates(cluster, estimate, measured, &unscaled)
+                    .ok_or(ControlStatus::Singular)?;
+                for (rate, [x, y]) in rates.iter_mut().zip(&state.robot_avoidance_m_s) {
+                    rate.velocity_m_s[0] += x;
+                    rate.velocity_m_s[1] += y;
+                }
+                if let Some(safety) = &cluster.controller.safety {
+                    state.safety_interventions +=
+                        apply_safety_layer(safety, cluster, estimate, state, &robots, &mut rates);
+                }
+                Ok((unscaled, rates))
+            });
+        let (unscaled, rates) = match rates {
+            Ok(ok) => ok,
+            Err(status) => {
+                state.status = status;
+                for robot in &cluster.robots {
+                    if let Ok((.., mut drive)) = robots.get_mut(*robot) {
+                        drive.0 = Default::default();
+                    }
+                }
+                continue;
+            }
+        };
+        let (drives, scale) = drive_commands(&rates, estimate, cluster, &robots);
+        state.command_scale = scale;
+        if scale < 1.0 {
+            state.scaled_updates += 1;
+        }
+        state.command = unscaled.scaled(scale);
+        state.robot_velocity = rates
+            .iter()
+            .map(|r| RobotRate {
+                velocity_m_s: [r.velocity_m_s[0] * scale, r.velocity_m_s[1] * scale],
+                yaw_rate_rad_s: r.yaw_rate_rad_s * scale,
+            })
+            .collect();
+        state.status = ControlStatus::Tracking;
+        for (robot, drive) in cluster.robots.iter().zip(drives) {
+            if let Ok((.., mut command)) = robots.get_mut(*robot) {
+                command.0 = drive.scaled(scale);
+            }
+        }
+    }
+}
+
+/// Each robot's velocity for the cluster-space command `c_dot` at the estimate
+/// `measured`: the inverse Jacobian's, plus for a rigid formation the pull of each robot
+/// to its slot at the formation gain. `None` at a singular configuration.
+pub(super) fn robot_rates(
+    cluster: &Cluster,
+    estimate: &ClusterEstimate,
+    measured: &ClusterVector,
+    c_dot: &ClusterVector,
+) -> Option<Vec<RobotRate>> {
+    let kind = &cluster.kind;
+    let r_dot = kind.inverse_jacobian(measured).ok()? * c_dot.to_dvector();
+    let residual = match kind {
+        ClusterKind::Rigid(_) => kind
+            .formation_residual(&robot_poses(&estimate.robots)?)
+            .ok()?,
+        _ => vec![Vector2::zeros(); kind.robot_count()],
+    };
+    let k = cluster.controller.formation_gain_per_s;
+    Some(
+        residual
+            .iter()
+            .enumerate()
+            .map(|(i, e)| RobotRate {
+                velocity_m_s: [r_dot[3 * i] + k * e.x, r_dot[3 * i + 1] + k * e.y],
+                // The paper's yaw rates are clockwise; a body turns counter-clockwise.
+                yaw_rate_rad_s: -r_dot[3 * i + 2],
+            })
+            .collect(),
+    )
+}
+
+/// Each robot's body-frame command for its velocity in `rates` (omniwheels directly,
+/// differential drives by the point-offset mapping), and the factor in (0, 1] that keeps
+/// every robot's wheels within their speed limit. Every command is linear in the rates,
+/// so multiplying them all by that one factor keeps the cluster's shape while the
+/// fastest wheel is at its limit.
+pub(super) fn drive_commands(
+    rates: &[RobotRate],
+    estimate: &ClusterEstimate,
+    cluster: &Cluster,
+    robots: &Query<RobotActuatorItem>,
+) -> (Vec<BodyVelocity>, f64) {
+    let mut drives = vec![BodyVelocity::default(); rates.len()];
+    let mut scale: f64 = 1.0;
+    for (i, rate) in rates.iter().enumerate() {
+        let velocity = Vector2::new(rate.velocity_m_s[0], rate.velocity_m_s[1]);
+        let yaw_rate = rate.yaw_rate_rad_s;
+        let Ok((Chassis(model), ..)) = robots.get(cluster.robots[i]) else {
+            continue;
+        };
+        let heading = estimate
+            .robots
+            .get(i)
+            .copied()
+            .flatten()
+            .map_or(0.0, |r| r.heading_rad);
+        drives[i] = match model.drive {
+            DriveKind::Omni => holonomic_command(velocity, yaw_rate, heading),
+            DriveKind::Differential => {
+                point_offset_command(velocity, heading, cluster.controller.point_offset_m)
+            }
+        };
+        scale = scale.min(wheel_speed_headroom(
+            &model.wheels,
+            &drives[i],
+            model.max_wheel_speed_rad_s,
+        ));
+    }
+    (drives, scale)
+}
