@@ -992,6 +992,25 @@ impl AvoidanceSpec {
         }
     }
 
+    /// The cluster-level law these fields describe, whether the cluster has it on or not,
+    /// as the controller takes it (unchecked: a scene's checks refuse what it cannot take).
+    pub fn law(&self) -> crate::math::AvoidanceParams {
+        crate::math::AvoidanceParams {
+            gain: self.gain,
+            exponent: self.exponent,
+            angular: match self.angular {
+                AngularSpec::Off => crate::math::AngularLaw::Off,
+                AngularSpec::Normalised { gain } => crate::math::AngularLaw::Normalised { gain },
+                AngularSpec::PaperMoment { gain_per_m2 } => {
+                    crate::math::AngularLaw::PaperMoment { gain_per_m2 }
+                }
+            },
+            detection_radius_m: self.detection_radius_m,
+            max_robot_repulsion_m_s: self.max_speed_m_s,
+            min_distance_m: self.min_distance_m,
+        }
+    }
+
     /// The law new scenes start from: on, r = 2 (magnitude `gain_m2_s / |P|`), the
     /// normalised angular term with k_w = 1, points beyond `detection_radius_m` ignored.
     pub fn normalised_r2(gain_m2_s: f64, detection_radius_m: f64) -> Self {

@@ -4,8 +4,8 @@
 use super::Checker;
 use crate::control::{AvoidanceMethod, ClusterControllerConfig, ObstacleSensing};
 use crate::math::{
-    AngularLaw, AvoidanceParams, BarrierParams, ClusterController, ClusterKind, EscapeField,
-    EscapeMotion, EscapeParams, OrcaParams,
+    AvoidanceParams, BarrierParams, ClusterController, ClusterKind, EscapeField, EscapeMotion,
+    EscapeParams, OrcaParams,
 };
 use crate::scene::FieldPath;
 use crate::scene::schema::{
@@ -172,11 +172,10 @@ fn check_avoidance(
         return None;
     }
     c.positive(&path.field("gain"), a.gain, true);
-    let angular = match a.angular {
-        AngularSpec::Off => AngularLaw::Off,
+    match a.angular {
+        AngularSpec::Off => {}
         AngularSpec::Normalised { gain } => {
             c.positive(&path.field("angular").field("gain"), gain, true);
-            AngularLaw::Normalised { gain }
         }
         AngularSpec::PaperMoment { gain_per_m2 } => {
             c.positive(
@@ -184,9 +183,8 @@ fn check_avoidance(
                 gain_per_m2,
                 true,
             );
-            AngularLaw::PaperMoment { gain_per_m2 }
         }
-    };
+    }
     if a.exponent.is_nan() || a.exponent < 1.0 {
         c.fail(
             &path.field("exponent"),
@@ -204,14 +202,7 @@ fn check_avoidance(
         c.positive(&path.field("max_speed_m_s"), cap, false);
     }
     c.positive(&path.field("min_distance_m"), a.min_distance_m, false);
-    Some(AvoidanceParams {
-        gain: a.gain,
-        exponent: a.exponent,
-        angular,
-        detection_radius_m: a.detection_radius_m,
-        max_robot_repulsion_m_s: a.max_speed_m_s,
-        min_distance_m: a.min_distance_m,
-    })
+    Some(a.law())
 }
 
 /// Checks the avoidance method at `path`.

@@ -14,10 +14,10 @@ use clusterspace::control::{
     PilotSettings, PilotSticks,
 };
 use clusterspace::faults::FaultSchedule;
+use clusterspace::math::AngularLaw;
 use clusterspace::math::ClusterKind;
-use clusterspace::math::{AngularLaw, AvoidanceParams};
 use clusterspace::metrics::{RunMetrics, RunSeries};
-use clusterspace::scene::SceneEntities;
+use clusterspace::scene::{AvoidanceSpec, SceneEntities};
 use clusterspace::sensors::{Compass, GpsReceiver, OverheadTracker, SonarRing};
 use clusterspace::sim::SimulationHalt;
 
@@ -528,15 +528,18 @@ pub fn side_panel(
                         state.status, state.updates
                     ));
                     let kind = cluster.kind.clone();
+                    let scene_avoidance = scene.0.file.first_cluster().map(|c| &c.avoidance);
                     match replay.as_deref_mut() {
                         Some(replay) if replay.mode == ReplayMode::Replaying => {
                             ui.label("parameters for the next branch:");
                             let controller = replay
                                 .branch_controller
                                 .get_or_insert_with(|| cluster.controller.clone());
-                            controller_controls(ui, &kind, controller);
+                            controller_controls(ui, &kind, scene_avoidance, controller);
                         }
-                        _ => controller_controls(ui, &kind, &mut cluster.controller),
+                        _ => {
+                            controller_controls(ui, &kind, scene_avoidance, &mut cluster.controller)
+                        }
                     }
                 }
                 ui.separator();
@@ -553,10 +556,13 @@ pub fn side_panel(
     Ok(())
 }
 
-/// The first cluster's gains and avoidance law: `controller` of a cluster of `kind`.
+/// The first cluster's gains and avoidance law: `controller` of a cluster of `kind`,
+/// whose scene file gives its avoidance law as `scene_avoidance` (taken when the law is
+/// switched on, even where the file has it off).
 fn controller_controls(
     ui: &mut egui::Ui,
     cluster_kind: &ClusterKind,
+    scene_avoidance: Option<&AvoidanceSpec>,
     controller: &mut ClusterControllerConfig,
 ) {
     egui::CollapsingHeader::new("Gains Kp (1/s)").show(ui, |ui| {
@@ -571,7 +577,13 @@ fn controller_controls(
             let mut on = controller.avoidance.is_some();
             ui.checkbox(&mut on, "on");
             if on && controller.avoidance.is_none() {
-                controller.avoidance = Some(AvoidanceParams::paper(0.002, 2.0, AngularLaw::Off));
+                // The scene's own K, r and radius; a file that gives no K gets the law
+                // clusters built in code start with.
+                let law = scene_avoidance.filter(|a| a.gain > 0.0).map_or_else(
+                    || AvoidanceSpec::blueprint_default().law(),
+                    AvoidanceSpec::law,
+                );
+                controller.avoidance = Some(law);
             }
             if !on {
                 controller.avoidance = None;
