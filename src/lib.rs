@@ -13,15 +13,15 @@
 //! | module | feature | responsibility |
 //! |---|---|---|
 //! | [`math`] | always | Bevy-free kinematics, Jacobians, avoidance law and control law |
-//! | `sim` | `sim` | the fixed tick, its phases (`sim::TickSystems`) and the Rapier world |
+//! | `sim` | `sim` | the fixed tick, its phases (`sim::TickSystems`), the Rapier world and the halt at a number that is not finite |
 //! | `chassis` | `sim` | differential-drive and omniwheel bodies driven by wheel forces with friction and slip |
 //! | `control` | `sim` | the cluster-space estimator and controller with the avoidance law |
-//! | `faults` | `sim` | faults a scene injects (motors, sensors, shoves, obstacles, lost controllers) and the guard against non-finite numbers |
+//! | `faults` | `sim` | faults a scene injects (motors, sensors, shoves, obstacles, lost controllers), through each concept's own switch |
 //! | `metrics` | `sim` | what a run did, from ground truth: collisions, clearance, cluster errors, series |
 //! | `runner` | `sim` | the headless runner: `runner::HeadlessSim`, the run's report and its expectations judged |
 //! | `scene` | `sim` | scene files: parsing, checking with located errors, spawning, writing |
-//! | `sensors` | `sim` | sonar ray casts, overhead vision tracker, GPS and compass, seeded |
-//! | `shapes` | `sim` | obstacle and robot outlines: colliders, meshes, polylines |
+//! | `sensors` | `sim` | sonar ray casts, overhead vision tracker, GPS and compass, seeded, with their fault switches |
+//! | `shapes` | `sim` | obstacle and robot outlines: colliders and polylines |
 #![warn(missing_docs)]
 
 #[cfg(feature = "sim")]
@@ -57,16 +57,16 @@ pub mod prelude {
     pub use crate::control::{
         Cluster, ClusterControlState, ClusterEstimate, ControlSystems, CustomControlLaw, PilotInput,
     };
-    pub use crate::math::{ClusterSpacePose, ClusterSpaceVelocity};
+    pub use crate::math::{AngularLaw, ClusterSpacePose, ClusterSpaceVelocity};
     pub use crate::metrics::RunMetrics;
     pub use crate::runner::{
         ExpectationResult, HeadlessSim, HeadlessSimBuilder, RunOutcome, RunReport, judge,
         play_scene, report_of, run_scene, summary_table,
     };
     pub use crate::scene::{
-        AngularSpec, AvoidanceSpec, ClusterBlueprint, ClusterKindSpec, ControllerSpec,
-        ExpectationsSpec, GainsSpec, MissionSpec, ObstacleSpec, RobotSpec, Scene, SensingSpec,
-        SpawnClusterExt, load_scene, parse_scene,
+        AvoidanceSpec, ClusterBlueprint, ClusterKindSpec, ControllerSpec, ExpectationsSpec,
+        GainsSpec, MissionSpec, ObstacleSpec, RobotSpec, Scene, SensingSpec, SpawnClusterExt,
+        load_scene, parse_scene,
     };
     pub use crate::sim::{RapierSetup, TickSystems};
 }

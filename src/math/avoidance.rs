@@ -27,9 +27,15 @@ use nalgebra::{Point2, Vector2};
 use super::cluster_kind::{ClusterKind, ClusterVector};
 use super::error::{MathError, MathResult, finite, positive};
 
-/// The optional angular term of eq. (5).
+/// The optional angular term of eq. (5), as the controller runs it and as a scene file
+/// writes it (`angular: Normalised(gain: 1.0)`).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 #[cfg_attr(feature = "sim", derive(bevy::reflect::Reflect))]
+#[cfg_attr(
+    feature = "sim",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(rename = "Angular", deny_unknown_fields)
+)]
 pub enum AngularLaw {
     /// No angular term: the cluster only translates away (the paper's IV.A and Fig. 6).
     #[default]

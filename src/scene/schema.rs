@@ -3,6 +3,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::math::AngularLaw;
+
 /// Whether `value` is its type's default: such a field is left out of a written scene,
 /// which reads it back the same.
 fn is_default<T: Default + PartialEq>(value: &T) -> bool {
@@ -731,25 +733,6 @@ impl Default for ControllerSpec {
     }
 }
 
-/// The angular term of eq. (5) ([`crate::math::AngularLaw`]).
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
-#[serde(rename = "Angular", deny_unknown_fields)]
-pub enum AngularSpec {
-    /// No angular term: translation only.
-    #[default]
-    Off,
-    /// Each robot's moment over its squared arm, with a dimensionless gain k_w.
-    Normalised {
-        /// k_w, dimensionless (1 moves each robot at its tangential repulsion speed).
-        gain: f64,
-    },
-    /// Eq. (5) as printed (first moments used as a rate), with a gain K_w in 1/m².
-    PaperMoment {
-        /// K_w, 1/m² (1: the law computed in metres; 1550: in inches).
-        gain_per_m2: f64,
-    },
-}
-
 /// The avoidance law (eqs. 3 to 5).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(rename = "Avoidance", deny_unknown_fields)]
@@ -768,7 +751,7 @@ pub struct AvoidanceSpec {
     pub exponent: f64,
     /// The angular term of eq. (5): off, normalised, or the paper's moment law.
     #[serde(default, skip_serializing_if = "is_default")]
-    pub angular: AngularSpec,
+    pub angular: AngularLaw,
     /// Obstacle points farther than this are ignored, m (absent: the paper's unlimited
     /// field).
     #[serde(default, skip_serializing_if = "is_default")]
@@ -797,7 +780,7 @@ impl Default for AvoidanceSpec {
             enabled: false,
             gain: 0.0,
             exponent: default_exponent(),
-            angular: AngularSpec::Off,
+            angular: AngularLaw::Off,
             detection_radius_m: None,
             max_speed_m_s: None,
             min_distance_m: default_min_distance_m(),
@@ -998,13 +981,7 @@ impl AvoidanceSpec {
         crate::math::AvoidanceParams {
             gain: self.gain,
             exponent: self.exponent,
-            angular: match self.angular {
-                AngularSpec::Off => crate::math::AngularLaw::Off,
-                AngularSpec::Normalised { gain } => crate::math::AngularLaw::Normalised { gain },
-                AngularSpec::PaperMoment { gain_per_m2 } => {
-                    crate::math::AngularLaw::PaperMoment { gain_per_m2 }
-                }
-            },
+            angular: self.angular,
             detection_radius_m: self.detection_radius_m,
             max_robot_repulsion_m_s: self.max_speed_m_s,
             min_distance_m: self.min_distance_m,
@@ -1018,7 +995,7 @@ impl AvoidanceSpec {
             enabled: true,
             gain: gain_m2_s,
             exponent: 2.0,
-            angular: AngularSpec::Normalised { gain: 1.0 },
+            angular: AngularLaw::Normalised { gain: 1.0 },
             detection_radius_m: Some(detection_radius_m),
             ..Self::default()
         }

@@ -8,15 +8,16 @@ mod common;
 use std::process::Command;
 
 use clusterspace::control::AvoidanceMethod;
-use clusterspace::scene::{AngularSpec, MethodSpec};
+use clusterspace::math::AngularLaw;
+use clusterspace::scene::MethodSpec;
 use clusterspace_cli::compare::{Comparison, Method, RunFigures, summarise, summary_table};
 
 /// The cluster-level method a scene itself uses (its angular law).
 fn scene_law(scene: &clusterspace::scene::Scene) -> Method {
     match scene.file.clusters[0].avoidance.angular {
-        AngularSpec::Off => Method::Cluster,
-        AngularSpec::Normalised { .. } => Method::ClusterNormalised,
-        AngularSpec::PaperMoment { .. } => Method::ClusterMoment,
+        AngularLaw::Off => Method::Cluster,
+        AngularLaw::Normalised { .. } => Method::ClusterNormalised,
+        AngularLaw::PaperMoment { .. } => Method::ClusterMoment,
     }
 }
 
@@ -124,7 +125,7 @@ fn a_scene_without_avoidance_cannot_be_compared() {
         file.clusters[0].avoidance.method,
         MethodSpec::Orca { .. }
     ));
-    assert_eq!(file.clusters[0].avoidance.angular, AngularSpec::Off);
+    assert_eq!(file.clusters[0].avoidance.angular, AngularLaw::Off);
 }
 
 #[test]

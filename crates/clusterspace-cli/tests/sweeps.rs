@@ -251,7 +251,7 @@ fn fields_reach_through_enum_variants_and_set_optional_numbers() {
     let cluster = &file.clusters[0];
     assert_eq!(
         cluster.avoidance.angular,
-        clusterspace::scene::AngularSpec::Normalised { gain: 0.5 }
+        clusterspace::math::AngularLaw::Normalised { gain: 0.5 }
     );
     assert!(matches!(
         cluster.mission,

@@ -4,13 +4,13 @@
 use super::Checker;
 use crate::control::{AvoidanceMethod, ClusterControllerConfig, ObstacleSensing};
 use crate::math::{
-    AvoidanceParams, BarrierParams, ClusterController, ClusterKind, EscapeField, EscapeMotion,
-    EscapeParams, OrcaParams,
+    AngularLaw, AvoidanceParams, BarrierParams, ClusterController, ClusterKind, EscapeField,
+    EscapeMotion, EscapeParams, OrcaParams,
 };
 use crate::scene::FieldPath;
 use crate::scene::schema::{
-    AngularSpec, AvoidanceSpec, ControllerSpec, EscapeFieldSpec, EscapeMotionSpec, EscapeSpec,
-    MethodSpec, SafetySpec,
+    AvoidanceSpec, ControllerSpec, EscapeFieldSpec, EscapeMotionSpec, EscapeSpec, MethodSpec,
+    SafetySpec,
 };
 
 /// Checks the controller of a `kind` cluster at `path` (no faster than
@@ -173,11 +173,11 @@ fn check_avoidance(
     }
     c.positive(&path.field("gain"), a.gain, true);
     match a.angular {
-        AngularSpec::Off => {}
-        AngularSpec::Normalised { gain } => {
+        AngularLaw::Off => {}
+        AngularLaw::Normalised { gain } => {
             c.positive(&path.field("angular").field("gain"), gain, true);
         }
-        AngularSpec::PaperMoment { gain_per_m2 } => {
+        AngularLaw::PaperMoment { gain_per_m2 } => {
             c.positive(
                 &path.field("angular").field("gain_per_m2"),
                 gain_per_m2,

@@ -17,8 +17,9 @@ use std::path::Path;
 use serde::Serialize;
 
 use crate::parallel::run_scenes;
+use clusterspace::math::AngularLaw;
 use clusterspace::runner::{ClusterReport, RunOutcome, RunReport};
-use clusterspace::scene::{AngularSpec, MethodSpec, Scene, SceneFile, check_scene_file};
+use clusterspace::scene::{MethodSpec, Scene, SceneFile, check_scene_file};
 
 /// An avoidance method a comparison runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -114,15 +115,15 @@ impl Method {
                 },
             };
             a.angular = match (self, scene_angular) {
-                (Method::ClusterNormalised, AngularSpec::Normalised { gain }) => {
-                    AngularSpec::Normalised { gain }
+                (Method::ClusterNormalised, AngularLaw::Normalised { gain }) => {
+                    AngularLaw::Normalised { gain }
                 }
-                (Method::ClusterNormalised, _) => AngularSpec::Normalised { gain: 1.0 },
-                (Method::ClusterMoment, AngularSpec::PaperMoment { gain_per_m2 }) => {
-                    AngularSpec::PaperMoment { gain_per_m2 }
+                (Method::ClusterNormalised, _) => AngularLaw::Normalised { gain: 1.0 },
+                (Method::ClusterMoment, AngularLaw::PaperMoment { gain_per_m2 }) => {
+                    AngularLaw::PaperMoment { gain_per_m2 }
                 }
-                (Method::ClusterMoment, _) => AngularSpec::PaperMoment { gain_per_m2: 1.0 },
-                _ => AngularSpec::Off,
+                (Method::ClusterMoment, _) => AngularLaw::PaperMoment { gain_per_m2: 1.0 },
+                _ => AngularLaw::Off,
             };
             if !a.method.is_cluster_law() {
                 a.escape = None;
