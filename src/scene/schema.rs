@@ -4,6 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::math::AngularLaw;
+use crate::sensors::FaultSensor;
 
 /// Whether `value` is its type's default: such a field is left out of a written scene,
 /// which reads it back the same.
@@ -1247,7 +1248,7 @@ pub enum FaultKindSpec {
     /// A sensor gives nothing: no new readings.
     Blackout {
         /// Which sensor.
-        sensor: FaultSensorSpec,
+        sensor: FaultSensor,
         /// The robot whose sensor fails (absent: every robot's; for vision, the whole
         /// camera, obstacles included).
         #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -1256,7 +1257,7 @@ pub enum FaultKindSpec {
     /// A sensor repeats its last reading, with fresh timestamps.
     Frozen {
         /// Which sensor.
-        sensor: FaultSensorSpec,
+        sensor: FaultSensor,
         /// The robot whose sensor freezes (absent: every robot's; for vision, the whole
         /// camera).
         #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -1283,18 +1284,4 @@ pub enum FaultKindSpec {
         /// The cluster, by name.
         cluster: String,
     },
-}
-
-/// The sensors a fault can take out.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename = "Sensor")]
-pub enum FaultSensorSpec {
-    /// The overhead vision tracker.
-    Vision,
-    /// GPS receivers.
-    Gps,
-    /// Compasses.
-    Compass,
-    /// Sonar rings.
-    Sonar,
 }

@@ -16,8 +16,10 @@ pub enum SensorHealth {
     Frozen,
 }
 
-/// Which sensor a fault takes out.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Reflect)]
+/// Which sensor a fault takes out, as the sensors obey it and as a scene file writes it
+/// (`sensor: Gps`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Reflect, serde::Serialize, serde::Deserialize)]
+#[serde(rename = "Sensor")]
 pub enum FaultSensor {
     /// The overhead tracker's view of the entity.
     Vision,

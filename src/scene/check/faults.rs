@@ -7,7 +7,7 @@ use super::world::inside_world;
 use super::{Checker, root};
 use crate::control::PlacedObstacle;
 use crate::faults::{Fault, FaultAction};
-use crate::scene::schema::{FaultKindSpec, FaultSensorSpec, FaultSpec, WorldSpec};
+use crate::scene::schema::{FaultKindSpec, FaultSpec, WorldSpec};
 use crate::scene::{ClusterPlan, SceneRobot};
 use crate::sensors::{FaultSensor, SensorHealth};
 
@@ -54,15 +54,6 @@ impl FaultContext<'_> {
             Some(i) => self.cluster_of(i).is_some_and(has),
             None => self.clusters.iter().any(has),
         }
-    }
-}
-
-fn sensor_of(spec: FaultSensorSpec) -> FaultSensor {
-    match spec {
-        FaultSensorSpec::Vision => FaultSensor::Vision,
-        FaultSensorSpec::Gps => FaultSensor::Gps,
-        FaultSensorSpec::Compass => FaultSensor::Compass,
-        FaultSensorSpec::Sonar => FaultSensor::Sonar,
     }
 }
 
@@ -158,7 +149,7 @@ pub(super) fn check_faults(
                     }
                     _ => ("Frozen", SensorHealth::Frozen, "frozen"),
                 };
-                let sensor = sensor_of(*sensor);
+                let sensor = *sensor;
                 let index = match name {
                     Some(name) => robot(c, name).map(Some),
                     None => Some(None),
