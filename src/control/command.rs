@@ -4,9 +4,8 @@
 use bevy::prelude::*;
 use nalgebra::Vector2;
 
-use super::estimation::robot_poses;
 use super::safety::apply_safety_layer;
-use super::{Cluster, ClusterControlState, ClusterEstimate, ControlStatus, RobotRate};
+use super::{Cluster, ClusterControlState, ClusterEstimate, ControlStatus, RobotRate, robot_poses};
 use crate::chassis::{Chassis, DriveCommand, DriveKind};
 use crate::math::{
     BodyVelocity, ClusterKind, ClusterVector, holonomic_command, point_offset_command,

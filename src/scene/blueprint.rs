@@ -2,6 +2,7 @@
 //! by, and spawned with one call.
 
 use bevy::prelude::*;
+use nalgebra::Point2;
 
 use super::check::{self, Checker, obstacle_outline};
 use super::schema::{
@@ -11,8 +12,6 @@ use super::schema::{
 use super::spawn::{ClusterEntities, spawn_cluster_into};
 use super::{ClusterPlan, FieldPath, SpecErrors};
 use crate::control::PlacedObstacle;
-use nalgebra::Point2;
-
 use crate::math::{ClusterSpacePose, RobotPose, inverse_kinematics};
 use crate::sensors::VisionTarget;
 
