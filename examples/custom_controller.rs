@@ -1,6 +1,6 @@
 //! Replacing the cluster-space P law with an app's own law while keeping the avoidance law,
 //! the scaling to the wheels and the inverse Jacobian: a system in `ControlSystems::Law`
-//! writes `ClusterControlState::proportional` for clusters marked `CustomControlLaw`.
+//! writes the `NominalCommand` of clusters marked `CustomControlLaw`.
 //!
 //! The law here is a gain schedule: each variable's gain grows with its error (up to four
 //! times the configured Kp), so a large shape error closes fast and a small one gently.
@@ -17,7 +17,8 @@ use bevy::prelude::*;
 use bevy::time::TimeUpdateStrategy;
 use clusterspace::ClusterSpacePlugins;
 use clusterspace::control::{
-    Cluster, ClusterControlState, ClusterEstimate, ControlSystems, CustomControlLaw,
+    Cluster, ClusterDesired, ClusterEstimate, ControlSystems, ControllerClock, CustomControlLaw,
+    NominalCommand,
 };
 use clusterspace::math::{ClusterSpacePose, ClusterVector};
 use clusterspace::scene::{ClusterBlueprint, MissionSpec, SpawnClusterExt};
@@ -78,24 +79,29 @@ fn spawn_two_pairs(mut commands: Commands) {
 /// due cluster that asked for the app's law.
 fn scheduled_law(
     mut clusters: Query<
-        (&Cluster, &ClusterEstimate, &mut ClusterControlState),
+        (
+            &Cluster,
+            &ClusterEstimate,
+            &ControllerClock,
+            &ClusterDesired,
+            &mut NominalCommand,
+        ),
         With<CustomControlLaw>,
     >,
 ) {
-    for (cluster, estimate, mut state) in &mut clusters {
-        let (true, Some(measured)) = (state.due, &estimate.pose) else {
+    for (cluster, estimate, clock, desired, mut nominal) in &mut clusters {
+        let (true, Some(measured)) = (clock.due, &estimate.pose) else {
             continue;
         };
-        let state = &mut *state;
-        let error = cluster.kind.difference(&state.desired, measured);
+        let error = cluster.kind.difference(&desired.pose, measured);
         let kp = &cluster.controller.law.gains_per_s;
         let command = (0..error.0.len())
             .map(|i| {
                 let schedule = 1.0 + (error[i].abs() / ERROR_FOR_DOUBLE_GAIN).min(3.0);
-                state.desired_rate[i] + kp[i] * schedule * error[i]
+                desired.rate[i] + kp[i] * schedule * error[i]
             })
             .collect();
-        state.proportional = ClusterVector(command);
+        nominal.0 = ClusterVector(command);
     }
 }
 

@@ -55,7 +55,8 @@ pub use plugins::ClusterSpacePlugins;
 pub mod prelude {
     pub use crate::ClusterSpacePlugins;
     pub use crate::control::{
-        Cluster, ClusterControlState, ClusterEstimate, ControlSystems, CustomControlLaw, PilotInput,
+        Cluster, ClusterCommand, ClusterDesired, ClusterEstimate, ControlSystems, ControllerClock,
+        CustomControlLaw, NominalCommand, PilotInput,
     };
     pub use crate::math::{AngularLaw, ClusterSpacePose, ClusterSpaceVelocity};
     pub use crate::metrics::RunMetrics;

@@ -5,7 +5,9 @@
 #![cfg(feature = "sim")]
 
 use bevy::prelude::*;
-use clusterspace::control::{Cluster, ClusterControlState, ClusterEstimate, PilotInput};
+use clusterspace::control::{
+    Cluster, ClusterCommand, ClusterEstimate, ControllerClock, PilotInput,
+};
 use clusterspace::math::{ClusterSpacePose, ClusterSpaceVelocity};
 use clusterspace::runner::{HeadlessSim, RunReport};
 use clusterspace::scene::{
@@ -117,9 +119,10 @@ fn two_clusters_spawned_from_code_are_both_in_the_report() {
                 .as_ref()
                 .is_some_and(|c| (c[2] - 0.3).abs() < 0.01)
         );
-        let state = sim.world().get::<ClusterControlState>(cluster).unwrap();
-        assert!(state.updates >= 19, "{} controller updates", state.updates);
-        assert!(state.command[0] > 0.0);
+        let updates = sim.world().get::<ControllerClock>(cluster).unwrap().updates;
+        assert!(updates >= 19, "{updates} controller updates");
+        let command = sim.world().get::<ClusterCommand>(cluster).unwrap();
+        assert!(command.total[0] > 0.0);
     }
     // And in the time series, one per cluster.
     let series = sim.series();

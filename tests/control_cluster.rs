@@ -9,8 +9,8 @@ mod common;
 use bevy::prelude::*;
 use clusterspace::chassis::{ChassisModel, amigobot, omnibot};
 use clusterspace::control::{
-    Cluster, ClusterControlState, ClusterControllerConfig, ClusterReference, ControlStatus,
-    Obstacle, ObstacleSensing, PoseSensing,
+    Cluster, ClusterCommand, ClusterControllerConfig, ClusterReference, ControlStatus,
+    ControllerClock, Obstacle, ObstacleSensing, PoseSensing,
 };
 use clusterspace::math::{
     AngularLaw, AvoidanceParams, ClusterController, ClusterKind, ClusterSpacePose,
@@ -196,17 +196,18 @@ fn a_command_beyond_the_wheels_is_scaled_as_one_and_keeps_the_separation() {
         if tick > ticks(0.5) {
             worst_after_launch = worst_after_launch.max(separation_error);
         }
-        let state = app.world().get::<ClusterControlState>(cluster).unwrap();
-        if state.command_scale < 1.0 {
+        let command = app.world().get::<ClusterCommand>(cluster).unwrap();
+        if command.scale < 1.0 {
             scaled += 1;
         }
     }
-    let state = app.world().get::<ClusterControlState>(cluster).unwrap();
+    let command = app.world().get::<ClusterCommand>(cluster).unwrap();
+    let clock = app.world().get::<ControllerClock>(cluster).unwrap();
     assert!(
-        state.scaled_updates >= 30 && scaled > ticks(3.0),
+        command.scaled_updates >= 30 && scaled > ticks(3.0),
         "the command must have been scaled: {} of {} updates",
-        state.scaled_updates,
-        state.updates
+        command.scaled_updates,
+        clock.updates
     );
     assert!(
         worst_separation_error < 0.025 && worst_after_launch < 0.015,
@@ -332,11 +333,7 @@ fn controller_runs_at_its_rate_and_commands_are_held_between_updates() {
     };
     let (cluster, a, _) = spawn_cluster(&mut app, omnibot(), start, [0.1, 0.0], 2.0, None);
     step(&mut app, ticks(10.0));
-    let updates = app
-        .world()
-        .get::<ClusterControlState>(cluster)
-        .unwrap()
-        .updates;
+    let updates = app.world().get::<ControllerClock>(cluster).unwrap().updates;
     assert!(
         (updates as i64 - 20).abs() <= 1,
         "{updates} updates in 10 s at 2 Hz"
@@ -382,8 +379,8 @@ fn without_an_estimate_the_robots_are_told_to_stop() {
         ));
     }
     step(&mut app, ticks(3.0));
-    let state = app.world().get::<ClusterControlState>(cluster).unwrap();
-    assert_eq!(state.status, ControlStatus::NoEstimate);
+    let status = app.world().get::<ControlStatus>(cluster).unwrap();
+    assert_eq!(*status, ControlStatus::NoEstimate);
     let c = true_cluster(&app, a, b);
     assert!(
         c.xc.abs() < 1e-3,
@@ -444,4 +441,74 @@ fn a_pilots_rates_drive_the_cluster_in_cluster_space() {
     step(&mut app, ticks(5.0));
     let held = true_cluster(&app, a, b);
     assert!((held.yc - c.yc).abs() < 0.05, "drifted to yc = {}", held.yc);
+}
+
+/// Ticks in which each of a cluster's controller components changed, counted after the
+/// controller's last set.
+#[derive(Resource, Default, Debug)]
+struct ChangedTicks {
+    ticks: u32,
+    clock: u32,
+    desired: u32,
+    nominal: u32,
+    seen: u32,
+    avoidance: u32,
+    command: u32,
+}
+
+/// A cluster's controller components, with their change ticks.
+type ControllerRefs = (
+    Ref<'static, ControllerClock>,
+    Ref<'static, clusterspace::control::ClusterDesired>,
+    Ref<'static, clusterspace::control::NominalCommand>,
+    Ref<'static, clusterspace::control::SeenObstacles>,
+    Ref<'static, clusterspace::control::ClusterAvoidance>,
+    Ref<'static, ClusterCommand>,
+);
+
+fn count_changes(mut counts: ResMut<ChangedTicks>, clusters: Query<ControllerRefs>) {
+    let (clock, desired, nominal, seen, avoidance, command) = clusters.single().unwrap();
+    let c = &mut *counts;
+    c.ticks += 1;
+    for (changed, count) in [
+        (clock.is_changed(), &mut c.clock),
+        (desired.is_changed(), &mut c.desired),
+        (nominal.is_changed(), &mut c.nominal),
+        (seen.is_changed(), &mut c.seen),
+        (avoidance.is_changed(), &mut c.avoidance),
+        (command.is_changed(), &mut c.command),
+    ] {
+        *count += u32::from(changed);
+    }
+}
+
+#[test]
+fn each_controller_component_changes_only_when_its_step_writes_it() {
+    use clusterspace::control::ControlSystems;
+    use clusterspace::runner::HeadlessSim;
+    let scene = clusterspace::scene::parse_scene(SMALL_SCENE, "small.ron").unwrap();
+    let mut sim = HeadlessSim::from_scene(&scene);
+    sim.app_mut()
+        .init_resource::<ChangedTicks>()
+        .add_systems(FixedUpdate, count_changes.after(ControlSystems::Command));
+    sim.run_for(5.0);
+    let cluster = sim.scene_entities().unwrap().clusters[0];
+    let updates = sim.world().get::<ControllerClock>(cluster).unwrap().updates as u32;
+    let c = sim.world().resource::<ChangedTicks>();
+    // A 2 Hz controller in a 240 Hz tick: 10 or 11 updates in 5 s.
+    assert!((10..=11).contains(&updates), "{updates} updates");
+    assert_eq!(
+        (c.ticks, c.clock),
+        (1200, 1200),
+        "the clock runs every tick: {c:?}"
+    );
+    for (name, count) in [
+        ("desired", c.desired),
+        ("nominal", c.nominal),
+        ("seen", c.seen),
+        ("avoidance", c.avoidance),
+        ("command", c.command),
+    ] {
+        assert_eq!(count, updates, "{name} changed in {count} ticks: {c:?}");
+    }
 }

@@ -5,9 +5,7 @@
 use bevy::prelude::*;
 use bevy_rapier2d::prelude::Velocity;
 use clusterspace::chassis::{Chassis, CommandWatchdog, WheelStates};
-use clusterspace::control::{
-    Cluster, ClusterControlState, ClusterEstimate, ControlStatus, Obstacle,
-};
+use clusterspace::control::{Cluster, ClusterEstimate, ControlStatus, ControllerClock, Obstacle};
 use clusterspace::runner::{HeadlessSim, run_scene};
 use clusterspace::scene::{Scene, parse_scene};
 use clusterspace::sensors::{CompassReading, GpsFix, SonarReadings};
@@ -66,7 +64,7 @@ fn top_speed(sim: &mut HeadlessSim) -> f32 {
 
 fn status(sim: &mut HeadlessSim) -> ControlStatus {
     let c = cluster(sim);
-    sim.world().get::<ClusterControlState>(c).unwrap().status
+    *sim.world().get::<ControlStatus>(c).unwrap()
 }
 
 /// Steps to simulated time `t_s`.
@@ -494,7 +492,7 @@ fn a_lost_controller_sends_nothing_and_the_watchdogs_stop_the_robots_until_it_is
     let timeout_s = sim.world().get::<CommandWatchdog>(a).unwrap().timeout_s;
     assert!((timeout_s - 1.5).abs() < 1e-12, "three 2 Hz periods");
     run_to(&mut sim, 4.0);
-    let updates = sim.world().get::<ClusterControlState>(c).unwrap().updates;
+    let updates = sim.world().get::<ControllerClock>(c).unwrap().updates;
     // The last update before the fault was at most one period (0.5 s) before it.
     run_to(&mut sim, 4.0 + timeout_s - 0.6);
     assert!(
@@ -512,7 +510,7 @@ fn a_lost_controller_sends_nothing_and_the_watchdogs_stop_the_robots_until_it_is
         assert!(sim.world().get::<CommandWatchdog>(a).unwrap().tripped);
     }
     assert_eq!(
-        sim.world().get::<ClusterControlState>(c).unwrap().updates,
+        sim.world().get::<ControllerClock>(c).unwrap().updates,
         updates,
         "no controller update while it is lost"
     );

@@ -106,11 +106,8 @@ fn a_formation_pulled_off_its_slots_returns_to_them() {
         report.cluster
     );
     let cluster = sim.scene_entities().unwrap().clusters[0];
-    let state = sim
-        .world()
-        .get::<clusterspace::control::ClusterControlState>(cluster)
-        .unwrap();
-    assert_eq!(state.status, ControlStatus::Tracking);
+    let status = sim.world().get::<ControlStatus>(cluster).unwrap();
+    assert_eq!(*status, ControlStatus::Tracking);
     assert_eq!(sim.world().get::<Cluster>(cluster).unwrap().robots.len(), 4);
 }
 
@@ -210,12 +207,7 @@ fn a_triangle_pushed_into_its_singular_line_stops_its_robots() {
     let mut sim = HeadlessSim::from_scene(&scene);
     sim.run_for(0.5);
     let cluster = sim.scene_entities().unwrap().clusters[0];
-    let state = |sim: &HeadlessSim| {
-        sim.world()
-            .get::<clusterspace::control::ClusterControlState>(cluster)
-            .unwrap()
-            .status
-    };
+    let state = |sim: &HeadlessSim| *sim.world().get::<ControlStatus>(cluster).unwrap();
     assert_eq!(state(&sim), ControlStatus::Tracking);
     // Robot 1 midway between robots 2 and 3 on one line: theta_c has no direction.
     let robots = sim.world().get::<Cluster>(cluster).unwrap().robots.clone();

@@ -11,25 +11,50 @@ use super::escape::update_escape;
 use super::orca::OrcaWorld;
 use super::perception::{RobotBodyItem, SeenWorld, obstacle_points, seen_outlines};
 use super::{
-    AvoidanceMethod, Cluster, ClusterControlState, ClusterEstimate, MeasuredPose, Obstacle,
-    ObstacleSensing,
+    AvoidanceMethod, Cluster, ClusterCommand, ClusterEscape, ClusterEstimate, ControllerClock,
+    MeasuredPose, NominalCommand, Obstacle, ObstacleSensing, SeenObstacles,
 };
-use crate::math::{ObstaclePoint, RobotObstacles, cluster_repulsion};
+use crate::math::{ClusterRepulsion, ObstaclePoint, RobotObstacles, cluster_repulsion};
 use crate::sensors::{SensorSeed, SonarReadings, SonarRing, VisionFix};
 use crate::sim::state_time_s;
 
-/// [`ControlSystems::Avoidance`]: the obstacle points each robot of a due cluster sees,
-/// and what its avoidance method makes of them: the cluster's repulsion (eqs. 3 to 5) into
-/// [`ClusterControlState::avoidance`], with the escape when it is deadlocked, or a
-/// robot-level baseline's velocity for each robot into
-/// [`ClusterControlState::robot_avoidance_m_s`]. A cluster with only the safety layer
-/// gathers the points for it.
+/// What the avoidance added at a cluster's last controller update: the paper's cluster
+/// repulsion, or a robot-level method's velocity per robot ([`AvoidanceMethod`]).
+#[derive(
+    Component, Debug, Clone, PartialEq, Default, Reflect, serde::Serialize, serde::Deserialize,
+)]
+#[reflect(Component)]
+pub struct ClusterAvoidance {
+    /// The cluster-level law's repulsion (eqs. 3 to 5), when it is on.
+    pub repulsion: Option<ClusterRepulsion>,
+    /// What a robot-level method adds to each robot's velocity from the inverse Jacobian,
+    /// (x, y) m/s (empty for the cluster law).
+    pub robot_velocity_m_s: Vec<[f64; 2]>,
+}
+
+/// What [`compute_cluster_avoidance`] reads and writes of each cluster.
+type AvoidanceItem = (
+    &'static Cluster,
+    &'static ClusterEstimate,
+    &'static ControllerClock,
+    &'static NominalCommand,
+    &'static ClusterCommand,
+    &'static mut SeenObstacles,
+    &'static mut ClusterAvoidance,
+    &'static mut ClusterEscape,
+);
+
+/// [`ControlSystems::Avoidance`]: the obstacle points each robot of a due cluster sees
+/// ([`SeenObstacles`]), and what its avoidance method makes of them
+/// ([`ClusterAvoidance`]): the cluster's repulsion (eqs. 3 to 5), with the escape when it
+/// is deadlocked ([`ClusterEscape`]), or a robot-level baseline's velocity for each robot.
+/// A cluster with only the safety layer gathers the points for it.
 ///
 /// [`ControlSystems::Avoidance`]: super::ControlSystems::Avoidance
 pub fn compute_cluster_avoidance(
     time: Res<Time>,
     seed: Option<Res<SensorSeed>>,
-    mut clusters: Query<(&Cluster, &ClusterEstimate, &mut ClusterControlState)>,
+    mut clusters: Query<AvoidanceItem>,
     robots: Query<RobotActuatorItem>,
     bodies: Query<RobotBodyItem>,
     obstacles: Query<(&Obstacle, Option<&VisionFix>)>,
@@ -39,14 +64,16 @@ pub fn compute_cluster_avoidance(
     // What is there to see, by each kind of sensing, computed once a tick when needed.
     let mut truth: Option<SeenWorld> = None;
     let mut vision: Option<SeenWorld> = None;
-    for (cluster, estimate, mut state) in &mut clusters {
-        if !state.due {
+    for (cluster, estimate, clock, nominal, command, mut seen, mut avoidance, mut escape) in
+        &mut clusters
+    {
+        if !clock.due {
             continue;
         }
-        let state = &mut *state;
-        state.avoidance = None;
-        state.robot_avoidance_m_s.clear();
-        state.obstacle_sensing_lost = false;
+        let (seen, avoidance) = (&mut *seen, &mut *avoidance);
+        avoidance.repulsion = None;
+        avoidance.robot_velocity_m_s.clear();
+        seen.sensing_lost = false;
         let config = &cluster.controller;
         let (Some(measured), Some(robot_poses)) = (
             &estimate.pose,
@@ -65,10 +92,10 @@ pub fn compute_cluster_avoidance(
                 })
             })
         {
-            state.obstacle_sensing_lost = true;
+            seen.sensing_lost = true;
             continue;
         }
-        let seen: Option<&SeenWorld> = match sensing {
+        let world: Option<&SeenWorld> = match sensing {
             ObstacleSensing::GroundTruth => Some(truth.get_or_insert_with(|| {
                 SeenWorld::new(seen_outlines(sensing, &obstacles, &bodies))
             })),
@@ -80,7 +107,7 @@ pub fn compute_cluster_avoidance(
         let partners = partner_poses(cluster, &robot_poses, &robots);
         let radius_m = config.avoidance.and_then(|a| a.detection_radius_m);
         let n = cluster.robots.len();
-        state.obstacle_points.resize_with(n, Vec::new);
+        seen.points.resize_with(n, Vec::new);
         for (i, (robot, pose)) in cluster.robots.iter().zip(&robot_poses).enumerate() {
             let sonar = robots
                 .get(*robot)
@@ -98,10 +125,10 @@ pub fn compute_cluster_avoidance(
                 &cluster.robots,
                 &others,
                 sonar,
-                seen,
+                world,
                 radius_m,
                 now_s,
-                &mut state.obstacle_points[i],
+                &mut seen.points[i],
             );
         }
         let Some(params) = &config.avoidance else {
@@ -119,59 +146,60 @@ pub fn compute_cluster_avoidance(
         };
         match config.method {
             AvoidanceMethod::ClusterLaw => {
-                state.avoidance = repulsion(&state.obstacle_points);
-                if let Some(escape) = &config.escape {
+                avoidance.repulsion = repulsion(&seen.points);
+                if let Some(params) = &config.escape {
                     let positions: Vec<Point2<f64>> =
                         robot_poses.iter().map(|p| p.position_m).collect();
-                    update_escape(escape, cluster, &positions, measured, seed, now_s, state);
+                    update_escape(
+                        params,
+                        cluster,
+                        &positions,
+                        measured,
+                        seed,
+                        now_s,
+                        &nominal.0,
+                        avoidance.repulsion.as_ref(),
+                        &mut escape,
+                    );
                 }
             }
             AvoidanceMethod::RobotFields => {
-                state.robot_avoidance_m_s = repulsion(&state.obstacle_points)
+                avoidance.robot_velocity_m_s = repulsion(&seen.points)
                     .map(|r| r.robot_repulsion_m_s.iter().map(|v| [v.x, v.y]).collect())
                     .unwrap_or_default();
             }
             AvoidanceMethod::Orca(orca) => {
-                let Some(preferred) = robot_rates(cluster, estimate, measured, &state.proportional)
-                else {
+                let Some(preferred) = robot_rates(cluster, estimate, measured, &nominal.0) else {
                     continue;
                 };
                 let world = OrcaWorld {
                     params: &orca,
                     partners: &partners,
                     preferred: &preferred,
-                    last: &state.robot_velocity,
-                    seen,
+                    last: &command.robot_velocity,
+                    seen: world,
                     radius_m,
                     time_step_s: 1.0 / config.rate_hz,
                 };
-                state.robot_avoidance_m_s = (0..n)
+                avoidance.robot_velocity_m_s = (0..n)
                     .map(|i| {
                         let top_speed = robots
                             .get(cluster.robots[i])
                             .map_or(f64::INFINITY, |(c, ..)| c.0.top_speed_m_s());
-                        let v = world.velocity(
-                            i,
-                            &cluster.robots,
-                            &state.obstacle_points[i],
-                            top_speed,
-                        );
+                        let v = world.velocity(i, &cluster.robots, &seen.points[i], top_speed);
                         let p = preferred[i].velocity_m_s;
                         [v.x - p[0], v.y - p[1]]
                     })
                     .collect();
             }
             AvoidanceMethod::Barrier(barrier) => {
-                let Some(preferred) = robot_rates(cluster, estimate, measured, &state.proportional)
-                else {
+                let Some(preferred) = robot_rates(cluster, estimate, measured, &nominal.0) else {
                     continue;
                 };
-                state.robot_avoidance_m_s = (0..n)
+                avoidance.robot_velocity_m_s = (0..n)
                     .map(|i| {
                         let p = Vector2::from(preferred[i].velocity_m_s);
-                        let v =
-                            barrier_velocity(&barrier, i, &partners, &state.obstacle_points[i], p)
-                                .0;
+                        let v = barrier_velocity(&barrier, i, &partners, &seen.points[i], p).0;
                         [v.x - p.x, v.y - p.y]
                     })
                     .collect();

@@ -5,13 +5,105 @@ use bevy::prelude::*;
 use nalgebra::Vector2;
 
 use super::safety::apply_safety_layer;
-use super::{Cluster, ClusterControlState, ClusterEstimate, ControlStatus, RobotRate, robot_poses};
+use super::{
+    Cluster, ClusterAvoidance, ClusterEscape, ClusterEstimate, ControllerClock, NominalCommand,
+    SeenObstacles, robot_poses,
+};
 use crate::chassis::{Chassis, DriveCommand, DriveKind};
 use crate::math::{
     BodyVelocity, ClusterKind, ClusterVector, holonomic_command, point_offset_command,
     wheel_speed_headroom,
 };
 use crate::sensors::{SonarReadings, SonarRing};
+
+/// One robot's commanded velocity in the world frame.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Reflect, serde::Serialize, serde::Deserialize)]
+pub struct RobotRate {
+    /// Velocity (x, y), m/s.
+    pub velocity_m_s: [f64; 2],
+    /// Yaw rate, rad/s, counter-clockwise positive (a body's sense).
+    pub yaw_rate_rad_s: f64,
+}
+
+/// The total command at a cluster's last controller update, and how often it was scaled
+/// down or changed by the safety layer ([`ControlSystems::Command`] writes it).
+///
+/// [`ControlSystems::Command`]: super::ControlSystems::Command
+#[derive(Component, Debug, Clone, PartialEq, Reflect, serde::Serialize, serde::Deserialize)]
+#[reflect(Component)]
+pub struct ClusterCommand {
+    /// The factor in (0, 1] the sum of the nominal law and avoidance was multiplied by so
+    /// that every robot's wheels stay within their speed limit (1: not scaled).
+    pub scale: f64,
+    /// The total cluster-space command: `scale * (nominal + avoidance)`.
+    pub total: ClusterVector,
+    /// Each robot's velocity from the inverse Jacobian for `total` (plus, for a rigid
+    /// formation, the pull to its slot, and a robot-level method's velocity), scaled with
+    /// it.
+    pub robot_velocity: Vec<RobotRate>,
+    /// Controller updates whose command was scaled down (`scale < 1`).
+    pub scaled_updates: u64,
+    /// Robot commands the safety layer changed so far (one per robot and update).
+    pub safety_interventions: u64,
+}
+
+impl Default for ClusterCommand {
+    /// Not run yet: no command, scale 1.
+    fn default() -> Self {
+        Self {
+            scale: 1.0,
+            total: ClusterVector::default(),
+            robot_velocity: Vec::new(),
+            scaled_updates: 0,
+            safety_interventions: 0,
+        }
+    }
+}
+
+/// Why the controller last did what it did ([`ControlSystems::Command`] writes it).
+///
+/// [`ControlSystems::Command`]: super::ControlSystems::Command
+#[derive(
+    Component,
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    Default,
+    Reflect,
+    serde::Serialize,
+    serde::Deserialize,
+)]
+#[reflect(Component)]
+pub enum ControlStatus {
+    /// Not run yet.
+    #[default]
+    Idle,
+    /// Commanded normally.
+    Tracking,
+    /// No estimate of the cluster: the robots were told to stop.
+    NoEstimate,
+    /// The estimate is at a singular configuration of the cluster's kind (coincident
+    /// robots, a triangle's robot 1 at its centroid): the robots were told to stop.
+    Singular,
+    /// A robot's sonar ring has not pinged for a whole cycle, so the cluster cannot see
+    /// obstacles: the robots were told to stop.
+    ObstaclesUnseen,
+}
+
+/// What [`command_cluster_robots`] reads and writes of each cluster.
+type CommandItem = (
+    &'static Cluster,
+    &'static ClusterEstimate,
+    &'static ControllerClock,
+    &'static NominalCommand,
+    &'static SeenObstacles,
+    &'static ClusterAvoidance,
+    &'static ClusterEscape,
+    &'static mut ClusterCommand,
+    &'static mut ControlStatus,
+);
 
 /// What the control systems read and write of each robot.
 pub(super) type RobotActuatorItem = (
@@ -28,28 +120,30 @@ pub(super) type RobotActuatorItem = (
 ///
 /// [`ControlSystems::Command`]: super::ControlSystems::Command
 pub fn command_cluster_robots(
-    mut clusters: Query<(&Cluster, &ClusterEstimate, &mut ClusterControlState)>,
+    mut clusters: Query<CommandItem>,
     mut robots: Query<RobotActuatorItem>,
 ) {
-    for (cluster, estimate, mut state) in &mut clusters {
-        if !state.due {
+    for (cluster, estimate, clock, nominal, seen, avoidance, escape, mut command, mut status) in
+        &mut clusters
+    {
+        if !clock.due {
             continue;
         }
-        let state = &mut *state;
+        let command = &mut *command;
         let kind = &cluster.kind;
         let rates = estimate
             .pose
             .as_ref()
             .ok_or(ControlStatus::NoEstimate)
             .and_then(|measured| {
-                if state.obstacle_sensing_lost {
+                if seen.sensing_lost {
                     return Err(ControlStatus::ObstaclesUnseen);
                 }
-                let mut unscaled = match &state.avoidance {
-                    Some(a) => state.proportional.plus(&a.to_cluster_vector(kind)),
-                    None => state.proportional.clone(),
+                let mut unscaled = match &avoidance.repulsion {
+                    Some(a) => nominal.0.plus(&a.to_cluster_vector(kind)),
+                    None => nominal.0.clone(),
                 };
-                if let Some(escape) = &state.escape {
+                if let Some(escape) = &escape.current {
                     let [x, y, theta_rate] = escape.velocity;
                     unscaled[0] += x;
                     unscaled[1] += y;
@@ -57,20 +151,20 @@ pub fn command_cluster_robots(
                 }
                 let mut rates = robot_rates(cluster, estimate, measured, &unscaled)
                     .ok_or(ControlStatus::Singular)?;
-                for (rate, [x, y]) in rates.iter_mut().zip(&state.robot_avoidance_m_s) {
+                for (rate, [x, y]) in rates.iter_mut().zip(&avoidance.robot_velocity_m_s) {
                     rate.velocity_m_s[0] += x;
                     rate.velocity_m_s[1] += y;
                 }
                 if let Some(safety) = &cluster.controller.safety {
-                    state.safety_interventions +=
-                        apply_safety_layer(safety, cluster, estimate, state, &robots, &mut rates);
+                    command.safety_interventions +=
+                        apply_safety_layer(safety, cluster, estimate, seen, &robots, &mut rates);
                 }
                 Ok((unscaled, rates))
             });
         let (unscaled, rates) = match rates {
             Ok(ok) => ok,
-            Err(status) => {
-                state.status = status;
+            Err(stopped) => {
+                *status = stopped;
                 for robot in &cluster.robots {
                     if let Ok((.., mut drive)) = robots.get_mut(*robot) {
                         drive.0 = Default::default();
@@ -80,22 +174,22 @@ pub fn command_cluster_robots(
             }
         };
         let (drives, scale) = drive_commands(&rates, estimate, cluster, &robots);
-        state.command_scale = scale;
+        command.scale = scale;
         if scale < 1.0 {
-            state.scaled_updates += 1;
+            command.scaled_updates += 1;
         }
-        state.command = unscaled.scaled(scale);
-        state.robot_velocity = rates
+        command.total = unscaled.scaled(scale);
+        command.robot_velocity = rates
             .iter()
             .map(|r| RobotRate {
                 velocity_m_s: [r.velocity_m_s[0] * scale, r.velocity_m_s[1] * scale],
                 yaw_rate_rad_s: r.yaw_rate_rad_s * scale,
             })
             .collect();
-        state.status = ControlStatus::Tracking;
+        *status = ControlStatus::Tracking;
         for (robot, drive) in cluster.robots.iter().zip(drives) {
-            if let Ok((.., mut command)) = robots.get_mut(*robot) {
-                command.0 = drive.scaled(scale);
+            if let Ok((.., mut robot_command)) = robots.get_mut(*robot) {
+                robot_command.0 = drive.scaled(scale);
             }
         }
     }

@@ -4,11 +4,46 @@
 use bevy::prelude::*;
 use nalgebra::{Point2, Vector2};
 
-use super::{Cluster, ClusterControlState, EscapeState};
+use super::Cluster;
 use crate::math::{
     ClusterRepulsion, ClusterVector, EscapeField, EscapeMotion, EscapeParams, NoiseStream,
     ProgressMonitor,
 };
+
+/// A cluster's escape from a local minimum while it is on ([`EscapeParams`]).
+#[derive(Debug, Clone, Copy, PartialEq, Reflect, serde::Serialize, serde::Deserialize)]
+pub struct EscapeState {
+    /// When it started, state time, s.
+    pub started_s: f64,
+    /// Its sense, +1 or -1, fixed when it started.
+    pub sense: f64,
+    /// A dither's unit direction (x, y).
+    pub dither: [f64; 2],
+    /// When a dither draws its next direction, state time, s.
+    pub next_draw_s: f64,
+    /// The escape's cluster velocity at the last update: centroid (x, y), m/s, and
+    /// theta_c rate, rad/s.
+    pub velocity: [f64; 3],
+}
+
+/// A cluster's escapes: the one that is on, how many have started, and the controller's
+/// own progress monitor, from its estimate, when the cluster has an escape
+/// ([`ControlSystems::Avoidance`] writes it).
+///
+/// [`ControlSystems::Avoidance`]: super::ControlSystems::Avoidance
+#[derive(
+    Component, Debug, Clone, PartialEq, Default, Reflect, serde::Serialize, serde::Deserialize,
+)]
+#[reflect(Component)]
+pub struct ClusterEscape {
+    /// The escape, while one is on.
+    pub current: Option<EscapeState>,
+    /// Escapes started so far.
+    pub escapes: u64,
+    /// The controller's progress monitor (`None` until the first update).
+    #[reflect(ignore)]
+    pub progress: Option<ProgressMonitor>,
+}
 
 /// An escape ends once the cluster law's command, repulsion included, moves the centroid
 /// along the nominal command at this share of the nominal speed.
@@ -26,10 +61,10 @@ pub(super) fn free_share(commanded: Vector2<f64>, avoidance: Option<&ClusterRepu
 }
 
 /// Updates a cluster's escape at a controller update, from the controller's own progress
-/// monitor (the estimate `measured`, its robots at `positions`, and the nominal law's
-/// centroid command): an escape starts when the monitor finds a stall and ends when the
-/// cluster moves on again; while on, it gives the cluster velocity of `escape` for the
-/// repulsion this update found.
+/// monitor (the estimate `measured`, its robots at `positions`, and the centroid part of
+/// the nominal law's command `nominal`): an escape starts when the monitor finds a stall
+/// and ends when the cluster moves on again; while on, it gives the cluster velocity of
+/// `escape` for the repulsion `avoidance` this update found.
 #[allow(clippy::too_many_arguments)]
 pub(super) fn update_escape(
     escape: &EscapeParams,
@@ -38,15 +73,17 @@ pub(super) fn update_escape(
     measured: &ClusterVector,
     seed: u64,
     now_s: f64,
-    state: &mut ClusterControlState,
+    nominal: &ClusterVector,
+    avoidance: Option<&ClusterRepulsion>,
+    state: &mut ClusterEscape,
 ) {
-    let commanded = Vector2::new(state.proportional[0], state.proportional[1]);
+    let commanded = Vector2::new(nominal[0], nominal[1]);
     let centroid = measured.centroid();
     let monitor = state.progress.get_or_insert_with(|| {
         ProgressMonitor::new(escape.window_s, escape.stall_fraction).unwrap_or_default()
     });
     let stalled = monitor.add(now_s, centroid, commanded);
-    let (arms, repulsion): (Vec<Vector2<f64>>, Vec<Vector2<f64>>) = match &state.avoidance {
+    let (arms, repulsion): (Vec<Vector2<f64>>, Vec<Vector2<f64>>) = match avoidance {
         Some(a) => positions
             .iter()
             .map(|p| p - centroid)
@@ -64,10 +101,10 @@ pub(super) fn update_escape(
         let angle = stream.uniform() * std::f64::consts::TAU;
         [angle.cos(), angle.sin()]
     };
-    match &mut state.escape {
+    match &mut state.current {
         None if stalled => {
             let dither = draw(now_s);
-            state.escape = Some(EscapeState {
+            state.current = Some(EscapeState {
                 started_s: now_s,
                 sense: escape.sense(&arms, &repulsion, commanded, Vector2::from(dither)),
                 dither,
@@ -80,16 +117,16 @@ pub(super) fn update_escape(
         // the nominal law asks for. A rotation is held a window at least: the P law on
         // theta_c turns the cluster back the moment it stops.
         Some(on)
-            if free_share(commanded, state.avoidance.as_ref()) >= ESCAPE_END_SHARE
+            if free_share(commanded, avoidance) >= ESCAPE_END_SHARE
                 && (escape.motion == EscapeMotion::Translate
                     || now_s - on.started_s >= escape.window_s) =>
         {
-            state.escape = None;
+            state.current = None;
             monitor.restart();
         }
         _ => {}
     }
-    let Some(on) = &mut state.escape else {
+    let Some(on) = &mut state.current else {
         return;
     };
     if let EscapeField::Dither { period_s, .. } = escape.field

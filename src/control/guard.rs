@@ -3,17 +3,14 @@
 
 use bevy::prelude::*;
 
-use super::{Cluster, ClusterControlState, ClusterEstimate, ClusterReadItem};
+use super::{ClusterRead, ClusterReadItem};
 use crate::math::ClusterVector;
 use crate::sim::{SimulationHalt, all_finite, halt_at_non_finite};
 
 /// A cluster's checked quantities: its estimate and its commands, by variable name.
-fn cluster_quantities(
-    cluster: &Cluster,
-    estimate: &ClusterEstimate,
-    state: &ClusterControlState,
-) -> Vec<(String, f64)> {
-    let names: Vec<String> = cluster
+fn cluster_quantities(c: &ClusterReadItem) -> Vec<(String, f64)> {
+    let names: Vec<String> = c
+        .cluster
         .kind
         .variables()
         .into_iter()
@@ -29,21 +26,21 @@ fn cluster_quantities(
             .collect()
     };
     let mut q = Vec::new();
-    if let Some(pose) = &estimate.pose {
+    if let Some(pose) = &c.estimate.pose {
         q.extend(vector("estimate", pose));
     }
-    q.extend(vector("P law command", &state.proportional));
-    q.extend(vector("total command", &state.command));
-    q.push(("command scale".to_string(), state.command_scale));
+    q.extend(vector("P law command", &c.nominal.0));
+    q.extend(vector("total command", &c.command.total));
+    q.push(("command scale".to_string(), c.command.scale));
     q
 }
 
 /// Whether every number a cluster's guard checks is finite, without naming them.
-fn cluster_is_finite(estimate: &ClusterEstimate, state: &ClusterControlState) -> bool {
-    estimate.pose.as_ref().is_none_or(|p| all_finite(&p.0))
-        && all_finite(&state.proportional.0)
-        && all_finite(&state.command.0)
-        && state.command_scale.is_finite()
+fn cluster_is_finite(c: &ClusterReadItem) -> bool {
+    c.estimate.pose.as_ref().is_none_or(|p| all_finite(&p.0))
+        && all_finite(&c.nominal.0.0)
+        && all_finite(&c.command.total.0)
+        && c.command.scale.is_finite()
 }
 
 /// [`crate::sim::TickSystems::Guard`], after [`crate::chassis::guard_robots`]: halts the
@@ -52,22 +49,22 @@ fn cluster_is_finite(estimate: &ClusterEstimate, state: &ClusterControlState) ->
 pub fn guard_clusters(
     time: Res<Time>,
     mut halt: ResMut<SimulationHalt>,
-    clusters: Query<ClusterReadItem>,
+    clusters: Query<ClusterRead>,
 ) {
     if halt.halted() {
         return;
     }
     let bad = clusters
         .iter()
-        .filter(|(_, _, _, estimate, state)| !cluster_is_finite(estimate, state))
-        .map(|(entity, ..)| entity)
+        .filter(|c| !cluster_is_finite(c))
+        .map(|c| c.entity)
         .min();
-    if let Some((entity, name, cluster, estimate, state)) = bad.and_then(|e| clusters.get(e).ok()) {
+    if let Some(c) = bad.and_then(|e| clusters.get(e).ok()) {
         halt_at_non_finite(
             &mut halt,
             &time,
-            ("cluster", entity, name),
-            cluster_quantities(cluster, estimate, state),
+            ("cluster", c.entity, c.name),
+            cluster_quantities(&c),
         );
     }
 }

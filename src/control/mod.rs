@@ -32,23 +32,24 @@ mod safety;
 
 pub use avoidance::*;
 pub use command::*;
+pub use escape::{ClusterEscape, EscapeState};
 pub use estimation::*;
 pub use guard::*;
+pub use perception::SeenObstacles;
 pub use plugin::*;
 pub use reference::*;
 pub use robot_paths::*;
 
+use bevy::ecs::query::QueryData;
 use bevy::prelude::*;
 use bevy_rapier2d::prelude::RigidBody;
 use nalgebra::Point2;
 
 use crate::math::{
-    AvoidanceParams, BarrierParams, ClusterController, ClusterKind, ClusterRepulsion,
-    ClusterVector, EscapeParams, Mission, MissionSchedule, ObstaclePoint, OrcaParams, PlacedShape,
-    ProgressMonitor, VariableRole,
+    AvoidanceParams, BarrierParams, ClusterController, ClusterKind, ClusterVector, EscapeParams,
+    Mission, OrcaParams, PlacedShape, VariableRole,
 };
 use crate::shapes::obstacle_collider;
-use crate::sim::SampleClock;
 
 /// How a robot's pose is measured for the controller.
 #[derive(Component, Debug, Clone, Copy, PartialEq, Eq, Default, Reflect)]
@@ -259,26 +260,21 @@ pub enum AvoidanceMethod {
     Barrier(BarrierParams),
 }
 
-/// A cluster's escape from a local minimum while it is on ([`EscapeParams`]).
-#[derive(Debug, Clone, Copy, PartialEq, Reflect, serde::Serialize, serde::Deserialize)]
-pub struct EscapeState {
-    /// When it started, state time, s.
-    pub started_s: f64,
-    /// Its sense, +1 or -1, fixed when it started.
-    pub sense: f64,
-    /// A dither's unit direction (x, y).
-    pub dither: [f64; 2],
-    /// When a dither draws its next direction, state time, s.
-    pub next_draw_s: f64,
-    /// The escape's cluster velocity at the last update: centroid (x, y), m/s, and
-    /// theta_c rate, rad/s.
-    pub velocity: [f64; 3],
-}
-
 /// A cluster: its kind, its robots (robot 1 first), reference and controller.
 #[derive(Component, Debug, Clone, PartialEq, Reflect)]
 #[reflect(Component)]
-#[require(ClusterEstimate, ClusterControlState, PilotInput)]
+#[require(
+    ClusterEstimate,
+    ControllerClock,
+    ClusterDesired,
+    NominalCommand,
+    SeenObstacles,
+    ClusterAvoidance,
+    ClusterEscape,
+    ClusterCommand,
+    ControlStatus,
+    PilotInput
+)]
 pub struct Cluster {
     /// Its definition: the paper's pair, a triangle or a rigid formation.
     pub kind: ClusterKind,
@@ -334,174 +330,45 @@ pub struct ClusterEstimate {
     pub pose: Option<ClusterVector>,
 }
 
-/// Why the controller last did what it did.
-#[derive(
-    Debug, Clone, Copy, PartialEq, Eq, Default, Reflect, serde::Serialize, serde::Deserialize,
-)]
-pub enum ControlStatus {
-    /// Not run yet.
-    #[default]
-    Idle,
-    /// Commanded normally.
-    Tracking,
-    /// No estimate of the cluster: the robots were told to stop.
-    NoEstimate,
-    /// The estimate is at a singular configuration of the cluster's kind (coincident
-    /// robots, a triangle's robot 1 at its centroid): the robots were told to stop.
-    Singular,
-    /// A robot's sonar ring has not pinged for a whole cycle, so the cluster cannot see
-    /// obstacles: the robots were told to stop.
-    ObstaclesUnseen,
-}
-
-/// A cluster as the systems after the step read it (the metrics, the non-finite guard):
-/// its entity, name, definition, estimate and controller state.
-pub type ClusterReadItem = (
-    Entity,
-    Option<&'static Name>,
-    &'static Cluster,
-    &'static ClusterEstimate,
-    &'static ClusterControlState,
-);
-
-/// One robot's commanded velocity in the world frame.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Reflect, serde::Serialize, serde::Deserialize)]
-pub struct RobotRate {
-    /// Velocity (x, y), m/s.
-    pub velocity_m_s: [f64; 2],
-    /// Yaw rate, rad/s, counter-clockwise positive (a body's sense).
-    pub yaw_rate_rad_s: f64,
+/// A cluster as the systems after the step read it (the metrics, the non-finite guard, a
+/// recorder): its entity, name, definition, estimate and what its controller holds.
+#[derive(QueryData)]
+pub struct ClusterRead {
+    /// The cluster's entity.
+    pub entity: Entity,
+    /// Its name, if it has one.
+    pub name: Option<&'static Name>,
+    /// Its definition.
+    pub cluster: &'static Cluster,
+    /// The controller's estimate.
+    pub estimate: &'static ClusterEstimate,
+    /// When the controller runs.
+    pub clock: &'static ControllerClock,
+    /// C_des and C_dot_des.
+    pub desired: &'static ClusterDesired,
+    /// The nominal law's output.
+    pub nominal: &'static NominalCommand,
+    /// The avoidance's output.
+    pub avoidance: &'static ClusterAvoidance,
+    /// The escape.
+    pub escape: &'static ClusterEscape,
+    /// The total command.
+    pub command: &'static ClusterCommand,
+    /// Why the controller did what it did.
+    pub status: &'static ControlStatus,
 }
 
 /// Marks a cluster whose nominal control law is the app's own: the built-in P law leaves
-/// its [`ClusterControlState::proportional`] alone, and the app's system in
-/// [`ControlSystems::Law`] writes it when [`ClusterControlState::due`]; the avoidance law,
-/// the scaling to the wheels and the inverse Jacobian still apply.
+/// its [`NominalCommand`] alone, and the app's system in [`ControlSystems::Law`] writes
+/// it when [`ControllerClock::due`]; the avoidance law, the scaling to the wheels and the
+/// inverse Jacobian still apply.
 #[derive(Component, Debug, Clone, Copy, PartialEq, Eq, Default, Reflect)]
 #[reflect(Component)]
 pub struct CustomControlLaw;
 
-/// What the controller computed at its last update.
-#[derive(Component, Debug, Clone, PartialEq, Reflect, serde::Serialize, serde::Deserialize)]
-#[reflect(Component)]
-pub struct ClusterControlState {
-    clock: Option<SampleClock>,
-    /// When the controller first ran, the mission's t = 0 (state time), s.
-    pub started_at_s: Option<f64>,
-    /// When the controller last ran (state time), s.
-    pub updated_at_s: Option<f64>,
-    /// Controller updates so far.
-    pub updates: u64,
-    /// Whether the controller updates in this tick (set in
-    /// [`ControlSystems::Reference`], read by the later control sets).
-    pub due: bool,
-    /// Why it did what it did.
-    pub status: ControlStatus,
-    /// The desired state C_des.
-    pub desired: ClusterVector,
-    /// The desired rate C_dot_des.
-    pub desired_rate: ClusterVector,
-    /// The nominal law's output: `C_dot_des + Kp (C_des - C)` saturated, or what the
-    /// app's own law wrote ([`CustomControlLaw`]).
-    pub proportional: ClusterVector,
-    /// The avoidance law's output, when on.
-    pub avoidance: Option<ClusterRepulsion>,
-    /// What a robot-level method ([`AvoidanceMethod`]) adds to each robot's velocity from
-    /// the inverse Jacobian at this update, (x, y) m/s (empty for the cluster law). This
-    /// and the escape's and the safety layer's fields read as empty from the keyframes of
-    /// records made before them.
-    #[serde(default)]
-    pub robot_avoidance_m_s: Vec<[f64; 2]>,
-    /// The escape, while one is on.
-    #[serde(default)]
-    pub escape: Option<EscapeState>,
-    /// Escapes started so far.
-    #[serde(default)]
-    pub escapes: u64,
-    /// The controller's own progress monitor, from its estimate, when the cluster has an
-    /// escape.
-    #[reflect(ignore)]
-    #[serde(default)]
-    pub progress: Option<ProgressMonitor>,
-    /// Robot commands the safety layer changed so far (one per robot and update).
-    #[serde(default)]
-    pub safety_interventions: u64,
-    /// The factor in (0, 1] the sum of the P law and avoidance was multiplied by so that
-    /// every robot's wheels stay within their speed limit (1: not scaled).
-    pub command_scale: f64,
-    /// The total cluster-space command: `command_scale * (proportional + avoidance)`.
-    pub command: ClusterVector,
-    /// Each robot's velocity from the inverse Jacobian for `command` (plus, for a rigid
-    /// formation, the pull to its slot), scaled with it.
-    pub robot_velocity: Vec<RobotRate>,
-    /// Controller updates whose command was scaled down (`command_scale < 1`).
-    pub scaled_updates: u64,
-    /// The obstacle points each robot saw at this update.
-    pub obstacle_points: Vec<Vec<ObstaclePoint>>,
-    /// Whether, at this update, some robot's sonar had not pinged for a whole cycle.
-    pub obstacle_sensing_lost: bool,
-    /// The mission timed for the cluster's kind, kept while its mission is unchanged
-    /// (`None` for a pilot's reference); not saved with the state, it is timed again.
-    #[serde(skip)]
-    pub schedule: Option<MissionSchedule>,
-}
-
-impl Default for ClusterControlState {
-    /// Not run yet: no command, scale 1.
-    fn default() -> Self {
-        Self {
-            clock: None,
-            started_at_s: None,
-            updated_at_s: None,
-            updates: 0,
-            due: false,
-            status: ControlStatus::Idle,
-            desired: ClusterVector::default(),
-            desired_rate: ClusterVector::default(),
-            proportional: ClusterVector::default(),
-            avoidance: None,
-            robot_avoidance_m_s: Vec::new(),
-            escape: None,
-            escapes: 0,
-            progress: None,
-            safety_interventions: 0,
-            command_scale: 1.0,
-            command: ClusterVector::default(),
-            robot_velocity: Vec::new(),
-            scaled_updates: 0,
-            obstacle_points: Vec::new(),
-            obstacle_sensing_lost: false,
-            schedule: None,
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn a_keyframe_from_before_the_escape_and_safety_fields_still_reads() {
-        let state = ClusterControlState {
-            escapes: 3,
-            safety_interventions: 7,
-            ..Default::default()
-        };
-        let mut json = serde_json::to_value(&state).unwrap();
-        let fields = json.as_object_mut().unwrap();
-        for new in [
-            "robot_avoidance_m_s",
-            "escape",
-            "escapes",
-            "progress",
-            "safety_interventions",
-        ] {
-            assert!(fields.remove(new).is_some(), "{new} is saved");
-        }
-        let old: ClusterControlState = serde_json::from_value(json).unwrap();
-        assert_eq!((old.escapes, old.safety_interventions), (0, 0));
-        assert_eq!(old.escape, None);
-    }
 
     #[test]
     fn sticks_map_to_cluster_rates_at_their_settings() {

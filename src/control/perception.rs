@@ -17,6 +17,21 @@ use crate::sim::heading_rad;
 /// partner and ignored, m.
 pub(super) const PARTNER_ECHO_MARGIN_M: f64 = 0.15;
 
+/// The obstacle points P_ij each robot of a cluster saw at its controller's last update
+/// ([`ControlSystems::Avoidance`] writes them; the safety layer reads them).
+///
+/// [`ControlSystems::Avoidance`]: super::ControlSystems::Avoidance
+#[derive(
+    Component, Debug, Clone, PartialEq, Default, Reflect, serde::Serialize, serde::Deserialize,
+)]
+#[reflect(Component)]
+pub struct SeenObstacles {
+    /// Each robot's points, robot 1 first.
+    pub points: Vec<Vec<ObstaclePoint>>,
+    /// Whether, at that update, some robot's sonar had not pinged for a whole cycle.
+    pub sensing_lost: bool,
+}
+
 /// An outline a cluster may avoid, where one kind of sensing puts it: an obstacle's, or
 /// a robot's footprint (with the robot, so that its own cluster can skip it).
 #[derive(Debug, Clone)]

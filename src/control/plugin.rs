@@ -3,10 +3,11 @@
 use bevy::prelude::*;
 
 use super::{
-    Cluster, ClusterControlState, ClusterEstimate, ClusterMember, ControllerLost, CustomControlLaw,
-    Obstacle, PilotInput, PilotSettings, PoseSensing, RobotPath, apply_proportional_law,
-    command_cluster_robots, compute_cluster_avoidance, drive_robot_paths, estimate_clusters,
-    guard_clusters, update_cluster_references,
+    Cluster, ClusterAvoidance, ClusterCommand, ClusterDesired, ClusterEscape, ClusterEstimate,
+    ClusterMember, ControlStatus, ControllerClock, ControllerLost, CustomControlLaw,
+    NominalCommand, Obstacle, PilotInput, PilotSettings, PoseSensing, RobotPath, SeenObstacles,
+    apply_proportional_law, command_cluster_robots, compute_cluster_avoidance, drive_robot_paths,
+    estimate_clusters, guard_clusters, update_cluster_references,
 };
 use crate::sim::{TickSystems, tick_schedule};
 
@@ -14,13 +15,16 @@ use crate::sim::{TickSystems, tick_schedule};
 /// systems between them, or replace the P law in `Law` ([`super::CustomControlLaw`]).
 #[derive(SystemSet, Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum ControlSystems {
-    /// Which clusters' controllers run this tick, and their reference C_des.
+    /// Which clusters' controllers run this tick ([`super::ControllerClock`]), and their
+    /// reference C_des ([`super::ClusterDesired`]).
     Reference,
-    /// The nominal law (the P law): `ClusterControlState::proportional`.
+    /// The nominal law (the P law): [`super::NominalCommand`].
     Law,
-    /// The avoidance law: `ClusterControlState::avoidance`.
+    /// What each robot sees ([`super::SeenObstacles`]) and the avoidance law
+    /// ([`super::ClusterAvoidance`], [`super::ClusterEscape`]).
     Avoidance,
-    /// The total command, scaled to the wheels, through the inverse Jacobian to the robots.
+    /// The total command ([`super::ClusterCommand`], [`super::ControlStatus`]), scaled to
+    /// the wheels, through the inverse Jacobian to the robots.
     Command,
 }
 
@@ -39,7 +43,14 @@ impl Plugin for ControlPlugin {
             .register_type::<PilotSettings>()
             .register_type::<Cluster>()
             .register_type::<ClusterEstimate>()
-            .register_type::<ClusterControlState>()
+            .register_type::<ControllerClock>()
+            .register_type::<ClusterDesired>()
+            .register_type::<NominalCommand>()
+            .register_type::<SeenObstacles>()
+            .register_type::<ClusterAvoidance>()
+            .register_type::<ClusterEscape>()
+            .register_type::<ClusterCommand>()
+            .register_type::<ControlStatus>()
             .register_type::<CustomControlLaw>()
             .register_type::<ClusterMember>()
             .register_type::<RobotPath>()

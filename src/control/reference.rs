@@ -1,69 +1,117 @@
 //! The reference and the P law ([`super::ControlSystems::Reference`],
-//! [`super::ControlSystems::Law`]): C_des and C_dot_des from the mission or the pilot at
-//! each controller update, and C_dot_des + Kp (C_des - C).
+//! [`super::ControlSystems::Law`]): when each controller runs, C_des and C_dot_des from the
+//! mission or the pilot at each controller update, and C_dot_des + Kp (C_des - C).
 
 use bevy::prelude::*;
 
 use super::{
-    Cluster, ClusterControlState, ClusterEstimate, ClusterReference, ControllerLost,
-    CustomControlLaw, PilotInput,
+    Cluster, ClusterEstimate, ClusterReference, ControllerLost, CustomControlLaw, PilotInput,
 };
-use crate::math::ClusterVector;
+use crate::math::{ClusterVector, MissionSchedule};
 use crate::sim::{SampleClock, state_time_s};
 
-/// [`ControlSystems::Reference`]: decides which clusters' controllers run this tick (at
-/// each controller's rate, none while [`ControllerLost`]) and updates their reference C_des, C_dot_des from the mission
-/// or the pilot.
+/// When a cluster's controller runs: its clock at the controller's rate and its updates so
+/// far ([`ControlSystems::Reference`] writes it each tick).
 ///
 /// [`ControlSystems::Reference`]: super::ControlSystems::Reference
-pub fn update_cluster_references(
-    time: Res<Time>,
-    mut clusters: Query<(
-        Ref<Cluster>,
-        &PilotInput,
-        &mut ClusterControlState,
-        Has<ControllerLost>,
-    )>,
-) {
+#[derive(
+    Component, Debug, Clone, PartialEq, Default, Reflect, serde::Serialize, serde::Deserialize,
+)]
+#[reflect(Component)]
+pub struct ControllerClock {
+    clock: Option<SampleClock>,
+    /// When the controller first ran, the mission's t = 0 (state time), s.
+    pub started_at_s: Option<f64>,
+    /// When the controller last ran (state time), s.
+    pub updated_at_s: Option<f64>,
+    /// Controller updates so far.
+    pub updates: u64,
+    /// Whether the controller updates in this tick (read by the later control sets).
+    pub due: bool,
+}
+
+/// The reference the controller tracks, as of its last update.
+#[derive(
+    Component, Debug, Clone, PartialEq, Default, Reflect, serde::Serialize, serde::Deserialize,
+)]
+#[reflect(Component)]
+pub struct ClusterDesired {
+    /// The desired state C_des.
+    pub pose: ClusterVector,
+    /// The desired rate C_dot_des.
+    pub rate: ClusterVector,
+    /// The mission timed for the cluster's kind, kept while its mission is unchanged
+    /// (`None` for a pilot's reference); not saved with the state, it is timed again.
+    #[serde(skip)]
+    pub schedule: Option<MissionSchedule>,
+}
+
+/// The nominal law's output, cluster-space velocity: `C_dot_des + Kp (C_des - C)`
+/// saturated ([`apply_proportional_law`]), or what the app's own law wrote
+/// ([`CustomControlLaw`]).
+#[derive(
+    Component, Debug, Clone, PartialEq, Default, Reflect, serde::Serialize, serde::Deserialize,
+)]
+#[reflect(Component)]
+pub struct NominalCommand(pub ClusterVector);
+
+/// What [`update_cluster_references`] reads and writes of each cluster.
+type ReferenceItem = (
+    Ref<'static, Cluster>,
+    &'static PilotInput,
+    &'static mut ControllerClock,
+    &'static mut ClusterDesired,
+    Has<ControllerLost>,
+);
+
+/// [`ControlSystems::Reference`]: decides which clusters' controllers run this tick (at
+/// each controller's rate, none while [`ControllerLost`]) and updates their reference
+/// C_des, C_dot_des from the mission or the pilot.
+///
+/// [`ControlSystems::Reference`]: super::ControlSystems::Reference
+pub fn update_cluster_references(time: Res<Time>, mut clusters: Query<ReferenceItem>) {
     let now_s = state_time_s(&time);
-    for (cluster, pilot, mut state, lost) in &mut clusters {
-        let state = &mut *state;
-        // The mission's legs, timed again only when the cluster (its mission) changes.
-        if cluster.is_changed() || state.schedule.is_none() {
-            state.schedule = match &cluster.reference {
+    for (cluster, pilot, mut clock, mut desired, lost) in &mut clusters {
+        // The mission's legs, timed again only when the cluster (its mission) changes, or
+        // when a restored state came without them.
+        let is_mission = matches!(cluster.reference, ClusterReference::Mission(_));
+        if cluster.is_changed() || (is_mission && desired.schedule.is_none()) {
+            desired.schedule = match &cluster.reference {
                 ClusterReference::Mission(mission) => Some(mission.schedule(&cluster.kind)),
                 ClusterReference::Pilot { .. } => None,
             };
         }
-        let previous_s = state.updated_at_s;
+        let clock = &mut *clock;
+        let previous_s = clock.updated_at_s;
         let rate_hz = cluster.controller.rate_hz;
-        let clock = state
+        let sample = clock
             .clock
             .get_or_insert_with(|| SampleClock::new(rate_hz, now_s));
         // A lost controller keeps its clock but sends nothing.
-        state.due = clock.due(now_s) && !lost;
-        if !state.due {
+        clock.due = sample.due(now_s) && !lost;
+        if !clock.due {
             continue;
         }
-        let start_s = *state.started_at_s.get_or_insert(now_s);
+        let desired = &mut *desired;
+        let start_s = *clock.started_at_s.get_or_insert(now_s);
         let control_dt = previous_s.map_or(0.0, |p| now_s - p);
-        state.updated_at_s = Some(now_s);
-        state.updates += 1;
+        clock.updated_at_s = Some(now_s);
+        clock.updates += 1;
         let n = cluster.kind.dimension();
         match &cluster.reference {
             ClusterReference::Mission(mission) => {
-                (state.desired, state.desired_rate) = match &state.schedule {
+                (desired.pose, desired.rate) = match &desired.schedule {
                     Some(schedule) => schedule.reference(now_s - start_s),
                     None => mission.reference(&cluster.kind, now_s - start_s),
                 };
             }
             ClusterReference::Pilot { start } => {
-                if previous_s.is_none() || state.desired.0.len() != n {
-                    state.desired = start.clone();
-                    state.desired_rate = ClusterVector::zeros(n);
+                if previous_s.is_none() || desired.pose.0.len() != n {
+                    desired.pose = start.clone();
+                    desired.rate = ClusterVector::zeros(n);
                 }
-                state.desired = state.desired.plus(&state.desired_rate.scaled(control_dt));
-                state.desired_rate = if pilot.0.0.len() == n {
+                desired.pose = desired.pose.plus(&desired.rate.scaled(control_dt));
+                desired.rate = if pilot.0.0.len() == n {
                     pilot.0.clone()
                 } else {
                     ClusterVector::zeros(n)
@@ -74,26 +122,31 @@ pub fn update_cluster_references(
 }
 
 /// [`ControlSystems::Law`]: the proportional law `C_dot_des + Kp (C_des - C)`, saturated,
-/// into [`ClusterControlState::proportional`] of every due cluster with an estimate, except
-/// those marked [`CustomControlLaw`], whose law is the app's own system in this set.
+/// into the [`NominalCommand`] of every due cluster with an estimate, except those marked
+/// [`CustomControlLaw`], whose law is the app's own system in this set.
 ///
 /// [`ControlSystems::Law`]: super::ControlSystems::Law
 pub fn apply_proportional_law(
     mut clusters: Query<
-        (&Cluster, &ClusterEstimate, &mut ClusterControlState),
+        (
+            &Cluster,
+            &ClusterEstimate,
+            &ControllerClock,
+            &ClusterDesired,
+            &mut NominalCommand,
+        ),
         Without<CustomControlLaw>,
     >,
 ) {
-    for (cluster, estimate, mut state) in &mut clusters {
-        let (true, Some(measured)) = (state.due, &estimate.pose) else {
+    for (cluster, estimate, clock, desired, mut nominal) in &mut clusters {
+        let (true, Some(measured)) = (clock.due, &estimate.pose) else {
             continue;
         };
-        let state = &mut *state;
         let kind = &cluster.kind;
-        state.proportional = cluster
+        nominal.0 = cluster
             .controller
             .law
-            .command(kind, &state.desired, &state.desired_rate, measured)
+            .command(kind, &desired.pose, &desired.rate, measured)
             .unwrap_or_else(|_| ClusterVector::zeros(kind.dimension()));
     }
 }

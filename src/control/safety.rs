@@ -7,7 +7,7 @@ use nalgebra::Vector2;
 use super::avoidance::partner_poses;
 use super::barrier::barrier_velocity;
 use super::command::RobotActuatorItem;
-use super::{Cluster, ClusterControlState, ClusterEstimate, RobotRate};
+use super::{Cluster, ClusterEstimate, RobotRate, SeenObstacles};
 use crate::math::BarrierParams;
 
 /// The safety layer: each robot's velocity in `rates` through the barrier filter of
@@ -17,7 +17,7 @@ pub(super) fn apply_safety_layer(
     params: &BarrierParams,
     cluster: &Cluster,
     estimate: &ClusterEstimate,
-    state: &ClusterControlState,
+    seen: &SeenObstacles,
     robots: &Query<RobotActuatorItem>,
     rates: &mut [RobotRate],
 ) -> u64 {
@@ -27,7 +27,7 @@ pub(super) fn apply_safety_layer(
     let partners = partner_poses(cluster, &poses, robots);
     let mut changed = 0;
     for (i, rate) in rates.iter_mut().enumerate() {
-        let points = state.obstacle_points.get(i).map_or(&[][..], Vec::as_slice);
+        let points = seen.points.get(i).map_or(&[][..], Vec::as_slice);
         let nominal = Vector2::from(rate.velocity_m_s);
         let (v, intervened) = barrier_velocity(params, i, &partners, points, nominal);
         if intervened {

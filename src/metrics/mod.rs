@@ -32,7 +32,7 @@ use rstar::primitives::{GeomWithData, Rectangle};
 
 use crate::chassis::Chassis;
 use crate::control::{
-    Cluster, ClusterControlState, ClusterMember, ClusterReadItem, ClusterReference, Obstacle,
+    Cluster, ClusterMember, ClusterRead, ClusterReadItem, ClusterReference, Obstacle,
 };
 use crate::math::{ClusterKind, ClusterVector, MissionSchedule, ProgressMonitor, RobotPose};
 
@@ -279,17 +279,17 @@ impl ClusterMetrics {
         self.scaled_updates as f64 / self.controller_updates.max(1) as f64
     }
 
-    /// Adds one tick at `now_s` of `true_cluster` against `desired` of a `kind` cluster,
+    /// Adds one tick at `now_s` of `true_cluster` against `desired` of the cluster `c`,
     /// its progress against the nominal command, and the controller's counts.
     fn record(
         &mut self,
         now_s: f64,
-        kind: &ClusterKind,
+        c: &ClusterReadItem,
         true_cluster: &ClusterVector,
         desired: &ClusterVector,
-        state: &ClusterControlState,
     ) {
-        self.record_progress(now_s, kind, true_cluster, state);
+        let kind = &c.cluster.kind;
+        self.record_progress(now_s, c, true_cluster);
         let error = kind.difference(true_cluster, desired);
         let theta_error = error[kind.theta_c_index()];
         // A pair's separation is 2d: twice its d error.
@@ -330,25 +330,19 @@ impl ClusterMetrics {
         self.final_theta_c_error_rad = theta_error;
         self.final_separation_error_m = separation_error;
         self.final_centroid_m = [true_cluster.xc(), true_cluster.yc()];
-        self.controller_updates = state.updates;
-        self.scaled_updates = state.scaled_updates;
-        self.escapes = state.escapes;
-        self.safety_interventions = state.safety_interventions;
+        self.controller_updates = c.clock.updates;
+        self.scaled_updates = c.command.scaled_updates;
+        self.escapes = c.escape.escapes;
+        self.safety_interventions = c.command.safety_interventions;
     }
 
     /// The tick's progress and deadlock time, and a waypoint mission's arrival.
-    fn record_progress(
-        &mut self,
-        now_s: f64,
-        kind: &ClusterKind,
-        true_cluster: &ClusterVector,
-        state: &ClusterControlState,
-    ) {
+    fn record_progress(&mut self, now_s: f64, c: &ClusterReadItem, true_cluster: &ClusterVector) {
+        let kind = &c.cluster.kind;
         let centroid = true_cluster.centroid();
-        let commanded = match state.proportional.0.len() {
-            n if n == kind.dimension() => {
-                nalgebra::Vector2::new(state.proportional[0], state.proportional[1])
-            }
+        let nominal = &c.nominal.0;
+        let commanded = match nominal.0.len() {
+            n if n == kind.dimension() => nalgebra::Vector2::new(nominal[0], nominal[1]),
             _ => nalgebra::Vector2::zeros(),
         };
         let deadlocked = self.progress.add(now_s, centroid, commanded);
@@ -358,7 +352,7 @@ impl ClusterMetrics {
         self.last_time_s = Some(now_s);
         if self.time_to_goal_s.is_none()
             && let (Some(MissionSchedule::Legs { legs, end }), Some(started_s)) =
-                (&state.schedule, state.started_at_s)
+                (&c.desired.schedule, c.clock.started_at_s)
         {
             let t = now_s - started_s;
             let arrived = (centroid - end.centroid()).norm() <= goal_tolerance_m(kind, end);
@@ -672,7 +666,7 @@ impl ObstacleClearance<'_, '_> {
 /// cluster.
 pub fn record_run(
     time: Res<Time>,
-    clusters: Query<ClusterReadItem>,
+    clusters: Query<ClusterRead>,
     bodies: Query<(&Transform, &Collider), With<Chassis>>,
     mut obstacles: ObstacleClearance,
     mut metrics: ResMut<RunMetrics>,
@@ -690,7 +684,8 @@ pub fn record_run(
         .get_or_insert_with(|| SampleClock::new(rate, now_s))
         .due(now_s)
         && series.recording;
-    for (entity, name, cluster, estimate, state) in &clusters {
+    for c in &clusters {
+        let (entity, name, cluster) = (c.entity, c.name, c.cluster);
         let kind = &cluster.kind;
         let Some(true_robots) = cluster
             .robots
@@ -709,21 +704,20 @@ pub fn record_run(
             continue;
         };
         let n = kind.dimension();
-        let desired = match (&cluster.reference, state.started_at_s) {
-            (ClusterReference::Mission(mission), Some(started_s)) => match &state.schedule {
+        let desired = match (&cluster.reference, c.clock.started_at_s) {
+            (ClusterReference::Mission(mission), Some(started_s)) => match &c.desired.schedule {
                 Some(schedule) => schedule.reference(now_s - started_s).0,
                 None => mission.reference(kind, now_s - started_s).0,
             },
-            _ if state.desired.0.len() == n => state.desired.clone(),
+            _ if c.desired.pose.0.len() == n => c.desired.pose.clone(),
             (ClusterReference::Pilot { start }, _) => start.clone(),
             (ClusterReference::Mission(mission), None) => mission.reference(kind, 0.0).0,
         };
         m.entry_named(entity, || cluster_name(entity, name)).record(
             now_s,
-            kind,
+            &c,
             &true_cluster,
             &desired,
-            state,
         );
         if sample {
             let same = |v: &ClusterVector| {
@@ -739,15 +733,16 @@ pub fn record_run(
                 time_s: now_s,
                 true_robots,
                 true_cluster,
-                measured_cluster: estimate.pose.clone(),
+                measured_cluster: c.estimate.pose.clone(),
                 desired,
-                proportional: same(&state.proportional),
-                avoidance: state
+                proportional: same(&c.nominal.0),
+                avoidance: c
                     .avoidance
+                    .repulsion
                     .as_ref()
                     .map_or(ClusterVector::zeros(n), |a| a.to_cluster_vector(kind)),
-                command: same(&state.command),
-                command_scale: state.command_scale,
+                command: same(&c.command.total),
+                command_scale: c.command.scale,
                 clearance_m: clearance,
             });
         }

@@ -27,7 +27,7 @@ use foxglove::{Channel, Context, McapWriterHandle, PartialMetadata, RawChannel, 
 
 use crate::replay::{SCENE_TOPIC, STATE_TOPIC, SavedScene, capture_state};
 use clusterspace::chassis::Chassis;
-use clusterspace::control::{ClusterReadItem, Obstacle};
+use clusterspace::control::{ClusterRead, Obstacle};
 use clusterspace::math::{RobotPose, wrap_angle};
 use clusterspace::runner::{HeadlessSim, RunOutcome, play_scene};
 use clusterspace::scene::{Scene, SceneEntities};
@@ -271,7 +271,7 @@ pub fn record_run_to_mcap(
     time: Res<Time>,
     recording: Option<ResMut<McapRecording>>,
     robots: Query<RecordedRobot, With<Chassis>>,
-    clusters: Query<ClusterReadItem>,
+    clusters: Query<ClusterRead>,
     obstacles: Query<(Entity, Option<&Name>, &Obstacle)>,
     scene: Option<Res<SceneEntities>>,
 ) {
@@ -339,8 +339,9 @@ pub fn record_run_to_mcap(
     }
     let mut arrows = Vec::new();
     let mut cluster_messages = Vec::new();
-    for (entity, name, cluster, estimate, state) in &clusters {
-        let name = name_of(entity, name);
+    for c in &clusters {
+        let (entity, cluster, estimate) = (c.entity, c.cluster, c.estimate);
+        let name = name_of(entity, c.name);
         let truth: Option<Vec<RobotPose>> = cluster
             .robots
             .iter()
@@ -368,7 +369,7 @@ pub fn record_run_to_mcap(
             // theta_c is clockwise from +y; the cluster frame's x is world x at theta_c = 0.
             rotation: Some(yaw(-true_cluster[theta])),
         });
-        if let Some(repulsion) = &state.avoidance {
+        if let Some(repulsion) = &c.avoidance.repulsion {
             for (k, v) in repulsion.robot_repulsion_m_s.iter().enumerate() {
                 let Some(Some(measured)) = estimate.robots.get(k) else {
                     continue;
@@ -405,7 +406,7 @@ pub fn record_run_to_mcap(
                 .collect::<serde_json::Map<_, _>>()
                 .into()
         };
-        let desired = &state.desired;
+        let desired = &c.desired.pose;
         let (theta_error, shape_error) = if desired.0.len() == kind.dimension() {
             (
                 wrap_angle(true_cluster[theta] - desired[theta]).to_degrees(),
@@ -414,25 +415,25 @@ pub fn record_run_to_mcap(
         } else {
             (0.0, 0.0)
         };
-        let avoidance = state.avoidance.as_ref().map_or(
+        let avoidance = c.avoidance.repulsion.as_ref().map_or(
             clusterspace::math::ClusterVector::zeros(kind.dimension()),
             |a| a.to_cluster_vector(kind),
         );
         let message = serde_json::json!({
             "time_s": now_s,
-            "status": format!("{:?}", state.status),
+            "status": format!("{:?}", c.status),
             "true": named(&true_cluster),
             "measured": estimate.pose.as_ref().map(named),
             "desired": named(desired),
-            "command": named(&state.command),
-            "proportional": named(&state.proportional),
+            "command": named(&c.command.total),
+            "proportional": named(&c.nominal.0),
             "avoidance": named(&avoidance),
             "theta_c_error_deg": theta_error,
             "shape_error_m": shape_error,
-            "command_scale": state.command_scale,
-            "escaping": state.escape.is_some(),
-            "escapes": state.escapes,
-            "safety_interventions": state.safety_interventions,
+            "command_scale": c.command.scale,
+            "escaping": c.escape.current.is_some(),
+            "escapes": c.escape.escapes,
+            "safety_interventions": c.command.safety_interventions,
         });
         cluster_messages.push((entity, name, message));
     }

@@ -7,7 +7,9 @@ mod common;
 
 use bevy::prelude::*;
 use clusterspace::chassis::DriveCommand;
-use clusterspace::control::{ClusterControlState, ControlSystems, CustomControlLaw};
+use clusterspace::control::{
+    ClusterDesired, ControlSystems, ControllerClock, CustomControlLaw, NominalCommand,
+};
 use clusterspace::math::ClusterVector;
 use clusterspace::runner::{HeadlessSim, play_scene};
 use clusterspace::scene::{Scene, parse_scene};
@@ -21,15 +23,18 @@ fn small_scene() -> Scene {
 /// A control law that commands rest, and NaN on xc from t = 1 s.
 fn law_that_breaks_at_one_second(
     time: Res<Time>,
-    mut clusters: Query<&mut ClusterControlState, With<CustomControlLaw>>,
+    mut clusters: Query<
+        (&ControllerClock, &ClusterDesired, &mut NominalCommand),
+        With<CustomControlLaw>,
+    >,
 ) {
-    for mut state in &mut clusters {
-        if state.due {
-            let mut command = ClusterVector::zeros(state.desired.0.len());
+    for (clock, desired, mut nominal) in &mut clusters {
+        if clock.due {
+            let mut command = ClusterVector::zeros(desired.pose.0.len());
             if state_time_s(&time) >= 1.0 - 1e-9 {
                 command[0] = f64::NAN;
             }
-            state.proportional = command;
+            nominal.0 = command;
         }
     }
 }

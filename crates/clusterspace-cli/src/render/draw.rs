@@ -8,7 +8,7 @@ use nalgebra::Point2;
 use super::layout::{PANEL_WIDTH_PX, pointer_on_ui};
 use super::{OBSTACLE_COLOR, Overlays, Playback, ROBOT_1_COLOR, ROBOT_2_COLOR, ViewedScene};
 use clusterspace::chassis::{Chassis, WheelStates};
-use clusterspace::control::{Cluster, ClusterControlState};
+use clusterspace::control::{Cluster, ClusterAvoidance};
 use clusterspace::math::Shape;
 use clusterspace::metrics::RunSeries;
 use clusterspace::scene::{SceneEntities, WorldSpec};
@@ -306,10 +306,10 @@ fn centroid_of(
 pub fn draw_cluster(
     mut gizmos: Gizmos,
     overlays: Res<Overlays>,
-    clusters: Query<(&Cluster, &ClusterControlState)>,
+    clusters: Query<(&Cluster, &ClusterAvoidance)>,
     bodies: Query<&Transform, With<Chassis>>,
 ) {
-    for (cluster, state) in &clusters {
+    for (cluster, avoidance) in &clusters {
         let Some(points) = cluster
             .robots
             .iter()
@@ -340,7 +340,7 @@ pub fn draw_cluster(
             gizmos.arrow_2d(centroid, centroid + dir * arm * 0.5, FRAME);
         }
         if overlays.avoidance
-            && let Some(avoid) = &state.avoidance
+            && let Some(avoid) = &avoidance.repulsion
         {
             for (p, v) in points.iter().copied().zip(&avoid.robot_repulsion_m_s) {
                 let v = Vec2::new(v.x as f32, v.y as f32);

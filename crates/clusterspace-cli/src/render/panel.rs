@@ -10,8 +10,8 @@ use super::replay::{ReplayMode, ReplayView, replay_controls};
 use super::{Overlays, Playback, SceneFileState, ViewedScene};
 use crate::editor::SceneEditor;
 use clusterspace::control::{
-    Cluster, ClusterControlState, ClusterControllerConfig, ClusterReference, PilotInput,
-    PilotSettings, PilotSticks,
+    Cluster, ClusterControllerConfig, ClusterDesired, ClusterReference, ControlStatus,
+    ControllerClock, PilotInput, PilotSettings, PilotSticks,
 };
 use clusterspace::faults::FaultSchedule;
 use clusterspace::math::AngularLaw;
@@ -100,18 +100,19 @@ pub fn pilot_from_keyboard(
     settings: Option<Res<PilotSettings>>,
     scene: Res<ViewedScene>,
     entities: Option<Res<SceneEntities>>,
-    mut clusters: Query<(&mut Cluster, &ClusterControlState, &mut PilotInput)>,
+    mut clusters: Query<(&mut Cluster, &ClusterDesired, &mut PilotInput)>,
     mut egui: EguiContexts,
 ) {
     // The pilot flies the scene's first cluster.
     let first = entities.and_then(|e| e.clusters.first().copied());
-    let Some((mut cluster, state, mut pilot)) = first.and_then(|e| clusters.get_mut(e).ok()) else {
+    let Some((mut cluster, desired, mut pilot)) = first.and_then(|e| clusters.get_mut(e).ok())
+    else {
         return;
     };
     let is_piloted = matches!(cluster.reference, ClusterReference::Pilot { .. });
     if playback.piloting && !is_piloted {
         cluster.reference = ClusterReference::Pilot {
-            start: state.desired.clone(),
+            start: desired.pose.clone(),
         };
     } else if !playback.piloting && is_piloted {
         cluster.reference = scene.0.clusters[0].reference.clone();
@@ -139,8 +140,8 @@ pub fn pilot_from_keyboard(
         turn_clockwise: axis(&[KeyCode::KeyE], &[KeyCode::KeyQ]),
         grow: axis(&[KeyCode::KeyX], &[KeyCode::KeyZ]),
     };
-    pilot.0 = if state.desired.0.len() == cluster.kind.dimension() {
-        settings.rates(&cluster.kind, &state.desired, &sticks)
+    pilot.0 = if desired.pose.0.len() == cluster.kind.dimension() {
+        settings.rates(&cluster.kind, &desired.pose, &sticks)
     } else {
         Default::default()
     };
@@ -405,7 +406,7 @@ pub fn side_panel(
     scene: Res<ViewedScene>,
     metrics: Res<RunMetrics>,
     series: Res<RunSeries>,
-    mut clusters: Query<(&mut Cluster, &ClusterControlState)>,
+    mut clusters: Query<(&mut Cluster, &ControlStatus, &ControllerClock)>,
     entities: Option<Res<SceneEntities>>,
     (mut tracker, mut sonars, mut gps, mut compasses): SensorSwitches,
     mut file: ResMut<SceneFileState>,
@@ -522,10 +523,12 @@ pub fn side_panel(
                 ui.separator();
 
                 let first = entities.as_ref().and_then(|e| e.clusters.first().copied());
-                if let Some((mut cluster, state)) = first.and_then(|e| clusters.get_mut(e).ok()) {
+                if let Some((mut cluster, status, clock)) =
+                    first.and_then(|e| clusters.get_mut(e).ok())
+                {
                     ui.label(format!(
                         "controller: {:?}, {} updates",
-                        state.status, state.updates
+                        status, clock.updates
                     ));
                     let kind = cluster.kind.clone();
                     let scene_avoidance = scene.0.file.first_cluster().map(|c| &c.avoidance);

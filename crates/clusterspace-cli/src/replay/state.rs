@@ -12,8 +12,13 @@ use bevy_rapier2d::prelude::{RapierRigidBodyHandle, Velocity};
 use serde::{Deserialize, Serialize};
 
 use clusterspace::chassis::{CommandWatchdog, DriveCommand, WheelStates};
-use clusterspace::control::{ClusterControlState, ClusterEstimate, PilotInput, RobotPath};
+use clusterspace::control::{
+    ClusterAvoidance, ClusterCommand, ClusterDesired, ClusterEscape, ClusterEstimate,
+    ControlStatus, ControllerClock, EscapeState, NominalCommand, PilotInput, RobotPath, RobotRate,
+    SeenObstacles,
+};
 use clusterspace::faults::{FaultAction, FaultSchedule, appearing_obstacle, reapply_fault_states};
+use clusterspace::math::{ClusterRepulsion, ClusterVector, ObstaclePoint, ProgressMonitor};
 use clusterspace::scene::SceneEntities;
 use clusterspace::sensors::{
     CompassReading, GpsCommonBias, GpsFix, SavedTracker, SonarReadings, TrackerState, VisionFix,
@@ -83,11 +88,125 @@ pub struct ClusterState {
     /// Its name, checked against the scene's on restore.
     pub name: String,
     /// The controller: its clock, the command it holds and what it computed last.
-    pub control: ClusterControlState,
+    pub control: SavedController,
     /// The estimate the controller last formed.
     pub estimate: ClusterEstimate,
     /// The pilot's rates.
     pub pilot: PilotInput,
+}
+
+/// A cluster controller's saved state: each control step's component in one flat record,
+/// the layout keyframes have had since records began, so that older records still read
+/// (the fields added later read as empty from records made before them).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SavedController {
+    /// When the controller runs.
+    #[serde(flatten)]
+    pub clock: ControllerClock,
+    /// Why it did what it did.
+    pub status: ControlStatus,
+    /// C_des.
+    pub desired: ClusterVector,
+    /// C_dot_des.
+    pub desired_rate: ClusterVector,
+    /// The nominal law's output.
+    pub proportional: ClusterVector,
+    /// The cluster-level law's repulsion.
+    pub avoidance: Option<ClusterRepulsion>,
+    /// A robot-level method's velocity per robot, (x, y) m/s.
+    #[serde(default)]
+    pub robot_avoidance_m_s: Vec<[f64; 2]>,
+    /// The escape that is on.
+    #[serde(default)]
+    pub escape: Option<EscapeState>,
+    /// Escapes started so far.
+    #[serde(default)]
+    pub escapes: u64,
+    /// The controller's progress monitor.
+    #[serde(default)]
+    pub progress: Option<ProgressMonitor>,
+    /// Robot commands the safety layer changed so far.
+    #[serde(default)]
+    pub safety_interventions: u64,
+    /// The command's scale.
+    pub command_scale: f64,
+    /// The total command.
+    pub command: ClusterVector,
+    /// Each robot's commanded velocity.
+    pub robot_velocity: Vec<RobotRate>,
+    /// Updates whose command was scaled down.
+    pub scaled_updates: u64,
+    /// The obstacle points each robot saw.
+    pub obstacle_points: Vec<Vec<ObstaclePoint>>,
+    /// Whether a robot's sonar had gone quiet.
+    pub obstacle_sensing_lost: bool,
+}
+
+impl SavedController {
+    /// The controller's components of the cluster `e`.
+    pub fn of(e: EntityRef) -> Self {
+        let desired = e.get::<ClusterDesired>().cloned().unwrap_or_default();
+        let avoidance = e.get::<ClusterAvoidance>().cloned().unwrap_or_default();
+        let escape = e.get::<ClusterEscape>().cloned().unwrap_or_default();
+        let command = e.get::<ClusterCommand>().cloned().unwrap_or_default();
+        let seen = e.get::<SeenObstacles>().cloned().unwrap_or_default();
+        Self {
+            clock: e.get::<ControllerClock>().cloned().unwrap_or_default(),
+            status: e.get::<ControlStatus>().copied().unwrap_or_default(),
+            desired: desired.pose,
+            desired_rate: desired.rate,
+            proportional: e
+                .get::<NominalCommand>()
+                .map(|n| n.0.clone())
+                .unwrap_or_default(),
+            avoidance: avoidance.repulsion,
+            robot_avoidance_m_s: avoidance.robot_velocity_m_s,
+            escape: escape.current,
+            escapes: escape.escapes,
+            progress: escape.progress,
+            safety_interventions: command.safety_interventions,
+            command_scale: command.scale,
+            command: command.total,
+            robot_velocity: command.robot_velocity,
+            scaled_updates: command.scaled_updates,
+            obstacle_points: seen.points,
+            obstacle_sensing_lost: seen.sensing_lost,
+        }
+    }
+
+    /// The controller's components as saved; the mission's schedule is timed again.
+    pub fn components(&self) -> impl Bundle + use<> {
+        (
+            self.clock.clone(),
+            self.status,
+            ClusterDesired {
+                pose: self.desired.clone(),
+                rate: self.desired_rate.clone(),
+                schedule: None,
+            },
+            NominalCommand(self.proportional.clone()),
+            SeenObstacles {
+                points: self.obstacle_points.clone(),
+                sensing_lost: self.obstacle_sensing_lost,
+            },
+            ClusterAvoidance {
+                repulsion: self.avoidance.clone(),
+                robot_velocity_m_s: self.robot_avoidance_m_s.clone(),
+            },
+            ClusterEscape {
+                current: self.escape,
+                escapes: self.escapes,
+                progress: self.progress.clone(),
+            },
+            ClusterCommand {
+                scale: self.command_scale,
+                total: self.command.clone(),
+                robot_velocity: self.robot_velocity.clone(),
+                scaled_updates: self.scaled_updates,
+                safety_interventions: self.safety_interventions,
+            },
+        )
+    }
 }
 
 /// What happened to one fault of the scene.
@@ -209,7 +328,7 @@ pub fn capture_state(world: &mut World) -> Option<SimState> {
             let e = world.entity(cluster);
             ClusterState {
                 name: e.get::<Name>().map_or_else(String::new, |n| n.to_string()),
-                control: e.get::<ClusterControlState>().cloned().unwrap_or_default(),
+                control: SavedController::of(e),
                 estimate: e.get::<ClusterEstimate>().cloned().unwrap_or_default(),
                 pilot: e.get::<PilotInput>().cloned().unwrap_or_default(),
             }
@@ -325,7 +444,7 @@ pub fn restore_state(world: &mut World, state: &SimState) -> Result<(), StateMis
     }
     for (saved, &cluster) in state.clusters.iter().zip(&entities.clusters) {
         world.entity_mut(cluster).insert((
-            saved.control.clone(),
+            saved.control.components(),
             saved.estimate.clone(),
             saved.pilot.clone(),
         ));
@@ -367,4 +486,64 @@ pub fn restore_state(world: &mut World, state: &SimState) -> Result<(), StateMis
     world.insert_resource(state.gps_common_bias.clone());
     reapply_fault_states(world, state.elapsed_ns as f64 * 1e-9);
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A cluster's keyframe as records made before the escape and the safety layer wrote
+    /// it: the controller's state flat, without their fields.
+    const OLD_KEYFRAME: &str = r#"{
+        "clock": {"period_s": 0.5, "next_due_s": 3.5, "last_sample_s": 3.0},
+        "started_at_s": 0.0, "updated_at_s": 3.0, "updates": 7, "due": false,
+        "status": "Tracking",
+        "desired": [1.0, 2.0, 0.3, 0.0, 0.0, 0.0],
+        "desired_rate": [0.1, 0.0, 0.0, 0.0, 0.0, 0.0],
+        "proportional": [0.12, 0.0, 0.01, 0.0, 0.0, 0.0],
+        "avoidance": null,
+        "command_scale": 0.8,
+        "command": [0.096, 0.0, 0.008, 0.0, 0.0, 0.0],
+        "robot_velocity": [{"velocity_m_s": [0.1, 0.0], "yaw_rate_rad_s": 0.0}],
+        "scaled_updates": 2,
+        "obstacle_points": [[], []],
+        "obstacle_sensing_lost": false
+    }"#;
+
+    #[test]
+    fn a_keyframe_from_before_the_escape_and_safety_fields_still_reads() {
+        let old: SavedController = serde_json::from_str(OLD_KEYFRAME).unwrap();
+        assert_eq!((old.clock.updates, old.scaled_updates), (7, 2));
+        assert_eq!(old.status, ControlStatus::Tracking);
+        assert_eq!(old.desired_rate[0], 0.1);
+        assert_eq!((old.escapes, old.safety_interventions), (0, 0));
+        assert_eq!((old.escape, old.progress), (None, None));
+        assert!(old.robot_avoidance_m_s.is_empty());
+    }
+
+    #[test]
+    fn a_controllers_components_come_back_as_they_were_saved() {
+        let mut world = World::new();
+        let saved: SavedController = serde_json::from_str(OLD_KEYFRAME).unwrap();
+        let mut escape = ClusterEscape {
+            escapes: 3,
+            ..Default::default()
+        };
+        escape.progress = Some(ProgressMonitor::default());
+        let mut with_escape = saved.clone();
+        (with_escape.escapes, with_escape.progress) = (escape.escapes, escape.progress.clone());
+        with_escape.safety_interventions = 5;
+        let first = world.spawn(with_escape.components()).id();
+        let json = serde_json::to_string(&SavedController::of(world.entity(first))).unwrap();
+        let again: SavedController = serde_json::from_str(&json).unwrap();
+        assert_eq!(again, with_escape);
+        let second = world.spawn(again.components()).id();
+        let e = world.entity(second);
+        assert_eq!(e.get::<ClusterEscape>(), Some(&escape));
+        assert_eq!(e.get::<ClusterCommand>().unwrap().safety_interventions, 5);
+        assert_eq!(e.get::<ClusterCommand>().unwrap().scale, 0.8);
+        assert_eq!(e.get::<ControllerClock>().unwrap().updates, 7);
+        assert_eq!(e.get::<ClusterDesired>().unwrap().pose[2], 0.3);
+        assert_eq!(e.get::<SeenObstacles>().unwrap().points.len(), 2);
+    }
 }
