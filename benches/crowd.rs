@@ -14,7 +14,8 @@ mod crowd;
 
 use std::time::Instant;
 
-use clusterspace::scene::{ObstacleSensingSpec, SensingSpec};
+use clusterspace::control::ObstacleSensing;
+use clusterspace::scene::SensingSpec;
 use crowd::crowd;
 use divan::Bencher;
 
@@ -45,7 +46,7 @@ fn print_scaling() {
     println!("|---|---|---|---|---|");
     let ground_truth = SensingSpec::default();
     let sonar = SensingSpec {
-        obstacles: ObstacleSensingSpec::Sonar,
+        obstacles: ObstacleSensing::Sonar,
         ..Default::default()
     };
     let mut points = Vec::new();

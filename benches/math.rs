@@ -84,7 +84,7 @@ fn avoidance_law_two_robots(bencher: Bencher, points_per_robot: usize) {
     let points = ring(points_per_robot);
     let params = AvoidanceParams {
         detection_radius_m: Some(10.0),
-        max_robot_repulsion_m_s: Some(1.0),
+        max_speed_m_s: Some(1.0),
         ..AvoidanceParams::paper(0.5, 2.0, AngularLaw::NORMALISED)
     };
     let c = cluster();

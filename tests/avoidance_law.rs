@@ -141,7 +141,7 @@ fn detection_radius_zeroes_far_obstacles() {
 #[test]
 fn speed_cap_limits_each_robots_net_repulsion() {
     let mut params = AvoidanceParams::paper(1.0, 2.0, AngularLaw::Off);
-    params.max_robot_repulsion_m_s = Some(0.5);
+    params.max_speed_m_s = Some(0.5);
     let close = [ObstaclePoint::new(0.1, 0.0)];
     let v = robot_repulsion(&params, Point2::origin(), &close).unwrap();
     assert_close(v.norm(), 0.5, "capped speed");
@@ -425,4 +425,60 @@ fn negative_angular_gains_are_errors() {
         let err = AvoidanceParams::paper(K, 2.0, law).validate().unwrap_err();
         assert!(err.to_string().contains("angular gain"), "{err}");
     }
+}
+
+#[test]
+fn every_parameter_out_of_range_is_reported_at_its_field_and_validate_gives_the_first() {
+    use clusterspace::math::{
+        BarrierParams, EscapeField, EscapeMotion, EscapeParams, OrcaParams, ParamError,
+    };
+    let fields = |errors: Vec<ParamError>| -> Vec<String> {
+        errors.iter().map(|e| e.field.join(".")).collect()
+    };
+    let params = AvoidanceParams {
+        gain: -1.0,
+        exponent: 0.5,
+        angular: AngularLaw::Normalised { gain: f64::NAN },
+        detection_radius_m: Some(0.0),
+        max_speed_m_s: Some(-1.0),
+        min_distance_m: 0.0,
+    };
+    assert_eq!(
+        fields(params.check()),
+        [
+            "gain",
+            "exponent",
+            "angular.gain",
+            "detection_radius_m",
+            "max_speed_m_s",
+            "min_distance_m"
+        ]
+    );
+    assert_eq!(params.validate(), Err(params.check()[0].error.clone()));
+    assert!(AvoidanceParams::paper(K, 2.0, MOMENT).check().is_empty());
+    let escape = EscapeParams {
+        field: EscapeField::Dither {
+            gain: 0.0,
+            period_s: -2.0,
+        },
+        motion: EscapeMotion::Translate,
+        window_s: 0.0,
+        stall_fraction: 1.5,
+    };
+    assert_eq!(
+        fields(escape.check()),
+        ["field.gain", "field.period_s", "window_s", "stall_fraction"]
+    );
+    assert!(escape.check()[3].fix.contains("share of the commanded progress"));
+    let orca = OrcaParams {
+        margin_m: -0.01,
+        ..OrcaParams::DEFAULT
+    };
+    assert_eq!(fields(orca.check()), ["margin_m"]);
+    let barrier = BarrierParams {
+        min_distance_m: f64::INFINITY,
+        rate_per_s: 0.0,
+    };
+    assert_eq!(fields(barrier.check()), ["min_distance_m", "rate_per_s"]);
+    assert!(barrier.validate().unwrap_err().to_string().contains("d_min"));
 }

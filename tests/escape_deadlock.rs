@@ -6,11 +6,12 @@
 
 mod common;
 
+use clusterspace::math::{EscapeField, EscapeMotion, EscapeParams};
 use clusterspace::runner::{RunOutcome, run_scene};
-use clusterspace::scene::{EscapeFieldSpec, EscapeMotionSpec, EscapeSpec, Scene, check_scene_file};
+use clusterspace::scene::{Scene, check_scene_file};
 
 /// `scene` with each cluster's escape replaced by `escape`.
-fn with_escape(scene: &Scene, escape: Option<EscapeSpec>) -> Scene {
+fn with_escape(scene: &Scene, escape: Option<EscapeParams>) -> Scene {
     let mut file = scene.file.clone();
     for cluster in &mut file.clusters {
         cluster.avoidance.escape = escape;
@@ -18,8 +19,8 @@ fn with_escape(scene: &Scene, escape: Option<EscapeSpec>) -> Scene {
     check_scene_file(file, &scene.origin).unwrap_or_else(|e| panic!("{e:?}"))
 }
 
-fn escape(field: EscapeFieldSpec, motion: EscapeMotionSpec) -> Option<EscapeSpec> {
-    Some(EscapeSpec {
+fn escape(field: EscapeField, motion: EscapeMotion) -> Option<EscapeParams> {
+    Some(EscapeParams {
         field,
         motion,
         window_s: 5.0,
@@ -80,11 +81,11 @@ fn a_dither_escape_passes_the_centred_board() {
         &with_escape(
             &scene,
             escape(
-                EscapeFieldSpec::Dither {
+                EscapeField::Dither {
                     gain: 2.0,
                     period_s: 2.0,
                 },
-                EscapeMotionSpec::Translate,
+                EscapeMotion::Translate,
             ),
         ),
         |_| {},
@@ -111,10 +112,7 @@ fn rotating_threads_a_gap_too_narrow_abreast_where_translating_goes_round_the_wa
     let translating = run_scene(
         &with_escape(
             &scene,
-            escape(
-                EscapeFieldSpec::Vortex { gain: 1.0 },
-                EscapeMotionSpec::Translate,
-            ),
+            escape(EscapeField::Vortex { gain: 1.0 }, EscapeMotion::Translate),
         ),
         |_| {},
     );

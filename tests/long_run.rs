@@ -16,9 +16,8 @@ use clusterspace::chassis::Chassis;
 use clusterspace::metrics::RunSeries;
 use clusterspace::runner::HeadlessSim;
 use clusterspace::scene::{
-    AvoidanceSpec, ClusterKindSpec, ClusterSpec, ControllerSpec, MissionSpec, ObstacleSensingSpec,
-    RobotSensingSpec, RobotSpec, SceneFile, SensingSpec, WaypointSpec, WorldSpec, parse_scene,
-    scene_to_ron,
+    AvoidanceSpec, ClusterKindSpec, ClusterSpec, ControllerSpec, MissionSpec, RobotSpec, SceneFile,
+    SensingSpec, WaypointSpec, WorldSpec, parse_scene, scene_to_ron,
 };
 
 /// Pairs along each side of the grid, and its pitch, m.
@@ -66,8 +65,8 @@ fn long_run_scene(duration_s: f64) -> SceneFile {
             avoidance: AvoidanceSpec::normalised_r2(0.03, 1.0),
             safety: None,
             sensing: SensingSpec {
-                robots: RobotSensingSpec::Vision,
-                obstacles: ObstacleSensingSpec::Vision,
+                robots: clusterspace::control::PoseSensing::Vision,
+                obstacles: clusterspace::control::ObstacleSensing::Vision,
                 ..SensingSpec::default()
             },
         });

@@ -7,8 +7,8 @@
 #![cfg(feature = "sim")]
 
 use clusterspace::scene::{
-    AvoidanceSpec, FaultSpec, MissionSpec, RobotSpec, SafetySpec, SceneFile, SensingSpec,
-    VisionSpec, parse_scene, scene_to_ron,
+    AvoidanceSpec, FaultSpec, MissionSpec, RobotSpec, SceneFile, SensingSpec, VisionSpec,
+    parse_scene, scene_to_ron,
 };
 use serde::de::DeserializeOwned;
 
@@ -72,7 +72,9 @@ fn every_ron_block_of_the_guide_is_accepted() {
             }
             "sensing" => file.clusters[0].sensing = field_value::<SensingSpec>(tag, block, *line),
             "safety" => {
-                file.clusters[0].safety = Some(field_value::<SafetySpec>(tag, block, *line))
+                file.clusters[0].safety = Some(field_value::<clusterspace::math::BarrierParams>(
+                    tag, block, *line,
+                ))
             }
             "tracker" => file.tracker = field_value::<VisionSpec>(tag, block, *line),
             "robots" => file.robots = field_value::<Vec<RobotSpec>>(tag, block, *line),
@@ -151,4 +153,52 @@ fn a_written_scene_reads_like_the_guide_and_back_to_the_same_file() {
             .unwrap_or_else(|e| panic!("{e}\n{text}"));
         assert_eq!(again.file, scene.file, "{name}");
     }
+}
+
+#[test]
+fn a_method_escape_and_safety_write_only_what_differs_from_their_defaults() {
+    use clusterspace::control::AvoidanceMethod;
+    use clusterspace::math::{BarrierParams, EscapeField, EscapeMotion, EscapeParams, OrcaParams};
+    let base = clusterspace::scene::load_scene(
+        &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/paper_iv_b_rotational.ron"),
+    )
+    .unwrap()
+    .file;
+    let write = |edit: &dyn Fn(&mut clusterspace::scene::ClusterSpec)| {
+        let mut file = base.clone();
+        edit(&mut file.clusters[0]);
+        let text = scene_to_ron(&file);
+        let again = parse_scene(&text, "written").unwrap_or_else(|e| panic!("{e}\n{text}"));
+        assert_eq!(again.file, file, "{text}");
+        text
+    };
+    let text = write(&|c| {
+        c.avoidance.method = AvoidanceMethod::Orca(OrcaParams {
+            time_horizon_s: 3.0,
+            ..OrcaParams::DEFAULT
+        })
+    });
+    assert!(text.contains("method: Orca(time_horizon_s: 3.0)"), "{text}");
+    let text = write(&|c| c.avoidance.method = AvoidanceMethod::Barrier(BarrierParams::DEFAULT));
+    assert!(text.contains("method: Barrier()"), "{text}");
+    let text = write(&|c| {
+        c.avoidance.escape = Some(EscapeParams {
+            field: EscapeField::Dither {
+                gain: 2.0,
+                period_s: 2.0,
+            },
+            motion: EscapeMotion::Rotate,
+            window_s: clusterspace::math::DEFAULT_DEADLOCK_WINDOW_S,
+            stall_fraction: clusterspace::math::DEFAULT_STALL_FRACTION,
+        });
+        c.safety = Some(BarrierParams {
+            rate_per_s: 2.0,
+            ..BarrierParams::DEFAULT
+        });
+    });
+    assert!(
+        text.contains("escape: (field: Dither(gain: 2.0), motion: Rotate)"),
+        "{text}"
+    );
+    assert!(text.contains("safety: (rate_per_s: 2.0)"), "{text}");
 }

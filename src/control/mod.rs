@@ -47,12 +47,23 @@ use nalgebra::Point2;
 
 use crate::math::{
     AvoidanceParams, BarrierParams, ClusterController, ClusterKind, ClusterVector, EscapeParams,
-    Mission, OrcaParams, PlacedShape, VariableRole,
+    Mission, OrcaParams, ParamError, PlacedShape, VariableRole,
 };
 use crate::shapes::obstacle_collider;
 
-/// How a robot's pose is measured for the controller.
-#[derive(Component, Debug, Clone, Copy, PartialEq, Eq, Default, Reflect)]
+/// How a robot's pose is measured for the controller (a scene's `sensing.robots`).
+#[derive(
+    Component,
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    Default,
+    Reflect,
+    serde::Serialize,
+    serde::Deserialize,
+)]
 #[reflect(Component)]
 pub enum PoseSensing {
     /// The body's true pose, every tick.
@@ -66,8 +77,10 @@ pub enum PoseSensing {
     Vision,
 }
 
-/// How the cluster's robots see obstacles.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Reflect)]
+/// How the cluster's robots see obstacles (a scene's `sensing.obstacles`).
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Default, Reflect, serde::Serialize, serde::Deserialize,
+)]
 pub enum ObstacleSensing {
     /// The nearest surface point of every [`Obstacle`]'s true outline.
     #[default]
@@ -243,7 +256,10 @@ pub struct ClusterControllerConfig {
 }
 
 /// How a cluster avoids obstacles and other robots ([`ClusterControllerConfig::method`]).
-#[derive(Debug, Clone, Copy, PartialEq, Default, Reflect)]
+/// A scene file writes `method: Orca(time_horizon_s: 2.0)` or
+/// `method: Barrier(min_distance_m: 0.05)`, each parameter optional.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Reflect, serde::Serialize, serde::Deserialize)]
+#[serde(from = "MethodFields", into = "MethodFields")]
 pub enum AvoidanceMethod {
     /// The paper's cluster-level law (eqs. 3 to 5): the robots' repulsions summed to a
     /// cluster translation and, with an angular law, rotation, through the inverse
@@ -258,6 +274,96 @@ pub enum AvoidanceMethod {
     /// A barrier filter per robot on the formation controller's velocity, with no
     /// repulsion.
     Barrier(BarrierParams),
+}
+
+impl AvoidanceMethod {
+    /// Whether this is the cluster-level law (left out of written scenes).
+    pub fn is_cluster_law(&self) -> bool {
+        matches!(self, Self::ClusterLaw)
+    }
+
+    /// Every parameter of the method out of range, at its field.
+    pub fn check(&self) -> Vec<ParamError> {
+        match self {
+            Self::ClusterLaw | Self::RobotFields => Vec::new(),
+            Self::Orca(orca) => orca.check(),
+            Self::Barrier(barrier) => barrier.check(),
+        }
+    }
+}
+
+/// [`AvoidanceMethod`] as a scene file writes it, the parameters as the variant's own
+/// fields: RON would write a newtype variant `Orca((time_horizon_s: 2.0))`. A parameter
+/// left out is its default, and a default is left out.
+#[derive(serde::Serialize, serde::Deserialize)]
+#[serde(rename = "Method", deny_unknown_fields)]
+enum MethodFields {
+    ClusterLaw,
+    RobotFields,
+    Orca {
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        time_horizon_s: Option<f64>,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        obstacle_time_horizon_s: Option<f64>,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        margin_m: Option<f64>,
+    },
+    Barrier {
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        min_distance_m: Option<f64>,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        rate_per_s: Option<f64>,
+    },
+}
+
+impl From<MethodFields> for AvoidanceMethod {
+    fn from(method: MethodFields) -> Self {
+        let (orca, barrier) = (OrcaParams::DEFAULT, BarrierParams::DEFAULT);
+        match method {
+            MethodFields::ClusterLaw => Self::ClusterLaw,
+            MethodFields::RobotFields => Self::RobotFields,
+            MethodFields::Orca {
+                time_horizon_s,
+                obstacle_time_horizon_s,
+                margin_m,
+            } => Self::Orca(OrcaParams {
+                time_horizon_s: time_horizon_s.unwrap_or(orca.time_horizon_s),
+                obstacle_time_horizon_s: obstacle_time_horizon_s
+                    .unwrap_or(orca.obstacle_time_horizon_s),
+                margin_m: margin_m.unwrap_or(orca.margin_m),
+            }),
+            MethodFields::Barrier {
+                min_distance_m,
+                rate_per_s,
+            } => Self::Barrier(BarrierParams {
+                min_distance_m: min_distance_m.unwrap_or(barrier.min_distance_m),
+                rate_per_s: rate_per_s.unwrap_or(barrier.rate_per_s),
+            }),
+        }
+    }
+}
+
+impl From<AvoidanceMethod> for MethodFields {
+    fn from(method: AvoidanceMethod) -> Self {
+        let unless = |value: f64, default: f64| (value != default).then_some(value);
+        let (orca, barrier) = (OrcaParams::DEFAULT, BarrierParams::DEFAULT);
+        match method {
+            AvoidanceMethod::ClusterLaw => Self::ClusterLaw,
+            AvoidanceMethod::RobotFields => Self::RobotFields,
+            AvoidanceMethod::Orca(o) => Self::Orca {
+                time_horizon_s: unless(o.time_horizon_s, orca.time_horizon_s),
+                obstacle_time_horizon_s: unless(
+                    o.obstacle_time_horizon_s,
+                    orca.obstacle_time_horizon_s,
+                ),
+                margin_m: unless(o.margin_m, orca.margin_m),
+            },
+            AvoidanceMethod::Barrier(b) => Self::Barrier {
+                min_distance_m: unless(b.min_distance_m, barrier.min_distance_m),
+                rate_per_s: unless(b.rate_per_s, barrier.rate_per_s),
+            },
+        }
+    }
 }
 
 /// A cluster: its kind, its robots (robot 1 first), reference and controller.

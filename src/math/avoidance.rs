@@ -25,7 +25,7 @@
 use nalgebra::{Point2, Vector2};
 
 use super::cluster_kind::{ClusterKind, ClusterVector};
-use super::error::{MathError, MathResult, finite, positive};
+use super::error::{MathError, MathResult, ParamCheck, ParamError, finite, first_error, positive};
 
 /// The optional angular term of eq. (5), as the controller runs it and as a scene file
 /// writes it (`angular: Normalised(gain: 1.0)`).
@@ -64,17 +64,27 @@ impl AngularLaw {
         !matches!(self, Self::Off)
     }
 
+    /// Every problem with the gain, at its field.
+    pub fn check(&self) -> Vec<ParamError> {
+        let mut c = ParamCheck::default();
+        match *self {
+            Self::Off => {}
+            Self::Normalised { gain } => {
+                c.positive("gain", "normalised angular gain k_w", gain, true);
+            }
+            Self::PaperMoment { gain_per_m2 } => c.positive(
+                "gain_per_m2",
+                "paper moment angular gain K_w (1/m^2)",
+                gain_per_m2,
+                true,
+            ),
+        }
+        c.done()
+    }
+
     /// Checks the gain, naming the law.
     pub fn validate(&self) -> MathResult<()> {
-        match *self {
-            Self::Off => Ok(()),
-            Self::Normalised { gain } => {
-                positive("normalised angular gain k_w", gain, true).map(|_| ())
-            }
-            Self::PaperMoment { gain_per_m2 } => {
-                positive("paper moment angular gain K_w (1/m^2)", gain_per_m2, true).map(|_| ())
-            }
-        }
+        first_error(self.check())
     }
 
     /// The theta_c rate, rad/s, clockwise positive, from each robot's arm `P_ci`, m, and
@@ -113,7 +123,7 @@ pub struct AvoidanceParams {
     /// paper's field extending to infinity.
     pub detection_radius_m: Option<f64>,
     /// Cap on each robot's net repulsive speed |V_i|, m/s; `None` for no cap.
-    pub max_robot_repulsion_m_s: Option<f64>,
+    pub max_speed_m_s: Option<f64>,
     /// Guard for |P| -> 0, m: distances below it are raised to it in the magnitude, and
     /// points closer than [`COINCIDENT_POINT_M`] (no direction) contribute nothing.
     pub min_distance_m: f64,
@@ -125,6 +135,9 @@ pub const COINCIDENT_POINT_M: f64 = 1e-12;
 /// The default guard for |P| -> 0, m ([`AvoidanceParams::min_distance_m`]).
 pub const DEFAULT_MIN_DISTANCE_M: f64 = 1e-3;
 
+/// How to fix an exponent r below one.
+const EXPONENT_FIX: &str = "use r >= 1: 1 for a constant magnitude, 2 for K/|P|";
+
 impl AvoidanceParams {
     /// The paper's law: field to infinity, no cap, with the given K, r and angular law,
     /// and a [`DEFAULT_MIN_DISTANCE_M`] distance guard.
@@ -134,27 +147,45 @@ impl AvoidanceParams {
             exponent,
             angular,
             detection_radius_m: None,
-            max_robot_repulsion_m_s: None,
+            max_speed_m_s: None,
             min_distance_m: DEFAULT_MIN_DISTANCE_M,
         }
     }
 
+    /// Every parameter out of range, at its field (named as a scene's `avoidance` names
+    /// it).
+    pub fn check(&self) -> Vec<ParamError> {
+        let mut c = ParamCheck::default();
+        c.positive("gain", "avoidance gain K", self.gain, true);
+        match finite("avoidance exponent r", self.exponent) {
+            Err(error) => c.fail("exponent", error, EXPONENT_FIX),
+            Ok(r) if r < 1.0 => c.fail("exponent", MathError::ExponentBelowOne { r }, EXPONENT_FIX),
+            Ok(_) => {}
+        }
+        c.nested("angular", self.angular.check());
+        if let Some(radius) = self.detection_radius_m {
+            c.positive(
+                "detection_radius_m",
+                "avoidance detection radius (m)",
+                radius,
+                false,
+            );
+        }
+        if let Some(cap) = self.max_speed_m_s {
+            c.positive("max_speed_m_s", "avoidance speed cap (m/s)", cap, false);
+        }
+        c.positive(
+            "min_distance_m",
+            "avoidance distance guard (m)",
+            self.min_distance_m,
+            false,
+        );
+        c.done()
+    }
+
     /// Checks every parameter, naming the first one out of range.
     pub fn validate(&self) -> MathResult<()> {
-        positive("avoidance gain K", self.gain, true)?;
-        finite("avoidance exponent r", self.exponent)?;
-        self.angular.validate()?;
-        if self.exponent < 1.0 {
-            return Err(MathError::ExponentBelowOne { r: self.exponent });
-        }
-        if let Some(radius) = self.detection_radius_m {
-            positive("avoidance detection radius (m)", radius, false)?;
-        }
-        if let Some(cap) = self.max_robot_repulsion_m_s {
-            positive("avoidance speed cap (m/s)", cap, false)?;
-        }
-        positive("avoidance distance guard (m)", self.min_distance_m, false)?;
-        Ok(())
+        first_error(self.check())
     }
 }
 
@@ -264,7 +295,7 @@ pub fn robot_repulsion(
         };
         sum -= p * (magnitude / distance);
     }
-    if let Some(cap) = params.max_robot_repulsion_m_s {
+    if let Some(cap) = params.max_speed_m_s {
         let speed = sum.norm();
         if speed > cap {
             sum *= cap / speed;

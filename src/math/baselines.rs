@@ -23,31 +23,89 @@ use clarabel::solver::{
 };
 use nalgebra::{Point2, Vector2};
 
-use super::error::{MathResult, finite, positive};
+use super::error::{MathResult, ParamCheck, ParamError, finite, first_error, positive};
 use super::geometry::{PlacedShape, Shape};
 
-/// The barrier filter's parameters.
+/// The barrier filter's parameters, as the controller runs them and as a scene file writes
+/// them (`safety: (min_distance_m: 0.05, rate_per_s: 1.0)`, each field optional).
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "sim", derive(bevy::reflect::Reflect))]
+#[cfg_attr(
+    feature = "sim",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(rename = "Barrier", deny_unknown_fields)
+)]
 pub struct BarrierParams {
     /// d_min: the distance kept between a robot's bounding circle and an obstacle's
     /// surface or another robot's bounding circle, m.
+    #[cfg_attr(
+        feature = "sim",
+        serde(
+            default = "default_barrier_distance_m",
+            skip_serializing_if = "is_default_barrier_distance_m"
+        )
+    )]
     pub min_distance_m: f64,
     /// alpha, 1/s: how fast the allowed approach speed falls as the margin h closes
     /// (`dh/dt >= -alpha h`); larger lets a robot come closer faster.
+    #[cfg_attr(
+        feature = "sim",
+        serde(
+            default = "default_barrier_rate_per_s",
+            skip_serializing_if = "is_default_barrier_rate_per_s"
+        )
+    )]
     pub rate_per_s: f64,
 }
 
+#[cfg(feature = "sim")]
+serde_f64_default!(
+    default_barrier_distance_m,
+    is_default_barrier_distance_m,
+    BarrierParams::DEFAULT.min_distance_m
+);
+#[cfg(feature = "sim")]
+serde_f64_default!(
+    default_barrier_rate_per_s,
+    is_default_barrier_rate_per_s,
+    BarrierParams::DEFAULT.rate_per_s
+);
+
+impl Default for BarrierParams {
+    /// [`BarrierParams::DEFAULT`].
+    fn default() -> Self {
+        Self::DEFAULT
+    }
+}
+
 impl BarrierParams {
-    /// Checks both parameters, naming the one out of range.
-    pub fn validate(&self) -> MathResult<()> {
-        positive(
+    /// 5 cm kept, at alpha = 1/s.
+    pub const DEFAULT: Self = Self {
+        min_distance_m: 0.05,
+        rate_per_s: 1.0,
+    };
+
+    /// Both parameters out of range, at their fields.
+    pub fn check(&self) -> Vec<ParamError> {
+        let mut c = ParamCheck::default();
+        c.positive(
+            "min_distance_m",
             "barrier minimum distance d_min (m)",
             self.min_distance_m,
             true,
-        )?;
-        positive("barrier rate alpha (1/s)", self.rate_per_s, false)?;
-        Ok(())
+        );
+        c.positive(
+            "rate_per_s",
+            "barrier rate alpha (1/s)",
+            self.rate_per_s,
+            false,
+        );
+        c.done()
+    }
+
+    /// Checks both parameters, naming the one out of range.
+    pub fn validate(&self) -> MathResult<()> {
+        first_error(self.check())
     }
 }
 
@@ -200,14 +258,66 @@ fn nearest_in_half_planes(
 /// ORCA's parameters.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "sim", derive(bevy::reflect::Reflect))]
+#[cfg_attr(
+    feature = "sim",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(rename = "Orca", deny_unknown_fields)
+)]
 pub struct OrcaParams {
     /// How far ahead collisions with other robots are avoided, s.
+    #[cfg_attr(
+        feature = "sim",
+        serde(
+            default = "default_orca_horizon_s",
+            skip_serializing_if = "is_default_orca_horizon_s"
+        )
+    )]
     pub time_horizon_s: f64,
     /// How far ahead collisions with obstacles are avoided, s.
+    #[cfg_attr(
+        feature = "sim",
+        serde(
+            default = "default_orca_obstacle_horizon_s",
+            skip_serializing_if = "is_default_orca_obstacle_horizon_s"
+        )
+    )]
     pub obstacle_time_horizon_s: f64,
     /// Padding on every robot's radius, m: ORCA's velocities keep bodies just apart, so
     /// without it tracking error and sensor noise turn near misses into contacts.
+    #[cfg_attr(
+        feature = "sim",
+        serde(
+            default = "default_orca_margin_m",
+            skip_serializing_if = "is_default_orca_margin_m"
+        )
+    )]
     pub margin_m: f64,
+}
+
+#[cfg(feature = "sim")]
+serde_f64_default!(
+    default_orca_horizon_s,
+    is_default_orca_horizon_s,
+    OrcaParams::DEFAULT.time_horizon_s
+);
+#[cfg(feature = "sim")]
+serde_f64_default!(
+    default_orca_obstacle_horizon_s,
+    is_default_orca_obstacle_horizon_s,
+    OrcaParams::DEFAULT.obstacle_time_horizon_s
+);
+#[cfg(feature = "sim")]
+serde_f64_default!(
+    default_orca_margin_m,
+    is_default_orca_margin_m,
+    OrcaParams::DEFAULT.margin_m
+);
+
+impl Default for OrcaParams {
+    /// [`OrcaParams::DEFAULT`].
+    fn default() -> Self {
+        Self::DEFAULT
+    }
 }
 
 impl OrcaParams {
@@ -219,16 +329,28 @@ impl OrcaParams {
         margin_m: 0.02,
     };
 
-    /// Checks both horizons, naming the one out of range.
-    pub fn validate(&self) -> MathResult<()> {
-        positive("ORCA time horizon (s)", self.time_horizon_s, false)?;
-        positive(
+    /// The horizons and the margin out of range, at their fields.
+    pub fn check(&self) -> Vec<ParamError> {
+        let mut c = ParamCheck::default();
+        c.positive(
+            "time_horizon_s",
+            "ORCA time horizon (s)",
+            self.time_horizon_s,
+            false,
+        );
+        c.positive(
+            "obstacle_time_horizon_s",
             "ORCA obstacle time horizon (s)",
             self.obstacle_time_horizon_s,
             false,
-        )?;
-        positive("ORCA margin (m)", self.margin_m, true)?;
-        Ok(())
+        );
+        c.positive("margin_m", "ORCA margin (m)", self.margin_m, true);
+        c.done()
+    }
+
+    /// Checks both horizons and the margin, naming the first one out of range.
+    pub fn validate(&self) -> MathResult<()> {
+        first_error(self.check())
     }
 }
 

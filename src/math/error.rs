@@ -100,3 +100,76 @@ pub(crate) fn probability(quantity: &'static str, value: f64) -> MathResult<f64>
         })
     }
 }
+
+/// One parameter of a parameter set out of range: where it is in the set (its field path,
+/// outermost first, as a scene file names it: `["angular", "gain"]`), what is wrong, and
+/// how to fix it. A set's `check` returns every one; its `validate` the first.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ParamError {
+    /// The field's path inside the parameter set, outermost first.
+    pub field: Vec<&'static str>,
+    /// What is wrong, naming the quantity and the value.
+    pub error: MathError,
+    /// How to fix it.
+    pub fix: String,
+}
+
+/// The problems of a parameter set, collected field by field ([`ParamError`]).
+#[derive(Debug, Default)]
+pub(crate) struct ParamCheck(pub(crate) Vec<ParamError>);
+
+impl ParamCheck {
+    /// Records `error` at `field`, with `fix`.
+    pub(crate) fn fail(&mut self, field: &'static str, error: MathError, fix: impl Into<String>) {
+        self.0.push(ParamError {
+            field: vec![field],
+            error,
+            fix: fix.into(),
+        });
+    }
+
+    /// Fails at `field` unless `value` is finite and `> 0` (or `>= 0` when `allow_zero`).
+    pub(crate) fn positive(
+        &mut self,
+        field: &'static str,
+        quantity: &'static str,
+        value: f64,
+        allow_zero: bool,
+    ) {
+        if let Err(error) = positive(quantity, value, allow_zero) {
+            let allowed = if allow_zero { ">= 0" } else { "> 0" };
+            self.fail(field, error, format!("use a number {allowed}"));
+        }
+    }
+
+    /// Fails at `field` unless `value` is in [0, 1], with `fix`.
+    pub(crate) fn probability(
+        &mut self,
+        field: &'static str,
+        quantity: &'static str,
+        value: f64,
+        fix: &str,
+    ) {
+        if let Err(error) = probability(quantity, value) {
+            self.fail(field, error, fix);
+        }
+    }
+
+    /// Adds the problems of a nested set held at `field`.
+    pub(crate) fn nested(&mut self, field: &'static str, inner: Vec<ParamError>) {
+        self.0.extend(inner.into_iter().map(|mut e| {
+            e.field.insert(0, field);
+            e
+        }));
+    }
+
+    /// Every problem found.
+    pub(crate) fn done(self) -> Vec<ParamError> {
+        self.0
+    }
+}
+
+/// The first of `errors`, as a [`MathResult`].
+pub(crate) fn first_error(errors: Vec<ParamError>) -> MathResult<()> {
+    errors.into_iter().next().map_or(Ok(()), |e| Err(e.error))
+}

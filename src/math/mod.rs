@@ -20,6 +20,21 @@
 //! | [`PlacedShape`] | obstacle outlines: nearest surface points, distances |
 //! | [`holonomic_command`], [`point_offset_command`] | robot velocities to chassis commands |
 
+/// Serde's default and skip-when-default functions for an `f64` field of a scene's
+/// parameters whose default is `$value`.
+#[cfg(feature = "sim")]
+macro_rules! serde_f64_default {
+    ($default:ident, $is_default:ident, $value:expr) => {
+        fn $default() -> f64 {
+            $value
+        }
+
+        fn $is_default(value: &f64) -> bool {
+            *value == $value
+        }
+    };
+}
+
 mod angle;
 mod avoidance;
 mod baselines;
@@ -41,7 +56,7 @@ pub use avoidance::*;
 pub use baselines::*;
 pub use cluster_kind::*;
 pub use control::*;
-pub use error::{MathError, MathResult};
+pub use error::{MathError, MathResult, ParamError};
 #[cfg(feature = "sim")]
 pub(crate) use error::{positive, probability};
 pub use geometry::*;

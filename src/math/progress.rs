@@ -30,7 +30,7 @@ use std::collections::VecDeque;
 
 use nalgebra::{Point2, Vector2};
 
-use super::error::{MathResult, positive, probability};
+use super::error::{MathResult, ParamCheck, ParamError, first_error, positive, probability};
 
 /// One stored point of a [`ProgressMonitor`]: time, s; progress and commanded distance so
 /// far, m.
@@ -165,27 +165,66 @@ impl ProgressMonitor {
     }
 }
 
-/// How an escape moves the robots ([`EscapeParams::field`]).
+/// How an escape moves the robots ([`EscapeParams::field`]); a scene file writes
+/// `Vortex(gain: 1.0)` or `Dither(gain: 1.0, period_s: 2.0)`, each field optional.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "sim", derive(bevy::reflect::Reflect))]
+#[cfg_attr(
+    feature = "sim",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(deny_unknown_fields)
+)]
 pub enum EscapeField {
     /// Each robot's repulsion turned a quarter turn, times `gain` (dimensionless).
     Vortex {
         /// k: the circulatory speed over the repulsive speed.
+        #[cfg_attr(
+            feature = "sim",
+            serde(default = "default_one", skip_serializing_if = "is_default_one")
+        )]
         gain: f64,
     },
     /// A random push at `gain` times the commanded speed, redrawn every `period_s`.
     Dither {
         /// k: the push's speed over the commanded centroid speed.
+        #[cfg_attr(
+            feature = "sim",
+            serde(default = "default_one", skip_serializing_if = "is_default_one")
+        )]
         gain: f64,
         /// How long each random direction is held, s.
+        #[cfg_attr(
+            feature = "sim",
+            serde(
+                default = "default_dither_period_s",
+                skip_serializing_if = "is_default_dither_period_s"
+            )
+        )]
         period_s: f64,
     },
 }
 
+#[cfg(feature = "sim")]
+serde_f64_default!(default_one, is_default_one, 1.0);
+#[cfg(feature = "sim")]
+serde_f64_default!(default_dither_period_s, is_default_dither_period_s, 2.0);
+#[cfg(feature = "sim")]
+serde_f64_default!(
+    default_escape_window_s,
+    is_default_escape_window_s,
+    DEFAULT_DEADLOCK_WINDOW_S
+);
+#[cfg(feature = "sim")]
+serde_f64_default!(
+    default_stall_fraction,
+    is_default_stall_fraction,
+    DEFAULT_STALL_FRACTION
+);
+
 /// Whether an escape translates or rotates the cluster ([`EscapeParams::motion`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 #[cfg_attr(feature = "sim", derive(bevy::reflect::Reflect))]
+#[cfg_attr(feature = "sim", derive(serde::Serialize, serde::Deserialize))]
 pub enum EscapeMotion {
     /// The escape adds to the centroid's rate.
     #[default]
@@ -194,35 +233,80 @@ pub enum EscapeMotion {
     Rotate,
 }
 
-/// Local-minimum escape: what the cluster does once it finds itself deadlocked.
+impl EscapeMotion {
+    /// Whether this is the default, [`EscapeMotion::Translate`].
+    pub fn is_translate(&self) -> bool {
+        *self == Self::Translate
+    }
+}
+
+/// Local-minimum escape: what the cluster does once it finds itself deadlocked. A scene
+/// file writes `escape: (field: Vortex(gain: 1.0), motion: Rotate)`; all but the field
+/// are optional.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "sim", derive(bevy::reflect::Reflect))]
+#[cfg_attr(
+    feature = "sim",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(rename = "Escape", deny_unknown_fields)
+)]
 pub struct EscapeParams {
     /// The escape's field.
     pub field: EscapeField,
     /// Translate or rotate.
+    #[cfg_attr(
+        feature = "sim",
+        serde(default, skip_serializing_if = "EscapeMotion::is_translate")
+    )]
     pub motion: EscapeMotion,
     /// The window a stall is judged over, s (the escape also lasts this long after one).
+    #[cfg_attr(
+        feature = "sim",
+        serde(
+            default = "default_escape_window_s",
+            skip_serializing_if = "is_default_escape_window_s"
+        )
+    )]
     pub window_s: f64,
     /// The share of the commanded distance below which a window is a stall.
+    #[cfg_attr(
+        feature = "sim",
+        serde(
+            default = "default_stall_fraction",
+            skip_serializing_if = "is_default_stall_fraction"
+        )
+    )]
     pub stall_fraction: f64,
 }
 
 impl EscapeParams {
-    /// Checks every parameter, naming the first one out of range.
-    pub fn validate(&self) -> MathResult<()> {
+    /// Every parameter out of range, at its field (named as a scene's `escape` names it).
+    pub fn check(&self) -> Vec<ParamError> {
+        let mut field = ParamCheck::default();
         match self.field {
             EscapeField::Vortex { gain } => {
-                positive("vortex escape gain", gain, false)?;
+                field.positive("gain", "vortex escape gain", gain, false);
             }
             EscapeField::Dither { gain, period_s } => {
-                positive("dither escape gain", gain, false)?;
-                positive("dither period (s)", period_s, false)?;
+                field.positive("gain", "dither escape gain", gain, false);
+                field.positive("period_s", "dither period (s)", period_s, false);
             }
         }
-        positive("escape window (s)", self.window_s, false)?;
-        probability("escape stall fraction", self.stall_fraction)?;
-        Ok(())
+        let mut c = ParamCheck::default();
+        c.nested("field", field.done());
+        c.positive("window_s", "escape window (s)", self.window_s, false);
+        c.probability(
+            "stall_fraction",
+            "escape stall fraction",
+            self.stall_fraction,
+            "use a share of the commanded progress, such as 0.2",
+        );
+        c.done()
+    }
+
+    /// Checks every parameter, naming the first one out of range.
+    pub fn validate(&self) -> MathResult<()> {
+        first_error(self.check())
     }
 
     /// The cluster velocity of the escape, (centroid rate m/s, theta_c rate rad/s

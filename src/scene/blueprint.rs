@@ -7,7 +7,7 @@ use nalgebra::Point2;
 use super::check::{self, Checker, obstacle_outline};
 use super::schema::{
     AvoidanceSpec, ClusterKindSpec, ControllerSpec, MissionSpec, ObstacleSpec, RobotSpec,
-    SafetySpec, SensingSpec,
+    SensingSpec,
 };
 use super::spawn::{ClusterEntities, spawn_cluster_into};
 use super::{ClusterPlan, FieldPath, SpecErrors};
@@ -66,7 +66,7 @@ pub struct ClusterBlueprint {
     /// How it senses its robots and the obstacles.
     pub sensing: SensingSpec,
     /// The robot-level safety layer (`None`: none).
-    pub safety: Option<SafetySpec>,
+    pub safety: Option<crate::math::BarrierParams>,
 }
 
 impl Default for ClusterBlueprint {

@@ -3,29 +3,14 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::math::AngularLaw;
+use crate::control::{AvoidanceMethod, ObstacleSensing, PoseSensing};
+use crate::math::{AngularLaw, BarrierParams, EscapeParams};
 use crate::sensors::FaultSensor;
 
 /// Whether `value` is its type's default: such a field is left out of a written scene,
 /// which reads it back the same.
 fn is_default<T: Default + PartialEq>(value: &T) -> bool {
     *value == T::default()
-}
-
-fn is_default_barrier_distance_m(value: &f64) -> bool {
-    *value == default_barrier_distance_m()
-}
-
-fn is_default_barrier_rate_per_s(value: &f64) -> bool {
-    *value == default_barrier_rate_per_s()
-}
-
-fn is_default_dither_period_s(value: &f64) -> bool {
-    *value == default_dither_period_s()
-}
-
-fn is_default_escape_window_s(value: &f64) -> bool {
-    *value == default_escape_window_s()
 }
 
 fn is_default_exponent(value: &f64) -> bool {
@@ -40,32 +25,12 @@ fn is_default_min_distance_m(value: &f64) -> bool {
     *value == default_min_distance_m()
 }
 
-fn is_default_one(value: &f64) -> bool {
-    *value == default_one()
-}
-
-fn is_default_orca_horizon_s(value: &f64) -> bool {
-    *value == default_orca_horizon_s()
-}
-
-fn is_default_orca_margin_m(value: &f64) -> bool {
-    *value == default_orca_margin_m()
-}
-
-fn is_default_orca_obstacle_horizon_s(value: &f64) -> bool {
-    *value == default_orca_obstacle_horizon_s()
-}
-
 fn is_default_physics_rate_hz(value: &f64) -> bool {
     *value == default_physics_rate_hz()
 }
 
 fn is_default_point_offset_m(value: &f64) -> bool {
     *value == default_point_offset_m()
-}
-
-fn is_default_stall_fraction(value: &f64) -> bool {
-    *value == default_stall_fraction()
 }
 
 fn is_default_true(value: &bool) -> bool {
@@ -517,7 +482,7 @@ pub struct ClusterSpec {
     pub sensing: SensingSpec,
     /// The robot-level safety layer under the avoidance (absent: none).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub safety: Option<SafetySpec>,
+    pub safety: Option<BarrierParams>,
 }
 
 impl ClusterSpec {
@@ -768,11 +733,11 @@ pub struct AvoidanceSpec {
     pub min_distance_m: f64,
     /// How the cluster avoids: the paper's cluster-level law (default) or a robot-level
     /// baseline.
-    #[serde(default, skip_serializing_if = "MethodSpec::is_cluster_law")]
-    pub method: MethodSpec,
+    #[serde(default, skip_serializing_if = "AvoidanceMethod::is_cluster_law")]
+    pub method: AvoidanceMethod,
     /// Local-minimum escape for the cluster-level law (absent: none).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub escape: Option<EscapeSpec>,
+    pub escape: Option<EscapeParams>,
 }
 
 impl Default for AvoidanceSpec {
@@ -785,179 +750,10 @@ impl Default for AvoidanceSpec {
             detection_radius_m: None,
             max_speed_m_s: None,
             min_distance_m: default_min_distance_m(),
-            method: MethodSpec::ClusterLaw,
+            method: AvoidanceMethod::ClusterLaw,
             escape: None,
         }
     }
-}
-
-fn default_orca_horizon_s() -> f64 {
-    crate::math::OrcaParams::DEFAULT.time_horizon_s
-}
-
-fn default_orca_obstacle_horizon_s() -> f64 {
-    crate::math::OrcaParams::DEFAULT.obstacle_time_horizon_s
-}
-
-fn default_orca_margin_m() -> f64 {
-    crate::math::OrcaParams::DEFAULT.margin_m
-}
-
-fn default_barrier_distance_m() -> f64 {
-    0.05
-}
-
-fn default_barrier_rate_per_s() -> f64 {
-    1.0
-}
-
-fn default_one() -> f64 {
-    1.0
-}
-
-fn default_dither_period_s() -> f64 {
-    2.0
-}
-
-fn default_escape_window_s() -> f64 {
-    crate::math::DEFAULT_DEADLOCK_WINDOW_S
-}
-
-fn default_stall_fraction() -> f64 {
-    crate::math::DEFAULT_STALL_FRACTION
-}
-
-/// How a cluster avoids ([`crate::control::AvoidanceMethod`]).
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
-#[serde(rename = "Method", deny_unknown_fields)]
-pub enum MethodSpec {
-    /// The paper's cluster-level law, eqs. (3) to (5), with `angular`'s rotation.
-    #[default]
-    ClusterLaw,
-    /// Robot-level potential fields: each robot's own repulsion (eqs. 3 and 4, the same
-    /// `gain`, `exponent`, `detection_radius_m` and `max_speed_m_s`) added to its velocity
-    /// from the formation controller; `angular` is not used.
-    RobotFields,
-    /// ORCA per robot, the formation controller's velocity its preferred one.
-    Orca {
-        /// How far ahead collisions with other robots are avoided, s.
-        #[serde(
-            default = "default_orca_horizon_s",
-            skip_serializing_if = "is_default_orca_horizon_s"
-        )]
-        time_horizon_s: f64,
-        /// How far ahead collisions with obstacles are avoided, s.
-        #[serde(
-            default = "default_orca_obstacle_horizon_s",
-            skip_serializing_if = "is_default_orca_obstacle_horizon_s"
-        )]
-        obstacle_time_horizon_s: f64,
-        /// Padding on every robot's radius, m.
-        #[serde(
-            default = "default_orca_margin_m",
-            skip_serializing_if = "is_default_orca_margin_m"
-        )]
-        margin_m: f64,
-    },
-    /// A barrier filter per robot on the formation controller's velocity, no repulsion.
-    Barrier {
-        /// The distance kept from obstacles and other robots, m.
-        #[serde(
-            default = "default_barrier_distance_m",
-            skip_serializing_if = "is_default_barrier_distance_m"
-        )]
-        min_distance_m: f64,
-        /// alpha of `dh/dt >= -alpha h`, 1/s.
-        #[serde(
-            default = "default_barrier_rate_per_s",
-            skip_serializing_if = "is_default_barrier_rate_per_s"
-        )]
-        rate_per_s: f64,
-    },
-}
-
-impl MethodSpec {
-    /// Whether this is the cluster-level law (left out of saved files).
-    pub fn is_cluster_law(&self) -> bool {
-        matches!(self, Self::ClusterLaw)
-    }
-}
-
-/// Local-minimum escape ([`crate::math::EscapeParams`]).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(rename = "Escape", deny_unknown_fields)]
-pub struct EscapeSpec {
-    /// The escape's field: `Vortex(gain: k)` or `Dither(gain: k, period_s: T)`.
-    pub field: EscapeFieldSpec,
-    /// `Translate` (default) or `Rotate`.
-    #[serde(default, skip_serializing_if = "is_default")]
-    pub motion: EscapeMotionSpec,
-    /// The window a stall is judged over, s (the escape lasts this long after one).
-    #[serde(
-        default = "default_escape_window_s",
-        skip_serializing_if = "is_default_escape_window_s"
-    )]
-    pub window_s: f64,
-    /// The share of the commanded distance below which a window is a stall.
-    #[serde(
-        default = "default_stall_fraction",
-        skip_serializing_if = "is_default_stall_fraction"
-    )]
-    pub stall_fraction: f64,
-}
-
-/// An escape's field ([`crate::math::EscapeField`]).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(rename = "EscapeField", deny_unknown_fields)]
-pub enum EscapeFieldSpec {
-    /// Each robot's repulsion turned a quarter turn, times `gain`.
-    Vortex {
-        /// The circulatory speed over the repulsive speed.
-        #[serde(default = "default_one", skip_serializing_if = "is_default_one")]
-        gain: f64,
-    },
-    /// A random push at `gain` times the commanded speed, redrawn every `period_s`.
-    Dither {
-        /// The push's speed over the commanded centroid speed.
-        #[serde(default = "default_one", skip_serializing_if = "is_default_one")]
-        gain: f64,
-        /// How long each direction is held, s.
-        #[serde(
-            default = "default_dither_period_s",
-            skip_serializing_if = "is_default_dither_period_s"
-        )]
-        period_s: f64,
-    },
-}
-
-/// Whether an escape translates or rotates the cluster.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename = "EscapeMotion")]
-pub enum EscapeMotionSpec {
-    /// Move the centroid.
-    #[default]
-    Translate,
-    /// Turn theta_c.
-    Rotate,
-}
-
-/// The robot-level safety layer: a barrier filter on every robot's commanded velocity.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(rename = "Safety", deny_unknown_fields)]
-pub struct SafetySpec {
-    /// The distance kept between a robot's bounding circle and obstacles or other
-    /// robots, m.
-    #[serde(
-        default = "default_barrier_distance_m",
-        skip_serializing_if = "is_default_barrier_distance_m"
-    )]
-    pub min_distance_m: f64,
-    /// alpha of `dh/dt >= -alpha h`, 1/s.
-    #[serde(
-        default = "default_barrier_rate_per_s",
-        skip_serializing_if = "is_default_barrier_rate_per_s"
-    )]
-    pub rate_per_s: f64,
 }
 
 impl AvoidanceSpec {
@@ -984,7 +780,7 @@ impl AvoidanceSpec {
             exponent: self.exponent,
             angular: self.angular,
             detection_radius_m: self.detection_radius_m,
-            max_robot_repulsion_m_s: self.max_speed_m_s,
+            max_speed_m_s: self.max_speed_m_s,
             min_distance_m: self.min_distance_m,
         }
     }
@@ -1001,32 +797,6 @@ impl AvoidanceSpec {
             ..Self::default()
         }
     }
-}
-
-/// How robot poses are measured.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename = "RobotSensing")]
-pub enum RobotSensingSpec {
-    /// Exact poses, every tick.
-    #[default]
-    GroundTruth,
-    /// GPS position and compass heading.
-    GpsCompass,
-    /// The overhead vision tracker.
-    Vision,
-}
-
-/// How obstacles are seen.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename = "ObstacleSensing")]
-pub enum ObstacleSensingSpec {
-    /// Exact outlines.
-    #[default]
-    GroundTruth,
-    /// Each robot's sonar ring.
-    Sonar,
-    /// The overhead vision tracker, with the outlines known from the scene.
-    Vision,
 }
 
 /// Changes to the sonar ring preset (AmigoBot's ring).
@@ -1155,10 +925,10 @@ pub struct CompassSpec {
 pub struct SensingSpec {
     /// Robot poses.
     #[serde(default, skip_serializing_if = "is_default")]
-    pub robots: RobotSensingSpec,
+    pub robots: PoseSensing,
     /// Obstacles.
     #[serde(default, skip_serializing_if = "is_default")]
-    pub obstacles: ObstacleSensingSpec,
+    pub obstacles: ObstacleSensing,
     /// Sonar settings (with `obstacles: Sonar`).
     #[serde(default, skip_serializing_if = "is_default")]
     pub sonar: SonarSpec,

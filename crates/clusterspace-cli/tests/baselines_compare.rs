@@ -9,7 +9,6 @@ use std::process::Command;
 
 use clusterspace::control::AvoidanceMethod;
 use clusterspace::math::AngularLaw;
-use clusterspace::scene::MethodSpec;
 use clusterspace_cli::compare::{Comparison, Method, RunFigures, summarise, summary_table};
 
 /// The cluster-level method a scene itself uses (its angular law).
@@ -123,7 +122,7 @@ fn a_scene_without_avoidance_cannot_be_compared() {
         .unwrap();
     assert!(matches!(
         file.clusters[0].avoidance.method,
-        MethodSpec::Orca { .. }
+        AvoidanceMethod::Orca(_)
     ));
     assert_eq!(file.clusters[0].avoidance.angular, AngularLaw::Off);
 }

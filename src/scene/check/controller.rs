@@ -2,16 +2,10 @@
 //! drives' mapping, and the avoidance law.
 
 use super::Checker;
-use crate::control::{AvoidanceMethod, ClusterControllerConfig, ObstacleSensing};
-use crate::math::{
-    AngularLaw, AvoidanceParams, BarrierParams, ClusterController, ClusterKind, EscapeField,
-    EscapeMotion, EscapeParams, OrcaParams,
-};
+use crate::control::{ClusterControllerConfig, ObstacleSensing};
+use crate::math::{AvoidanceParams, BarrierParams, ClusterController, ClusterKind, EscapeParams};
 use crate::scene::FieldPath;
-use crate::scene::schema::{
-    AvoidanceSpec, ControllerSpec, EscapeFieldSpec, EscapeMotionSpec, EscapeSpec, MethodSpec,
-    SafetySpec,
-};
+use crate::scene::schema::{AvoidanceSpec, ControllerSpec};
 
 /// Checks the controller of a `kind` cluster at `path` (no faster than
 /// `physics_rate_hz`, when known; only the gains and limits of the kind's variables), the
@@ -27,7 +21,7 @@ pub(crate) fn check_controller(
     avoidance_path: &FieldPath,
     avoidance: &AvoidanceSpec,
     obstacle_sensing: ObstacleSensing,
-    (safety_path, safety): (&FieldPath, Option<&SafetySpec>),
+    (safety_path, safety): (&FieldPath, Option<&BarrierParams>),
 ) -> ClusterControllerConfig {
     c.positive(&path.field("rate_hz"), spec.rate_hz, false);
     if let Some(physics) = physics_rate_hz
@@ -154,15 +148,22 @@ pub(crate) fn check_controller(
         },
         formation_gain_per_s: g.formation,
         avoidance: check_avoidance(c, avoidance_path, avoidance),
-        method: check_method(c, &avoidance_path.field("method"), &avoidance.method),
+        method: {
+            c.params(&avoidance_path.field("method"), avoidance.method.check());
+            avoidance.method
+        },
         escape: check_escape(c, avoidance_path, avoidance),
-        safety: safety.map(|s| check_barrier(c, safety_path, s.min_distance_m, s.rate_per_s)),
+        safety: safety.map(|s| {
+            c.params(safety_path, s.check());
+            *s
+        }),
         obstacle_sensing,
         point_offset_m: spec.point_offset_m,
     }
 }
 
-/// Checks the avoidance law at `path` and returns its parameters, or `None` when it is off.
+/// Checks the avoidance law at `path` (its own rules, [`AvoidanceParams::check`]) and
+/// returns its parameters, or `None` when it is off.
 fn check_avoidance(
     c: &mut Checker,
     path: &FieldPath,
@@ -171,89 +172,15 @@ fn check_avoidance(
     if !a.enabled {
         return None;
     }
-    c.positive(&path.field("gain"), a.gain, true);
-    match a.angular {
-        AngularLaw::Off => {}
-        AngularLaw::Normalised { gain } => {
-            c.positive(&path.field("angular").field("gain"), gain, true);
-        }
-        AngularLaw::PaperMoment { gain_per_m2 } => {
-            c.positive(
-                &path.field("angular").field("gain_per_m2"),
-                gain_per_m2,
-                true,
-            );
-        }
-    }
-    if a.exponent.is_nan() || a.exponent < 1.0 {
-        c.fail(
-            &path.field("exponent"),
-            format!(
-                "avoidance exponent r = {} must be >= 1 (paper eq. 3)",
-                a.exponent
-            ),
-            "use r >= 1: 1 for a constant magnitude, 2 for K/|P|",
-        );
-    }
-    if let Some(radius) = a.detection_radius_m {
-        c.positive(&path.field("detection_radius_m"), radius, false);
-    }
-    if let Some(cap) = a.max_speed_m_s {
-        c.positive(&path.field("max_speed_m_s"), cap, false);
-    }
-    c.positive(&path.field("min_distance_m"), a.min_distance_m, false);
-    Some(a.law())
-}
-
-/// Checks the avoidance method at `path`.
-fn check_method(c: &mut Checker, path: &FieldPath, method: &MethodSpec) -> AvoidanceMethod {
-    match *method {
-        MethodSpec::ClusterLaw => AvoidanceMethod::ClusterLaw,
-        MethodSpec::RobotFields => AvoidanceMethod::RobotFields,
-        MethodSpec::Orca {
-            time_horizon_s,
-            obstacle_time_horizon_s,
-            margin_m,
-        } => {
-            c.positive(&path.field("margin_m"), margin_m, true);
-            c.positive(&path.field("time_horizon_s"), time_horizon_s, false);
-            c.positive(
-                &path.field("obstacle_time_horizon_s"),
-                obstacle_time_horizon_s,
-                false,
-            );
-            AvoidanceMethod::Orca(OrcaParams {
-                time_horizon_s,
-                obstacle_time_horizon_s,
-                margin_m,
-            })
-        }
-        MethodSpec::Barrier {
-            min_distance_m,
-            rate_per_s,
-        } => AvoidanceMethod::Barrier(check_barrier(c, path, min_distance_m, rate_per_s)),
-    }
-}
-
-/// Checks a barrier filter's distance and rate at `path`.
-fn check_barrier(
-    c: &mut Checker,
-    path: &FieldPath,
-    min_distance_m: f64,
-    rate_per_s: f64,
-) -> BarrierParams {
-    c.positive(&path.field("min_distance_m"), min_distance_m, true);
-    c.positive(&path.field("rate_per_s"), rate_per_s, false);
-    BarrierParams {
-        min_distance_m,
-        rate_per_s,
-    }
+    let law = a.law();
+    c.params(path, law.check());
+    Some(law)
 }
 
 /// Checks the escape of the avoidance law at `path`: it needs the law on, and the
-/// cluster-level method.
+/// cluster-level method; its own rules are [`EscapeParams::check`]'s.
 fn check_escape(c: &mut Checker, path: &FieldPath, a: &AvoidanceSpec) -> Option<EscapeParams> {
-    let spec: &EscapeSpec = a.escape.as_ref()?;
+    let escape = a.escape?;
     let at = path.field("escape");
     if !a.enabled {
         c.fail(
@@ -269,32 +196,6 @@ fn check_escape(c: &mut Checker, path: &FieldPath, a: &AvoidanceSpec) -> Option<
             "use `method: ClusterLaw`, or remove the escape",
         );
     }
-    let field = match spec.field {
-        EscapeFieldSpec::Vortex { gain } => {
-            c.positive(&at.field("field").field("gain"), gain, false);
-            EscapeField::Vortex { gain }
-        }
-        EscapeFieldSpec::Dither { gain, period_s } => {
-            c.positive(&at.field("field").field("gain"), gain, false);
-            c.positive(&at.field("field").field("period_s"), period_s, false);
-            EscapeField::Dither { gain, period_s }
-        }
-    };
-    c.positive(&at.field("window_s"), spec.window_s, false);
-    if !(0.0..=1.0).contains(&spec.stall_fraction) {
-        c.fail(
-            &at.field("stall_fraction"),
-            format!("stall fraction {} is not in [0, 1]", spec.stall_fraction),
-            "use a share of the commanded progress, such as 0.2",
-        );
-    }
-    Some(EscapeParams {
-        field,
-        motion: match spec.motion {
-            EscapeMotionSpec::Translate => EscapeMotion::Translate,
-            EscapeMotionSpec::Rotate => EscapeMotion::Rotate,
-        },
-        window_s: spec.window_s,
-        stall_fraction: spec.stall_fraction,
-    })
+    c.params(&at, escape.check());
+    Some(escape)
 }

@@ -12,6 +12,11 @@
 //! | `expectations` | limits that are numbers of the right sign |
 //! | `faults` | windows that start at 0 or later and end after they start; robots, wheels, sensors and clusters that exist; shoves that push, not launch; appearing obstacles inside the world |
 //!
+//! A parameter set the controller runs (the avoidance law, its method, the escape, the
+//! safety layer's barrier) checks its own rules once, in the model (`check`, which gives
+//! each problem's field path inside the set); the scene adds the path of the set and its
+//! rules across sections (an escape needs the law on and the cluster-level method).
+//!
 //! Every problem is a [`SpecError`] with the [`FieldPath`] of the field at fault. Code that
 //! builds specs gets these directly; [`super::parse_scene`] adds the file, line and column
 //! of each path.
@@ -39,7 +44,7 @@ use std::fmt;
 use super::locate::{FieldPath, SourceLocator};
 use super::schema::SceneFile;
 use super::{Scene, SceneError, SceneErrors, SceneRobot};
-use crate::math::MathResult;
+use crate::math::{MathResult, ParamError};
 
 /// One problem with a spec: the field at fault, what is wrong and how to fix it.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -140,6 +145,14 @@ impl Checker {
                 format!("use {allowed}"),
             );
             None
+        }
+    }
+
+    /// Reports each problem a parameter set's own check found, at its field under `path`.
+    pub(crate) fn params(&mut self, path: &FieldPath, errors: Vec<ParamError>) {
+        for e in errors {
+            let at = e.field.iter().fold(path.clone(), |p, f| p.field(f));
+            self.fail(&at, e.error.to_string(), e.fix);
         }
     }
 

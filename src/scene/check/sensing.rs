@@ -6,9 +6,7 @@ use bevy::math::Vec2;
 
 use super::Checker;
 use crate::control::{ObstacleSensing, PoseSensing};
-use crate::scene::schema::{
-    GpsBiasSpec, ObstacleSensingSpec, RobotSensingSpec, SensingSpec, SonarSpec, VisionSpec,
-};
+use crate::scene::schema::{GpsBiasSpec, SensingSpec, SonarSpec, VisionSpec};
 use crate::scene::{ClusterSensing, FieldPath};
 use crate::sensors::{Compass, GpsCommonError, GpsReceiver, OverheadTracker, SonarRing};
 
@@ -120,16 +118,7 @@ pub(crate) fn check_sensing(
     sensing: &SensingSpec,
 ) -> ClusterSensing {
     let sensing_path = path;
-    let obstacle_sensing = match sensing.obstacles {
-        ObstacleSensingSpec::GroundTruth => ObstacleSensing::GroundTruth,
-        ObstacleSensingSpec::Sonar => ObstacleSensing::Sonar,
-        ObstacleSensingSpec::Vision => ObstacleSensing::Vision,
-    };
-    let pose_sensing = match sensing.robots {
-        RobotSensingSpec::GroundTruth => PoseSensing::GroundTruth,
-        RobotSensingSpec::GpsCompass => PoseSensing::GpsCompass,
-        RobotSensingSpec::Vision => PoseSensing::Vision,
-    };
+    let (obstacle_sensing, pose_sensing) = (sensing.obstacles, sensing.robots);
     let sonar = (obstacle_sensing == ObstacleSensing::Sonar).then(|| sonar_ring(&sensing.sonar));
     if let Some(ring) = &sonar {
         c.model(

@@ -17,9 +17,11 @@ use std::path::Path;
 use serde::Serialize;
 
 use crate::parallel::run_scenes;
+use clusterspace::control::AvoidanceMethod;
 use clusterspace::math::AngularLaw;
+use clusterspace::math::{BarrierParams, OrcaParams};
 use clusterspace::runner::{ClusterReport, RunOutcome, RunReport};
-use clusterspace::scene::{MethodSpec, Scene, SceneFile, check_scene_file};
+use clusterspace::scene::{Scene, SceneFile, check_scene_file};
 
 /// An avoidance method a comparison runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -98,21 +100,11 @@ impl Method {
             let scene_angular = a.angular;
             a.method = match self {
                 Method::Cluster | Method::ClusterNormalised | Method::ClusterMoment => {
-                    MethodSpec::ClusterLaw
+                    AvoidanceMethod::ClusterLaw
                 }
-                Method::RobotFields => MethodSpec::RobotFields,
-                Method::Orca => {
-                    let orca = clusterspace::math::OrcaParams::DEFAULT;
-                    MethodSpec::Orca {
-                        time_horizon_s: orca.time_horizon_s,
-                        obstacle_time_horizon_s: orca.obstacle_time_horizon_s,
-                        margin_m: orca.margin_m,
-                    }
-                }
-                Method::Barrier => MethodSpec::Barrier {
-                    min_distance_m: DEFAULT_BARRIER.min_distance_m,
-                    rate_per_s: DEFAULT_BARRIER.rate_per_s,
-                },
+                Method::RobotFields => AvoidanceMethod::RobotFields,
+                Method::Orca => AvoidanceMethod::Orca(OrcaParams::DEFAULT),
+                Method::Barrier => AvoidanceMethod::Barrier(BarrierParams::DEFAULT),
             };
             a.angular = match (self, scene_angular) {
                 (Method::ClusterNormalised, AngularLaw::Normalised { gain }) => {
@@ -139,12 +131,6 @@ impl Method {
         Ok(file)
     }
 }
-
-/// The barrier method's settings in a comparison.
-pub const DEFAULT_BARRIER: clusterspace::math::BarrierParams = clusterspace::math::BarrierParams {
-    min_distance_m: 0.05,
-    rate_per_s: 1.0,
-};
 
 /// What a comparison runs: methods, and seeds per method.
 #[derive(Debug, Clone, PartialEq)]
