@@ -469,7 +469,11 @@ fn every_parameter_out_of_range_is_reported_at_its_field_and_validate_gives_the_
         fields(escape.check()),
         ["field.gain", "field.period_s", "window_s", "stall_fraction"]
     );
-    assert!(escape.check()[3].fix.contains("share of the commanded progress"));
+    assert!(
+        escape.check()[3]
+            .fix
+            .contains("share of the commanded progress")
+    );
     let orca = OrcaParams {
         margin_m: -0.01,
         ..OrcaParams::DEFAULT
@@ -480,5 +484,11 @@ fn every_parameter_out_of_range_is_reported_at_its_field_and_validate_gives_the_
         rate_per_s: 0.0,
     };
     assert_eq!(fields(barrier.check()), ["min_distance_m", "rate_per_s"]);
-    assert!(barrier.validate().unwrap_err().to_string().contains("d_min"));
+    assert!(
+        barrier
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("d_min")
+    );
 }
