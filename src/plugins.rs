@@ -8,7 +8,7 @@ use crate::control::ControlPlugin;
 use crate::faults::FaultPlugin;
 use crate::metrics::MetricsPlugin;
 use crate::sensors::SensorPlugin;
-use crate::sim::{RapierSetup, SimulationPlugin};
+use crate::sim::{BodyWriteback, RapierSetup, SimulationPlugin};
 
 /// Cluster-space robots in a Bevy app: the tick and its phases, chassis dynamics on Rapier,
 /// sensors, the cluster-space controller with avoidance, and the run's metrics.
@@ -92,6 +92,14 @@ impl ClusterSpacePlugins {
     /// Ticks at `physics_rate_hz` (with the group's own Rapier; default 240 Hz).
     pub fn with_physics_rate_hz(mut self, physics_rate_hz: f64) -> Self {
         self.simulation.physics_rate_hz = physics_rate_hz;
+        self
+    }
+
+    /// Writes the bodies back from the group's own Rapier as `writeback` says (default
+    /// [`BodyWriteback::Tracked`]; `runner::HeadlessSim` uses
+    /// [`BodyWriteback::Untracked`], which is cheaper where nothing draws).
+    pub fn with_body_writeback(mut self, writeback: BodyWriteback) -> Self {
+        self.simulation.writeback = writeback;
         self
     }
 

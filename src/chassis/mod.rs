@@ -6,7 +6,7 @@
 //! | system set | does |
 //! |---|---|
 //! | [`ChassisSystems::WheelSpeedControl`] | at the wheel loop rate: [`DriveCommand`] -> inverse wheel kinematics -> wheel-speed targets -> PI -> motor torque commands |
-//! | [`ChassisSystems::GroundForces`] | every tick: DC motor limits, wheel spin, slip and side friction against the floor (`math::step_wheels_on_ground`) -> [`ExternalForce`] on the body |
+//! | [`ChassisSystems::GroundForces`] | every tick: DC motor limits, wheel spin, slip and side friction against the floor (`math::step_wheels_on_ground`) -> force and torque into the Rapier body (also held, untracked, in its [`ExternalForce`]) |
 //!
 //! Then Rapier integrates the body with those forces and its contacts. The model and its
 //! equations are in `docs/chassis.md`.

@@ -2,7 +2,9 @@
 
 use bevy::prelude::*;
 
-use super::systems::{apply_wheel_ground_forces, run_wheel_speed_loops};
+use super::systems::{
+    apply_wheel_ground_forces, push_ground_forces_into_bodies, run_wheel_speed_loops,
+};
 use super::{Chassis, CommandWatchdog, DriveCommand, Floor, WheelStates, guard_robots};
 use crate::sim::{RobotParallelism, TickSystems, tick_schedule};
 
@@ -43,7 +45,9 @@ impl Plugin for ChassisPlugin {
                 schedule,
                 (
                     run_wheel_speed_loops.in_set(ChassisSystems::WheelSpeedControl),
-                    apply_wheel_ground_forces.in_set(ChassisSystems::GroundForces),
+                    (apply_wheel_ground_forces, push_ground_forces_into_bodies)
+                        .chain()
+                        .in_set(ChassisSystems::GroundForces),
                     guard_robots.in_set(TickSystems::Guard),
                 ),
             );

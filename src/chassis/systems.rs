@@ -35,20 +35,27 @@ pub fn run_wheel_speed_loops(
     );
 }
 
+/// What [`apply_wheel_ground_forces`] reads and writes of each robot.
+type GroundForceItem = (
+    &'static Chassis,
+    &'static Transform,
+    &'static Velocity,
+    &'static mut WheelStates,
+    &'static mut ExternalForce,
+    Has<RapierRigidBodyHandle>,
+);
+
 /// Applies each robot's motor torques to its wheels, solves the wheel-ground contacts and
-/// writes the net ground force and torque on the body into its [`ExternalForce`]
-/// ([`WheelStates::push_on_ground`]).
+/// holds the net ground force and torque on the body in its [`ExternalForce`]
+/// ([`WheelStates::push_on_ground`]). A robot Rapier already has a body for gets them
+/// from [`push_ground_forces_into_bodies`], so the component is written without change
+/// detection and bevy_rapier's sync passes it by; a robot spawned this tick gets them
+/// through bevy_rapier, when its body is made.
 pub fn apply_wheel_ground_forces(
     time: Res<Time>,
     parallelism: Res<RobotParallelism>,
     floor: Res<Floor>,
-    mut robots: Query<(
-        &Chassis,
-        &Transform,
-        &Velocity,
-        &mut WheelStates,
-        &mut ExternalForce,
-    )>,
+    mut robots: Query<GroundForceItem>,
 ) {
     let dt_s = time.delta_secs_f64();
     if dt_s <= 0.0 {
@@ -56,7 +63,7 @@ pub fn apply_wheel_ground_forces(
     }
     parallelism.for_each(
         &mut robots,
-        |(Chassis(model), transform, velocity, mut wheels, mut external)| {
+        |(Chassis(model), transform, velocity, mut wheels, mut external, has_body)| {
             let (force, torque) = wheels.push_on_ground(
                 model,
                 &floor,
@@ -65,8 +72,40 @@ pub fn apply_wheel_ground_forces(
                 velocity.angular,
                 dt_s,
             );
+            let external = if has_body {
+                external.bypass_change_detection()
+            } else {
+                &mut *external
+            };
             external.force = force;
             external.torque = torque;
         },
     );
+}
+
+/// Each robot's ground force and torque ([`apply_wheel_ground_forces`]) straight into its
+/// Rapier body, replacing the last tick's, with wake-up: what bevy_rapier's sync would do
+/// for a changed [`ExternalForce`], without visiting the robots through change detection.
+pub fn push_ground_forces_into_bodies(
+    mut sets: Query<&mut RapierRigidBodySet>,
+    robots: Query<
+        (
+            &ExternalForce,
+            &RapierRigidBodyHandle,
+            &RapierContextEntityLink,
+        ),
+        With<Chassis>,
+    >,
+) {
+    for (external, handle, link) in &robots {
+        let Ok(mut set) = sets.get_mut(link.0) else {
+            continue;
+        };
+        if let Some(body) = set.bodies.get_mut(handle.0) {
+            body.reset_forces(true);
+            body.reset_torques(true);
+            body.add_force(external.force, true);
+            body.add_torque(external.torque, true);
+        }
+    }
 }

@@ -16,7 +16,7 @@ use crate::scene::{
     SpecErrors, check_obstacle, spawn_cluster, spawn_scene,
 };
 use crate::sensors::{SensorSeed, VisionTarget};
-use crate::sim::{NonFiniteValue, SimulationHalt};
+use crate::sim::{BodyWriteback, NonFiniteValue, SimulationHalt};
 
 /// A headless simulation for tests: [`ClusterSpacePlugins`] on Bevy's single-threaded
 /// executor with a manual clock, so that every [`HeadlessSim::step`] is one physics tick
@@ -355,7 +355,8 @@ pub struct HeadlessSimBuilder {
 impl HeadlessSimBuilder {
     /// `MinimalPlugins` (the compute pool on every core, for the per-robot loops that large
     /// worlds split: `sim::RobotParallelism`) and [`ClusterSpacePlugins`] at
-    /// `physics_rate_hz`.
+    /// `physics_rate_hz`, writing bodies back untracked ([`BodyWriteback::Untracked`]:
+    /// nothing draws).
     pub fn new(physics_rate_hz: f64) -> Self {
         let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
         let task_pools = TaskPoolPlugin {
@@ -370,7 +371,9 @@ impl HeadlessSimBuilder {
         let mut app = App::new();
         app.add_plugins((
             MinimalPlugins.set(task_pools),
-            ClusterSpacePlugins::default().with_physics_rate_hz(physics_rate_hz),
+            ClusterSpacePlugins::default()
+                .with_physics_rate_hz(physics_rate_hz)
+                .with_body_writeback(BodyWriteback::Untracked),
         ));
         Self { app, scene: None }
     }

@@ -188,6 +188,146 @@ pub enum RapierSetup {
     App,
 }
 
+/// How the moving bodies' poses and velocities come back from Rapier after each step, when
+/// [`SimulationPlugin`] owns Rapier ([`RapierSetup::Owned`]). The values are the same
+/// either way, so a run moves the same bit for bit; what differs is who hears of them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum BodyWriteback {
+    /// bevy_rapier's own writeback: a moved body's `Transform` and `Velocity` are marked
+    /// changed, and Rapier's sync and Bevy's transform propagation follow them (its
+    /// `GlobalTransform` is right). What a window, or an app's systems that react to
+    /// `Changed<Transform>`, need.
+    #[default]
+    Tracked,
+    /// The same values written without change detection ([`write_back_bodies_untracked`]),
+    /// so that neither bevy_rapier's sync of user changes nor the transform propagation
+    /// visits every robot each tick: for headless runs, where nothing draws
+    /// (`runner::HeadlessSim`). A moving body's `GlobalTransform` keeps its spawn
+    /// pose; a `Transform` or `Velocity` the app changes still moves the body.
+    Untracked,
+}
+
+/// What [`write_back_bodies_untracked`] writes: each body's `Transform` and `Velocity`.
+type WrittenBody = (
+    &'static RapierRigidBodyHandle,
+    &'static RapierContextEntityLink,
+    &'static mut Transform,
+    Option<&'static mut Velocity>,
+);
+
+/// Which bodies [`write_back_bodies_untracked`] writes: enabled ones without a parent.
+type WrittenBodyFilter = (
+    With<RigidBody>,
+    Without<RigidBodyDisabled>,
+    Without<ChildOf>,
+);
+
+/// [`BodyWriteback::Untracked`]: each moving body's pose and velocity after Rapier's step
+/// into its `Transform` and `Velocity`, as bevy_rapier's writeback computes them, without
+/// marking either changed. Bodies with a parent are not written.
+pub fn write_back_bodies_untracked(
+    sets: Query<&RapierRigidBodySet>,
+    mut bodies: Query<WrittenBody, WrittenBodyFilter>,
+) {
+    for (handle, link, mut transform, velocity) in &mut bodies {
+        let Some(body) = sets
+            .get(link.0)
+            .ok()
+            .and_then(|set| set.bodies.get(handle.0))
+        else {
+            continue;
+        };
+        if body.is_fixed() {
+            continue;
+        }
+        let pose = bevy_rapier2d::utils::iso_to_transform(body.position());
+        let transform = transform.bypass_change_detection();
+        transform.translation.x = pose.translation.x;
+        transform.translation.y = pose.translation.y;
+        transform.rotation = pose.rotation;
+        if let Some(mut velocity) = velocity {
+            *velocity.bypass_change_detection() = Velocity {
+                linear: body.linvel(),
+                angular: body.angvel(),
+            };
+        }
+    }
+}
+
+/// Rapier's systems as the plugin owns it: bevy_rapier's own, less what no robot uses
+/// (the character controller, joints), with the writeback `writeback` asks for.
+fn add_owned_rapier_systems(
+    app: &mut App,
+    schedule: InternedScheduleLabel,
+    writeback: BodyWriteback,
+) {
+    use bevy_rapier2d::plugin::systems;
+    app.configure_sets(
+        schedule,
+        (
+            PhysicsSet::SyncBackend,
+            PhysicsSet::StepSimulation,
+            PhysicsSet::Writeback,
+        )
+            .chain(),
+    )
+    .configure_sets(
+        schedule,
+        (RapierTransformPropagateSet, RapierBevyComponentApply)
+            .chain()
+            .in_set(PhysicsSet::SyncBackend),
+    )
+    .add_systems(
+        schedule,
+        (
+            (
+                bevy::transform::systems::sync_simple_transforms,
+                bevy::transform::systems::propagate_parent_transforms,
+            )
+                .chain()
+                .in_set(RapierTransformPropagateSet),
+            (
+                systems::on_add_entity_with_parent,
+                systems::on_change_context,
+                systems::sync_removals,
+                systems::init_rigid_bodies,
+                systems::init_colliders,
+            )
+                .chain()
+                .after(RapierTransformPropagateSet)
+                .before(RapierBevyComponentApply)
+                .in_set(PhysicsSet::SyncBackend),
+            (
+                (systems::apply_scale, systems::apply_collider_user_changes).chain(),
+                systems::apply_initial_rigid_body_impulses,
+                systems::apply_rigid_body_user_changes,
+            )
+                .chain()
+                .in_set(RapierBevyComponentApply),
+            RapierPhysicsPlugin::<NoUserData>::get_systems(PhysicsSet::StepSimulation),
+        ),
+    );
+    match writeback {
+        BodyWriteback::Tracked => {
+            app.add_systems(
+                schedule,
+                RapierPhysicsPlugin::<NoUserData>::get_systems(PhysicsSet::Writeback),
+            );
+        }
+        BodyWriteback::Untracked => {
+            app.add_systems(
+                schedule,
+                (
+                    systems::update_colliding_entities,
+                    write_back_bodies_untracked,
+                    systems::writeback_mass_properties,
+                )
+                    .in_set(PhysicsSet::Writeback),
+            );
+        }
+    }
+}
+
 /// The schedule the tick's systems run in, as [`SimulationPlugin`] was told: the other
 /// plugins of the crate add their systems to it.
 #[derive(Resource, Debug, Clone, Copy, PartialEq, Eq)]
@@ -222,6 +362,8 @@ pub struct SimulationPlugin {
     pub schedule: InternedScheduleLabel,
     /// Who adds Rapier.
     pub rapier: RapierSetup,
+    /// How bodies come back from Rapier's step (with [`RapierSetup::Owned`] only).
+    pub writeback: BodyWriteback,
 }
 
 impl Default for SimulationPlugin {
@@ -231,6 +373,7 @@ impl Default for SimulationPlugin {
             physics_rate_hz: DEFAULT_PHYSICS_RATE_HZ,
             schedule: FixedUpdate.intern(),
             rapier: RapierSetup::Owned,
+            writeback: BodyWriteback::Tracked,
         }
     }
 }
@@ -267,6 +410,9 @@ impl Plugin for SimulationPlugin {
                 integration_parameters: IntegrationParameters::default(),
                 rapier_configuration: RapierConfiguration {
                     gravity: Vec2::ZERO,
+                    // Untracked, a changed GlobalTransform is always the app's own edit:
+                    // bevy_rapier's record of the last pose it wrote is not kept.
+                    force_update_from_transform_changes: self.writeback == BodyWriteback::Untracked,
                     ..RapierConfiguration::new(1.0)
                 },
             };
@@ -274,8 +420,10 @@ impl Plugin for SimulationPlugin {
             app.add_plugins(
                 RapierPhysicsPlugin::<NoUserData>::default()
                     .in_schedule(self.schedule)
-                    .with_custom_initialization(planar_world),
+                    .with_custom_initialization(planar_world)
+                    .with_default_system_setup(false),
             );
+            add_owned_rapier_systems(app, self.schedule, self.writeback);
         }
         app.configure_sets(
             self.schedule,
