@@ -125,12 +125,12 @@ fn kinds() -> [(&'static str, ClusterKind, ClusterVector); 3] {
         (
             "triangle",
             ClusterKind::Triangle,
-            ClusterVector(vec![1.0, 2.0, 0.3, 0.0, 0.0, 0.0, 0.8, 0.9, FRAC_PI_3]),
+            ClusterVector::from(vec![1.0, 2.0, 0.3, 0.0, 0.0, 0.0, 0.8, 0.9, FRAC_PI_3]),
         ),
         (
             "rigid5",
             ClusterKind::Rigid(five),
-            ClusterVector(vec![1.0, 2.0, 0.3, 0.0, 0.0, 0.0, 0.0, 0.0, 1.2]),
+            ClusterVector::from(vec![1.0, 2.0, 0.3, 0.0, 0.0, 0.0, 0.0, 0.0, 1.2]),
         ),
     ]
 }

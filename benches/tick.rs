@@ -30,7 +30,10 @@ use clusterspace::sim::heading_rad;
 use divan::Bencher;
 
 fn main() {
-    print_ratios();
+    // `cargo bench --bench tick -- NAME` runs the benchmarks NAME matches, without the table.
+    if !std::env::args().skip(1).any(|arg| !arg.starts_with('-')) {
+        print_ratios();
+    }
     divan::main();
 }
 

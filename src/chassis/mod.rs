@@ -6,7 +6,8 @@
 //! | system set | does |
 //! |---|---|
 //! | [`ChassisSystems::WheelSpeedControl`] | at the wheel loop rate: [`DriveCommand`] -> inverse wheel kinematics -> wheel-speed targets -> PI -> motor torque commands |
-//! | [`ChassisSystems::GroundForces`] | every tick: DC motor limits, wheel spin, slip and side friction against the floor (`math::step_wheels_on_ground`) -> force and torque into the Rapier body (also held, untracked, in its [`ExternalForce`]) |
+//! | [`ChassisSystems::GroundForces`] | every tick: DC motor limits, wheel spin, slip and side friction against the floor (`math::step_wheels_on_ground`) -> the net force and torque on the body, held (untracked) in its [`ExternalForce`] |
+//! | [`ChassisSystems::IntoBodies`] | every tick: that force and torque straight into the robot's Rapier body, with wake-up |
 //!
 //! Then Rapier integrates the body with those forces and its contacts. The model and its
 //! equations are in `docs/chassis.md`.

@@ -15,6 +15,8 @@ pub enum ChassisSystems {
     WheelSpeedControl,
     /// Motor torque, wheel spin and wheel-ground forces, every tick.
     GroundForces,
+    /// The ground forces into Rapier's bodies, the last of the tick before Rapier's sync.
+    IntoBodies,
 }
 
 /// Robot chassis driven by wheel forces; needs [`crate::sim::SimulationPlugin`].
@@ -37,6 +39,7 @@ impl Plugin for ChassisPlugin {
                 (
                     ChassisSystems::WheelSpeedControl,
                     ChassisSystems::GroundForces,
+                    ChassisSystems::IntoBodies,
                 )
                     .chain()
                     .in_set(TickSystems::Actuate),
@@ -45,9 +48,8 @@ impl Plugin for ChassisPlugin {
                 schedule,
                 (
                     run_wheel_speed_loops.in_set(ChassisSystems::WheelSpeedControl),
-                    (apply_wheel_ground_forces, push_ground_forces_into_bodies)
-                        .chain()
-                        .in_set(ChassisSystems::GroundForces),
+                    apply_wheel_ground_forces.in_set(ChassisSystems::GroundForces),
+                    push_ground_forces_into_bodies.in_set(ChassisSystems::IntoBodies),
                     guard_robots.in_set(TickSystems::Guard),
                 ),
             );

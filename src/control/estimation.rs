@@ -1,53 +1,63 @@
 //! The estimator ([`crate::sim::TickSystems::Estimate`]): each robot's measured pose from
 //! its sensors, and the cluster state C by the kind's forward kinematics.
 
+use bevy::ecs::system::SystemParam;
 use bevy::prelude::*;
 use nalgebra::Point2;
 
 use super::{Cluster, ClusterEstimate, MeasuredPose, PoseSensing};
-use crate::math::RobotPose;
+use crate::math::{RobotPose, RobotPoses};
 use crate::sensors::{CompassReading, GpsFix, VisionFix};
 use crate::sim::heading_rad;
 
-/// What [`estimate_clusters`] reads of each robot.
-pub(super) type RobotSensorsItem = (
-    &'static Transform,
-    Option<&'static PoseSensing>,
-    Option<&'static GpsFix>,
-    Option<&'static CompassReading>,
-    Option<&'static VisionFix>,
-);
+/// What [`estimate_clusters`] reads of each robot: its pose and how it is measured.
+type RobotPoseItem = (&'static Transform, Option<&'static PoseSensing>);
 
-/// A robot's pose as its [`PoseSensing`] measures it.
-pub(super) fn measured_pose(
-    (pose, sensing, gps, compass, vision): (
-        &Transform,
-        Option<&PoseSensing>,
-        Option<&GpsFix>,
-        Option<&CompassReading>,
-        Option<&VisionFix>,
-    ),
-) -> Option<MeasuredPose> {
-    match sensing.copied().unwrap_or_default() {
-        PoseSensing::GroundTruth => Some(MeasuredPose {
-            position_m: Point2::new(f64::from(pose.translation.x), f64::from(pose.translation.y)),
-            heading_rad: heading_rad(pose),
-        }),
-        PoseSensing::GpsCompass => {
-            let fix = gps.filter(|g| !g.stale)?.latest?;
-            let heading = compass.filter(|c| !c.stale)?.latest?;
-            Some(MeasuredPose {
-                position_m: Point2::new(f64::from(fix.position_m.x), f64::from(fix.position_m.y)),
-                heading_rad: heading.heading_rad,
-            })
-        }
-        PoseSensing::Vision => {
-            let vision = vision.filter(|v| !v.stale)?;
-            let m = vision.latest?;
-            Some(MeasuredPose {
-                position_m: Point2::new(f64::from(m.position_m.x), f64::from(m.position_m.y)),
-                heading_rad: m.heading_rad?,
-            })
+/// What a robot measured by GPS and compass ([`PoseSensing::GpsCompass`]) reads.
+type GnssItem = (Option<&'static GpsFix>, Option<&'static CompassReading>);
+
+/// The robots' sensors, each read only by the robots its [`PoseSensing`] names, so that a
+/// ground-truth robot costs one lookup.
+#[derive(SystemParam)]
+pub struct RobotSensors<'w, 's> {
+    poses: Query<'w, 's, RobotPoseItem>,
+    gnss: Query<'w, 's, GnssItem>,
+    vision: Query<'w, 's, &'static VisionFix>,
+}
+
+impl RobotSensors<'_, '_> {
+    /// `robot`'s pose as its [`PoseSensing`] measures it (`None` when it is not measured,
+    /// or not a robot).
+    pub fn measured_pose(&self, robot: Entity) -> Option<MeasuredPose> {
+        let (pose, sensing) = self.poses.get(robot).ok()?;
+        match sensing.copied().unwrap_or_default() {
+            PoseSensing::GroundTruth => Some(MeasuredPose {
+                position_m: Point2::new(
+                    f64::from(pose.translation.x),
+                    f64::from(pose.translation.y),
+                ),
+                heading_rad: heading_rad(pose),
+            }),
+            PoseSensing::GpsCompass => {
+                let (gps, compass) = self.gnss.get(robot).ok()?;
+                let fix = gps.filter(|g| !g.stale)?.latest?;
+                let heading = compass.filter(|c| !c.stale)?.latest?;
+                Some(MeasuredPose {
+                    position_m: Point2::new(
+                        f64::from(fix.position_m.x),
+                        f64::from(fix.position_m.y),
+                    ),
+                    heading_rad: heading.heading_rad,
+                })
+            }
+            PoseSensing::Vision => {
+                let vision = self.vision.get(robot).ok().filter(|v| !v.stale)?;
+                let m = vision.latest?;
+                Some(MeasuredPose {
+                    position_m: Point2::new(f64::from(m.position_m.x), f64::from(m.position_m.y)),
+                    heading_rad: m.heading_rad?,
+                })
+            }
         }
     }
 }
@@ -55,7 +65,7 @@ pub(super) fn measured_pose(
 /// Estimates each cluster's state from its robots' measured poses.
 pub fn estimate_clusters(
     mut clusters: Query<(&Cluster, &mut ClusterEstimate)>,
-    robots: Query<RobotSensorsItem>,
+    robots: RobotSensors,
 ) {
     for (cluster, mut estimate) in &mut clusters {
         let estimate = &mut *estimate;
@@ -64,7 +74,7 @@ pub fn estimate_clusters(
             cluster
                 .robots
                 .iter()
-                .map(|robot| robots.get(*robot).ok().and_then(measured_pose)),
+                .map(|robot| robots.measured_pose(*robot)),
         );
         estimate.pose = robot_poses(&estimate.robots)
             .and_then(|poses| cluster.kind.forward_kinematics(&poses).ok());
@@ -72,7 +82,7 @@ pub fn estimate_clusters(
 }
 
 /// Every robot's pose in robot space, when every one is measured.
-pub fn robot_poses(measured: &[Option<MeasuredPose>]) -> Option<Vec<RobotPose>> {
+pub fn robot_poses(measured: &[Option<MeasuredPose>]) -> Option<RobotPoses> {
     measured
         .iter()
         .map(|m| m.map(|m| RobotPose::from_heading(m.position_m.x, m.position_m.y, m.heading_rad)))

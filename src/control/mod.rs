@@ -487,7 +487,7 @@ mod tests {
             turn_clockwise: 3.0,
             grow: -1.0,
         };
-        let at = ClusterVector(vec![0.0, 0.0, 0.2, 0.0, 0.0, 0.0]);
+        let at = ClusterVector::from(vec![0.0, 0.0, 0.2, 0.0, 0.0, 0.0]);
         let rates = settings.rates(&ClusterKind::Pair, &at, &sticks);
         let close = |a: f64, b: f64| (a - b).abs() < 1e-12;
         assert!(
@@ -498,7 +498,7 @@ mod tests {
         assert!(close(rates[2], -0.015), "{rates:?}");
         assert_eq!((rates[4], rates[5]), (0.0, 0.0));
         // A triangle grows both sides from robot 1; beta is left alone.
-        let tri = ClusterVector(vec![0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0]);
+        let tri = ClusterVector::from(vec![0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0]);
         let rates = settings.rates(&ClusterKind::Triangle, &tri, &sticks);
         assert!(
             close(rates[6], -0.015) && close(rates[7], -0.015) && rates[8] == 0.0,

@@ -29,6 +29,7 @@
 //! offset to its slot, which the controller drives to zero on its own gain.
 
 use nalgebra::{DMatrix, DVector, Point2, Vector2};
+use smallvec::SmallVec;
 
 use super::angle::{angle_difference, wrap_angle};
 use super::error::{MathError, MathResult};
@@ -65,16 +66,34 @@ impl RobotPose {
     }
 }
 
-/// A cluster-space state (a pose, a rate or an error) in its kind's variable order.
-#[derive(Debug, Clone, PartialEq, Default)]
+/// Variables a [`ClusterVector`] holds in place, without a heap allocation: a pair's 6, a
+/// triangle's 9, a rigid formation's of up to 8 robots (n + 4). Larger formations spill
+/// to the heap.
+pub const INLINE_CLUSTER_VARIABLES: usize = 12;
+
+/// Robots a [`RobotPoses`] holds in place, without a heap allocation.
+pub const INLINE_CLUSTER_ROBOTS: usize = 8;
+
+/// A cluster's robot poses, robot 1 first, held in place up to [`INLINE_CLUSTER_ROBOTS`].
+pub type RobotPoses = SmallVec<[RobotPose; INLINE_CLUSTER_ROBOTS]>;
+
+/// A cluster-space state (a pose, a rate or an error) in its kind's variable order, held
+/// in place up to [`INLINE_CLUSTER_VARIABLES`] variables, so that the tick's per-cluster
+/// arithmetic allocates nothing. Written and read (serde) as a plain sequence.
+#[derive(Debug, PartialEq, Default)]
 #[cfg_attr(feature = "sim", derive(bevy::reflect::Reflect))]
 #[cfg_attr(feature = "sim", derive(serde::Serialize, serde::Deserialize))]
-pub struct ClusterVector(pub Vec<f64>);
+pub struct ClusterVector(pub SmallVec<[f64; INLINE_CLUSTER_VARIABLES]>);
 
 impl ClusterVector {
     /// `n` zeros.
     pub fn zeros(n: usize) -> Self {
-        Self(vec![0.0; n])
+        Self(smallvec::smallvec![0.0; n])
+    }
+
+    /// Its variables, in order.
+    pub fn as_slice(&self) -> &[f64] {
+        &self.0
     }
 
     /// Centroid x, m (every kind's first variable).
@@ -118,17 +137,43 @@ impl ClusterVector {
     }
 }
 
+impl Clone for ClusterVector {
+    /// A copy of the variables in one move (`SmallVec`'s own clone goes element by
+    /// element).
+    fn clone(&self) -> Self {
+        Self(SmallVec::from_slice(&self.0))
+    }
+}
+
 impl From<ClusterSpacePose> for ClusterVector {
     /// The paper's pose in [`ClusterKind::Pair`]'s order.
     fn from(c: ClusterSpacePose) -> Self {
-        Self(c.to_vector().iter().copied().collect())
+        Self(SmallVec::from_slice(c.to_vector().as_slice()))
     }
 }
 
 impl From<super::ClusterSpaceVelocity> for ClusterVector {
     /// The paper's rates in [`ClusterKind::Pair`]'s order.
     fn from(c: super::ClusterSpaceVelocity) -> Self {
-        Self(c.to_vector().iter().copied().collect())
+        Self(SmallVec::from_slice(c.to_vector().as_slice()))
+    }
+}
+
+impl From<Vec<f64>> for ClusterVector {
+    fn from(values: Vec<f64>) -> Self {
+        Self(SmallVec::from_vec(values))
+    }
+}
+
+impl From<&[f64]> for ClusterVector {
+    fn from(values: &[f64]) -> Self {
+        Self(SmallVec::from_slice(values))
+    }
+}
+
+impl FromIterator<f64> for ClusterVector {
+    fn from_iter<I: IntoIterator<Item = f64>>(values: I) -> Self {
+        Self(values.into_iter().collect())
     }
 }
 
@@ -397,16 +442,16 @@ impl ClusterKind {
         self.check_len("relative yaws", phi_rad.len(), self.robot_count())?;
         let shape_len = self.dimension() - 3 - self.robot_count();
         self.check_len("shape variables", shape.len(), shape_len)?;
-        let mut out = vec![centroid_m.x, centroid_m.y];
+        let mut out: SmallVec<_> = smallvec::smallvec![centroid_m.x, centroid_m.y];
         match self {
             Self::Pair => {
                 out.extend([shape[0], theta_c_rad]);
-                out.extend(phi_rad);
+                out.extend_from_slice(phi_rad);
             }
             _ => {
                 out.push(theta_c_rad);
-                out.extend(phi_rad);
-                out.extend(shape);
+                out.extend_from_slice(phi_rad);
+                out.extend_from_slice(shape);
             }
         }
         Ok(ClusterVector(out))
@@ -469,7 +514,7 @@ impl ClusterKind {
                 let u = r1 - c;
                 let (a, b) = (r2 - r1, r3 - r1);
                 let theta_c = wrap_angle(u.x.atan2(u.y));
-                let mut out = vec![c.x, c.y, theta_c];
+                let mut out: SmallVec<_> = smallvec::smallvec![c.x, c.y, theta_c];
                 out.extend(robots.iter().map(|r| wrap_angle(r.theta_rad - theta_c)));
                 out.extend([
                     a.norm(),
@@ -486,7 +531,7 @@ impl ClusterKind {
                     / n;
                 let (re, im) = rigid_fit(f, robots);
                 let theta_c = wrap_angle(-im.atan2(re));
-                let mut out = vec![c.x, c.y, theta_c];
+                let mut out: SmallVec<_> = smallvec::smallvec![c.x, c.y, theta_c];
                 out.extend(robots.iter().map(|r| wrap_angle(r.theta_rad - theta_c)));
                 out.push(re.hypot(im));
                 Ok(ClusterVector(out))
@@ -883,7 +928,7 @@ mod tests {
         assert!((c[8] + 2.0 * 0.5f64.atan2(1.5)).abs() < 1e-12, "{c:?}");
         let rigid = five();
         let placed = rigid
-            .inverse_kinematics(&ClusterVector(vec![
+            .inverse_kinematics(&ClusterVector::from(vec![
                 1.0, 2.0, FRAC_PI_2, 0., 0., 0., 0., 0., 1.0,
             ]))
             .unwrap();
@@ -926,7 +971,7 @@ mod tests {
         let line = robots(&[(0.0, 0.0, 0.0), (1.0, 0.0, 0.0), (-1.0, 0.0, 0.0)]);
         let message = tri.forward_jacobian(&line).unwrap_err().to_string();
         assert!(message.contains("midway"), "{message}");
-        let c = ClusterVector(vec![0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0, PI]);
+        let c = ClusterVector::from(vec![0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0, PI]);
         assert!(tri.inverse_kinematics(&c).is_err());
         assert!(tri.inverse_jacobian(&c).is_err());
         // Collinear with robot 1 at an end is regular in the signed beta.
@@ -939,7 +984,7 @@ mod tests {
     #[test]
     fn rigid_fit_recovers_the_pose_and_measures_the_residual() {
         let rigid = five();
-        let c = ClusterVector(vec![3.0, -1.0, 0.7, 0.1, 0.2, 0.3, 0.4, 0.5, 1.3]);
+        let c = ClusterVector::from(vec![3.0, -1.0, 0.7, 0.1, 0.2, 0.3, 0.4, 0.5, 1.3]);
         let r = rigid.inverse_kinematics(&c).unwrap();
         let back = rigid.forward_kinematics(&r).unwrap();
         for k in 0..c.0.len() {
@@ -989,7 +1034,7 @@ mod tests {
         assert_eq!(c, ClusterVector::from(paper));
         // The pair's shape error, |d - d_des|, is the robots' distance from their places
         // in the desired shape at the actual pose.
-        let desired = ClusterVector(vec![0.0, 0.0, c[2] - 0.1, 1.0, 0.0, 0.0]);
+        let desired = ClusterVector::from(vec![0.0, 0.0, c[2] - 0.1, 1.0, 0.0, 0.0]);
         let error = ClusterKind::Pair.shape_error_m(&c, &desired).unwrap();
         let mut target = c.clone();
         target[2] = desired[2];

@@ -208,7 +208,7 @@ mod tests {
     fn a_triangle_leg_is_timed_by_its_longest_robot_path() {
         let kind = ClusterKind::Triangle;
         // An equilateral triangle of side 1: the arm to each robot is 1/sqrt(3) m.
-        let start = ClusterVector(vec![
+        let start = ClusterVector::from(vec![
             0.0,
             0.0,
             0.0,

@@ -79,7 +79,9 @@ impl Default for ProgressMonitor {
             progress_m: 0.0,
             commanded_m: 0.0,
             last: None,
-            samples: VecDeque::new(),
+            // A full window's samples and the one before it, so that a run's monitor
+            // never grows once made.
+            samples: VecDeque::with_capacity(WINDOW_SAMPLES as usize + 4),
         }
     }
 }

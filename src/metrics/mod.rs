@@ -34,7 +34,9 @@ use crate::chassis::Chassis;
 use crate::control::{
     Cluster, ClusterMember, ClusterRead, ClusterReadItem, ClusterReference, Obstacle,
 };
-use crate::math::{ClusterKind, ClusterVector, MissionSchedule, ProgressMonitor, RobotPose};
+use crate::math::{
+    ClusterKind, ClusterVector, MissionSchedule, ProgressMonitor, RobotPose, RobotPoses,
+};
 
 /// How close a waypoint mission's centroid must come to its last waypoint to have reached
 /// it, m: a tenth of the farthest robot's distance from the centroid there, and at least
@@ -668,6 +670,7 @@ pub fn record_run(
     time: Res<Time>,
     clusters: Query<ClusterRead>,
     bodies: Query<(&Transform, &Collider), With<Chassis>>,
+    robot_poses: Query<&Transform, With<Chassis>>,
     mut obstacles: ObstacleClearance,
     mut metrics: ResMut<RunMetrics>,
     mut series: ResMut<RunSeries>,
@@ -691,12 +694,12 @@ pub fn record_run(
             .robots
             .iter()
             .map(|r| {
-                bodies.get(*r).ok().map(|(t, _)| {
+                robot_poses.get(*r).ok().map(|t| {
                     let p = position(t);
                     RobotPose::from_heading(p.x, p.y, heading_rad(t))
                 })
             })
-            .collect::<Option<Vec<_>>>()
+            .collect::<Option<RobotPoses>>()
         else {
             continue;
         };
@@ -731,7 +734,7 @@ pub fn record_run(
             entry.kind = kind.clone();
             entry.rows.push(SeriesRow {
                 time_s: now_s,
-                true_robots,
+                true_robots: true_robots.to_vec(),
                 true_cluster,
                 measured_cluster: c.estimate.pose.clone(),
                 desired,

@@ -186,6 +186,17 @@ impl TrackerState {
     }
 }
 
+/// A target as a frame sees it: its entity, kind, pose, the tracker's health and its last
+/// measurement (position, heading), kept from frame to frame so that a frame allocates
+/// nothing.
+type FrameTarget = (
+    Entity,
+    VisionTarget,
+    Transform,
+    SensorHealth,
+    Option<(Vec2, Option<f64>)>,
+);
+
 /// Captures a frame when one is due, delivers measurements whose latency has passed,
 /// and marks old ones stale.
 pub fn run_overhead_tracker(
@@ -193,6 +204,7 @@ pub fn run_overhead_tracker(
     seed: Res<SensorSeed>,
     tracker: Res<OverheadTracker>,
     mut state: ResMut<TrackerState>,
+    mut order: Local<Vec<FrameTarget>>,
     mut targets: Query<(
         Entity,
         &VisionTarget,
@@ -216,17 +228,15 @@ pub fn run_overhead_tracker(
         let stream = state
             .stream
             .get_or_insert_with(|| NoiseStream::new(seed.0, "vision", 0));
-        let mut order: Vec<_> = targets
-            .iter()
-            .map(|(e, t, p, fix, faults)| {
-                let last = fix.latest.map(|m| (m.position_m, m.heading_rad));
-                (e, t, p, sensor_health(faults, FaultSensor::Vision), last)
-            })
-            .collect();
+        order.clear();
+        order.extend(targets.iter().map(|(e, t, p, fix, faults)| {
+            let last = fix.latest.map(|m| (m.position_m, m.heading_rad));
+            (e, *t, *p, sensor_health(faults, FaultSensor::Vision), last)
+        }));
         // Frame order follows entity order, so that the noise drawn for a target does not
         // depend on query iteration order.
-        order.sort_by_key(|(e, ..)| *e);
-        for (entity, target, pose, health, last) in order {
+        order.sort_unstable_by_key(|(e, ..)| *e);
+        for &(entity, target, ref pose, health, last) in order.iter() {
             let truth = pose.translation.truncate();
             // Draw for every target every frame, seen or not, so that one target leaving the
             // footprint does not change another's noise.
@@ -246,7 +256,7 @@ pub fn run_overhead_tracker(
             let heading = heading_rad(pose);
             let measured = (
                 if exact { truth } else { truth + noise },
-                (*target == VisionTarget::Robot).then(|| {
+                (target == VisionTarget::Robot).then(|| {
                     crate::math::wrap_angle(if exact {
                         heading
                     } else {
