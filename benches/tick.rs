@@ -7,9 +7,12 @@
 //! plugin's tick run as whole frames of the app (`HeadlessSim::update`, how `HeadlessSim`
 //! stepped before it ran the fixed schedules alone).
 //!
-//! Cases: the paper's IV.B rotational scene (two omnibots, vision, 240 Hz) and a crowd of
-//! 500 two-robot clusters (1,000 robots, ground truth, a 1 m detection radius). One sample
-//! is one simulated second (240 ticks) after a one-second warm-up.
+//! Cases: the paper's IV.B rotational scene (two omnibots, vision, 240 Hz) and crowds of
+//! two-robot clusters (ground truth, a 1 m detection radius) of 10, 100, 1,000 and 10,000
+//! robots; the table gives each as nanoseconds per robot per step and robot-steps per
+//! second too. The divan benchmarks after it are IV.B, the 1,000-robot crowd and an empty
+//! world. One sample is one simulated second (240 ticks) after a one-second warm-up;
+//! `cargo bench --bench tick -- NAME` runs the benchmarks NAME matches, without the table.
 
 #[path = "support/crowd.rs"]
 mod crowd;
@@ -241,37 +244,48 @@ fn per_tick_s(samples: usize, mut run: impl FnMut()) -> f64 {
         .fold(f64::INFINITY, f64::min)
 }
 
-/// Prints, for each case, the raw loop's and the plugin's cost per tick and their ratio.
+/// Prints, for each case, the raw loop's and the plugin's cost per tick and their ratio,
+/// and both as nanoseconds per robot per step and robot-steps per second (navground's
+/// measure), as a Markdown table for BENCHMARKS.md.
 fn print_ratios() {
-    println!("plugin tick / raw rapier2d loop (fastest of N samples of {TICKS} ticks):");
-    for (name, samples, make) in [
-        (
-            "IV.B rotational (2 robots)",
-            5,
-            paper_scene as fn() -> HeadlessSim,
-        ),
-        ("crowd (1,000 robots)", 5, || {
-            crowd::crowd(500, &SensingSpec::default())
-        }),
-        ("crowd (10,000 robots)", 1, || {
-            crowd::crowd(5000, &SensingSpec::default())
-        }),
-    ] {
+    println!("plugin tick against the raw rapier2d loop (fastest of N samples of {TICKS} ticks):");
+    println!();
+    println!(
+        "| case | N | raw loop per tick | plugin per tick | ratio | whole frames | \
+         raw ns / robot-step | plugin ns / robot-step | plugin robot-steps / s | \
+         plugin / real time |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|---|");
+    let crowd_of = |clusters: usize| move || crowd::crowd(clusters, &SensingSpec::default());
+    let cases: [(&str, usize, Box<dyn Fn() -> HeadlessSim>); 5] = [
+        ("IV.B rotational (2 robots)", 5, Box::new(paper_scene)),
+        ("crowd (10 robots)", 5, Box::new(crowd_of(5))),
+        ("crowd (100 robots)", 5, Box::new(crowd_of(50))),
+        ("crowd (1,000 robots)", 5, Box::new(crowd_of(500))),
+        ("crowd (10,000 robots)", 2, Box::new(crowd_of(5000))),
+    ];
+    for (name, samples, make) in cases {
         let mut sim = make();
         let mut raw = RawWorld::from_sim(&mut sim);
+        let robots = raw.robots.len() as f64;
+        let rate_hz = 1.0 / f64::from(raw.parameters.dt);
         let raw_s = per_tick_s(samples, || (0..TICKS).for_each(|_| raw.tick()));
         let plugin_s = per_tick_s(samples, || sim.step(TICKS));
         let frames_s = per_tick_s(samples, || (0..TICKS).for_each(|_| sim.update()));
         println!(
-            "  {name}, N = {samples}: raw {:.2} us, plugin {:.2} us (ratio {:.2}), \
-             whole frames {:.2} us (ratio {:.2})",
+            "| {name} | {samples} | {:.2} us | {:.2} us | {:.2} | {:.2} us | {:.0} | {:.0} | \
+             {:.2e} | {:.2}x |",
             raw_s * 1e6,
             plugin_s * 1e6,
             plugin_s / raw_s,
             frames_s * 1e6,
-            frames_s / raw_s
+            raw_s * 1e9 / robots,
+            plugin_s * 1e9 / robots,
+            robots / plugin_s,
+            1.0 / (plugin_s * rate_hz),
         );
     }
+    println!();
 }
 
 #[divan::bench(sample_count = 10)]
