@@ -244,6 +244,9 @@ fn per_tick_s(samples: usize, mut run: impl FnMut()) -> f64 {
         .fold(f64::INFINITY, f64::min)
 }
 
+/// A case of the table: its name, its samples and how its world is made.
+type Case = (&'static str, usize, Box<dyn Fn() -> HeadlessSim>);
+
 /// Prints, for each case, the raw loop's and the plugin's cost per tick and their ratio,
 /// and both as nanoseconds per robot per step and robot-steps per second (navground's
 /// measure), as a Markdown table for BENCHMARKS.md.
@@ -257,7 +260,7 @@ fn print_ratios() {
     );
     println!("|---|---|---|---|---|---|---|---|---|---|");
     let crowd_of = |clusters: usize| move || crowd::crowd(clusters, &SensingSpec::default());
-    let cases: [(&str, usize, Box<dyn Fn() -> HeadlessSim>); 5] = [
+    let cases: [Case; 5] = [
         ("IV.B rotational (2 robots)", 5, Box::new(paper_scene)),
         ("crowd (10 robots)", 5, Box::new(crowd_of(5))),
         ("crowd (100 robots)", 5, Box::new(crowd_of(50))),
