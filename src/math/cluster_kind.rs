@@ -91,11 +91,6 @@ impl ClusterVector {
         Self(smallvec::smallvec![0.0; n])
     }
 
-    /// Its variables, in order.
-    pub fn as_slice(&self) -> &[f64] {
-        &self.0
-    }
-
     /// Centroid x, m (every kind's first variable).
     pub fn xc(&self) -> f64 {
         self.0[0]
@@ -160,20 +155,9 @@ impl From<super::ClusterSpaceVelocity> for ClusterVector {
 }
 
 impl From<Vec<f64>> for ClusterVector {
+    /// The variables of `values`, in order.
     fn from(values: Vec<f64>) -> Self {
         Self(SmallVec::from_vec(values))
-    }
-}
-
-impl From<&[f64]> for ClusterVector {
-    fn from(values: &[f64]) -> Self {
-        Self(SmallVec::from_slice(values))
-    }
-}
-
-impl FromIterator<f64> for ClusterVector {
-    fn from_iter<I: IntoIterator<Item = f64>>(values: I) -> Self {
-        Self(values.into_iter().collect())
     }
 }
 
