@@ -10,8 +10,9 @@
 //! Cases: the paper's IV.B rotational scene (two omnibots, vision, 240 Hz) and crowds of
 //! two-robot clusters (ground truth, a 1 m detection radius) of 10, 100, 1,000 and 10,000
 //! robots; the table gives each as nanoseconds per robot per step and robot-steps per
-//! second too. The divan benchmarks after it are IV.B, the 1,000-robot crowd and an empty
-//! world. One sample is one simulated second (240 ticks) after a one-second warm-up;
+//! second too. The divan benchmarks after it are IV.B, the 1,000-robot crowd, an empty
+//! world, and the floor under it: an app with bevy_rapier's own physics systems and nothing
+//! else. One sample is one simulated second (240 ticks) after a one-second warm-up;
 //! `cargo bench --bench tick -- NAME` runs the benchmarks NAME matches, without the table.
 
 #[path = "support/crowd.rs"]
@@ -20,8 +21,10 @@ mod crowd;
 use std::path::Path;
 use std::time::Instant;
 
+use bevy::app::FixedMainScheduleOrder;
+use bevy::ecs::schedule::SingleThreadedExecutor;
 use bevy::prelude::*;
-use bevy_rapier2d::prelude::{Collider, Velocity};
+use bevy_rapier2d::prelude::{Collider, NoUserData, RapierPhysicsPlugin, Velocity};
 use bevy_rapier2d::rapier::prelude as rapier;
 use clusterspace::chassis::{Chassis, DriveCommand, Floor, WheelStates};
 use clusterspace::control::Obstacle;
@@ -322,4 +325,43 @@ fn empty_world_plugin(bencher: Bencher) {
     let mut sim = HeadlessSim::new(240.0);
     sim.step(TICKS);
     bencher.bench_local(|| sim.step(TICKS));
+}
+
+/// The floor under [`empty_world_plugin`]: a Bevy app with nothing but its time and task
+/// pools and bevy_rapier's default physics systems in the fixed schedule, its fixed
+/// schedules (those it has) run in order once a tick on one thread, as `HeadlessSim` runs
+/// them, per 240 ticks.
+#[divan::bench(sample_count = 10)]
+fn empty_world_bare_bevy_rapier(bencher: Bencher) {
+    let mut app = App::new();
+    app.add_plugins((
+        MinimalPlugins,
+        TransformPlugin,
+        RapierPhysicsPlugin::<NoUserData>::default().in_fixed_schedule(),
+    ));
+    app.finish();
+    app.cleanup();
+    app.update();
+    let schedules = app.world().resource::<Schedules>();
+    let labels: Vec<_> = (app
+        .world()
+        .resource::<FixedMainScheduleOrder>()
+        .labels
+        .iter())
+    .filter(|label| schedules.contains(**label))
+    .copied()
+    .collect();
+    for label in &labels {
+        app.edit_schedule(*label, |schedule| {
+            schedule.set_executor(SingleThreadedExecutor::new());
+        });
+    }
+    let mut tick = move || {
+        for label in &labels {
+            app.world_mut().run_schedule(*label);
+        }
+        app.world_mut().clear_trackers();
+    };
+    (0..TICKS).for_each(|_| tick());
+    bencher.bench_local(|| (0..TICKS).for_each(|_| tick()));
 }
