@@ -80,7 +80,9 @@ pub(super) fn update_escape(
     let commanded = Vector2::new(nominal[0], nominal[1]);
     let centroid = measured.centroid();
     let monitor = state.progress.get_or_insert_with(|| {
-        ProgressMonitor::new(escape.window_s, escape.stall_fraction).unwrap_or_default()
+        ProgressMonitor::new(escape.window_s, escape.stall_fraction)
+            .unwrap_or_default()
+            .for_mission(cluster.reference.cruise_speed_m_s())
     });
     let stalled = monitor.add(now_s, centroid, commanded);
     let (arms, repulsion): (Vec<Vector2<f64>>, Vec<Vector2<f64>>) = match avoidance {

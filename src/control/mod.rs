@@ -151,6 +151,17 @@ pub enum ClusterReference {
     },
 }
 
+impl ClusterReference {
+    /// The mission's own speed, m/s ([`Mission::cruise_speed_m_s`]; `None` for a pilot,
+    /// whose speed is the pilot's).
+    pub fn cruise_speed_m_s(&self) -> Option<f64> {
+        match self {
+            ClusterReference::Mission(mission) => mission.cruise_speed_m_s(),
+            ClusterReference::Pilot { .. } => None,
+        }
+    }
+}
+
 /// A cluster's pilot: the cluster-space rates its reference moves at while it follows
 /// [`ClusterReference::Pilot`], in its kind's variable order (empty: no motion). Every
 /// [`Cluster`] has one; an app's own input system writes it (the viewer's keyboard does,

@@ -46,6 +46,20 @@ impl Mission {
         self.schedule(kind).reference(t_s)
     }
 
+    /// The mission's own speed, m/s: a velocity regulation's centroid speed, the fastest
+    /// waypoint leg's speed (`None` without waypoints).
+    pub fn cruise_speed_m_s(&self) -> Option<f64> {
+        match self {
+            Mission::VelocityRegulation {
+                centroid_velocity_m_s: [vx, vy],
+                ..
+            } => Some(vx.hypot(*vy)),
+            Mission::Waypoints { waypoints, .. } => {
+                waypoints.iter().map(|w| w.speed_m_s).reduce(f64::max)
+            }
+        }
+    }
+
     /// The mission timed for a `kind` cluster: each leg's start, end, state and rate.
     pub fn schedule(&self, kind: &ClusterKind) -> MissionSchedule {
         let n = kind.dimension();

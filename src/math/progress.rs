@@ -4,8 +4,14 @@
 //! it (`C_dot_des + Kp (C_des - C)`, the centroid's part), against the distance that
 //! command asks for: a cluster that moves as commanded makes progress at the commanded
 //! speed, one held by a potential field's local minimum makes none while it is told to
-//! move. A cluster is deadlocked when, over the last `window_s`, its progress stayed below
-//! `stall_fraction` of the commanded distance and the command asked it to move.
+//! move. Only a command that asks for a meaningful share of the mission's own speed counts
+//! ([`meaningful_command_m_s`]: a tenth of it, and never less than 5 mm/s): a cluster
+//! holding its goal, or regulating a residual error, is not told to move. A cluster is
+//! deadlocked when, over the last `window_s`, such a command asked for at least half a
+//! window's travel at that speed and its progress stayed below `stall_fraction` of the
+//! commanded distance. Progress, commanded distance and so efficacy count the same
+//! samples. A stall is found `(1 - stall_fraction) window_s` after it starts when the
+//! cluster stops dead, so the time deadlocked counts that much when one is found.
 //!
 //! An escape starts when the controller finds its own cluster deadlocked (from its
 //! estimate) and acts until the field lets the cluster go: until the cluster law's own
@@ -48,25 +54,53 @@ pub const DEFAULT_DEADLOCK_WINDOW_S: f64 = 5.0;
 /// The stall fraction of the run metrics and of an escape by default.
 pub const DEFAULT_STALL_FRACTION: f64 = 0.2;
 
-/// Commanded distances below this over a window, m, mean the mission wants no motion.
+/// Commanded distances below this, m, mean no command at all (efficacy is `None`).
 const STILL_COMMAND_M: f64 = 1e-6;
+
+/// The share of the mission's own speed a command must ask for to count as a command to
+/// move ([`meaningful_command_m_s`]).
+pub const MEANINGFUL_COMMAND_SHARE: f64 = 0.1;
+
+/// The slowest command that ever counts as a command to move, m/s, whatever the mission's
+/// speed (a mission that holds still, a pilot's).
+pub const MIN_MEANINGFUL_COMMAND_M_S: f64 = 0.005;
+
+/// The slowest centroid command, m/s, that counts as asking a cluster to move, for a
+/// mission whose own speed is `cruise_speed_m_s` (`None`: unknown, as a pilot's):
+/// [`MEANINGFUL_COMMAND_SHARE`] of it, and at least [`MIN_MEANINGFUL_COMMAND_M_S`].
+pub fn meaningful_command_m_s(cruise_speed_m_s: Option<f64>) -> f64 {
+    (MEANINGFUL_COMMAND_SHARE * cruise_speed_m_s.unwrap_or(0.0)).max(MIN_MEANINGFUL_COMMAND_M_S)
+}
 
 /// Samples a window keeps, at most (older ones are thinned to this spacing).
 const WINDOW_SAMPLES: f64 = 64.0;
 
 /// Progress along a mission over time, and whether it has stalled.
 #[derive(Debug, Clone, PartialEq)]
-#[cfg_attr(feature = "sim", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(
+    feature = "sim",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(default)
+)]
 pub struct ProgressMonitor {
     /// The window progress is judged over, s.
     pub window_s: f64,
     /// The share of the commanded distance below which the window is a stall.
     pub stall_fraction: f64,
-    /// Progress so far: the centroid's displacement along the commanded direction, m.
+    /// The slowest centroid command that counts, m/s ([`meaningful_command_m_s`]).
+    pub min_command_m_s: f64,
+    /// Progress so far: the centroid's displacement along the commanded direction while
+    /// the command counted, m.
     pub progress_m: f64,
-    /// Distance commanded so far, m.
+    /// Distance commanded so far by commands that counted, m.
     pub commanded_m: f64,
+    /// Time deadlocked so far, s: from `(1 - stall_fraction) window_s` before each stall
+    /// was found (no earlier than the last one's end) to its end.
+    pub deadlock_s: f64,
     last: Option<(f64, Point2<f64>)>,
+    /// When the monitor last found the cluster deadlocked, and whether it did at the last
+    /// sample.
+    last_deadlocked: Option<(f64, bool)>,
     samples: VecDeque<ProgressSample>,
 }
 
@@ -76,9 +110,12 @@ impl Default for ProgressMonitor {
         Self {
             window_s: DEFAULT_DEADLOCK_WINDOW_S,
             stall_fraction: DEFAULT_STALL_FRACTION,
+            min_command_m_s: MIN_MEANINGFUL_COMMAND_M_S,
             progress_m: 0.0,
             commanded_m: 0.0,
+            deadlock_s: 0.0,
             last: None,
+            last_deadlocked: None,
             // A full window's samples and the one before it, so that a run's monitor
             // never grows once made.
             samples: VecDeque::with_capacity(WINDOW_SAMPLES as usize + 4),
@@ -99,13 +136,23 @@ impl ProgressMonitor {
         })
     }
 
+    /// The same monitor for a mission whose own speed is `cruise_speed_m_s` (`None`:
+    /// unknown): commands slower than [`meaningful_command_m_s`] of it do not count.
+    pub fn for_mission(self, cruise_speed_m_s: Option<f64>) -> Self {
+        Self {
+            min_command_m_s: meaningful_command_m_s(cruise_speed_m_s),
+            ..self
+        }
+    }
+
     /// Adds the centroid at `time_s` and the centroid velocity the nominal law commands,
     /// m/s (held since the last call); returns whether the cluster is deadlocked now.
     pub fn add(&mut self, time_s: f64, centroid: Point2<f64>, commanded: Vector2<f64>) -> bool {
+        let mut dt = 0.0;
         if let Some((t, p)) = self.last {
-            let dt = time_s - t;
+            dt = time_s - t;
             let speed = commanded.norm();
-            if speed > 0.0 && dt > 0.0 {
+            if speed >= self.min_command_m_s && speed > 0.0 && dt > 0.0 {
                 self.progress_m += (centroid - p).dot(&(commanded / speed));
                 self.commanded_m += speed * dt;
             }
@@ -131,11 +178,32 @@ impl ProgressMonitor {
         {
             self.samples.pop_front();
         }
-        self.deadlocked(time_s)
+        let deadlocked = self.deadlocked(time_s);
+        if deadlocked {
+            self.deadlock_s += match self.last_deadlocked {
+                Some((_, true)) => dt,
+                // Found now: the stall began about this long ago, not before the last one
+                // ended.
+                Some((ended_s, false)) => self.detection_delay_s().min(time_s - ended_s),
+                None => self.detection_delay_s(),
+            };
+        }
+        self.last_deadlocked = match (deadlocked, self.last_deadlocked) {
+            (true, _) => Some((time_s, true)),
+            (false, Some((ended_s, _))) => Some((ended_s, false)),
+            (false, None) => None,
+        };
+        deadlocked
     }
 
-    /// Whether, over the window ending at `time_s`, the commanded distance was more than
-    /// nothing and progress stayed below its stall fraction.
+    /// How long after a cluster stops dead its stall is found, s.
+    fn detection_delay_s(&self) -> f64 {
+        (1.0 - self.stall_fraction) * self.window_s
+    }
+
+    /// Whether, over the window ending at `time_s`, commands that count asked for at least
+    /// half a window's travel at [`ProgressMonitor::min_command_m_s`] and progress stayed
+    /// below its stall fraction of it.
     fn deadlocked(&self, time_s: f64) -> bool {
         let Some(oldest) = self.samples.front() else {
             return false;
@@ -145,7 +213,9 @@ impl ProgressMonitor {
         }
         let commanded = self.commanded_m - oldest.commanded_m;
         let progress = self.progress_m - oldest.progress_m;
-        commanded > STILL_COMMAND_M && progress < self.stall_fraction * commanded
+        commanded > STILL_COMMAND_M
+            && commanded >= 0.5 * self.min_command_m_s * self.window_s
+            && progress < self.stall_fraction * commanded
     }
 
     /// Forgets the window (not the totals): a stall is judged again only once a whole
@@ -420,6 +490,76 @@ mod tests {
         // Once moving again, the window's progress passes 20 % within about 1 s.
         let last = last_stall.unwrap();
         assert!((15.0..=16.2).contains(&last), "ended at {last}");
+    }
+
+    #[test]
+    fn a_residual_command_below_the_missions_meaningful_share_is_no_deadlock() {
+        // At rest at its goal, the P law still commands 2e-4 m/s on a 0.2 m/s mission.
+        let mut monitor = ProgressMonitor::default().for_mission(Some(0.2));
+        assert!((monitor.min_command_m_s - 0.02).abs() < 1e-12);
+        for k in 0..2400 {
+            let t = k as f64 / 240.0;
+            assert!(!monitor.add(t, Point2::origin(), Vector2::new(2e-4, 0.0)));
+        }
+        assert_eq!((monitor.deadlock_s, monitor.efficacy()), (0.0, None));
+        // A slow mission still ignores what is below 5 mm/s.
+        assert_eq!(
+            meaningful_command_m_s(Some(0.01)),
+            MIN_MEANINGFUL_COMMAND_M_S
+        );
+        assert_eq!(meaningful_command_m_s(None), MIN_MEANINGFUL_COMMAND_M_S);
+    }
+
+    #[test]
+    fn the_time_deadlocked_counts_from_when_the_stall_began() {
+        let mut monitor = ProgressMonitor::new(5.0, 0.2)
+            .unwrap()
+            .for_mission(Some(0.1));
+        let v = Vector2::new(0.1, 0.0);
+        let mut x = 0.0;
+        for k in 1..=1200 {
+            let t = k as f64 * 0.05;
+            // Moving for 10 s, stuck from 10 to 40 s, moving again after.
+            if !(10.0..40.0).contains(&t) {
+                x += 0.1 * 0.05;
+            }
+            monitor.add(t, Point2::new(x, 0.0), v);
+        }
+        // 30 s stuck; found 4 s in, counted from then back, and it ends about 1 s after
+        // the cluster moves again.
+        assert!(
+            (29.5..=31.5).contains(&monitor.deadlock_s),
+            "{}",
+            monitor.deadlock_s
+        );
+        // Efficacy over the same samples: 30 of the 60 s commanded were travelled.
+        assert!((monitor.efficacy().unwrap() - 0.5).abs() < 0.01);
+    }
+
+    #[test]
+    fn a_stall_found_again_soon_after_one_ends_is_not_counted_twice() {
+        let mut monitor = ProgressMonitor::new(5.0, 0.2).unwrap();
+        let v = Vector2::new(0.1, 0.0);
+        let mut x = 0.0;
+        let mut found = 0;
+        let mut was = false;
+        for k in 1..=1200 {
+            let t = k as f64 * 0.05;
+            // Stuck from 5 s to 55 s but for a 1.5 s lurch forward at 20 s.
+            if !(5.0..55.0).contains(&t) || (20.0..21.5).contains(&t) {
+                x += 0.1 * 0.05;
+            }
+            let now = monitor.add(t, Point2::new(x, 0.0), v);
+            found += usize::from(now && !was);
+            was = now;
+        }
+        assert!(found >= 1);
+        // Never more than the 60 s run, and about the 48.5 s stuck.
+        assert!(
+            (47.0..=51.5).contains(&monitor.deadlock_s),
+            "{}",
+            monitor.deadlock_s
+        );
     }
 
     #[test]

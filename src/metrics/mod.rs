@@ -5,14 +5,15 @@
 //! |---|---|
 //! | collisions | contact starts between a robot and an obstacle or another robot, by kind: robot-obstacle, within a cluster, between clusters |
 //! | clearance | smallest distance between a robot's body and any obstacle (parry) |
+//! | robot clearance | smallest distance between the bodies of robots of different clusters, or of a cluster's robot and a robot in no cluster (parked or driving a path) |
 //! | theta_c error | true theta_c minus the reference's, the short way round |
 //! | separation error | a pair's true 2d minus the reference's 2d |
 //! | shape variable errors | each shape variable of the cluster's kind (d; p, q, beta; scale) against the reference |
 //! | shape error | the largest distance from a robot to where the reference's shape, placed at the true centroid and heading, puts it, m (any kind) |
 //! | path length | length of the centroid's path |
 //! | saturated fraction | share of controller updates whose command was scaled to the wheels' limits |
-//! | progress, efficacy | the centroid's displacement along the nominal law's centroid command, and its ratio to the distance commanded (`math::ProgressMonitor`) |
-//! | deadlock time | time the cluster was deadlocked: progress below [`DEFAULT_STALL_FRACTION`] of the commanded distance over the last [`DEFAULT_DEADLOCK_WINDOW_S`] |
+//! | progress, efficacy | the centroid's displacement along the nominal law's centroid command while that command asks for a meaningful share of the mission's speed, and its ratio to the distance so commanded (`math::ProgressMonitor`) |
+//! | deadlock time | time the cluster was deadlocked: progress below [`DEFAULT_STALL_FRACTION`] of the commanded distance over the last [`DEFAULT_DEADLOCK_WINDOW_S`], counted from when the stall began |
 //! | time to goal | a waypoint mission's: the first time, once the reference has reached the last waypoint, that the centroid is within [`goal_tolerance_m`] of it |
 //!
 //! The reference is the mission's C_des at the current time (the pilot's integrated pose
@@ -232,8 +233,6 @@ pub struct ClusterMetrics {
     pub escapes: u64,
     /// Robot commands the safety layer changed.
     pub safety_interventions: u64,
-    /// State time of the last tick recorded, s.
-    last_time_s: Option<f64>,
 }
 
 impl ClusterMetrics {
@@ -261,7 +260,6 @@ impl ClusterMetrics {
             time_to_goal_s: None,
             escapes: 0,
             safety_interventions: 0,
-            last_time_s: None,
         }
     }
 
@@ -347,11 +345,12 @@ impl ClusterMetrics {
             n if n == kind.dimension() => nalgebra::Vector2::new(nominal[0], nominal[1]),
             _ => nalgebra::Vector2::zeros(),
         };
-        let deadlocked = self.progress.add(now_s, centroid, commanded);
-        if deadlocked && let Some(last) = self.last_time_s {
-            self.deadlock_s += now_s - last;
+        if self.steps == 0 {
+            self.progress =
+                ProgressMonitor::default().for_mission(c.cluster.reference.cruise_speed_m_s());
         }
-        self.last_time_s = Some(now_s);
+        self.progress.add(now_s, centroid, commanded);
+        self.deadlock_s = self.progress.deadlock_s;
         if self.time_to_goal_s.is_none()
             && let (Some(MissionSchedule::Legs { legs, end }), Some(started_s)) =
                 (&c.desired.schedule, c.clock.started_at_s)
