@@ -1,6 +1,7 @@
-//! Tests for the clearance metric: the obstacle index finds exactly the smallest
+//! Tests for the clearance metrics: the obstacle index finds exactly the smallest
 //! robot-obstacle distance that checking every pair finds, in a field of posts, also after
-//! an obstacle moves.
+//! an obstacle moves; the sweep over robots finds exactly the smallest distance between
+//! robots of different clusters and a parked robot that checking every pair finds.
 #![cfg(feature = "sim")]
 
 mod common;
@@ -9,11 +10,13 @@ use bevy::prelude::*;
 use bevy_rapier2d::parry;
 use bevy_rapier2d::prelude::Collider;
 use clusterspace::chassis::Chassis;
-use clusterspace::control::Obstacle;
+use clusterspace::control::{ClusterMember, Obstacle};
 use clusterspace::math::{ClusterSpacePose, NoiseStream};
 use clusterspace::metrics::record_run;
-use clusterspace::runner::HeadlessSim;
-use clusterspace::scene::{AvoidanceSpec, ClusterBlueprint, MissionSpec, ObstacleSpec};
+use clusterspace::runner::{HeadlessSim, run_scene};
+use clusterspace::scene::{
+    AvoidanceSpec, ClusterBlueprint, MissionSpec, ObstacleSpec, check_scene_file, parse_scene,
+};
 use clusterspace::sim::heading_rad;
 
 /// The smallest distance over every robot-obstacle pair, every tick, m.
@@ -108,4 +111,88 @@ fn a_waypoint_mission_reports_its_time_to_goal_and_no_deadlock() {
     .unwrap();
     let report = clusterspace::runner::run_scene(&short, |_| {}).report;
     assert_eq!(report.cluster.time_to_goal_s, None);
+}
+
+/// The smallest distance over every pair of robots whose distance the robot clearance
+/// counts (different clusters, or a cluster's robot and one in no cluster), every tick, m.
+#[derive(Resource)]
+struct AllRobotPairsClearance(f64);
+
+fn all_robot_pairs(
+    robots: Query<(&Transform, &Collider, Option<&ClusterMember>), With<Chassis>>,
+    mut best: ResMut<AllRobotPairsClearance>,
+) {
+    let robots: Vec<_> = robots.iter().collect();
+    for (i, (ta, ca, ma)) in robots.iter().enumerate() {
+        for (tb, cb, mb) in &robots[i + 1..] {
+            let (a, b) = (ma.map(|m| m.0), mb.map(|m| m.0));
+            if a == b || (a.is_none() && b.is_none()) {
+                continue;
+            }
+            let d = parry::query::distance(&pose(ta), ca.raw.as_ref(), &pose(tb), cb.raw.as_ref())
+                .unwrap();
+            best.0 = best.0.min(f64::from(d));
+        }
+    }
+}
+
+/// Two omnibot pairs meeting nearly head-on in overlapping lanes, and a parked robot
+/// beside their meeting point.
+const HEAD_ON: &str = r#"Scene(
+    name: "head_on",
+    duration_s: 40.0,
+    world: (min: (0.0, 0.0), max: (10.0, 8.0)),
+    robots: [
+        (name: "e1", chassis: "omnibot", pose: (x: 1.0, y: 3.5)),
+        (name: "e2", chassis: "omnibot", pose: (x: 1.0, y: 2.5)),
+        (name: "w1", chassis: "omnibot", pose: (x: 9.0, y: 4.3)),
+        (name: "w2", chassis: "omnibot", pose: (x: 9.0, y: 3.3)),
+        (name: "parked", chassis: "omnibot", pose: (x: 5.0, y: 5.6)),
+    ],
+    clusters: [
+        (
+            name: "east",
+            robots: ["e1", "e2"],
+            mission: Velocity(centroid_velocity_m_s: (0.2, 0.0), d_m: 0.5),
+            controller: (rate_hz: 5.0, gains: (d: 0.5, theta_c: 0.5)),
+            avoidance: (enabled: true, gain: 0.01, exponent: 2.0, detection_radius_m: 1.0),
+        ),
+        (
+            name: "west",
+            robots: ["w1", "w2"],
+            mission: Velocity(centroid_velocity_m_s: (-0.2, 0.0), d_m: 0.5),
+            controller: (rate_hz: 5.0, gains: (d: 0.5, theta_c: 0.5)),
+            avoidance: (enabled: true, gain: 0.01, exponent: 2.0, detection_radius_m: 1.0),
+        ),
+    ],
+    expectations: (min_robot_clearance_m: 0.02),
+)
+"#;
+
+#[test]
+fn the_robot_clearance_between_clusters_and_a_parked_robot_equals_all_pairs() {
+    let scene = parse_scene(HEAD_ON, "head_on.ron").unwrap();
+    let mut sim = HeadlessSim::from_scene(&scene);
+    sim.app_mut()
+        .insert_resource(AllRobotPairsClearance(f64::INFINITY))
+        .add_systems(FixedUpdate, all_robot_pairs.after(record_run));
+    sim.run_for(scene.file.duration_s);
+    let swept = sim.metrics().min_robot_clearance_m;
+    let all_pairs = sim.world().resource::<AllRobotPairsClearance>().0;
+    assert_eq!(swept, all_pairs, "the sweep missed the nearest pair");
+    // The pairs passed each other within a metre, and the report says so.
+    assert!(swept.is_finite() && swept < 1.0, "{swept}");
+    let outcome = run_scene(&scene, |_| {});
+    assert_eq!(outcome.report.min_robot_clearance_m, Some(swept));
+    let limit = &outcome.report.expectations[0];
+    assert_eq!(limit.name, "min_robot_clearance_m");
+    assert_eq!(limit.passed, swept >= 0.02);
+    // Robots of one cluster only: no pair counts.
+    let alone = scene.file.clone();
+    let mut alone = alone;
+    alone.clusters.truncate(1);
+    alone.robots.retain(|r| r.name.starts_with('e'));
+    alone.expectations = Default::default();
+    let alone = check_scene_file(alone, "alone.ron").unwrap();
+    assert_eq!(run_scene(&alone, |_| {}).report.min_robot_clearance_m, None);
 }

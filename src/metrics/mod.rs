@@ -62,6 +62,10 @@ pub struct RunMetrics {
     pub collisions_by_kind: CollisionCounts,
     /// Smallest robot-obstacle distance so far, m (infinite with no obstacles).
     pub min_clearance_m: f64,
+    /// Smallest distance so far between the bodies of two robots of different clusters,
+    /// or of a cluster's robot and a robot in no cluster (parked or driving a path), m
+    /// (infinite while there is no such pair).
+    pub min_robot_clearance_m: f64,
     /// Each cluster's metrics, in the order the clusters were spawned.
     pub clusters: Vec<ClusterMetrics>,
     /// Where each cluster's entry is in `clusters`.
@@ -131,6 +135,7 @@ impl Default for RunMetrics {
             collisions: 0,
             collisions_by_kind: CollisionCounts::default(),
             min_clearance_m: f64::INFINITY,
+            min_robot_clearance_m: f64::INFINITY,
             clusters: Vec::new(),
             index: ClusterIndex::default(),
         }
@@ -663,23 +668,115 @@ impl ObstacleClearance<'_, '_> {
     }
 }
 
+/// One robot's bounding circle for the robot clearance, and the cluster it is in.
+#[derive(Debug, Clone, Copy)]
+struct RobotCircle {
+    centre: [f64; 2],
+    radius_m: f64,
+    robot: Entity,
+    cluster: Option<Entity>,
+}
+
+impl RobotCircle {
+    /// Whether the distance between the two robots counts: robots of different clusters,
+    /// or a cluster's robot and one in no cluster.
+    fn counts_with(&self, other: &RobotCircle) -> bool {
+        self.cluster != other.cluster && (self.cluster.is_some() || other.cluster.is_some())
+    }
+}
+
+/// What the robot clearance reads of each robot.
+type RobotBodyItem = (
+    Entity,
+    &'static Transform,
+    &'static Collider,
+    Option<&'static ClusterMember>,
+);
+
+/// The robots and their bounding circles, sorted along x and kept between ticks so that
+/// the robot clearance allocates nothing once the world has its robots.
+#[derive(SystemParam)]
+pub struct RobotClearance<'w, 's> {
+    robots: Query<'w, 's, RobotBodyItem, With<Chassis>>,
+    circles: Local<'s, Vec<RobotCircle>>,
+}
+
+impl RobotClearance<'_, '_> {
+    /// The smallest distance between two robots whose distance counts
+    /// ([`RunMetrics::min_robot_clearance_m`]) this tick, m (infinite without such a
+    /// pair): a sweep along x over the bounding circles, each pair's exact distance only
+    /// when the circles' lower bound is within reach of the best so far.
+    fn tick_clearance_m(&mut self) -> f64 {
+        let circles = &mut *self.circles;
+        circles.clear();
+        circles.extend(self.robots.iter().map(|(robot, pose, body, member)| {
+            let sphere = body.raw.compute_bounding_sphere(&parry_pose(pose));
+            RobotCircle {
+                centre: [f64::from(sphere.center.x), f64::from(sphere.center.y)],
+                radius_m: f64::from(sphere.radius),
+                robot,
+                cluster: member.map(|m| m.0),
+            }
+        }));
+        let mut clearance = f64::INFINITY;
+        if circles.iter().all(|c| c.cluster.is_none()) {
+            return clearance;
+        }
+        circles.sort_unstable_by(|a, b| a.centre[0].total_cmp(&b.centre[0]));
+        let widest_m = circles.iter().map(|c| c.radius_m).fold(0.0, f64::max);
+        for (i, a) in circles.iter().enumerate() {
+            for b in &circles[i + 1..] {
+                let reach = clearance + CLEARANCE_PRUNE_SLACK_M + a.radius_m;
+                if b.centre[0] - a.centre[0] - widest_m > reach {
+                    break;
+                }
+                let (dx, dy) = (b.centre[0] - a.centre[0], b.centre[1] - a.centre[1]);
+                if !a.counts_with(b) || dy.abs() - b.radius_m > reach {
+                    continue;
+                }
+                if dx.hypot(dy) - a.radius_m - b.radius_m > clearance + CLEARANCE_PRUNE_SLACK_M {
+                    continue;
+                }
+                let (Ok((_, pose_a, body_a, _)), Ok((_, pose_b, body_b, _))) =
+                    (self.robots.get(a.robot), self.robots.get(b.robot))
+                else {
+                    continue;
+                };
+                if let Ok(d) = parry::query::distance(
+                    &parry_pose(pose_a),
+                    body_a.raw.as_ref(),
+                    &parry_pose(pose_b),
+                    body_b.raw.as_ref(),
+                ) {
+                    clearance = clearance.min(f64::from(d));
+                }
+            }
+        }
+        clearance
+    }
+}
+
 /// Updates the metrics with the tick's ground truth, and samples the series, for every
 /// cluster.
+#[allow(clippy::too_many_arguments)]
 pub fn record_run(
     time: Res<Time>,
     clusters: Query<ClusterRead>,
     bodies: Query<(&Transform, &Collider), With<Chassis>>,
     robot_poses: Query<&Transform, With<Chassis>>,
     mut obstacles: ObstacleClearance,
+    mut robots: RobotClearance,
     mut metrics: ResMut<RunMetrics>,
     mut series: ResMut<RunSeries>,
 ) {
     let now_s = time.elapsed_secs_f64();
     let clearance = obstacles.tick_clearance_m(&bodies);
+    let robot_clearance = robots.tick_clearance_m();
     let m = &mut *metrics;
     m.steps += 1;
     m.sim_time_s = now_s;
     m.min_clearance_m = m.min_clearance_m.min(clearance);
+    m.min_robot_clearance_m = m.min_robot_clearance_m.min(robot_clearance);
     let rate = series.series_rate_hz;
     let sample = series
         .clock

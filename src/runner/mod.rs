@@ -118,6 +118,9 @@ pub struct RunReport {
     /// Smallest distance between a robot's body and an obstacle, m (null without
     /// obstacles).
     pub min_clearance_m: Option<f64>,
+    /// Smallest distance between the bodies of robots of different clusters, or of a
+    /// cluster's robot and a robot in no cluster, m (null without such a pair).
+    pub min_robot_clearance_m: Option<f64>,
     /// The first cluster's errors against its reference, from ground truth (a scene's
     /// cluster; the expectations judge it).
     pub cluster: ClusterReport,
@@ -288,6 +291,11 @@ pub fn judge(e: &ExpectationsSpec, report: &RunReport) -> Vec<ExpectationResult>
             e.min_clearance_m,
             report.min_clearance_m.unwrap_or(f64::INFINITY),
         ),
+        at_least(
+            "min_robot_clearance_m",
+            e.min_robot_clearance_m,
+            report.min_robot_clearance_m.unwrap_or(f64::INFINITY),
+        ),
         at_most(
             "max_theta_c_error_deg",
             e.max_theta_c_error_deg,
@@ -405,6 +413,10 @@ impl RunReport {
                 .min_clearance_m
                 .is_finite()
                 .then_some(metrics.min_clearance_m),
+            min_robot_clearance_m: metrics
+                .min_robot_clearance_m
+                .is_finite()
+                .then_some(metrics.min_robot_clearance_m),
             cluster,
             clusters,
             expectations: Vec::new(),

@@ -32,6 +32,14 @@ pub fn summary_rows(report: &RunReport) -> Vec<(&'static str, String)> {
                 .map_or("no obstacles".into(), |m| format!("{m:.3} m")),
         ),
         (
+            "min robot clearance",
+            report
+                .min_robot_clearance_m
+                .map_or("no robots of other clusters".into(), |m| {
+                    format!("{m:.3} m")
+                }),
+        ),
+        (
             "theta_c error max / rms",
             format!(
                 "{:.2} / {:.2} deg",

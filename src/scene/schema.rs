@@ -950,6 +950,10 @@ pub struct ExpectationsSpec {
     /// Smallest allowed distance between a robot's body and an obstacle, m.
     #[serde(default, skip_serializing_if = "is_default")]
     pub min_clearance_m: Option<f64>,
+    /// Smallest allowed distance between the bodies of robots of different clusters, or
+    /// of a cluster's robot and a robot in no cluster, m.
+    #[serde(default, skip_serializing_if = "is_default")]
+    pub min_robot_clearance_m: Option<f64>,
     /// Largest |theta_c - theta_c_des| over the run, deg.
     #[serde(default, skip_serializing_if = "is_default")]
     pub max_theta_c_error_deg: Option<f64>,

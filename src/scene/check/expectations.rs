@@ -24,6 +24,7 @@ pub(super) fn check_expectations(c: &mut Checker, e: &ExpectationsSpec, has_pair
     }
     for (name, value) in [
         ("min_clearance_m", e.min_clearance_m),
+        ("min_robot_clearance_m", e.min_robot_clearance_m),
         ("max_theta_c_error_deg", e.max_theta_c_error_deg),
         ("max_separation_error_m", e.max_separation_error_m),
         ("min_peak_theta_c_error_deg", e.min_peak_theta_c_error_deg),
