@@ -281,6 +281,7 @@ fn avoidance_keeps_the_omni_pair_off_an_obstacle_in_its_path() {
             Obstacle {
                 outline: outline.clone(),
                 gain: None,
+                mapped: true,
             },
             bevy_rapier2d::prelude::RigidBody::Fixed,
             bevy_rapier2d::prelude::Collider::ball(0.05),

@@ -25,6 +25,7 @@ mod estimation;
 mod guard;
 mod orca;
 mod perception;
+mod planning;
 mod plugin;
 mod reference;
 mod robot_paths;
@@ -36,6 +37,7 @@ pub use escape::{ClusterEscape, EscapeState};
 pub use estimation::*;
 pub use guard::*;
 pub use perception::SeenObstacles;
+pub use planning::{ClusterPlan, SEEN_MEMORY_S, plan_goal_paths};
 pub use plugin::*;
 pub use reference::*;
 pub use robot_paths::*;
@@ -106,6 +108,9 @@ pub struct Obstacle {
     pub outline: PlacedShape,
     /// This obstacle's avoidance gain K_j, m^r/s; `None` for the controller's default.
     pub gain: Option<f64>,
+    /// Whether it is on the map a `Goal` mission's planner starts from; an unmapped one
+    /// is known only where the cluster's sensing has seen it.
+    pub mapped: bool,
 }
 
 /// An obstacle placed in the world: its name, outline and own gain. What a scene lists and
@@ -118,6 +123,8 @@ pub struct PlacedObstacle {
     pub outline: PlacedShape,
     /// Its avoidance gain K_j, m^r/s, if it has its own.
     pub gain: Option<f64>,
+    /// Whether it is on the planner's map ([`Obstacle::mapped`]).
+    pub mapped: bool,
 }
 
 impl PlacedObstacle {
@@ -130,6 +137,7 @@ impl PlacedObstacle {
             Obstacle {
                 outline: o.clone(),
                 gain: self.gain,
+                mapped: self.mapped,
             },
             RigidBody::Fixed,
             obstacle_collider(o),
@@ -390,7 +398,8 @@ impl From<AvoidanceMethod> for MethodFields {
     ClusterEscape,
     ClusterCommand,
     ControlStatus,
-    PilotInput
+    PilotInput,
+    ClusterPlan
 )]
 pub struct Cluster {
     /// Its definition: the paper's pair, a triangle or a rigid formation.
@@ -473,6 +482,8 @@ pub struct ClusterRead {
     pub command: &'static ClusterCommand,
     /// Why the controller did what it did.
     pub status: &'static ControlStatus,
+    /// A `Goal` mission's plan.
+    pub plan: &'static ClusterPlan,
 }
 
 /// Marks a cluster whose nominal control law is the app's own: the built-in P law leaves

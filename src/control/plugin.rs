@@ -4,10 +4,10 @@ use bevy::prelude::*;
 
 use super::{
     Cluster, ClusterAvoidance, ClusterCommand, ClusterDesired, ClusterEscape, ClusterEstimate,
-    ClusterMember, ControlStatus, ControllerClock, ControllerLost, CustomControlLaw,
+    ClusterMember, ClusterPlan, ControlStatus, ControllerClock, ControllerLost, CustomControlLaw,
     NominalCommand, Obstacle, PilotInput, PilotSettings, PoseSensing, RobotPath, SeenObstacles,
     apply_proportional_law, command_cluster_robots, compute_cluster_avoidance, drive_robot_paths,
-    estimate_clusters, guard_clusters, update_cluster_references,
+    estimate_clusters, guard_clusters, plan_goal_paths, update_cluster_references,
 };
 use crate::sim::{TickSystems, tick_schedule};
 
@@ -16,7 +16,8 @@ use crate::sim::{TickSystems, tick_schedule};
 #[derive(SystemSet, Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum ControlSystems {
     /// Which clusters' controllers run this tick ([`super::ControllerClock`]), and their
-    /// reference C_des ([`super::ClusterDesired`]).
+    /// reference C_des ([`super::ClusterDesired`]), then a `Goal` mission's planned path
+    /// ([`super::ClusterPlan`]).
     Reference,
     /// The nominal law (the P law): [`super::NominalCommand`].
     Law,
@@ -45,6 +46,7 @@ impl Plugin for ControlPlugin {
             .register_type::<ClusterEstimate>()
             .register_type::<ControllerClock>()
             .register_type::<ClusterDesired>()
+            .register_type::<ClusterPlan>()
             .register_type::<NominalCommand>()
             .register_type::<SeenObstacles>()
             .register_type::<ClusterAvoidance>()
@@ -69,7 +71,9 @@ impl Plugin for ControlPlugin {
                 schedule,
                 (
                     estimate_clusters.in_set(TickSystems::Estimate),
-                    update_cluster_references.in_set(ControlSystems::Reference),
+                    (update_cluster_references, plan_goal_paths)
+                        .chain()
+                        .in_set(ControlSystems::Reference),
                     apply_proportional_law.in_set(ControlSystems::Law),
                     compute_cluster_avoidance.in_set(ControlSystems::Avoidance),
                     (command_cluster_robots, drive_robot_paths).in_set(ControlSystems::Command),

@@ -2,6 +2,7 @@
 //! C_dot_des(t) the controller tracks, for a cluster of any [`ClusterKind`].
 
 use super::cluster_kind::{ClusterKind, ClusterVector};
+use super::planner::{PlannedPath, PlannerParams};
 
 /// A cluster waypoint: a pose and shape to reach, and the speed to go there at.
 #[derive(Debug, Clone, PartialEq)]
@@ -37,6 +38,17 @@ pub enum Mission {
         /// The waypoints, in order.
         waypoints: Vec<Waypoint>,
     },
+    /// Reach `goal` along a path planned through the obstacles the cluster knows
+    /// ([`super::plan_cluster_path`]), at the goal's speed. Until the controller has a
+    /// plan, its schedule is the straight leg to the goal.
+    Goal {
+        /// The desired state at t = 0.
+        start: ClusterVector,
+        /// The goal; its speed is the cruise speed.
+        goal: Waypoint,
+        /// The planner's lattice and search.
+        planner: PlannerParams,
+    },
 }
 
 impl Mission {
@@ -47,7 +59,7 @@ impl Mission {
     }
 
     /// The mission's own speed, m/s: a velocity regulation's centroid speed, the fastest
-    /// waypoint leg's speed (`None` without waypoints).
+    /// waypoint leg's speed (`None` without waypoints), a goal's cruise speed.
     pub fn cruise_speed_m_s(&self) -> Option<f64> {
         match self {
             Mission::VelocityRegulation {
@@ -57,6 +69,7 @@ impl Mission {
             Mission::Waypoints { waypoints, .. } => {
                 waypoints.iter().map(|w| w.speed_m_s).reduce(f64::max)
             }
+            Mission::Goal { goal, .. } => Some(goal.speed_m_s),
         }
     }
 
@@ -71,6 +84,11 @@ impl Mission {
                 start: start.clone(),
                 centroid_velocity_m_s: *centroid_velocity_m_s,
             },
+            Mission::Goal { start, goal, .. } => Mission::Waypoints {
+                start: start.clone(),
+                waypoints: vec![goal.clone()],
+            }
+            .schedule(kind),
             Mission::Waypoints { start, waypoints } => {
                 let mut from = start.clone();
                 let mut t0 = 0.0;
@@ -136,6 +154,47 @@ pub enum MissionSchedule {
 }
 
 impl MissionSchedule {
+    /// The legs along a planned `path` at `speed_m_s`, starting `start_s` after the
+    /// mission's start (the reference holds the path's first state until then).
+    pub fn along_path(
+        kind: &ClusterKind,
+        path: &PlannedPath,
+        speed_m_s: f64,
+        start_s: f64,
+    ) -> Self {
+        let Some((first, rest)) = path.poses.split_first() else {
+            return MissionSchedule::Legs {
+                legs: Vec::new(),
+                end: ClusterVector::zeros(kind.dimension()),
+            };
+        };
+        let planned = Mission::Waypoints {
+            start: first.clone(),
+            waypoints: rest
+                .iter()
+                .map(|pose| Waypoint {
+                    pose: pose.clone(),
+                    speed_m_s,
+                })
+                .collect(),
+        }
+        .schedule(kind);
+        match planned {
+            MissionSchedule::Legs { legs, end } => MissionSchedule::Legs {
+                legs: legs
+                    .into_iter()
+                    .map(|leg| Leg {
+                        start_s: leg.start_s + start_s,
+                        end_s: leg.end_s + start_s,
+                        ..leg
+                    })
+                    .collect(),
+                end,
+            },
+            velocity => velocity,
+        }
+    }
+
     /// The desired state and rate at time `t_s` from the mission's start.
     pub fn reference(&self, t_s: f64) -> (ClusterVector, ClusterVector) {
         match self {
@@ -155,6 +214,9 @@ impl MissionSchedule {
                 // The first leg that has not ended by t_s (the legs' ends only grow).
                 let k = legs.partition_point(|leg| leg.end_s <= t_s);
                 match legs.get(k) {
+                    Some(leg) if t_s < leg.start_s => {
+                        (leg.from.clone(), ClusterVector::zeros(end.0.len()))
+                    }
                     Some(leg) => (
                         leg.from.plus(&leg.rate.scaled(t_s - leg.start_s)),
                         leg.rate.clone(),

@@ -14,6 +14,7 @@
 //! | [`barrier_filter`], [`orca_velocity`] | robot-level baselines and the safety layer (beyond the paper) |
 //! | [`ProgressMonitor`], [`EscapeParams`] | deadlock detection and local-minimum escape (the paper's section V) |
 //! | [`Mission`] | regulation and waypoint references C_des(t) |
+//! | [`plan_cluster_path`] | a reference path planned in cluster space for the whole footprint (beyond the paper) |
 //! | [`wheel_speed_targets`], [`Motor`], [`WheelSpeedLoop`] | the robots' own velocity control |
 //! | [`step_wheels_on_ground`] | wheel friction and slip (docs/chassis.md) |
 //! | [`NoiseStream`], [`GaussMarkov`] | seeded sensor noise |
@@ -46,6 +47,7 @@ mod ground;
 mod kinematics;
 mod mission;
 mod noise;
+mod planner;
 mod pose;
 mod progress;
 mod robot_command;
@@ -64,6 +66,7 @@ pub use ground::*;
 pub use kinematics::*;
 pub use mission::*;
 pub use noise::*;
+pub use planner::*;
 pub use pose::*;
 pub use progress::*;
 pub use robot_command::*;

@@ -236,6 +236,12 @@ pub struct ClusterMetrics {
     pub time_to_goal_s: Option<f64>,
     /// Escapes the controller started.
     pub escapes: u64,
+    /// Paths a `Goal` mission's planner made, the first included.
+    pub plans: u64,
+    /// The length of a `Goal` mission's first planned path, m.
+    pub planned_length_m: Option<f64>,
+    /// The mission's own speed, m/s (`math::Mission::cruise_speed_m_s`).
+    pub cruise_speed_m_s: Option<f64>,
     /// Robot commands the safety layer changed.
     pub safety_interventions: u64,
 }
@@ -264,6 +270,9 @@ impl ClusterMetrics {
             deadlock_s: 0.0,
             time_to_goal_s: None,
             escapes: 0,
+            plans: 0,
+            planned_length_m: None,
+            cruise_speed_m_s: None,
             safety_interventions: 0,
         }
     }
@@ -338,6 +347,10 @@ impl ClusterMetrics {
         self.controller_updates = c.clock.updates;
         self.scaled_updates = c.command.scaled_updates;
         self.escapes = c.escape.escapes;
+        self.plans = c.plan.plans;
+        if self.planned_length_m.is_none() {
+            self.planned_length_m = c.plan.path.as_ref().map(|p| p.length_m);
+        }
         self.safety_interventions = c.command.safety_interventions;
     }
 
@@ -351,6 +364,7 @@ impl ClusterMetrics {
             _ => nalgebra::Vector2::zeros(),
         };
         if self.steps == 0 {
+            self.cruise_speed_m_s = c.cluster.reference.cruise_speed_m_s();
             self.progress =
                 ProgressMonitor::default().for_mission(c.cluster.reference.cruise_speed_m_s());
         }

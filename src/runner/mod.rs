@@ -89,9 +89,17 @@ pub struct ClusterReport {
     /// Progress along the nominal command over the distance it commanded (null before
     /// any command).
     pub efficacy: Option<f64>,
-    /// A waypoint mission's time to reach its last waypoint, s (null: not reached, or
-    /// not a waypoint mission).
+    /// A waypoint or goal mission's time to reach its last waypoint, s (null: not
+    /// reached, or no such mission).
     pub time_to_goal_s: Option<f64>,
+    /// Paths a `Goal` mission's planner made, the first included (0 for other missions).
+    pub plans: u64,
+    /// The length of a `Goal` mission's first planned path, m (null for other missions,
+    /// or when none was found).
+    pub planned_length_m: Option<f64>,
+    /// The time to goal over the first planned path's length at the cruise speed (null
+    /// without both).
+    pub time_to_goal_ratio: Option<f64>,
     /// Escapes from a deadlock the controller started.
     pub escapes: u64,
     /// Robot commands the safety layer changed (one per robot and controller update).
@@ -336,6 +344,18 @@ pub fn judge(e: &ExpectationsSpec, report: &RunReport) -> Vec<ExpectationResult>
             e.max_deadlock_s,
             largest(|c| c.deadlock_s),
         ),
+        at_most(
+            "max_time_to_goal_ratio",
+            e.max_time_to_goal_ratio,
+            // Over the clusters that planned: one that planned and never arrived is
+            // infinite, and so is a scene where none planned.
+            clusters
+                .iter()
+                .filter(|c| c.planned_length_m.is_some())
+                .map(|c| c.time_to_goal_ratio.unwrap_or(f64::INFINITY))
+                .reduce(f64::max)
+                .unwrap_or(f64::INFINITY),
+        ),
         at_least(
             "min_final_centroid_x_m",
             e.min_final_centroid_x_m,
@@ -387,6 +407,14 @@ impl ClusterReport {
             deadlock_s: m.deadlock_s,
             efficacy: m.efficacy(),
             time_to_goal_s: m.time_to_goal_s,
+            plans: m.plans,
+            planned_length_m: m.planned_length_m,
+            time_to_goal_ratio: match (m.time_to_goal_s, m.planned_length_m, m.cruise_speed_m_s) {
+                (Some(t), Some(length), Some(speed)) if length > 0.0 && speed > 0.0 => {
+                    Some(t / (length / speed))
+                }
+                _ => None,
+            },
             escapes: m.escapes,
             safety_interventions: m.safety_interventions,
         }

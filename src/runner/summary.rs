@@ -90,6 +90,17 @@ pub fn summary_rows(report: &RunReport) -> Vec<(&'static str, String)> {
                 .map_or("not reached (or no goal)".into(), |t| format!("{t:.1} s")),
         ),
     ];
+    if let Some(length) = c.planned_length_m {
+        rows.push((
+            "planned path",
+            format!(
+                "{length:.2} m, {} plan(s), time to goal {}",
+                c.plans,
+                c.time_to_goal_ratio
+                    .map_or("-".into(), |r| format!("{r:.2} x the path at cruise speed"))
+            ),
+        ));
+    }
     if c.escapes > 0 {
         rows.push(("escapes from deadlock", c.escapes.to_string()));
     }

@@ -310,6 +310,7 @@ pub fn check_obstacle(spec: &ObstacleSpec) -> Result<PlacedObstacle, SpecErrors>
             name: spec.name.clone(),
             outline,
             gain: spec.gain,
+            mapped: spec.mapped,
         }),
         Err((field, message, help)) => {
             c.fail(&root.field("shape").field(field), message, help);

@@ -4,7 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::control::{AvoidanceMethod, ObstacleSensing, PoseSensing};
-use crate::math::{AngularLaw, BarrierParams, EscapeParams};
+use crate::math::{AngularLaw, BarrierParams, EscapeParams, PlannerParams};
 use crate::sensors::FaultSensor;
 
 /// Whether `value` is its type's default: such a field is left out of a written scene,
@@ -191,6 +191,11 @@ pub struct ObstacleSpec {
     /// This obstacle's avoidance gain K_j, m^r/s (default: the avoidance gain).
     #[serde(default, skip_serializing_if = "is_default")]
     pub gain: Option<f64>,
+    /// Whether it is on the map a `Goal` mission's planner starts from (default true); an
+    /// unmapped obstacle is known only once a cluster's sensing sees it (an obstacle a
+    /// fault brings never is on the map).
+    #[serde(default = "default_true", skip_serializing_if = "is_default_true")]
+    pub mapped: bool,
 }
 
 impl ObstacleSpec {
@@ -202,6 +207,7 @@ impl ObstacleSpec {
             position: position_m,
             rotation_deg: 0.0,
             gain: None,
+            mapped: true,
         }
     }
 
@@ -420,6 +426,17 @@ pub enum MissionSpec {
     Waypoints {
         /// The waypoints, in order.
         waypoints: Vec<WaypointSpec>,
+    },
+    /// Reach a goal along a reference path planned in cluster space (centroid and
+    /// heading, the goal's shape held) through the obstacles the cluster knows: the
+    /// scene's mapped obstacles and what its sensing has seen. The goal's `speed_m_s` is
+    /// the cruise speed.
+    Goal {
+        /// The goal's centroid, heading and shape, and the cruise speed.
+        goal: WaypointSpec,
+        /// The planner's lattice and search (default: 10 cm, 16 headings, 5 cm margin).
+        #[serde(default, skip_serializing_if = "is_default")]
+        planner: PlannerParams,
     },
     /// Follow a pilot's rates (the interactive app); holds the start pose headless.
     Pilot,
@@ -980,6 +997,10 @@ pub struct ExpectationsSpec {
     /// commanded progress over 5 s while told to move), s.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub max_deadlock_s: Option<f64>,
+    /// A `Goal` mission's time to goal over its first planned path's length at the cruise
+    /// speed must be at most this (a cluster that never arrives fails it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_time_to_goal_ratio: Option<f64>,
     /// The centroid's x at the end must be at least this, m.
     #[serde(default, skip_serializing_if = "is_default")]
     pub min_final_centroid_x_m: Option<f64>,

@@ -8,7 +8,7 @@ use crate::control::ClusterReference;
 use crate::math::{ClusterKind, ClusterVector, Mission, RigidFormation, RobotPose, Waypoint};
 use crate::scene::FieldPath;
 use crate::scene::SceneRobot;
-use crate::scene::schema::{ClusterKindSpec, ClusterSpec, MissionSpec, WorldSpec};
+use crate::scene::schema::{ClusterKindSpec, ClusterSpec, MissionSpec, WaypointSpec, WorldSpec};
 
 /// Checks the cluster kind at `path` and returns it, or `None` (with the errors
 /// reported) when its shape is impossible.
@@ -239,6 +239,57 @@ fn mission_pose(
     Some(state)
 }
 
+/// Checks the waypoint `w` at `path` of a `kind` cluster of `robots`: its speed, its pose,
+/// and with a `world` every robot inside it.
+fn check_waypoint(
+    c: &mut Checker,
+    path: &FieldPath,
+    w: &WaypointSpec,
+    kind: &ClusterKind,
+    kind_spec: &ClusterKindSpec,
+    robots: &[&SceneRobot],
+    world: Option<&WorldSpec>,
+) -> Option<Waypoint> {
+    c.positive(&path.field("speed_m_s"), w.speed_m_s, false);
+    let fields = PoseFields {
+        d_m: w.d_m,
+        scale: w.scale,
+        theta_c_deg: w.theta_c_deg,
+        phi1_deg: w.phi1_deg,
+        phi2_deg: w.phi2_deg,
+        phi_deg: w.phi_deg,
+    };
+    let pose = mission_pose(c, path, kind, kind_spec, Point2::new(w.xc, w.yc), &fields)?;
+    let radius = robots
+        .iter()
+        .map(|r| r.model.bounding_radius_m())
+        .fold(0.0, f64::max);
+    if let (Some(world), Ok(placed)) = (world, kind.inverse_kinematics(&pose)) {
+        let outside: Vec<String> = placed
+            .iter()
+            .filter(|r| !inside_world(world, r.position_m, radius))
+            .map(|r| format!("({:.3}, {:.3})", r.position_m.x, r.position_m.y))
+            .collect();
+        if !outside.is_empty() {
+            c.fail(
+                path,
+                format!(
+                    "waypoint puts robots at {}, outside the world",
+                    outside.join(" and ")
+                ),
+                format!(
+                    "keep every robot inside world.min {:?} and world.max {:?}",
+                    world.min, world.max
+                ),
+            );
+        }
+    }
+    Some(Waypoint {
+        pose,
+        speed_m_s: w.speed_m_s,
+    })
+}
+
 /// Checks the mission at `path` for a `kind` cluster of `robots` (robot 1 first) and
 /// returns its reference, started from the robots' pose. With a `world`, every robot of
 /// every waypoint must be inside it.
@@ -309,55 +360,31 @@ pub(crate) fn check_mission(
                     "give at least one waypoint, or use Velocity or Pilot",
                 );
             }
-            let radius = robots
+            let legs = waypoints
                 .iter()
-                .map(|r| r.model.bounding_radius_m())
-                .fold(0.0, f64::max);
-            let mut legs = Vec::new();
-            for (k, w) in waypoints.iter().enumerate() {
-                let path = path.field("waypoints").index(k);
-                c.positive(&path.field("speed_m_s"), w.speed_m_s, false);
-                let fields = PoseFields {
-                    d_m: w.d_m,
-                    scale: w.scale,
-                    theta_c_deg: w.theta_c_deg,
-                    phi1_deg: w.phi1_deg,
-                    phi2_deg: w.phi2_deg,
-                    phi_deg: w.phi_deg,
-                };
-                let Some(pose) =
-                    mission_pose(c, &path, kind, kind_spec, Point2::new(w.xc, w.yc), &fields)
-                else {
-                    continue;
-                };
-                if let (Some(world), Ok(placed)) = (world, kind.inverse_kinematics(&pose)) {
-                    let outside: Vec<String> = placed
-                        .iter()
-                        .filter(|r| !inside_world(world, r.position_m, radius))
-                        .map(|r| format!("({:.3}, {:.3})", r.position_m.x, r.position_m.y))
-                        .collect();
-                    if !outside.is_empty() {
-                        c.fail(
-                            &path,
-                            format!(
-                                "waypoint puts robots at {}, outside the world",
-                                outside.join(" and ")
-                            ),
-                            format!(
-                                "keep every robot inside world.min {:?} and world.max {:?}",
-                                world.min, world.max
-                            ),
-                        );
-                    }
-                }
-                legs.push(Waypoint {
-                    pose,
-                    speed_m_s: w.speed_m_s,
-                });
-            }
+                .enumerate()
+                .filter_map(|(k, w)| {
+                    let at = path.field("waypoints").index(k);
+                    check_waypoint(c, &at, w, kind, kind_spec, robots, world)
+                })
+                .collect();
             ClusterReference::Mission(Mission::Waypoints {
                 start,
                 waypoints: legs,
+            })
+        }
+        MissionSpec::Goal { goal, planner } => {
+            c.params(&path.field("planner"), planner.check());
+            let at = path.field("goal");
+            let goal =
+                check_waypoint(c, &at, goal, kind, kind_spec, robots, world).unwrap_or(Waypoint {
+                    pose: start.clone(),
+                    speed_m_s: 1.0,
+                });
+            ClusterReference::Mission(Mission::Goal {
+                start,
+                goal,
+                planner: *planner,
             })
         }
         MissionSpec::Pilot => {

@@ -35,6 +35,7 @@ pub(super) fn check_expectations(c: &mut Checker, e: &ExpectationsSpec, has_pair
         ),
         ("max_shape_error_m", e.max_shape_error_m),
         ("max_final_shape_error_m", e.max_final_shape_error_m),
+        ("max_time_to_goal_ratio", e.max_time_to_goal_ratio),
     ] {
         if let Some(v) = value {
             c.positive(&expectations_path.field(name), v, true);

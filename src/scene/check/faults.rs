@@ -273,10 +273,12 @@ pub(super) fn check_faults(
                                     ),
                                 },
                                 FaultAction::Obstacle {
+                                    // It was not there when the map was made.
                                     obstacle: PlacedObstacle {
                                         name,
                                         outline,
                                         gain: obstacle.gain,
+                                        mapped: false,
                                     },
                                     spawned: None,
                                 },

@@ -150,6 +150,7 @@ pub(super) fn check_obstacles(
                     name: spec.name.clone(),
                     outline: placed,
                     gain: spec.gain,
+                    mapped: spec.mapped,
                 });
             }
             Err((field, message, help)) => {

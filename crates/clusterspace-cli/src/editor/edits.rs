@@ -16,13 +16,7 @@ pub fn obstacle_at(scene: &Scene, p: Point2<f64>, pick_radius_m: f64) -> Option<
 
 /// A new obstacle of `shape` at `position_m`.
 pub fn add_obstacle(file: &mut SceneFile, shape: ShapeSpec, position_m: (f64, f64)) -> usize {
-    file.obstacles.push(ObstacleSpec {
-        name: None,
-        shape,
-        position: position_m,
-        rotation_deg: 0.0,
-        gain: None,
-    });
+    file.obstacles.push(ObstacleSpec::new(shape, position_m));
     file.obstacles.len() - 1
 }
 

@@ -693,7 +693,7 @@ impl SceneEditor {
     }
 
     /// Appends a waypoint at `p` shaped like the last one; a Velocity mission becomes a
-    /// Waypoints mission with the same shape and speed.
+    /// Waypoints mission with the same shape and speed; a Goal mission's goal moves to `p`.
     fn add_waypoint(&mut self, p: Point2<f64>) -> Result<usize, String> {
         let (xc, yc) = pair(p);
         let Some(cluster) = self.draft.first_cluster_mut() else {
@@ -730,6 +730,11 @@ impl SceneEditor {
             }
             MissionSpec::Pilot => {
                 return Err("a Pilot mission has no waypoints: the pilot flies it".into());
+            }
+            // A Goal mission's one waypoint is its goal: the click moves it there.
+            MissionSpec::Goal { goal, .. } => {
+                (goal.xc, goal.yc) = (xc, yc);
+                return Ok(0);
             }
         };
         let (d_m, theta_c_deg) = self.cluster_start().map_or((0.5, 0.0), |(_, d, t)| (d, t));
