@@ -1,7 +1,8 @@
 //! Tests for the clearance metrics: the obstacle index finds exactly the smallest
 //! robot-obstacle distance that checking every pair finds, in a field of posts, also after
-//! an obstacle moves; the sweep over robots finds exactly the smallest distance between
-//! robots of different clusters and a parked robot that checking every pair finds.
+//! an obstacle moves; the grid over robots finds the smallest distance between robots of
+//! different clusters and a parked robot that checking every pair finds (to parry's f32
+//! rounding).
 #![cfg(feature = "sim")]
 
 mod common;
@@ -179,7 +180,11 @@ fn the_robot_clearance_between_clusters_and_a_parked_robot_equals_all_pairs() {
     sim.run_for(scene.file.duration_s);
     let swept = sim.metrics().min_robot_clearance_m;
     let all_pairs = sim.world().resource::<AllRobotPairsClearance>().0;
-    assert_eq!(swept, all_pairs, "the sweep missed the nearest pair");
+    // Discs are measured from their circles in f64, parry in f32: the same to 1e-5 m.
+    assert!(
+        (swept - all_pairs).abs() < 1e-5,
+        "the sweep missed the nearest pair: {swept} against {all_pairs}"
+    );
     // The pairs passed each other within a metre, and the report says so.
     assert!(swept.is_finite() && swept < 1.0, "{swept}");
     let outcome = run_scene(&scene, |_| {});
@@ -195,4 +200,48 @@ fn the_robot_clearance_between_clusters_and_a_parked_robot_equals_all_pairs() {
     alone.expectations = Default::default();
     let alone = check_scene_file(alone, "alone.ron").unwrap();
     assert_eq!(run_scene(&alone, |_| {}).report.min_robot_clearance_m, None);
+}
+
+#[test]
+fn the_robot_grid_finds_the_all_pairs_clearance_in_a_crossing_crowd_every_second() {
+    // Forty pairs in two groups crossing each other, lanes 1.5 m apart and the groups'
+    // lanes 0.75 m apart: the closest robots of different clusters stay well within the
+    // grid's cell (the head-on pairs above, 8 m apart at first, take the sweep).
+    let mut sim = HeadlessSim::new(240.0);
+    for k in 0..40 {
+        let (side, i) = (k % 2, k / 2);
+        let (lane, rank) = (i % 5, i / 5);
+        let direction = if side == 0 { 1.0 } else { -1.0 };
+        let pair = ClusterBlueprint {
+            mission: MissionSpec::pair_velocity((0.3 * direction, 0.0), 0.25),
+            avoidance: AvoidanceSpec::normalised_r2(0.03, 1.0),
+            ..ClusterBlueprint::pair(
+                &format!("pair{k}"),
+                "omnibot",
+                ClusterSpacePose {
+                    xc: -direction * (2.0 + 2.0 * rank as f64),
+                    yc: 1.5 * lane as f64 + 0.75 * side as f64,
+                    d: 0.25,
+                    ..Default::default()
+                },
+            )
+        };
+        sim.spawn_cluster(&pair).unwrap();
+    }
+    sim.app_mut()
+        .insert_resource(AllRobotPairsClearance(f64::INFINITY))
+        .add_systems(FixedUpdate, all_robot_pairs.after(record_run));
+    let mut first = None;
+    for second in 1..=30 {
+        sim.run_for(1.0);
+        let grid = sim.metrics().min_robot_clearance_m;
+        let all_pairs = sim.world().resource::<AllRobotPairsClearance>().0;
+        assert!(
+            (grid - all_pairs).abs() < 1e-5,
+            "at {second} s: {grid} against {all_pairs}"
+        );
+        first.get_or_insert(grid);
+    }
+    let last = sim.metrics().min_robot_clearance_m;
+    assert!(last < 0.5 && last < first.unwrap(), "{first:?} then {last}");
 }
