@@ -8,6 +8,7 @@
 //! | `/obstacles` | `foxglove.SceneUpdate` | each obstacle's outline, sent at the start and whenever obstacles come or go |
 //! | `/avoidance` | `foxglove.SceneUpdate` | an arrow per robot: its repulsive velocity (eq. 4), 10 s of it |
 //! | `/sonar` | `foxglove.SceneUpdate` | a sphere at every sonar echo of the last ring cycle |
+//! | `/plan` | `foxglove.SceneUpdate` | a `Goal` mission's planned path: the centroid's line and the robots' places at each of its poses, sent whenever the cluster plans |
 //! | `/cluster/<name>` | JSON | the cluster's variables (true, measured, desired), commands, errors and status, for plots |
 //! | `/clusterspace/scene` | JSON | the scene file the run played, once at t = 0 ([`McapRecording::with_scene`]) |
 //! | `/clusterspace/state` | JSON | the world's whole state once a simulated second, for replay and branching (`replay::SimState`) |
@@ -48,6 +49,9 @@ pub struct McapRecording {
     obstacles: Channel<SceneUpdate>,
     avoidance: Channel<SceneUpdate>,
     sonar: Channel<SceneUpdate>,
+    plan: Channel<SceneUpdate>,
+    /// Each planning cluster's plans when its path was last sent.
+    published_plans: Vec<(Entity, u64)>,
     clusters: Vec<(Entity, Arc<RawChannel>)>,
     clock: Option<SampleClock>,
     rate_hz: f64,
@@ -79,6 +83,8 @@ impl McapRecording {
             obstacles: context.channel_builder("/obstacles").build(),
             avoidance: context.channel_builder("/avoidance").build(),
             sonar: context.channel_builder("/sonar").build(),
+            plan: context.channel_builder("/plan").build(),
+            published_plans: Vec::new(),
             context,
             writer: Some(writer),
             clusters: Vec::new(),
@@ -436,6 +442,71 @@ pub fn record_run_to_mcap(
             "safety_interventions": c.command.safety_interventions,
         });
         cluster_messages.push((entity, name, message));
+    }
+    let mut plans = Vec::new();
+    for c in &clusters {
+        let Some(path) = &c.plan.path else {
+            continue;
+        };
+        let sent = recording
+            .published_plans
+            .iter()
+            .find(|(e, _)| *e == c.entity)
+            .map(|(_, n)| *n);
+        if sent == Some(c.plan.plans) {
+            continue;
+        }
+        recording.published_plans.retain(|(e, _)| *e != c.entity);
+        recording.published_plans.push((c.entity, c.plan.plans));
+        let point = |x: f64, y: f64| Point3 { x, y, z: 0.0 };
+        let places = path
+            .poses
+            .iter()
+            .filter_map(|p| c.cluster.kind.inverse_kinematics(p).ok())
+            .flatten()
+            .map(|r| SpherePrimitive {
+                pose: Some(pose(r.position_m.x, r.position_m.y, 0.0)),
+                size: Some(Vector3 {
+                    x: 0.05,
+                    y: 0.05,
+                    z: 0.05,
+                }),
+                color: Some(Color {
+                    r: 0.1,
+                    g: 0.6,
+                    b: 0.2,
+                    a: 0.6,
+                }),
+            })
+            .collect();
+        plans.push(SceneEntity {
+            timestamp: Some(ts),
+            frame_id: "world".into(),
+            id: format!("plan/{}", name_of(c.entity, c.name)),
+            lines: vec![LinePrimitive {
+                pose: Some(pose(0.0, 0.0, 0.0)),
+                thickness: 0.02,
+                points: path.poses.iter().map(|p| point(p.xc(), p.yc())).collect(),
+                color: Some(Color {
+                    r: 0.1,
+                    g: 0.6,
+                    b: 0.2,
+                    a: 1.0,
+                }),
+                ..Default::default()
+            }],
+            spheres: places,
+            ..Default::default()
+        });
+    }
+    if !plans.is_empty() {
+        recording.plan.log_with_time(
+            &SceneUpdate {
+                deletions: Vec::new(),
+                entities: plans,
+            },
+            nanos,
+        );
     }
     let mut current: Vec<Entity> = obstacles.iter().map(|(e, ..)| e).collect();
     current.sort();

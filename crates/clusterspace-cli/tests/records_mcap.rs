@@ -122,3 +122,42 @@ fn a_record_that_cannot_be_written_is_refused_before_the_run() {
     assert!(error.contains("/nonexistent/dir/run.mcap"), "{error}");
     assert!(McapRecording::create(&std::env::temp_dir().join("x.mcap"), 0.0).is_err());
 }
+
+#[test]
+fn a_goal_missions_plan_is_recorded_on_the_plan_topic() {
+    let scene = common::shipped("narrow_gap_planned.ron");
+    let path = std::env::temp_dir().join(format!("clusterspace-plan-{}.mcap", std::process::id()));
+    let recording = McapRecording::create(&path, 10.0).unwrap();
+    let (outcome, record) = run_scene_recorded(&scene, recording, |_| {});
+    record.expect("finished");
+    let bytes = std::fs::read(&path).unwrap();
+    let plans: Vec<SceneUpdate> = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(|m| m.unwrap())
+        .filter(|m| m.channel.topic == "/plan")
+        .map(|m| SceneUpdate::decode(&*m.data).unwrap())
+        .collect();
+    std::fs::remove_file(&path).ok();
+    assert_eq!(
+        plans.len() as u64,
+        outcome.report.cluster.plans,
+        "a message a plan"
+    );
+    let entity = &plans[0].entities[0];
+    assert_eq!(entity.id, "plan/cluster");
+    let line = &entity.lines[0].points;
+    let (first, last) = (line.first().unwrap(), line.last().unwrap());
+    assert!(
+        (first.x - 1.0).abs() < 0.01 && (first.y - 2.0).abs() < 0.01,
+        "{first:?}"
+    );
+    assert!(
+        (last.x - 6.0).abs() < 1e-9 && (last.y - 2.0).abs() < 1e-9,
+        "{last:?}"
+    );
+    assert_eq!(
+        entity.spheres.len(),
+        2 * line.len(),
+        "both robots at every pose"
+    );
+}

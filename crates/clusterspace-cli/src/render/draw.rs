@@ -8,7 +8,7 @@ use nalgebra::Point2;
 use super::layout::{PANEL_WIDTH_PX, pointer_on_ui};
 use super::{OBSTACLE_COLOR, Overlays, Playback, ROBOT_1_COLOR, ROBOT_2_COLOR, ViewedScene};
 use clusterspace::chassis::{Chassis, WheelStates};
-use clusterspace::control::{Cluster, ClusterAvoidance};
+use clusterspace::control::{Cluster, ClusterAvoidance, ClusterPlan};
 use clusterspace::math::Shape;
 use clusterspace::metrics::RunSeries;
 use clusterspace::scene::{SceneEntities, WorldSpec};
@@ -25,6 +25,7 @@ const FORCE_SCALE_M_PER_N: f32 = 0.03;
 const GRID: Color = Color::srgba(1.0, 1.0, 1.0, 0.07);
 const FRAME: Color = Color::srgb(0.85, 0.85, 0.85);
 const AVOID: Color = Color::srgb(0.95, 0.35, 0.85);
+const PLAN: Color = Color::srgb(0.25, 0.8, 0.4);
 const SONAR_ECHO: Color = Color::srgba(0.40, 0.95, 0.55, 0.8);
 const SONAR_MISS: Color = Color::srgba(0.6, 0.6, 0.6, 0.15);
 const VISION: Color = Color::srgb(1.0, 1.0, 1.0);
@@ -357,6 +358,37 @@ pub fn draw_cluster(
                     centroid,
                     centroid + t * VECTOR_LOOKAHEAD_S,
                     AVOID.with_alpha(0.6),
+                );
+            }
+        }
+    }
+}
+
+/// A `Goal` mission's planned path: the centroid's line through its poses and each robot's
+/// place at each pose (with the cluster frame overlay).
+pub fn draw_plans(
+    mut gizmos: Gizmos,
+    overlays: Res<Overlays>,
+    clusters: Query<(&Cluster, &ClusterPlan)>,
+) {
+    if !overlays.cluster_frame {
+        return;
+    }
+    for (cluster, plan) in &clusters {
+        let Some(path) = &plan.path else {
+            continue;
+        };
+        let v = |x: f64, y: f64| Vec2::new(x as f32, y as f32);
+        gizmos.linestrip_2d(path.poses.iter().map(|p| v(p.xc(), p.yc())), PLAN);
+        for pose in &path.poses {
+            let Ok(robots) = cluster.kind.inverse_kinematics(pose) else {
+                continue;
+            };
+            for r in robots {
+                gizmos.circle_2d(
+                    Isometry2d::from_translation(v(r.position_m.x, r.position_m.y)),
+                    0.03,
+                    PLAN.with_alpha(0.6),
                 );
             }
         }

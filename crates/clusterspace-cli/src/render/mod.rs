@@ -5,7 +5,7 @@
 //! | part | shows |
 //! |---|---|
 //! | meshes | obstacles (amber), robot 1 (blue) and robot 2 (red) bodies, world floor |
-//! | gizmos | grid and scale bar, headings, the cluster frame (centroid, separation line, theta_c), sonar rays and echoes, the tracker's measurements, avoidance vectors |
+//! | gizmos | grid and scale bar, headings, the cluster frame (centroid, separation line, theta_c), a `Goal` mission's planned path, sonar rays and echoes, the tracker's measurements, avoidance vectors |
 //! | panel | controls, overlay toggles, metrics, theta_c(t) and d(t) against their commands, clearance |
 //!
 //! Camera: drag with the right or middle mouse button to pan, scroll to zoom, `F` to
@@ -256,6 +256,7 @@ fn viewer_app(scene: Scene, options: ViewOptions, title: String) -> App {
                 (
                     draw::draw_world,
                     draw::draw_cluster,
+                    draw::draw_plans,
                     draw::draw_sensors,
                     draw::draw_wheels,
                     mouse_editing::draw_editor,
