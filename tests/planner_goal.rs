@@ -6,6 +6,7 @@
 
 mod common;
 
+use bevy::prelude::*;
 use clusterspace::control::ClusterPlan;
 use clusterspace::runner::{HeadlessSim, run_scene};
 use clusterspace::scene::parse_scene;
@@ -166,4 +167,30 @@ fn a_bad_planner_setting_is_refused_at_its_field() {
         "{message}"
     );
     assert!(message.contains("16"), "{message}");
+}
+
+/// Touches every cluster mutably each tick, as a viewer's gain sliders do.
+fn touch_clusters(mut clusters: Query<&mut clusterspace::control::Cluster>) {
+    for mut cluster in &mut clusters {
+        cluster.set_changed();
+    }
+}
+
+#[test]
+fn a_cluster_touched_every_tick_keeps_its_plan() {
+    let scene = common::shipped("narrow_gap_planned.ron");
+    let mut sim = HeadlessSim::from_scene(&scene);
+    sim.app_mut().add_systems(FixedUpdate, touch_clusters);
+    sim.run_for(scene.file.duration_s);
+    let c = &sim.metrics().clusters[0];
+    assert!(c.time_to_goal_s.is_some(), "never reached the goal");
+    assert_eq!(
+        c.plans, 1,
+        "planned again for a change that was not the goal's"
+    );
+    assert!(
+        c.max_abs_theta_c_error_rad < 0.05,
+        "theta_c error {} rad: the reference went back to the straight line",
+        c.max_abs_theta_c_error_rad
+    );
 }

@@ -13,8 +13,8 @@ use super::{Cluster, ClusterDesired, ClusterEstimate, ClusterReference, Controll
 use super::{NominalCommand, Obstacle, SeenObstacles};
 use crate::chassis::Chassis;
 use crate::math::{
-    Mission, MissionSchedule, PlacedShape, PlanRequest, PlannedPath, ProgressMonitor, Shape,
-    plan_cluster_path,
+    Mission, MissionSchedule, PlacedShape, PlanRequest, PlannedPath, PlannerParams,
+    ProgressMonitor, Shape, Waypoint, plan_cluster_path,
 };
 use crate::sim::state_time_s;
 
@@ -42,6 +42,9 @@ pub struct ClusterPlan {
     /// Why the last attempt found no path (the reference then holds its last path, or the
     /// straight line to the goal).
     pub failure: Option<String>,
+    /// The goal and planner setting the path was planned for.
+    #[reflect(ignore)]
+    planned_for: Option<(Waypoint, PlannerParams)>,
     /// Points the cluster's sensing saw, and when (state time, s), for the planner's map.
     #[reflect(ignore)]
     seen: Vec<(Point2<f64>, f64)>,
@@ -87,7 +90,7 @@ fn seen_disc(p: Point2<f64>) -> PlacedShape {
 
 /// What [`plan_goal_paths`] reads and writes of each cluster.
 type PlanItem = (
-    Ref<'static, Cluster>,
+    &'static Cluster,
     &'static ControllerClock,
     &'static ClusterEstimate,
     &'static NominalCommand,
@@ -112,8 +115,9 @@ pub fn plan_goal_paths(
         else {
             continue;
         };
-        // A changed cluster had its schedule timed again from its mission: plan again.
-        if cluster.is_changed() {
+        // A new goal or planner setting: plan again (other changes of the cluster, such
+        // as a viewer's gain sliders, leave the plan alone).
+        if plan.planned_for.as_ref() != Some(&(goal.clone(), *planner)) {
             plan.planned_at_s = None;
         }
         let (true, Some(measured), Some(started_s)) =
@@ -167,6 +171,7 @@ pub fn plan_goal_paths(
             continue;
         }
         plan.planned_at_s = Some(now_s);
+        plan.planned_for = Some((goal.clone(), *planner));
         monitor.restart();
         match plan_cluster_path(&request, planner) {
             Ok(path) => {

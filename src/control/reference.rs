@@ -7,7 +7,7 @@ use bevy::prelude::*;
 use super::{
     Cluster, ClusterEstimate, ClusterReference, ControllerLost, CustomControlLaw, PilotInput,
 };
-use crate::math::{ClusterVector, MissionSchedule};
+use crate::math::{ClusterVector, Mission, MissionSchedule};
 use crate::sim::{SampleClock, state_time_s};
 
 /// When a cluster's controller runs: its clock at the controller's rate and its updates so
@@ -73,9 +73,14 @@ pub fn update_cluster_references(time: Res<Time>, mut clusters: Query<ReferenceI
     let now_s = state_time_s(&time);
     for (cluster, pilot, mut clock, mut desired, lost) in &mut clusters {
         // The mission's legs, timed again only when the cluster (its mission) changes, or
-        // when a restored state came without them.
+        // when a restored state came without them; a `Goal` mission's planner times its
+        // own ([`super::plan_goal_paths`]).
         let is_mission = matches!(cluster.reference, ClusterReference::Mission(_));
-        if cluster.is_changed() || (is_mission && desired.schedule.is_none()) {
+        let planned = matches!(
+            cluster.reference,
+            ClusterReference::Mission(Mission::Goal { .. })
+        );
+        if (cluster.is_changed() && !planned) || (is_mission && desired.schedule.is_none()) {
             desired.schedule = match &cluster.reference {
                 ClusterReference::Mission(mission) => Some(mission.schedule(&cluster.kind)),
                 ClusterReference::Pilot { .. } => None,
