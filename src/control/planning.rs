@@ -133,17 +133,11 @@ pub fn plan_goal_paths(
             .iter()
             .map(|r| robots.get(*r).map_or(0.0, |c| c.0.bounding_radius_m()))
             .collect();
-        let mut known: Vec<PlacedShape> = obstacles
-            .iter()
-            .filter(|o| o.mapped)
-            .map(|o| o.outline.clone())
-            .collect();
-        known.extend(plan.seen.iter().map(|(p, _)| seen_disc(*p)));
         let request = PlanRequest {
             kind,
             start: measured,
             goal: &goal.pose,
-            obstacles: &known,
+            obstacles: &[],
             robot_radii_m: &radii,
             bounds_m: None,
         };
@@ -173,6 +167,17 @@ pub fn plan_goal_paths(
         plan.planned_at_s = Some(now_s);
         plan.planned_for = Some((goal.clone(), *planner));
         monitor.restart();
+        // The map, gathered only when the cluster plans.
+        let mut known: Vec<PlacedShape> = obstacles
+            .iter()
+            .filter(|o| o.mapped)
+            .map(|o| o.outline.clone())
+            .collect();
+        known.extend(plan.seen.iter().map(|(p, _)| seen_disc(*p)));
+        let request = PlanRequest {
+            obstacles: &known,
+            ..request
+        };
         match plan_cluster_path(&request, planner) {
             Ok(path) => {
                 let schedule =
