@@ -245,3 +245,66 @@ fn the_robot_grid_finds_the_all_pairs_clearance_in_a_crossing_crowd_every_second
     let last = sim.metrics().min_robot_clearance_m;
     assert!(last < 0.5 && last < first.unwrap(), "{first:?} then {last}");
 }
+
+/// Rapier's own contact starts, which come at its 2 cm prediction distance.
+#[derive(Resource, Default)]
+struct RapierStarts(u32);
+
+fn count_rapier_starts(
+    mut events: MessageReader<bevy_rapier2d::prelude::CollisionEvent>,
+    mut starts: ResMut<RapierStarts>,
+) {
+    for event in events.read() {
+        if matches!(event, bevy_rapier2d::prelude::CollisionEvent::Started(..)) {
+            starts.0 += 1;
+        }
+    }
+}
+
+/// An omnibot pair abreast driving east blind past one post at `post_y` (radius 5 cm,
+/// x = 2 m): robot 1 runs along y = 0.25, robot 2 along y = -0.25.
+fn blind_pair_past_a_post(post_y: f64) -> (u32, u32, f64) {
+    let text = format!(
+        r#"Scene(
+    name: "past_a_post",
+    duration_s: 30.0,
+    world: (min: (-1.0, -2.0), max: (5.0, 2.0)),
+    obstacles: [(name: "post", shape: Circle(radius_m: 0.05), position: (2.0, {post_y}))],
+    robots: [
+        (name: "a", chassis: "omnibot", pose: (x: 0.5, y: 0.25)),
+        (name: "b", chassis: "omnibot", pose: (x: 0.5, y: -0.25)),
+    ],
+    clusters: [(
+        robots: ["a", "b"],
+        mission: Velocity(centroid_velocity_m_s: (0.1, 0.0), d_m: 0.25),
+        controller: (rate_hz: 10.0, gains: (yc: 1.0, d: 1.0, theta_c: 1.0, phi1: 1.0, phi2: 1.0)),
+    )],
+)"#
+    );
+    let scene = parse_scene(&text, "past_a_post.ron").unwrap();
+    let mut sim = HeadlessSim::from_scene(&scene);
+    sim.app_mut()
+        .init_resource::<RapierStarts>()
+        .add_systems(FixedUpdate, count_rapier_starts);
+    sim.run_for(scene.file.duration_s);
+    let rapier = sim.app_mut().world().resource::<RapierStarts>().0;
+    let m = sim.metrics();
+    (m.collisions, rapier, m.min_clearance_m)
+}
+
+#[test]
+fn a_robot_passing_within_rapiers_prediction_distance_is_no_contact() {
+    // Robot 1's body passes 1 cm from the post: Rapier starts a contact, the bodies never
+    // meet.
+    let (collisions, rapier, clearance) = blind_pair_past_a_post(0.25 + 0.15 + 0.01 + 0.05);
+    assert!(rapier >= 1, "Rapier reported no contact within 2 cm");
+    assert!(
+        (0.005..0.015).contains(&clearance),
+        "clearance {clearance} m"
+    );
+    assert_eq!(collisions, 0, "a near pass counted as a contact");
+    // Robot 2 drives into a post on its line: one contact.
+    let (collisions, _, clearance) = blind_pair_past_a_post(-0.25);
+    assert_eq!(collisions, 1);
+    assert!(clearance < 1e-3, "clearance {clearance} m");
+}

@@ -3,7 +3,7 @@
 //!
 //! | quantity | meaning |
 //! |---|---|
-//! | collisions | contact starts between a robot and an obstacle or another robot, by kind: robot-obstacle, within a cluster, between clusters |
+//! | collisions | contact starts between a robot and an obstacle or another robot, by kind: robot-obstacle, within a cluster, between clusters; bodies in contact are closer than [`CONTACT_DISTANCE_M`] (Rapier's own contact events start 2 cm apart, its prediction distance) |
 //! | clearance | smallest distance between a robot's body and any obstacle (parry) |
 //! | robot clearance | smallest distance between the bodies of robots of different clusters, or of a cluster's robot and a robot in no cluster (parked or driving a path) |
 //! | theta_c error | true theta_c minus the reference's, the short way round |
@@ -71,6 +71,10 @@ pub struct RunMetrics {
     /// Where each cluster's entry is in `clusters`.
     #[reflect(ignore)]
     index: ClusterIndex,
+    /// Pairs of bodies within Rapier's prediction distance that have not touched since
+    /// they came within it.
+    #[reflect(ignore)]
+    near_contacts: Vec<(Entity, Entity)>,
 }
 
 impl RunMetrics {
@@ -138,6 +142,7 @@ impl Default for RunMetrics {
             min_robot_clearance_m: f64::INFINITY,
             clusters: Vec::new(),
             index: ClusterIndex::default(),
+            near_contacts: Vec::new(),
         }
     }
 }
@@ -540,32 +545,64 @@ fn cluster_name(cluster: Entity, name: Option<&Name>) -> String {
     )
 }
 
-/// Counts contact starts between a robot and an obstacle or another robot, by kind.
+/// Bodies closer than this are in contact, m: Rapier's allowed penetration at a length
+/// unit of one metre. Rapier starts a contact (and its `CollisionEvent`) at its prediction
+/// distance, 2 cm, so that its solver sees the contact coming; those bodies have not met.
+pub const CONTACT_DISTANCE_M: f64 = 1e-3;
+
+/// Counts contact starts between a robot and an obstacle or another robot, by kind: a pair
+/// Rapier reports within its prediction distance counts once, when its bodies come closer
+/// than [`CONTACT_DISTANCE_M`], and again only after Rapier has reported them apart.
 pub fn count_collisions(
     mut events: MessageReader<CollisionEvent>,
-    robots: Query<Option<&ClusterMember>, With<Chassis>>,
-    obstacles: Query<(), With<Obstacle>>,
+    robots: Query<(Option<&ClusterMember>, &Transform, &Collider), With<Chassis>>,
+    obstacles: Query<(&Transform, &Collider), With<Obstacle>>,
     mut metrics: ResMut<RunMetrics>,
 ) {
+    let metrics = &mut *metrics;
     for event in events.read() {
-        let CollisionEvent::Started(a, b, _) = *event else {
-            continue;
+        match *event {
+            CollisionEvent::Started(a, b, _) => metrics.near_contacts.push((a, b)),
+            CollisionEvent::Stopped(a, b, _) => metrics
+                .near_contacts
+                .retain(|&pair| pair != (a, b) && pair != (b, a)),
+        }
+    }
+    let (counts, by_kind) = (&mut metrics.collisions, &mut metrics.collisions_by_kind);
+    metrics.near_contacts.retain(|&(a, b)| {
+        let body = |e: Entity| {
+            robots
+                .get(e)
+                .map(|(_, t, c)| (t, c))
+                .or_else(|_| obstacles.get(e))
         };
         let kind = match (robots.get(a), robots.get(b)) {
-            (Ok(Some(x)), Ok(Some(y))) if x == y => CollisionKind::WithinCluster,
+            (Ok((Some(x), ..)), Ok((Some(y), ..))) if x == y => CollisionKind::WithinCluster,
             (Ok(_), Ok(_)) => CollisionKind::BetweenClusters,
             (Ok(_), Err(_)) if obstacles.contains(b) => CollisionKind::RobotObstacle,
             (Err(_), Ok(_)) if obstacles.contains(a) => CollisionKind::RobotObstacle,
-            _ => continue,
+            _ => return false,
         };
-        metrics.collisions += 1;
-        let by_kind = &mut metrics.collisions_by_kind;
-        match kind {
-            CollisionKind::RobotObstacle => by_kind.robot_obstacle += 1,
-            CollisionKind::WithinCluster => by_kind.within_cluster += 1,
-            CollisionKind::BetweenClusters => by_kind.between_clusters += 1,
+        let (Ok((pose_a, shape_a)), Ok((pose_b, shape_b))) = (body(a), body(b)) else {
+            return false;
+        };
+        let touching = parry::query::distance(
+            &parry_pose(pose_a),
+            shape_a.raw.as_ref(),
+            &parry_pose(pose_b),
+            shape_b.raw.as_ref(),
+        )
+        .is_ok_and(|d| f64::from(d) < CONTACT_DISTANCE_M);
+        if touching {
+            *counts += 1;
+            match kind {
+                CollisionKind::RobotObstacle => by_kind.robot_obstacle += 1,
+                CollisionKind::WithinCluster => by_kind.within_cluster += 1,
+                CollisionKind::BetweenClusters => by_kind.between_clusters += 1,
+            }
         }
-    }
+        !touching
+    });
 }
 
 /// What a robot ran into.
