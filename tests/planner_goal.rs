@@ -194,3 +194,68 @@ fn a_cluster_touched_every_tick_keeps_its_plan() {
         c.max_abs_theta_c_error_rad
     );
 }
+
+/// An omnibot pair with a goal beyond a wall that leaves a 0.9 m gap at the world's top
+/// edge: open space below the world's bottom edge would be the short way round.
+const WALL_AT_THE_EDGE: &str = r#"Scene(
+    name: "wall_at_the_edge",
+    duration_s: 150.0,
+    world: (min: (0.0, 0.0), max: (8.0, 4.0)),
+    obstacles: [
+        (name: "wall", shape: Box(length_m: 0.1, width_m: 3.1), position: (4.0, 1.55)),
+    ],
+    robots: [
+        (name: "a", chassis: "omnibot", pose: (x: 1.0, y: 1.25)),
+        (name: "b", chassis: "omnibot", pose: (x: 1.0, y: 0.75)),
+    ],
+    clusters: [(
+        robots: ["a", "b"],
+        mission: Goal(goal: (xc: 7.0, yc: 1.0, d_m: 0.25, speed_m_s: 0.1)),
+        controller: (rate_hz: 4.0, gains: (xc: 0.5, yc: 0.5, d: 0.5, theta_c: 0.5)),
+        avoidance: (enabled: true, gain: 0.003, exponent: 2.0, detection_radius_m: 0.3),
+    )],
+)
+"#;
+
+#[test]
+fn a_plan_keeps_every_robot_inside_the_world() {
+    let scene = parse_scene(WALL_AT_THE_EDGE, "wall_at_the_edge.ron").unwrap();
+    let path = scene.plans_at_start()[0].clone().unwrap().unwrap();
+    let kind = &scene.clusters[0].kind;
+    let inside = |r: &clusterspace::math::RobotPose| {
+        let p = r.position_m;
+        (0.149..=3.851).contains(&p.y) && (0.149..=7.851).contains(&p.x)
+    };
+    for pose in &path.poses {
+        let robots = kind.inverse_kinematics(pose).unwrap();
+        assert!(robots.iter().all(inside), "{robots:?} leave the world");
+    }
+    assert!(
+        path.poses.iter().any(|p| p.yc() > 3.0),
+        "through the gap at the top"
+    );
+    // The controller's planner keeps to the same world.
+    let mut sim = HeadlessSim::from_scene(&scene);
+    sim.run_for(1.0);
+    let planned = sim
+        .world_mut()
+        .query::<&ClusterPlan>()
+        .single(sim.world())
+        .unwrap()
+        .path
+        .clone()
+        .unwrap();
+    assert!(planned.poses.iter().any(|p| p.yc() > 3.0));
+    assert!((planned.length_m - path.length_m).abs() < 0.05);
+}
+
+#[test]
+fn seeing_a_mapped_obstacle_does_not_make_the_cluster_plan_again() {
+    // Ground-truth sensing sees the wall's nearest points all the way past it.
+    let scene = parse_scene(WALL_AT_THE_EDGE, "wall_at_the_edge.ron").unwrap();
+    let outcome = run_scene(&scene, |_| {});
+    let c = &outcome.report.cluster;
+    assert_eq!(c.plans, 1, "planned again for what the map held");
+    assert_eq!(outcome.report.collisions, 0);
+    assert!(c.time_to_goal_s.is_some(), "never reached the goal");
+}

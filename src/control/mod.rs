@@ -37,7 +37,7 @@ pub use escape::{ClusterEscape, EscapeState};
 pub use estimation::*;
 pub use guard::*;
 pub use perception::SeenObstacles;
-pub use planning::{ClusterPlan, SEEN_MEMORY_S, plan_goal_paths};
+pub use planning::{ClusterPlan, PlanningBounds, SEEN_MEMORY_S, plan_goal_paths};
 pub use plugin::*;
 pub use reference::*;
 pub use robot_paths::*;

@@ -1,8 +1,8 @@
 //! The planner of a `Goal` mission ([`super::ControlSystems::Reference`], after the
 //! reference): the cluster's reference path planned in cluster space
 //! ([`crate::math::plan_cluster_path`]) through the obstacles it knows (the mapped
-//! obstacles and the points its own sensing has seen in the last [`SEEN_MEMORY_S`]), at
-//! its first controller update, and again when its sensing finds an obstacle on the rest
+//! obstacles and the points off them that its own sensing has seen in the last
+//! [`SEEN_MEMORY_S`]), within the [`PlanningBounds`], at its first controller update, and again when its sensing finds an obstacle on the rest
 //! of the path or its own progress monitor finds a stall. The avoidance law stays on top
 //! of the planned reference for what the map does not hold.
 
@@ -27,6 +27,21 @@ const SEEN_POINT_RADIUS_M: f64 = 0.02;
 
 /// Seen points closer than this to one already remembered refresh it instead, m.
 const SEEN_POINT_SPACING_M: f64 = 0.05;
+
+/// Seen points closer than this to a mapped obstacle's outline are that obstacle, already
+/// on the map, m (sensing noise and sonar's beam width put them a little off it).
+const ON_MAP_TOLERANCE_M: f64 = 0.03;
+
+/// The rectangle a `Goal` mission's planner keeps every robot's body within (a scene's
+/// world, inserted when the scene is spawned); without it, plans are unbounded.
+#[derive(Resource, Debug, Clone, Copy, PartialEq, Reflect)]
+#[reflect(Resource)]
+pub struct PlanningBounds {
+    /// The lower-left corner (x, y), m.
+    pub min_m: [f64; 2],
+    /// The upper-right corner (x, y), m.
+    pub max_m: [f64; 2],
+}
 
 /// A `Goal` mission's plan: the path its reference follows, when it was made, and why the
 /// last attempt failed, if it did.
@@ -54,9 +69,15 @@ pub struct ClusterPlan {
 }
 
 impl ClusterPlan {
-    /// Remembers the points seen at `now_s`, forgets those older than [`SEEN_MEMORY_S`],
-    /// and returns the points that are new (none remembered near them).
-    fn remember(&mut self, seen: &SeenObstacles, now_s: f64) -> Vec<Point2<f64>> {
+    /// Remembers the points seen at `now_s` that are not on the map already (`on_map`),
+    /// forgets those older than [`SEEN_MEMORY_S`], and returns the points that are new
+    /// (none remembered near them).
+    fn remember(
+        &mut self,
+        seen: &SeenObstacles,
+        now_s: f64,
+        on_map: impl Fn(Point2<f64>) -> bool,
+    ) -> Vec<Point2<f64>> {
         self.seen.retain(|(_, t)| now_s - t <= SEEN_MEMORY_S);
         let mut fresh = Vec::new();
         for point in seen.points.iter().flatten() {
@@ -67,6 +88,7 @@ impl ClusterPlan {
                 .find(|(q, _)| (q - p).norm() < SEEN_POINT_SPACING_M)
             {
                 Some(known) => known.1 = now_s,
+                None if on_map(p) => {}
                 None => {
                     self.seen.push((p, now_s));
                     fresh.push(p);
@@ -108,7 +130,9 @@ pub fn plan_goal_paths(
     mut clusters: Query<PlanItem>,
     obstacles: Query<&Obstacle>,
     robots: Query<&Chassis>,
+    bounds: Option<Res<PlanningBounds>>,
 ) {
+    let bounds_m = bounds.map(|b| (Point2::from(b.min_m), Point2::from(b.max_m)));
     let now_s = state_time_s(&time);
     for (cluster, clock, estimate, nominal, seen, mut desired, mut plan) in &mut clusters {
         let ClusterReference::Mission(Mission::Goal { goal, planner, .. }) = &cluster.reference
@@ -126,7 +150,11 @@ pub fn plan_goal_paths(
             continue;
         };
         let plan = &mut *plan;
-        let fresh = plan.remember(seen, now_s);
+        let fresh = plan.remember(seen, now_s, |p| {
+            obstacles
+                .iter()
+                .any(|o| o.mapped && o.outline.signed_distance(p) < ON_MAP_TOLERANCE_M)
+        });
         let kind = &cluster.kind;
         let radii: Vec<f64> = cluster
             .robots
@@ -139,7 +167,7 @@ pub fn plan_goal_paths(
             goal: &goal.pose,
             obstacles: &[],
             robot_radii_m: &radii,
-            bounds_m: None,
+            bounds_m,
         };
         let monitor = plan
             .monitor

@@ -5,9 +5,10 @@ use bevy::prelude::*;
 use super::{
     Cluster, ClusterAvoidance, ClusterCommand, ClusterDesired, ClusterEscape, ClusterEstimate,
     ClusterMember, ClusterPlan, ControlStatus, ControllerClock, ControllerLost, CustomControlLaw,
-    NominalCommand, Obstacle, PilotInput, PilotSettings, PoseSensing, RobotPath, SeenObstacles,
-    apply_proportional_law, command_cluster_robots, compute_cluster_avoidance, drive_robot_paths,
-    estimate_clusters, guard_clusters, plan_goal_paths, update_cluster_references,
+    NominalCommand, Obstacle, PilotInput, PilotSettings, PlanningBounds, PoseSensing, RobotPath,
+    SeenObstacles, apply_proportional_law, command_cluster_robots, compute_cluster_avoidance,
+    drive_robot_paths, estimate_clusters, guard_clusters, plan_goal_paths,
+    update_cluster_references,
 };
 use crate::sim::{TickSystems, tick_schedule};
 
@@ -42,6 +43,7 @@ impl Plugin for ControlPlugin {
             .register_type::<Obstacle>()
             .register_type::<PilotInput>()
             .register_type::<PilotSettings>()
+            .register_type::<PlanningBounds>()
             .register_type::<Cluster>()
             .register_type::<ClusterEstimate>()
             .register_type::<ControllerClock>()

@@ -12,6 +12,7 @@
 mod blueprint;
 mod check;
 mod locate;
+mod plan;
 mod schema;
 mod spawn;
 mod write;

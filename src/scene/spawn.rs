@@ -130,7 +130,8 @@ pub(crate) fn spawn_cluster_into(
     insert_cluster(world, plan, entities.cluster, entities.robots.clone());
 }
 
-/// Spawns `scene` into `world`: its floor, tracker, shared GPS error and seed, obstacles,
+/// Spawns `scene` into `world`: its floor, tracker, shared GPS error and seed, the bounds
+/// its planners keep to ([`crate::control::PlanningBounds`]), obstacles,
 /// robots (in file order) with their clusters' sensors, and the clusters; schedules its
 /// faults ([`FaultSchedule`]); records the entities in a [`SceneEntities`] resource.
 pub fn spawn_scene(world: &mut World, scene: &Scene) -> SceneEntities {
@@ -138,6 +139,7 @@ pub fn spawn_scene(world: &mut World, scene: &Scene) -> SceneEntities {
     world.insert_resource(SensorSeed(scene.file.seed));
     world.insert_resource(scene.tracker.clone());
     world.insert_resource(scene.gps_common);
+    world.insert_resource(scene.planning_bounds());
     // What the tracker sees: obstacles and every robot, when some cluster sees them by
     // vision.
     let tracked = scene
