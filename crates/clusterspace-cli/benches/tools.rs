@@ -1,6 +1,7 @@
 //! Wall-clock cost of the tools' runs: a batch of runs on a thread pool, the dense post
-//! field's first 40 s under each avoidance method, and replay's parts: saving the world's
-//! state, and a seek (spawn, restore, step to the time).
+//! field's first 40 s under each avoidance method, a planned path through a generated
+//! field, and replay's parts: saving the world's state, and a seek (spawn, restore, step
+//! to the time).
 
 use std::path::Path;
 
@@ -59,11 +60,31 @@ fn dense_posts_forty_seconds_by_method(bencher: Bencher, method: &str) {
     let scene = load_scene(&scene_path("dense_posts")).unwrap_or_else(|e| panic!("{e}"));
     let mut file = Method::parse(method)
         .unwrap()
-        .apply(scene.file.clone())
+        .apply(scene.file.clone(), None)
         .unwrap();
     file.duration_s = 40.0;
     let scene = clusterspace::scene::check_scene_file(file, &scene.origin).unwrap();
     bencher.bench_local(|| run_scene(&scene, |_| {}));
+}
+
+/// A `Goal` mission's plan at the start of the generated field of seed 1 (`generate field
+/// --formation F`): the A* over the lattice of 10 cm cells and 16 headings with every
+/// robot's body checked, and the smoothing.
+#[divan::bench(args = ["pair", "triangle", "five"], sample_count = 10)]
+fn plan_through_a_generated_field(bencher: Bencher, formation: &str) {
+    use clusterspace_cli::generate::{FieldFormation, FieldParams, obstacle_field};
+    let formation = FieldFormation::ALL
+        .into_iter()
+        .find(|f| f.name() == formation)
+        .unwrap();
+    let file = obstacle_field(&FieldParams {
+        seed: 1,
+        formation,
+        ..FieldParams::default()
+    })
+    .unwrap();
+    let scene = clusterspace::scene::check_scene_file(file, "field_1.ron").unwrap();
+    bencher.bench_local(|| scene.plans_at_start());
 }
 
 /// The IV.B rotational scene's world after 50 s.

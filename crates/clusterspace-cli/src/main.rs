@@ -6,11 +6,12 @@
 //!                  [--check]
 //! clusterspace check SCENE
 //! clusterspace generate field [--seed N] [--posts N] [--boxes N] [--width W] [--height H]
-//!                             [--min-gap M] [--keep-out R] [--out FILE.ron]
+//!                             [--min-gap M] [--keep-out R] [--formation pair|triangle|five]
+//!                             [--mission goal|velocity] [--out FILE.ron]
 //! clusterspace sweep SWEEP.ron [--out DIR] [--shard I/N] [--shards N] [--threads N]
 //! clusterspace sweep merge DIR
-//! clusterspace compare [SCENE] [--methods M,...] [--seeds N] [--duration S] [--out DIR]
-//!                      [--threads N]
+//! clusterspace compare [SCENE...] [--methods M,...] [--escape RON] [--seeds N]
+//!                      [--duration S] [--out DIR] [--threads N]
 //! clusterspace view [SCENE] [--edit] [--screenshot FILE.png --frames N]   (feature `render`)
 //! clusterspace view --replay FILE.mcap [--at S] [--screenshot FILE.png --frames N]
 //! ```
@@ -67,12 +68,18 @@ enum Command {
 
 #[derive(clap::Args)]
 struct CompareArgs {
-    /// The scene file (default: the embedded paper IV.B rotational scene).
-    scene: Option<PathBuf>,
-    /// The methods, comma-separated: cluster, cluster-normalised, cluster-moment,
-    /// robot-fields, orca, barrier (default: all).
+    /// The scene files, one table over them all (default: the embedded paper IV.B
+    /// rotational scene).
+    scenes: Vec<PathBuf>,
+    /// The methods, comma-separated: cluster, cluster-normalised, cluster-moment, escape,
+    /// planner, robot-fields, orca, barrier (default: all but escape, and planner only
+    /// when every scene has a Goal mission).
     #[arg(long, value_name = "M,...")]
     methods: Option<String>,
+    /// The escape method's escape, as a scene writes it (default: each scene's own, else
+    /// `(field: Vortex(gain: 1.0))`).
+    #[arg(long, value_name = "RON")]
+    escape: Option<String>,
     /// Runs per method, seeds `scene seed + k`.
     #[arg(long, default_value_t = 1)]
     seeds: u64,
@@ -106,41 +113,60 @@ fn compare(args: CompareArgs) -> ExitCode {
         eprintln!("error: compare: {message}");
         ExitCode::from(2)
     };
-    let mut scene = match load(args.scene.as_ref()) {
-        Ok(scene) => scene,
-        Err(code) => return code,
+    let paths: Vec<Option<&PathBuf>> = if args.scenes.is_empty() {
+        vec![None]
+    } else {
+        args.scenes.iter().map(Some).collect()
     };
+    let mut scenes = Vec::with_capacity(paths.len());
+    for path in paths {
+        match load(path) {
+            Ok(scene) => scenes.push(scene),
+            Err(code) => return code,
+        }
+    }
     if let Some(duration) = args.duration {
         if !(duration.is_finite() && duration > 0.0 && duration <= MAX_DURATION_S) {
             return fail(format!(
                 "--duration {duration}: give a simulated time in (0, {MAX_DURATION_S:e}] s"
             ));
         }
-        scene.file.duration_s = duration;
+        for scene in &mut scenes {
+            scene.file.duration_s = duration;
+        }
     }
+    let escape = match args.escape.as_deref().map(parse_escape) {
+        Some(Ok(escape)) => Some(escape),
+        Some(Err(e)) => return fail(e),
+        None => None,
+    };
     if args.seeds == 0 {
         return fail("--seeds 0: give at least one run per method".into());
     }
     let methods = match args.methods.as_deref().map(Method::parse_list) {
         Some(Ok(methods)) => methods,
         Some(Err(e)) => return fail(e),
-        None => Method::ALL.to_vec(),
+        None => Method::defaults(&scenes),
     };
     let out = args
         .out
-        .unwrap_or_else(|| PathBuf::from(format!("compare_{}", scene.file.name)));
+        .unwrap_or_else(|| PathBuf::from(format!("compare_{}", scenes[0].file.name)));
     let pool = match thread_pool(args.threads) {
         Ok(pool) => pool,
         Err(e) => return fail(e),
     };
     let comparison = Comparison {
-        scene,
+        scenes,
         methods: methods.clone(),
         seeds: args.seeds,
+        escape,
+    };
+    let named = match comparison.scenes.as_slice() {
+        [one] => one.origin.clone(),
+        many => format!("{} scenes", many.len()),
     };
     println!(
-        "clusterspace compare: {} under {} methods x {} seeds on {} threads, into {}",
-        comparison.scene.origin,
+        "clusterspace compare: {named} under {} methods x {} seeds on {} threads, into {}",
         methods.len(),
         args.seeds,
         pool.current_num_threads(),
@@ -173,6 +199,22 @@ fn compare(args: CompareArgs) -> ExitCode {
         }
         Err(e) => fail(e),
     }
+}
+
+/// `--escape RON`: an escape as a scene's `avoidance.escape` writes it, checked.
+fn parse_escape(text: &str) -> Result<clusterspace::math::EscapeParams, String> {
+    let escape: clusterspace::math::EscapeParams = clusterspace::scene::ron_options()
+        .from_str(text)
+        .map_err(|e| {
+            format!(
+                "--escape {text:?}: {e}; write it as a scene's escape, for example \
+                 \"(field: Vortex(gain: 1.0), motion: Translate)\""
+            )
+        })?;
+    escape
+        .validate()
+        .map_err(|e| format!("--escape {text:?}: {e}"))?;
+    Ok(escape)
 }
 
 #[derive(clap::Args)]
@@ -284,7 +326,7 @@ fn sweep(args: SweepArgs) -> ExitCode {
 
 #[derive(Subcommand)]
 enum Generate {
-    /// A random field of posts and boxes that an omnibot pair drives through.
+    /// A random field of posts and boxes that an omnibot formation crosses.
     Field(FieldArgs),
 }
 
@@ -306,11 +348,18 @@ struct FieldArgs {
     #[arg(long, default_value_t = 6.0)]
     height: f64,
     /// Smallest free distance between two obstacles' bounding circles, m.
-    #[arg(long, default_value_t = 0.8)]
+    #[arg(long, default_value_t = 0.9)]
     min_gap: f64,
-    /// Radius of the zone round the cluster's start kept clear, m.
+    /// Radius of the zones round the cluster's start and goal kept clear, m.
     #[arg(long, default_value_t = 1.5)]
     keep_out: f64,
+    /// The cluster: pair, triangle or five (a five-robot chevron).
+    #[arg(long, default_value = "pair", value_parser = parse_formation)]
+    formation: clusterspace_cli::generate::FieldFormation,
+    /// The mission: goal (a planned path to the far side) or velocity (east at the
+    /// cruise speed, the avoidance law alone).
+    #[arg(long, default_value = "goal", value_parser = parse_field_mission)]
+    mission: clusterspace_cli::generate::FieldMission,
     /// Where to write the scene (default: standard output).
     #[arg(long, value_name = "FILE.ron")]
     out: Option<PathBuf>,
@@ -337,6 +386,30 @@ struct ViewArgs {
     at: Option<f64>,
 }
 
+/// `--formation NAME`.
+fn parse_formation(name: &str) -> Result<clusterspace_cli::generate::FieldFormation, String> {
+    use clusterspace_cli::generate::FieldFormation;
+    FieldFormation::ALL
+        .into_iter()
+        .find(|f| f.name() == name)
+        .ok_or_else(|| {
+            format!(
+                "use one of {}",
+                FieldFormation::ALL.map(|f| f.name()).join(", ")
+            )
+        })
+}
+
+/// `--mission NAME`.
+fn parse_field_mission(name: &str) -> Result<clusterspace_cli::generate::FieldMission, String> {
+    use clusterspace_cli::generate::FieldMission;
+    match name {
+        "goal" => Ok(FieldMission::Goal),
+        "velocity" => Ok(FieldMission::Velocity),
+        _ => Err("use goal or velocity".into()),
+    }
+}
+
 /// `generate field`: writes a checked scene with a random obstacle field.
 fn generate_field(args: FieldArgs) -> ExitCode {
     let defaults = clusterspace_cli::generate::FieldParams::default();
@@ -347,6 +420,8 @@ fn generate_field(args: FieldArgs) -> ExitCode {
         boxes: args.boxes,
         min_gap_m: args.min_gap,
         keep_out_m: args.keep_out,
+        formation: args.formation,
+        mission: args.mission,
         ..defaults
     };
     let file = match clusterspace_cli::generate::obstacle_field(&params) {

@@ -30,15 +30,13 @@ fn the_cluster_law_keeps_the_shape_better_than_robot_level_fields_on_the_paper_s
         let scene = common::shipped(file);
         let law = scene_law(&scene);
         let comparison = Comparison {
-            scene,
+            scenes: vec![scene],
             methods: vec![law, Method::RobotFields],
             seeds: 1,
+            escape: None,
         };
         let runs = comparison.run().unwrap();
-        let figures: Vec<RunFigures> = runs
-            .iter()
-            .map(|r| RunFigures::of(r.method, &r.outcome.report))
-            .collect();
+        let figures: Vec<RunFigures> = runs.iter().map(RunFigures::of_run).collect();
         let (cluster, robot) = (&figures[0], &figures[1]);
         assert!(
             cluster.max_shape_error_m < robot.max_shape_error_m,
@@ -64,15 +62,29 @@ fn the_cluster_law_keeps_the_shape_better_than_robot_level_fields_on_the_paper_s
 #[test]
 fn each_method_sets_every_avoiding_cluster_and_runs() {
     let scene = common::shipped("paper_iv_b_translational.ron");
+    let methods = Method::defaults(std::slice::from_ref(&scene));
+    assert_eq!(
+        methods.iter().map(|m| m.name()).collect::<Vec<_>>(),
+        [
+            "cluster",
+            "cluster-normalised",
+            "cluster-moment",
+            "robot-fields",
+            "orca",
+            "barrier"
+        ],
+        "no planner without a Goal mission, no escape unless asked"
+    );
     let comparison = Comparison {
-        scene,
-        methods: Method::ALL.to_vec(),
+        scenes: vec![scene],
+        methods,
         seeds: 1,
+        escape: None,
     };
-    let planned = comparison.scenes().unwrap();
+    let planned = comparison.runs().unwrap();
     let methods: Vec<AvoidanceMethod> = planned
         .iter()
-        .map(|(_, _, s)| s.clusters[0].controller.method)
+        .map(|(_, _, _, s)| s.clusters[0].controller.method)
         .collect();
     assert!(matches!(methods[0], AvoidanceMethod::ClusterLaw));
     assert!(matches!(methods[3], AvoidanceMethod::RobotFields));
@@ -101,7 +113,7 @@ fn each_method_sets_every_avoiding_cluster_and_runs() {
         "the barrier filter keeps off the posts"
     );
     let table = summary_table(&summaries);
-    for m in Method::ALL {
+    for m in &comparison.methods {
         assert!(table.contains(&format!("| {} |", m.name())), "{table}");
     }
 }
@@ -110,7 +122,9 @@ fn each_method_sets_every_avoiding_cluster_and_runs() {
 fn a_scene_without_avoidance_cannot_be_compared() {
     let mut scene = common::shipped("paper_iv_b_translational.ron");
     scene.file.clusters[0].avoidance.enabled = false;
-    let error = Method::RobotFields.apply(scene.file.clone()).unwrap_err();
+    let error = Method::RobotFields
+        .apply(scene.file.clone(), None)
+        .unwrap_err();
     assert!(error.contains("no cluster with avoidance on"), "{error}");
     assert!(
         Method::parse_list("cluster,nope")
@@ -118,7 +132,7 @@ fn a_scene_without_avoidance_cannot_be_compared() {
             .contains("robot-fields")
     );
     let file = Method::Orca
-        .apply(common::shipped("paper_iv_b_rotational.ron").file)
+        .apply(common::shipped("paper_iv_b_rotational.ron").file, None)
         .unwrap();
     assert!(matches!(
         file.clusters[0].avoidance.method,
@@ -150,7 +164,10 @@ fn the_compare_command_writes_its_table_runs_and_plots() {
     let runs = std::fs::read_to_string(out.join("runs.csv")).unwrap();
     assert_eq!(runs.lines().count(), 5, "a header and four runs: {runs}");
     assert!(
-        runs.lines().nth(2).unwrap().starts_with("cluster,8,"),
+        runs.lines()
+            .nth(2)
+            .unwrap()
+            .starts_with(&format!("{},cluster,8,", scene.display())),
         "{runs}"
     );
     for plot in ["overhead.png", "shape_error.png", "theta_c_error.png"] {

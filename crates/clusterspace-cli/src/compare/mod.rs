@@ -1,11 +1,14 @@
-//! Comparisons: one scene under each avoidance method (the paper's cluster-level law with
-//! each angular law, and the robot-level baselines), over several seeds, in parallel; a
-//! table of what each did and plots of their runs overlaid (`docs/baselines.md`).
+//! Comparisons: scenes under each avoidance method (the paper's cluster-level law with
+//! each angular law, with an escape, on a planned reference, and the robot-level
+//! baselines), over several seeds, in parallel; a table of what each did over every scene
+//! and seed, and plots of the first scene's runs overlaid (`docs/baselines.md`).
 //!
-//! A method is applied to every cluster of the scene whose avoidance is on, with the
+//! A method is applied to every cluster of a scene whose avoidance is on, with the
 //! scene's own gain, exponent, detection radius and speed cap, so that the cluster law
 //! and robot-level potential fields see the same field; the scene's escape stays with the
-//! cluster law (the baselines have none) and its safety layer with every method.
+//! cluster law (the baselines have none) and its safety layer with every method. A `Goal`
+//! mission is planned only under `planner`; every other method drives it as the straight
+//! leg to the goal at the cruise speed.
 
 mod plots;
 
@@ -16,12 +19,23 @@ use std::path::Path;
 
 use serde::Serialize;
 
-use crate::parallel::run_scenes;
+use rayon::prelude::*;
+
 use clusterspace::control::AvoidanceMethod;
-use clusterspace::math::AngularLaw;
-use clusterspace::math::{BarrierParams, OrcaParams};
-use clusterspace::runner::{ClusterReport, RunOutcome, RunReport};
-use clusterspace::scene::{Scene, SceneFile, check_scene_file};
+use clusterspace::math::{
+    AngularLaw, BarrierParams, EscapeField, EscapeMotion, EscapeParams, OrcaParams,
+};
+use clusterspace::runner::{ClusterReport, RunOutcome, RunReport, run_scene};
+use clusterspace::scene::{MissionSpec, Scene, SceneFile, check_scene_file};
+
+/// The escape the `escape` method gives a cluster whose scene has none: the mode that did
+/// best on the generated fields (`docs/baselines.md`).
+pub const DEFAULT_ESCAPE: EscapeParams = EscapeParams {
+    field: EscapeField::Vortex { gain: 1.0 },
+    motion: EscapeMotion::Translate,
+    window_s: 5.0,
+    stall_fraction: 0.2,
+};
 
 /// An avoidance method a comparison runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -33,6 +47,12 @@ pub enum Method {
     /// The cluster-level law with eq. (5)'s moment law as printed (the scene's K_w, else
     /// 1 / m²: the law in metres).
     ClusterMoment,
+    /// The cluster-level law, translation only, with a local-minimum escape (the
+    /// comparison's, else the scene's, else [`DEFAULT_ESCAPE`]).
+    Escape,
+    /// The cluster-level law, translation only, on the reference a `Goal` mission's
+    /// planner makes.
+    Planner,
     /// Robot-level potential fields on the formation controller.
     RobotFields,
     /// ORCA per robot (RVO2), the formation controller's velocity preferred.
@@ -43,14 +63,31 @@ pub enum Method {
 
 impl Method {
     /// Every method, in the table's order.
-    pub const ALL: [Method; 6] = [
+    pub const ALL: [Method; 8] = [
         Method::Cluster,
         Method::ClusterNormalised,
         Method::ClusterMoment,
+        Method::Escape,
+        Method::Planner,
         Method::RobotFields,
         Method::Orca,
         Method::Barrier,
     ];
+
+    /// The methods a comparison of `scenes` runs when none are named: the cluster law
+    /// with each angular law and the robot-level baselines, and the planner when every
+    /// scene has a `Goal` mission.
+    pub fn defaults(scenes: &[Scene]) -> Vec<Method> {
+        let planned = !scenes.is_empty() && scenes.iter().all(|s| has_goal(&s.file));
+        Self::ALL
+            .into_iter()
+            .filter(|m| match m {
+                Method::Escape => false,
+                Method::Planner => planned,
+                _ => true,
+            })
+            .collect()
+    }
 
     /// Its name on the command line and in the table.
     pub fn name(&self) -> &'static str {
@@ -58,6 +95,8 @@ impl Method {
             Method::Cluster => "cluster",
             Method::ClusterNormalised => "cluster-normalised",
             Method::ClusterMoment => "cluster-moment",
+            Method::Escape => "escape",
+            Method::Planner => "planner",
             Method::RobotFields => "robot-fields",
             Method::Orca => "orca",
             Method::Barrier => "barrier",
@@ -90,18 +129,43 @@ impl Method {
         Ok(methods)
     }
 
-    /// `file` with this method on every cluster whose avoidance is on; an error when no
-    /// cluster has avoidance on.
-    pub fn apply(&self, mut file: SceneFile) -> Result<SceneFile, String> {
+    /// `file` with this method on every cluster whose avoidance is on (`escape`, when
+    /// given, for the `escape` method), and every `Goal` mission planned only under
+    /// `planner`; an error when no cluster has avoidance on, or `planner` meets a scene
+    /// without a `Goal` mission.
+    pub fn apply(
+        &self,
+        mut file: SceneFile,
+        escape: Option<&EscapeParams>,
+    ) -> Result<SceneFile, String> {
+        if *self == Method::Planner && !has_goal(&file) {
+            return Err(format!(
+                "scene {:?} has no cluster with a Goal mission: the planner method plans \
+                 one (see scenes/README.md, \"Goal\"), or leave `planner` out of --methods",
+                file.name
+            ));
+        }
         let mut any = false;
-        for cluster in file.clusters.iter_mut().filter(|c| c.avoidance.enabled) {
+        for cluster in &mut file.clusters {
+            if *self != Method::Planner
+                && let MissionSpec::Goal { goal, .. } = &cluster.mission
+            {
+                cluster.mission = MissionSpec::Waypoints {
+                    waypoints: vec![*goal],
+                };
+            }
+            if !cluster.avoidance.enabled {
+                continue;
+            }
             any = true;
             let a = &mut cluster.avoidance;
             let scene_angular = a.angular;
             a.method = match self {
-                Method::Cluster | Method::ClusterNormalised | Method::ClusterMoment => {
-                    AvoidanceMethod::ClusterLaw
-                }
+                Method::Cluster
+                | Method::ClusterNormalised
+                | Method::ClusterMoment
+                | Method::Escape
+                | Method::Planner => AvoidanceMethod::ClusterLaw,
                 Method::RobotFields => AvoidanceMethod::RobotFields,
                 Method::Orca => AvoidanceMethod::Orca(OrcaParams::DEFAULT),
                 Method::Barrier => AvoidanceMethod::Barrier(BarrierParams::DEFAULT),
@@ -117,8 +181,13 @@ impl Method {
                 (Method::ClusterMoment, _) => AngularLaw::PaperMoment { gain_per_m2: 1.0 },
                 _ => AngularLaw::Off,
             };
-            if !a.method.is_cluster_law() {
-                a.escape = None;
+            match self {
+                Method::Escape => {
+                    a.escape = Some(escape.copied().or(a.escape).unwrap_or(DEFAULT_ESCAPE));
+                }
+                Method::Planner => a.escape = None,
+                _ if !a.method.is_cluster_law() => a.escape = None,
+                _ => {}
             }
         }
         if !any {
@@ -132,15 +201,24 @@ impl Method {
     }
 }
 
-/// What a comparison runs: methods, and seeds per method.
+/// Whether some cluster of `file` has a `Goal` mission.
+fn has_goal(file: &SceneFile) -> bool {
+    file.clusters
+        .iter()
+        .any(|c| matches!(c.mission, MissionSpec::Goal { .. }))
+}
+
+/// What a comparison runs: scenes, methods, and seeds per method.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Comparison {
-    /// The scene as loaded.
-    pub scene: Scene,
+    /// The scenes as loaded (at least one).
+    pub scenes: Vec<Scene>,
     /// The methods, in the table's order.
     pub methods: Vec<Method>,
-    /// Runs per method, with seeds `scene seed + k`.
+    /// Runs per scene and method, with seeds `scene seed + k`.
     pub seeds: u64,
+    /// The `escape` method's escape (`None`: each scene's own, else [`DEFAULT_ESCAPE`]).
+    pub escape: Option<EscapeParams>,
 }
 
 /// One run of a comparison.
@@ -150,52 +228,84 @@ pub struct ComparedRun {
     pub method: Method,
     /// Its seed.
     pub seed: u64,
+    /// The index of its scene in the comparison's.
+    pub scene_index: usize,
     /// The scene it ran (the method applied).
     pub scene: Scene,
-    /// What it did.
+    /// Per cluster, the time the path its `Goal` mission's planner finds at the start
+    /// through the scene's map takes at the cruise speed, s (the time ratio's yardstick
+    /// for every method).
+    pub planned_time_s: Vec<Option<f64>>,
+    /// What it did (its time series only for the first scene's runs, which the plots
+    /// draw).
     pub outcome: RunOutcome,
 }
 
 impl Comparison {
-    /// The scene of each method and seed, checked, in the order methods then seeds.
-    pub fn scenes(&self) -> Result<Vec<(Method, u64, Scene)>, String> {
-        let mut scenes = Vec::new();
-        for &method in &self.methods {
-            let file = method.apply(self.scene.file.clone())?;
-            for k in 0..self.seeds {
-                let mut file = file.clone();
-                file.seed = self.scene.file.seed + k;
-                let seed = file.seed;
-                let scene = check_scene_file(file, &self.scene.origin).map_err(|e| {
-                    format!(
-                        "{} under method {}: {}",
-                        self.scene.origin,
-                        method.name(),
-                        e.0.iter()
-                            .map(|e| e.to_string())
-                            .collect::<Vec<_>>()
-                            .join("; ")
-                    )
-                })?;
-                scenes.push((method, seed, scene));
+    /// The scene of each scene, method and seed, checked, in the order scenes, methods,
+    /// seeds, with its scene's index.
+    pub fn runs(&self) -> Result<Vec<(usize, Method, u64, Scene)>, String> {
+        let mut runs = Vec::new();
+        for (index, original) in self.scenes.iter().enumerate() {
+            for &method in &self.methods {
+                let file = method
+                    .apply(original.file.clone(), self.escape.as_ref())
+                    .map_err(|e| format!("{}: {e}", original.origin))?;
+                for k in 0..self.seeds {
+                    let mut file = file.clone();
+                    file.seed = original.file.seed + k;
+                    let seed = file.seed;
+                    let scene = check_scene_file(file, &original.origin).map_err(|e| {
+                        format!(
+                            "{} under method {}: {}",
+                            original.origin,
+                            method.name(),
+                            e.0.iter()
+                                .map(|e| e.to_string())
+                                .collect::<Vec<_>>()
+                                .join("; ")
+                        )
+                    })?;
+                    runs.push((index, method, seed, scene));
+                }
             }
         }
-        Ok(scenes)
+        Ok(runs)
     }
 
-    /// Runs every method and seed in parallel (rayon's current pool).
+    /// Runs every scene, method and seed in parallel (rayon's current pool).
     pub fn run(&self) -> Result<Vec<ComparedRun>, String> {
-        let planned = self.scenes()?;
-        let scenes: Vec<Scene> = planned.iter().map(|(_, _, s)| s.clone()).collect();
-        let outcomes = run_scenes(&scenes);
+        let planned = self.runs()?;
+        let planned_times: Vec<Vec<Option<f64>>> = self
+            .scenes
+            .par_iter()
+            .map(|scene| {
+                scene
+                    .plans_at_start()
+                    .into_iter()
+                    .zip(&scene.clusters)
+                    .map(|(plan, cluster)| {
+                        let length_m = plan?.ok()?.length_m;
+                        Some(length_m / cluster.reference.cruise_speed_m_s()?)
+                    })
+                    .collect()
+            })
+            .collect();
         Ok(planned
-            .into_iter()
-            .zip(outcomes)
-            .map(|((method, seed, scene), outcome)| ComparedRun {
-                method,
-                seed,
-                scene,
-                outcome,
+            .into_par_iter()
+            .map(|(scene_index, method, seed, scene)| {
+                let mut outcome = run_scene(&scene, |_| {});
+                if scene_index > 0 {
+                    outcome.series.clear();
+                }
+                ComparedRun {
+                    method,
+                    seed,
+                    scene_index,
+                    planned_time_s: planned_times[scene_index].clone(),
+                    scene,
+                    outcome,
+                }
             })
             .collect())
     }
@@ -205,14 +315,24 @@ impl Comparison {
 /// most deadlocked, slowest to its goal), their mean efficacy.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct RunFigures {
+    /// The scene it ran (its file).
+    pub scene: String,
     /// The method's name.
     pub method: String,
     /// The run's seed.
     pub seed: u64,
+    /// Whether every cluster reached its goal with no contact.
+    pub success: bool,
+    /// The slowest cluster's time to goal over the time its start's planned path takes
+    /// at the cruise speed (null: a cluster did not reach its goal or has no plan).
+    pub time_ratio: Option<f64>,
     /// Contact starts with obstacles and robots.
     pub collisions: u32,
     /// Smallest robot-obstacle distance, m (null without obstacles).
     pub min_clearance_m: Option<f64>,
+    /// Smallest distance between robots of different clusters, or a cluster's and a
+    /// robot in none, m (null without such robots).
+    pub min_robot_clearance_m: Option<f64>,
     /// Largest distance from a robot to its place in the reference's shape, m.
     pub max_shape_error_m: f64,
     /// RMS of that distance, m (the clusters' root mean square).
@@ -233,8 +353,24 @@ pub struct RunFigures {
 }
 
 impl RunFigures {
-    /// The figures of `report`, a run of `method`.
-    pub fn of(method: Method, report: &RunReport) -> Self {
+    /// The figures of `run`.
+    pub fn of_run(run: &ComparedRun) -> Self {
+        Self::of(
+            run.method,
+            &run.scene.origin,
+            &run.outcome.report,
+            &run.planned_time_s,
+        )
+    }
+
+    /// The figures of `report`, a run of `method` on the scene from `origin` whose
+    /// clusters' planned paths at the start take `planned_time_s` at the cruise speed.
+    pub fn of(
+        method: Method,
+        origin: &str,
+        report: &RunReport,
+        planned_time_s: &[Option<f64>],
+    ) -> Self {
         let clusters: &[ClusterReport] = if report.clusters.is_empty() {
             std::slice::from_ref(&report.cluster)
         } else {
@@ -246,20 +382,31 @@ impl RunFigures {
                 .sqrt()
         };
         let efficacies: Vec<f64> = clusters.iter().filter_map(|c| c.efficacy).collect();
+        let time_to_goal_s = clusters
+            .iter()
+            .map(|c| c.time_to_goal_s)
+            .collect::<Option<Vec<f64>>>()
+            .map(|t| t.into_iter().fold(0.0, f64::max));
+        let time_ratio = clusters
+            .iter()
+            .enumerate()
+            .map(|(k, c)| Some(c.time_to_goal_s? / planned_time_s.get(k).copied().flatten()?))
+            .collect::<Option<Vec<f64>>>()
+            .map(|r| r.into_iter().fold(0.0, f64::max));
         Self {
+            scene: origin.to_string(),
             method: method.name().to_string(),
             seed: report.seed,
+            success: time_to_goal_s.is_some() && report.collisions == 0,
+            time_ratio,
             collisions: report.collisions,
             min_clearance_m: report.min_clearance_m,
+            min_robot_clearance_m: report.min_robot_clearance_m,
             max_shape_error_m: max(|c| c.max_shape_error_m),
             rms_shape_error_m: rms(|c| c.rms_shape_error_m),
             max_theta_c_error_deg: max(|c| c.max_abs_theta_c_error_deg),
             rms_theta_c_error_deg: rms(|c| c.rms_theta_c_error_deg),
-            time_to_goal_s: clusters
-                .iter()
-                .map(|c| c.time_to_goal_s)
-                .collect::<Option<Vec<f64>>>()
-                .map(|t| t.into_iter().fold(0.0, f64::max)),
+            time_to_goal_s,
             deadlock_s: max(|c| c.deadlock_s),
             efficacy: (!efficacies.is_empty())
                 .then(|| efficacies.iter().sum::<f64>() / efficacies.len() as f64),
@@ -276,10 +423,16 @@ pub struct MethodSummary {
     pub method: String,
     /// Its runs.
     pub runs: usize,
+    /// Runs whose every cluster reached its goal with no contact.
+    pub successes: usize,
+    /// Mean time ratio of the successful runs, and the largest.
+    pub time_ratio: Option<(f64, f64)>,
     /// Mean collisions per run.
     pub collisions: f64,
     /// Smallest clearance of any run, m.
     pub min_clearance_m: Option<f64>,
+    /// Smallest robot clearance of any run, m.
+    pub min_robot_clearance_m: Option<f64>,
     /// Mean of the runs' largest shape errors, m.
     pub max_shape_error_m: f64,
     /// Mean RMS shape error, m.
@@ -307,13 +460,29 @@ impl MethodSummary {
         let mean = |f: fn(&RunFigures) -> f64| runs.iter().map(f).sum::<f64>() / n;
         let times: Vec<f64> = runs.iter().filter_map(|r| r.time_to_goal_s).collect();
         let efficacies: Vec<f64> = runs.iter().filter_map(|r| r.efficacy).collect();
+        let ratios: Vec<f64> = runs
+            .iter()
+            .filter(|r| r.success)
+            .filter_map(|r| r.time_ratio)
+            .collect();
         Self {
             method: method.name().to_string(),
             runs: runs.len(),
+            successes: runs.iter().filter(|r| r.success).count(),
+            time_ratio: (!ratios.is_empty()).then(|| {
+                (
+                    ratios.iter().sum::<f64>() / ratios.len() as f64,
+                    ratios.iter().copied().fold(0.0, f64::max),
+                )
+            }),
             collisions: mean(|r| f64::from(r.collisions)),
             min_clearance_m: runs
                 .iter()
                 .filter_map(|r| r.min_clearance_m)
+                .reduce(f64::min),
+            min_robot_clearance_m: runs
+                .iter()
+                .filter_map(|r| r.min_robot_clearance_m)
                 .reduce(f64::min),
             max_shape_error_m: mean(|r| r.max_shape_error_m),
             rms_shape_error_m: mean(|r| r.rms_shape_error_m),
@@ -338,7 +507,7 @@ pub fn summarise(methods: &[Method], runs: &[ComparedRun]) -> Vec<MethodSummary>
             let figures: Vec<RunFigures> = runs
                 .iter()
                 .filter(|r| r.method == m)
-                .map(|r| RunFigures::of(m, &r.outcome.report))
+                .map(RunFigures::of_run)
                 .collect();
             MethodSummary::of(m, &figures)
         })
@@ -350,9 +519,10 @@ pub fn summary_table(summaries: &[MethodSummary]) -> String {
     let opt =
         |v: Option<f64>, digits: usize| v.map_or("-".to_string(), |v| format!("{v:.digits$}"));
     let mut out = String::from(
-        "| method | runs | collisions | min clearance (m) | shape error max / rms (m) | \
-         theta_c error max / rms (deg) | time to goal (s) | deadlocked (s) | efficacy | \
-         safety interventions |\n|---|---|---|---|---|---|---|---|---|---|\n",
+        "| method | runs | success | collisions | min clearance (m) | shape error max / rms (m) | \
+         theta_c error max / rms (deg) | time to goal (s) | time ratio mean / max | \
+         deadlocked (s) | efficacy | safety interventions |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for s in summaries {
         let goal = match s.time_to_goal_s {
@@ -360,11 +530,16 @@ pub fn summary_table(summaries: &[MethodSummary]) -> String {
             Some(t) => format!("{t:.1} ({} of {})", s.reached_goal, s.runs),
             None => "-".into(),
         };
+        let ratio = s
+            .time_ratio
+            .map_or("-".into(), |(mean, max)| format!("{mean:.2} / {max:.2}"));
         let _ = writeln!(
             out,
-            "| {} | {} | {:.1} | {} | {:.4} / {:.4} | {:.2} / {:.2} | {goal} | {:.1} | {} | {:.0} |",
+            "| {} | {} | {:.0} % | {:.2} | {} | {:.4} / {:.4} | {:.2} / {:.2} | {goal} | {ratio} | \
+             {:.1} | {} | {:.0} |",
             s.method,
             s.runs,
+            100.0 * s.successes as f64 / s.runs.max(1) as f64,
             s.collisions,
             opt(s.min_clearance_m, 3),
             s.max_shape_error_m,
@@ -385,7 +560,7 @@ pub fn write_runs_csv(path: &Path, runs: &[ComparedRun]) -> Result<(), String> {
         .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
     for run in runs {
         writer
-            .serialize(RunFigures::of(run.method, &run.outcome.report))
+            .serialize(RunFigures::of_run(run))
             .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
     }
     writer
