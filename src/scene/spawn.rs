@@ -139,7 +139,6 @@ pub fn spawn_scene(world: &mut World, scene: &Scene) -> SceneEntities {
     world.insert_resource(SensorSeed(scene.file.seed));
     world.insert_resource(scene.tracker.clone());
     world.insert_resource(scene.gps_common);
-    world.insert_resource(scene.planning_bounds());
     // What the tracker sees: obstacles and every robot, when some cluster sees them by
     // vision.
     let tracked = scene
@@ -186,6 +185,9 @@ pub fn spawn_scene(world: &mut World, scene: &Scene) -> SceneEntities {
             cluster
         })
         .collect();
+    // After the scene's entities: a resource is an entity too, and a robot's entity index
+    // keys its escape's dither (a new resource before the robots would move their draws).
+    world.insert_resource(scene.planning_bounds());
     world.insert_resource(FaultSchedule(
         scene
             .faults
