@@ -153,13 +153,13 @@ fn over_a_few_fields_the_planner_reaches_every_goal_without_contact() {
     assert!(runs[0].outcome.series.len() == 1 && runs[2].outcome.series.is_empty());
     for run in runs.iter().filter(|r| r.method == Method::Planner) {
         let figures = RunFigures::of_run(run);
-        assert!(figures.success, "{figures:?}");
+        assert_eq!(figures.success, Some(true), "{figures:?}");
         let ratio = figures.time_ratio.unwrap();
         assert!((0.95..=1.3).contains(&ratio), "time ratio {ratio}");
         assert_eq!(figures.deadlock_s, 0.0);
     }
     let summaries = summarise(&comparison.methods, &runs);
-    assert_eq!(summaries[1].successes, 2);
+    assert_eq!(summaries[1].successes, (2, 2));
     let table = summary_table(&summaries);
     assert!(table.contains("| planner | 2 | 100 % |"), "{table}");
 }

@@ -321,8 +321,9 @@ pub struct RunFigures {
     pub method: String,
     /// The run's seed.
     pub seed: u64,
-    /// Whether every cluster reached its goal with no contact.
-    pub success: bool,
+    /// Whether every cluster reached its goal with no contact (null: a cluster has no
+    /// goal, as under a velocity mission).
+    pub success: Option<bool>,
     /// The slowest cluster's time to goal over the time its start's planned path takes
     /// at the cruise speed (null: a cluster did not reach its goal or has no plan).
     pub time_ratio: Option<f64>,
@@ -355,21 +356,30 @@ pub struct RunFigures {
 impl RunFigures {
     /// The figures of `run`.
     pub fn of_run(run: &ComparedRun) -> Self {
+        let goals = run.scene.file.clusters.iter().all(|c| {
+            matches!(
+                c.mission,
+                MissionSpec::Waypoints { .. } | MissionSpec::Goal { .. }
+            )
+        });
         Self::of(
             run.method,
             &run.scene.origin,
             &run.outcome.report,
             &run.planned_time_s,
+            goals,
         )
     }
 
     /// The figures of `report`, a run of `method` on the scene from `origin` whose
-    /// clusters' planned paths at the start take `planned_time_s` at the cruise speed.
+    /// clusters' planned paths at the start take `planned_time_s` at the cruise speed, and
+    /// which all have a goal (`goals`) or not.
     pub fn of(
         method: Method,
         origin: &str,
         report: &RunReport,
         planned_time_s: &[Option<f64>],
+        goals: bool,
     ) -> Self {
         let clusters: &[ClusterReport] = if report.clusters.is_empty() {
             std::slice::from_ref(&report.cluster)
@@ -397,7 +407,7 @@ impl RunFigures {
             scene: origin.to_string(),
             method: method.name().to_string(),
             seed: report.seed,
-            success: time_to_goal_s.is_some() && report.collisions == 0,
+            success: goals.then_some(time_to_goal_s.is_some() && report.collisions == 0),
             time_ratio,
             collisions: report.collisions,
             min_clearance_m: report.min_clearance_m,
@@ -423,8 +433,8 @@ pub struct MethodSummary {
     pub method: String,
     /// Its runs.
     pub runs: usize,
-    /// Runs whose every cluster reached its goal with no contact.
-    pub successes: usize,
+    /// Runs whose every cluster reached its goal with no contact, and runs with goals.
+    pub successes: (usize, usize),
     /// Mean time ratio of the successful runs, and the largest.
     pub time_ratio: Option<(f64, f64)>,
     /// Mean collisions per run.
@@ -462,13 +472,16 @@ impl MethodSummary {
         let efficacies: Vec<f64> = runs.iter().filter_map(|r| r.efficacy).collect();
         let ratios: Vec<f64> = runs
             .iter()
-            .filter(|r| r.success)
+            .filter(|r| r.success == Some(true))
             .filter_map(|r| r.time_ratio)
             .collect();
         Self {
             method: method.name().to_string(),
             runs: runs.len(),
-            successes: runs.iter().filter(|r| r.success).count(),
+            successes: (
+                runs.iter().filter(|r| r.success == Some(true)).count(),
+                runs.iter().filter(|r| r.success.is_some()).count(),
+            ),
             time_ratio: (!ratios.is_empty()).then(|| {
                 (
                     ratios.iter().sum::<f64>() / ratios.len() as f64,
@@ -533,13 +546,16 @@ pub fn summary_table(summaries: &[MethodSummary]) -> String {
         let ratio = s
             .time_ratio
             .map_or("-".into(), |(mean, max)| format!("{mean:.2} / {max:.2}"));
+        let success = match s.successes {
+            (_, 0) => "-".into(),
+            (n, of) => format!("{:.0} %", 100.0 * n as f64 / of as f64),
+        };
         let _ = writeln!(
             out,
-            "| {} | {} | {:.0} % | {:.2} | {} | {:.4} / {:.4} | {:.2} / {:.2} | {goal} | {ratio} | \
+            "| {} | {} | {success} | {:.2} | {} | {:.4} / {:.4} | {:.2} / {:.2} | {goal} | {ratio} | \
              {:.1} | {} | {:.0} |",
             s.method,
             s.runs,
-            100.0 * s.successes as f64 / s.runs.max(1) as f64,
             s.collisions,
             opt(s.min_clearance_m, 3),
             s.max_shape_error_m,
