@@ -44,6 +44,16 @@ pub enum MathError {
         /// How many the kind has.
         expected: usize,
     },
+    /// A chassis' wheels and the values given for them differ in number.
+    #[error("{quantity} has {found} entries, but the chassis has {expected} wheels")]
+    WrongWheelCount {
+        /// What was given.
+        quantity: &'static str,
+        /// How many were given.
+        found: usize,
+        /// How many wheels the chassis has.
+        expected: usize,
+    },
     /// The avoidance exponent r of eq. (3) is below one.
     #[error("avoidance exponent r = {r} must be >= 1 (paper eq. 3: closer obstacles repel more)")]
     ExponentBelowOne {

@@ -18,6 +18,7 @@
 //! | [`wheel_speed_targets`], [`Motor`], [`WheelSpeedLoop`] | the robots' own velocity control |
 //! | [`step_wheels_on_ground`] | wheel friction and slip (docs/chassis.md) |
 //! | [`NoiseStream`], [`GaussMarkov`] | seeded sensor noise |
+//! | [`WheelEncoder`], [`Odometer`] | wheel odometry: encoder counts and the body's motion dead-reckoned from them (beyond the paper) |
 //! | [`PlacedShape`] | obstacle outlines: nearest surface points, distances |
 //! | [`holonomic_command`], [`point_offset_command`] | robot velocities to chassis commands |
 
@@ -47,6 +48,7 @@ mod ground;
 mod kinematics;
 mod mission;
 mod noise;
+mod odometry;
 mod planner;
 mod pose;
 mod progress;
@@ -66,6 +68,7 @@ pub use ground::*;
 pub use kinematics::*;
 pub use mission::*;
 pub use noise::*;
+pub use odometry::*;
 pub use planner::*;
 pub use pose::*;
 pub use progress::*;
