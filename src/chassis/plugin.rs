@@ -5,10 +5,14 @@ use bevy::prelude::*;
 use super::systems::{
     apply_wheel_ground_forces, push_ground_forces_into_bodies, run_wheel_speed_loops,
 };
-use super::{Chassis, CommandWatchdog, DriveCommand, Floor, WheelStates, guard_robots};
+use super::{
+    Chassis, CommandWatchdog, DriveCommand, Floor, OdometryReading, WheelOdometry, WheelStates,
+    guard_robots, read_wheel_odometry,
+};
 use crate::sim::{RobotParallelism, TickSystems, tick_schedule};
 
-/// The chassis phases inside [`TickSystems::Actuate`], in order.
+/// The chassis phases inside [`TickSystems::Actuate`], in order, and the odometry in
+/// [`TickSystems::Sense`].
 #[derive(SystemSet, Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum ChassisSystems {
     /// Wheel-speed loops, at each chassis's loop rate.
@@ -17,6 +21,9 @@ pub enum ChassisSystems {
     GroundForces,
     /// The ground forces into Rapier's bodies, the last of the tick before Rapier's sync.
     IntoBodies,
+    /// Wheel encoders and the odometry dead-reckoned from them, with the sensors
+    /// ([`TickSystems::Sense`]).
+    Odometry,
 }
 
 /// Robot chassis driven by wheel forces; needs [`crate::sim::SimulationPlugin`].
@@ -32,6 +39,8 @@ impl Plugin for ChassisPlugin {
             .register_type::<CommandWatchdog>()
             .register_type::<WheelStates>()
             .register_type::<RobotParallelism>()
+            .register_type::<WheelOdometry>()
+            .register_type::<OdometryReading>()
             .init_resource::<Floor>()
             .init_resource::<RobotParallelism>()
             .configure_sets(
@@ -44,12 +53,17 @@ impl Plugin for ChassisPlugin {
                     .chain()
                     .in_set(TickSystems::Actuate),
             )
+            .configure_sets(
+                schedule,
+                ChassisSystems::Odometry.in_set(TickSystems::Sense),
+            )
             .add_systems(
                 schedule,
                 (
                     run_wheel_speed_loops.in_set(ChassisSystems::WheelSpeedControl),
                     apply_wheel_ground_forces.in_set(ChassisSystems::GroundForces),
                     push_ground_forces_into_bodies.in_set(ChassisSystems::IntoBodies),
+                    read_wheel_odometry.in_set(ChassisSystems::Odometry),
                     guard_robots.in_set(TickSystems::Guard),
                 ),
             );
