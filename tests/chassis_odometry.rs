@@ -43,11 +43,11 @@ fn drive(
     let reading = app.world().get::<OdometryReading>(robot).unwrap();
     let odometry = reading.pose.expect("a reading was taken");
     let (x, y, heading) = last;
-    let heading_error = (odometry.heading_rad - heading + std::f64::consts::PI)
+    let heading_error = (odometry.heading_rad() - heading + std::f64::consts::PI)
         .rem_euclid(std::f64::consts::TAU)
         - std::f64::consts::PI;
     (
-        (odometry.x_m - x).hypot(odometry.y_m - y),
+        (odometry.position_m.x - x).hypot(odometry.position_m.y - y),
         heading_error.abs(),
         driven,
     )

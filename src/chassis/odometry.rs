@@ -6,7 +6,7 @@
 use bevy::prelude::*;
 
 use super::{Chassis, WheelStates};
-use crate::math::{BodyDisplacement, Odometer, PlanarPose, WheelEncoder};
+use crate::math::{BodyDisplacement, Odometer, RobotPose, WheelEncoder};
 use crate::sim::{SampleClock, heading_rad, state_time_s};
 
 /// A robot's wheel encoders: one on every driven wheel, read at `rate_hz`.
@@ -31,9 +31,8 @@ pub struct OdometryReading {
     pub counts: Vec<i64>,
     /// The body's displacement between the last two readings, in its frame at the first.
     pub displacement: BodyDisplacement,
-    /// The pose dead-reckoned from the start (world frame, heading counter-clockwise from
-    /// +x), once a reading has been taken.
-    pub pose: Option<PlanarPose>,
+    /// The pose dead-reckoned from the start, once a reading has been taken.
+    pub pose: Option<RobotPose>,
     /// When the last reading was taken, state time, s.
     pub time_s: Option<f64>,
     /// When the next reading is due.
@@ -89,11 +88,11 @@ pub fn read_wheel_odometry(time: Res<Time>, mut robots: Query<OdometryItem>) {
             None => reading.odometer.insert(Odometer::new(
                 encoder,
                 &reading.counts,
-                PlanarPose {
-                    x_m: f64::from(pose.translation.x),
-                    y_m: f64::from(pose.translation.y),
-                    heading_rad: heading_rad(pose),
-                },
+                RobotPose::from_heading(
+                    f64::from(pose.translation.x),
+                    f64::from(pose.translation.y),
+                    heading_rad(pose),
+                ),
             )),
         };
         if let Ok(d) = odometer.read(&model.wheels, &reading.counts) {

@@ -11,8 +11,9 @@
 
 use nalgebra::{DMatrix, DVector, Vector2};
 
+use super::cluster_kind::RobotPose;
 use super::error::{MathError, MathResult};
-use super::wheels::{BodyVelocity, Wheel};
+use super::wheels::Wheel;
 
 /// A wheel's incremental encoder.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -111,29 +112,7 @@ fn cross(a: Vector2<f64>, b: Vector2<f64>) -> f64 {
     a.x * b.y - a.y * b.x
 }
 
-/// The body velocity that displacement `d` is over `dt_s`.
-pub fn mean_body_velocity(d: &BodyDisplacement, dt_s: f64) -> BodyVelocity {
-    BodyVelocity {
-        forward_m_s: d.forward_m / dt_s,
-        lateral_m_s: d.lateral_m / dt_s,
-        yaw_rate_rad_s: d.yaw_rad / dt_s,
-    }
-}
-
-/// A planar pose in the world frame: position, m, and heading, rad, counter-clockwise from
-/// +x (the chassis' and Rapier's frame).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-#[cfg_attr(feature = "sim", derive(bevy::reflect::Reflect))]
-pub struct PlanarPose {
-    /// x, m.
-    pub x_m: f64,
-    /// y, m.
-    pub y_m: f64,
-    /// Heading, rad, counter-clockwise from +x.
-    pub heading_rad: f64,
-}
-
-impl PlanarPose {
+impl RobotPose {
     /// This pose moved by `d`, a displacement in its own body frame taken as a constant
     /// twist (the exact SE(2) exponential: an arc, or a straight line without yaw).
     pub fn moved_by(&self, d: &BodyDisplacement) -> Self {
@@ -148,12 +127,13 @@ impl PlanarPose {
             a * d.forward_m - b * d.lateral_m,
             b * d.forward_m + a * d.lateral_m,
         );
-        let (s, c) = self.heading_rad.sin_cos();
-        Self {
-            x_m: self.x_m + c * local.x - s * local.y,
-            y_m: self.y_m + s * local.x + c * local.y,
-            heading_rad: self.heading_rad + w,
-        }
+        let heading_rad = self.heading_rad();
+        let (s, c) = heading_rad.sin_cos();
+        Self::from_heading(
+            self.position_m.x + c * local.x - s * local.y,
+            self.position_m.y + s * local.x + c * local.y,
+            heading_rad + w,
+        )
     }
 }
 
@@ -166,12 +146,12 @@ pub struct Odometer {
     /// The counts at the last reading, wheel by wheel.
     last_counts: Vec<i64>,
     /// The dead-reckoned pose.
-    pub pose: PlanarPose,
+    pub pose: RobotPose,
 }
 
 impl Odometer {
     /// An odometer at `pose` whose wheels' encoders read `counts`.
-    pub fn new(encoder: WheelEncoder, counts: &[i64], pose: PlanarPose) -> Self {
+    pub fn new(encoder: WheelEncoder, counts: &[i64], pose: RobotPose) -> Self {
         Self {
             encoder,
             last_counts: counts.to_vec(),
@@ -204,7 +184,7 @@ impl Odometer {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::math::{Motor, WheelKind};
+    use crate::math::{Motor, WheelKind, wrap_angle};
     use std::f64::consts::{FRAC_PI_2, PI, TAU};
 
     fn motor() -> Motor {
@@ -308,15 +288,16 @@ mod tests {
     #[test]
     fn a_constant_twist_moves_the_pose_along_its_arc() {
         // A quarter turn of radius 1 m to the left, from the origin facing +x.
-        let start = PlanarPose::default();
+        let start = RobotPose::default();
         let d = BodyDisplacement {
             forward_m: FRAC_PI_2,
             lateral_m: 0.0,
             yaw_rad: FRAC_PI_2,
         };
         let end = start.moved_by(&d);
-        assert!((end.x_m - 1.0).abs() < 1e-12 && (end.y_m - 1.0).abs() < 1e-12);
-        assert!((end.heading_rad - FRAC_PI_2).abs() < 1e-12);
+        let at = end.position_m;
+        assert!((at.x - 1.0).abs() < 1e-12 && (at.y - 1.0).abs() < 1e-12);
+        assert!((end.heading_rad() - FRAC_PI_2).abs() < 1e-12);
         // In four steps of an eighth each, the same arc.
         let eighth = BodyDisplacement {
             forward_m: PI / 8.0,
@@ -327,17 +308,15 @@ mod tests {
         for _ in 0..4 {
             stepped = stepped.moved_by(&eighth);
         }
-        assert!((stepped.x_m - 1.0).abs() < 1e-12 && (stepped.y_m - 1.0).abs() < 1e-12);
+        let at = stepped.position_m;
+        assert!((at.x - 1.0).abs() < 1e-12 && (at.y - 1.0).abs() < 1e-12);
         // Straight ahead with no yaw.
-        let ahead = PlanarPose {
-            heading_rad: FRAC_PI_2,
-            ..start
-        }
-        .moved_by(&BodyDisplacement {
+        let ahead = RobotPose::from_heading(0.0, 0.0, FRAC_PI_2).moved_by(&BodyDisplacement {
             forward_m: 2.0,
             ..Default::default()
         });
-        assert!(ahead.x_m.abs() < 1e-12 && (ahead.y_m - 2.0).abs() < 1e-12);
+        let at = ahead.position_m;
+        assert!(at.x.abs() < 1e-12 && (at.y - 2.0).abs() < 1e-12);
     }
 
     #[test]
@@ -353,7 +332,7 @@ mod tests {
         let steps = (TAU / omega / dt).round() as usize;
         let mut angle = vec![0.0; 2];
         let counts = |angle: &[f64]| angle.iter().map(|a| encoder.counts(*a)).collect::<Vec<_>>();
-        let mut odometer = Odometer::new(encoder, &counts(&angle), PlanarPose::default());
+        let mut odometer = Odometer::new(encoder, &counts(&angle), RobotPose::default());
         let step = BodyDisplacement {
             forward_m: v * dt,
             lateral_m: 0.0,
@@ -370,10 +349,10 @@ mod tests {
         let p = odometer.pose;
         let count_m = TAU * 0.05 / 500.0;
         assert!(
-            (p.x_m - x).hypot(p.y_m - y) < count_m,
+            (p.position_m.x - x).hypot(p.position_m.y - y) < count_m,
             "{p:?} against ({x}, {y}); a count is {count_m} m"
         );
-        assert!((p.heading_rad - turned).abs() < 2.0 * count_m / 0.3);
+        assert!(wrap_angle(p.heading_rad() - turned).abs() < 2.0 * count_m / 0.3);
         assert!(
             odometer.read(&wheels, &[0, 0, 0]).is_err(),
             "three counts for two wheels"
