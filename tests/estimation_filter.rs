@@ -103,3 +103,39 @@ fn the_cluster_gives_the_controller_each_filtered_pose_with_its_covariance() {
         assert!(belief.position_sigma_m() < 0.1);
     }
 }
+
+#[test]
+fn three_metres_of_gps_noise_leave_the_filtered_pair_within_half_a_metre() {
+    // 3 m of each receiver's own noise per axis, nothing shared: the separation's error is
+    // the receivers' noise averaged, 4.2 / sqrt(N) m after N fixes, so the cluster waits
+    // for a 0.25 m uncertainty (about 145 fixes) before it drives. Seed 5 is the worst of
+    // seeds 1 to 5 (0.12 to 0.48 m).
+    let scene = |estimator: PoseEstimator| {
+        let mut file = shipped("paper_iv_a_ekf.ron").file;
+        file.seed = 5;
+        file.gps_bias.enabled = Some(false);
+        let sensing = &mut file.clusters[0].sensing;
+        sensing.estimator = estimator;
+        sensing.gps.sigma_m = Some(3.0);
+        check_scene_file(file, "paper_iv_a_ekf.ron").unwrap_or_else(|e| panic!("{e}"))
+    };
+    let patient = EkfParams {
+        max_position_sigma_m: 0.25,
+        ..EkfParams::DEFAULT
+    };
+    let separation = |estimator| {
+        run_scene(&scene(estimator), |_| {})
+            .report
+            .cluster
+            .max_abs_separation_error_m
+            .unwrap()
+    };
+    let (filtered, raw) = (
+        separation(PoseEstimator::Ekf(patient)),
+        separation(PoseEstimator::Raw),
+    );
+    assert!(
+        filtered <= 0.5 && raw > 1.5,
+        "separation {filtered} m filtered, {raw} m raw"
+    );
+}

@@ -45,9 +45,11 @@ pub struct EkfParams {
 }
 
 impl EkfParams {
-    /// The defaults: an odometry error of 3 cm per sqrt(m) along and across the path, 0.05
-    /// rad per sqrt(rad) of turn and 0.01 rad per sqrt(m) of travel, 1 cm per sqrt(s) in
-    /// time, 1 s of history and a 0.5 m limit on the position uncertainty.
+    /// The defaults, at or above the simulated chassis' error on grip: an odometry error of
+    /// 2 mm per sqrt(m) along and across the path, 0.005 rad per sqrt(rad) of turn and
+    /// 0.0005 rad per sqrt(m) of travel, 0.5 mm per sqrt(s) in time, 1 s of history and a
+    /// 0.5 m limit on the position uncertainty. A real robot's odometry is worse: raise
+    /// them.
     pub const DEFAULT: Self = Self {
         distance_sigma_m_per_sqrt_m: 0.002,
         turn_sigma_rad_per_sqrt_rad: 0.005,
@@ -589,6 +591,122 @@ mod tests {
         // 40 fixes of 0.5 m: about 0.08 m, with the random walk's share.
         assert!(b.position_sigma_m() < 0.12, "{}", b.position_sigma_m());
         assert!(b.mean.xy().norm() < 0.3, "{}", b.mean.xy().norm());
+    }
+
+    /// The root mean square of the filter's cross-track error, m, and heading error, rad,
+    /// after 200 s of the IV.A sensors (fixes of 0.5 m at 1 Hz, 0.325 s late; compass
+    /// readings of 2.55 deg at 10 Hz, 0.1 s late; exact odometry at 10 Hz) over `trials`
+    /// runs of a robot weaving +-`weave_rad` every 40 s at 1/6 m/s.
+    fn rms_errors_after_200_s(params: EkfParams, weave_rad: f64, trials: u64) -> (f64, f64) {
+        let (v, gps_sigma, compass_sigma) = (1.0 / 6.0, 0.5, (5.0f64 / 1.96).to_radians());
+        let heading = |t: f64| weave_rad * (std::f64::consts::TAU * t / 40.0).sin();
+        let (mut cross_track, mut heading_error) = (0.0, 0.0);
+        for trial in 0..trials {
+            let mut noise = NoiseStream::new(11, "filter efficiency", trial);
+            let mut filter = PoseFilter::from_measurements(
+                params,
+                0.0,
+                [noise.normal(gps_sigma), noise.normal(gps_sigma)],
+                gps_sigma,
+                noise.normal(compass_sigma),
+                compass_sigma,
+            );
+            // The true poses at every odometry reading, 0.1 s apart.
+            let mut truth = vec![RobotPose::from_heading(0.0, 0.0, 0.0)];
+            let at = |truth: &[RobotPose], t: f64| {
+                let k = (t / 0.1).floor() as usize;
+                let (a, b) = (truth[k], truth[(k + 1).min(truth.len() - 1)]);
+                let w = t / 0.1 - k as f64;
+                let lerp = |p: f64, q: f64| p + (q - p) * w;
+                let turn = wrap_angle(b.heading_rad() - a.heading_rad());
+                RobotPose::from_heading(
+                    lerp(a.position_m.x, b.position_m.x),
+                    lerp(a.position_m.y, b.position_m.y),
+                    a.heading_rad() + turn * w,
+                )
+            };
+            for k in 1..=2000 {
+                let t = 0.1 * f64::from(k);
+                let yaw_rad = heading(t) - heading(t - 0.1);
+                // An arc of 0.1 v m turning `yaw_rad`, in the body frame at its start.
+                let (forward_m, lateral_m) = if yaw_rad.abs() < 1e-12 {
+                    (0.1 * v, 0.0)
+                } else {
+                    let radius = 0.1 * v / yaw_rad;
+                    (radius * yaw_rad.sin(), radius * (1.0 - yaw_rad.cos()))
+                };
+                let step = BodyDisplacement {
+                    forward_m,
+                    lateral_m,
+                    yaw_rad,
+                };
+                truth.push(truth[truth.len() - 1].moved_by(&step));
+                filter.predict(t, step);
+                let taken = t - 0.1;
+                filter.update(TimedObservation {
+                    time_s: taken,
+                    observation: PoseObservation::Heading {
+                        heading_rad: at(&truth, taken).heading_rad() + noise.normal(compass_sigma),
+                        sigma_rad: compass_sigma,
+                    },
+                });
+                if k % 10 == 0 {
+                    let taken = t - 0.325;
+                    let p = at(&truth, taken).position_m;
+                    filter.update(TimedObservation {
+                        time_s: taken,
+                        observation: PoseObservation::Position {
+                            position_m: [
+                                p.x + noise.normal(gps_sigma),
+                                p.y + noise.normal(gps_sigma),
+                            ],
+                            sigma_m: gps_sigma,
+                        },
+                    });
+                }
+            }
+            let (b, now) = (filter.belief(), truth[truth.len() - 1]);
+            cross_track += (b.mean.y - now.position_m.y).powi(2);
+            heading_error += wrap_angle(b.mean.z - now.heading_rad()).powi(2);
+        }
+        let n = trials as f64;
+        ((cross_track / n).sqrt(), (heading_error / n).sqrt())
+    }
+
+    #[test]
+    fn a_filter_on_exact_odometry_is_as_good_as_averaging_every_reading() {
+        // Averaging all 200 fixes gives 0.5 / sqrt(200) = 0.035 m, all 2,000 compass
+        // readings 2.55 / sqrt(2000) = 0.057 deg: the most the readings hold.
+        let (fix_mean, reading_mean) = (
+            0.5 / 200f64.sqrt(),
+            (5.0f64 / 1.96).to_radians() / 2000f64.sqrt(),
+        );
+        let (cross_track, heading) = rms_errors_after_200_s(EkfParams::DEFAULT, 0.0, 200);
+        assert!(
+            cross_track < 1.2 * fix_mean && heading < 1.35 * reading_mean,
+            "{cross_track} m, {} deg",
+            heading.to_degrees()
+        );
+        // Weaving +-14 deg (5 rad of turns in 200 s), with turn noise as small as the
+        // simulated chassis' (a turn 0.08 % off) the compass's readings are still averaged
+        // over minutes; the default turn noise, five times that, shortens the average and
+        // leaves the heading some 1.8 times as far off.
+        let exact_turns = EkfParams {
+            turn_sigma_rad_per_sqrt_rad: 0.001,
+            ..EkfParams::DEFAULT
+        };
+        let (cross_track, heading) = rms_errors_after_200_s(exact_turns, 0.25, 200);
+        assert!(
+            cross_track < 1.2 * fix_mean && heading < 1.6 * reading_mean,
+            "weaving: {cross_track} m, {} deg",
+            heading.to_degrees()
+        );
+        let (_, default_heading) = rms_errors_after_200_s(EkfParams::DEFAULT, 0.25, 200);
+        assert!(
+            default_heading > 1.5 * heading,
+            "{} deg",
+            default_heading.to_degrees()
+        );
     }
 
     #[test]
