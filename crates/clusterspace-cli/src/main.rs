@@ -3,7 +3,7 @@
 //! ```text
 //! clusterspace run [SCENE] [--seed N] [--duration S] [--report FILE.json] [--csv DIR]
 //!                  [--plots DIR] [--record FILE.mcap [--record-rate HZ] [--keyframe-period S]]
-//!                  [--check]
+//!                  [--live [ADDR] [--live-speed FACTOR]] [--check]
 //! clusterspace check SCENE
 //! clusterspace generate field [--seed N] [--posts N] [--boxes N] [--width W] [--height H]
 //!                             [--min-gap M] [--keep-out R] [--formation pair|triangle|five]
@@ -12,8 +12,9 @@
 //! clusterspace sweep merge DIR
 //! clusterspace compare [SCENE...] [--methods M,...] [--escape RON] [--seeds N]
 //!                      [--duration S] [--out DIR] [--threads N]
-//! clusterspace view [SCENE] [--edit] [--screenshot FILE.png --frames N]   (feature `render`)
-//! clusterspace view --replay FILE.mcap [--at S] [--screenshot FILE.png --frames N]
+//! clusterspace view [SCENE] [--edit] [--live [ADDR]] [--screenshot FILE.png --frames N]
+//!                   (feature `render`)
+//! clusterspace view --replay FILE.mcap [--at S] [--live [ADDR]] [--screenshot FILE.png --frames N]
 //! ```
 //! With no scene, `run` and `view` play the embedded default: the paper's omniwheel run
 //! with the angular avoidance term. With no command at all, `view` when this build has a
@@ -33,7 +34,10 @@ use clusterspace::scene::{
     DEFAULT_SCENE, DEFAULT_SCENE_ORIGIN, MAX_DURATION_S, Scene, load_scene, parse_scene,
 };
 use clusterspace_cli::output::{write_csv, write_json_report, write_plots};
-use clusterspace_cli::record::{McapRecording, install_mcap_recording};
+use clusterspace_cli::record::{
+    DEFAULT_LIVE_ADDRESS, RealTimePace, Recording, exposed_address_warning, install_real_time_pace,
+    install_recording,
+};
 
 #[derive(Parser)]
 #[command(
@@ -384,6 +388,11 @@ struct ViewArgs {
     /// Open the replay paused at this simulated time, s.
     #[arg(long, value_name = "S", requires = "replay")]
     at: Option<f64>,
+    /// Serve what the window shows live to Foxglove or Lichtblick over Foxglove's
+    /// WebSocket protocol (read-only; the record's topics at 30 samples a simulated
+    /// second); port 0 picks a free port.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = DEFAULT_LIVE_ADDRESS)]
+    live: Option<String>,
 }
 
 /// `--formation NAME`.
@@ -470,6 +479,21 @@ fn view(args: ViewArgs) -> ExitCode {
         );
         return ExitCode::from(4);
     }
+    let live = match args
+        .live
+        .as_deref()
+        .map(|address| Recording::live(address, clusterspace_cli::record::DEFAULT_RECORD_RATE_HZ))
+        .transpose()
+    {
+        Ok(live) => live,
+        Err(e) => {
+            eprintln!("error: --live: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    if let Some(live) = &live {
+        announce_live(live);
+    }
     let options = clusterspace_cli::render::ViewOptions {
         scene_path: args.scene.clone(),
         screenshot: args.screenshot,
@@ -495,7 +519,7 @@ fn view(args: ViewArgs) -> ExitCode {
                 );
                 return ExitCode::from(2);
             }
-            match clusterspace_cli::render::run_replay_viewer(run, options, args.at) {
+            match clusterspace_cli::render::run_replay_viewer(run, options, args.at, live) {
                 Ok(exit) => exit,
                 Err(errors) => {
                     eprintln!("error: --replay: the recorded scene does not check:\n{errors}");
@@ -508,7 +532,7 @@ fn view(args: ViewArgs) -> ExitCode {
                 Ok(scene) => scene,
                 Err(code) => return code,
             };
-            clusterspace_cli::render::run_viewer(scene, options)
+            clusterspace_cli::render::run_viewer(scene, options, live)
         }
     };
     match exit {
@@ -578,6 +602,58 @@ struct RunArgs {
     /// restores to scrub and branch.
     #[arg(long, value_name = "S", default_value_t = clusterspace_cli::replay::DEFAULT_KEYFRAME_PERIOD_S)]
     keyframe_period: f64,
+    /// Serve the run live to Foxglove or Lichtblick over Foxglove's WebSocket protocol
+    /// (read-only; the record's topics at `--record-rate`), paced at real time; port 0
+    /// picks a free port.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = DEFAULT_LIVE_ADDRESS)]
+    live: Option<String>,
+    /// Simulated seconds per wall-clock second of a live run.
+    #[arg(long, value_name = "FACTOR", default_value_t = 1.0, requires = "live")]
+    live_speed: f64,
+}
+
+/// Prints where `recording` is served, if it is, with a warning beyond loopback.
+fn announce_live(recording: &Recording) {
+    if let Some(address) = recording.live_address() {
+        if let Some(warning) = exposed_address_warning(address) {
+            eprintln!("{warning}");
+        }
+        println!(
+            "  live: ws://{address} (in Foxglove or Lichtblick: Open connection, Foxglove \
+             WebSocket)"
+        );
+    }
+}
+
+/// The recording a run's `--record` and `--live` ask for, with `scene` saved in it, or
+/// none; the error names the option.
+fn recording_for(
+    record: Option<&std::path::Path>,
+    live: Option<&str>,
+    rate_hz: f64,
+    scene: &Scene,
+    keyframe_period_s: f64,
+) -> Result<Option<Recording>, String> {
+    let recording = match (record, live) {
+        (None, None) => return Ok(None),
+        (Some(path), _) => {
+            Recording::create(path, rate_hz).map_err(|e| format!("--record: {e}"))?
+        }
+        (None, Some(address)) => {
+            Recording::live(address, rate_hz).map_err(|e| format!("--live: {e}"))?
+        }
+    };
+    let recording = match (record, live) {
+        (Some(_), Some(address)) => recording
+            .serve(address)
+            .map_err(|e| format!("--live: {e}"))?,
+        _ => recording,
+    };
+    announce_live(&recording);
+    recording
+        .with_scene(scene, keyframe_period_s)
+        .map(Some)
+        .map_err(|e| format!("--record: {e}"))
 }
 
 fn load(path: Option<&PathBuf>) -> Result<Scene, ExitCode> {
@@ -632,29 +708,43 @@ fn run(args: RunArgs) -> ExitCode {
     // The series is kept only for the files made from it, so that a long run's memory
     // stays flat.
     let keep_series = args.csv.is_some() || args.plots.is_some();
-    let recording = match args
-        .record
+    let pace = match args
+        .live
         .as_ref()
-        .map(|path| {
-            McapRecording::create(path, args.record_rate)?.with_scene(&scene, args.keyframe_period)
-        })
+        .map(|_| RealTimePace::new(args.live_speed))
         .transpose()
     {
+        Ok(pace) => pace,
+        Err(e) => {
+            eprintln!("error: --live-speed: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let recording = match recording_for(
+        args.record.as_deref(),
+        args.live.as_deref(),
+        args.record_rate,
+        &scene,
+        args.keyframe_period,
+    ) {
         Ok(recording) => recording,
         Err(e) => {
-            eprintln!("error: --record: {e}");
+            eprintln!("error: {e}");
             return ExitCode::from(2);
         }
     };
     let mut sim = HeadlessSim::from_scene(&scene);
     sim.world_mut().resource_mut::<RunSeries>().recording = keep_series;
     if let Some(recording) = recording {
-        install_mcap_recording(sim.app_mut(), recording);
+        install_recording(sim.app_mut(), recording);
+    }
+    if let Some(pace) = pace {
+        install_real_time_pace(sim.app_mut(), pace);
     }
     let outcome = play_scene(&mut sim, &scene, progress_bar());
     let record = sim
         .world_mut()
-        .remove_resource::<McapRecording>()
+        .remove_resource::<Recording>()
         .map(|recording| {
             let samples = recording.samples;
             recording.close().map(|()| samples)
@@ -663,6 +753,7 @@ fn run(args: RunArgs) -> ExitCode {
         (Some(Ok(samples)), Some(path)) => {
             println!("  record: {} ({samples} samples)", path.display());
         }
+        (Some(Ok(samples)), None) => println!("  live: {samples} samples served"),
         (Some(Err(e)), Some(path)) => {
             eprintln!("error: cannot finish the record {}: {e}", path.display());
             return ExitCode::from(2);

@@ -1,5 +1,6 @@
 //! Run records: an MCAP file with Foxglove's message schemas, that Foxglove and Lichtblick
-//! open (docs/records.md). Every message is stamped with simulated time.
+//! open, and the same channels served live over Foxglove's WebSocket protocol, read-only
+//! (docs/records.md). Every message is stamped with simulated time.
 //!
 //! | topic | schema | what |
 //! |---|---|---|
@@ -12,21 +13,30 @@
 //! | `/sonar` | `foxglove.SceneUpdate` | a sphere at every sonar echo of the last ring cycle |
 //! | `/plan` | `foxglove.SceneUpdate` | a `Goal` mission's planned path: the centroid's line and the robots' places at each of its poses, sent whenever the cluster plans |
 //! | `/cluster/<name>` | JSON | the cluster's variables (true, measured, desired), commands, errors and status, for plots |
-//! | `/clusterspace/scene` | JSON | the scene file the run played, once at t = 0 ([`McapRecording::with_scene`]) |
-//! | `/clusterspace/state` | JSON | the world's whole state once a simulated second, for replay and branching (`replay::SimState`) |
+//! | `/clusterspace/scene` | JSON | the scene file the run played, once at t = 0 ([`Recording::with_scene`]) |
+//! | `/clusterspace/state` | JSON | the world's whole state once a simulated second, for replay and branching (`replay::SimState`); in the file only, not served live |
+//!
+//! Served live, `/obstacles` and `/plan` are sent again once a simulated second, so that a
+//! viewer that connects during the run sees them.
 
 use std::fs::File;
 use std::io::BufWriter;
+use std::net::{IpAddr, SocketAddr};
 use std::path::Path;
 use std::sync::Arc;
+use std::time::{Duration, Instant};
 
+use bevy::platform::collections::HashMap;
 use bevy::prelude::*;
 use foxglove::messages::{
     ArrowPrimitive, Color, FrameTransform, FrameTransforms, LinePrimitive, Point3, Pose,
     PosesInFrame, Quaternion, SceneEntity, SceneEntityDeletion, SceneUpdate, SpherePrimitive,
     Timestamp, Vector3,
 };
-use foxglove::{Channel, Context, McapWriterHandle, PartialMetadata, RawChannel, Schema};
+use foxglove::{
+    Channel, Context, McapWriterHandle, PartialMetadata, RawChannel, Schema, WebSocketServer,
+    WebSocketServerHandle,
+};
 
 use crate::replay::{SCENE_TOPIC, STATE_TOPIC, SavedScene, capture_state};
 use clusterspace::chassis::{Chassis, OdometryReading};
@@ -35,17 +45,28 @@ use clusterspace::math::{RobotPose, wrap_angle};
 use clusterspace::runner::{HeadlessSim, RunOutcome, play_scene};
 use clusterspace::scene::{Scene, SceneEntities};
 use clusterspace::sensors::{SonarReadings, SonarRing};
-use clusterspace::sim::{SampleClock, TickSchedule, TickSystems, heading_rad};
+use clusterspace::sim::{ResetSimulation, SampleClock, TickSchedule, TickSystems, heading_rad};
 
 /// Default samples per second of a record.
 pub const DEFAULT_RECORD_RATE_HZ: f64 = 30.0;
 
-/// An MCAP recording in progress: a resource; [`record_run_to_mcap`] writes to it in
+/// Where a live run is served unless an address is given: loopback, Foxglove's usual port.
+pub const DEFAULT_LIVE_ADDRESS: &str = "127.0.0.1:8765";
+
+/// Simulated seconds between the live server's resends of `/obstacles` and `/plan`.
+const LIVE_RESEND_PERIOD_S: f64 = 1.0;
+
+/// A run's messages on Foxglove's channels, going to an MCAP file, a live WebSocket
+/// server, or both: a resource; [`record_run_messages`] writes to it in
 /// `TickSystems::Record`.
 #[derive(Resource)]
-pub struct McapRecording {
+pub struct Recording {
     context: Arc<Context>,
     writer: Option<McapWriterHandle<BufWriter<File>>>,
+    /// The live server and the address it listens on.
+    live: Option<(WebSocketServerHandle, SocketAddr)>,
+    /// When `/obstacles` and `/plan` are next sent again for viewers that joined late.
+    resend_clock: Option<SampleClock>,
     tf: Channel<FrameTransforms>,
     robots: Channel<PosesInFrame>,
     odometry: Channel<PosesInFrame>,
@@ -56,7 +77,12 @@ pub struct McapRecording {
     plan: Channel<SceneUpdate>,
     /// Each planning cluster's plans when its path was last sent.
     published_plans: Vec<(Entity, u64)>,
-    clusters: Vec<(Entity, Arc<RawChannel>)>,
+    /// Each cluster's channel, by name (a respawned cluster keeps its topic).
+    clusters: HashMap<String, Arc<RawChannel>>,
+    /// What each cluster met so far is recorded as, by entity (cleared by a restart).
+    cluster_entities: HashMap<Entity, ClusterTopics>,
+    /// Each robot's frame, `robot/<name>`, by entity (cleared by a restart).
+    robot_frames: HashMap<Entity, String>,
     clock: Option<SampleClock>,
     rate_hz: f64,
     published_obstacles: Vec<Entity>,
@@ -68,19 +94,60 @@ pub struct McapRecording {
     pub keyframes_written: u64,
 }
 
-impl McapRecording {
+impl Recording {
     /// A recording into a new file at `path`, sampled at `rate_hz`.
     pub fn create(path: &Path, rate_hz: f64) -> Result<Self, String> {
+        let mut recording = Self::with_rate(rate_hz)?;
+        let writer = recording
+            .context
+            .mcap_writer()
+            .create_new_buffered_file(path)
+            .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+        recording.writer = Some(writer);
+        Ok(recording)
+    }
+
+    /// A run served live on `address` (host:port; port 0 picks a free one), sampled at
+    /// `rate_hz`, and written nowhere.
+    pub fn live(address: &str, rate_hz: f64) -> Result<Self, String> {
+        Self::with_rate(rate_hz)?.serve(address)
+    }
+
+    /// The recording also served live on `address` (host:port; port 0 picks a free one)
+    /// over Foxglove's WebSocket protocol, read-only: the server advertises no capability,
+    /// so clients can subscribe but not publish, call services or set parameters.
+    pub fn serve(mut self, address: &str) -> Result<Self, String> {
+        let parsed: SocketAddr = address.parse().map_err(|_| {
+            format!(
+                "the address {address:?} is not host:port with a numeric host; give one such \
+                 as {DEFAULT_LIVE_ADDRESS} (port 0 picks a free port)"
+            )
+        })?;
+        let handle = WebSocketServer::new()
+            .name("clusterspace")
+            .bind(parsed.ip().to_string(), parsed.port())
+            .context(&self.context)
+            .channel_filter_fn(|channel| channel.topic() != crate::replay::STATE_TOPIC)
+            .start_blocking()
+            .map_err(|e| format!("cannot serve on {address}: {e}"))?;
+        let bound = SocketAddr::new(parsed.ip(), handle.port());
+        self.live = Some((handle, bound));
+        Ok(self)
+    }
+
+    /// The address the live server listens on, if the run is served.
+    pub fn live_address(&self) -> Option<SocketAddr> {
+        self.live.as_ref().map(|(_, address)| *address)
+    }
+
+    /// Every channel, no sink yet.
+    fn with_rate(rate_hz: f64) -> Result<Self, String> {
         if !(rate_hz.is_finite() && rate_hz > 0.0) {
             return Err(format!(
                 "a record rate of {rate_hz} Hz: give a rate above 0"
             ));
         }
         let context = Context::new();
-        let writer = context
-            .mcap_writer()
-            .create_new_buffered_file(path)
-            .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
         Ok(Self {
             tf: context.channel_builder("/tf").build(),
             robots: context.channel_builder("/robots").build(),
@@ -92,8 +159,12 @@ impl McapRecording {
             plan: context.channel_builder("/plan").build(),
             published_plans: Vec::new(),
             context,
-            writer: Some(writer),
-            clusters: Vec::new(),
+            writer: None,
+            live: None,
+            resend_clock: None,
+            clusters: HashMap::new(),
+            cluster_entities: HashMap::new(),
+            robot_frames: HashMap::new(),
             clock: None,
             rate_hz,
             published_obstacles: Vec::new(),
@@ -103,7 +174,21 @@ impl McapRecording {
         })
     }
 
-    /// The recording with `scene` saved in it, and the world's state every
+    /// Starts the samples afresh at the next tick, for a world whose clock went back to 0
+    /// (the viewer's reset): the next sample sends the obstacles and plans again.
+    pub fn restart(&mut self) {
+        self.clock = None;
+        self.resend_clock = None;
+        self.published_obstacles.clear();
+        self.published_plans.clear();
+        self.cluster_entities.clear();
+        self.robot_frames.clear();
+        if let Some((_, clock)) = &mut self.keyframes {
+            *clock = SampleClock::new(1.0 / clock.period_s, 0.0);
+        }
+    }
+
+    /// The recording with `scene` saved in it, and, in a file, the world's state every
     /// `keyframe_period_s` of simulated time (from the first tick), so that `view
     /// --replay` can play it and branch from it (`replay`).
     pub fn with_scene(mut self, scene: &Scene, keyframe_period_s: f64) -> Result<Self, String> {
@@ -120,6 +205,9 @@ impl McapRecording {
         let state_channel = channel(STATE_TOPIC, "clusterspace.SimState")?;
         let saved = serde_json::to_vec(&SavedScene::of(scene)).map_err(|e| e.to_string())?;
         scene_channel.log_with_meta(&saved, PartialMetadata::with_log_time(0));
+        if self.writer.is_none() {
+            return Ok(self);
+        }
         // Due at once: the clock starts at the first tick it is asked at.
         self.keyframes = Some((
             state_channel,
@@ -128,29 +216,105 @@ impl McapRecording {
         Ok(self)
     }
 
-    /// Finishes the file.
+    /// Finishes the file and stops the live server.
     pub fn close(mut self) -> Result<(), String> {
+        if let Some((handle, _)) = self.live.take() {
+            handle.stop().wait_blocking();
+        }
         match self.writer.take() {
             Some(writer) => writer.close().map(|_| ()).map_err(|e| e.to_string()),
             None => Ok(()),
         }
     }
 
-    /// The JSON channel of cluster `entity`, called `name`.
-    fn cluster_channel(&mut self, entity: Entity, name: &str) -> Option<Arc<RawChannel>> {
-        if let Some((_, channel)) = self.clusters.iter().find(|(e, _)| *e == entity) {
-            return Some(channel.clone());
+    /// What cluster `entity`, called `name()`, of `kind` is recorded as.
+    fn cluster_topics(
+        &mut self,
+        entity: Entity,
+        name: impl FnOnce() -> String,
+        kind: &clusterspace::math::ClusterKind,
+    ) -> &ClusterTopics {
+        if !self.cluster_entities.contains_key(&entity) {
+            let name = name();
+            let channel = match self.clusters.get(&name) {
+                Some(channel) => Some(channel.clone()),
+                None => json_channel(
+                    &self.context,
+                    &format!("/cluster/{name}"),
+                    "clusterspace.ClusterState",
+                    CLUSTER_STATE_SCHEMA,
+                )
+                .ok(),
+            };
+            if let Some(channel) = &channel {
+                self.clusters.insert(name.clone(), channel.clone());
+            }
+            let mut variables: Vec<(String, usize)> = kind
+                .variables()
+                .into_iter()
+                .enumerate()
+                .map(|(k, v)| (v.name, k))
+                .collect();
+            variables.sort();
+            let topics = ClusterTopics {
+                frame: format!("cluster/{name}"),
+                plan_id: format!("plan/{name}"),
+                channel,
+                variables: variables.into(),
+            };
+            self.cluster_entities.insert(entity, topics);
         }
-        let channel = json_channel(
-            &self.context,
-            &format!("/cluster/{name}"),
-            "clusterspace.ClusterState",
-            CLUSTER_STATE_SCHEMA,
-        )
-        .ok()?;
-        self.clusters.push((entity, channel.clone()));
-        Some(channel)
+        &self.cluster_entities[&entity]
     }
+}
+
+/// What a cluster is recorded as: its frame, its plan's entity id, its state's channel and
+/// its variables' names with their indices, in name order.
+struct ClusterTopics {
+    frame: String,
+    plan_id: String,
+    channel: Option<Arc<RawChannel>>,
+    variables: Arc<[(String, usize)]>,
+}
+
+/// A cluster vector as a JSON object by variable name, in name order.
+struct Named {
+    variables: Arc<[(String, usize)]>,
+    values: clusterspace::math::ClusterVector,
+}
+
+impl serde::Serialize for Named {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeMap;
+        let mut map = serializer.serialize_map(None)?;
+        for (name, k) in self.variables.iter() {
+            if let Some(value) = self.values.0.get(*k) {
+                map.serialize_entry(name, value)?;
+            }
+        }
+        map.end()
+    }
+}
+
+/// A `/cluster/<name>` message, serialised without building a JSON value; its keys in name
+/// order, as a JSON object's are.
+#[derive(serde::Serialize)]
+struct ClusterStateMessage {
+    avoidance: Named,
+    command: Named,
+    command_scale: f64,
+    desired: Named,
+    escapes: u64,
+    escaping: bool,
+    measured: Option<Named>,
+    proportional: Named,
+    safety_interventions: u64,
+    shape_error_m: f64,
+    status: String,
+    theta_c_error_deg: f64,
+    time_s: f64,
+    #[serde(rename = "true")]
+    truth: Named,
 }
 
 /// A JSON channel on `topic` in `context`, its messages described by the JSON schema
@@ -192,30 +356,101 @@ const CLUSTER_STATE_SCHEMA: &str = r#"{
   }
 }"#;
 
-/// Starts `recording` the app's world: inserts it and adds [`record_run_to_mcap`] to the
-/// tick (after the metrics). [`McapRecording::close`] finishes the file at the end of the
+/// Starts `recording` the app's world: inserts it and adds [`record_run_messages`] to the
+/// tick (after the metrics), and [`Recording::restart`] to `ResetSimulation`. [`Recording::close`] finishes the file at the end of the
 /// run ([`run_scene_recorded`]).
-pub fn install_mcap_recording(app: &mut App, recording: McapRecording) {
+pub fn install_recording(app: &mut App, recording: Recording) {
     let schedule = app
         .world()
         .get_resource::<TickSchedule>()
         .copied()
         .unwrap_or_default()
         .0;
-    app.insert_resource(recording).add_systems(
+    app.insert_resource(recording)
+        .add_systems(
+            schedule,
+            (record_run_messages, record_state_keyframes)
+                .chain()
+                .in_set(TickSystems::Record)
+                .after(clusterspace::metrics::record_run),
+        )
+        .add_systems(ResetSimulation, |mut recording: ResMut<Recording>| {
+            recording.restart();
+        });
+}
+
+/// A warning for a live server listening beyond loopback: anyone who can reach the
+/// address can watch the run. `None` on loopback.
+pub fn exposed_address_warning(address: SocketAddr) -> Option<String> {
+    let loopback = match address.ip() {
+        IpAddr::V4(ip) => ip.is_loopback(),
+        IpAddr::V6(ip) => ip.is_loopback(),
+    };
+    (!loopback).then(|| {
+        format!(
+            "warning: the live run is served on {address}, beyond this machine's loopback: \
+             anyone who can reach that address can watch it (the server is read-only)"
+        )
+    })
+}
+
+/// Holds a headless run to the wall clock (`run --live`): a resource; each tick waits
+/// until the wall time since the first tick reaches the simulated time since it, divided
+/// by `speed`.
+#[derive(Resource, Debug, Clone, Copy)]
+pub struct RealTimePace {
+    /// Simulated seconds per wall-clock second.
+    pub speed: f64,
+    /// The wall clock and simulated time at the first tick paced.
+    start: Option<(Instant, f64)>,
+}
+
+impl RealTimePace {
+    /// A pace of `speed` simulated seconds per wall-clock second; an error unless it is
+    /// above 0 and finite.
+    pub fn new(speed: f64) -> Result<Self, String> {
+        if !(speed.is_finite() && speed > 0.0) {
+            return Err(format!(
+                "a speed of {speed}: give simulated seconds per wall-clock second above 0 (1 \
+                 is real time)"
+            ));
+        }
+        Ok(Self { speed, start: None })
+    }
+}
+
+/// Paces the app's tick to `pace`, last in [`TickSystems::Record`].
+pub fn install_real_time_pace(app: &mut App, pace: RealTimePace) {
+    let schedule = app
+        .world()
+        .get_resource::<TickSchedule>()
+        .copied()
+        .unwrap_or_default()
+        .0;
+    app.insert_resource(pace).add_systems(
         schedule,
-        (record_run_to_mcap, record_state_keyframes)
-            .chain()
+        hold_to_real_time
             .in_set(TickSystems::Record)
-            .after(clusterspace::metrics::record_run),
+            .after(record_run_messages)
+            .after(record_state_keyframes),
     );
+}
+
+/// [`TickSystems::Record`]: sleeps until the wall clock catches up with simulated time.
+fn hold_to_real_time(time: Res<Time>, mut pace: ResMut<RealTimePace>) {
+    let now_s = time.elapsed_secs_f64();
+    let (wall_start, sim_start) = *pace.start.get_or_insert((Instant::now(), now_s));
+    let due = Duration::from_secs_f64(((now_s - sim_start) / pace.speed).max(0.0));
+    if let Some(wait) = due.checked_sub(wall_start.elapsed()) {
+        std::thread::sleep(wait);
+    }
 }
 
 /// [`TickSystems::Record`], last, once a keyframe period when the recording saves its
 /// scene: the world's whole state ([`capture_state`]) on `/clusterspace/state`.
 pub fn record_state_keyframes(world: &mut World) {
     let now_s = world.resource::<Time>().elapsed_secs_f64();
-    let Some(mut recording) = world.get_resource_mut::<McapRecording>() else {
+    let Some(mut recording) = world.get_resource_mut::<Recording>() else {
         return;
     };
     let Some((_, clock)) = recording.keyframes.as_mut() else {
@@ -229,7 +464,7 @@ pub fn record_state_keyframes(world: &mut World) {
     };
     let nanos = state.elapsed_ns;
     let bytes = serde_json::to_vec(&state).expect("a state has no maps, so it writes as JSON");
-    let mut recording = world.resource_mut::<McapRecording>();
+    let mut recording = world.resource_mut::<Recording>();
     if let Some((channel, _)) = &recording.keyframes {
         channel.log_with_meta(&bytes, PartialMetadata::with_log_time(nanos));
         recording.keyframes_written += 1;
@@ -280,10 +515,10 @@ type RecordedRobot = (
 
 /// [`TickSystems::Record`], at the recording's rate: writes the robots' frames and poses,
 /// the obstacles (when they change), avoidance arrows, sonar echoes and each cluster's
-/// state to the [`McapRecording`], stamped with simulated time.
-pub fn record_run_to_mcap(
+/// state to the [`Recording`], stamped with simulated time.
+pub fn record_run_messages(
     time: Res<Time>,
-    recording: Option<ResMut<McapRecording>>,
+    recording: Option<ResMut<Recording>>,
     robots: Query<RecordedRobot, With<Chassis>>,
     clusters: Query<ClusterRead>,
     obstacles: Query<(Entity, Option<&Name>, &Obstacle)>,
@@ -303,27 +538,54 @@ pub fn record_run_to_mcap(
     }
     let nanos = (now_s.max(0.0) * 1e9).round() as u64;
     let ts = stamp(nanos);
+    let resend = recording.live.is_some()
+        && recording
+            .resend_clock
+            .get_or_insert_with(|| SampleClock::new(1.0 / LIVE_RESEND_PERIOD_S, now_s))
+            .due(now_s);
     let name_of = |entity: Entity, name: Option<&Name>| {
         name.map_or_else(|| format!("{entity}"), |n| n.to_string())
     };
+    // Only what a sink takes is built: a file takes every channel, a live server the ones
+    // its viewers subscribe to.
+    let wants = |channel: &RawChannel| channel.has_sinks();
+    let (want_tf, want_robots, want_odometry, want_estimate) = (
+        recording.tf.has_sinks(),
+        recording.robots.has_sinks(),
+        recording.odometry.has_sinks(),
+        recording.estimate.has_sinks(),
+    );
+    let (want_obstacles, want_avoidance, want_sonar, want_plan) = (
+        recording.obstacles.has_sinks(),
+        recording.avoidance.has_sinks(),
+        recording.sonar.has_sinks(),
+        recording.plan.has_sinks(),
+    );
+    let want_robot_loop = want_tf || want_robots || want_odometry || want_estimate || want_sonar;
     // A scene's robots in its order, then any others in entity order.
-    let order: bevy::platform::collections::HashMap<Entity, usize> = scene
-        .iter()
-        .flat_map(|s| s.robots.iter().enumerate().map(|(i, e)| (*e, i)))
-        .collect();
-    let scene_index = |entity: Entity| order.get(&entity).copied().unwrap_or(usize::MAX);
-    let mut robot_list: Vec<_> = robots.iter().collect();
-    robot_list.sort_by_key(|r| (scene_index(r.0), r.0));
-    let mut transforms = Vec::new();
-    let mut poses = Vec::new();
-    let mut odometry_poses = Vec::new();
-    let mut filtered_poses = Vec::new();
+    let mut robot_list = Vec::new();
+    if want_robot_loop {
+        let in_scene = scene.as_deref().map_or(&[][..], |s| &s.robots[..]);
+        robot_list.extend(in_scene.iter().filter_map(|e| robots.get(*e).ok()));
+        if robot_list.len() < robots.iter().len() {
+            let mut others: Vec<_> = robots.iter().filter(|r| !in_scene.contains(&r.0)).collect();
+            others.sort_by_key(|r| r.0);
+            robot_list.extend(others);
+        }
+    }
+    let capacity = |wanted: bool, n: usize| if wanted { n } else { 0 };
+    let robot_count = robot_list.len();
+    let mut transforms = Vec::with_capacity(capacity(want_tf, robot_count + clusters.iter().len()));
+    let mut poses = Vec::with_capacity(capacity(want_robots, robot_count));
+    let mut odometry_poses = Vec::with_capacity(capacity(want_odometry, robot_count));
+    let mut filtered_poses = Vec::with_capacity(capacity(want_estimate, robot_count));
     let mut echoes = Vec::new();
     for (entity, name, transform, ring, readings, odometry, filter) in &robot_list {
-        if let Some(p) = odometry.and_then(|o| o.pose) {
+        if want_odometry && let Some(p) = odometry.and_then(|o| o.pose) {
             odometry_poses.push(pose(p.position_m.x, p.position_m.y, p.heading_rad()));
         }
-        if let Some(b) = filter.and_then(|f| f.filter.as_ref()).map(|f| f.belief()) {
+        if want_estimate && let Some(b) = filter.and_then(|f| f.filter.as_ref()).map(|f| f.belief())
+        {
             filtered_poses.push(pose(b.mean.x, b.mean.y, b.mean.z));
         }
         let (x, y) = (
@@ -331,15 +593,23 @@ pub fn record_run_to_mcap(
             f64::from(transform.translation.y),
         );
         let heading = heading_rad(transform);
-        transforms.push(FrameTransform {
-            timestamp: Some(ts),
-            parent_frame_id: "world".into(),
-            child_frame_id: format!("robot/{}", name_of(*entity, *name)),
-            translation: Some(at(x, y)),
-            rotation: Some(yaw(heading)),
-        });
-        poses.push(pose(x, y, heading));
-        if let (Some(ring), Some(readings)) = (ring, readings) {
+        if want_tf {
+            transforms.push(FrameTransform {
+                timestamp: Some(ts),
+                parent_frame_id: "world".into(),
+                child_frame_id: recording
+                    .robot_frames
+                    .entry(*entity)
+                    .or_insert_with(|| format!("robot/{}", name_of(*entity, *name)))
+                    .clone(),
+                translation: Some(at(x, y)),
+                rotation: Some(yaw(heading)),
+            });
+        }
+        if want_robots {
+            poses.push(pose(x, y, heading));
+        }
+        if want_sonar && let (Some(ring), Some(readings)) = (ring, readings) {
             let cycle_s = ring.firing_interval_s * ring.transducers.len() as f64;
             for echo in readings.echoes_world_since(now_s - cycle_s) {
                 echoes.push(SpherePrimitive {
@@ -359,11 +629,20 @@ pub fn record_run_to_mcap(
             }
         }
     }
-    let mut arrows = Vec::new();
+    let mut arrows = Vec::with_capacity(capacity(want_avoidance, robot_count));
     let mut cluster_messages = Vec::new();
     for c in &clusters {
         let (entity, cluster, estimate) = (c.entity, c.cluster, c.estimate);
-        let name = name_of(entity, c.name);
+        let topics = recording.cluster_topics(entity, || name_of(entity, c.name), &cluster.kind);
+        let want_state = topics.channel.as_deref().is_some_and(wants);
+        if !(want_tf || want_avoidance || want_state) {
+            continue;
+        }
+        let (frame, channel, variables) = (
+            topics.frame.clone(),
+            topics.channel.clone(),
+            topics.variables.clone(),
+        );
         let truth: Option<Vec<RobotPose>> = cluster
             .robots
             .iter()
@@ -383,15 +662,18 @@ pub fn record_run_to_mcap(
         };
         let kind = &cluster.kind;
         let theta = kind.theta_c_index();
-        transforms.push(FrameTransform {
-            timestamp: Some(ts),
-            parent_frame_id: "world".into(),
-            child_frame_id: format!("cluster/{name}"),
-            translation: Some(at(true_cluster.xc(), true_cluster.yc())),
-            // theta_c is clockwise from +y; the cluster frame's x is world x at theta_c = 0.
-            rotation: Some(yaw(-true_cluster[theta])),
-        });
-        if let Some(repulsion) = &c.avoidance.repulsion {
+        if want_tf {
+            transforms.push(FrameTransform {
+                timestamp: Some(ts),
+                parent_frame_id: "world".into(),
+                child_frame_id: frame,
+                translation: Some(at(true_cluster.xc(), true_cluster.yc())),
+                // theta_c is clockwise from +y; the cluster frame's x is world x at
+                // theta_c = 0.
+                rotation: Some(yaw(-true_cluster[theta])),
+            });
+        }
+        if want_avoidance && let Some(repulsion) = &c.avoidance.repulsion {
             for (k, v) in repulsion.robot_repulsion_m_s.iter().enumerate() {
                 let Some(Some(measured)) = estimate.robots.get(k) else {
                     continue;
@@ -419,14 +701,12 @@ pub fn record_run_to_mcap(
                 });
             }
         }
-        let names: Vec<String> = kind.variables().into_iter().map(|v| v.name).collect();
-        let named = |v: &clusterspace::math::ClusterVector| -> serde_json::Value {
-            names
-                .iter()
-                .zip(&v.0)
-                .map(|(n, x)| (n.clone(), serde_json::Value::from(*x)))
-                .collect::<serde_json::Map<_, _>>()
-                .into()
+        let Some(channel) = channel.filter(|_| want_state) else {
+            continue;
+        };
+        let named = |values: &clusterspace::math::ClusterVector| Named {
+            variables: variables.clone(),
+            values: values.clone(),
         };
         let desired = &c.desired.pose;
         let (theta_error, shape_error) = if desired.0.len() == kind.dimension() {
@@ -441,26 +721,26 @@ pub fn record_run_to_mcap(
             clusterspace::math::ClusterVector::zeros(kind.dimension()),
             |a| a.to_cluster_vector(kind),
         );
-        let message = serde_json::json!({
-            "time_s": now_s,
-            "status": format!("{:?}", c.status),
-            "true": named(&true_cluster),
-            "measured": estimate.pose.as_ref().map(named),
-            "desired": named(desired),
-            "command": named(&c.command.total),
-            "proportional": named(&c.nominal.0),
-            "avoidance": named(&avoidance),
-            "theta_c_error_deg": theta_error,
-            "shape_error_m": shape_error,
-            "command_scale": c.command.scale,
-            "escaping": c.escape.current.is_some(),
-            "escapes": c.escape.escapes,
-            "safety_interventions": c.command.safety_interventions,
-        });
-        cluster_messages.push((entity, name, message));
+        let message = ClusterStateMessage {
+            avoidance: named(&avoidance),
+            command: named(&c.command.total),
+            command_scale: c.command.scale,
+            desired: named(desired),
+            escapes: c.escape.escapes,
+            escaping: c.escape.current.is_some(),
+            measured: estimate.pose.as_ref().map(named),
+            proportional: named(&c.nominal.0),
+            safety_interventions: c.command.safety_interventions,
+            shape_error_m: shape_error,
+            status: format!("{:?}", c.status),
+            theta_c_error_deg: theta_error,
+            time_s: now_s,
+            truth: named(&true_cluster),
+        };
+        cluster_messages.push((channel, message));
     }
     let mut plans = Vec::new();
-    for c in &clusters {
+    for c in clusters.iter().filter(|_| want_plan) {
         let Some(path) = &c.plan.path else {
             continue;
         };
@@ -469,7 +749,7 @@ pub fn record_run_to_mcap(
             .iter()
             .find(|(e, _)| *e == c.entity)
             .map(|(_, n)| *n);
-        if sent == Some(c.plan.plans) {
+        if sent == Some(c.plan.plans) && !resend {
             continue;
         }
         recording.published_plans.retain(|(e, _)| *e != c.entity);
@@ -498,7 +778,10 @@ pub fn record_run_to_mcap(
         plans.push(SceneEntity {
             timestamp: Some(ts),
             frame_id: "world".into(),
-            id: format!("plan/{}", name_of(c.entity, c.name)),
+            id: recording
+                .cluster_topics(c.entity, || name_of(c.entity, c.name), &c.cluster.kind)
+                .plan_id
+                .clone(),
             lines: vec![LinePrimitive {
                 pose: Some(pose(0.0, 0.0, 0.0)),
                 thickness: 0.02,
@@ -516,17 +799,17 @@ pub fn record_run_to_mcap(
         });
     }
     if !plans.is_empty() {
-        recording.plan.log_with_time(
-            &SceneUpdate {
-                deletions: Vec::new(),
-                entities: plans,
-            },
-            nanos,
-        );
+        let update = SceneUpdate {
+            deletions: Vec::new(),
+            entities: plans,
+        };
+        recording.plan.log_with_time(&update, nanos);
     }
     let mut current: Vec<Entity> = obstacles.iter().map(|(e, ..)| e).collect();
     current.sort();
-    if recording.samples == 0 || current != recording.published_obstacles {
+    if want_obstacles
+        && (recording.samples == 0 || resend || current != recording.published_obstacles)
+    {
         let deletions = recording
             .published_obstacles
             .iter()
@@ -585,24 +868,26 @@ pub fn record_run_to_mcap(
                 scene_entity
             })
             .collect();
-        recording.obstacles.log_with_time(
-            &SceneUpdate {
-                deletions,
-                entities,
-            },
-            nanos,
-        );
+        let update = SceneUpdate {
+            deletions,
+            entities,
+        };
+        recording.obstacles.log_with_time(&update, nanos);
         recording.published_obstacles = current;
     }
-    recording
-        .tf
-        .log_with_time(&FrameTransforms { transforms }, nanos);
+    if want_tf {
+        recording
+            .tf
+            .log_with_time(&FrameTransforms { transforms }, nanos);
+    }
     let in_world = |poses: Vec<Pose>| PosesInFrame {
         timestamp: Some(ts),
         frame_id: "world".into(),
         poses,
     };
-    recording.robots.log_with_time(&in_world(poses), nanos);
+    if want_robots {
+        recording.robots.log_with_time(&in_world(poses), nanos);
+    }
     if !odometry_poses.is_empty() {
         recording
             .odometry
@@ -622,33 +907,27 @@ pub fn record_run_to_mcap(
             ..entity
         }],
     };
-    recording.avoidance.log_with_time(
-        &one_entity(
-            "avoidance",
-            SceneEntity {
-                arrows,
-                ..Default::default()
-            },
-        ),
-        nanos,
-    );
-    recording.sonar.log_with_time(
-        &one_entity(
-            "sonar",
-            SceneEntity {
-                spheres: echoes,
-                ..Default::default()
-            },
-        ),
-        nanos,
-    );
-    for (entity, name, message) in cluster_messages {
-        if let Some(channel) = recording.cluster_channel(entity, &name) {
-            channel.log_with_meta(
-                message.to_string().as_bytes(),
-                PartialMetadata::with_log_time(nanos),
-            );
-        }
+    if want_avoidance {
+        let arrows = SceneEntity {
+            arrows,
+            ..Default::default()
+        };
+        recording
+            .avoidance
+            .log_with_time(&one_entity("avoidance", arrows), nanos);
+    }
+    if want_sonar {
+        let echoes = SceneEntity {
+            spheres: echoes,
+            ..Default::default()
+        };
+        recording
+            .sonar
+            .log_with_time(&one_entity("sonar", echoes), nanos);
+    }
+    for (channel, message) in cluster_messages {
+        let bytes = serde_json::to_vec(&message).expect("a cluster's state writes as JSON");
+        channel.log_with_meta(&bytes, PartialMetadata::with_log_time(nanos));
     }
     recording.samples += 1;
 }
@@ -658,15 +937,15 @@ pub fn record_run_to_mcap(
 /// not be finished.
 pub fn run_scene_recorded(
     scene: &Scene,
-    recording: McapRecording,
+    recording: Recording,
     progress: impl FnMut(f64),
 ) -> (RunOutcome, Result<u64, String>) {
     let mut sim = HeadlessSim::from_scene(scene);
-    install_mcap_recording(sim.app_mut(), recording);
+    install_recording(sim.app_mut(), recording);
     let outcome = play_scene(&mut sim, scene, progress);
     let recording = sim
         .world_mut()
-        .remove_resource::<McapRecording>()
+        .remove_resource::<Recording>()
         .expect("the recording stays in the world until it is closed");
     let samples = recording.samples;
     (outcome, recording.close().map(|()| samples))

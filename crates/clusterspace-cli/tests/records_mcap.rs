@@ -7,7 +7,7 @@ mod common;
 use std::collections::BTreeMap;
 
 use clusterspace::scene::parse_scene;
-use clusterspace_cli::record::{McapRecording, run_scene_recorded};
+use clusterspace_cli::record::{Recording, run_scene_recorded};
 use foxglove::messages::{FrameTransforms, PosesInFrame, SceneUpdate};
 use prost::Message as _;
 
@@ -18,7 +18,7 @@ fn a_recorded_run_reads_back_with_its_channels_counts_and_last_pose() {
         std::env::temp_dir().join(format!("clusterspace-record-{}.mcap", std::process::id()));
     // One sample a tick, so that the last sample is the run's last tick.
     let rate_hz = scene.file.physics_rate_hz;
-    let recording = McapRecording::create(&path, rate_hz).unwrap();
+    let recording = Recording::create(&path, rate_hz).unwrap();
     let (outcome, record) = run_scene_recorded(&scene, recording, |_| {});
     let samples = record.expect("finished");
     let ticks = outcome.report.steps;
@@ -116,18 +116,18 @@ fn a_recorded_run_reads_back_with_its_channels_counts_and_last_pose() {
 
 #[test]
 fn a_record_that_cannot_be_written_is_refused_before_the_run() {
-    let error = McapRecording::create(std::path::Path::new("/nonexistent/dir/run.mcap"), 30.0)
+    let error = Recording::create(std::path::Path::new("/nonexistent/dir/run.mcap"), 30.0)
         .err()
         .expect("refused");
     assert!(error.contains("/nonexistent/dir/run.mcap"), "{error}");
-    assert!(McapRecording::create(&std::env::temp_dir().join("x.mcap"), 0.0).is_err());
+    assert!(Recording::create(&std::env::temp_dir().join("x.mcap"), 0.0).is_err());
 }
 
 #[test]
 fn a_goal_missions_plan_is_recorded_on_the_plan_topic() {
     let scene = common::shipped("narrow_gap_planned.ron");
     let path = std::env::temp_dir().join(format!("clusterspace-plan-{}.mcap", std::process::id()));
-    let recording = McapRecording::create(&path, 10.0).unwrap();
+    let recording = Recording::create(&path, 10.0).unwrap();
     let (outcome, record) = run_scene_recorded(&scene, recording, |_| {});
     record.expect("finished");
     let bytes = std::fs::read(&path).unwrap();

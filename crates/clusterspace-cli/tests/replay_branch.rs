@@ -14,7 +14,7 @@ use std::path::{Path, PathBuf};
 use clusterspace::control::Cluster;
 use clusterspace::runner::HeadlessSim;
 use clusterspace::scene::{Scene, check_scene_file, load_scene, parse_scene};
-use clusterspace_cli::record::{McapRecording, install_mcap_recording, run_scene_recorded};
+use clusterspace_cli::record::{Recording, install_recording, run_scene_recorded};
 use clusterspace_cli::replay::{RecordedRun, SimState, branch_sim, restore_state};
 
 /// A path in the temporary folder for this test process.
@@ -36,8 +36,8 @@ fn record(scene: &Scene, path: &Path, period_s: f64) -> RecordedRun {
 
 /// Steps `sim` to the end of `scene` while recording it to `path`, a sample every tick.
 fn record_to_end(mut sim: HeadlessSim, scene: &Scene, path: &Path) {
-    let recording = McapRecording::create(path, scene.file.physics_rate_hz).unwrap();
-    install_mcap_recording(sim.app_mut(), recording);
+    let recording = Recording::create(path, scene.file.physics_rate_hz).unwrap();
+    install_recording(sim.app_mut(), recording);
     let dt_s = 1.0 / scene.file.physics_rate_hz;
     let left = ((scene.file.duration_s
         - sim
@@ -48,7 +48,7 @@ fn record_to_end(mut sim: HeadlessSim, scene: &Scene, path: &Path) {
         .round();
     sim.step(left as u64);
     sim.world_mut()
-        .remove_resource::<McapRecording>()
+        .remove_resource::<Recording>()
         .unwrap()
         .close()
         .unwrap();
@@ -219,7 +219,7 @@ fn a_state_restored_into_another_scene_is_refused_with_what_differs() {
 fn a_record_without_its_scene_cannot_be_replayed_and_says_how_to_record_one() {
     let scene = shortened("scenes/paper_iv_b_rotational.ron", 2.0);
     let path = temp("no-scene.mcap");
-    let recording = McapRecording::create(&path, 10.0).unwrap();
+    let recording = Recording::create(&path, 10.0).unwrap();
     let (_, record) = run_scene_recorded(&scene, recording, |_| {});
     record.expect("finished");
     let error = RecordedRun::read(&path).unwrap_err().to_string();

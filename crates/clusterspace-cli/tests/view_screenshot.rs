@@ -182,3 +182,78 @@ fn without_a_display_the_main_command_says_so_and_plays_the_default_headless() {
         "{stderr}"
     );
 }
+
+#[test]
+fn view_live_serves_the_windows_run_to_a_client() {
+    use std::io::{BufRead, BufReader};
+    use tungstenite::client::IntoClientRequest;
+
+    let shot = std::env::temp_dir().join(format!("clusterspace-live-{}.png", std::process::id()));
+    let mut viewer = Command::new("xvfb-run")
+        .args(["-a", "-s", "-screen 0 1280x800x24"])
+        .arg(env!("CARGO_BIN_EXE_clusterspace"))
+        .args([
+            "view",
+            "--live",
+            "127.0.0.1:0",
+            "--frames",
+            "600",
+            "--screenshot",
+        ])
+        .arg(&shot)
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let stdout = BufReader::new(viewer.stdout.take().unwrap());
+    let address = stdout
+        .lines()
+        .map_while(Result::ok)
+        .find_map(|line| line.trim().strip_prefix("live: ws://").map(str::to_owned))
+        .expect("the viewer prints where it serves");
+    let address = address.split_whitespace().next().unwrap().to_owned();
+    let mut request = format!("ws://{address}").into_client_request().unwrap();
+    request
+        .headers_mut()
+        .insert("Sec-WebSocket-Protocol", "foxglove.sdk.v1".parse().unwrap());
+    let (mut client, _) = tungstenite::connect(request).expect("the viewer's server accepts");
+    let mut robots_channel = None;
+    let mut robots = None;
+    while robots.is_none() {
+        match client.read().expect("messages while the window runs") {
+            tungstenite::Message::Text(text) => {
+                let json: serde_json::Value = serde_json::from_str(&text).unwrap();
+                if json["op"] == "serverInfo" {
+                    assert_eq!(json["capabilities"], serde_json::json!([]), "read-only");
+                }
+                if json["op"] != "advertise" {
+                    continue;
+                }
+                if let Some(channel) = json["channels"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .find(|c| c["topic"] == "/robots")
+                {
+                    robots_channel = Some(channel["id"].clone());
+                    let subscribe = serde_json::json!({
+                        "op": "subscribe",
+                        "subscriptions": [{"id": 1, "channelId": channel["id"]}],
+                    });
+                    client
+                        .send(tungstenite::Message::text(subscribe.to_string()))
+                        .unwrap();
+                }
+            }
+            tungstenite::Message::Binary(frame) if robots_channel.is_some() => {
+                use prost::Message as _;
+                let poses = foxglove::messages::PosesInFrame::decode(&frame[13..]).unwrap();
+                robots = Some(poses);
+            }
+            _ => {}
+        }
+    }
+    let poses = robots.unwrap();
+    assert_eq!(poses.poses.len(), 2, "the default scene's two robots");
+    assert!(viewer.wait().unwrap().success());
+    std::fs::remove_file(&shot).ok();
+}

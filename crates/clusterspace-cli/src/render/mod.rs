@@ -36,6 +36,7 @@ use bevy::window::{PrimaryWindow, WindowResolution};
 use bevy_egui::EguiPlugin;
 
 use crate::editor::{SceneChange, SceneWatcher};
+use crate::record::{Recording, install_recording};
 use crate::replay::{RecordedRun, ReplayPlugin};
 use clusterspace::ClusterSpacePlugins;
 use clusterspace::control::{ClusterReference, PilotSettings};
@@ -161,20 +162,26 @@ struct ScreenshotPlan {
     requested_at: Option<u32>,
 }
 
-/// Opens a window on `scene` and runs until it is closed (or the screenshot is saved).
-pub fn run_viewer(scene: Scene, options: ViewOptions) -> AppExit {
+/// Opens a window on `scene` and runs until it is closed (or the screenshot is saved),
+/// serving what it shows on `live`'s server if given.
+pub fn run_viewer(scene: Scene, options: ViewOptions, live: Option<Recording>) -> AppExit {
     let title = format!("clusterspace: {}", scene.file.name);
-    viewer_app(scene, options, title).run()
+    let mut app = viewer_app(scene, options, title);
+    if let Some(live) = live {
+        install_recording(&mut app, live);
+    }
+    app.run()
 }
 
 /// Opens a window on the run record `run`: its scene replayed with a time slider, the
 /// recording's ghost and "Branch here", from its start or paused at `at_s`; runs until it
-/// is closed (or the screenshot is saved). The recorded scene's errors, if this version
-/// does not accept it, come back.
+/// is closed (or the screenshot is saved), serving what it shows on `live`'s server if
+/// given. The recorded scene's errors, if this version does not accept it, come back.
 pub fn run_replay_viewer(
     run: RecordedRun,
     options: ViewOptions,
     at_s: Option<f64>,
+    live: Option<Recording>,
 ) -> Result<AppExit, SceneErrors> {
     let scene = run.parse_scene()?;
     let title = format!(
@@ -193,6 +200,9 @@ pub fn run_replay_viewer(
         app.world_mut().resource_mut::<Time<Virtual>>().pause();
     }
     app.insert_resource(replay);
+    if let Some(live) = live {
+        install_recording(&mut app, live);
+    }
     Ok(app.run())
 }
 

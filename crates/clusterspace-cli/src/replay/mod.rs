@@ -1,4 +1,4 @@
-//! Replay and branching: a run record (`run --record`, `runner::McapRecording`) carries
+//! Replay and branching: a run record (`run --record`, `record::Recording`) carries
 //! the scene it ran (`/clusterspace/scene`) and the world's whole state once a simulated
 //! second (`/clusterspace/state`, a [`SimState`]). [`RecordedRun`] reads it back; a
 //! fresh spawn of the recorded scene with a keyframe restored ([`restore_state`]) and

@@ -15,7 +15,7 @@ pub fn record_with_state(
     rate_hz: f64,
     keyframe_period_s: f64,
 ) -> clusterspace_cli::replay::RecordedRun {
-    let recording = clusterspace_cli::record::McapRecording::create(path, rate_hz)
+    let recording = clusterspace_cli::record::Recording::create(path, rate_hz)
         .unwrap()
         .with_scene(scene, keyframe_period_s)
         .unwrap();
