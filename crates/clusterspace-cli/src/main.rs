@@ -509,6 +509,9 @@ fn view(args: ViewArgs) -> ExitCode {
                     return ExitCode::from(2);
                 }
             };
+            if let Some(cut) = &run.cut_short {
+                eprintln!("warning: --replay: {}: {cut}", run.origin);
+            }
             if let Some(at) = args.at
                 && !(at.is_finite() && (0.0..=run.duration_s()).contains(&at))
             {

@@ -233,3 +233,42 @@ fn a_record_without_its_scene_cannot_be_replayed_and_says_how_to_record_one() {
     assert!(error.contains("not an MCAP file"), "{error}");
     std::fs::remove_file(path).ok();
 }
+
+#[test]
+fn a_record_cut_short_replays_up_to_its_last_whole_message_and_says_where_it_ends() {
+    let scene = shortened("scenes/paper_iv_b_rotational.ron", 6.0);
+    let path = temp("whole.mcap");
+    let run = support::record_with_state(&scene, &path, 30.0, 1.0);
+    assert_eq!(run.cut_short, None, "a finished record is whole");
+    let bytes = std::fs::read(&path).unwrap();
+    // Cut in the middle (inside a chunk's records) and near the start (after the scene and
+    // the first keyframe).
+    for share in [0.5, 0.2] {
+        let cut_at = (bytes.len() as f64 * share) as usize;
+        let cut = RecordedRun::from_bytes(&bytes[..cut_at], "cut.mcap")
+            .unwrap_or_else(|e| panic!("cut at {share}: {e}"));
+        let end = cut.cut_short.expect("the cut is reported");
+        assert_eq!(end.file_bytes, cut_at as u64);
+        assert!(end.whole_bytes <= cut_at as u64);
+        assert!(
+            cut.duration_s() < run.duration_s() && cut.duration_s() > 0.0,
+            "cut at {share}: {} s of {} s",
+            cut.duration_s(),
+            run.duration_s()
+        );
+        assert!((end.last_message_ns as f64 * 1e-9 - cut.duration_s()).abs() < 0.05);
+        // What it kept is the whole record's, sample for sample.
+        assert_eq!(cut.poses[..], run.poses[..cut.poses.len()]);
+        let message = end.to_string();
+        assert!(message.contains("last whole message"), "{message}");
+    }
+    // Cut before any state: nothing to replay from, and it says so.
+    let error = RecordedRun::from_bytes(&bytes[..600], "early.mcap")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        error.contains("early.mcap") && error.contains("no"),
+        "{error}"
+    );
+    std::fs::remove_file(path).ok();
+}

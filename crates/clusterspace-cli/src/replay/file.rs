@@ -55,6 +55,170 @@ pub struct RecordedRun {
     pub poses: Vec<RecordedPoses>,
     /// Each cluster's samples (`/cluster/<name>`), by cluster name.
     pub clusters: BTreeMap<String, Vec<RecordedClusterSample>>,
+    /// Where the file ends early, when it was cut short (a crash, a full disk): what it
+    /// holds is replayed up to its last whole message.
+    pub cut_short: Option<RecordCut>,
+}
+
+/// Where a record cut short ends.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RecordCut {
+    /// The file's length, bytes.
+    pub file_bytes: u64,
+    /// The offset where the last whole message ends, bytes.
+    pub whole_bytes: u64,
+    /// The last whole message's simulated time, ns.
+    pub last_message_ns: u64,
+}
+
+impl std::fmt::Display for RecordCut {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "it ends early, at byte {} without its summary (its whole messages end at byte \
+             {}): it replays up to its last whole message, at {:.3} s",
+            self.file_bytes,
+            self.whole_bytes,
+            self.last_message_ns as f64 * 1e-9
+        )
+    }
+}
+
+/// A message read from a record: its topic, log time (ns) and bytes.
+struct RecordMessage<'a> {
+    topic: std::sync::Arc<str>,
+    log_time: u64,
+    data: &'a [u8],
+}
+
+/// The messages of an uncompressed MCAP file in file order, and where it was cut short if
+/// it was: records are read one by one (inside chunks too), so a file that stops part way
+/// through a record keeps every message before it.
+fn read_messages(bytes: &[u8]) -> Result<(Vec<RecordMessage<'_>>, Option<RecordCut>), String> {
+    use mcap::records::{Record, op};
+    let mut channels: std::collections::HashMap<u16, std::sync::Arc<str>> = Default::default();
+    let mut messages = Vec::new();
+    // The end of the last whole message, bytes.
+    let mut whole = mcap::MAGIC.len();
+    // Walks the records in `bytes[start..end]`: `Ok(true)` at the footer, `Ok(false)` at the
+    // end of the bytes or of the last whole record before it.
+    fn walk<'a>(
+        bytes: &'a [u8],
+        start: usize,
+        channels: &mut std::collections::HashMap<u16, std::sync::Arc<str>>,
+        messages: &mut Vec<RecordMessage<'a>>,
+        whole: &mut usize,
+    ) -> Result<bool, String> {
+        let mut at = start;
+        while bytes.len() >= at + 9 {
+            let opcode = bytes[at];
+            let length = u64::from_le_bytes(bytes[at + 1..at + 9].try_into().unwrap());
+            let body_start = at + 9;
+            let body_end = usize::try_from(length)
+                .ok()
+                .and_then(|l| body_start.checked_add(l))
+                .filter(|end| *end <= bytes.len());
+            let Some(body_end) = body_end else {
+                // Cut inside this record: only a chunk holds whole messages before the cut.
+                if opcode == op::CHUNK {
+                    let records = partial_chunk_records(&bytes[body_start..])?;
+                    walk(
+                        &bytes[..body_start + records.end],
+                        body_start + records.start,
+                        channels,
+                        messages,
+                        whole,
+                    )?;
+                }
+                return Ok(false);
+            };
+            let body = &bytes[body_start..body_end];
+            match mcap::parse_record(opcode, body)
+                .map_err(|e| format!("a record does not read ({e})"))?
+            {
+                Record::Footer(_) => return Ok(true),
+                Record::Channel(channel) => {
+                    channels.insert(channel.id, channel.topic.into());
+                }
+                Record::Message { header, .. } => {
+                    let topic = channels.get(&header.channel_id).cloned().ok_or_else(|| {
+                        format!(
+                            "a message on channel {} comes before its channel",
+                            header.channel_id
+                        )
+                    })?;
+                    // The data is the body after the message header's 22 bytes.
+                    messages.push(RecordMessage {
+                        topic,
+                        log_time: header.log_time,
+                        data: &body[22..],
+                    });
+                    *whole = body_end;
+                }
+                Record::Chunk { header, .. } => {
+                    if !header.compression.is_empty() {
+                        return Err(format!(
+                            "it has {} compressed chunks, which this build does not read",
+                            header.compression
+                        ));
+                    }
+                    let records = partial_chunk_records(body)?;
+                    walk(
+                        &bytes[..body_start + records.end],
+                        body_start + records.start,
+                        channels,
+                        messages,
+                        whole,
+                    )?;
+                }
+                _ => {}
+            }
+            at = body_end;
+        }
+        Ok(false)
+    }
+    let complete = walk(
+        bytes,
+        mcap::MAGIC.len(),
+        &mut channels,
+        &mut messages,
+        &mut whole,
+    )?;
+    let cut = (!complete).then(|| RecordCut {
+        file_bytes: bytes.len() as u64,
+        whole_bytes: whole as u64,
+        last_message_ns: messages.iter().map(|m| m.log_time).max().unwrap_or(0),
+    });
+    Ok((messages, cut))
+}
+
+/// Where the records of a chunk's body lie in it (as much of them as `body` holds): past
+/// its header (times, sizes, CRC, compression), to its records' end or the body's.
+fn partial_chunk_records(body: &[u8]) -> Result<std::ops::Range<usize>, String> {
+    // message start and end times, uncompressed size, CRC, then the compression's length.
+    let fixed = 8 + 8 + 8 + 4;
+    let compression_length = body
+        .get(fixed..fixed + 4)
+        .map(|b| u32::from_le_bytes(b.try_into().unwrap()) as usize);
+    let Some(compression_length) = compression_length else {
+        return Ok(0..0);
+    };
+    let records_length_at = fixed + 4 + compression_length;
+    let Some(records_length) = body
+        .get(records_length_at..records_length_at + 8)
+        .map(|b| u64::from_le_bytes(b.try_into().unwrap()))
+    else {
+        return Ok(0..0);
+    };
+    if compression_length != 0 {
+        return Err("it has compressed chunks, which this build does not read".into());
+    }
+    let start = records_length_at + 8;
+    let end = usize::try_from(records_length)
+        .ok()
+        .and_then(|l| start.checked_add(l))
+        .map_or(body.len(), |end| end.min(body.len()));
+    Ok(start..end.max(start))
 }
 
 impl RecordedRun {
@@ -80,18 +244,16 @@ impl RecordedRun {
         if !bytes.starts_with(mcap::MAGIC) {
             return Err(error("it is not an MCAP file".into(), not_mcap));
         }
-        let stream = mcap::MessageStream::new(bytes)
-            .map_err(|e| error(format!("it is not an MCAP file ({e})"), not_mcap))?;
+        let (stream, cut_short) = read_messages(bytes)
+            .map_err(|e| error(format!("it is damaged: {e}"), "record the run again"))?;
         let mut scene = None;
         let mut keyframes = Vec::new();
         let mut poses = Vec::new();
         let mut clusters: BTreeMap<String, Vec<RecordedClusterSample>> = BTreeMap::new();
         for message in stream {
-            let message = message
-                .map_err(|e| error(format!("it is damaged ({e})"), "record the run again"))?;
-            let topic = message.channel.topic.as_str();
+            let topic = &*message.topic;
             let json = |what: &str| {
-                serde_json::from_slice::<serde_json::Value>(&message.data).map_err(|e| {
+                serde_json::from_slice::<serde_json::Value>(message.data).map_err(|e| {
                     error(
                         format!(
                             "a {what} message at {} ns is not JSON: {e}",
@@ -117,7 +279,7 @@ impl RecordedRun {
                     )
                 })?),
                 "/robots" => {
-                    let p = PosesInFrame::decode(message.data.as_ref()).map_err(|e| {
+                    let p = PosesInFrame::decode(message.data).map_err(|e| {
                         error(format!("a /robots message does not decode: {e}"), "record the run again")
                     })?;
                     poses.push(RecordedPoses {
@@ -177,6 +339,7 @@ impl RecordedRun {
             keyframes,
             poses,
             clusters,
+            cut_short,
         })
     }
 
@@ -260,6 +423,7 @@ mod tests {
             keyframes: Vec::new(),
             poses,
             clusters: BTreeMap::new(),
+            cut_short: None,
         }
     }
 
