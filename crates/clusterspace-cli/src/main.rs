@@ -482,12 +482,16 @@ fn view(args: ViewArgs) -> ExitCode {
     let live = match args
         .live
         .as_deref()
-        .map(|address| Recording::live(address, clusterspace_cli::record::DEFAULT_RECORD_RATE_HZ))
+        .map(|address| {
+            let address = live_address(address)?;
+            Recording::live(address, clusterspace_cli::record::DEFAULT_RECORD_RATE_HZ)
+                .map_err(|e| format!("--live: {e}"))
+        })
         .transpose()
     {
         Ok(live) => live,
         Err(e) => {
-            eprintln!("error: --live: {e}");
+            eprintln!("error: {e}");
             return ExitCode::from(2);
         }
     };
@@ -615,6 +619,17 @@ struct RunArgs {
     live_speed: f64,
 }
 
+/// `--live`'s address, refused when it is a scene file that the option took as its value.
+fn live_address(address: &str) -> Result<&str, String> {
+    if address.ends_with(".ron") {
+        return Err(format!(
+            "--live took {address:?} as its address: put the scene before --live (`SCENE \
+             --live`), or give an address (`--live {DEFAULT_LIVE_ADDRESS}`)"
+        ));
+    }
+    Ok(address)
+}
+
 /// Prints where `recording` is served, if it is, with a warning beyond loopback.
 fn announce_live(recording: &Recording) {
     if let Some(address) = recording.live_address() {
@@ -637,6 +652,7 @@ fn recording_for(
     scene: &Scene,
     keyframe_period_s: f64,
 ) -> Result<Option<Recording>, String> {
+    let live = live.map(live_address).transpose()?;
     let recording = match (record, live) {
         (None, None) => return Ok(None),
         (Some(path), _) => {

@@ -50,6 +50,36 @@ fn next_json(client: &mut Client) -> serde_json::Value {
     }
 }
 
+/// Sets how long a read waits.
+fn set_read_timeout(client: &Client, timeout: Duration) {
+    if let MaybeTlsStream::Plain(stream) = client.get_ref() {
+        stream.set_read_timeout(Some(timeout)).unwrap();
+    }
+}
+
+/// Hands every binary message already come to `take`, until a read would wait: how many.
+fn take_waiting(client: &mut Client, take: &mut impl FnMut(&[u8])) -> usize {
+    let mut taken = 0;
+    loop {
+        match client.read() {
+            Ok(Message::Binary(frame)) => {
+                take(&frame);
+                taken += 1;
+            }
+            Ok(_) => {}
+            Err(tungstenite::Error::Io(e))
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                ) =>
+            {
+                return taken;
+            }
+            Err(e) => panic!("the connection failed: {e}"),
+        }
+    }
+}
+
 /// A message data frame: subscription id, log time in ns, payload.
 fn message_data(frame: &[u8]) -> (u32, u64, Vec<u8>) {
     assert_eq!(frame[0], 1, "opcode 1: message data");
@@ -133,8 +163,34 @@ fn a_live_client_sees_the_records_channels_and_the_runs_poses() {
         ],
     });
     client.send(Message::text(subscribe.to_string())).unwrap();
-    // Let the subscription reach the server before the ticks it should see.
-    std::thread::sleep(Duration::from_millis(300));
+    let mut poses_seen: BTreeMap<u64, Vec<u8>> = BTreeMap::new();
+    let mut obstacles_seen = 0;
+    let mut take = |frame: &[u8]| {
+        let (id, time, payload) = message_data(frame);
+        match id {
+            1 => {
+                poses_seen.insert(time, payload);
+            }
+            2 => {
+                let update = SceneUpdate::decode(payload.as_slice()).unwrap();
+                assert_eq!(update.entities.len(), 1, "the scene's one obstacle");
+                obstacles_seen += 1;
+            }
+            _ => panic!("subscription {id} was never made"),
+        }
+    };
+    // Tick until the subscription shows (the server takes it on its own thread), reading
+    // what has come after each step.
+    set_read_timeout(&client, Duration::from_millis(20));
+    let subscribed = Instant::now();
+    while take_waiting(&mut client, &mut take) == 0 {
+        assert!(
+            subscribed.elapsed() < Duration::from_secs(20),
+            "no poses after subscribing"
+        );
+        sim.run_for(0.05);
+    }
+    // Then a simulated second more, the last tick's poses compared with the world's.
     sim.run_for(1.0);
     let end_ns = sim
         .world()
@@ -157,26 +213,15 @@ fn a_live_client_sees_the_records_channels_and_the_runs_poses() {
         })
         .collect();
     let recording = sim.world_mut().remove_resource::<Recording>().unwrap();
-
-    let mut poses_seen: BTreeMap<u64, Vec<u8>> = BTreeMap::new();
-    let mut obstacles_seen = 0;
-    while poses_seen.last_key_value().is_none_or(|(t, _)| *t < end_ns) {
-        let Message::Binary(frame) = client.read().expect("the last tick's poses") else {
-            continue;
-        };
-        let (id, time, payload) = message_data(&frame);
-        match id {
-            1 => {
-                poses_seen.insert(time, payload);
-            }
-            2 => {
-                let update = SceneUpdate::decode(payload.as_slice()).unwrap();
-                assert_eq!(update.entities.len(), 1, "the scene's one obstacle");
-                obstacles_seen += 1;
-            }
-            _ => panic!("subscription {id} was never made"),
+    set_read_timeout(&client, Duration::from_secs(20));
+    let mut last_ns = 0;
+    while last_ns < end_ns {
+        if let Message::Binary(frame) = client.read().expect("the last tick's poses") {
+            take(&frame);
+            last_ns = last_ns.max(message_data(&frame).1);
         }
     }
+
     recording.close().unwrap();
     assert!(
         obstacles_seen >= 1,
@@ -284,4 +329,12 @@ fn run_live_prints_where_it_serves_and_checks_its_speed() {
         stderr.contains("--live-speed") && stderr.contains("above 0"),
         "{stderr}"
     );
+    // The scene after a bare --live is taken as its address: said so, with the fix.
+    let swapped = Command::new(bin)
+        .args(["run", "--live", "scenes/paper_iv_a_ekf.ron"])
+        .output()
+        .unwrap();
+    assert_eq!(swapped.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&swapped.stderr);
+    assert!(stderr.contains("put the scene before --live"), "{stderr}");
 }
