@@ -1,0 +1,204 @@
+//! `clusterspace._native`: the simulator as a Python extension (PyO3). A `Sim` is one
+//! headless world played from a scene; its observations come back as numpy arrays and its
+//! report as the JSON report's dict. The package `clusterspace` (python/) re-exports it.
+
+use std::path::Path;
+
+use bevy::prelude::{Name, Transform};
+use bevy_rapier2d::prelude::Velocity;
+use clusterspace::control::{Cluster, ClusterEstimate};
+use clusterspace::math::RobotPose;
+use clusterspace::runner::HeadlessSim;
+use clusterspace::scene::{Scene, load_scene, parse_scene};
+use clusterspace::sim::heading_rad;
+use numpy::ndarray::Array2;
+use numpy::{IntoPyArray, PyArray1};
+use pyo3::create_exception;
+use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyList};
+
+create_exception!(
+    _native,
+    SceneError,
+    PyValueError,
+    "A scene that does not check: the message names the file, the line and column, and the fix."
+);
+
+/// Where a scene given as text is said to come from in its errors.
+const TEXT_ORIGIN: &str = "<scene text>";
+
+/// One simulated world, played headless from a scene: stepped, run, observed and reported.
+#[pyclass(unsendable)]
+struct Sim {
+    sim: HeadlessSim,
+    scene: Scene,
+}
+
+#[pymethods]
+impl Sim {
+    /// A world spawned from `scene`: the path of a scene file (`.ron`) or a scene's text.
+    /// Raises `SceneError` with the checker's messages (file:line:column, and the fix).
+    #[staticmethod]
+    fn from_scene(scene: &str) -> PyResult<Self> {
+        let path = Path::new(scene);
+        let parsed = if path.is_file() {
+            load_scene(path)
+        } else {
+            parse_scene(scene, TEXT_ORIGIN)
+        };
+        let scene = parsed.map_err(|errors| SceneError::new_err(errors.to_string()))?;
+        Ok(Self {
+            sim: HeadlessSim::from_scene(&scene),
+            scene,
+        })
+    }
+
+    /// Advances the world by `n` physics ticks (1 / `physics_rate_hz` s each).
+    #[pyo3(signature = (n = 1))]
+    fn step(&mut self, n: u64) -> PyResult<()> {
+        self.sim.step(n);
+        self.halted()
+    }
+
+    /// Advances the world by `seconds` of simulated time (whole ticks).
+    fn run_for(&mut self, seconds: f64) -> PyResult<()> {
+        if !(seconds.is_finite() && seconds >= 0.0) {
+            return Err(PyValueError::new_err(format!(
+                "run_for({seconds}): give a number of simulated seconds, 0 or more"
+            )));
+        }
+        self.sim.run_for(seconds);
+        self.halted()
+    }
+
+    /// Simulated time so far, s.
+    #[getter]
+    fn time_s(&self) -> f64 {
+        self.sim.time_s()
+    }
+
+    /// The scene's name.
+    #[getter]
+    fn name(&self) -> String {
+        self.scene.file.name.clone()
+    }
+
+    /// The world now, as numpy arrays:
+    /// - `time_s`: simulated time, s;
+    /// - `robot_names`: the robots, in scene order;
+    /// - `robot_poses`: (robots, 3): x, y (m) and heading (rad, counter-clockwise from +x);
+    /// - `robot_velocities`: (robots, 3): vx, vy (m/s) and the yaw rate (rad/s);
+    /// - `clusters`: per cluster, a dict of `name`, `variables` (the cluster variables'
+    ///   names, as the report names them), `true` (the variables from the true poses) and
+    ///   `measured` (from the sensed poses, `None` while the sensors have nothing to give).
+    fn observe<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let entities = self
+            .sim
+            .scene_entities()
+            .cloned()
+            .ok_or_else(|| PyRuntimeError::new_err("the world has no scene"))?;
+        let world = self.sim.world();
+        let mut names = Vec::new();
+        let mut poses = Vec::with_capacity(3 * entities.robots.len());
+        let mut velocities = Vec::with_capacity(3 * entities.robots.len());
+        for robot in &entities.robots {
+            let name = world
+                .get::<Name>(*robot)
+                .map_or_else(String::new, |n| n.to_string());
+            let transform = world.get::<Transform>(*robot).copied().unwrap_or_default();
+            let velocity = world.get::<Velocity>(*robot).copied().unwrap_or_default();
+            names.push(name);
+            poses.extend([
+                f64::from(transform.translation.x),
+                f64::from(transform.translation.y),
+                heading_rad(&transform),
+            ]);
+            velocities.extend([
+                f64::from(velocity.linear.x),
+                f64::from(velocity.linear.y),
+                f64::from(velocity.angular),
+            ]);
+        }
+        let rows = |flat: Vec<f64>| {
+            Array2::from_shape_vec((flat.len() / 3, 3), flat).expect("three numbers a robot")
+        };
+        let clusters = PyList::empty(py);
+        for entity in &entities.clusters {
+            let Some(cluster) = world.get::<Cluster>(*entity) else {
+                continue;
+            };
+            let truth: Option<Vec<RobotPose>> = cluster
+                .robots
+                .iter()
+                .map(|r| {
+                    world.get::<Transform>(*r).map(|t| {
+                        RobotPose::from_heading(
+                            f64::from(t.translation.x),
+                            f64::from(t.translation.y),
+                            heading_rad(t),
+                        )
+                    })
+                })
+                .collect();
+            let true_values = truth
+                .and_then(|t| cluster.kind.forward_kinematics(&t).ok())
+                .map(|c| c.0.to_vec());
+            let measured = world
+                .get::<ClusterEstimate>(*entity)
+                .and_then(|e| e.pose.as_ref())
+                .map(|c| c.0.to_vec());
+            let variables: Vec<String> = cluster
+                .kind
+                .variables()
+                .into_iter()
+                .map(|v| v.name)
+                .collect();
+            let dict = PyDict::new(py);
+            let name = world
+                .get::<Name>(*entity)
+                .map_or_else(String::new, |n| n.to_string());
+            dict.set_item("name", name)?;
+            dict.set_item("variables", variables)?;
+            dict.set_item("true", true_values.map(|v| PyArray1::from_vec(py, v)))?;
+            dict.set_item("measured", measured.map(|v| PyArray1::from_vec(py, v)))?;
+            clusters.append(dict)?;
+        }
+        let observation = PyDict::new(py);
+        observation.set_item("time_s", self.sim.time_s())?;
+        observation.set_item("robot_names", names)?;
+        observation.set_item("robot_poses", rows(poses).into_pyarray(py))?;
+        observation.set_item("robot_velocities", rows(velocities).into_pyarray(py))?;
+        observation.set_item("clusters", clusters)?;
+        Ok(observation)
+    }
+
+    /// The run so far as a dict with the JSON report's keys (`clusterspace run --report`;
+    /// README.md), without expectations.
+    fn report<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let report = self.sim.report(&self.scene.file.name);
+        let text = serde_json::to_string(&report)
+            .map_err(|e| PyRuntimeError::new_err(format!("the report does not write: {e}")))?;
+        py.import("json")?.call_method1("loads", (text,))
+    }
+}
+
+impl Sim {
+    /// A `RuntimeError` once the run has halted at a number that is not finite.
+    fn halted(&self) -> PyResult<()> {
+        match self.sim.halt() {
+            Some(value) => Err(PyRuntimeError::new_err(format!(
+                "the run halted at a number that is not finite: {value}"
+            ))),
+            None => Ok(()),
+        }
+    }
+}
+
+/// The extension module.
+#[pymodule]
+fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<Sim>()?;
+    m.add("SceneError", m.py().get_type::<SceneError>())?;
+    Ok(())
+}
