@@ -6,7 +6,8 @@ use std::path::Path;
 
 use bevy::prelude::{Name, Transform};
 use bevy_rapier2d::prelude::Velocity;
-use clusterspace::control::{Cluster, ClusterEstimate};
+use clusterspace::control::{Cluster, ClusterEstimate, ClusterReference, PilotInput};
+use clusterspace::math::ClusterVector;
 use clusterspace::math::RobotPose;
 use clusterspace::runner::HeadlessSim;
 use clusterspace::scene::{Scene, load_scene, parse_scene};
@@ -171,6 +172,66 @@ impl Sim {
         observation.set_item("robot_velocities", rows(velocities).into_pyarray(py))?;
         observation.set_item("clusters", clusters)?;
         Ok(observation)
+    }
+
+    /// Sets the reference rates of cluster `cluster` (its index in the scene or its name),
+    /// a pilot cluster (`mission: Pilot`): `rates` are the cluster variables' velocities,
+    /// in `observe()`'s `variables` order (m/s, rad/s), held until set again. Raises
+    /// `ValueError` for an unknown cluster, one that follows a mission, or rates of the
+    /// wrong length or not finite.
+    fn set_reference(&mut self, cluster: &Bound<'_, PyAny>, rates: Vec<f64>) -> PyResult<()> {
+        let clusters = self
+            .sim
+            .scene_entities()
+            .map(|e| e.clusters.clone())
+            .unwrap_or_default();
+        let world = self.sim.world();
+        let name_of = |entity| world.get::<Name>(entity).map(|n| n.to_string());
+        let entity = if let Ok(index) = cluster.extract::<usize>() {
+            clusters.get(index).copied().ok_or_else(|| {
+                PyValueError::new_err(format!(
+                    "set_reference: cluster {index}: the scene has {} cluster(s), 0 to {}",
+                    clusters.len(),
+                    clusters.len().saturating_sub(1)
+                ))
+            })?
+        } else {
+            let name: String = cluster.extract()?;
+            clusters
+                .iter()
+                .copied()
+                .find(|e| name_of(*e).as_deref() == Some(name.as_str()))
+                .ok_or_else(|| {
+                    let known: Vec<String> = clusters.iter().filter_map(|e| name_of(*e)).collect();
+                    PyValueError::new_err(format!(
+                        "set_reference: no cluster {name:?}; the scene's are {}",
+                        known.join(", ")
+                    ))
+                })?
+        };
+        let plan = world
+            .get::<Cluster>(entity)
+            .ok_or_else(|| PyRuntimeError::new_err("the cluster is gone from the world"))?;
+        let label = name_of(entity).unwrap_or_default();
+        if !matches!(plan.reference, ClusterReference::Pilot { .. }) {
+            return Err(PyValueError::new_err(format!(
+                "set_reference: cluster {label:?} follows a mission; give it `mission: Pilot` \
+                 in the scene to drive its reference from Python"
+            )));
+        }
+        let variables: Vec<String> = plan.kind.variables().into_iter().map(|v| v.name).collect();
+        if rates.len() != variables.len() || !rates.iter().all(|r| r.is_finite()) {
+            return Err(PyValueError::new_err(format!(
+                "set_reference: cluster {label:?} takes {} finite rates, of {}; got {:?}",
+                variables.len(),
+                variables.join(", "),
+                rates
+            )));
+        }
+        if let Some(mut pilot) = self.sim.world_mut().get_mut::<PilotInput>(entity) {
+            pilot.0 = ClusterVector(rates.into_iter().collect());
+        }
+        Ok(())
     }
 
     /// The run so far as a dict with the JSON report's keys (`clusterspace run --report`;

@@ -95,3 +95,43 @@ def test_impossible_times_are_refused():
         sim.run_for(float("nan"))
     with pytest.raises(OverflowError):
         sim.step(-1)
+
+
+def test_a_pilot_cluster_follows_the_rates_set_from_python():
+    piloted = PAIR.replace(
+        "mission: Waypoints(waypoints: [(xc: 8.0, yc: 5.0, d_m: 1.0, speed_m_s: 0.2)]),",
+        "mission: Pilot,",
+    )
+    sim = clusterspace.Sim.from_scene(piloted)
+    sim.run_for(1.0)
+    (held,) = sim.observe()["clusters"]
+    variables = held["variables"]
+    rates = [0.0] * len(variables)
+    rates[variables.index("xc")] = 0.2
+    sim.set_reference(0, rates)
+    sim.run_for(5.0)
+    (moved,) = sim.observe()["clusters"]
+    # 0.2 m/s for 5 s: the centroid follows 1 m, less the P law's lag.
+    assert 0.7 < moved["true"][0] - held["true"][0] < 1.1, moved["true"][0] - held["true"][0]
+    assert abs(moved["true"][1] - held["true"][1]) < 0.05
+    sim.set_reference("cluster", [0.0] * len(variables))
+
+
+def test_a_reference_is_refused_where_it_cannot_be_set():
+    sim = clusterspace.Sim.from_scene(PAIR)
+    with pytest.raises(ValueError, match="follows a mission"):
+        sim.set_reference(0, [0.0] * 6)
+    with pytest.raises(ValueError, match="1 cluster"):
+        sim.set_reference(3, [0.0] * 6)
+    with pytest.raises(ValueError, match="no cluster"):
+        sim.set_reference("nobody", [0.0] * 6)
+    piloted = clusterspace.Sim.from_scene(
+        PAIR.replace(
+            "mission: Waypoints(waypoints: [(xc: 8.0, yc: 5.0, d_m: 1.0, speed_m_s: 0.2)]),",
+            "mission: Pilot,",
+        )
+    )
+    with pytest.raises(ValueError, match="finite rates"):
+        piloted.set_reference(0, [0.1, 0.0])
+    with pytest.raises(ValueError, match="finite rates"):
+        piloted.set_reference(0, [float("nan")] * 6)
