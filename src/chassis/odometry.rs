@@ -7,7 +7,7 @@ use bevy::prelude::*;
 
 use super::{Chassis, WheelStates};
 use crate::math::{BodyDisplacement, MathResult, Odometer, RobotPose, WheelEncoder, positive};
-use crate::sim::{SampleClock, heading_rad, state_time_s};
+use crate::sim::{SampleClock, robot_pose, state_time_s};
 
 /// A robot's wheel encoders: one on every driven wheel, read at `rate_hz`.
 #[derive(Component, Debug, Clone, Copy, PartialEq, Reflect)]
@@ -111,15 +111,11 @@ pub fn read_wheel_odometry(time: Res<Time>, mut robots: Query<OdometryItem>) {
         );
         let odometer = match &mut reading.odometer {
             Some(odometer) => odometer,
-            None => reading.odometer.insert(Odometer::new(
-                encoder,
-                &reading.counts,
-                RobotPose::from_heading(
-                    f64::from(pose.translation.x),
-                    f64::from(pose.translation.y),
-                    heading_rad(pose),
-                ),
-            )),
+            None => {
+                reading
+                    .odometer
+                    .insert(Odometer::new(encoder, &reading.counts, robot_pose(pose)))
+            }
         };
         if let Ok(d) = odometer.read(&model.wheels, &reading.counts) {
             reading.displacement = d;

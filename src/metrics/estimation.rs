@@ -8,7 +8,7 @@ use nalgebra::Point2;
 
 use crate::control::{PoseEstimator, RobotFilter, RobotSensors};
 use crate::math::{RobotPose, wrap_angle};
-use crate::sim::{heading_rad, state_time_s};
+use crate::sim::{robot_pose, state_time_s};
 
 use super::{ErrorStats, RunMetrics};
 
@@ -97,11 +97,7 @@ pub fn record_estimation(
             || RobotEstimationMetrics::new(entity, name.to_string()),
         );
         let m = &mut metrics.estimation[k];
-        let truth = RobotPose::from_heading(
-            f64::from(transform.translation.x),
-            f64::from(transform.translation.y),
-            heading_rad(transform),
-        );
+        let truth = robot_pose(transform);
         if let Some(raw) = sensors.raw_pose(entity) {
             let (position, heading) = errors(raw.position_m, raw.heading_rad, &truth);
             m.raw_position_m.add(position);

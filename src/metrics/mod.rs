@@ -51,7 +51,9 @@ pub fn goal_tolerance_m(kind: &ClusterKind, goal: &ClusterVector) -> f64 {
     let arm = kind.robot_speed_per_unit_rate(goal)[kind.theta_c_index()];
     (0.1 * arm).max(0.02)
 }
-use crate::sim::{ResetSimulation, SampleClock, TickSystems, heading_rad, tick_schedule};
+use crate::sim::{
+    ResetSimulation, SampleClock, TickSystems, heading_rad, robot_pose, tick_schedule,
+};
 
 /// Running totals of a run's metrics: the world's, and each cluster's.
 #[derive(Resource, Debug, Clone, PartialEq, Reflect)]
@@ -634,10 +636,6 @@ fn parry_pose(transform: &Transform) -> parry::math::Pose {
     )
 }
 
-fn position(t: &Transform) -> nalgebra::Point2<f64> {
-    nalgebra::Point2::new(f64::from(t.translation.x), f64::from(t.translation.y))
-}
-
 /// The obstacles' bounding boxes in an R*-tree, for the clearance: rebuilt when an
 /// obstacle is added, moved or removed.
 #[derive(Default)]
@@ -1024,12 +1022,7 @@ pub fn record_run(
         let Some(true_robots) = cluster
             .robots
             .iter()
-            .map(|r| {
-                robot_poses.get(*r).ok().map(|t| {
-                    let p = position(t);
-                    RobotPose::from_heading(p.x, p.y, heading_rad(t))
-                })
-            })
+            .map(|r| robot_poses.get(*r).ok().map(robot_pose))
             .collect::<Option<RobotPoses>>()
         else {
             continue;

@@ -31,6 +31,16 @@ pub fn heading_rad(transform: &Transform) -> f64 {
     2.0 * f64::from(q.z).atan2(f64::from(q.w))
 }
 
+/// A body's pose as the model's [`RobotPose`]: its position in the plane, m, and
+/// [`heading_rad`].
+pub fn robot_pose(transform: &Transform) -> crate::math::RobotPose {
+    crate::math::RobotPose::from_heading(
+        f64::from(transform.translation.x),
+        f64::from(transform.translation.y),
+        heading_rad(transform),
+    )
+}
+
 /// When a per-robot system (the chassis' wheel-speed loops and wheel-ground solve) splits
 /// its loop over Bevy's compute task pool (`ComputeTaskPool`). Each robot's work reads and
 /// writes only its own components, so the split changes no result; with one compute

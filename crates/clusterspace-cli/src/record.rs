@@ -45,7 +45,9 @@ use clusterspace::math::{RobotPose, wrap_angle};
 use clusterspace::runner::{HeadlessSim, RunOutcome, play_scene};
 use clusterspace::scene::{Scene, SceneEntities};
 use clusterspace::sensors::{SonarReadings, SonarRing};
-use clusterspace::sim::{ResetSimulation, SampleClock, TickSchedule, TickSystems, heading_rad};
+use clusterspace::sim::{
+    ResetSimulation, SampleClock, TickSystems, heading_rad, robot_pose, tick_schedule,
+};
 
 /// Default samples per second of a record.
 pub const DEFAULT_RECORD_RATE_HZ: f64 = 30.0;
@@ -357,15 +359,10 @@ const CLUSTER_STATE_SCHEMA: &str = r#"{
 }"#;
 
 /// Starts `recording` the app's world: inserts it and adds [`record_run_messages`] to the
-/// tick (after the metrics), and [`Recording::restart`] to `ResetSimulation`. [`Recording::close`] finishes the file at the end of the
-/// run ([`run_scene_recorded`]).
+/// tick (after the metrics), and [`Recording::restart`] to `ResetSimulation`.
+/// [`Recording::close`] finishes the file at the end of the run ([`run_scene_recorded`]).
 pub fn install_recording(app: &mut App, recording: Recording) {
-    let schedule = app
-        .world()
-        .get_resource::<TickSchedule>()
-        .copied()
-        .unwrap_or_default()
-        .0;
+    let schedule = tick_schedule(app);
     app.insert_resource(recording)
         .add_systems(
             schedule,
@@ -421,12 +418,7 @@ impl RealTimePace {
 
 /// Paces the app's tick to `pace`, last in [`TickSystems::Record`].
 pub fn install_real_time_pace(app: &mut App, pace: RealTimePace) {
-    let schedule = app
-        .world()
-        .get_resource::<TickSchedule>()
-        .copied()
-        .unwrap_or_default()
-        .0;
+    let schedule = tick_schedule(app);
     app.insert_resource(pace).add_systems(
         schedule,
         hold_to_real_time
@@ -548,7 +540,6 @@ pub fn record_run_messages(
     };
     // Only what a sink takes is built: a file takes every channel, a live server the ones
     // its viewers subscribe to.
-    let wants = |channel: &RawChannel| channel.has_sinks();
     let (want_tf, want_robots, want_odometry, want_estimate) = (
         recording.tf.has_sinks(),
         recording.robots.has_sinks(),
@@ -634,7 +625,7 @@ pub fn record_run_messages(
     for c in &clusters {
         let (entity, cluster, estimate) = (c.entity, c.cluster, c.estimate);
         let topics = recording.cluster_topics(entity, || name_of(entity, c.name), &cluster.kind);
-        let want_state = topics.channel.as_deref().is_some_and(wants);
+        let want_state = topics.channel.as_deref().is_some_and(RawChannel::has_sinks);
         if !(want_tf || want_avoidance || want_state) {
             continue;
         }
@@ -646,15 +637,7 @@ pub fn record_run_messages(
         let truth: Option<Vec<RobotPose>> = cluster
             .robots
             .iter()
-            .map(|r| {
-                robots.get(*r).ok().map(|(_, _, t, ..)| {
-                    RobotPose::from_heading(
-                        f64::from(t.translation.x),
-                        f64::from(t.translation.y),
-                        heading_rad(t),
-                    )
-                })
-            })
+            .map(|r| robots.get(*r).ok().map(|(_, _, t, ..)| robot_pose(t)))
             .collect();
         let Some(true_cluster) = truth.and_then(|t| cluster.kind.forward_kinematics(&t).ok())
         else {

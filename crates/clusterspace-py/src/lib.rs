@@ -11,7 +11,7 @@ use clusterspace::math::ClusterVector;
 use clusterspace::math::RobotPose;
 use clusterspace::runner::HeadlessSim;
 use clusterspace::scene::{Scene, load_scene, parse_scene};
-use clusterspace::sim::heading_rad;
+use clusterspace::sim::{heading_rad, robot_pose};
 use numpy::ndarray::Array2;
 use numpy::{IntoPyArray, PyArray1};
 use pyo3::create_exception;
@@ -132,15 +132,7 @@ impl Sim {
             let truth: Option<Vec<RobotPose>> = cluster
                 .robots
                 .iter()
-                .map(|r| {
-                    world.get::<Transform>(*r).map(|t| {
-                        RobotPose::from_heading(
-                            f64::from(t.translation.x),
-                            f64::from(t.translation.y),
-                            heading_rad(t),
-                        )
-                    })
-                })
+                .map(|r| world.get::<Transform>(*r).map(robot_pose))
                 .collect();
             let true_values = truth
                 .and_then(|t| cluster.kind.forward_kinematics(&t).ok())

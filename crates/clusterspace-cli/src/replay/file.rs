@@ -118,18 +118,27 @@ fn read_messages(bytes: &[u8]) -> Result<(Vec<RecordMessage<'_>>, Option<RecordC
                 .ok()
                 .and_then(|l| body_start.checked_add(l))
                 .filter(|end| *end <= bytes.len());
-            let Some(body_end) = body_end else {
-                // Cut inside this record: only a chunk holds whole messages before the cut.
-                if opcode == op::CHUNK {
-                    let records = partial_chunk_records(&bytes[body_start..])?;
-                    walk(
-                        &bytes[..body_start + records.end],
-                        body_start + records.start,
-                        channels,
-                        messages,
-                        whole,
-                    )?;
+            // A chunk's records are walked as far as the bytes hold them: a chunk cut short
+            // still has whole messages before the cut.
+            if opcode == op::CHUNK {
+                let available = &bytes[body_start..body_end.unwrap_or(bytes.len())];
+                let records = chunk_records(available)?;
+                walk(
+                    &bytes[..body_start + records.end],
+                    body_start + records.start,
+                    channels,
+                    messages,
+                    whole,
+                )?;
+                match body_end {
+                    Some(end) => {
+                        at = end;
+                        continue;
+                    }
+                    None => return Ok(false),
                 }
+            }
+            let Some(body_end) = body_end else {
                 return Ok(false);
             };
             let body = &bytes[body_start..body_end];
@@ -155,22 +164,6 @@ fn read_messages(bytes: &[u8]) -> Result<(Vec<RecordMessage<'_>>, Option<RecordC
                     });
                     *whole = body_end;
                 }
-                Record::Chunk { header, .. } => {
-                    if !header.compression.is_empty() {
-                        return Err(format!(
-                            "it has {} compressed chunks, which this build does not read",
-                            header.compression
-                        ));
-                    }
-                    let records = partial_chunk_records(body)?;
-                    walk(
-                        &bytes[..body_start + records.end],
-                        body_start + records.start,
-                        channels,
-                        messages,
-                        whole,
-                    )?;
-                }
                 _ => {}
             }
             at = body_end;
@@ -193,8 +186,9 @@ fn read_messages(bytes: &[u8]) -> Result<(Vec<RecordMessage<'_>>, Option<RecordC
 }
 
 /// Where the records of a chunk's body lie in it (as much of them as `body` holds): past
-/// its header (times, sizes, CRC, compression), to its records' end or the body's.
-fn partial_chunk_records(body: &[u8]) -> Result<std::ops::Range<usize>, String> {
+/// its header (times, sizes, CRC, compression), to its records' end or the body's. An error
+/// for a compressed chunk, naming its compression.
+fn chunk_records(body: &[u8]) -> Result<std::ops::Range<usize>, String> {
     // message start and end times, uncompressed size, CRC, then the compression's length.
     let fixed = 8 + 8 + 8 + 4;
     let compression_length = body
@@ -211,7 +205,11 @@ fn partial_chunk_records(body: &[u8]) -> Result<std::ops::Range<usize>, String> 
         return Ok(0..0);
     };
     if compression_length != 0 {
-        return Err("it has compressed chunks, which this build does not read".into());
+        let name = body.get(fixed + 4..records_length_at).unwrap_or_default();
+        return Err(format!(
+            "it has {} compressed chunks, which this build does not read",
+            String::from_utf8_lossy(name)
+        ));
     }
     let start = records_length_at + 8;
     let end = usize::try_from(records_length)
