@@ -31,8 +31,8 @@ pub fn heading_rad(transform: &Transform) -> f64 {
     2.0 * f64::from(q.z).atan2(f64::from(q.w))
 }
 
-/// A body's pose as the model's [`RobotPose`]: its position in the plane, m, and
-/// [`heading_rad`].
+/// A body's pose as the model's [`RobotPose`](crate::math::RobotPose): its position in
+/// the plane, m, and [`heading_rad`].
 pub fn robot_pose(transform: &Transform) -> crate::math::RobotPose {
     crate::math::RobotPose::from_heading(
         f64::from(transform.translation.x),
