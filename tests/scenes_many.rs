@@ -52,11 +52,17 @@ fn ten_clusters_swap_places_across_the_room_without_a_collision() {
     }
     // They do meet: without avoidance they run into each other.
     let blind = run_scene(&without_avoidance(scene), |_| {});
-    assert!(
-        blind.report.collisions_by_kind.between_clusters > 0,
-        "{:?}",
-        blind.report.collisions_by_kind
+    let kinds = blind.report.collisions_by_kind;
+    assert!(kinds.between_clusters > 0, "{kinds:?}");
+    // Each cluster counts its own robots' contacts: one between two clusters counts for
+    // both, so the clusters' counts add up to the run's with those counted twice.
+    let per_cluster: u32 = blind.report.clusters.iter().map(|c| c.collisions).sum();
+    assert_eq!(
+        per_cluster,
+        2 * kinds.between_clusters + kinds.within_cluster + kinds.robot_obstacle,
+        "{kinds:?}"
     );
+    assert!(outcome.report.clusters.iter().all(|c| c.collisions == 0));
 }
 
 /// Two pairs driving at each other (one about y = 2 from x = 0.5, one about y = 1.7 from

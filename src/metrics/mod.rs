@@ -255,6 +255,9 @@ pub struct ClusterMetrics {
     pub time_to_goal_s: Option<f64>,
     /// Escapes the controller started.
     pub escapes: u64,
+    /// Contact starts of this cluster's robots (with an obstacle, with each other, or with
+    /// another robot), counted as the run's `collisions` are.
+    pub collisions: u32,
     /// Paths a `Goal` mission's planner made, the first included.
     pub plans: u64,
     /// The length of a `Goal` mission's first planned path, m.
@@ -289,6 +292,7 @@ impl ClusterMetrics {
             deadlock_s: 0.0,
             time_to_goal_s: None,
             escapes: 0,
+            collisions: 0,
             plans: 0,
             planned_length_m: None,
             cruise_speed_m_s: None,
@@ -582,7 +586,11 @@ pub fn count_collisions(
                 .retain(|&pair| pair != (a, b) && pair != (b, a)),
         }
     }
-    let (counts, by_kind) = (&mut metrics.collisions, &mut metrics.collisions_by_kind);
+    let (counts, by_kind, per_cluster) = (
+        &mut metrics.collisions,
+        &mut metrics.collisions_by_kind,
+        &mut metrics.clusters,
+    );
     metrics.near_contacts.retain(|&(a, b)| {
         let body = |e: Entity| {
             robots
@@ -613,6 +621,16 @@ pub fn count_collisions(
                 CollisionKind::RobotObstacle => by_kind.robot_obstacle += 1,
                 CollisionKind::WithinCluster => by_kind.within_cluster += 1,
                 CollisionKind::BetweenClusters => by_kind.between_clusters += 1,
+            }
+            let member = |e: Entity| robots.get(e).ok().and_then(|(m, ..)| m).map(|m| m.0);
+            let (first, second) = (member(a), member(b));
+            for cluster in [first, second.filter(|c| Some(*c) != first)]
+                .into_iter()
+                .flatten()
+            {
+                if let Some(m) = per_cluster.iter_mut().find(|m| m.cluster == cluster) {
+                    m.collisions += 1;
+                }
             }
         }
         !touching

@@ -105,6 +105,9 @@ pub struct ClusterReport {
     pub escapes: u64,
     /// Robot commands the safety layer changed (one per robot and controller update).
     pub safety_interventions: u64,
+    /// Contact starts of this cluster's robots: with an obstacle, with each other, or with
+    /// another robot.
+    pub collisions: u32,
 }
 
 /// What a run did: the JSON report's content (keys documented in README.md).
@@ -463,6 +466,7 @@ impl ClusterReport {
             },
             escapes: m.escapes,
             safety_interventions: m.safety_interventions,
+            collisions: m.collisions,
         }
     }
 }

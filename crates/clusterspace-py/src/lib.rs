@@ -6,9 +6,13 @@ use std::path::Path;
 
 use bevy::prelude::{Name, Transform};
 use bevy_rapier2d::prelude::Velocity;
-use clusterspace::control::{Cluster, ClusterEstimate, ClusterReference, PilotInput};
+use clusterspace::control::{
+    Cluster, ClusterAvoidance, ClusterCommand, ClusterDesired, ClusterEstimate, ClusterReference,
+    ControlStatus, NominalCommand, PilotInput, SeenObstacles,
+};
 use clusterspace::math::ClusterVector;
 use clusterspace::math::RobotPose;
+use clusterspace::metrics::RunMetrics;
 use clusterspace::runner::HeadlessSim;
 use clusterspace::scene::{Scene, load_scene, parse_scene};
 use clusterspace::sim::{heading_rad, robot_pose};
@@ -38,17 +42,22 @@ struct Sim {
 
 #[pymethods]
 impl Sim {
-    /// A world spawned from `scene`: the path of a scene file (`.ron`) or a scene's text.
+    /// A world spawned from `scene`: the path of a scene file (`.ron`) or a scene's text;
+    /// `seed` (0 to 2^64 - 1) seeds the sensors' noise in place of the scene's `seed`.
     /// Raises `SceneError` with the checker's messages (file:line:column, and the fix).
     #[staticmethod]
-    fn from_scene(scene: &str) -> PyResult<Self> {
+    #[pyo3(signature = (scene, seed = None))]
+    fn from_scene(scene: &str, seed: Option<u64>) -> PyResult<Self> {
         let path = Path::new(scene);
         let parsed = if path.is_file() {
             load_scene(path)
         } else {
             parse_scene(scene, TEXT_ORIGIN)
         };
-        let scene = parsed.map_err(|errors| SceneError::new_err(errors.to_string()))?;
+        let mut scene = parsed.map_err(|errors| SceneError::new_err(errors.to_string()))?;
+        if let Some(seed) = seed {
+            scene.file.seed = seed;
+        }
         Ok(Self {
             sim: HeadlessSim::from_scene(&scene),
             scene,
@@ -90,9 +99,23 @@ impl Sim {
     /// - `robot_names`: the robots, in scene order;
     /// - `robot_poses`: (robots, 3): x, y (m) and heading (rad, counter-clockwise from +x);
     /// - `robot_velocities`: (robots, 3): vx, vy (m/s) and the yaw rate (rad/s);
-    /// - `clusters`: per cluster, a dict of `name`, `variables` (the cluster variables'
-    ///   names, as the report names them), `true` (the variables from the true poses) and
-    ///   `measured` (from the sensed poses, `None` while the sensors have nothing to give).
+    /// - `clusters`: per cluster, a dict of
+    ///   - `name`, `robots` (its robots' rows in `robot_poses`, robot 1 first) and
+    ///     `variables` (the cluster variables' names, as the report names them);
+    ///   - `true` (the variables from the true poses) and `measured` (from the sensed
+    ///     poses, `None` while the sensors have nothing to give);
+    ///   - as of the controller's last update: `desired` and `desired_rate` (the reference
+    ///     C_des, C_dot_des), `nominal` (the nominal law's rates), `avoidance` (the cluster
+    ///     repulsion as rates of the variables, zero without the cluster law), `command`
+    ///     (the total, scaled: `command_scale * (nominal + avoidance)`), `command_scale`
+    ///     (1: not scaled to the wheels' limits), `robot_commands` ((robots, 3): each
+    ///     robot's commanded vx, vy in m/s and yaw rate in rad/s) and `status` (`Idle`,
+    ///     `Tracking`, `NoEstimate`, `Singular`, `ObstaclesUnseen`);
+    ///   - `obstacle_points`: per robot, the obstacle points it saw at that update as a
+    ///     (points, 2) array of world x, y (m);
+    ///   - `shape_error_m` (the largest distance from a robot to its place in the
+    ///     reference's shape, now) and `collisions` (its robots' contact starts so far);
+    /// - `collisions`: the world's contact starts so far.
     fn observe<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let entities = self
             .sim
@@ -147,14 +170,85 @@ impl Sim {
                 .into_iter()
                 .map(|v| v.name)
                 .collect();
+            let dimension = variables.len();
+            let vector = |v: Option<&ClusterVector>| {
+                let mut values = v.map_or_else(Vec::new, |v| v.0.to_vec());
+                values.resize(dimension, 0.0);
+                PyArray1::from_vec(py, values)
+            };
+            let desired = world.get::<ClusterDesired>(*entity);
+            let command = world.get::<ClusterCommand>(*entity);
+            let avoidance = world
+                .get::<ClusterAvoidance>(*entity)
+                .and_then(|a| a.repulsion.as_ref())
+                .map(|r| r.to_cluster_vector(&cluster.kind));
+            let robot_commands: Vec<f64> = command
+                .map(|c| c.robot_velocity.as_slice())
+                .unwrap_or_default()
+                .iter()
+                .flat_map(|r| [r.velocity_m_s[0], r.velocity_m_s[1], r.yaw_rate_rad_s])
+                .collect();
+            let seen = PyList::empty(py);
+            if let Some(obstacles) = world.get::<SeenObstacles>(*entity) {
+                for points in &obstacles.points {
+                    let flat = points
+                        .iter()
+                        .flat_map(|p| [p.position.x, p.position.y])
+                        .collect::<Vec<_>>();
+                    let array = Array2::from_shape_vec((points.len(), 2), flat)
+                        .expect("two numbers a point");
+                    seen.append(array.into_pyarray(py))?;
+                }
+            }
+            let metrics = world
+                .resource::<RunMetrics>()
+                .clusters
+                .iter()
+                .find(|m| m.cluster == *entity);
+            let rows_of =
+                |robot: &bevy::prelude::Entity| entities.robots.iter().position(|r| r == robot);
             let dict = PyDict::new(py);
             let name = world
                 .get::<Name>(*entity)
                 .map_or_else(String::new, |n| n.to_string());
             dict.set_item("name", name)?;
+            dict.set_item(
+                "robots",
+                cluster
+                    .robots
+                    .iter()
+                    .filter_map(rows_of)
+                    .collect::<Vec<_>>(),
+            )?;
             dict.set_item("variables", variables)?;
             dict.set_item("true", true_values.map(|v| PyArray1::from_vec(py, v)))?;
             dict.set_item("measured", measured.map(|v| PyArray1::from_vec(py, v)))?;
+            dict.set_item("desired", vector(desired.map(|d| &d.pose)))?;
+            dict.set_item("desired_rate", vector(desired.map(|d| &d.rate)))?;
+            dict.set_item(
+                "nominal",
+                vector(world.get::<NominalCommand>(*entity).map(|n| &n.0)),
+            )?;
+            dict.set_item("avoidance", vector(avoidance.as_ref()))?;
+            dict.set_item("command", vector(command.map(|c| &c.total)))?;
+            dict.set_item("command_scale", command.map_or(1.0, |c| c.scale))?;
+            dict.set_item("robot_commands", rows(robot_commands).into_pyarray(py))?;
+            dict.set_item(
+                "status",
+                format!(
+                    "{:?}",
+                    world
+                        .get::<ControlStatus>(*entity)
+                        .copied()
+                        .unwrap_or_default()
+                ),
+            )?;
+            dict.set_item("obstacle_points", seen)?;
+            dict.set_item(
+                "shape_error_m",
+                metrics.map_or(0.0, |m| m.shape_error_m.last),
+            )?;
+            dict.set_item("collisions", metrics.map_or(0, |m| m.collisions))?;
             clusters.append(dict)?;
         }
         let observation = PyDict::new(py);
@@ -163,6 +257,7 @@ impl Sim {
         observation.set_item("robot_poses", rows(poses).into_pyarray(py))?;
         observation.set_item("robot_velocities", rows(velocities).into_pyarray(py))?;
         observation.set_item("clusters", clusters)?;
+        observation.set_item("collisions", world.resource::<RunMetrics>().collisions)?;
         Ok(observation)
     }
 

@@ -135,3 +135,90 @@ def test_a_reference_is_refused_where_it_cannot_be_set():
         piloted.set_reference(0, [0.1, 0.0])
     with pytest.raises(ValueError, match="finite rates"):
         piloted.set_reference(0, [float("nan")] * 6)
+
+
+def post_ahead(avoidance, post_y=2.0):
+    """A pair driving along +x at a post (on its centroid's line at y = 2 m, on robot a's
+    at 2.3 m), sensed exactly."""
+    return f"""
+Scene(
+    name: "post_ahead",
+    duration_s: 30.0,
+    world: (min: (0.0, 0.0), max: (6.0, 4.0)),
+    obstacles: [(name: "post", shape: Circle(radius_m: 0.1), position: (2.5, {post_y}))],
+    robots: [
+        (name: "a", chassis: "omnibot", pose: (x: 1.0, y: 2.3)),
+        (name: "b", chassis: "omnibot", pose: (x: 1.0, y: 1.7)),
+    ],
+    clusters: [(
+        name: "pair",
+        robots: ["a", "b"],
+        mission: Velocity(centroid_velocity_m_s: (0.15, 0.0), d_m: 0.3, theta_c_deg: 0.0),
+        controller: (rate_hz: 4.0, gains: (xc: 0.0, yc: 0.0, d: 0.5, theta_c: 0.5)),
+        sensing: (robots: GroundTruth, obstacles: GroundTruth),
+        avoidance: (enabled: {avoidance}, gain: 0.03, exponent: 2.0, detection_radius_m: 1.0),
+    )],
+)
+"""
+
+
+def test_the_commands_are_observed_as_the_controller_made_them():
+    sim = clusterspace.Sim.from_scene(post_ahead("true"))
+    sim.run_for(6.0)
+    (cluster,) = sim.observe()["clusters"]
+    assert cluster["status"] == "Tracking"
+    assert cluster["robots"] == [0, 1]
+    for key in ("desired", "desired_rate", "nominal", "avoidance", "command"):
+        assert cluster[key].shape == (len(cluster["variables"]),), key
+    # The total is the scaled sum of the nominal law and the repulsion.
+    total = cluster["command_scale"] * (cluster["nominal"] + cluster["avoidance"])
+    np.testing.assert_allclose(cluster["command"], total, atol=1e-12)
+    # Near the post the repulsion pushes the centroid back (-x).
+    assert cluster["avoidance"][0] < 0.0, cluster["avoidance"]
+    xc = cluster["variables"].index("xc")
+    assert cluster["desired_rate"][xc] == pytest.approx(0.15)
+    # Each robot's command: vx, vy and a yaw rate, driving it along +x.
+    assert cluster["robot_commands"].shape == (2, 3)
+    assert (cluster["robot_commands"][:, 0] > 0.05).all(), cluster["robot_commands"]
+
+
+def test_the_obstacle_points_each_robot_sees_lie_on_the_post():
+    sim = clusterspace.Sim.from_scene(post_ahead("true"))
+    sim.run_for(6.0)
+    (cluster,) = sim.observe()["clusters"]
+    points = cluster["obstacle_points"]
+    assert len(points) == 2
+    for seen in points:
+        assert seen.ndim == 2 and seen.shape[1] == 2 and len(seen) >= 1, seen
+        # The nearest points of the post's outline: 0.1 m from its centre.
+        distance = np.hypot(seen[:, 0] - 2.5, seen[:, 1] - 2.0)
+        np.testing.assert_allclose(distance, 0.1, atol=1e-6)
+    # Out of the detection radius nothing is seen.
+    far = clusterspace.Sim.from_scene(post_ahead("true"))
+    far.step(1)
+    assert all(len(p) == 0 for p in far.observe()["clusters"][0]["obstacle_points"])
+
+
+def test_contacts_are_counted_for_the_cluster_whose_robots_touch():
+    blind = clusterspace.Sim.from_scene(post_ahead("false", post_y=2.3))
+    blind.run_for(20.0)
+    now = blind.observe()
+    assert now["collisions"] >= 1
+    assert now["clusters"][0]["collisions"] == now["collisions"]
+    assert blind.report()["clusters"][0]["collisions"] == now["collisions"]
+    guided = clusterspace.Sim.from_scene(post_ahead("true", post_y=2.3))
+    guided.run_for(20.0)
+    assert guided.observe()["clusters"][0]["collisions"] == 0
+
+
+def test_a_seed_given_replaces_the_scenes_and_repeats_the_noise():
+    path = str(SCENES / "paper_iv_b_rotational.ron")
+
+    def measured(seed):
+        sim = clusterspace.Sim.from_scene(path, seed=seed)
+        sim.run_for(1.0)
+        assert sim.report()["seed"] == seed
+        return sim.observe()["clusters"][0]["measured"]
+
+    np.testing.assert_array_equal(measured(7), measured(7))
+    assert not np.array_equal(measured(7), measured(8))
