@@ -2,20 +2,17 @@
 //! headless world played from a scene; its observations come back as numpy arrays and its
 //! report as the JSON report's dict. The package `clusterspace` (python/) re-exports it.
 
-use std::path::Path;
+mod vec_sim;
+mod world;
 
-use bevy::prelude::{Name, Transform};
-use bevy_rapier2d::prelude::Velocity;
 use clusterspace::control::{
-    Cluster, ClusterAvoidance, ClusterCommand, ClusterDesired, ClusterEstimate, ClusterReference,
-    ControlStatus, NominalCommand, PilotInput, SeenObstacles,
+    Cluster, ClusterAvoidance, ClusterCommand, ClusterDesired, ControlStatus, NominalCommand,
+    SeenObstacles,
 };
 use clusterspace::math::ClusterVector;
-use clusterspace::math::RobotPose;
 use clusterspace::metrics::RunMetrics;
 use clusterspace::runner::HeadlessSim;
-use clusterspace::scene::{Scene, load_scene, parse_scene};
-use clusterspace::sim::{heading_rad, robot_pose};
+use clusterspace::scene::Scene;
 use numpy::ndarray::Array2;
 use numpy::{IntoPyArray, PyArray1};
 use pyo3::create_exception;
@@ -23,15 +20,18 @@ use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
+use vec_sim::VecSim;
+use world::{
+    RobotStates, is_pilot, measured_variables, name_of, scene_of, set_pilot_rates, true_variables,
+    variable_names,
+};
+
 create_exception!(
     _native,
     SceneError,
     PyValueError,
     "A scene that does not check: the message names the file, the line and column, and the fix."
 );
-
-/// Where a scene given as text is said to come from in its errors.
-const TEXT_ORIGIN: &str = "<scene text>";
 
 /// One simulated world, played headless from a scene: stepped, run, observed and reported.
 #[pyclass(unsendable)]
@@ -48,13 +48,8 @@ impl Sim {
     #[staticmethod]
     #[pyo3(signature = (scene, seed = None))]
     fn from_scene(scene: &str, seed: Option<u64>) -> PyResult<Self> {
-        let path = Path::new(scene);
-        let parsed = if path.is_file() {
-            load_scene(path)
-        } else {
-            parse_scene(scene, TEXT_ORIGIN)
-        };
-        let mut scene = parsed.map_err(|errors| SceneError::new_err(errors.to_string()))?;
+        let mut scene =
+            scene_of(scene).map_err(|errors| SceneError::new_err(errors.to_string()))?;
         if let Some(seed) = seed {
             scene.file.seed = seed;
         }
@@ -123,27 +118,7 @@ impl Sim {
             .cloned()
             .ok_or_else(|| PyRuntimeError::new_err("the world has no scene"))?;
         let world = self.sim.world();
-        let mut names = Vec::new();
-        let mut poses = Vec::with_capacity(3 * entities.robots.len());
-        let mut velocities = Vec::with_capacity(3 * entities.robots.len());
-        for robot in &entities.robots {
-            let name = world
-                .get::<Name>(*robot)
-                .map_or_else(String::new, |n| n.to_string());
-            let transform = world.get::<Transform>(*robot).copied().unwrap_or_default();
-            let velocity = world.get::<Velocity>(*robot).copied().unwrap_or_default();
-            names.push(name);
-            poses.extend([
-                f64::from(transform.translation.x),
-                f64::from(transform.translation.y),
-                heading_rad(&transform),
-            ]);
-            velocities.extend([
-                f64::from(velocity.linear.x),
-                f64::from(velocity.linear.y),
-                f64::from(velocity.angular),
-            ]);
-        }
+        let robots = RobotStates::of(world, &entities.robots);
         let rows = |flat: Vec<f64>| {
             Array2::from_shape_vec((flat.len() / 3, 3), flat).expect("three numbers a robot")
         };
@@ -152,24 +127,9 @@ impl Sim {
             let Some(cluster) = world.get::<Cluster>(*entity) else {
                 continue;
             };
-            let truth: Option<Vec<RobotPose>> = cluster
-                .robots
-                .iter()
-                .map(|r| world.get::<Transform>(*r).map(robot_pose))
-                .collect();
-            let true_values = truth
-                .and_then(|t| cluster.kind.forward_kinematics(&t).ok())
-                .map(|c| c.0.to_vec());
-            let measured = world
-                .get::<ClusterEstimate>(*entity)
-                .and_then(|e| e.pose.as_ref())
-                .map(|c| c.0.to_vec());
-            let variables: Vec<String> = cluster
-                .kind
-                .variables()
-                .into_iter()
-                .map(|v| v.name)
-                .collect();
+            let true_values = true_variables(world, cluster).map(|c| c.0.to_vec());
+            let measured = measured_variables(world, *entity).map(|c| c.0.to_vec());
+            let variables = variable_names(cluster);
             let dimension = variables.len();
             let vector = |v: Option<&ClusterVector>| {
                 let mut values = v.map_or_else(Vec::new, |v| v.0.to_vec());
@@ -208,10 +168,7 @@ impl Sim {
             let rows_of =
                 |robot: &bevy::prelude::Entity| entities.robots.iter().position(|r| r == robot);
             let dict = PyDict::new(py);
-            let name = world
-                .get::<Name>(*entity)
-                .map_or_else(String::new, |n| n.to_string());
-            dict.set_item("name", name)?;
+            dict.set_item("name", name_of(world, *entity))?;
             dict.set_item(
                 "robots",
                 cluster
@@ -253,9 +210,9 @@ impl Sim {
         }
         let observation = PyDict::new(py);
         observation.set_item("time_s", self.sim.time_s())?;
-        observation.set_item("robot_names", names)?;
-        observation.set_item("robot_poses", rows(poses).into_pyarray(py))?;
-        observation.set_item("robot_velocities", rows(velocities).into_pyarray(py))?;
+        observation.set_item("robot_names", robots.names)?;
+        observation.set_item("robot_poses", rows(robots.poses).into_pyarray(py))?;
+        observation.set_item("robot_velocities", rows(robots.velocities).into_pyarray(py))?;
         observation.set_item("clusters", clusters)?;
         observation.set_item("collisions", world.resource::<RunMetrics>().collisions)?;
         Ok(observation)
@@ -273,7 +230,6 @@ impl Sim {
             .map(|e| e.clusters.clone())
             .unwrap_or_default();
         let world = self.sim.world();
-        let name_of = |entity| world.get::<Name>(entity).map(|n| n.to_string());
         let entity = if let Ok(index) = cluster.extract::<usize>() {
             clusters.get(index).copied().ok_or_else(|| {
                 PyValueError::new_err(format!(
@@ -287,9 +243,9 @@ impl Sim {
             clusters
                 .iter()
                 .copied()
-                .find(|e| name_of(*e).as_deref() == Some(name.as_str()))
+                .find(|e| name_of(world, *e) == name)
                 .ok_or_else(|| {
-                    let known: Vec<String> = clusters.iter().filter_map(|e| name_of(*e)).collect();
+                    let known: Vec<String> = clusters.iter().map(|e| name_of(world, *e)).collect();
                     PyValueError::new_err(format!(
                         "set_reference: no cluster {name:?}; the scene's are {}",
                         known.join(", ")
@@ -299,14 +255,14 @@ impl Sim {
         let plan = world
             .get::<Cluster>(entity)
             .ok_or_else(|| PyRuntimeError::new_err("the cluster is gone from the world"))?;
-        let label = name_of(entity).unwrap_or_default();
-        if !matches!(plan.reference, ClusterReference::Pilot { .. }) {
+        let label = name_of(world, entity);
+        if !is_pilot(plan) {
             return Err(PyValueError::new_err(format!(
                 "set_reference: cluster {label:?} follows a mission; give it `mission: Pilot` \
                  in the scene to drive its reference from Python"
             )));
         }
-        let variables: Vec<String> = plan.kind.variables().into_iter().map(|v| v.name).collect();
+        let variables = variable_names(plan);
         if rates.len() != variables.len() || !rates.iter().all(|r| r.is_finite()) {
             return Err(PyValueError::new_err(format!(
                 "set_reference: cluster {label:?} takes {} finite rates, of {}; got {:?}",
@@ -315,9 +271,7 @@ impl Sim {
                 rates
             )));
         }
-        if let Some(mut pilot) = self.sim.world_mut().get_mut::<PilotInput>(entity) {
-            pilot.0 = ClusterVector(rates.into_iter().collect());
-        }
+        set_pilot_rates(&mut self.sim, entity, &rates);
         Ok(())
     }
 
@@ -347,6 +301,7 @@ impl Sim {
 #[pymodule]
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Sim>()?;
+    m.add_class::<VecSim>()?;
     m.add("SceneError", m.py().get_type::<SceneError>())?;
     Ok(())
 }

@@ -7,6 +7,6 @@ drive and read it. A scene that does not check raises
 ``SceneError`` with the checker's file:line:column messages.
 """
 
-from ._native import SceneError, Sim
+from ._native import SceneError, Sim, VecSim
 
-__all__ = ["SceneError", "Sim"]
+__all__ = ["SceneError", "Sim", "VecSim"]
