@@ -89,6 +89,18 @@ impl Sim {
         self.scene.file.name.clone()
     }
 
+    /// Physics ticks a simulated second, Hz.
+    #[getter]
+    fn physics_rate_hz(&self) -> f64 {
+        self.scene.file.physics_rate_hz
+    }
+
+    /// The world's rectangle: ((x_min, y_min), (x_max, y_max)), m.
+    #[getter]
+    fn world_bounds(&self) -> ((f64, f64), (f64, f64)) {
+        (self.scene.file.world.min, self.scene.file.world.max)
+    }
+
     /// The world now, as numpy arrays:
     /// - `time_s`: simulated time, s;
     /// - `robot_names`: the robots, in scene order;
