@@ -9,7 +9,7 @@
 //!
 //! [`wheel_speed_targets`]: super::wheels::wheel_speed_targets
 
-use nalgebra::{Matrix3, Vector2, Vector3};
+use nalgebra::{Matrix3, SVD, U3, Vector2, Vector3};
 use smallvec::SmallVec;
 
 use super::cluster_kind::RobotPose;
@@ -68,6 +68,12 @@ pub struct BodyDisplacement {
 /// differential drive's sideways slide). An error when the counts of wheels and turns
 /// differ or a turn is not finite.
 pub fn body_displacement(wheels: &[Wheel], wheel_turn_rad: &[f64]) -> MathResult<BodyDisplacement> {
+    check_turns(wheels, wheel_turn_rad)?;
+    WheelSolver::new(wheels).solve(wheels, wheel_turn_rad)
+}
+
+/// An error when the counts of wheels and turns differ or a turn is not finite.
+fn check_turns(wheels: &[Wheel], wheel_turn_rad: &[f64]) -> MathResult<()> {
     if wheels.len() != wheel_turn_rad.len() {
         return Err(MathError::WrongWheelCount {
             quantity: "wheel turns",
@@ -81,32 +87,94 @@ pub fn body_displacement(wheels: &[Wheel], wheel_turn_rad: &[f64]) -> MathResult
             value,
         });
     }
-    if wheels.is_empty() {
-        return Ok(BodyDisplacement::default());
+    Ok(())
+}
+
+/// A wheel set's least-squares solver of body displacements from wheel rolls: the SVD of
+/// its normal matrix, which depends only on where the wheels are and which way they roll,
+/// so an odometer decomposes it once rather than at every reading.
+#[derive(Debug, Clone)]
+struct WheelSolver {
+    /// Each wheel's rolling direction and position (x, y, x, y): what the SVD is of.
+    geometry: SmallVec<[[f64; 4]; 8]>,
+    /// The SVD of N = sum a a^T over the wheels' rows a = (e_x, e_y, p x e).
+    svd: SVD<f64, U3, U3>,
+    /// Singular values at or below this are taken as zero (a motion the wheels leave free).
+    tolerance: f64,
+}
+
+impl WheelSolver {
+    fn new(wheels: &[Wheel]) -> Self {
+        // The normal equations, on the stack: N = sum a a^T, r = sum a b over the wheels'
+        // rows a and rolls b; N's pseudo-inverse gives the least-squares solution of least
+        // norm, as A's would.
+        let mut normal = Matrix3::zeros();
+        for w in wheels {
+            let row = Self::row(w);
+            normal += row * row.transpose();
+        }
+        let svd = normal.svd(true, true);
+        let tolerance = 1e-12 * svd.singular_values.max().max(f64::MIN_POSITIVE);
+        Self {
+            geometry: wheels.iter().map(Self::key).collect(),
+            svd,
+            tolerance,
+        }
     }
-    // The normal equations, on the stack: N = sum a a^T, r = sum a b over the wheels'
-    // rows a = (e_x, e_y, p x e) and rolls b; N's pseudo-inverse gives the least-squares
-    // solution of least norm, as A's would.
-    let (mut normal, mut right) = (Matrix3::zeros(), Vector3::zeros());
-    for (w, turn) in wheels.iter().zip(wheel_turn_rad) {
+
+    fn row(w: &Wheel) -> Vector3<f64> {
         let e = w.rolling_direction;
-        let row = Vector3::new(e.x, e.y, cross(w.position_m, e));
-        normal += row * row.transpose();
-        right += row * (w.radius_m * turn);
+        Vector3::new(e.x, e.y, cross(w.position_m, e))
     }
-    let svd = normal.svd(true, true);
-    let tolerance = 1e-12 * svd.singular_values.max().max(f64::MIN_POSITIVE);
-    let solution = svd
-        .solve(&right, tolerance)
-        .map_err(|why| MathError::SingularCluster {
-            kind: "wheel set",
-            why: why.to_string(),
-        })?;
-    Ok(BodyDisplacement {
-        forward_m: solution[0],
-        lateral_m: solution[1],
-        yaw_rad: solution[2],
-    })
+
+    fn key(w: &Wheel) -> [f64; 4] {
+        let (e, p) = (w.rolling_direction, w.position_m);
+        [e.x, e.y, p.x, p.y]
+    }
+
+    /// Whether this is the solver of `wheels`.
+    fn fits(&self, wheels: &[Wheel]) -> bool {
+        self.geometry.len() == wheels.len()
+            && self
+                .geometry
+                .iter()
+                .zip(wheels)
+                .all(|(k, w)| *k == Self::key(w))
+    }
+
+    /// The displacement for turns already checked against `wheels`, this solver's.
+    fn solve(&self, wheels: &[Wheel], wheel_turn_rad: &[f64]) -> MathResult<BodyDisplacement> {
+        if wheels.is_empty() {
+            return Ok(BodyDisplacement::default());
+        }
+        let mut right = Vector3::zeros();
+        for (w, turn) in wheels.iter().zip(wheel_turn_rad) {
+            right += Self::row(w) * (w.radius_m * turn);
+        }
+        let solution =
+            self.svd
+                .solve(&right, self.tolerance)
+                .map_err(|why| MathError::SingularCluster {
+                    kind: "wheel set",
+                    why: why.to_string(),
+                })?;
+        Ok(BodyDisplacement {
+            forward_m: solution[0],
+            lateral_m: solution[1],
+            yaw_rad: solution[2],
+        })
+    }
+}
+
+/// An odometer's solver, kept with it but not part of its state: equal whatever it holds,
+/// and not saved (it is made again at the next reading).
+#[derive(Debug, Clone, Default)]
+struct CachedSolver(Option<WheelSolver>);
+
+impl PartialEq for CachedSolver {
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
 }
 
 /// `a x b`, the z of the 3D cross product.
@@ -150,6 +218,9 @@ pub struct Odometer {
     last_counts: Vec<i64>,
     /// The dead-reckoned pose.
     pub pose: RobotPose,
+    /// The wheels' least-squares solver, from the last reading.
+    #[cfg_attr(feature = "sim", serde(skip))]
+    solver: CachedSolver,
 }
 
 impl Odometer {
@@ -159,6 +230,7 @@ impl Odometer {
             encoder,
             last_counts: counts.to_vec(),
             pose,
+            solver: CachedSolver::default(),
         }
     }
 
@@ -177,7 +249,12 @@ impl Odometer {
             .zip(&self.last_counts)
             .map(|(now, then)| self.encoder.angle_rad(now - then))
             .collect();
-        let d = body_displacement(wheels, &turns)?;
+        check_turns(wheels, &turns)?;
+        let solver = match &mut self.solver.0 {
+            Some(solver) if solver.fits(wheels) => solver,
+            slot => slot.insert(WheelSolver::new(wheels)),
+        };
+        let d = solver.solve(wheels, &turns)?;
         self.last_counts.copy_from_slice(counts);
         self.pose = self.pose.moved_by(&d);
         Ok(d)
@@ -360,5 +437,37 @@ mod tests {
             odometer.read(&wheels, &[0, 0, 0]).is_err(),
             "three counts for two wheels"
         );
+    }
+
+    #[test]
+    fn an_odometers_kept_solver_reads_as_a_fresh_one_and_follows_new_wheels() {
+        // Readings through the solver kept from the first equal, to the bit, the
+        // displacement solved afresh; wheels moved on the robot get a solver of their own.
+        let encoder = WheelEncoder {
+            counts_per_rev: 2048,
+        };
+        let mut odometer = Odometer::new(encoder, &[0, 0, 0], RobotPose::default());
+        let step = BodyDisplacement {
+            forward_m: 0.01,
+            lateral_m: -0.004,
+            yaw_rad: 0.02,
+        };
+        let mut angle = vec![0.0; 3];
+        let mut last = vec![0; 3];
+        for mount_m in [0.12, 0.12, 0.12, 0.2, 0.2] {
+            let wheels = omni(mount_m, 0.03);
+            for (a, t) in angle.iter_mut().zip(turns_for(&wheels, &step)) {
+                *a += t;
+            }
+            let counts: Vec<i64> = angle.iter().map(|a| encoder.counts(*a)).collect();
+            let turns: Vec<f64> = counts
+                .iter()
+                .zip(&last)
+                .map(|(now, then)| encoder.angle_rad(now - then))
+                .collect();
+            let fresh = body_displacement(&wheels, &turns).unwrap();
+            assert_eq!(odometer.read(&wheels, &counts).unwrap(), fresh);
+            last = counts;
+        }
     }
 }

@@ -11,14 +11,38 @@ use std::thread::JoinHandle;
 
 use clusterspace::runner::HeadlessSim;
 use clusterspace::scene::SensingSpec;
-use clusterspace_cli::record::{DEFAULT_RECORD_RATE_HZ, Recording, install_recording};
+use clusterspace_cli::record::{
+    DEFAULT_RECORD_RATE_HZ, RealTimePace, Recording, install_real_time_pace, install_recording,
+};
 use divan::Bencher;
 use tungstenite::Message;
 use tungstenite::client::IntoClientRequest;
 
 fn main() {
     print_paired_overhead();
+    print_paced_speed();
     divan::main();
+}
+
+/// Prints the speed a run served to a 3D panel keeps when paced as `run --live` paces it
+/// (real time, or a given factor): simulated seconds per wall-clock second over 3 s of
+/// simulated time, against the pace asked for.
+fn print_paced_speed() {
+    println!("serving 1,000 robots at 30 Hz to a 3D panel, paced as run --live paces it");
+    for speed in [1.0, 2.0, 3.0] {
+        let (mut served, viewer) = served_crowd("served to a 3D panel");
+        install_real_time_pace(served.app_mut(), RealTimePace::new(speed).unwrap());
+        // The pace's clock starts at its first tick.
+        served.step(1);
+        let start = std::time::Instant::now();
+        served.run_for(3.0);
+        let kept = 3.0 / start.elapsed().as_secs_f64();
+        println!(
+            "  asked {speed:.1}x real time: kept {kept:.2}x ({:+.1} %)",
+            100.0 * (kept / speed - 1.0)
+        );
+        finish(served, viewer);
+    }
 }
 
 /// Prints each way of serving's cost over the plain run, from paired samples: two crowds
