@@ -40,7 +40,7 @@ def towards_goal(observation):
 
 
 def test_the_gymnasium_env_passes_gymnasiums_checker_without_a_warning():
-    env = gymnasium.make(CLUSTER_ENV_ID).unwrapped
+    env = gymnasium.make(f"clusterspace.envs:{CLUSTER_ENV_ID}").unwrapped
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         check_env(env)
