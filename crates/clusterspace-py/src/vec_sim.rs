@@ -397,14 +397,9 @@ impl VecSim {
             }
         }
         let scenes = Arc::new(self.scenes.clone());
-        for worker in &self.workers {
-            worker
-                .jobs
-                .send(Job::Reset {
-                    scenes: Arc::clone(&scenes),
-                })
-                .map_err(|_| gone())?;
-        }
+        self.send_all(|| Job::Reset {
+            scenes: Arc::clone(&scenes),
+        })?;
         self.layouts = self.collect_layouts(py)?;
         self.shape = shape_of(&self.layouts);
         self.observe(py)
@@ -412,9 +407,7 @@ impl VecSim {
 
     /// Each world's report so far, as dicts with the JSON report's keys.
     fn reports<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyList>> {
-        for worker in &self.workers {
-            worker.jobs.send(Job::Reports).map_err(|_| gone())?;
-        }
+        self.send_all(|| Job::Reports)?;
         let mut texts = vec![String::new(); self.scenes.len()];
         for answer in self.answers(py)? {
             if let Answer::Reports(reports) = answer {
@@ -433,6 +426,14 @@ impl VecSim {
 }
 
 impl VecSim {
+    /// Sends every worker the job `job` makes.
+    fn send_all(&self, job: impl Fn() -> Job) -> PyResult<()> {
+        for worker in &self.workers {
+            worker.jobs.send(job()).map_err(|_| gone())?;
+        }
+        Ok(())
+    }
+
     /// Every worker's answer to the job just sent, the GIL released while they work.
     fn answers(&mut self, py: Python<'_>) -> PyResult<Vec<Answer>> {
         let workers = &mut self.workers;
@@ -468,15 +469,10 @@ impl VecSim {
         ticks: u64,
         rates: Option<Arc<Rates>>,
     ) -> PyResult<Vec<WorldState>> {
-        for worker in &self.workers {
-            worker
-                .jobs
-                .send(Job::Step {
-                    ticks,
-                    rates: rates.clone(),
-                })
-                .map_err(|_| gone())?;
-        }
+        self.send_all(|| Job::Step {
+            ticks,
+            rates: rates.clone(),
+        })?;
         let mut states: Vec<Option<WorldState>> = (0..self.scenes.len()).map(|_| None).collect();
         for answer in self.answers(py)? {
             if let Answer::States(done) = answer {

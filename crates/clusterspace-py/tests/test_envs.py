@@ -142,6 +142,8 @@ def test_impossible_settings_are_refused():
         ))
     with pytest.raises(ValueError, match="unknown \\['speed'\\]"):
         ClusterEnv(reward_weights={"speed": 1.0})
+    with pytest.raises(TypeError, match="unknown setting.*'speed'.*max_speed_m_s"):
+        ClusterEnv(speed=0.1)
     with pytest.raises(ValueError, match="control_period_s = 0"):
         ClusterEnv(control_period_s=0)
     with pytest.raises(ValueError, match="no cluster 'nobody'"):

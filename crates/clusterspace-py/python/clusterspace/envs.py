@@ -156,14 +156,27 @@ class _Settings:
     def __init__(
         self,
         scene,
-        control_period_s,
-        episode_s,
-        max_speed_m_s,
-        max_turn_rad_s,
-        goal_tolerance_m,
-        obstacle_slots,
-        reward_weights,
+        *,
+        control_period_s=0.25,
+        episode_s=60.0,
+        max_speed_m_s=0.2,
+        max_turn_rad_s=0.5,
+        goal_tolerance_m=0.1,
+        obstacle_slots=4,
+        reward_weights=None,
+        **unknown,
     ):
+        if unknown:
+            known = [
+                "control_period_s",
+                "episode_s",
+                "max_speed_m_s",
+                "max_turn_rad_s",
+                "goal_tolerance_m",
+                "obstacle_slots",
+                "reward_weights",
+            ]
+            raise TypeError(f"unknown setting(s) {sorted(unknown)}; the settings are {known}")
         for label, value in (
             ("control_period_s", control_period_s),
             ("episode_s", episode_s),
@@ -324,6 +337,15 @@ def _cluster_index(observation, cluster, scene_name):
     return int(cluster)
 
 
+def _advance(sim, ticks):
+    """Steps `sim` `ticks` ticks: its observation after, and where it halted (or None)."""
+    try:
+        sim.step(ticks)
+    except RuntimeError as halted:
+        return sim.observe(), str(halted)
+    return sim.observe(), None
+
+
 def _pilot_indices(sim):
     """The clusters of `sim` a pilot drives (set_reference takes them)."""
     indices = []
@@ -341,34 +363,16 @@ class ClusterEnv(gymnasium.Env):
     observation, reward, termination, seeding).
 
     ``scene`` is a scene's path or text (``DEFAULT_SCENE``); ``cluster`` its index or
-    name, a cluster with ``mission: Pilot``; ``goal`` (x, y) m.
+    name, a cluster with ``mission: Pilot``; ``goal`` (x, y) m. The settings, by keyword:
+    ``control_period_s`` (0.25), ``episode_s`` (60), ``max_speed_m_s`` (0.2),
+    ``max_turn_rad_s`` (0.5), ``goal_tolerance_m`` (0.1), ``obstacle_slots`` (4) and
+    ``reward_weights`` (a dict of ``progress``, ``shape``, ``contact``, ``goal``; each 1).
     """
 
     metadata = {"render_modes": []}
 
-    def __init__(
-        self,
-        scene=DEFAULT_SCENE,
-        cluster=0,
-        goal=DEFAULT_GOAL,
-        control_period_s=0.25,
-        episode_s=60.0,
-        max_speed_m_s=0.2,
-        max_turn_rad_s=0.5,
-        goal_tolerance_m=0.1,
-        obstacle_slots=4,
-        reward_weights=None,
-    ):
-        self._settings = _Settings(
-            scene,
-            control_period_s,
-            episode_s,
-            max_speed_m_s,
-            max_turn_rad_s,
-            goal_tolerance_m,
-            obstacle_slots,
-            reward_weights,
-        )
+    def __init__(self, scene=DEFAULT_SCENE, cluster=0, goal=DEFAULT_GOAL, **settings):
+        self._settings = _Settings(scene, **settings)
         sim = self._settings.sim
         observation = sim.observe()
         index = _cluster_index(observation, cluster, sim.name)
@@ -396,12 +400,7 @@ class ClusterEnv(gymnasium.Env):
         if self._sim is None:
             raise RuntimeError("ClusterEnv.step before reset: call reset() first")
         self._sim.set_reference(self._pilot.index, self._pilot.rates(action))
-        halt = None
-        try:
-            self._sim.step(self._settings.ticks)
-        except RuntimeError as halted:
-            halt = str(halted)
-        observation = self._sim.observe()
+        observation, halt = _advance(self._sim, self._settings.ticks)
         reward, terms = self._pilot.reward(observation)
         info = self._pilot.info(observation)
         info["reward_terms"] = terms
@@ -442,35 +441,15 @@ class ClusterParallelEnv(_ParallelEnv or object):
     """Every pilot cluster of a scene an agent (named by its cluster), all stepping at
     once, each towards its goal (``goals``: a dict by name of (x, y) m); each agent's
     action, observation, reward and termination as ``ClusterEnv``'s, its reward counting
-    its own robots' contacts. An agent that arrives leaves the episode and its cluster
-    holds where it is.
+    its own robots' contacts, its settings ``ClusterEnv``'s. An agent that arrives leaves
+    the episode and its cluster holds where it is.
     """
 
     metadata = {"name": "clusterspace_parallel_v0", "render_modes": []}
 
-    def __init__(
-        self,
-        scene=DEFAULT_PARALLEL_SCENE,
-        goals=None,
-        control_period_s=0.25,
-        episode_s=60.0,
-        max_speed_m_s=0.2,
-        max_turn_rad_s=0.5,
-        goal_tolerance_m=0.1,
-        obstacle_slots=4,
-        reward_weights=None,
-    ):
+    def __init__(self, scene=DEFAULT_PARALLEL_SCENE, goals=None, **settings):
         _parallel_base()
-        self._settings = _Settings(
-            scene,
-            control_period_s,
-            episode_s,
-            max_speed_m_s,
-            max_turn_rad_s,
-            goal_tolerance_m,
-            obstacle_slots,
-            reward_weights,
-        )
+        self._settings = _Settings(scene, **settings)
         sim = self._settings.sim
         observation = sim.observe()
         pilots = _pilot_indices(sim)
@@ -525,12 +504,7 @@ class ClusterParallelEnv(_ParallelEnv or object):
             pilot = self._pilots[agent]
             if agent in actions:
                 self._sim.set_reference(pilot.index, pilot.rates(actions[agent]))
-        halt = None
-        try:
-            self._sim.step(self._settings.ticks)
-        except RuntimeError as halted:
-            halt = str(halted)
-        observation = self._sim.observe()
+        observation, halt = _advance(self._sim, self._settings.ticks)
         over = observation["time_s"] >= self._settings.episode_s - 1e-9
         observations, rewards, terminations, truncations, infos = {}, {}, {}, {}, {}
         for agent in self.agents:
