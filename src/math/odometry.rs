@@ -452,7 +452,7 @@ mod tests {
             lateral_m: -0.004,
             yaw_rad: 0.02,
         };
-        let mut angle = vec![0.0; 3];
+        let mut angle = [0.0; 3];
         let mut last = vec![0; 3];
         for mount_m in [0.12, 0.12, 0.12, 0.2, 0.2] {
             let wheels = omni(mount_m, 0.03);
