@@ -24,6 +24,8 @@ use std::io::BufWriter;
 use std::net::{IpAddr, SocketAddr};
 use std::path::Path;
 use std::sync::Arc;
+use std::sync::mpsc::{SyncSender, sync_channel};
+use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use bevy::platform::collections::HashMap;
@@ -40,8 +42,8 @@ use foxglove::{
 
 use crate::replay::{SCENE_TOPIC, STATE_TOPIC, SavedScene, capture_state};
 use clusterspace::chassis::{Chassis, OdometryReading};
-use clusterspace::control::{ClusterRead, Obstacle, RobotFilter};
-use clusterspace::math::{RobotPose, wrap_angle};
+use clusterspace::control::{ClusterRead, ControlStatus, Obstacle, RobotFilter};
+use clusterspace::math::{ClusterVector, RobotPose, wrap_angle};
 use clusterspace::runner::{HeadlessSim, RunOutcome, play_scene};
 use clusterspace::scene::{Scene, SceneEntities};
 use clusterspace::sensors::{SonarReadings, SonarRing};
@@ -59,8 +61,10 @@ pub const DEFAULT_LIVE_ADDRESS: &str = "127.0.0.1:8765";
 const LIVE_RESEND_PERIOD_S: f64 = 1.0;
 
 /// A run's messages on Foxglove's channels, going to an MCAP file, a live WebSocket
-/// server, or both: a resource; [`record_run_messages`] writes to it in
-/// `TickSystems::Record`.
+/// server, or both: a resource; [`record_run_messages`] reads each sample on the run's
+/// thread in `TickSystems::Record`, and the recording's publisher thread makes it into
+/// messages and logs them, in order, so that encoding, writing and serving cost the run
+/// only the reading.
 #[derive(Resource)]
 pub struct Recording {
     context: Arc<Context>,
@@ -69,14 +73,10 @@ pub struct Recording {
     live: Option<(WebSocketServerHandle, SocketAddr)>,
     /// When `/obstacles` and `/plan` are next sent again for viewers that joined late.
     resend_clock: Option<SampleClock>,
-    tf: Channel<FrameTransforms>,
-    robots: Channel<PosesInFrame>,
-    odometry: Channel<PosesInFrame>,
-    estimate: Channel<PosesInFrame>,
-    obstacles: Channel<SceneUpdate>,
-    avoidance: Channel<SceneUpdate>,
-    sonar: Channel<SceneUpdate>,
-    plan: Channel<SceneUpdate>,
+    /// The channels every sample is logged on.
+    channels: Arc<SampleChannels>,
+    /// The thread that logs the samples, until the recording is closed.
+    publisher: Option<Publisher>,
     /// Each planning cluster's plans when its path was last sent.
     published_plans: Vec<(Entity, u64)>,
     /// Each cluster's channel, by name (a respawned cluster keeps its topic).
@@ -85,6 +85,8 @@ pub struct Recording {
     cluster_entities: HashMap<Entity, ClusterTopics>,
     /// Each robot's frame, `robot/<name>`, by entity (cleared by a restart).
     robot_frames: HashMap<Entity, String>,
+    /// The robots and clusters of the last sample, as they are recorded.
+    roster: Arc<Roster>,
     clock: Option<SampleClock>,
     rate_hz: f64,
     published_obstacles: Vec<Entity>,
@@ -94,6 +96,73 @@ pub struct Recording {
     pub samples: u64,
     /// State keyframes written so far.
     pub keyframes_written: u64,
+}
+
+/// The Foxglove channels of a recording's every sample: the run's thread asks which have
+/// sinks, the publisher thread logs on them.
+struct SampleChannels {
+    tf: Channel<FrameTransforms>,
+    robots: Channel<PosesInFrame>,
+    odometry: Channel<PosesInFrame>,
+    estimate: Channel<PosesInFrame>,
+    obstacles: Channel<SceneUpdate>,
+    avoidance: Channel<SceneUpdate>,
+    sonar: Channel<SceneUpdate>,
+    plan: Channel<SceneUpdate>,
+}
+
+/// What the run's thread queues to the publisher thread.
+enum Outgoing {
+    /// A sample, made into its messages.
+    Sample(Box<Sample>),
+    /// A message already encoded (a state keyframe), logged as it is.
+    Encoded {
+        channel: Arc<RawChannel>,
+        bytes: Vec<u8>,
+        nanos: u64,
+    },
+}
+
+/// Samples queued to the publisher thread at most: a run that gets further ahead of its
+/// sinks waits for them rather than dropping messages or growing without bound.
+const PUBLISHER_QUEUE_SAMPLES: usize = 4;
+
+/// The thread that makes a recording's samples into messages and logs them (encoding,
+/// writing the file, sending to viewers), and the queue to it.
+struct Publisher {
+    queue: SyncSender<Outgoing>,
+    thread: JoinHandle<()>,
+}
+
+impl Publisher {
+    /// A publisher thread logging on `channels`.
+    fn start(channels: Arc<SampleChannels>) -> Result<Self, String> {
+        let (queue, outgoing) = sync_channel(PUBLISHER_QUEUE_SAMPLES);
+        let thread = std::thread::Builder::new()
+            .name("clusterspace-record".into())
+            .spawn(move || {
+                for message in outgoing {
+                    match message {
+                        Outgoing::Sample(sample) => sample.publish(&channels),
+                        Outgoing::Encoded {
+                            channel,
+                            bytes,
+                            nanos,
+                        } => channel.log_with_meta(&bytes, PartialMetadata::with_log_time(nanos)),
+                    }
+                }
+            })
+            .map_err(|e| format!("cannot start the record's publisher thread: {e}"))?;
+        Ok(Self { queue, thread })
+    }
+
+    /// Logs what is queued and ends the thread: an error if it died.
+    fn finish(self) -> Result<(), String> {
+        drop(self.queue);
+        self.thread.join().map_err(|_| {
+            "the record's publisher thread panicked, so the record ends early".to_string()
+        })
+    }
 }
 
 impl Recording {
@@ -150,7 +219,7 @@ impl Recording {
             ));
         }
         let context = Context::new();
-        Ok(Self {
+        let channels = Arc::new(SampleChannels {
             tf: context.channel_builder("/tf").build(),
             robots: context.channel_builder("/robots").build(),
             odometry: context.channel_builder("/odometry").build(),
@@ -159,6 +228,10 @@ impl Recording {
             avoidance: context.channel_builder("/avoidance").build(),
             sonar: context.channel_builder("/sonar").build(),
             plan: context.channel_builder("/plan").build(),
+        });
+        Ok(Self {
+            publisher: Some(Publisher::start(channels.clone())?),
+            channels,
             published_plans: Vec::new(),
             context,
             writer: None,
@@ -167,6 +240,7 @@ impl Recording {
             clusters: HashMap::new(),
             cluster_entities: HashMap::new(),
             robot_frames: HashMap::new(),
+            roster: Arc::default(),
             clock: None,
             rate_hz,
             published_obstacles: Vec::new(),
@@ -185,6 +259,7 @@ impl Recording {
         self.published_plans.clear();
         self.cluster_entities.clear();
         self.robot_frames.clear();
+        self.roster = Arc::default();
         if let Some((_, clock)) = &mut self.keyframes {
             *clock = SampleClock::new(1.0 / clock.period_s, 0.0);
         }
@@ -218,15 +293,70 @@ impl Recording {
         Ok(self)
     }
 
-    /// Finishes the file and stops the live server.
+    /// Logs what is still queued, finishes the file and stops the live server.
     pub fn close(mut self) -> Result<(), String> {
+        let published = self.publisher.take().map_or(Ok(()), Publisher::finish);
         if let Some((handle, _)) = self.live.take() {
             handle.stop().wait_blocking();
         }
-        match self.writer.take() {
+        let closed = match self.writer.take() {
             Some(writer) => writer.close().map(|_| ()).map_err(|e| e.to_string()),
             None => Ok(()),
-        }
+        };
+        published.and(closed)
+    }
+
+    /// Queues `message` to the publisher thread, waiting while the queue is full: false if
+    /// the thread is gone (closed, or died; [`Recording::close`] says which).
+    fn publish(&self, message: Outgoing) -> bool {
+        self.publisher
+            .as_ref()
+            .is_some_and(|publisher| publisher.queue.send(message).is_ok())
+    }
+
+    /// Whether the roster is of `robots` and `clusters`, in their order.
+    fn roster_is(
+        &self,
+        robots: &[RecordedRobotItem<'_, '_>],
+        clusters: &Query<ClusterRead>,
+    ) -> bool {
+        self.roster
+            .robots
+            .iter()
+            .copied()
+            .eq(robots.iter().map(|r| r.0))
+            && self
+                .roster
+                .clusters
+                .iter()
+                .copied()
+                .eq(clusters.iter().map(|c| c.entity))
+    }
+
+    /// Makes the roster of `robots` and `clusters`, naming what it has not met before.
+    fn make_roster(&mut self, robots: &[RecordedRobotItem<'_, '_>], clusters: &Query<ClusterRead>) {
+        let robot_frames = robots
+            .iter()
+            .map(|(entity, name, ..)| {
+                self.robot_frames
+                    .entry(*entity)
+                    .or_insert_with(|| format!("robot/{}", name_of(*entity, *name)))
+                    .clone()
+            })
+            .collect();
+        let cluster_topics = clusters
+            .iter()
+            .map(|c| {
+                self.cluster_topics(c.entity, || name_of(c.entity, c.name), &c.cluster.kind)
+                    .clone()
+            })
+            .collect();
+        self.roster = Arc::new(Roster {
+            robots: robots.iter().map(|r| r.0).collect(),
+            clusters: clusters.iter().map(|c| c.entity).collect(),
+            robot_frames,
+            cluster_topics,
+        });
     }
 
     /// What cluster `entity`, called `name()`, of `kind` is recorded as.
@@ -270,8 +400,19 @@ impl Recording {
     }
 }
 
+impl Drop for Recording {
+    /// A recording dropped unclosed (a window closed) still logs what it queued.
+    fn drop(&mut self) {
+        if let Some(publisher) = self.publisher.take() {
+            // Nothing is left to tell of a thread that died.
+            let _ = publisher.finish();
+        }
+    }
+}
+
 /// What a cluster is recorded as: its frame, its plan's entity id, its state's channel and
 /// its variables' names with their indices, in name order.
+#[derive(Clone)]
 struct ClusterTopics {
     frame: String,
     plan_id: String,
@@ -279,44 +420,99 @@ struct ClusterTopics {
     variables: Arc<[(String, usize)]>,
 }
 
-/// A cluster vector as a JSON object by variable name, in name order.
-struct Named {
-    variables: Arc<[(String, usize)]>,
-    values: clusterspace::math::ClusterVector,
+/// Who a sample's robots and clusters are, in the order the run reads them, and what each
+/// is recorded as: made again only when they change, and shared with the publisher
+/// thread, so that a sample carries numbers.
+#[derive(Default)]
+struct Roster {
+    robots: Vec<Entity>,
+    clusters: Vec<Entity>,
+    /// Each robot's frame, `robot/<name>`, in `robots`' order.
+    robot_frames: Vec<String>,
+    /// What each cluster is recorded as, in `clusters`' order.
+    cluster_topics: Vec<ClusterTopics>,
 }
 
-impl serde::Serialize for Named {
+/// A cluster's state at a sample: what its `/cluster/<name>` message says.
+struct ClusterState {
+    avoidance: ClusterVector,
+    command: ClusterVector,
+    command_scale: f64,
+    desired: ClusterVector,
+    escapes: u64,
+    escaping: bool,
+    measured: Option<ClusterVector>,
+    proportional: ClusterVector,
+    safety_interventions: u64,
+    shape_error_m: f64,
+    status: ControlStatus,
+    theta_c_error_deg: f64,
+    time_s: f64,
+    truth: ClusterVector,
+}
+
+impl ClusterState {
+    /// The `/cluster/<name>` message, its cluster vectors by the names in `variables`.
+    fn to_json(&self, variables: &[(String, usize)]) -> Vec<u8> {
+        serde_json::to_vec(&ClusterStateMessage {
+            state: self,
+            variables,
+        })
+        .expect("a cluster's state writes as JSON")
+    }
+}
+
+/// A `/cluster/<name>` message, serialised without building a JSON value; its keys in name
+/// order, as a JSON object's are.
+struct ClusterStateMessage<'a> {
+    state: &'a ClusterState,
+    variables: &'a [(String, usize)],
+}
+
+impl serde::Serialize for ClusterStateMessage<'_> {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeMap;
+        let s = self.state;
+        let named = |values| Named {
+            variables: self.variables,
+            values,
+        };
+        let mut map = serializer.serialize_map(Some(14))?;
+        map.serialize_entry("avoidance", &named(&s.avoidance))?;
+        map.serialize_entry("command", &named(&s.command))?;
+        map.serialize_entry("command_scale", &s.command_scale)?;
+        map.serialize_entry("desired", &named(&s.desired))?;
+        map.serialize_entry("escapes", &s.escapes)?;
+        map.serialize_entry("escaping", &s.escaping)?;
+        map.serialize_entry("measured", &s.measured.as_ref().map(named))?;
+        map.serialize_entry("proportional", &named(&s.proportional))?;
+        map.serialize_entry("safety_interventions", &s.safety_interventions)?;
+        map.serialize_entry("shape_error_m", &s.shape_error_m)?;
+        map.serialize_entry("status", &s.status)?;
+        map.serialize_entry("theta_c_error_deg", &s.theta_c_error_deg)?;
+        map.serialize_entry("time_s", &s.time_s)?;
+        map.serialize_entry("true", &named(&s.truth))?;
+        map.end()
+    }
+}
+
+/// A cluster vector as a JSON object by variable name, in name order.
+struct Named<'a> {
+    variables: &'a [(String, usize)],
+    values: &'a ClusterVector,
+}
+
+impl serde::Serialize for Named<'_> {
     fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
         use serde::ser::SerializeMap;
         let mut map = serializer.serialize_map(None)?;
-        for (name, k) in self.variables.iter() {
+        for (name, k) in self.variables {
             if let Some(value) = self.values.0.get(*k) {
                 map.serialize_entry(name, value)?;
             }
         }
         map.end()
     }
-}
-
-/// A `/cluster/<name>` message, serialised without building a JSON value; its keys in name
-/// order, as a JSON object's are.
-#[derive(serde::Serialize)]
-struct ClusterStateMessage {
-    avoidance: Named,
-    command: Named,
-    command_scale: f64,
-    desired: Named,
-    escapes: u64,
-    escaping: bool,
-    measured: Option<Named>,
-    proportional: Named,
-    safety_interventions: u64,
-    shape_error_m: f64,
-    status: String,
-    theta_c_error_deg: f64,
-    time_s: f64,
-    #[serde(rename = "true")]
-    truth: Named,
 }
 
 /// A JSON channel on `topic` in `context`, its messages described by the JSON schema
@@ -457,8 +653,14 @@ pub fn record_state_keyframes(world: &mut World) {
     let nanos = state.elapsed_ns;
     let bytes = serde_json::to_vec(&state).expect("a state has no maps, so it writes as JSON");
     let mut recording = world.resource_mut::<Recording>();
-    if let Some((channel, _)) = &recording.keyframes {
-        channel.log_with_meta(&bytes, PartialMetadata::with_log_time(nanos));
+    let Some(channel) = recording.keyframes.as_ref().map(|(c, _)| c.clone()) else {
+        return;
+    };
+    if recording.publish(Outgoing::Encoded {
+        channel,
+        bytes,
+        nanos,
+    }) {
         recording.keyframes_written += 1;
     }
 }
@@ -482,14 +684,15 @@ fn yaw(angle_rad: f64) -> Quaternion {
     }
 }
 
-fn at(x: f64, y: f64) -> Vector3 {
+/// The point (x, y) in the ground plane.
+fn at_xy(x: f64, y: f64) -> Vector3 {
     Vector3 { x, y, z: 0.0 }
 }
 
 /// The pose at (x, y) heading `angle_rad`.
 fn pose(x: f64, y: f64, angle_rad: f64) -> Pose {
     Pose {
-        position: Some(at(x, y)),
+        position: Some(at_xy(x, y)),
         orientation: Some(yaw(angle_rad)),
     }
 }
@@ -505,9 +708,18 @@ type RecordedRobot = (
     Option<&'static RobotFilter>,
 );
 
-/// [`TickSystems::Record`], at the recording's rate: writes the robots' frames and poses,
+/// One robot as the recorder reads it.
+type RecordedRobotItem<'w, 's> = bevy::ecs::query::ROQueryItem<'w, 's, RecordedRobot>;
+
+/// What `entity` is called: its name, or the entity's id without one.
+fn name_of(entity: Entity, name: Option<&Name>) -> String {
+    name.map_or_else(|| format!("{entity}"), |n| n.to_string())
+}
+
+/// [`TickSystems::Record`], at the recording's rate: reads the robots' frames and poses,
 /// the obstacles (when they change), avoidance arrows, sonar echoes and each cluster's
-/// state to the [`Recording`], stamped with simulated time.
+/// state into a sample stamped with simulated time, and queues it to the
+/// [`Recording`]'s publisher thread, which makes it into messages.
 pub fn record_run_messages(
     time: Res<Time>,
     recording: Option<ResMut<Recording>>,
@@ -535,22 +747,20 @@ pub fn record_run_messages(
             .resend_clock
             .get_or_insert_with(|| SampleClock::new(1.0 / LIVE_RESEND_PERIOD_S, now_s))
             .due(now_s);
-    let name_of = |entity: Entity, name: Option<&Name>| {
-        name.map_or_else(|| format!("{entity}"), |n| n.to_string())
-    };
-    // Only what a sink takes is built: a file takes every channel, a live server the ones
+    // Only what a sink takes is read: a file takes every channel, a live server the ones
     // its viewers subscribe to.
+    let channels = recording.channels.clone();
     let (want_tf, want_robots, want_odometry, want_estimate) = (
-        recording.tf.has_sinks(),
-        recording.robots.has_sinks(),
-        recording.odometry.has_sinks(),
-        recording.estimate.has_sinks(),
+        channels.tf.has_sinks(),
+        channels.robots.has_sinks(),
+        channels.odometry.has_sinks(),
+        channels.estimate.has_sinks(),
     );
     let (want_obstacles, want_avoidance, want_sonar, want_plan) = (
-        recording.obstacles.has_sinks(),
-        recording.avoidance.has_sinks(),
-        recording.sonar.has_sinks(),
-        recording.plan.has_sinks(),
+        channels.obstacles.has_sinks(),
+        channels.avoidance.has_sinks(),
+        channels.sonar.has_sinks(),
+        channels.plan.has_sinks(),
     );
     let want_robot_loop = want_tf || want_robots || want_odometry || want_estimate || want_sonar;
     // A scene's robots in its order, then any others in entity order.
@@ -564,133 +774,100 @@ pub fn record_run_messages(
             robot_list.extend(others);
         }
     }
-    let capacity = |wanted: bool, n: usize| if wanted { n } else { 0 };
+    if !recording.roster_is(&robot_list, &clusters) {
+        recording.make_roster(&robot_list, &clusters);
+    }
+    let roster = recording.roster.clone();
     let robot_count = robot_list.len();
-    let mut transforms = Vec::with_capacity(capacity(want_tf, robot_count + clusters.iter().len()));
-    let mut poses = Vec::with_capacity(capacity(want_robots, robot_count));
-    let mut odometry_poses = Vec::with_capacity(capacity(want_odometry, robot_count));
-    let mut filtered_poses = Vec::with_capacity(capacity(want_estimate, robot_count));
-    let mut echoes = Vec::new();
-    for (entity, name, transform, ring, readings, odometry, filter) in &robot_list {
+    fn wanted<T>(want: bool, n: usize) -> Option<Vec<T>> {
+        want.then(|| Vec::with_capacity(n))
+    }
+    let mut sample = Sample {
+        nanos,
+        robot_poses: wanted(want_tf || want_robots, robot_count).unwrap_or_default(),
+        send_robots: want_robots,
+        cluster_frames: wanted(want_tf, roster.clusters.len()),
+        odometry: wanted(want_odometry, robot_count).unwrap_or_default(),
+        estimate: wanted(want_estimate, robot_count).unwrap_or_default(),
+        arrows: wanted(want_avoidance, robot_count),
+        echoes: wanted(want_sonar, 0),
+        roster: roster.clone(),
+        ..Sample::default()
+    };
+    for (_, _, transform, ring, readings, odometry, filter) in &robot_list {
         if want_odometry && let Some(p) = odometry.and_then(|o| o.pose) {
-            odometry_poses.push(pose(p.position_m.x, p.position_m.y, p.heading_rad()));
+            sample.odometry.push(PlanePose::new(
+                p.position_m.x,
+                p.position_m.y,
+                p.heading_rad(),
+            ));
         }
         if want_estimate && let Some(b) = filter.and_then(|f| f.filter.as_ref()).map(|f| f.belief())
         {
-            filtered_poses.push(pose(b.mean.x, b.mean.y, b.mean.z));
+            sample
+                .estimate
+                .push(PlanePose::new(b.mean.x, b.mean.y, b.mean.z));
         }
-        let (x, y) = (
-            f64::from(transform.translation.x),
-            f64::from(transform.translation.y),
-        );
-        let heading = heading_rad(transform);
-        if want_tf {
-            transforms.push(FrameTransform {
-                timestamp: Some(ts),
-                parent_frame_id: "world".into(),
-                child_frame_id: recording
-                    .robot_frames
-                    .entry(*entity)
-                    .or_insert_with(|| format!("robot/{}", name_of(*entity, *name)))
-                    .clone(),
-                translation: Some(at(x, y)),
-                rotation: Some(yaw(heading)),
-            });
+        if want_tf || want_robots {
+            sample.robot_poses.push(PlanePose::new(
+                f64::from(transform.translation.x),
+                f64::from(transform.translation.y),
+                heading_rad(transform),
+            ));
         }
-        if want_robots {
-            poses.push(pose(x, y, heading));
-        }
-        if want_sonar && let (Some(ring), Some(readings)) = (ring, readings) {
+        if let (Some(echoes), Some(ring), Some(readings)) = (&mut sample.echoes, ring, readings) {
             let cycle_s = ring.firing_interval_s * ring.transducers.len() as f64;
-            for echo in readings.echoes_world_since(now_s - cycle_s) {
-                echoes.push(SpherePrimitive {
-                    pose: Some(pose(f64::from(echo.x), f64::from(echo.y), 0.0)),
-                    size: Some(Vector3 {
-                        x: 0.04,
-                        y: 0.04,
-                        z: 0.04,
-                    }),
-                    color: Some(Color {
-                        r: 1.0,
-                        g: 0.6,
-                        b: 0.0,
-                        a: 1.0,
-                    }),
-                });
-            }
+            echoes.extend(
+                readings
+                    .echoes_world_since(now_s - cycle_s)
+                    .map(|echo| [f64::from(echo.x), f64::from(echo.y)]),
+            );
         }
     }
-    let mut arrows = Vec::with_capacity(capacity(want_avoidance, robot_count));
-    let mut cluster_messages = Vec::new();
-    for c in &clusters {
-        let (entity, cluster, estimate) = (c.entity, c.cluster, c.estimate);
-        let topics = recording.cluster_topics(entity, || name_of(entity, c.name), &cluster.kind);
+    let mut truth: Vec<RobotPose> = Vec::new();
+    for (k, (c, topics)) in clusters.iter().zip(&roster.cluster_topics).enumerate() {
         let want_state = topics.channel.as_deref().is_some_and(RawChannel::has_sinks);
         if !(want_tf || want_avoidance || want_state) {
             continue;
         }
-        let (frame, channel, variables) = (
-            topics.frame.clone(),
-            topics.channel.clone(),
-            topics.variables.clone(),
+        let (cluster, estimate) = (c.cluster, c.estimate);
+        truth.clear();
+        truth.extend(
+            cluster
+                .robots
+                .iter()
+                .map_while(|r| robots.get(*r).ok().map(|(_, _, t, ..)| robot_pose(t))),
         );
-        let truth: Option<Vec<RobotPose>> = cluster
-            .robots
-            .iter()
-            .map(|r| robots.get(*r).ok().map(|(_, _, t, ..)| robot_pose(t)))
-            .collect();
-        let Some(true_cluster) = truth.and_then(|t| cluster.kind.forward_kinematics(&t).ok())
-        else {
-            continue;
-        };
+        let true_cluster = (truth.len() == cluster.robots.len())
+            .then(|| cluster.kind.forward_kinematics(&truth).ok())
+            .flatten();
         let kind = &cluster.kind;
         let theta = kind.theta_c_index();
-        if want_tf {
-            transforms.push(FrameTransform {
-                timestamp: Some(ts),
-                parent_frame_id: "world".into(),
-                child_frame_id: frame,
-                translation: Some(at(true_cluster.xc(), true_cluster.yc())),
-                // theta_c is clockwise from +y; the cluster frame's x is world x at
-                // theta_c = 0.
-                rotation: Some(yaw(-true_cluster[theta])),
-            });
+        let Some(true_cluster) = true_cluster else {
+            continue;
+        };
+        if let Some(frames) = &mut sample.cluster_frames {
+            // theta_c is clockwise from +y; the cluster frame's x is world x at theta_c = 0.
+            let at = PlanePose::new(true_cluster.xc(), true_cluster.yc(), -true_cluster[theta]);
+            frames.push((k, at));
         }
-        if want_avoidance && let Some(repulsion) = &c.avoidance.repulsion {
+        if let (Some(arrows), Some(repulsion)) = (&mut sample.arrows, &c.avoidance.repulsion) {
             for (k, v) in repulsion.robot_repulsion_m_s.iter().enumerate() {
                 let Some(Some(measured)) = estimate.robots.get(k) else {
                     continue;
                 };
-                let length = 10.0 * v.norm();
-                if length < 1e-6 {
+                let length_m = 10.0 * v.norm();
+                if length_m < 1e-6 {
                     continue;
                 }
-                arrows.push(ArrowPrimitive {
-                    pose: Some(pose(
-                        measured.position_m.x,
-                        measured.position_m.y,
-                        v.y.atan2(v.x),
-                    )),
-                    shaft_length: 0.8 * length,
-                    shaft_diameter: 0.01,
-                    head_length: 0.2 * length,
-                    head_diameter: 0.03,
-                    color: Some(Color {
-                        r: 0.9,
-                        g: 0.1,
-                        b: 0.1,
-                        a: 1.0,
-                    }),
-                });
+                let from =
+                    PlanePose::new(measured.position_m.x, measured.position_m.y, v.y.atan2(v.x));
+                arrows.push(Arrow { from, length_m });
             }
         }
-        let Some(channel) = channel.filter(|_| want_state) else {
+        if !want_state {
             continue;
-        };
-        let named = |values: &clusterspace::math::ClusterVector| Named {
-            variables: variables.clone(),
-            values: values.clone(),
-        };
+        }
         let desired = &c.desired.pose;
         let (theta_error, shape_error) = if desired.0.len() == kind.dimension() {
             (
@@ -700,27 +877,30 @@ pub fn record_run_messages(
         } else {
             (0.0, 0.0)
         };
-        let avoidance = c.avoidance.repulsion.as_ref().map_or(
-            clusterspace::math::ClusterVector::zeros(kind.dimension()),
-            |a| a.to_cluster_vector(kind),
-        );
-        let message = ClusterStateMessage {
-            avoidance: named(&avoidance),
-            command: named(&c.command.total),
+        let avoidance = c
+            .avoidance
+            .repulsion
+            .as_ref()
+            .map_or(ClusterVector::zeros(kind.dimension()), |a| {
+                a.to_cluster_vector(kind)
+            });
+        let state = ClusterState {
+            avoidance,
+            command: c.command.total.clone(),
             command_scale: c.command.scale,
-            desired: named(desired),
+            desired: desired.clone(),
             escapes: c.escape.escapes,
             escaping: c.escape.current.is_some(),
-            measured: estimate.pose.as_ref().map(named),
-            proportional: named(&c.nominal.0),
+            measured: estimate.pose.clone(),
+            proportional: c.nominal.0.clone(),
             safety_interventions: c.command.safety_interventions,
             shape_error_m: shape_error,
-            status: format!("{:?}", c.status),
+            status: *c.status,
             theta_c_error_deg: theta_error,
             time_s: now_s,
-            truth: named(&true_cluster),
+            truth: true_cluster,
         };
-        cluster_messages.push((channel, message));
+        sample.clusters.push((k, state));
     }
     let mut plans = Vec::new();
     for c in clusters.iter().filter(|_| want_plan) {
@@ -782,11 +962,10 @@ pub fn record_run_messages(
         });
     }
     if !plans.is_empty() {
-        let update = SceneUpdate {
+        sample.plans = Some(SceneUpdate {
             deletions: Vec::new(),
             entities: plans,
-        };
-        recording.plan.log_with_time(&update, nanos);
+        });
     }
     let mut current: Vec<Entity> = obstacles.iter().map(|(e, ..)| e).collect();
     current.sort();
@@ -851,68 +1030,195 @@ pub fn record_run_messages(
                 scene_entity
             })
             .collect();
-        let update = SceneUpdate {
+        sample.obstacles = Some(SceneUpdate {
             deletions,
             entities,
-        };
-        recording.obstacles.log_with_time(&update, nanos);
+        });
         recording.published_obstacles = current;
     }
-    if want_tf {
-        recording
-            .tf
-            .log_with_time(&FrameTransforms { transforms }, nanos);
+    if recording.publish(Outgoing::Sample(Box::new(sample))) {
+        recording.samples += 1;
     }
-    let in_world = |poses: Vec<Pose>| PosesInFrame {
-        timestamp: Some(ts),
-        frame_id: "world".into(),
-        poses,
-    };
-    if want_robots {
-        recording.robots.log_with_time(&in_world(poses), nanos);
+}
+
+/// A pose in the plane: where, and which way, rad counterclockwise from world x.
+#[derive(Debug, Clone, Copy)]
+struct PlanePose {
+    x_m: f64,
+    y_m: f64,
+    yaw_rad: f64,
+}
+
+impl PlanePose {
+    fn new(x_m: f64, y_m: f64, yaw_rad: f64) -> Self {
+        Self { x_m, y_m, yaw_rad }
     }
-    if !odometry_poses.is_empty() {
-        recording
-            .odometry
-            .log_with_time(&in_world(odometry_poses), nanos);
+
+    /// As a Foxglove pose.
+    fn pose(self) -> Pose {
+        pose(self.x_m, self.y_m, self.yaw_rad)
     }
-    if !filtered_poses.is_empty() {
-        recording
-            .estimate
-            .log_with_time(&in_world(filtered_poses), nanos);
-    }
-    let one_entity = |id: &str, entity: SceneEntity| SceneUpdate {
-        deletions: Vec::new(),
-        entities: vec![SceneEntity {
+}
+
+/// An `/avoidance` arrow: a robot's repulsive velocity drawn from where the cluster
+/// measures the robot, pointing the way it pushes, 10 s of it long.
+#[derive(Debug, Clone, Copy)]
+struct Arrow {
+    from: PlanePose,
+    length_m: f64,
+}
+
+/// One sample of the run as [`record_run_messages`] reads it on the run's thread: numbers
+/// and the few messages that are rare (obstacles, plans), which the publisher thread makes
+/// into Foxglove's messages ([`Sample::publish`]). A channel no sink takes is `None`.
+#[derive(Default)]
+struct Sample {
+    /// Simulated time, ns.
+    nanos: u64,
+    /// Who the robots and clusters are.
+    roster: Arc<Roster>,
+    /// Every robot's pose in `world`, in the roster's order, when `/tf` or `/robots` is
+    /// taken.
+    robot_poses: Vec<PlanePose>,
+    /// Whether `/robots` is taken.
+    send_robots: bool,
+    /// `/tf`: the robots' frames (`robot_poses`) and each cluster's frame pose, by its
+    /// place in the roster (a cluster whose robots give no pose has none).
+    cluster_frames: Option<Vec<(usize, PlanePose)>>,
+    /// `/odometry`, sent unless empty.
+    odometry: Vec<PlanePose>,
+    /// `/estimate`, sent unless empty.
+    estimate: Vec<PlanePose>,
+    /// `/avoidance`.
+    arrows: Option<Vec<Arrow>>,
+    /// `/sonar`: echoes in `world`, m.
+    echoes: Option<Vec<[f64; 2]>>,
+    /// `/cluster/<name>`: each watched cluster's state, by its place in the roster.
+    clusters: Vec<(usize, ClusterState)>,
+    /// `/plan`, when a path changed or is sent again.
+    plans: Option<SceneUpdate>,
+    /// `/obstacles`, when they changed or are sent again.
+    obstacles: Option<SceneUpdate>,
+}
+
+impl Sample {
+    /// Logs the sample's messages on `channels`, in the order a reader meets them: plans,
+    /// obstacles, frames, poses, arrows, echoes, clusters.
+    fn publish(self, channels: &SampleChannels) {
+        let nanos = self.nanos;
+        let ts = stamp(nanos);
+        if let Some(update) = &self.plans {
+            channels.plan.log_with_time(update, nanos);
+        }
+        if let Some(update) = &self.obstacles {
+            channels.obstacles.log_with_time(update, nanos);
+        }
+        let roster = &self.roster;
+        if let Some(cluster_frames) = &self.cluster_frames {
+            let robot_frames = roster.robot_frames.iter().zip(&self.robot_poses);
+            let cluster_frames = cluster_frames
+                .iter()
+                .map(|(k, at)| (&roster.cluster_topics[*k].frame, at));
+            let transforms = robot_frames
+                .chain(cluster_frames)
+                .map(|(frame, at)| FrameTransform {
+                    timestamp: Some(ts),
+                    parent_frame_id: "world".into(),
+                    child_frame_id: frame.clone(),
+                    translation: Some(at_xy(at.x_m, at.y_m)),
+                    rotation: Some(yaw(at.yaw_rad)),
+                })
+                .collect();
+            channels
+                .tf
+                .log_with_time(&FrameTransforms { transforms }, nanos);
+        }
+        let in_world = |poses: &[PlanePose]| PosesInFrame {
             timestamp: Some(ts),
             frame_id: "world".into(),
-            id: id.into(),
-            ..entity
-        }],
-    };
-    if want_avoidance {
-        let arrows = SceneEntity {
-            arrows,
-            ..Default::default()
+            poses: poses.iter().map(|p| p.pose()).collect(),
         };
-        recording
-            .avoidance
-            .log_with_time(&one_entity("avoidance", arrows), nanos);
-    }
-    if want_sonar {
-        let echoes = SceneEntity {
-            spheres: echoes,
-            ..Default::default()
+        if self.send_robots {
+            channels
+                .robots
+                .log_with_time(&in_world(&self.robot_poses), nanos);
+        }
+        if !self.odometry.is_empty() {
+            channels
+                .odometry
+                .log_with_time(&in_world(&self.odometry), nanos);
+        }
+        if !self.estimate.is_empty() {
+            channels
+                .estimate
+                .log_with_time(&in_world(&self.estimate), nanos);
+        }
+        let one_entity = |id: &str, entity: SceneEntity| SceneUpdate {
+            deletions: Vec::new(),
+            entities: vec![SceneEntity {
+                timestamp: Some(ts),
+                frame_id: "world".into(),
+                id: id.into(),
+                ..entity
+            }],
         };
-        recording
-            .sonar
-            .log_with_time(&one_entity("sonar", echoes), nanos);
+        if let Some(arrows) = self.arrows {
+            let arrows = SceneEntity {
+                arrows: arrows
+                    .into_iter()
+                    .map(|arrow| ArrowPrimitive {
+                        pose: Some(arrow.from.pose()),
+                        shaft_length: 0.8 * arrow.length_m,
+                        shaft_diameter: 0.01,
+                        head_length: 0.2 * arrow.length_m,
+                        head_diameter: 0.03,
+                        color: Some(Color {
+                            r: 0.9,
+                            g: 0.1,
+                            b: 0.1,
+                            a: 1.0,
+                        }),
+                    })
+                    .collect(),
+                ..Default::default()
+            };
+            channels
+                .avoidance
+                .log_with_time(&one_entity("avoidance", arrows), nanos);
+        }
+        if let Some(echoes) = self.echoes {
+            let echoes = SceneEntity {
+                spheres: echoes
+                    .into_iter()
+                    .map(|[x, y]| SpherePrimitive {
+                        pose: Some(pose(x, y, 0.0)),
+                        size: Some(Vector3 {
+                            x: 0.04,
+                            y: 0.04,
+                            z: 0.04,
+                        }),
+                        color: Some(Color {
+                            r: 1.0,
+                            g: 0.6,
+                            b: 0.0,
+                            a: 1.0,
+                        }),
+                    })
+                    .collect(),
+                ..Default::default()
+            };
+            channels
+                .sonar
+                .log_with_time(&one_entity("sonar", echoes), nanos);
+        }
+        for (k, state) in &self.clusters {
+            let topics = &roster.cluster_topics[*k];
+            if let Some(channel) = &topics.channel {
+                let bytes = state.to_json(&topics.variables);
+                channel.log_with_meta(&bytes, PartialMetadata::with_log_time(nanos));
+            }
+        }
     }
-    for (channel, message) in cluster_messages {
-        let bytes = serde_json::to_vec(&message).expect("a cluster's state writes as JSON");
-        channel.log_with_meta(&bytes, PartialMetadata::with_log_time(nanos));
-    }
-    recording.samples += 1;
 }
 
 /// Plays `scene` for its duration with `recording` installed, as `run --record` does, then

@@ -161,3 +161,110 @@ fn a_goal_missions_plan_is_recorded_on_the_plan_topic() {
         "both robots at every pose"
     );
 }
+
+#[test]
+fn a_recording_dropped_unclosed_still_writes_every_queued_sample() {
+    // The samples are logged on the recording's own thread. A sample a tick of twenty
+    // robots with every channel taken (a file) is more than that thread keeps up with, so
+    // samples are still queued when the run stops; dropping the recording (as a closed
+    // window does) must log them before the file ends.
+    let scene = common::shipped("crossing.ron");
+    let path = std::env::temp_dir().join(format!("clusterspace-drop-{}.mcap", std::process::id()));
+    let rate_hz = scene.file.physics_rate_hz;
+    let mut sim = clusterspace::runner::HeadlessSim::from_scene(&scene);
+    clusterspace_cli::record::install_recording(
+        sim.app_mut(),
+        Recording::create(&path, rate_hz).unwrap(),
+    );
+    sim.run_for(0.5);
+    let recording = sim.world_mut().remove_resource::<Recording>().unwrap();
+    let samples = recording.samples;
+    assert_eq!(samples, 120, "a sample a tick");
+    drop(recording);
+    let bytes = std::fs::read(&path).unwrap();
+    std::fs::remove_file(&path).ok();
+    let poses = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(|m| m.unwrap())
+        .filter(|m| m.channel.topic == "/robots")
+        .count() as u64;
+    assert_eq!(poses, samples, "every sample's poses in the file");
+}
+
+#[test]
+fn a_cluster_spawned_mid_run_gets_its_frames_and_topic_from_then_on() {
+    use clusterspace::math::ClusterSpacePose;
+    use clusterspace::scene::ClusterBlueprint;
+    // The recorder names the robots and clusters once and sends numbers after, until the
+    // world's robots or clusters change: a cluster spawned mid-run must be named from the
+    // sample it first appears in.
+    let scene = parse_scene(common::SMALL_SCENE, "small.ron").unwrap();
+    let path = std::env::temp_dir().join(format!("clusterspace-spawn-{}.mcap", std::process::id()));
+    let mut sim = clusterspace::runner::HeadlessSim::from_scene(&scene);
+    clusterspace_cli::record::install_recording(
+        sim.app_mut(),
+        Recording::create(&path, 10.0).unwrap(),
+    );
+    sim.run_for(0.5);
+    let start = ClusterSpacePose {
+        xc: 2.0,
+        yc: 8.0,
+        d: 0.4,
+        ..Default::default()
+    };
+    sim.spawn_cluster(&ClusterBlueprint::pair("late", "omnibot", start))
+        .unwrap();
+    sim.run_for(0.5);
+    let recording = sim.world_mut().remove_resource::<Recording>().unwrap();
+    recording.close().unwrap();
+    let bytes = std::fs::read(&path).unwrap();
+    std::fs::remove_file(&path).ok();
+    let mut frames: Vec<(u64, Vec<String>)> = Vec::new();
+    let mut late_states = Vec::new();
+    for message in mcap::MessageStream::new(&bytes).unwrap() {
+        let message = message.unwrap();
+        match message.channel.topic.as_str() {
+            "/tf" => {
+                let tf = FrameTransforms::decode(&*message.data).unwrap();
+                let ids = tf.transforms.iter().map(|t| t.child_frame_id.clone());
+                frames.push((message.log_time, ids.collect()));
+            }
+            "/cluster/late" => late_states.push(message.log_time),
+            _ => {}
+        }
+    }
+    let before = ["robot/a", "robot/b", "cluster/cluster"];
+    // The scene's robots in its order, then the others in entity order, then the clusters.
+    let after = [
+        "cluster/cluster",
+        "cluster/late",
+        "robot/a",
+        "robot/b",
+        "robot/late1",
+        "robot/late2",
+    ];
+    let (first, last) = (&frames[0].1, &frames.last().unwrap().1);
+    assert_eq!(first, &before, "the scene's frames");
+    assert_eq!(&last[..2], &before[..2], "the scene's robots first");
+    let mut sorted = last.clone();
+    sorted.sort();
+    assert_eq!(sorted, after, "the late pair's frames added");
+    let first_late = frames
+        .iter()
+        .find(|(_, f)| f.len() == after.len())
+        .unwrap()
+        .0;
+    assert!(
+        (500_000_000..=600_000_000).contains(&first_late),
+        "from the first sample after the spawn: {first_late} ns"
+    );
+    assert_eq!(
+        late_states.first(),
+        Some(&first_late),
+        "its state from then on"
+    );
+    assert_eq!(
+        late_states.len(),
+        frames.iter().filter(|(_, f)| f.len() == 6).count()
+    );
+}
