@@ -109,6 +109,8 @@ impl Sim {
     /// - `clusters`: per cluster, a dict of
     ///   - `name`, `robots` (its robots' rows in `robot_poses`, robot 1 first) and
     ///     `variables` (the cluster variables' names, as the report names them);
+    ///   - `pilot`: whether it follows a pilot's reference (`mission: Pilot`), which
+    ///     `set_reference` drives;
     ///   - `true` (the variables from the true poses) and `measured` (from the sensed
     ///     poses, `None` while the sensors have nothing to give);
     ///   - as of the controller's last update: `desired` and `desired_rate` (the reference
@@ -190,6 +192,7 @@ impl Sim {
                     .collect::<Vec<_>>(),
             )?;
             dict.set_item("variables", variables)?;
+            dict.set_item("pilot", is_pilot(cluster))?;
             dict.set_item("true", true_values.map(|v| PyArray1::from_vec(py, v)))?;
             dict.set_item("measured", measured.map(|v| PyArray1::from_vec(py, v)))?;
             dict.set_item("desired", vector(desired.map(|d| &d.pose)))?;

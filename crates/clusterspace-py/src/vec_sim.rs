@@ -153,12 +153,16 @@ struct Rates {
     variables: usize,
 }
 
-/// What a worker answers.
-enum Answer {
-    States(Vec<(usize, WorldState)>),
-    Layouts(Vec<(usize, WorldLayout)>),
-    Reports(Vec<(usize, String)>),
+/// What a worker answers for one of its worlds.
+enum WorldAnswer {
+    State(WorldState),
+    Layout(WorldLayout),
+    /// The report, as JSON text.
+    Report(String),
 }
+
+/// A worker's answer to a job: each of its worlds' answers, with the world's index.
+type Answer = Vec<(usize, WorldAnswer)>;
 
 /// A worker thread and its line to the batch.
 struct Worker {
@@ -174,17 +178,17 @@ fn work(
     jobs: Receiver<Job>,
     answers: Sender<Answer>,
 ) {
-    let build = |scenes: &[Scene]| -> (Vec<WorkerWorld>, Vec<(usize, WorldLayout)>) {
+    let build = |scenes: &[Scene]| -> (Vec<WorkerWorld>, Answer) {
         indices
             .iter()
             .map(|&k| {
                 let (world, layout) = WorkerWorld::new(k, &scenes[k]);
-                (world, (k, layout))
+                (world, (k, WorldAnswer::Layout(layout)))
             })
             .unzip()
     };
     let (mut worlds, layouts) = build(&scenes);
-    if answers.send(Answer::Layouts(layouts)).is_err() {
+    if answers.send(layouts).is_err() {
         return;
     }
     for job in jobs {
@@ -206,24 +210,25 @@ fn work(
                     }
                     world.sim.step(ticks);
                 }
-                Answer::States(worlds.iter().map(|w| (w.index, w.state())).collect())
+                worlds
+                    .iter()
+                    .map(|w| (w.index, WorldAnswer::State(w.state())))
+                    .collect()
             }
             Job::Reset { scenes } => {
                 let (rebuilt, layouts) = build(&scenes);
                 worlds = rebuilt;
-                Answer::Layouts(layouts)
+                layouts
             }
-            Job::Reports => Answer::Reports(
-                worlds
-                    .iter()
-                    .map(|w| {
-                        let name = &scenes[w.index].file.name;
-                        let text = serde_json::to_string(&w.sim.report(name))
-                            .unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"));
-                        (w.index, text)
-                    })
-                    .collect(),
-            ),
+            Job::Reports => worlds
+                .iter()
+                .map(|w| {
+                    let name = &scenes[w.index].file.name;
+                    let text = serde_json::to_string(&w.sim.report(name))
+                        .unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"));
+                    (w.index, WorldAnswer::Report(text))
+                })
+                .collect(),
         };
         if answers.send(answer).is_err() {
             return;
@@ -408,14 +413,10 @@ impl VecSim {
     /// Each world's report so far, as dicts with the JSON report's keys.
     fn reports<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyList>> {
         self.send_all(|| Job::Reports)?;
-        let mut texts = vec![String::new(); self.scenes.len()];
-        for answer in self.answers(py)? {
-            if let Answer::Reports(reports) = answer {
-                for (k, text) in reports {
-                    texts[k] = text;
-                }
-            }
-        }
+        let texts = self.gather(py, |answer| match answer {
+            WorldAnswer::Report(text) => Some(text),
+            _ => None,
+        })?;
         let json = py.import("json")?;
         let list = PyList::empty(py);
         for text in texts {
@@ -434,32 +435,39 @@ impl VecSim {
         Ok(())
     }
 
-    /// Every worker's answer to the job just sent, the GIL released while they work.
-    fn answers(&mut self, py: Python<'_>) -> PyResult<Vec<Answer>> {
+    /// Every world's answer to the job just sent, by world index, as `take` takes it, the
+    /// GIL released while the workers work: an error if a worker is gone or a world's
+    /// answer is not of the kind asked.
+    fn gather<T>(
+        &mut self,
+        py: Python<'_>,
+        take: impl Fn(WorldAnswer) -> Option<T>,
+    ) -> PyResult<Vec<T>> {
         let workers = &mut self.workers;
-        py.detach(move || {
-            workers
-                .iter_mut()
-                .map(|w| w.answers.recv().map_err(|_| ()))
-                .collect::<Result<Vec<_>, ()>>()
-        })
-        .map_err(|()| gone())
+        let answers = py
+            .detach(move || {
+                workers
+                    .iter_mut()
+                    .map(|w| w.answers.recv().map_err(|_| ()))
+                    .collect::<Result<Vec<_>, ()>>()
+            })
+            .map_err(|()| gone())?;
+        let mut by_world: Vec<Option<T>> = (0..self.scenes.len()).map(|_| None).collect();
+        for (k, answer) in answers.into_iter().flatten() {
+            by_world[k] = take(answer);
+        }
+        by_world
+            .into_iter()
+            .collect::<Option<Vec<_>>>()
+            .ok_or_else(gone)
     }
 
     /// The layouts the workers answer with after building their worlds, by world index.
     fn collect_layouts(&mut self, py: Python<'_>) -> PyResult<Vec<WorldLayout>> {
-        let mut layouts: Vec<Option<WorldLayout>> = vec![None; self.scenes.len()];
-        for answer in self.answers(py)? {
-            if let Answer::Layouts(built) = answer {
-                for (k, layout) in built {
-                    layouts[k] = Some(layout);
-                }
-            }
-        }
-        layouts
-            .into_iter()
-            .collect::<Option<Vec<_>>>()
-            .ok_or_else(gone)
+        self.gather(py, |answer| match answer {
+            WorldAnswer::Layout(layout) => Some(layout),
+            _ => None,
+        })
     }
 
     /// Steps every world `ticks` ticks (none: the states now) and gathers the states.
@@ -473,18 +481,10 @@ impl VecSim {
             ticks,
             rates: rates.clone(),
         })?;
-        let mut states: Vec<Option<WorldState>> = (0..self.scenes.len()).map(|_| None).collect();
-        for answer in self.answers(py)? {
-            if let Answer::States(done) = answer {
-                for (k, state) in done {
-                    states[k] = Some(state);
-                }
-            }
-        }
-        states
-            .into_iter()
-            .collect::<Option<Vec<_>>>()
-            .ok_or_else(gone)
+        self.gather(py, |answer| match answer {
+            WorldAnswer::State(state) => Some(state),
+            _ => None,
+        })
     }
 
     /// `rates` checked against the batch's shape and its pilot clusters' entries finite.

@@ -105,6 +105,7 @@ def test_a_pilot_cluster_follows_the_rates_set_from_python():
     sim = clusterspace.Sim.from_scene(piloted)
     sim.run_for(1.0)
     (held,) = sim.observe()["clusters"]
+    assert held["pilot"]
     variables = held["variables"]
     rates = [0.0] * len(variables)
     rates[variables.index("xc")] = 0.2
@@ -119,6 +120,7 @@ def test_a_pilot_cluster_follows_the_rates_set_from_python():
 
 def test_a_reference_is_refused_where_it_cannot_be_set():
     sim = clusterspace.Sim.from_scene(PAIR)
+    assert not sim.observe()["clusters"][0]["pilot"]
     with pytest.raises(ValueError, match="follows a mission"):
         sim.set_reference(0, [0.0] * 6)
     with pytest.raises(ValueError, match="1 cluster"):

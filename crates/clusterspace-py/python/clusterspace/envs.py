@@ -48,6 +48,7 @@ sensors' noise seed for the episode: the same seed and actions give the same epi
 from __future__ import annotations
 
 import functools
+import inspect
 import math
 
 import numpy as np
@@ -167,15 +168,8 @@ class _Settings:
         **unknown,
     ):
         if unknown:
-            known = [
-                "control_period_s",
-                "episode_s",
-                "max_speed_m_s",
-                "max_turn_rad_s",
-                "goal_tolerance_m",
-                "obstacle_slots",
-                "reward_weights",
-            ]
+            parameters = inspect.signature(_Settings).parameters.values()
+            known = [p.name for p in parameters if p.kind is inspect.Parameter.KEYWORD_ONLY]
             raise TypeError(f"unknown setting(s) {sorted(unknown)}; the settings are {known}")
         for label, value in (
             ("control_period_s", control_period_s),
@@ -348,14 +342,7 @@ def _advance(sim, ticks):
 
 def _pilot_indices(sim):
     """The clusters of `sim` a pilot drives (set_reference takes them)."""
-    indices = []
-    for k, cluster in enumerate(sim.observe()["clusters"]):
-        try:
-            sim.set_reference(k, [0.0] * len(cluster["variables"]))
-        except ValueError:
-            continue
-        indices.append(k)
-    return indices
+    return [k for k, c in enumerate(sim.observe()["clusters"]) if c["pilot"]]
 
 
 class ClusterEnv(gymnasium.Env):
