@@ -749,7 +749,7 @@ pub fn record_run_messages(
             .due(now_s);
     // Only what a sink takes is read: a file takes every channel, a live server the ones
     // its viewers subscribe to.
-    let channels = recording.channels.clone();
+    let channels = &*recording.channels;
     let (want_tf, want_robots, want_odometry, want_estimate) = (
         channels.tf.has_sinks(),
         channels.robots.has_sinks(),
@@ -832,20 +832,20 @@ pub fn record_run_messages(
         }
         let (cluster, estimate) = (c.cluster, c.estimate);
         truth.clear();
-        truth.extend(
-            cluster
-                .robots
-                .iter()
-                .map_while(|r| robots.get(*r).ok().map(|(_, _, t, ..)| robot_pose(t))),
-        );
-        let true_cluster = (truth.len() == cluster.robots.len())
-            .then(|| cluster.kind.forward_kinematics(&truth).ok())
-            .flatten();
+        for robot in &cluster.robots {
+            match robots.get(*robot) {
+                Ok((_, _, transform, ..)) => truth.push(robot_pose(transform)),
+                Err(_) => break,
+            }
+        }
         let kind = &cluster.kind;
-        let theta = kind.theta_c_index();
-        let Some(true_cluster) = true_cluster else {
+        let Some(true_cluster) = (truth.len() == cluster.robots.len())
+            .then(|| kind.forward_kinematics(&truth).ok())
+            .flatten()
+        else {
             continue;
         };
+        let theta = kind.theta_c_index();
         if let Some(frames) = &mut sample.cluster_frames {
             // theta_c is clockwise from +y; the cluster frame's x is world x at theta_c = 0.
             let at = PlanePose::new(true_cluster.xc(), true_cluster.yc(), -true_cluster[theta]);
