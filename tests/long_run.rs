@@ -83,6 +83,7 @@ fn long_run_scene(duration_s: f64) -> SceneFile {
             min: (0.0, 0.0),
             max: (width, height),
             floor_friction: clusterspace::chassis::DEFAULT_FLOOR_FRICTION,
+            map: Default::default(),
         },
         obstacles: Vec::new(),
         robots,

@@ -165,9 +165,7 @@ fn the_same_scene_and_seed_give_the_same_report_and_another_seed_does_not() {
     let report = |seed: u64| {
         let mut scene = scene.clone();
         scene.file.seed = seed;
-        let mut report = run_scene(&scene, |_| {}).report;
-        report.wall_time_s = 0.0;
-        report
+        run_scene(&scene, |_| {}).report.timeless()
     };
     assert_eq!(report(3), report(3), "the same seed must give the same run");
     assert_ne!(

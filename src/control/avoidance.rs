@@ -2,17 +2,20 @@
 //! paper's cluster-level law (eqs. 3 to 5), robot-level potential fields, ORCA or the
 //! barrier filter, with the escape from a deadlock.
 
+use bevy::ecs::query::QueryData;
 use bevy::prelude::*;
 use nalgebra::{Point2, Vector2};
 
 use super::barrier::barrier_velocity;
 use super::command::{RobotActuatorItem, robot_rates};
 use super::escape::update_escape;
+use super::mapping::keeps_map;
 use super::orca::OrcaWorld;
-use super::perception::{RobotBodyItem, SeenWorld, obstacle_points, seen_outlines};
+use super::perception::{RobotBodyItem, RobotView, SeenWorld, seen_outlines};
 use super::{
     AvoidanceMethod, Cluster, ClusterCommand, ClusterEscape, ClusterEstimate, ControllerClock,
-    MeasuredPose, NominalCommand, Obstacle, ObstacleSensing, SeenObstacles,
+    MeasuredPose, NominalCommand, Obstacle, ObstacleScan, ObstacleSensing, SeenObstacles,
+    SensedSpace,
 };
 use crate::math::{ClusterRepulsion, ObstaclePoint, RobotObstacles, cluster_repulsion};
 use crate::sensors::{SensorSeed, SonarReadings, SonarRing, VisionFix};
@@ -33,22 +36,27 @@ pub struct ClusterAvoidance {
 }
 
 /// What [`compute_cluster_avoidance`] reads and writes of each cluster.
-type AvoidanceItem = (
-    &'static Cluster,
-    &'static ClusterEstimate,
-    &'static ControllerClock,
-    &'static NominalCommand,
-    &'static ClusterCommand,
-    &'static mut SeenObstacles,
-    &'static mut ClusterAvoidance,
-    &'static mut ClusterEscape,
-);
+#[derive(QueryData)]
+#[query_data(mutable)]
+pub struct AvoidanceItem {
+    cluster: &'static Cluster,
+    estimate: &'static ClusterEstimate,
+    clock: &'static ControllerClock,
+    nominal: &'static NominalCommand,
+    command: &'static ClusterCommand,
+    scan: Option<&'static ObstacleScan>,
+    seen: &'static mut SeenObstacles,
+    sensed: &'static mut SensedSpace,
+    avoidance: &'static mut ClusterAvoidance,
+    escape: &'static mut ClusterEscape,
+}
 
 /// [`ControlSystems::Avoidance`]: the obstacle points each robot of a due cluster sees
 /// ([`SeenObstacles`]), and what its avoidance method makes of them
 /// ([`ClusterAvoidance`]): the cluster's repulsion (eqs. 3 to 5), with the escape when it
 /// is deadlocked ([`ClusterEscape`]), or a robot-level baseline's velocity for each robot.
-/// A cluster with only the safety layer gathers the points for it.
+/// A cluster with only the safety layer gathers the points for it, and one that keeps a
+/// map ([`super::ClusterMap`]) what its robots sensed of space ([`SensedSpace`]).
 ///
 /// [`ControlSystems::Avoidance`]: super::ControlSystems::Avoidance
 pub fn compute_cluster_avoidance(
@@ -64,9 +72,19 @@ pub fn compute_cluster_avoidance(
     // What is there to see, by each kind of sensing, computed once a tick when needed.
     let mut truth: Option<SeenWorld> = None;
     let mut vision: Option<SeenWorld> = None;
-    for (cluster, estimate, clock, nominal, command, mut seen, mut avoidance, mut escape) in
-        &mut clusters
-    {
+    for item in &mut clusters {
+        let AvoidanceItemItem {
+            cluster,
+            estimate,
+            clock,
+            nominal,
+            command,
+            scan,
+            mut seen,
+            mut sensed,
+            mut avoidance,
+            mut escape,
+        } = item;
         if !clock.due {
             continue;
         }
@@ -81,9 +99,11 @@ pub fn compute_cluster_avoidance(
         ) else {
             continue;
         };
-        if config.avoidance.is_none() && config.safety.is_none() {
+        let mapping = keeps_map(cluster);
+        if config.avoidance.is_none() && config.safety.is_none() && !mapping {
             continue;
         }
+        let since_s = sensed.restart(now_s);
         let sensing = config.obstacle_sensing;
         if sensing == ObstacleSensing::Sonar
             && cluster.robots.iter().any(|r| {
@@ -119,17 +139,19 @@ pub fn compute_cluster_avoidance(
                 .filter(|(k, _)| *k != i)
                 .map(|(_, p)| *p)
                 .collect();
-            obstacle_points(
+            let view = RobotView {
                 sensing,
-                *pose,
-                &cluster.robots,
-                &others,
+                scan,
+                me: (*robot, *pose),
+                own: &cluster.robots,
+                partners: &others,
                 sonar,
-                world,
+                seen: world,
                 radius_m,
                 now_s,
-                &mut seen.points[i],
-            );
+                since_s,
+            };
+            view.look(&mut seen.points[i], &mut sensed);
         }
         let Some(params) = &config.avoidance else {
             continue;

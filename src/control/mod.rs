@@ -24,6 +24,7 @@ mod escape;
 mod estimation;
 mod filter;
 mod guard;
+mod mapping;
 mod orca;
 mod perception;
 mod planning;
@@ -38,8 +39,9 @@ pub use escape::{ClusterEscape, EscapeState};
 pub use estimation::*;
 pub use filter::*;
 pub use guard::*;
-pub use perception::SeenObstacles;
-pub use planning::{ClusterPlan, PlanningBounds, SEEN_MEMORY_S, plan_goal_paths};
+pub use mapping::{ClusterMap, UNBOUNDED_MAP_MARGIN_M, update_cluster_maps};
+pub use perception::{ObstacleScan, SeenObstacles, SensedSpace, SonarCone};
+pub use planning::{ClusterPlan, PlanningBounds, plan_goal_paths};
 pub use plugin::*;
 pub use reference::*;
 pub use robot_paths::*;
@@ -401,7 +403,9 @@ impl From<AvoidanceMethod> for MethodFields {
     ClusterCommand,
     ControlStatus,
     PilotInput,
-    ClusterPlan
+    ClusterPlan,
+    SensedSpace,
+    ClusterMap
 )]
 pub struct Cluster {
     /// Its definition: the paper's pair, a triangle or a rigid formation.

@@ -1,36 +1,22 @@
 //! The planner of a `Goal` mission ([`super::ControlSystems::Reference`], after the
 //! reference): the cluster's reference path planned in cluster space
 //! ([`crate::math::plan_cluster_path`]) through the obstacles it knows (the mapped
-//! obstacles and the points off them that its own sensing has seen in the last
-//! [`SEEN_MEMORY_S`]), within the [`PlanningBounds`], at its first controller update, and again when its sensing finds an obstacle on the rest
-//! of the path or its own progress monitor finds a stall. The avoidance law stays on top
-//! of the planned reference for what the map does not hold.
+//! obstacles and the occupied cells of its own map, [`super::ClusterMap`]), within the
+//! [`PlanningBounds`], at its first controller update, and again when cells on the rest of
+//! the path become occupied or its own progress monitor finds a stall. The avoidance law
+//! stays on top of the planned reference for what the map does not hold.
 
 use bevy::prelude::*;
-use nalgebra::Point2;
+use nalgebra::{Point2, Vector2};
 
-use super::{Cluster, ClusterDesired, ClusterEstimate, ClusterReference, ControllerClock};
-use super::{NominalCommand, Obstacle, SeenObstacles};
+use super::{Cluster, ClusterDesired, ClusterEstimate, ClusterMap, ClusterReference};
+use super::{ControllerClock, NominalCommand, Obstacle};
 use crate::chassis::Chassis;
 use crate::math::{
-    Mission, MissionSchedule, PlacedShape, PlanRequest, PlannedPath, PlannerParams,
-    ProgressMonitor, Shape, Waypoint, plan_cluster_path,
+    Mission, MissionSchedule, PathSearch, PlacedShape, PlanRequest, PlannedPath, PlannerParams,
+    ProgressMonitor, Shape, Waypoint,
 };
 use crate::sim::state_time_s;
-
-/// How long a point the cluster's sensing saw stays on its planner's map, s (a robot that
-/// passed by is not a wall for ever).
-pub const SEEN_MEMORY_S: f64 = 10.0;
-
-/// The radius a seen obstacle point stands for on the planner's map, m.
-const SEEN_POINT_RADIUS_M: f64 = 0.02;
-
-/// Seen points closer than this to one already remembered refresh it instead, m.
-const SEEN_POINT_SPACING_M: f64 = 0.05;
-
-/// Seen points closer than this to a mapped obstacle's outline are that obstacle, already
-/// on the map, m (sensing noise and sonar's beam width put them a little off it).
-const ON_MAP_TOLERANCE_M: f64 = 0.03;
 
 /// The rectangle a `Goal` mission's planner keeps every robot's body within (a scene's
 /// world, inserted when the scene is spawned); without it, plans are unbounded.
@@ -43,69 +29,71 @@ pub struct PlanningBounds {
     pub max_m: [f64; 2],
 }
 
-/// A `Goal` mission's plan: the path its reference follows, when it was made, and why the
-/// last attempt failed, if it did.
-#[derive(Component, Debug, Clone, PartialEq, Default, Reflect)]
+/// A `Goal` mission's plan: the path its reference follows, when it was made, how much
+/// planning it took, and why the last attempt failed, if it did.
+#[derive(Component, Debug, Clone, Default, Reflect)]
 #[reflect(Component)]
 pub struct ClusterPlan {
     /// The path the reference follows, if one was found.
     pub path: Option<PlannedPath>,
     /// When it was planned, state time, s.
     pub planned_at_s: Option<f64>,
-    /// Paths planned so far, the first included.
+    /// Paths planned so far, the first included (repairs too).
     pub plans: u64,
+    /// Of those, the repairs of the kept search (the others searched from nothing).
+    pub repairs: u64,
+    /// Lattice states expanded by every plan and repair.
+    pub expanded: u64,
+    /// Wall time spent planning, s.
+    pub planning_time_s: f64,
     /// Why the last attempt found no path (the reference then holds its last path, or the
     /// straight line to the goal).
     pub failure: Option<String>,
     /// The goal and planner setting the path was planned for.
     #[reflect(ignore)]
     planned_for: Option<(Waypoint, PlannerParams)>,
-    /// Points the cluster's sensing saw, and when (state time, s), for the planner's map.
+    /// The kept search, repaired when cells on the path become occupied.
     #[reflect(ignore)]
-    seen: Vec<(Point2<f64>, f64)>,
+    search: Option<PathSearch>,
+    /// Cells occupied since the search last planned, not yet given to it.
+    #[reflect(ignore)]
+    pending: Vec<PlacedShape>,
     /// The planner's own progress monitor, for replanning on a stall.
     #[reflect(ignore)]
     monitor: Option<ProgressMonitor>,
 }
 
-impl ClusterPlan {
-    /// Remembers the points seen at `now_s` that are not on the map already (`on_map`),
-    /// forgets those older than [`SEEN_MEMORY_S`], and returns the points that are new
-    /// (none remembered near them).
-    fn remember(
-        &mut self,
-        seen: &SeenObstacles,
-        now_s: f64,
-        on_map: impl Fn(Point2<f64>) -> bool,
-    ) -> Vec<Point2<f64>> {
-        self.seen.retain(|(_, t)| now_s - t <= SEEN_MEMORY_S);
-        let mut fresh = Vec::new();
-        for point in seen.points.iter().flatten() {
-            let p = point.position;
-            match self
-                .seen
-                .iter_mut()
-                .find(|(q, _)| (q - p).norm() < SEEN_POINT_SPACING_M)
-            {
-                Some(known) => known.1 = now_s,
-                None if on_map(p) => {}
-                None => {
-                    self.seen.push((p, now_s));
-                    fresh.push(p);
-                }
-            }
-        }
-        fresh
+impl PartialEq for ClusterPlan {
+    /// Plans are equal when they hold the same path and counts (the kept search's caches
+    /// aside).
+    fn eq(&self, other: &Self) -> bool {
+        (
+            &self.path,
+            self.planned_at_s,
+            self.plans,
+            self.repairs,
+            self.expanded,
+            &self.failure,
+            &self.planned_for,
+        ) == (
+            &other.path,
+            other.planned_at_s,
+            other.plans,
+            other.repairs,
+            other.expanded,
+            &other.failure,
+            &other.planned_for,
+        )
     }
 }
 
-/// A seen point on the planner's map.
-fn seen_disc(p: Point2<f64>) -> PlacedShape {
+/// Cell (i, j) of a map with cells of `cell_m` from `origin_m`, as an obstacle.
+fn cell_square(origin_m: Point2<f64>, cell_m: f64, (i, j): (usize, usize)) -> PlacedShape {
     PlacedShape {
-        shape: Shape::Circle {
-            radius_m: SEEN_POINT_RADIUS_M,
+        shape: Shape::Box {
+            half_extents_m: Vector2::repeat(0.5 * cell_m),
         },
-        position_m: p,
+        position_m: origin_m + Vector2::new(i as f64 + 0.5, j as f64 + 0.5) * cell_m,
         rotation_rad: 0.0,
     }
 }
@@ -116,14 +104,14 @@ type PlanItem = (
     &'static ControllerClock,
     &'static ClusterEstimate,
     &'static NominalCommand,
-    &'static SeenObstacles,
+    &'static mut ClusterMap,
     &'static mut ClusterDesired,
     &'static mut ClusterPlan,
 );
 
 /// [`super::ControlSystems::Reference`], after [`super::update_cluster_references`]: at
-/// each due update of a `Goal` mission, plans its path when it has none, when sensing
-/// found an obstacle on the rest of it, or when the cluster stalled, and sets the
+/// each due update of a `Goal` mission, plans its path when it has none, when cells of
+/// its map on the rest of it became occupied, or when the cluster stalled, and sets the
 /// reference's schedule to follow it from now.
 pub fn plan_goal_paths(
     time: Res<Time>,
@@ -134,7 +122,7 @@ pub fn plan_goal_paths(
 ) {
     let bounds_m = bounds.map(|b| (Point2::from(b.min_m), Point2::from(b.max_m)));
     let now_s = state_time_s(&time);
-    for (cluster, clock, estimate, nominal, seen, mut desired, mut plan) in &mut clusters {
+    for (cluster, clock, estimate, nominal, mut map, mut desired, mut plan) in &mut clusters {
         let ClusterReference::Mission(Mission::Goal { goal, planner, .. }) = &cluster.reference
         else {
             continue;
@@ -150,11 +138,14 @@ pub fn plan_goal_paths(
             continue;
         };
         let plan = &mut *plan;
-        let fresh = plan.remember(seen, now_s, |p| {
-            obstacles
-                .iter()
-                .any(|o| o.mapped && o.outline.signed_distance(p) < ON_MAP_TOLERANCE_M)
+        let fresh: Vec<PlacedShape> = map.grid.as_mut().map_or_else(Vec::new, |grid| {
+            let (origin, cell) = (grid.origin_m(), grid.params().cell_m);
+            grid.take_newly_occupied()
+                .into_iter()
+                .map(|c| cell_square(origin, cell, c))
+                .collect()
         });
+        let grid = map.grid.as_ref();
         let kind = &cluster.kind;
         let radii: Vec<f64> = cluster
             .robots
@@ -166,6 +157,7 @@ pub fn plan_goal_paths(
             start: measured,
             goal: &goal.pose,
             obstacles: &[],
+            map: None,
             robot_radii_m: &radii,
             bounds_m,
         };
@@ -179,7 +171,6 @@ pub fn plan_goal_paths(
         };
         let stalled = monitor.add(now_s, measured.centroid(), commanded);
         let blocked = plan.path.as_ref().is_some_and(|path| {
-            let fresh: Vec<PlacedShape> = fresh.iter().map(|p| seen_disc(*p)).collect();
             !fresh.is_empty()
                 && !path.stays_free(
                     &request,
@@ -188,6 +179,7 @@ pub fn plan_goal_paths(
                     path.current_stretch(measured.centroid()),
                 )
         });
+        plan.pending.extend(fresh);
         let first = plan.planned_at_s.is_none();
         if !(first || blocked || stalled) {
             continue;
@@ -196,18 +188,39 @@ pub fn plan_goal_paths(
         plan.planned_for = Some((goal.clone(), *planner));
         monitor.restart();
         // The map, gathered only when the cluster plans.
-        let mut known: Vec<PlacedShape> = obstacles
+        let known: Vec<PlacedShape> = obstacles
             .iter()
             .filter(|o| o.mapped)
             .map(|o| o.outline.clone())
             .collect();
-        known.extend(plan.seen.iter().map(|(p, _)| seen_disc(*p)));
         let request = PlanRequest {
             obstacles: &known,
+            map: grid.map(|g| (g, now_s)),
             ..request
         };
-        match plan_cluster_path(&request, planner) {
+        let started = std::time::Instant::now();
+        let pending = std::mem::take(&mut plan.pending);
+        let kept = plan
+            .search
+            .as_mut()
+            .filter(|search| !(first || stalled) && search.is_for(&goal.pose, planner));
+        let repair = kept.is_some();
+        let planned = if let Some(search) = kept {
+            search.block(&request, &pending);
+            search.plan(&request)
+        } else {
+            plan.search = None;
+            PathSearch::new(&request, planner).and_then(|mut search| {
+                let path = search.plan(&request);
+                plan.search = Some(search);
+                path
+            })
+        };
+        plan.planning_time_s += started.elapsed().as_secs_f64();
+        match planned {
             Ok(path) => {
+                plan.expanded += path.expanded as u64;
+                plan.repairs += u64::from(repair);
                 let schedule =
                     MissionSchedule::along_path(kind, &path, goal.speed_m_s, now_s - started_s);
                 (desired.pose, desired.rate) = schedule.reference(now_s - started_s);

@@ -4,11 +4,12 @@ use bevy::prelude::*;
 
 use super::{
     Cluster, ClusterAvoidance, ClusterCommand, ClusterDesired, ClusterEscape, ClusterEstimate,
-    ClusterMember, ClusterPlan, ControlStatus, ControllerClock, ControllerLost, CustomControlLaw,
-    NominalCommand, Obstacle, PilotInput, PilotSettings, PlanningBounds, PoseEstimator,
-    PoseSensing, RobotFilter, RobotPath, SeenObstacles, apply_proportional_law,
-    command_cluster_robots, compute_cluster_avoidance, drive_robot_paths, estimate_clusters,
-    filter_robot_poses, guard_clusters, plan_goal_paths, update_cluster_references,
+    ClusterMap, ClusterMember, ClusterPlan, ControlStatus, ControllerClock, ControllerLost,
+    CustomControlLaw, NominalCommand, Obstacle, ObstacleScan, PilotInput, PilotSettings,
+    PlanningBounds, PoseEstimator, PoseSensing, RobotFilter, RobotPath, SeenObstacles, SensedSpace,
+    apply_proportional_law, command_cluster_robots, compute_cluster_avoidance, drive_robot_paths,
+    estimate_clusters, filter_robot_poses, guard_clusters, plan_goal_paths, update_cluster_maps,
+    update_cluster_references,
 };
 use crate::sim::{TickSystems, tick_schedule};
 
@@ -22,8 +23,9 @@ pub enum ControlSystems {
     Reference,
     /// The nominal law (the P law): [`super::NominalCommand`].
     Law,
-    /// What each robot sees ([`super::SeenObstacles`]) and the avoidance law
-    /// ([`super::ClusterAvoidance`], [`super::ClusterEscape`]).
+    /// What each robot sees ([`super::SeenObstacles`], [`super::SensedSpace`]), the
+    /// avoidance law ([`super::ClusterAvoidance`], [`super::ClusterEscape`]), then each
+    /// `Goal` mission's map ([`super::ClusterMap`]).
     Avoidance,
     /// The total command ([`super::ClusterCommand`], [`super::ControlStatus`]), scaled to
     /// the wheels, through the inverse Jacobian to the robots.
@@ -53,6 +55,9 @@ impl Plugin for ControlPlugin {
             .register_type::<ClusterPlan>()
             .register_type::<NominalCommand>()
             .register_type::<SeenObstacles>()
+            .register_type::<ObstacleScan>()
+            .register_type::<SensedSpace>()
+            .register_type::<ClusterMap>()
             .register_type::<ClusterAvoidance>()
             .register_type::<ClusterEscape>()
             .register_type::<ClusterCommand>()
@@ -81,7 +86,9 @@ impl Plugin for ControlPlugin {
                         .chain()
                         .in_set(ControlSystems::Reference),
                     apply_proportional_law.in_set(ControlSystems::Law),
-                    compute_cluster_avoidance.in_set(ControlSystems::Avoidance),
+                    (compute_cluster_avoidance, update_cluster_maps)
+                        .chain()
+                        .in_set(ControlSystems::Avoidance),
                     (command_cluster_robots, drive_robot_paths).in_set(ControlSystems::Command),
                     guard_clusters
                         .in_set(TickSystems::Guard)

@@ -62,6 +62,18 @@ fn closest_on_segment(p: Point2<f64>, a: Point2<f64>, b: Point2<f64>) -> Point2<
     a + ab * t
 }
 
+/// Where the ray `o + t d` (t >= 0) meets the segment from `a` to `b`: t, or `None`.
+fn ray_segment(o: Point2<f64>, d: Vector2<f64>, a: Point2<f64>, b: Point2<f64>) -> Option<f64> {
+    let e = b - a;
+    let denom = d.perp(&e);
+    if denom == 0.0 {
+        return None;
+    }
+    let w = a - o;
+    let (t, u) = (w.perp(&e) / denom, w.perp(&d) / denom);
+    (t >= 0.0 && (0.0..=1.0).contains(&u)).then_some(t)
+}
+
 impl Shape {
     /// The boundary point nearest to `p` (shape frame), and whether `p` is inside.
     fn nearest_boundary(&self, p: Point2<f64>) -> (Point2<f64>, bool) {
@@ -174,6 +186,67 @@ impl PlacedShape {
         let (q, inside) = self.shape.nearest_boundary(self.to_local(p));
         let d = (self.to_local(p) - q).norm();
         if inside { -d } else { d }
+    }
+
+    /// Where a ray from world point `origin` along the unit vector `direction` first meets
+    /// the outline within `max_m`: the distance along the ray, m (0 when `origin` is inside
+    /// the shape), or `None`.
+    pub fn ray_distance(
+        &self,
+        origin: Point2<f64>,
+        direction: Vector2<f64>,
+        max_m: f64,
+    ) -> Option<f64> {
+        let o = self.to_local(origin);
+        let (s, c) = self.rotation_rad.sin_cos();
+        let d = Vector2::new(
+            c * direction.x + s * direction.y,
+            -s * direction.x + c * direction.y,
+        );
+        let t = match &self.shape {
+            Shape::Circle { radius_m } => {
+                let (b, cc) = (
+                    o.coords.dot(&d),
+                    o.coords.norm_squared() - radius_m * radius_m,
+                );
+                if cc <= 0.0 {
+                    return Some(0.0);
+                }
+                let disc = b * b - cc;
+                if b > 0.0 || disc < 0.0 {
+                    return None;
+                }
+                -b - disc.sqrt()
+            }
+            Shape::Box { half_extents_m: h } => {
+                let (mut near, mut far) = (0.0_f64, f64::INFINITY);
+                for (oa, da, ha) in [(o.x, d.x, h.x), (o.y, d.y, h.y)] {
+                    if da == 0.0 {
+                        if oa.abs() > ha {
+                            return None;
+                        }
+                        continue;
+                    }
+                    let (t1, t2) = ((-ha - oa) / da, (ha - oa) / da);
+                    near = near.max(t1.min(t2));
+                    far = far.min(t1.max(t2));
+                }
+                if near > far {
+                    return None;
+                }
+                near
+            }
+            Shape::ConvexPolygon { vertices_m: v } => {
+                if self.contains(origin) {
+                    return Some(0.0);
+                }
+                (0..v.len())
+                    .filter_map(|i| ray_segment(o, d, v[i], v[(i + 1) % v.len()]))
+                    .min_by(f64::total_cmp)?
+            }
+            Shape::Segment { a_m, b_m } => ray_segment(o, d, *a_m, *b_m)?,
+        };
+        (t <= max_m).then_some(t)
     }
 
     /// Corners of the shape's axis-aligned bounding box in the world, m.
@@ -294,6 +367,70 @@ mod tests {
         assert!((max - Point2::new(0.5, 1.0)).norm() < 1e-12);
         // From inside, the nearest face.
         assert!((b.signed_distance(Point2::new(0.4, 0.0)) + 0.1).abs() < 1e-12);
+    }
+
+    #[test]
+    fn rays_meet_each_shape_at_its_outline() {
+        let east = Vector2::x();
+        let post = placed(Shape::Circle { radius_m: 0.5 }, 3.0, 0.0, 0.0);
+        let t = post.ray_distance(Point2::origin(), east, 10.0).unwrap();
+        assert!((t - 2.5).abs() < 1e-12, "{t}");
+        assert_eq!(
+            post.ray_distance(Point2::origin(), east, 2.0),
+            None,
+            "beyond max"
+        );
+        assert_eq!(
+            post.ray_distance(Point2::origin(), -east, 10.0),
+            None,
+            "behind"
+        );
+        assert_eq!(
+            post.ray_distance(Point2::new(3.0, 0.2), east, 10.0),
+            Some(0.0)
+        );
+        // A box turned 90 deg: 1 m across along x, 2 m along y.
+        let board = placed(
+            Shape::Box {
+                half_extents_m: Vector2::new(1.0, 0.5),
+            },
+            4.0,
+            0.0,
+            90.0,
+        );
+        let t = board.ray_distance(Point2::origin(), east, 10.0).unwrap();
+        assert!((t - 3.5).abs() < 1e-12, "{t}");
+        let up = Vector2::new(1.0, 1.0).normalize();
+        assert_eq!(board.ray_distance(Point2::new(0.0, 2.0), up, 10.0), None);
+        let tri = placed(
+            Shape::ConvexPolygon {
+                vertices_m: vec![
+                    Point2::new(0.0, 0.0),
+                    Point2::new(2.0, 0.0),
+                    Point2::new(0.0, 2.0),
+                ],
+            },
+            1.0,
+            -1.0,
+            0.0,
+        );
+        let t = tri.ray_distance(Point2::new(0.0, 0.0), east, 10.0).unwrap();
+        assert!((t - 1.0).abs() < 1e-12, "{t}");
+        let wall = placed(
+            Shape::Segment {
+                a_m: Point2::new(0.0, -1.0),
+                b_m: Point2::new(0.0, 1.0),
+            },
+            2.0,
+            0.0,
+            0.0,
+        );
+        let t = wall.ray_distance(Point2::origin(), east, 10.0).unwrap();
+        assert!((t - 2.0).abs() < 1e-12, "{t}");
+        assert_eq!(
+            wall.ray_distance(Point2::origin(), Vector2::y(), 10.0),
+            None
+        );
     }
 
     #[test]

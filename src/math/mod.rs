@@ -20,7 +20,8 @@
 //! | [`NoiseStream`], [`GaussMarkov`] | seeded sensor noise |
 //! | [`PoseFilter`], [`EkfParams`] | an extended Kalman filter over a robot's pose: odometry as its motion model, late measurements applied when they were taken (beyond the paper) |
 //! | [`WheelEncoder`], [`Odometer`] | wheel odometry: encoder counts and the body's motion dead-reckoned from them (beyond the paper) |
-//! | [`PlacedShape`] | obstacle outlines: nearest surface points, distances |
+//! | [`PlacedShape`] | obstacle outlines: nearest surface points, distances, ray casts |
+//! | [`OccupancyGrid`] | a cluster's log-odds map of what its robots sensed, fading with time (beyond the paper) |
 //! | [`holonomic_command`], [`point_offset_command`] | robot velocities to chassis commands |
 
 /// Serde's default and skip-when-default functions for an `f64` field of a scene's
@@ -50,6 +51,7 @@ mod ground;
 mod kinematics;
 mod mission;
 mod noise;
+mod occupancy;
 mod odometry;
 mod planner;
 mod pose;
@@ -64,13 +66,14 @@ pub use cluster_kind::*;
 pub use control::*;
 pub use error::{MathError, MathResult, ParamError};
 #[cfg(feature = "sim")]
-pub(crate) use error::{positive, probability};
+pub(crate) use error::{ParamCheck, positive, probability};
 pub use estimator::*;
 pub use geometry::*;
 pub use ground::*;
 pub use kinematics::*;
 pub use mission::*;
 pub use noise::*;
+pub use occupancy::*;
 pub use odometry::*;
 pub use planner::*;
 pub use pose::*;

@@ -1,20 +1,23 @@
-//! A cluster's path planned in cluster space: A* (the `pathfinding` crate) over a lattice
-//! of centroid positions and cluster headings theta_c, the cluster's shape held, every
-//! state checked with the formation's whole footprint (each robot's disc where inverse
-//! kinematics puts it) against the obstacles the cluster knows. Heading is part of the
-//! state, so a gap too narrow for the cluster abreast is passed by turning into a column.
+//! A cluster's path planned in cluster space: D* Lite (Koenig and Likhachev) over a
+//! lattice of centroid positions and cluster headings theta_c, the cluster's shape held,
+//! every state checked with the formation's whole footprint (each robot's disc where
+//! inverse kinematics puts it) against the obstacles the cluster knows and its map's
+//! occupied cells. Heading is part of the state, so a gap too narrow for the cluster
+//! abreast is passed by turning into a column. The search is kept ([`PathSearch`]): when
+//! obstacles appear on the map it is repaired from the cluster's state then.
 //!
 //! | step | what it does |
 //! |---|---|
-//! | lattice | centroids `cell_m` apart from the start's, `headings` headings a turn from the start's; moves to the 8 neighbouring centroids (cost: the distance) and to the next heading either way (cost: the farthest robot's arc) |
-//! | footprint | a state is free when every robot's disc, grown by `margin_m`, is clear of every obstacle and inside the bounds |
-//! | search | A* with the octile distance plus the heading bins left times their arc as the heuristic (admissible), at most `max_expansions` states |
+//! | lattice | centroids `cell_m` apart from the first plan's start, `headings` headings a turn from its heading; moves to the 8 neighbouring centroids (cost: the distance) and to the next heading either way (cost: the farthest robot's arc) |
+//! | footprint | a state is free when every robot's disc, grown by `margin_m`, is clear of every obstacle and occupied cell and inside the bounds |
+//! | search | D* Lite from the goal back to the cluster's node, with the octile distance plus the heading bins between times their arc as the (consistent) heuristic, at most `max_expansions` states a plan |
+//! | repair | the states and turns new obstacles block are blocked, their neighbours' costs made again, and the search goes on from the cluster's node: only what the change touched is searched again |
 //! | smoothing | from each kept pose, the farthest later pose of the lattice path that a straight interpolation reaches free |
 //!
 //! The avoidance law stays on top of the planned reference for what the map does not hold.
 
-use std::cell::{Cell, RefCell};
-use std::collections::HashMap;
+use std::cmp::Reverse;
+use std::collections::{BinaryHeap, HashMap};
 use std::f64::consts::TAU;
 
 use nalgebra::{Point2, Vector2};
@@ -24,6 +27,7 @@ use super::angle::wrap_angle;
 use super::cluster_kind::{ClusterKind, ClusterVector};
 use super::error::{MathError, MathResult, ParamCheck, ParamError, first_error};
 use super::geometry::PlacedShape;
+use super::occupancy::OccupancyGrid;
 
 /// How the planner's lattice and search are set; a scene file writes
 /// `planner: (cell_m: 0.1, headings: 16, margin_m: 0.05)`, each field optional.
@@ -105,6 +109,9 @@ pub struct PlanRequest<'a> {
     pub goal: &'a ClusterVector,
     /// The obstacles the cluster knows.
     pub obstacles: &'a [PlacedShape],
+    /// The cluster's own map and the time to read it at (state time, s): its occupied
+    /// cells are obstacles too.
+    pub map: Option<(&'a OccupancyGrid, f64)>,
     /// Each robot's body radius, m, robot 1 first.
     pub robot_radii_m: &'a [f64],
     /// The world's corners (min, max), m, that every robot's body stays within, if any.
@@ -169,6 +176,7 @@ impl PlannedPath {
         let footprint = Footprint::new(
             &PlanRequest {
                 obstacles,
+                map: None,
                 ..*request
             },
             params.margin_m,
@@ -205,6 +213,7 @@ struct Footprint<'a> {
     robot_radii_m: &'a [f64],
     bounds_m: Option<(Point2<f64>, Point2<f64>)>,
     obstacles: &'a [PlacedShape],
+    map: Option<(&'a OccupancyGrid, f64)>,
     margin_m: f64,
     boxes: Vec<(Point2<f64>, Point2<f64>)>,
 }
@@ -216,13 +225,14 @@ impl<'a> Footprint<'a> {
             robot_radii_m: request.robot_radii_m,
             bounds_m: request.bounds_m,
             obstacles: request.obstacles,
+            map: request.map,
             margin_m,
             boxes: request.obstacles.iter().map(|o| o.bounding_box()).collect(),
         }
     }
 
     /// Whether every robot's disc at `c`, grown by the margin, is clear of every obstacle
-    /// and inside the bounds.
+    /// and every occupied cell of the map, and inside the bounds.
     fn is_free(&self, c: &ClusterVector) -> bool {
         let Ok(robots) = self.kind.inverse_kinematics(c) else {
             return false;
@@ -252,21 +262,25 @@ impl<'a> Footprint<'a> {
                 );
                 outside.norm() >= reach_m || obstacle.signed_distance(p) >= reach_m
             })
+            && self
+                .map
+                .is_none_or(|(grid, now_s)| !grid.disc_touches_occupied(p, reach_m, now_s))
     }
 }
 
-/// The lattice of a request: where each node is in cluster space.
-struct Lattice<'a> {
-    kind: &'a ClusterKind,
+/// The lattice of a search: where each node is in cluster space.
+#[derive(Debug, Clone, PartialEq)]
+struct Lattice {
     shape: ClusterVector,
     origin: Point2<f64>,
     theta_0: f64,
+    theta_index: usize,
     cell_m: f64,
     headings: u32,
     arm_m: f64,
 }
 
-impl Lattice<'_> {
+impl Lattice {
     fn theta(&self, k: u32) -> f64 {
         wrap_angle(self.theta_0 + f64::from(k) * TAU / f64::from(self.headings))
     }
@@ -275,8 +289,17 @@ impl Lattice<'_> {
         let mut c = self.shape.clone();
         c[0] = self.origin.x + f64::from(i) * self.cell_m;
         c[1] = self.origin.y + f64::from(j) * self.cell_m;
-        c[self.kind.theta_c_index()] = self.theta(k);
+        c[self.theta_index] = self.theta(k);
         c
+    }
+
+    /// The node nearest to cluster state `c`.
+    fn node(&self, c: &ClusterVector) -> Node {
+        (
+            ((c.xc() - self.origin.x) / self.cell_m).round() as i32,
+            ((c.yc() - self.origin.y) / self.cell_m).round() as i32,
+            self.bin(c[self.theta_index]),
+        )
     }
 
     /// The heading bin nearest to `theta_rad`.
@@ -291,9 +314,51 @@ impl Lattice<'_> {
         d.min(self.headings - d)
     }
 
+    /// The cost of a move to a face neighbour.
+    fn straight_cost(&self) -> u64 {
+        (self.cell_m * COST_PER_M).round() as u64
+    }
+
+    /// The cost of a move to a corner neighbour.
+    fn diagonal_cost(&self) -> u64 {
+        (self.cell_m * std::f64::consts::SQRT_2 * COST_PER_M).round() as u64
+    }
+
     /// The cost of a turn by one heading bin: the farthest robot's arc.
     fn turn_cost(&self) -> u64 {
         (self.arm_m * TAU / f64::from(self.headings) * COST_PER_M).round() as u64 + 1
+    }
+
+    /// The octile distance between two nodes' cells plus the heading bins between them
+    /// times a turn's cost: a consistent heuristic for the lattice's costs.
+    fn heuristic(&self, a: Node, b: Node) -> u64 {
+        let (dx, dy) = (
+            u64::from((a.0 - b.0).unsigned_abs()),
+            u64::from((a.1 - b.1).unsigned_abs()),
+        );
+        let (long, short) = (dx.max(dy), dx.min(dy));
+        (long - short) * self.straight_cost()
+            + short * self.diagonal_cost()
+            + u64::from(self.bins_apart(a.2, b.2)) * self.turn_cost()
+    }
+
+    /// A node's neighbours and the moves' costs: the 8 cells around at the same heading,
+    /// then the next heading either way in the same cell.
+    fn neighbours(&self, (i, j, k): Node) -> [(Node, u64); 10] {
+        let (s, d, t) = (self.straight_cost(), self.diagonal_cost(), self.turn_cost());
+        let h = self.headings;
+        [
+            ((i + 1, j, k), s),
+            ((i - 1, j, k), s),
+            ((i, j + 1, k), s),
+            ((i, j - 1, k), s),
+            ((i + 1, j + 1, k), d),
+            ((i + 1, j - 1, k), d),
+            ((i - 1, j + 1, k), d),
+            ((i - 1, j - 1, k), d),
+            ((i, j, (k + 1) % h), t),
+            ((i, j, (k + h - 1) % h), t),
+        ]
     }
 }
 
@@ -322,148 +387,425 @@ fn stretch_is_free(
     })
 }
 
+/// A search key of D* Lite: (min(g, rhs) + h + k_m, min(g, rhs)).
+type Key = (u64, u64);
+
+/// A cost that is no path.
+const UNREACHED: u64 = u64::MAX;
+
+/// A kept search for a cluster's path: D* Lite (Koenig and Likhachev, "Fast Replanning for
+/// Navigation in Unknown Terrain", 2005) over the planner's lattice, searched from the goal
+/// back to the cluster, so that when obstacles appear ([`PathSearch::block`]) the path is
+/// repaired from the cluster's state then ([`PathSearch::plan`]), reusing every cost the
+/// change left valid, instead of searched again from nothing.
+#[derive(Debug, Clone)]
+pub struct PathSearch {
+    params: PlannerParams,
+    kind: ClusterKind,
+    goal: ClusterVector,
+    lattice: Lattice,
+    goal_node: Node,
+    /// The node the search plans from (free by definition: the cluster is there).
+    start: Node,
+    /// The start when the keys were last made consistent, for k_m.
+    last_start: Node,
+    k_m: u64,
+    /// Per reached node: (g, rhs).
+    costs: HashMap<Node, (u64, u64)>,
+    queue: BinaryHeap<Reverse<(Key, Node)>>,
+    /// The key each node in the queue holds now (older entries in the heap are stale).
+    queued: HashMap<Node, Key>,
+    /// Whether each node's footprint was free, once checked.
+    free: HashMap<Node, bool>,
+    /// Whether each turn from heading k to k + 1 in a cell is free, keyed by (i, j, k).
+    turns: HashMap<Node, bool>,
+}
+
+impl PathSearch {
+    /// A search for the cluster of `request` with `params`, its lattice anchored at the
+    /// request's start; checks the request and that the goal is free.
+    pub fn new(request: &PlanRequest, params: &PlannerParams) -> Result<Self, PlanError> {
+        params
+            .validate()
+            .map_err(|e| PlanError::Request(e.to_string()))?;
+        let kind = request.kind;
+        let n = kind.dimension();
+        if request.start.0.len() != n || request.goal.0.len() != n {
+            return Err(PlanError::Request(format!(
+                "start and goal must have the {n} variables of a {} cluster",
+                kind.name()
+            )));
+        }
+        if request.robot_radii_m.len() != kind.robot_count() {
+            return Err(PlanError::Request(format!(
+                "{} robot radii for a {} cluster of {} robots",
+                request.robot_radii_m.len(),
+                kind.name(),
+                kind.robot_count()
+            )));
+        }
+        let footprint = Footprint::new(request, params.margin_m);
+        if !footprint.is_free(request.goal) {
+            return Err(PlanError::GoalBlocked {
+                x_m: request.goal.xc(),
+                y_m: request.goal.yc(),
+            });
+        }
+        let theta_index = kind.theta_c_index();
+        let lattice = Lattice {
+            shape: request.goal.clone(),
+            origin: request.start.centroid(),
+            theta_0: request.start[theta_index],
+            theta_index,
+            cell_m: params.cell_m,
+            headings: params.headings,
+            arm_m: kind.largest_arm_m(request.goal),
+        };
+        let goal_node = lattice.node(request.goal);
+        let start = (0, 0, 0);
+        let mut search = Self {
+            params: *params,
+            kind: kind.clone(),
+            goal: request.goal.clone(),
+            lattice,
+            goal_node,
+            start,
+            last_start: start,
+            k_m: 0,
+            costs: HashMap::new(),
+            queue: BinaryHeap::new(),
+            queued: HashMap::new(),
+            free: HashMap::new(),
+            turns: HashMap::new(),
+        };
+        search.costs.insert(goal_node, (UNREACHED, 0));
+        let key = search.key(goal_node);
+        search.push(goal_node, key);
+        Ok(search)
+    }
+
+    /// Whether this search is for `goal` and `params`.
+    pub fn is_for(&self, goal: &ClusterVector, params: &PlannerParams) -> bool {
+        self.goal == *goal && self.params == *params
+    }
+
+    /// The path from `request.start` (its nearest lattice node, taken as free) to the
+    /// goal through the request's obstacles and map: the first plan, or a repair of the
+    /// last after [`PathSearch::block`] and a move of the start. Expands at most the
+    /// planner's `max_expansions` states.
+    pub fn plan(&mut self, request: &PlanRequest) -> Result<PlannedPath, PlanError> {
+        let footprint = Footprint::new(request, self.params.margin_m);
+        let start = self.lattice.node(request.start);
+        if start != self.start {
+            let old = self.start;
+            self.start = start;
+            self.k_m = self
+                .k_m
+                .saturating_add(self.lattice.heuristic(self.last_start, start));
+            self.last_start = start;
+            // The old start is no longer free by definition, the new one is.
+            for node in [old, start] {
+                self.update_around(&footprint, node);
+            }
+        }
+        let expanded = self.compute(&footprint)?;
+        let nodes = self.extract(&footprint)?;
+        let mut lattice_path: Vec<ClusterVector> =
+            nodes.iter().map(|n| self.lattice.state(*n)).collect();
+        lattice_path[0] = request.start.clone();
+        lattice_path.push(request.goal.clone());
+        let poses = smooth(&footprint, &self.kind, &self.lattice, &lattice_path);
+        let length_m = poses
+            .windows(2)
+            .map(|w| (w[1].centroid() - w[0].centroid()).norm())
+            .sum();
+        Ok(PlannedPath {
+            poses,
+            length_m,
+            expanded,
+        })
+    }
+
+    /// Takes `obstacles` that appeared since the last plan (a map's newly occupied cells):
+    /// every checked state and turn they now block is blocked, and the costs through them
+    /// are made to be repaired at the next [`PathSearch::plan`].
+    pub fn block(&mut self, request: &PlanRequest, obstacles: &[PlacedShape]) {
+        if obstacles.is_empty() {
+            return;
+        }
+        let fresh = Footprint::new(
+            &PlanRequest {
+                obstacles,
+                map: None,
+                bounds_m: None,
+                ..*request
+            },
+            self.params.margin_m,
+        );
+        // Only states whose centroid is within a robot's reach of the new obstacles.
+        let reach = self.lattice.arm_m
+            + request.robot_radii_m.iter().copied().fold(0.0, f64::max)
+            + self.params.margin_m
+            + self.params.cell_m;
+        let (lo, hi) = fresh.boxes.iter().fold(
+            (
+                Point2::new(f64::INFINITY, f64::INFINITY),
+                Point2::new(-f64::INFINITY, -f64::INFINITY),
+            ),
+            |(lo, hi), (a, b)| (lo.inf(a), hi.sup(b)),
+        );
+        let (lo, hi) = (lo - Vector2::repeat(reach), hi + Vector2::repeat(reach));
+        let near = |lattice: &Lattice, node: Node| {
+            let c = lattice.state(node);
+            (lo.x..=hi.x).contains(&c.xc()) && (lo.y..=hi.y).contains(&c.yc())
+        };
+        let mut changed: Vec<Node> = self
+            .free
+            .iter_mut()
+            .filter(|(node, free)| **free && near(&self.lattice, **node))
+            .filter_map(|(node, free)| {
+                (!fresh.is_free(&self.lattice.state(*node))).then(|| {
+                    *free = false;
+                    *node
+                })
+            })
+            .collect();
+        let h = self.params.headings;
+        for (node, free) in self.turns.iter_mut() {
+            let (i, j, k) = *node;
+            let to = (i, j, (k + 1) % h);
+            if *free
+                && near(&self.lattice, *node)
+                && !stretch_is_free(
+                    &fresh,
+                    &self.kind,
+                    self.lattice.arm_m,
+                    self.params.cell_m,
+                    &self.lattice.state(*node),
+                    &self.lattice.state(to),
+                )
+            {
+                *free = false;
+                changed.extend([*node, to]);
+            }
+        }
+        changed.sort_unstable();
+        changed.dedup();
+        let footprint = Footprint::new(request, self.params.margin_m);
+        for node in changed {
+            self.update_around(&footprint, node);
+        }
+    }
+
+    fn g(&self, node: Node) -> u64 {
+        self.costs.get(&node).map_or(UNREACHED, |c| c.0)
+    }
+
+    fn rhs(&self, node: Node) -> u64 {
+        self.costs.get(&node).map_or(UNREACHED, |c| c.1)
+    }
+
+    fn key(&self, node: Node) -> Key {
+        let m = self.g(node).min(self.rhs(node));
+        (
+            m.saturating_add(self.lattice.heuristic(self.start, node))
+                .saturating_add(self.k_m),
+            m,
+        )
+    }
+
+    fn push(&mut self, node: Node, key: Key) {
+        self.queued.insert(node, key);
+        self.queue.push(Reverse((key, node)));
+    }
+
+    /// The queue's least valid entry, stale ones dropped.
+    fn top(&mut self) -> Option<(Key, Node)> {
+        while let Some(Reverse((key, node))) = self.queue.peek().copied() {
+            if self.queued.get(&node) == Some(&key) {
+                return Some((key, node));
+            }
+            self.queue.pop();
+        }
+        None
+    }
+
+    /// Whether `node`'s footprint is free (the start always is).
+    fn is_free(&mut self, footprint: &Footprint, node: Node) -> bool {
+        if node == self.start {
+            return true;
+        }
+        let lattice = &self.lattice;
+        *self
+            .free
+            .entry(node)
+            .or_insert_with(|| footprint.is_free(&lattice.state(node)))
+    }
+
+    /// The cost of the move from `a` to its neighbour `b` (`cost` when free).
+    fn edge(&mut self, footprint: &Footprint, a: Node, b: Node, cost: u64) -> u64 {
+        if !(self.is_free(footprint, a) && self.is_free(footprint, b)) {
+            return UNREACHED;
+        }
+        if a.2 == b.2 {
+            return cost;
+        }
+        // A turn: keyed by its lower heading bin, the way round the lattice goes up.
+        let lower = if (a.2 + 1) % self.params.headings == b.2 {
+            a
+        } else {
+            b
+        };
+        let upper = (lower.0, lower.1, (lower.2 + 1) % self.params.headings);
+        let (lattice, kind, cell_m) = (&self.lattice, &self.kind, self.params.cell_m);
+        let free = *self.turns.entry(lower).or_insert_with(|| {
+            stretch_is_free(
+                footprint,
+                kind,
+                lattice.arm_m,
+                cell_m,
+                &lattice.state(lower),
+                &lattice.state(upper),
+            )
+        });
+        if free { cost } else { UNREACHED }
+    }
+
+    /// D* Lite's UpdateVertex: `node`'s rhs from its neighbours, and its place in the
+    /// queue.
+    fn update(&mut self, footprint: &Footprint, node: Node) {
+        if node != self.goal_node {
+            let mut rhs = UNREACHED;
+            for (next, cost) in self.lattice.neighbours(node) {
+                let g = self.g(next);
+                if g == UNREACHED {
+                    continue;
+                }
+                let c = self.edge(footprint, node, next, cost);
+                rhs = rhs.min(c.saturating_add(g));
+            }
+            let g = self.g(node);
+            self.costs.insert(node, (g, rhs));
+        }
+        if self.g(node) == self.rhs(node) {
+            self.queued.remove(&node);
+        } else {
+            let key = self.key(node);
+            self.push(node, key);
+        }
+    }
+
+    /// [`PathSearch::update`] for `node` and its neighbours.
+    fn update_around(&mut self, footprint: &Footprint, node: Node) {
+        self.update(footprint, node);
+        for (next, _) in self.lattice.neighbours(node) {
+            self.update(footprint, next);
+        }
+    }
+
+    /// D* Lite's ComputeShortestPath: the states it expanded.
+    fn compute(&mut self, footprint: &Footprint) -> Result<usize, PlanError> {
+        let mut expanded = 0;
+        loop {
+            let start_key = self.key(self.start);
+            let start_consistent = self.g(self.start) == self.rhs(self.start);
+            let Some((old_key, node)) = self.top() else {
+                if start_consistent && self.g(self.start) != UNREACHED {
+                    return Ok(expanded);
+                }
+                return Err(PlanError::NoPath {
+                    expanded,
+                    exhausted: true,
+                });
+            };
+            if old_key >= start_key && start_consistent {
+                if self.g(self.start) == UNREACHED {
+                    return Err(PlanError::NoPath {
+                        expanded,
+                        exhausted: true,
+                    });
+                }
+                return Ok(expanded);
+            }
+            if expanded >= self.params.max_expansions {
+                return Err(PlanError::NoPath {
+                    expanded,
+                    exhausted: false,
+                });
+            }
+            expanded += 1;
+            let new_key = self.key(node);
+            if old_key < new_key {
+                self.push(node, new_key);
+                continue;
+            }
+            self.queued.remove(&node);
+            let (g, rhs) = (self.g(node), self.rhs(node));
+            if g > rhs {
+                self.costs.insert(node, (rhs, rhs));
+                for (next, _) in self.lattice.neighbours(node) {
+                    self.update(footprint, next);
+                }
+            } else {
+                self.costs.insert(node, (UNREACHED, rhs));
+                self.update_around(footprint, node);
+            }
+        }
+    }
+
+    /// The nodes from the start to the goal, each the neighbour that is cheapest to reach
+    /// the goal through (lattice order breaks ties).
+    fn extract(&mut self, footprint: &Footprint) -> Result<Vec<Node>, PlanError> {
+        let mut nodes = vec![self.start];
+        let mut at = self.start;
+        while at != self.goal_node {
+            let mut best: Option<(u64, Node)> = None;
+            for (next, cost) in self.lattice.neighbours(at) {
+                let g = self.g(next);
+                if g == UNREACHED {
+                    continue;
+                }
+                let through = self.edge(footprint, at, next, cost).saturating_add(g);
+                if through != UNREACHED && best.is_none_or(|b| (through, next) < b) {
+                    best = Some((through, next));
+                }
+            }
+            match best {
+                Some((_, node)) if nodes.len() <= self.costs.len() => {
+                    nodes.push(node);
+                    at = node;
+                }
+                _ => {
+                    return Err(PlanError::NoPath {
+                        expanded: 0,
+                        exhausted: true,
+                    });
+                }
+            }
+        }
+        Ok(nodes)
+    }
+}
+
 /// Plans a path for the cluster of `request` with `params`: the start (taken as it is,
 /// even if it is within the margin of an obstacle), lattice states, then the goal itself.
+/// A search that is to be repaired later is a [`PathSearch`].
 pub fn plan_cluster_path(
     request: &PlanRequest,
     params: &PlannerParams,
 ) -> Result<PlannedPath, PlanError> {
-    params
-        .validate()
-        .map_err(|e| PlanError::Request(e.to_string()))?;
-    let kind = request.kind;
-    let n = kind.dimension();
-    if request.start.0.len() != n || request.goal.0.len() != n {
-        return Err(PlanError::Request(format!(
-            "start and goal must have the {n} variables of a {} cluster",
-            kind.name()
-        )));
-    }
-    if request.robot_radii_m.len() != kind.robot_count() {
-        return Err(PlanError::Request(format!(
-            "{} robot radii for a {} cluster of {} robots",
-            request.robot_radii_m.len(),
-            kind.name(),
-            kind.robot_count()
-        )));
-    }
-    let footprint = Footprint::new(request, params.margin_m);
-    if !footprint.is_free(request.goal) {
-        return Err(PlanError::GoalBlocked {
-            x_m: request.goal.xc(),
-            y_m: request.goal.yc(),
-        });
-    }
-    let t = kind.theta_c_index();
-    let lattice = Lattice {
-        kind,
-        shape: request.goal.clone(),
-        origin: request.start.centroid(),
-        theta_0: request.start[t],
-        cell_m: params.cell_m,
-        headings: params.headings,
-        arm_m: kind.largest_arm_m(request.goal),
-    };
-    let goal_node: Node = (
-        ((request.goal.xc() - lattice.origin.x) / params.cell_m).round() as i32,
-        ((request.goal.yc() - lattice.origin.y) / params.cell_m).round() as i32,
-        lattice.bin(request.goal[t]),
-    );
-    let start_node: Node = (0, 0, 0);
-    let free = RefCell::new(HashMap::<Node, bool>::new());
-    let is_free = |node: Node| {
-        *free
-            .borrow_mut()
-            .entry(node)
-            .or_insert_with(|| footprint.is_free(&lattice.state(node)))
-    };
-    let expanded = Cell::new(0usize);
-    let straight = (params.cell_m * COST_PER_M).round() as u64;
-    let diagonal = (params.cell_m * std::f64::consts::SQRT_2 * COST_PER_M).round() as u64;
-    let turn = lattice.turn_cost();
-    let successors = |&(i, j, k): &Node| -> Vec<(Node, u64)> {
-        expanded.set(expanded.get() + 1);
-        if expanded.get() > params.max_expansions {
-            return Vec::new();
-        }
-        let mut next = Vec::with_capacity(10);
-        for (di, dj) in [
-            (1, 0),
-            (-1, 0),
-            (0, 1),
-            (0, -1),
-            (1, 1),
-            (1, -1),
-            (-1, 1),
-            (-1, -1),
-        ] {
-            let node = (i + di, j + dj, k);
-            let cost = if di != 0 && dj != 0 {
-                diagonal
-            } else {
-                straight
-            };
-            if is_free(node) {
-                next.push((node, cost));
-            }
-        }
-        let headings = params.headings;
-        for k2 in [(k + 1) % headings, (k + headings - 1) % headings] {
-            let node = (i, j, k2);
-            if is_free(node)
-                && stretch_is_free(
-                    &footprint,
-                    kind,
-                    lattice.arm_m,
-                    params.cell_m,
-                    &lattice.state((i, j, k)),
-                    &lattice.state(node),
-                )
-            {
-                next.push((node, turn));
-            }
-        }
-        next
-    };
-    let heuristic = |&(i, j, k): &Node| -> u64 {
-        let (dx, dy) = (
-            u64::from((goal_node.0 - i).unsigned_abs()),
-            u64::from((goal_node.1 - j).unsigned_abs()),
-        );
-        let (long, short) = (dx.max(dy), dx.min(dy));
-        (long - short) * straight
-            + short * diagonal
-            + u64::from(lattice.bins_apart(k, goal_node.2)) * turn
-    };
-    let found = pathfinding::prelude::astar(&start_node, successors, heuristic, |node| {
-        *node == goal_node
-    });
-    let expanded = expanded.get().min(params.max_expansions);
-    let Some((nodes, _)) = found else {
-        return Err(PlanError::NoPath {
-            expanded,
-            exhausted: expanded < params.max_expansions,
-        });
-    };
-    let mut lattice_path: Vec<ClusterVector> = nodes.iter().map(|n| lattice.state(*n)).collect();
-    lattice_path[0] = request.start.clone();
-    lattice_path.push(request.goal.clone());
-    let poses = smooth(&footprint, &lattice, &lattice_path);
-    let length_m = poses
-        .windows(2)
-        .map(|w| (w[1].centroid() - w[0].centroid()).norm())
-        .sum();
-    Ok(PlannedPath {
-        poses,
-        length_m,
-        expanded,
-    })
+    PathSearch::new(request, params)?.plan(request)
 }
 
 /// The lattice path shortened: from each kept pose, the farthest later one a straight
 /// interpolation reaches free (the next one always is, or the lattice would not link
 /// them; the goal is reached from the last lattice state).
-fn smooth(footprint: &Footprint, lattice: &Lattice, path: &[ClusterVector]) -> Vec<ClusterVector> {
+fn smooth(
+    footprint: &Footprint,
+    kind: &ClusterKind,
+    lattice: &Lattice,
+    path: &[ClusterVector],
+) -> Vec<ClusterVector> {
     let mut kept = vec![path[0].clone()];
     let mut at = 0;
     while at + 1 < path.len() {
@@ -473,7 +815,7 @@ fn smooth(footprint: &Footprint, lattice: &Lattice, path: &[ClusterVector]) -> V
                 b == at + 1
                     || stretch_is_free(
                         footprint,
-                        lattice.kind,
+                        kind,
                         lattice.arm_m,
                         lattice.cell_m,
                         &path[at],
@@ -544,6 +886,7 @@ mod tests {
             start: &start,
             goal: &goal,
             obstacles: &[],
+            map: None,
             robot_radii_m: &[0.15, 0.15],
             bounds_m: None,
         };
@@ -563,6 +906,7 @@ mod tests {
             start: &start,
             goal: &goal,
             obstacles: &obstacles,
+            map: None,
             robot_radii_m: &[0.15, 0.15],
             bounds_m: Some((Point2::new(-1.0, -5.0), Point2::new(7.0, 5.0))),
         };
@@ -609,6 +953,7 @@ mod tests {
             start: &start,
             goal: &goal,
             obstacles: &obstacles,
+            map: None,
             robot_radii_m: &[0.15, 0.15],
             bounds_m: bounds,
         };
@@ -641,6 +986,112 @@ mod tests {
     }
 
     #[test]
+    fn a_repair_goes_round_a_new_wall_from_where_the_cluster_is() {
+        let (start, goal) = (pair(0.0, 0.0, 0.4, 0.0), pair(8.0, 0.0, 0.4, 0.0));
+        let bounds = Some((Point2::new(-1.0, -4.0), Point2::new(9.0, 4.0)));
+        let request = PlanRequest {
+            kind: &ClusterKind::Pair,
+            start: &start,
+            goal: &goal,
+            obstacles: &[],
+            map: None,
+            robot_radii_m: &[0.15, 0.15],
+            bounds_m: bounds,
+        };
+        let params = PlannerParams::default();
+        let mut search = PathSearch::new(&request, &params).unwrap();
+        let first = search.plan(&request).unwrap();
+        assert_eq!(first.poses.len(), 2, "the straight line: {:?}", first.poses);
+        // The cluster has moved 2 m on; a wall appears across the line ahead of it.
+        let across = [wall((5.0, -1.5), (5.0, 1.5))];
+        let moved = pair(2.0, 0.05, 0.4, 0.02);
+        let now = PlanRequest {
+            start: &moved,
+            obstacles: &across,
+            ..request
+        };
+        search.block(&now, &across);
+        let repaired = search.plan(&now).unwrap();
+        assert_free(&now, &params, &repaired);
+        assert_eq!(repaired.poses[0], moved, "from where the cluster is");
+        assert!(
+            repaired.length_m > 6.0,
+            "round the wall: {}",
+            repaired.length_m
+        );
+        // No longer than a search from nothing (whose lattice lies a little otherwise).
+        let fresh = plan_cluster_path(&now, &params).unwrap();
+        assert!(
+            repaired.length_m < 1.02 * fresh.length_m,
+            "repaired {} m, planned {} m",
+            repaired.length_m,
+            fresh.length_m
+        );
+        // Walled in on every side, the repair says so.
+        let closed = [wall((5.0, -4.0), (5.0, 4.0)), wall((5.0, -1.5), (5.0, 1.5))];
+        let now = PlanRequest {
+            obstacles: &closed,
+            ..now
+        };
+        search.block(&now, &closed[..1]);
+        let coarse = search.plan(&now);
+        assert!(
+            matches!(coarse, Err(PlanError::NoPath { .. })),
+            "{coarse:?}"
+        );
+    }
+
+    #[test]
+    fn a_repair_near_the_cluster_costs_a_fraction_of_a_plan() {
+        // A fence of posts with one gap far from the straight line: the first plan
+        // searches much of the field; then a post appears just ahead of the cluster.
+        let fence: Vec<PlacedShape> = (0..15)
+            .map(|k| -3.5 + 0.5 * f64::from(k))
+            .filter(|y| (y - 2.5).abs() > 0.6)
+            .map(|y| post(6.0, y, 0.2))
+            .collect();
+        let (start, goal) = (pair(0.0, 0.0, 0.4, 0.0), pair(8.0, 0.0, 0.4, 0.0));
+        let request = PlanRequest {
+            kind: &ClusterKind::Pair,
+            start: &start,
+            goal: &goal,
+            obstacles: &fence,
+            map: None,
+            robot_radii_m: &[0.15, 0.15],
+            bounds_m: Some((Point2::new(-1.0, -4.0), Point2::new(9.0, 4.0))),
+        };
+        let params = PlannerParams::default();
+        let mut search = PathSearch::new(&request, &params).unwrap();
+        let first = search.plan(&request).unwrap();
+        assert_free(&request, &params, &first);
+        let moved = first.poses[0].clone();
+        let ahead = first.poses[1].centroid() - moved.centroid();
+        let at = moved.centroid() + ahead.normalize() * 1.2;
+        let new_post = post(at.x, at.y, 0.15);
+        let grown: Vec<PlacedShape> = fence.iter().chain([&new_post]).cloned().collect();
+        let now = PlanRequest {
+            obstacles: &grown,
+            ..request
+        };
+        search.block(&now, std::slice::from_ref(&new_post));
+        let repaired = search.plan(&now).unwrap();
+        assert_free(&now, &params, &repaired);
+        let fresh = plan_cluster_path(&now, &params).unwrap();
+        assert!(
+            repaired.length_m < 1.02 * fresh.length_m,
+            "repaired {} m, planned {} m",
+            repaired.length_m,
+            fresh.length_m
+        );
+        assert!(
+            repaired.expanded * 5 < fresh.expanded,
+            "repair expanded {}, a plan {}",
+            repaired.expanded,
+            fresh.expanded
+        );
+    }
+
+    #[test]
     fn a_rigid_formation_threads_a_post_field_with_its_whole_footprint() {
         let kind = ClusterKind::Rigid(
             crate::math::RigidFormation::new(&[[0.0, 0.4], [0.35, -0.2], [-0.35, -0.2]]).unwrap(),
@@ -665,6 +1116,7 @@ mod tests {
             start: &start,
             goal: &goal,
             obstacles: &obstacles,
+            map: None,
             robot_radii_m: &[0.15, 0.15, 0.15],
             bounds_m: Some((Point2::new(-1.0, -3.0), Point2::new(9.0, 3.0))),
         };

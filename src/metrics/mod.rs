@@ -260,6 +260,12 @@ pub struct ClusterMetrics {
     pub collisions: u32,
     /// Paths a `Goal` mission's planner made, the first included.
     pub plans: u64,
+    /// Of those, repairs of its kept search.
+    pub repairs: u64,
+    /// Lattice states its plans and repairs expanded.
+    pub planning_states: u64,
+    /// Wall time its planning took, s.
+    pub planning_time_s: f64,
     /// The length of a `Goal` mission's first planned path, m.
     pub planned_length_m: Option<f64>,
     /// The mission's own speed, m/s (`math::Mission::cruise_speed_m_s`).
@@ -294,6 +300,9 @@ impl ClusterMetrics {
             escapes: 0,
             collisions: 0,
             plans: 0,
+            repairs: 0,
+            planning_states: 0,
+            planning_time_s: 0.0,
             planned_length_m: None,
             cruise_speed_m_s: None,
             safety_interventions: 0,
@@ -371,6 +380,9 @@ impl ClusterMetrics {
         self.scaled_updates = c.command.scaled_updates;
         self.escapes = c.escape.escapes;
         self.plans = c.plan.plans;
+        self.repairs = c.plan.repairs;
+        self.planning_states = c.plan.expanded;
+        self.planning_time_s = c.plan.planning_time_s;
         if self.planned_length_m.is_none() {
             self.planned_length_m = c.plan.path.as_ref().map(|p| p.length_m);
         }

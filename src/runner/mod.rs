@@ -95,6 +95,14 @@ pub struct ClusterReport {
     pub time_to_goal_s: Option<f64>,
     /// Paths a `Goal` mission's planner made, the first included (0 for other missions).
     pub plans: u64,
+    /// Of those, repairs of its kept search from the cluster's state (the rest searched
+    /// from nothing).
+    pub repairs: u64,
+    /// Lattice states its plans and repairs expanded.
+    pub planning_states: u64,
+    /// Wall time its planning took, s (the only figure that differs between two runs of
+    /// one scene and seed, besides the run's wall time).
+    pub planning_time_s: f64,
     /// The length of a `Goal` mission's first planned path, m (null for other missions,
     /// or when none was found).
     pub planned_length_m: Option<f64>,
@@ -256,6 +264,16 @@ impl RunReport {
     /// Whether every expectation passed.
     pub fn passed(&self) -> bool {
         self.expectations.iter().all(|e| e.passed)
+    }
+
+    /// The report with its wall-clock figures zeroed (the run's and each cluster's
+    /// planning time): what two runs of one scene and seed share.
+    pub fn timeless(mut self) -> Self {
+        self.wall_time_s = 0.0;
+        for cluster in std::iter::once(&mut self.cluster).chain(&mut self.clusters) {
+            cluster.planning_time_s = 0.0;
+        }
+        self
     }
 
     /// The CLI's exit status for this run: 3 when it halted at a number that was not
@@ -457,6 +475,9 @@ impl ClusterReport {
             efficacy: m.efficacy(),
             time_to_goal_s: m.time_to_goal_s,
             plans: m.plans,
+            repairs: m.repairs,
+            planning_states: m.planning_states,
+            planning_time_s: m.planning_time_s,
             planned_length_m: m.planned_length_m,
             time_to_goal_ratio: match (m.time_to_goal_s, m.planned_length_m, m.cruise_speed_m_s) {
                 (Some(t), Some(length), Some(speed)) if length > 0.0 && speed > 0.0 => {

@@ -12,7 +12,7 @@ use super::schema::{
 use super::spawn::{ClusterEntities, spawn_cluster_into};
 use super::{ClusterPlan, FieldPath, SpecErrors};
 use crate::control::PlacedObstacle;
-use crate::math::{ClusterSpacePose, RobotPose, inverse_kinematics};
+use crate::math::{ClusterSpacePose, OccupancyParams, RobotPose, inverse_kinematics};
 use crate::sensors::VisionTarget;
 
 /// A cluster described in code: its kind, robots, mission, controller, avoidance law
@@ -294,6 +294,7 @@ impl ClusterBlueprint {
             reference,
             controller,
             sensing,
+            map: OccupancyParams::default(),
         })
     }
 }

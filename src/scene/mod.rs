@@ -32,10 +32,10 @@ use std::path::Path;
 
 use crate::chassis::{ChassisModel, Floor, WheelOdometry};
 use crate::control::{
-    ClusterControllerConfig, ClusterReference, ObstacleSensing, PlacedObstacle, PoseEstimator,
-    PoseSensing, RobotPath,
+    ClusterControllerConfig, ClusterReference, ObstacleScan, ObstacleSensing, PlacedObstacle,
+    PoseEstimator, PoseSensing, RobotPath,
 };
-use crate::math::ClusterKind;
+use crate::math::{ClusterKind, OccupancyParams};
 use crate::sensors::{Compass, GpsCommonError, GpsReceiver, OverheadTracker, SonarRing};
 
 /// One problem with a scene, located in its file.
@@ -117,6 +117,8 @@ pub struct ClusterSensing {
     pub robots: PoseSensing,
     /// How obstacles are seen.
     pub obstacles: ObstacleSensing,
+    /// The on-board reach of ground-truth or vision obstacle sensing, if it has one.
+    pub scan: Option<ObstacleScan>,
     /// Each robot's sonar ring, when obstacles are sensed by sonar.
     pub sonar: Option<SonarRing>,
     /// How the robots' rings share their firing interval.
@@ -168,6 +170,8 @@ pub struct ClusterPlan {
     pub controller: ClusterControllerConfig,
     /// How it senses.
     pub sensing: ClusterSensing,
+    /// The settings of the map a `Goal` mission keeps (the scene world's `map`).
+    pub map: OccupancyParams,
 }
 
 /// A checked scene, in the simulator's own types.

@@ -50,6 +50,7 @@ impl Scene {
                     start,
                     goal: &goal.pose,
                     obstacles: &obstacles,
+                    map: None,
                     robot_radii_m: &radii,
                     bounds_m: Some((Point2::from(bounds.min_m), Point2::from(bounds.max_m))),
                 };

@@ -3,8 +3,8 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::control::{AvoidanceMethod, ObstacleSensing, PoseEstimator, PoseSensing};
-use crate::math::{AngularLaw, BarrierParams, EscapeParams, PlannerParams};
+use crate::control::{AvoidanceMethod, ObstacleScan, ObstacleSensing, PoseEstimator, PoseSensing};
+use crate::math::{AngularLaw, BarrierParams, EscapeParams, OccupancyParams, PlannerParams};
 use crate::sensors::FaultSensor;
 
 /// Whether `value` is its type's default: such a field is left out of a written scene,
@@ -140,6 +140,10 @@ pub struct WorldSpec {
         skip_serializing_if = "is_default_floor_friction"
     )]
     pub floor_friction: f64,
+    /// The occupancy grid each `Goal` mission keeps of what its robots sensed, over this
+    /// rectangle: `map: (cell_m: 0.1, decay_s: 60.0)`.
+    #[serde(default, skip_serializing_if = "is_default")]
+    pub map: OccupancyParams,
 }
 
 /// An obstacle's outline, in its own frame.
@@ -982,6 +986,10 @@ pub struct SensingSpec {
     /// Obstacles.
     #[serde(default, skip_serializing_if = "is_default")]
     pub obstacles: ObstacleSensing,
+    /// An on-board reach for `GroundTruth` or `Vision` obstacle sensing: a range and line
+    /// of sight, `scan: (range_m: 4.0, resolution_deg: 1.0)`; absent, every outline is seen.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scan: Option<ObstacleScan>,
     /// Sonar settings (with `obstacles: Sonar`).
     #[serde(default, skip_serializing_if = "is_default")]
     pub sonar: SonarSpec,

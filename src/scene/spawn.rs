@@ -6,7 +6,7 @@ use bevy_rapier2d::prelude::*;
 
 use super::{ClusterPlan, ClusterSensing, Scene, SceneRobot};
 use crate::chassis::{CommandWatchdog, chassis_bundle};
-use crate::control::{Cluster, ClusterMember, ObstacleSensing, PoseSensing};
+use crate::control::{Cluster, ClusterMap, ClusterMember, ObstacleSensing, PoseSensing};
 use crate::faults::{FaultAction, FaultSchedule};
 use crate::sensors::{SensorSeed, VisionTarget};
 
@@ -99,7 +99,8 @@ fn insert_cluster(world: &mut World, plan: &ClusterPlan, cluster: Entity, robots
             .entity_mut(*robot)
             .insert((ClusterMember(cluster), CommandWatchdog::new(timeout_s)));
     }
-    world.entity_mut(cluster).insert((
+    let mut entity = world.entity_mut(cluster);
+    entity.insert((
         Name::new(plan.name.clone()),
         Cluster {
             kind: plan.kind.clone(),
@@ -107,7 +108,11 @@ fn insert_cluster(world: &mut World, plan: &ClusterPlan, cluster: Entity, robots
             reference: plan.reference.clone(),
             controller: plan.controller.clone(),
         },
+        ClusterMap::new(plan.map),
     ));
+    if let Some(scan) = plan.sensing.scan {
+        entity.insert(scan);
+    }
 }
 
 /// Spawns a checked cluster into `world`: its robots with their sensors and the

@@ -258,6 +258,11 @@ pub struct SonarReading {
     /// The same point in the world frame, m.
     #[serde(with = "crate::sim::serde_vec2::option")]
     pub echo_world_m: Option<Vec2>,
+    /// Whether the echo came off a robot (the simulator's ground truth of what the nearest
+    /// ray hit; a real robot would tell it by its own tracking of the others): a cluster's
+    /// map leaves such echoes to the avoidance law between robots.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub robot_echo: bool,
 }
 
 /// The latest reading of each transducer, and the sonar's sampling state.
@@ -315,6 +320,9 @@ struct Listening {
     window_s: f64,
     /// Its own echo's range with the sonar's effects, m.
     echo_range_m: Option<f64>,
+    /// Whether a robot gave that echo.
+    #[serde(default)]
+    robot_echo: bool,
 }
 
 impl SonarReadings {
@@ -351,6 +359,8 @@ struct ConeCandidate<'a> {
     centre: Vec2,
     /// Bounding radius with a margin for rounding, m.
     radius: f32,
+    /// Whether the collider is a robot's (on a dynamic body).
+    robot: bool,
 }
 
 impl ConeCandidate<'_> {
@@ -364,8 +374,8 @@ impl ConeCandidate<'_> {
     }
 }
 
-/// The nearest echo across one transducer's cone, before noise: (range, body-frame
-/// axis), with every ray drawn into `debug`. The colliders of `own_body` (the robot's)
+/// The nearest echo across one transducer's cone, before noise: its range, m, and
+/// whether a robot gave it, with every ray drawn into `debug`. The colliders of `own_body` (the robot's)
 /// are not seen.
 ///
 /// The colliders whose boxes meet the box of the cone's rays are found once, in the query
@@ -378,7 +388,7 @@ fn cast_cone(
     own_body: Option<RigidBodyHandle>,
     pipeline: &RapierQueryPipeline<'_>,
     debug: &mut Vec<DebugRay>,
-) -> Option<f64> {
+) -> Option<(f64, bool)> {
     let origin = pose
         .transform_point(transducer.position_m.extend(0.0))
         .truncate();
@@ -407,15 +417,22 @@ fn cast_cone(
                 shape: collider.shape(),
                 centre: bound.center,
                 radius: bound.radius * (1.0 + 1e-4) + 1e-5,
+                robot: collider.parent().is_some_and(|body| {
+                    pipeline
+                        .query_pipeline
+                        .bodies
+                        .get(body)
+                        .is_some_and(|b| b.is_dynamic())
+                }),
             }
         })
         .collect();
-    let mut nearest: Option<f64> = None;
+    let mut nearest: Option<(f64, bool)> = None;
     for dir in directions {
         let ray = Ray::new(origin, dir);
-        let mut hit: Option<RayIntersection> = None;
+        let mut hit: Option<(RayIntersection, bool)> = None;
         for candidate in &candidates {
-            let best = hit.map_or(max_range, |h| h.time_of_impact);
+            let best = hit.map_or(max_range, |(h, _)| h.time_of_impact);
             if !candidate.may_meet(origin, dir, best) {
                 continue;
             }
@@ -424,9 +441,11 @@ fn cast_cone(
                 .cast_ray_and_get_normal(candidate.pose, &ray, best, false)
                 .filter(|h| h.time_of_impact < best)
             {
-                hit = Some(h);
+                hit = Some((h, candidate.robot));
             }
         }
+        let robot = hit.is_some_and(|(_, robot)| robot);
+        let hit = hit.map(|(h, _)| h);
         let echo = hit.and_then(|hit| {
             let incidence = f64::from((-dir).dot(hit.normal).clamp(-1.0, 1.0)).acos();
             let range = f64::from(hit.time_of_impact);
@@ -439,8 +458,10 @@ fn cast_cone(
             end_m: end,
             echoed: echo.is_some(),
         });
-        if let Some(range) = echo {
-            nearest = Some(nearest.map_or(range, |n| n.min(range)));
+        if let Some(range) = echo
+            && nearest.is_none_or(|(n, _)| range < n)
+        {
+            nearest = Some((range, robot));
         }
     }
     nearest
@@ -540,6 +561,8 @@ pub fn fire_sonar_rings(
             for index in firing {
                 let transducer = &ring.transducers[index];
                 let truth = cast_cone(ring, transducer, pose, own_body, &pipeline, &mut debug.0);
+                let robot_echo = truth.is_some_and(|(_, robot)| robot);
+                let truth = truth.map(|(range, _)| range);
                 let range = if ring.ground_truth {
                     truth
                 } else {
@@ -564,6 +587,7 @@ pub fn fire_sonar_rings(
                             ping,
                             window_s: ring.listening_window_s(transducer),
                             echo_range_m: range,
+                            robot_echo,
                         });
                         continue;
                     }
@@ -576,6 +600,7 @@ pub fn fire_sonar_rings(
                     range_m: range,
                     echo_body_m: echo_body,
                     echo_world_m: echo_body.map(|p| pose.transform_point(p.extend(0.0)).truncate()),
+                    robot_echo: robot_echo && range.is_some(),
                 });
             }
         }
@@ -620,6 +645,8 @@ pub fn fire_sonar_rings(
                     (Some(echo), Some(phantom)) => Some(echo.min(phantom)),
                     (echo, phantom) => echo.or(phantom),
                 };
+                let robot_echo =
+                    l.robot_echo && l.echo_range_m.is_some() && range == l.echo_range_m;
                 let axis = Vec2::from_angle(transducer.azimuth_rad);
                 readings.latest[l.transducer] = Some(SonarReading {
                     transducer: l.transducer,
@@ -627,6 +654,7 @@ pub fn fire_sonar_rings(
                     range_m: range,
                     echo_body_m: range.map(|r| transducer.position_m + axis * r as f32),
                     echo_world_m: range.map(|r| l.ping.origin_m + l.ping.axis * r as f32),
+                    robot_echo,
                 });
             }
         }

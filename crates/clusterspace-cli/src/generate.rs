@@ -3,6 +3,7 @@
 //! round the start, that `check` accepts; for a `Goal` mission, one the planner finds a
 //! path through for the cluster's whole footprint.
 
+use clusterspace::control::{ObstacleScan, ObstacleSensing, PoseSensing};
 use clusterspace::math::{NoiseStream, PlannerParams};
 use clusterspace::scene::{
     AvoidanceSpec, ClusterKindSpec, ClusterSpec, ControllerSpec, ExpectationsSpec, GainsSpec,
@@ -57,6 +58,67 @@ pub enum FieldMission {
     Velocity,
 }
 
+/// How a generated field's cluster sees its obstacles.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum FieldSensing {
+    /// Every obstacle's true outline wherever it is, as an overhead camera sees it (no
+    /// range, no line of sight).
+    #[default]
+    Overhead,
+    /// True outlines within [`FIELD_SCAN_RANGE_M`] and in sight of each robot.
+    GroundTruth,
+    /// The overhead tracker's noisy outlines (and robot poses), within the range and in
+    /// sight.
+    Vision,
+    /// Each robot's own sonar ring: the pair becomes AmigoBots, whose preset carries it.
+    Sonar,
+}
+
+impl FieldSensing {
+    /// Every sensing, by name.
+    pub const ALL: [FieldSensing; 4] =
+        [Self::Overhead, Self::GroundTruth, Self::Vision, Self::Sonar];
+
+    /// Its name on the command line.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Overhead => "overhead",
+            Self::GroundTruth => "ground-truth",
+            Self::Vision => "vision",
+            Self::Sonar => "sonar",
+        }
+    }
+
+    /// The cluster's sensing section.
+    fn spec(&self) -> SensingSpec {
+        let scan = Some(ObstacleScan {
+            range_m: FIELD_SCAN_RANGE_M,
+            ..ObstacleScan::default()
+        });
+        match self {
+            Self::Overhead => SensingSpec::default(),
+            Self::GroundTruth => SensingSpec {
+                scan,
+                ..SensingSpec::default()
+            },
+            Self::Vision => SensingSpec {
+                robots: PoseSensing::Vision,
+                obstacles: ObstacleSensing::Vision,
+                scan,
+                ..SensingSpec::default()
+            },
+            Self::Sonar => SensingSpec {
+                obstacles: ObstacleSensing::Sonar,
+                ..SensingSpec::default()
+            },
+        }
+    }
+}
+
+/// The range of a generated field's range-limited sensing, m: two and a half pair widths
+/// ahead, short of the room's 8 m crossing.
+pub const FIELD_SCAN_RANGE_M: f64 = 3.0;
+
 /// The cruise speed of a generated field's cluster, m/s.
 pub const FIELD_CRUISE_M_S: f64 = 0.1;
 
@@ -87,6 +149,10 @@ pub struct FieldParams {
     pub formation: FieldFormation,
     /// Its mission.
     pub mission: FieldMission,
+    /// Whether the obstacles are left off the planner's map, to be found by sensing.
+    pub unmapped: bool,
+    /// How the cluster sees the obstacles.
+    pub sensing: FieldSensing,
 }
 
 impl Default for FieldParams {
@@ -106,6 +172,8 @@ impl Default for FieldParams {
             keep_out_m: 1.5,
             formation: FieldFormation::Pair,
             mission: FieldMission::Goal,
+            unmapped: false,
+            sensing: FieldSensing::Overhead,
         }
     }
 }
@@ -173,6 +241,13 @@ pub fn obstacle_field(params: &FieldParams) -> Result<SceneFile, String> {
             ));
         }
     }
+    if params.sensing == FieldSensing::Sonar && params.formation != FieldFormation::Pair {
+        return Err(format!(
+            "sonar is for the pair, whose AmigoBots carry the rings, not the {}: use \
+             --formation pair, or another --sensing",
+            params.formation.name()
+        ));
+    }
     let start = (1.0, 0.5 * height);
     let goal = (width - 1.0, 0.5 * height);
     let mut stream = NoiseStream::new(params.seed, "generated-field", 0);
@@ -231,6 +306,7 @@ pub fn obstacle_field(params: &FieldParams) -> Result<SceneFile, String> {
                 format!("box{}", k + 1 - params.posts)
             }),
             rotation_deg: if is_post { 0.0 } else { rotation },
+            mapped: !params.unmapped,
             ..ObstacleSpec::new(shape, at)
         });
     }
@@ -240,12 +316,17 @@ pub fn obstacle_field(params: &FieldParams) -> Result<SceneFile, String> {
         faults: Vec::new(),
         name: format!("field_{}_{}", params.formation.name(), params.seed),
         description: format!(
-            "A generated field of {} posts and {} boxes (seed {}, gap {} m) for {}",
+            "A generated field of {} {}posts and {} boxes (seed {}, gap {} m) for {}{}",
             params.posts,
+            if params.unmapped { "unmapped " } else { "" },
             params.boxes,
             params.seed,
             params.min_gap_m,
-            params.formation.describe()
+            params.formation.describe(),
+            match params.sensing {
+                FieldSensing::Overhead => String::new(),
+                s => format!(", sensing by {}", s.name()),
+            }
         ),
         seed: params.seed,
         duration_s: match params.mission {
@@ -257,6 +338,7 @@ pub fn obstacle_field(params: &FieldParams) -> Result<SceneFile, String> {
             min: (0.0, 0.0),
             max: (width, height),
             floor_friction: clusterspace::chassis::DEFAULT_FLOOR_FRICTION,
+            map: Default::default(),
         },
         obstacles,
         robots,
@@ -303,13 +385,13 @@ fn field_cluster(
     // Position feedback only with a goal: a velocity mission's reference runs on whatever
     // the cluster does.
     let centroid_gain = if velocity { 0.0 } else { 0.5 };
+    let chassis = if params.sensing == FieldSensing::Sonar {
+        "amigobot"
+    } else {
+        "omnibot"
+    };
     let at = |name: &str, offset: (f64, f64)| {
-        RobotSpec::new(
-            name,
-            "omnibot",
-            (start.0 + offset.0, start.1 + offset.1),
-            0.0,
-        )
+        RobotSpec::new(name, chassis, (start.0 + offset.0, start.1 + offset.1), 0.0)
     };
     let (kind, robots, mission, gains) = match params.formation {
         FieldFormation::Pair => (
@@ -400,7 +482,7 @@ fn field_cluster(
             ..ControllerSpec::default()
         },
         avoidance: AvoidanceSpec::normalised_r2(FIELD_AVOIDANCE_GAIN_M2_S, 0.6),
-        sensing: SensingSpec::default(),
+        sensing: params.sensing.spec(),
         safety: None,
     };
     (robots, cluster)

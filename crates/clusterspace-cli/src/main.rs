@@ -7,7 +7,8 @@
 //! clusterspace check SCENE
 //! clusterspace generate field [--seed N] [--posts N] [--boxes N] [--width W] [--height H]
 //!                             [--min-gap M] [--keep-out R] [--formation pair|triangle|five]
-//!                             [--mission goal|velocity] [--out FILE.ron]
+//!                             [--mission goal|velocity] [--unmapped]
+//!                             [--sensing overhead|ground-truth|vision|sonar] [--out FILE.ron]
 //! clusterspace sweep SWEEP.ron [--out DIR] [--shard I/N] [--shards N] [--threads N]
 //! clusterspace sweep merge DIR
 //! clusterspace compare [SCENE...] [--methods M,...] [--escape RON] [--seeds N]
@@ -364,6 +365,13 @@ struct FieldArgs {
     /// cruise speed, the avoidance law alone).
     #[arg(long, default_value = "goal", value_parser = parse_field_mission)]
     mission: clusterspace_cli::generate::FieldMission,
+    /// Leave the obstacles off the planner's map: the cluster finds them by sensing.
+    #[arg(long)]
+    unmapped: bool,
+    /// How the cluster sees the obstacles: overhead (every true outline), ground-truth or
+    /// vision (within 3 m and in sight), or sonar (the pair as AmigoBots with their rings).
+    #[arg(long, default_value = "overhead", value_parser = parse_field_sensing)]
+    sensing: clusterspace_cli::generate::FieldSensing,
     /// Where to write the scene (default: standard output).
     #[arg(long, value_name = "FILE.ron")]
     out: Option<PathBuf>,
@@ -419,6 +427,20 @@ fn parse_field_mission(name: &str) -> Result<clusterspace_cli::generate::FieldMi
     }
 }
 
+/// `--sensing NAME`.
+fn parse_field_sensing(name: &str) -> Result<clusterspace_cli::generate::FieldSensing, String> {
+    use clusterspace_cli::generate::FieldSensing;
+    FieldSensing::ALL
+        .into_iter()
+        .find(|s| s.name() == name)
+        .ok_or_else(|| {
+            format!(
+                "use one of {}",
+                FieldSensing::ALL.map(|s| s.name()).join(", ")
+            )
+        })
+}
+
 /// `generate field`: writes a checked scene with a random obstacle field.
 fn generate_field(args: FieldArgs) -> ExitCode {
     let defaults = clusterspace_cli::generate::FieldParams::default();
@@ -431,6 +453,8 @@ fn generate_field(args: FieldArgs) -> ExitCode {
         keep_out_m: args.keep_out,
         formation: args.formation,
         mission: args.mission,
+        unmapped: args.unmapped,
+        sensing: args.sensing,
         ..defaults
     };
     let file = match clusterspace_cli::generate::obstacle_field(&params) {

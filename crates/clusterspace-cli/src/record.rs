@@ -12,12 +12,17 @@
 //! | `/avoidance` | `foxglove.SceneUpdate` | an arrow per robot: its repulsive velocity (eq. 4), 10 s of it |
 //! | `/sonar` | `foxglove.SceneUpdate` | a sphere at every sonar echo of the last ring cycle |
 //! | `/plan` | `foxglove.SceneUpdate` | a `Goal` mission's planned path: the centroid's line and the robots' places at each of its poses, sent whenever the cluster plans |
+//! | `/map/<name>` | `foxglove.Grid` | a `Goal` mission's occupancy map, once a simulated second: an `occupancy` byte a cell, the probability in percent (50: unknown) |
 //! | `/cluster/<name>` | JSON | the cluster's variables (true, measured, desired), commands, errors and status, for plots |
 //! | `/clusterspace/scene` | JSON | the scene file the run played, once at t = 0 ([`Recording::with_scene`]) |
 //! | `/clusterspace/state` | JSON | the world's whole state once a simulated second, for replay and branching (`replay::SimState`); in the file only, not served live |
 //!
 //! Served live, `/obstacles` and `/plan` are sent again once a simulated second, so that a
 //! viewer that connects during the run sees them.
+
+mod map;
+
+pub use map::{MAP_RATE_HZ, grid_message, record_cluster_maps};
 
 use std::fs::File;
 use std::io::BufWriter;
@@ -81,6 +86,10 @@ pub struct Recording {
     published_plans: Vec<(Entity, u64)>,
     /// Each cluster's channel, by name (a respawned cluster keeps its topic).
     clusters: HashMap<String, Arc<RawChannel>>,
+    /// Each cluster's map channel, `/map/<name>`, by name.
+    maps: HashMap<String, map::MapChannel>,
+    /// When the maps are next sent.
+    map_clock: Option<SampleClock>,
     /// What each cluster met so far is recorded as, by entity (cleared by a restart).
     cluster_entities: HashMap<Entity, ClusterTopics>,
     /// Each robot's frame, `robot/<name>`, by entity (cleared by a restart).
@@ -115,6 +124,12 @@ struct SampleChannels {
 enum Outgoing {
     /// A sample, made into its messages.
     Sample(Box<Sample>),
+    /// A cluster's map, on its channel.
+    Map {
+        channel: map::MapChannel,
+        grid: Box<foxglove::messages::Grid>,
+        nanos: u64,
+    },
     /// A message already encoded (a state keyframe), logged as it is.
     Encoded {
         channel: Arc<RawChannel>,
@@ -144,6 +159,11 @@ impl Publisher {
                 for message in outgoing {
                     match message {
                         Outgoing::Sample(sample) => sample.publish(&channels),
+                        Outgoing::Map {
+                            channel,
+                            grid,
+                            nanos,
+                        } => channel.log_with_time(&*grid, nanos),
                         Outgoing::Encoded {
                             channel,
                             bytes,
@@ -238,6 +258,8 @@ impl Recording {
             live: None,
             resend_clock: None,
             clusters: HashMap::new(),
+            maps: HashMap::new(),
+            map_clock: None,
             cluster_entities: HashMap::new(),
             robot_frames: HashMap::new(),
             roster: Arc::default(),
@@ -255,6 +277,7 @@ impl Recording {
     pub fn restart(&mut self) {
         self.clock = None;
         self.resend_clock = None;
+        self.map_clock = None;
         self.published_obstacles.clear();
         self.published_plans.clear();
         self.cluster_entities.clear();
@@ -562,7 +585,11 @@ pub fn install_recording(app: &mut App, recording: Recording) {
     app.insert_resource(recording)
         .add_systems(
             schedule,
-            (record_run_messages, record_state_keyframes)
+            (
+                record_run_messages,
+                record_cluster_maps,
+                record_state_keyframes,
+            )
                 .chain()
                 .in_set(TickSystems::Record)
                 .after(clusterspace::metrics::record_run),

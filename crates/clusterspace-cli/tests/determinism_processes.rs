@@ -29,11 +29,19 @@ fn run(label: &str, seed: u64) -> PathBuf {
     out
 }
 
-/// The report as JSON, without its wall time (the only key that may differ).
+/// The report as JSON, without its wall times (the run's and each cluster's planning
+/// time: the only keys that may differ).
 fn report_without_wall_time(folder: &Path) -> serde_json::Value {
     let text = std::fs::read_to_string(folder.join("report.json")).unwrap();
     let mut report: serde_json::Value = serde_json::from_str(&text).unwrap();
     report.as_object_mut().unwrap().remove("wall_time_s");
+    report["cluster"]
+        .as_object_mut()
+        .unwrap()
+        .remove("planning_time_s");
+    for cluster in report["clusters"].as_array_mut().unwrap() {
+        cluster.as_object_mut().unwrap().remove("planning_time_s");
+    }
     report
 }
 

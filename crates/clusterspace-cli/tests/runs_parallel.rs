@@ -8,9 +8,9 @@ use clusterspace::runner::{RunOutcome, run_scene};
 use clusterspace::scene::load_scene;
 use clusterspace_cli::parallel::run_scenes;
 
-/// The outcome with its wall-clock time zeroed, the one thing that may differ.
+/// The outcome with its wall-clock times zeroed, the one thing that may differ.
 fn timeless(mut outcome: RunOutcome) -> RunOutcome {
-    outcome.report.wall_time_s = 0.0;
+    outcome.report = outcome.report.timeless();
     outcome
 }
 

@@ -6,8 +6,8 @@ mod vec_sim;
 mod world;
 
 use clusterspace::control::{
-    Cluster, ClusterAvoidance, ClusterCommand, ClusterDesired, ControlStatus, NominalCommand,
-    SeenObstacles,
+    Cluster, ClusterAvoidance, ClusterCommand, ClusterDesired, ClusterMap, ControlStatus,
+    NominalCommand, SeenObstacles,
 };
 use clusterspace::math::ClusterVector;
 use clusterspace::metrics::RunMetrics;
@@ -25,6 +25,38 @@ use world::{
     RobotStates, is_pilot, measured_variables, name_of, scene_of, set_pilot_rates, true_variables,
     variable_names,
 };
+
+/// A cluster's occupancy map at `now_s` as `observe(maps=True)` gives it.
+fn map_dict<'py>(
+    py: Python<'py>,
+    grid: &clusterspace::math::OccupancyGrid,
+    now_s: f64,
+) -> PyResult<Bound<'py, PyDict>> {
+    let (columns, rows) = grid.size();
+    let params = grid.params();
+    let log_odds = grid.log_odds_rows(now_s);
+    let threshold = params.occupied_log_odds as f32;
+    let occupied: Vec<bool> = log_odds.iter().map(|l| *l > threshold).collect();
+    let shaped = |e: numpy::ndarray::ShapeError| PyRuntimeError::new_err(e.to_string());
+    let dict = PyDict::new(py);
+    dict.set_item(
+        "log_odds",
+        Array2::from_shape_vec((rows, columns), log_odds)
+            .map_err(shaped)?
+            .into_pyarray(py),
+    )?;
+    dict.set_item(
+        "occupied",
+        Array2::from_shape_vec((rows, columns), occupied)
+            .map_err(shaped)?
+            .into_pyarray(py),
+    )?;
+    let origin = grid.origin_m();
+    dict.set_item("origin_m", (origin.x, origin.y))?;
+    dict.set_item("cell_m", params.cell_m)?;
+    dict.set_item("occupied_log_odds", params.occupied_log_odds)?;
+    Ok(dict)
+}
 
 create_exception!(
     _native,
@@ -124,8 +156,14 @@ impl Sim {
     ///     (points, 2) array of world x, y (m);
     ///   - `shape_error_m` (the largest distance from a robot to its place in the
     ///     reference's shape, now) and `collisions` (its robots' contact starts so far);
+    ///   - with `maps=True`, `map`: a `Goal` mission's occupancy map (`None` for other
+    ///     missions, or before its first update), a dict of `log_odds` ((rows, columns)
+    ///     float32, row 0 at the world's lower edge; 0 is unknown, above
+    ///     `occupied_log_odds` occupied), `occupied` ((rows, columns) bool), `origin_m` (the
+    ///     lower-left corner), `cell_m` and `occupied_log_odds`;
     /// - `collisions`: the world's contact starts so far.
-    fn observe<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+    #[pyo3(signature = (maps = false))]
+    fn observe<'py>(&mut self, py: Python<'py>, maps: bool) -> PyResult<Bound<'py, PyDict>> {
         let entities = self
             .sim
             .scene_entities()
@@ -221,6 +259,16 @@ impl Sim {
                 metrics.map_or(0.0, |m| m.shape_error_m.last),
             )?;
             dict.set_item("collisions", metrics.map_or(0, |m| m.collisions))?;
+            if maps {
+                let grid = world
+                    .get::<ClusterMap>(*entity)
+                    .and_then(|m| m.grid.as_ref());
+                dict.set_item(
+                    "map",
+                    grid.map(|g| map_dict(py, g, self.sim.time_s()))
+                        .transpose()?,
+                )?;
+            }
             clusters.append(dict)?;
         }
         let observation = PyDict::new(py);

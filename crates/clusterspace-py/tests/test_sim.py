@@ -224,3 +224,43 @@ def test_a_seed_given_replaces_the_scenes_and_repeats_the_noise():
 
     np.testing.assert_array_equal(measured(7), measured(7))
     assert not np.array_equal(measured(7), measured(8))
+
+
+POST_AHEAD = """
+Scene(
+    name: "post_ahead",
+    duration_s: 20.0,
+    world: (min: (0.0, 0.0), max: (8.0, 6.0), map: (cell_m: 0.1)),
+    obstacles: [(name: "post", shape: Circle(radius_m: 0.2), position: (4.0, 3.0), mapped: false)],
+    robots: [
+        (name: "a", chassis: "omnibot", pose: (x: 1.0, y: 3.4)),
+        (name: "b", chassis: "omnibot", pose: (x: 1.0, y: 2.6)),
+    ],
+    clusters: [(
+        robots: ["a", "b"],
+        mission: Goal(goal: (xc: 7.0, yc: 3.0, d_m: 0.4, speed_m_s: 0.15)),
+        controller: (rate_hz: 4.0, gains: (xc: 0.5, yc: 0.5, d: 0.5, theta_c: 0.5)),
+        avoidance: (enabled: true, gain: 0.002, exponent: 2.0, detection_radius_m: 0.5),
+        sensing: (obstacles: GroundTruth, scan: (range_m: 3.5)),
+    )],
+)
+"""
+
+
+def test_a_goal_missions_map_is_observed_as_an_array_with_the_post_on_it():
+    sim = clusterspace.Sim.from_scene(POST_AHEAD)
+    assert "map" not in sim.observe()["clusters"][0], "maps only when asked"
+    sim.run_for(1.0)
+    grid = sim.observe(maps=True)["clusters"][0]["map"]
+    assert grid["log_odds"].shape == (60, 80) and grid["log_odds"].dtype == np.float32
+    assert grid["origin_m"] == (0.0, 0.0) and grid["cell_m"] == pytest.approx(0.1)
+    rows, columns = np.nonzero(grid["occupied"])
+    assert len(rows) > 0, "the post is on the map"
+    x = grid["origin_m"][0] + (columns + 0.5) * grid["cell_m"]
+    y = grid["origin_m"][1] + (rows + 0.5) * grid["cell_m"]
+    distance = np.hypot(x - 4.0, y - 3.0)
+    assert distance.max() < 0.35, "only the post's outline is occupied"
+    # The way between the robots and the post is free, and behind the post unknown.
+    assert grid["log_odds"][30, 25] < 0.0
+    assert grid["log_odds"][30, 60] == 0.0
+    assert (grid["occupied"] == (grid["log_odds"] > grid["occupied_log_odds"])).all()

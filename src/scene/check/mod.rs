@@ -279,9 +279,11 @@ pub(crate) fn check_scene(file: SceneFile, origin: &str) -> Result<Scene, SpecEr
             reference,
             controller,
             sensing,
+            map: file.world.map,
         });
         cluster_robots.push(indices);
     }
+    world::check_maps(&mut c, &file.world, &clusters);
     let uses_vision = clusters.iter().any(|p| {
         p.sensing.robots == crate::control::PoseSensing::Vision
             || p.sensing.obstacles == crate::control::ObstacleSensing::Vision

@@ -5,7 +5,7 @@
 use bevy::math::Vec2;
 
 use super::Checker;
-use crate::control::{ObstacleSensing, PoseEstimator, PoseSensing};
+use crate::control::{ObstacleScan, ObstacleSensing, PoseEstimator, PoseSensing};
 use crate::scene::schema::{GpsBiasSpec, SensingSpec, SonarSpec, VisionSpec};
 use crate::scene::{ClusterSensing, FieldPath};
 use crate::sensors::{Compass, GpsCommonError, GpsReceiver, OverheadTracker, SonarRing};
@@ -191,5 +191,22 @@ pub(crate) fn check_sensing(
         gps_compass,
         estimator: sensing.estimator,
         odometry: sensing.odometry.clone(),
+        scan: check_scan(c, sensing_path, sensing),
     }
+}
+
+/// The on-board reach of `sensing` (at `path`), checked: refused with sonar, which has
+/// its own.
+fn check_scan(c: &mut Checker, path: &FieldPath, sensing: &SensingSpec) -> Option<ObstacleScan> {
+    let scan = sensing.scan?;
+    let at = path.field("scan");
+    if sensing.obstacles == ObstacleSensing::Sonar {
+        c.fail(
+            &at,
+            "a scan is the reach of GroundTruth or Vision obstacle sensing; sonar has its own",
+            "leave scan out: sonar sees along its cones to sensing.sonar.max_range_m",
+        );
+    }
+    c.params(&at, scan.check());
+    Some(scan)
 }

@@ -4,7 +4,14 @@ use nalgebra::Point2;
 
 use super::{Checker, root};
 use crate::chassis::Floor;
+use crate::control::ClusterReference;
+use crate::math::{MAX_GRID_CELLS, Mission};
+use crate::scene::ClusterPlan;
 use crate::scene::schema::{SceneFile, WorldSpec};
+
+/// The most cells the maps of all a scene's `Goal` missions may hold together (12 bytes
+/// each: 768 MiB).
+pub const MAX_SCENE_MAP_CELLS: usize = 4 * MAX_GRID_CELLS;
 
 /// The longest run a scene may ask for, simulated s (about 11.6 days: at 240 Hz, 2.4e8
 /// ticks and hours of wall time for two robots).
@@ -59,6 +66,44 @@ pub(super) fn check_world(c: &mut Checker, file: &SceneFile) -> Floor {
     Floor {
         friction_coefficient: world.floor_friction,
         ..Floor::default()
+    }
+}
+
+/// Checks the world's map settings and that the maps its `Goal` missions keep (one each,
+/// over the world) fit in memory.
+pub(super) fn check_maps(c: &mut Checker, world: &WorldSpec, clusters: &[ClusterPlan]) {
+    let path = root().field("world").field("map");
+    let errors = world.map.check();
+    let valid = errors.is_empty();
+    c.params(&path, errors);
+    let maps = clusters
+        .iter()
+        .filter(|p| matches!(p.reference, ClusterReference::Mission(Mission::Goal { .. })))
+        .count();
+    if !valid || maps == 0 || !(world.max.0 > world.min.0 && world.max.1 > world.min.1) {
+        return;
+    }
+    let (columns, rows) = world.map.grid_size(
+        Point2::new(world.min.0, world.min.1),
+        Point2::new(world.max.0, world.max.1),
+    );
+    let cells = columns.saturating_mul(rows);
+    let total = cells.saturating_mul(maps);
+    if cells > MAX_GRID_CELLS || total > MAX_SCENE_MAP_CELLS {
+        let side_m = |limit: usize| {
+            let area = (world.max.0 - world.min.0) * (world.max.1 - world.min.1);
+            (area / limit as f64).sqrt()
+        };
+        let needed = side_m(MAX_GRID_CELLS).max(side_m(MAX_SCENE_MAP_CELLS / maps));
+        c.fail(
+            &path.field("cell_m"),
+            format!(
+                "{maps} map(s) of {columns} x {rows} cells of {} m ({} MiB) do not fit: a map                  holds at most {MAX_GRID_CELLS} cells, a scene's maps {MAX_SCENE_MAP_CELLS}",
+                world.map.cell_m,
+                total.saturating_mul(12) >> 20
+            ),
+            format!("use a cell_m of at least {:.3} m, or a smaller world", needed),
+        );
     }
 }
 

@@ -8,7 +8,7 @@ use nalgebra::Point2;
 use super::layout::{PANEL_WIDTH_PX, pointer_on_ui};
 use super::{OBSTACLE_COLOR, Overlays, Playback, ROBOT_1_COLOR, ROBOT_2_COLOR, ViewedScene};
 use clusterspace::chassis::{Chassis, WheelStates};
-use clusterspace::control::{Cluster, ClusterAvoidance, ClusterPlan};
+use clusterspace::control::{Cluster, ClusterAvoidance, ClusterMap, ClusterPlan};
 use clusterspace::math::Shape;
 use clusterspace::metrics::RunSeries;
 use clusterspace::scene::{SceneEntities, WorldSpec};
@@ -26,6 +26,7 @@ const GRID: Color = Color::srgba(1.0, 1.0, 1.0, 0.07);
 const FRAME: Color = Color::srgb(0.85, 0.85, 0.85);
 const AVOID: Color = Color::srgb(0.95, 0.35, 0.85);
 const PLAN: Color = Color::srgb(0.25, 0.8, 0.4);
+const MAP_OCCUPIED: Color = Color::srgba(1.0, 0.6, 0.2, 0.7);
 const SONAR_ECHO: Color = Color::srgba(0.40, 0.95, 0.55, 0.8);
 const SONAR_MISS: Color = Color::srgba(0.6, 0.6, 0.6, 0.15);
 const VISION: Color = Color::srgb(1.0, 1.0, 1.0);
@@ -391,6 +392,30 @@ pub fn draw_plans(
                     PLAN.with_alpha(0.6),
                 );
             }
+        }
+    }
+}
+
+/// Each `Goal` mission's map: a square on every occupied cell.
+pub fn draw_maps(
+    mut gizmos: Gizmos,
+    overlays: Res<Overlays>,
+    time: Res<Time<Fixed>>,
+    maps: Query<&ClusterMap>,
+) {
+    if !overlays.maps {
+        return;
+    }
+    let now_s = time.elapsed_secs_f64();
+    for grid in maps.iter().filter_map(|m| m.grid.as_ref()) {
+        let side = grid.params().cell_m as f32 * 0.9;
+        for cell in grid.occupied_cells(now_s) {
+            let c = grid.cell_centre_m(cell);
+            gizmos.rect_2d(
+                Isometry2d::from_translation(Vec2::new(c.x as f32, c.y as f32)),
+                Vec2::splat(side),
+                MAP_OCCUPIED,
+            );
         }
     }
 }

@@ -89,6 +89,8 @@ pub struct Overlays {
     pub wheel_forces: bool,
     /// Robot paths.
     pub paths: bool,
+    /// Each `Goal` mission's map: its occupied cells.
+    pub maps: bool,
 }
 
 impl Default for Overlays {
@@ -101,6 +103,7 @@ impl Default for Overlays {
             avoidance: true,
             wheel_forces: false,
             paths: true,
+            maps: true,
         }
     }
 }
@@ -267,6 +270,7 @@ fn viewer_app(scene: Scene, options: ViewOptions, title: String) -> App {
                     draw::draw_world,
                     draw::draw_cluster,
                     draw::draw_plans,
+                    draw::draw_maps,
                     draw::draw_sensors,
                     draw::draw_wheels,
                     mouse_editing::draw_editor,

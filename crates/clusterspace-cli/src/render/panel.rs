@@ -506,6 +506,7 @@ pub fn side_panel(
                     ui.checkbox(&mut overlays.vision, "vision");
                     ui.checkbox(&mut overlays.wheel_forces, "wheel forces");
                     ui.checkbox(&mut overlays.paths, "paths");
+                    ui.checkbox(&mut overlays.maps, "maps");
                 });
                 let mut noise = !tracker.ground_truth;
                 // Replaying, the world keeps the recording's sensors.

@@ -54,14 +54,18 @@ impl SweepRow {
 /// (`cluster.max_shape_error_m`), the first cluster's (`cluster`) only, each expectation
 /// as `expectations.<name>.value` and `.passed`, each shape variable's errors as
 /// `cluster.shape_errors.<variable>.max_abs` and so on, the faults that fired as a count,
-/// and `halt` as its message (empty when the run did not halt). The wall time is left out:
-/// it is the one value two runs of the same scene do not share.
+/// and `halt` as its message (empty when the run did not halt). The wall times (the run's
+/// and the planning's) are left out: they are the values two runs of the same scene do
+/// not share.
 pub fn report_columns(report: &RunReport) -> Vec<(String, String)> {
     let mut json = serde_json::to_value(report).unwrap_or_default();
     let mut out = Vec::new();
     if let Some(map) = json.as_object_mut() {
         map.remove("wall_time_s");
         map.remove("clusters");
+        if let Some(serde_json::Value::Object(cluster)) = map.get_mut("cluster") {
+            cluster.remove("planning_time_s");
+        }
         let faults = map.remove("faults");
         let halt = map.remove("halt");
         let expectations = map.remove("expectations");
