@@ -289,3 +289,97 @@ fn pose_filter_gps_fix_0_325_s_late(bencher: Bencher) {
         .with_inputs(|| filter.clone())
         .bench_local_refs(|f| f.update(black_box(fix(10.0 - 0.325))));
 }
+
+/// A field of 40 posts (5 to 12 cm, at least 0.9 m apart) in a 10 m x 6 m room that a pair
+/// 0.5 m apart crosses from (1, 3) to (9, 3), the planner at its defaults with a 12 cm
+/// margin: the request's parts.
+struct PlannedField {
+    posts: Vec<clusterspace::math::PlacedShape>,
+    start: ClusterVector,
+    goal: ClusterVector,
+    params: clusterspace::math::PlannerParams,
+}
+
+impl PlannedField {
+    fn new() -> Self {
+        use clusterspace::math::{NoiseStream, PlacedShape, Shape};
+        let mut stream = NoiseStream::new(1, "planner-bench", 0);
+        let mut posts: Vec<PlacedShape> = Vec::new();
+        while posts.len() < 40 {
+            let at = Point2::new(stream.uniform_in(2.0, 8.0), stream.uniform_in(0.3, 5.7));
+            let radius_m = stream.uniform_in(0.05, 0.12);
+            if posts
+                .iter()
+                .all(|p| (p.position_m - at).norm() > 0.9 + 0.24)
+            {
+                posts.push(PlacedShape {
+                    shape: Shape::Circle { radius_m },
+                    position_m: at,
+                    rotation_rad: 0.0,
+                });
+            }
+        }
+        let pair = |xc: f64| -> ClusterVector {
+            ClusterSpacePose {
+                xc,
+                yc: 3.0,
+                d: 0.25,
+                ..Default::default()
+            }
+            .into()
+        };
+        Self {
+            posts,
+            start: pair(1.0),
+            goal: pair(9.0),
+            params: clusterspace::math::PlannerParams {
+                margin_m: 0.12,
+                ..Default::default()
+            },
+        }
+    }
+
+    fn request<'a>(
+        &'a self,
+        posts: &'a [clusterspace::math::PlacedShape],
+    ) -> clusterspace::math::PlanRequest<'a> {
+        clusterspace::math::PlanRequest {
+            kind: &ClusterKind::Pair,
+            start: &self.start,
+            goal: &self.goal,
+            obstacles: posts,
+            map: None,
+            robot_radii_m: &[0.15, 0.15],
+            bounds_m: Some((Point2::new(0.0, 0.0), Point2::new(10.0, 6.0))),
+        }
+    }
+}
+
+/// After the first plan through the field, a post appears on the path 1.2 m ahead of the
+/// cluster: `full` plans from nothing through the grown field, `repair` repairs the kept
+/// search (D* Lite) from where it was.
+#[divan::bench(args = ["full", "repair"], sample_count = 20)]
+fn plan_after_a_new_post_on_the_path(bencher: Bencher, how: &str) {
+    use clusterspace::math::{PathSearch, PlacedShape, Shape, plan_cluster_path};
+    let field = PlannedField::new();
+    let request = field.request(&field.posts);
+    let mut search = PathSearch::new(&request, &field.params).unwrap();
+    let first = search.plan(&request).unwrap();
+    let ahead = (first.poses[1].centroid() - first.poses[0].centroid()).normalize();
+    let new_post = PlacedShape {
+        shape: Shape::Circle { radius_m: 0.1 },
+        position_m: first.poses[0].centroid() + ahead * 1.2,
+        rotation_rad: 0.0,
+    };
+    let grown: Vec<PlacedShape> = field.posts.iter().chain([&new_post]).cloned().collect();
+    let now = field.request(&grown);
+    match how {
+        "full" => bencher.bench_local(|| plan_cluster_path(&now, &field.params).unwrap()),
+        _ => bencher
+            .with_inputs(|| search.clone())
+            .bench_local_values(|mut search| {
+                search.block(&now, std::slice::from_ref(&new_post));
+                search.plan(&now).unwrap()
+            }),
+    }
+}

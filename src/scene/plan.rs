@@ -22,10 +22,24 @@ impl Scene {
     /// mission's start through the mapped obstacles within the world, or why it finds
     /// none; `None` for a cluster with another mission.
     pub fn plans_at_start(&self) -> Vec<Option<Result<PlannedPath, PlanError>>> {
+        self.plans_through(|o| o.mapped)
+    }
+
+    /// As [`Scene::plans_at_start`], through every obstacle of the scene, mapped or not:
+    /// the path a cluster that knew the whole world would take (the yardstick of a time
+    /// ratio on a field nobody mapped).
+    pub fn plans_knowing_every_obstacle(&self) -> Vec<Option<Result<PlannedPath, PlanError>>> {
+        self.plans_through(|_| true)
+    }
+
+    fn plans_through(
+        &self,
+        known: impl Fn(&crate::control::PlacedObstacle) -> bool,
+    ) -> Vec<Option<Result<PlannedPath, PlanError>>> {
         let obstacles: Vec<PlacedShape> = self
             .obstacles
             .iter()
-            .filter(|o| o.mapped)
+            .filter(|o| known(o))
             .map(|o| o.outline.clone())
             .collect();
         let bounds = self.planning_bounds();

@@ -162,6 +162,79 @@ fn a_goal_missions_plan_is_recorded_on_the_plan_topic() {
     );
 }
 
+/// A pair with a Goal through two posts nobody mapped, seen within 3 m.
+const UNMAPPED_POSTS: &str = r#"Scene(
+    name: "unmapped_posts",
+    duration_s: 4.0,
+    world: (min: (0.0, 0.0), max: (8.0, 4.0), map: (cell_m: 0.1)),
+    obstacles: [
+        (name: "first", shape: Circle(radius_m: 0.15), position: (3.0, 2.0), mapped: false),
+    ],
+    robots: [
+        (name: "a", chassis: "omnibot", pose: (x: 1.0, y: 2.3)),
+        (name: "b", chassis: "omnibot", pose: (x: 1.0, y: 1.7)),
+    ],
+    clusters: [(
+        name: "pair",
+        robots: ["a", "b"],
+        mission: Goal(goal: (xc: 7.0, yc: 2.0, d_m: 0.3, speed_m_s: 0.1)),
+        controller: (rate_hz: 4.0, gains: (xc: 0.5, yc: 0.5, d: 0.5, theta_c: 0.5)),
+        avoidance: (enabled: true, gain: 0.01, exponent: 2.0, detection_radius_m: 0.4),
+        sensing: (obstacles: GroundTruth, scan: (range_m: 3.0)),
+    )],
+)"#;
+
+#[test]
+fn a_goal_missions_map_is_recorded_as_a_grid_once_a_second() {
+    let scene = parse_scene(UNMAPPED_POSTS, "unmapped_posts.ron").unwrap();
+    let path = std::env::temp_dir().join(format!("clusterspace-map-{}.mcap", std::process::id()));
+    let recording = Recording::create(&path, 10.0).unwrap();
+    let (_, record) = run_scene_recorded(&scene, recording, |_| {});
+    record.expect("finished");
+    let bytes = std::fs::read(&path).unwrap();
+    let maps: Vec<(u64, foxglove::messages::Grid, String)> = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(|m| m.unwrap())
+        .filter(|m| m.channel.topic == "/map/pair")
+        .map(|m| {
+            let schema = m
+                .channel
+                .schema
+                .as_ref()
+                .map(|s| s.name.clone())
+                .unwrap_or_default();
+            (
+                m.log_time,
+                foxglove::messages::Grid::decode(&*m.data).unwrap(),
+                schema,
+            )
+        })
+        .collect();
+    std::fs::remove_file(&path).ok();
+    assert!((4..=5).contains(&maps.len()), "{} maps in 4 s", maps.len());
+    let (time, grid, schema) = maps.last().unwrap();
+    assert_eq!(schema, "foxglove.Grid");
+    assert!(
+        *time >= 3_000_000_000,
+        "stamped with simulated time: {time}"
+    );
+    assert_eq!(
+        (grid.column_count, grid.row_stride, grid.cell_stride),
+        (80, 80, 1)
+    );
+    assert_eq!(grid.data.len(), 80 * 40);
+    assert_eq!(grid.fields[0].name, "occupancy");
+    // The post's cells are likely occupied, the way to it free, behind it unknown.
+    let at = |x: f64, y: f64| grid.data[(y / 0.1) as usize * 80 + (x / 0.1) as usize];
+    assert!(
+        at(2.86, 2.05) > 60,
+        "the post's near side: {}",
+        at(2.86, 2.05)
+    );
+    assert!(at(2.0, 2.05) < 50, "the way to it");
+    assert_eq!(at(3.5, 2.05), 50, "behind it");
+}
+
 #[test]
 fn a_recording_dropped_unclosed_still_writes_every_queued_sample() {
     // The samples are logged on the recording's own thread. A sample a tick of twenty

@@ -131,3 +131,71 @@ fn a_generated_field_of_sixteen_obstacles_is_written_one_obstacle_a_line_without
     assert_eq!(obstacle_lines, 16, "{text}");
     assert_eq!(parse_scene(&text, "field.ron").unwrap().file, file);
 }
+
+#[test]
+fn an_unmapped_field_is_sensed_as_asked_and_sonar_is_for_amigobot_pairs() {
+    use clusterspace::control::{ObstacleSensing, PoseSensing};
+    use clusterspace_cli::generate::{FIELD_SCAN_RANGE_M, FieldFormation, FieldSensing};
+    let field = |formation, sensing| {
+        obstacle_field(&FieldParams {
+            seed: 4,
+            formation,
+            sensing,
+            unmapped: true,
+            ..FieldParams::default()
+        })
+    };
+    for sensing in FieldSensing::ALL {
+        let file = field(FieldFormation::Pair, sensing).unwrap_or_else(|e| panic!("{e}"));
+        assert!(
+            file.obstacles.iter().all(|o| !o.mapped),
+            "every obstacle unmapped"
+        );
+        let text = scene_to_ron(&file);
+        let scene = parse_scene(&text, "field.ron").unwrap_or_else(|e| panic!("{e}"));
+        let cluster = &scene.clusters[0];
+        let spec = &file.clusters[0].sensing;
+        match sensing {
+            FieldSensing::Overhead => assert!(spec.scan.is_none()),
+            FieldSensing::GroundTruth | FieldSensing::Vision => {
+                assert_eq!(spec.scan.map(|s| s.range_m), Some(FIELD_SCAN_RANGE_M));
+            }
+            FieldSensing::Sonar => {
+                assert_eq!(spec.obstacles, ObstacleSensing::Sonar);
+                assert!(cluster.robots.iter().all(|r| r.model.name == "amigobot"));
+                assert!(cluster.sensing.sonar.is_some(), "the preset's ring");
+            }
+        }
+        if sensing == FieldSensing::Vision {
+            assert_eq!(spec.robots, PoseSensing::Vision);
+        }
+        assert!(text.contains("mapped: false"), "{text}");
+    }
+    let error = field(FieldFormation::Triangle, FieldSensing::Sonar).unwrap_err();
+    assert!(error.contains("--formation pair"), "{error}");
+    // The command line takes the same.
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_clusterspace"))
+        .args(["generate", "field", "--unmapped", "--sensing", "radar"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("ground-truth"));
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_clusterspace"))
+        .args([
+            "generate",
+            "field",
+            "--seed",
+            "2",
+            "--unmapped",
+            "--sensing",
+            "vision",
+        ])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{out:?}");
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.contains("scan: (") && text.contains("range_m: 3.0"),
+        "{text}"
+    );
+}

@@ -233,8 +233,8 @@ pub struct ComparedRun {
     /// The scene it ran (the method applied).
     pub scene: Scene,
     /// Per cluster, the time the path its `Goal` mission's planner finds at the start
-    /// through the scene's map takes at the cruise speed, s (the time ratio's yardstick
-    /// for every method).
+    /// through every obstacle of the scene (its map, and what it has not mapped) takes at
+    /// the cruise speed, s (the time ratio's yardstick for every method).
     pub planned_time_s: Vec<Option<f64>>,
     /// What it did (its time series only for the first scene's runs, which the plots
     /// draw).
@@ -281,7 +281,7 @@ impl Comparison {
             .par_iter()
             .map(|scene| {
                 scene
-                    .plans_at_start()
+                    .plans_knowing_every_obstacle()
                     .into_iter()
                     .zip(&scene.clusters)
                     .map(|(plan, cluster)| {
@@ -351,6 +351,10 @@ pub struct RunFigures {
     pub efficacy: Option<f64>,
     /// Robot commands the safety layer changed.
     pub safety_interventions: u64,
+    /// Paths the clusters' `Goal` planners made, repairs included.
+    pub plans: u64,
+    /// Wall time their planning took, s.
+    pub planning_time_s: f64,
 }
 
 impl RunFigures {
@@ -421,6 +425,8 @@ impl RunFigures {
             efficacy: (!efficacies.is_empty())
                 .then(|| efficacies.iter().sum::<f64>() / efficacies.len() as f64),
             safety_interventions: clusters.iter().map(|c| c.safety_interventions).sum(),
+            plans: clusters.iter().map(|c| c.plans).sum(),
+            planning_time_s: clusters.iter().map(|c| c.planning_time_s).sum(),
         }
     }
 }
