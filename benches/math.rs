@@ -290,7 +290,7 @@ fn pose_filter_gps_fix_0_325_s_late(bencher: Bencher) {
         .bench_local_refs(|f| f.update(black_box(fix(10.0 - 0.325))));
 }
 
-/// A field of 40 posts (5 to 12 cm, at least 0.9 m apart) in a 10 m x 6 m room that a pair
+/// A field of 20 posts (5 to 12 cm, at least 0.9 m apart) in a 10 m x 6 m room that a pair
 /// 0.5 m apart crosses from (1, 3) to (9, 3), the planner at its defaults with a 12 cm
 /// margin: the request's parts.
 struct PlannedField {
@@ -305,7 +305,7 @@ impl PlannedField {
         use clusterspace::math::{NoiseStream, PlacedShape, Shape};
         let mut stream = NoiseStream::new(1, "planner-bench", 0);
         let mut posts: Vec<PlacedShape> = Vec::new();
-        while posts.len() < 40 {
+        while posts.len() < 20 {
             let at = Point2::new(stream.uniform_in(2.0, 8.0), stream.uniform_in(0.3, 5.7));
             let radius_m = stream.uniform_in(0.05, 0.12);
             if posts
@@ -355,31 +355,75 @@ impl PlannedField {
     }
 }
 
-/// After the first plan through the field, a post appears on the path 1.2 m ahead of the
+/// `search` repaired, or a plan made from nothing, after `new_post` joined `now`'s
+/// obstacles.
+fn plan_or_repair(
+    bencher: Bencher,
+    how: &str,
+    search: &clusterspace::math::PathSearch,
+    now: &clusterspace::math::PlanRequest,
+    params: &clusterspace::math::PlannerParams,
+    new_post: &clusterspace::math::PlacedShape,
+) {
+    match how {
+        "full" => {
+            bencher.bench_local(|| clusterspace::math::plan_cluster_path(now, params).unwrap())
+        }
+        _ => bencher
+            .with_inputs(|| search.clone())
+            .bench_local_values(|mut search| {
+                search.block(now, std::slice::from_ref(new_post));
+                search.plan(now).unwrap()
+            }),
+    }
+}
+
+/// A post of 10 cm at `at`.
+fn post_at(at: Point2<f64>) -> clusterspace::math::PlacedShape {
+    clusterspace::math::PlacedShape {
+        shape: clusterspace::math::Shape::Circle { radius_m: 0.1 },
+        position_m: at,
+        rotation_rad: 0.0,
+    }
+}
+
+/// After the first plan through the field (a nearly straight path, which the first
+/// search found expanding few states), a post appears on the path 1.2 m ahead of the
 /// cluster: `full` plans from nothing through the grown field, `repair` repairs the kept
-/// search (D* Lite) from where it was.
+/// search (D* Lite), which must search the detour's band back to the goal as a new plan
+/// would.
 #[divan::bench(args = ["full", "repair"], sample_count = 20)]
-fn plan_after_a_new_post_on_the_path(bencher: Bencher, how: &str) {
-    use clusterspace::math::{PathSearch, PlacedShape, Shape, plan_cluster_path};
+fn plan_after_a_new_post_on_a_straight_path(bencher: Bencher, how: &str) {
+    use clusterspace::math::{PathSearch, PlacedShape};
     let field = PlannedField::new();
     let request = field.request(&field.posts);
     let mut search = PathSearch::new(&request, &field.params).unwrap();
     let first = search.plan(&request).unwrap();
     let ahead = (first.poses[1].centroid() - first.poses[0].centroid()).normalize();
-    let new_post = PlacedShape {
-        shape: Shape::Circle { radius_m: 0.1 },
-        position_m: first.poses[0].centroid() + ahead * 1.2,
-        rotation_rad: 0.0,
-    };
+    let new_post = post_at(first.poses[0].centroid() + ahead * 1.2);
     let grown: Vec<PlacedShape> = field.posts.iter().chain([&new_post]).cloned().collect();
     let now = field.request(&grown);
-    match how {
-        "full" => bencher.bench_local(|| plan_cluster_path(&now, &field.params).unwrap()),
-        _ => bencher
-            .with_inputs(|| search.clone())
-            .bench_local_values(|mut search| {
-                search.block(&now, std::slice::from_ref(&new_post));
-                search.plan(&now).unwrap()
-            }),
-    }
+    plan_or_repair(bencher, how, &search, &now, &field.params, &new_post);
+}
+
+/// A fence of posts across the room with one gap far off the straight line, which the
+/// first search explored widely to find; then a post appears just ahead of the cluster:
+/// the repair reuses the costs it had.
+#[divan::bench(args = ["full", "repair"], sample_count = 20)]
+fn plan_after_a_new_post_behind_a_fence(bencher: Bencher, how: &str) {
+    use clusterspace::math::{PathSearch, PlacedShape};
+    let field = PlannedField::new();
+    let fence: Vec<PlacedShape> = (0..15)
+        .map(|k| -0.5 + 0.5 * f64::from(k))
+        .filter(|y| (y - 5.5).abs() > 0.6)
+        .map(|y| post_at(Point2::new(6.0, y)))
+        .collect();
+    let request = field.request(&fence);
+    let mut search = PathSearch::new(&request, &field.params).unwrap();
+    let first = search.plan(&request).unwrap();
+    let ahead = (first.poses[1].centroid() - first.poses[0].centroid()).normalize();
+    let new_post = post_at(first.poses[0].centroid() + ahead * 1.2);
+    let grown: Vec<PlacedShape> = fence.iter().chain([&new_post]).cloned().collect();
+    let now = field.request(&grown);
+    plan_or_repair(bencher, how, &search, &now, &field.params, &new_post);
 }

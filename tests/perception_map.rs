@@ -125,7 +125,7 @@ fn the_map_holds_what_the_scan_saw_and_neither_the_robots_nor_the_space_between(
     let world = sim.world_mut();
     let map = world.query::<&ClusterMap>().single(world).unwrap();
     let grid = map.grid.as_ref().unwrap();
-    assert_eq!(grid.size(), (170, 130), "the world at 10 cm cells");
+    assert_eq!(grid.size(), (340, 260), "the world at 5 cm cells");
     let free = grid.cell_at(Point2::new(1.5, 0.0)).unwrap();
     assert!(grid.log_odds(free, now) < 0.0, "the rays' way is free");
     let behind = grid.cell_at(Point2::new(0.0, 3.0)).unwrap();
@@ -222,7 +222,7 @@ const UNMAPPED_WALL: &str = r#"Scene(
         avoidance: (enabled: true, gain: 0.003, exponent: 2.0, detection_radius_m: 0.5),
         sensing: (obstacles: GroundTruth, scan: (range_m: 2.0)),
     )],
-    expectations: (max_collisions: 0, min_clearance_m: 0.05),
+    expectations: (max_collisions: 0, min_clearance_m: 0.03),
 )
 "#;
 

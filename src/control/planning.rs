@@ -18,6 +18,11 @@ use crate::math::{
 };
 use crate::sim::state_time_s;
 
+/// How far beyond its farthest robot a newly occupied cell makes a cluster repair its
+/// path for the margin alone, m (farther cells repair it only when they stand in a
+/// robot's way).
+pub const NEAR_MARGIN_REACH_M: f64 = 1.0;
+
 /// The rectangle a `Goal` mission's planner keeps every robot's body within (a scene's
 /// world, inserted when the scene is spawned); without it, plans are unbounded.
 #[derive(Resource, Debug, Clone, Copy, PartialEq, Reflect)]
@@ -170,14 +175,22 @@ pub fn plan_goal_paths(
             _ => nalgebra::Vector2::zeros(),
         };
         let stalled = monitor.add(now_s, measured.centroid(), commanded);
+        // Blocked when new cells stand in a robot's body's way on the rest of the path, or
+        // within the margin near the cluster: cells farther ahead that only eat into the
+        // margin (the far flank of a post seen before) wait until the cluster comes near
+        // them or a repair plans round them anyway.
+        let near_m = kind.largest_arm_m(&goal.pose) + NEAR_MARGIN_REACH_M;
+        let centroid = measured.centroid();
+        let margin_now = fresh
+            .iter()
+            .any(|cell| (cell.position_m - centroid).norm() < near_m);
+        let check = PlannerParams {
+            margin_m: if margin_now { planner.margin_m } else { 0.0 },
+            ..*planner
+        };
         let blocked = plan.path.as_ref().is_some_and(|path| {
             !fresh.is_empty()
-                && !path.stays_free(
-                    &request,
-                    planner,
-                    &fresh,
-                    path.current_stretch(measured.centroid()),
-                )
+                && !path.stays_free(&request, &check, &fresh, path.current_stretch(centroid))
         });
         plan.pending.extend(fresh);
         let first = plan.planned_at_s.is_none();

@@ -23,7 +23,7 @@ use super::error::{MathError, ParamCheck, ParamError};
 pub const MAX_GRID_CELLS: usize = 16 << 20;
 
 /// How a cluster's occupancy grid is laid and updated; a scene writes
-/// `map: (cell_m: 0.1, decay_s: 60.0)` in its world, each field optional.
+/// `map: (cell_m: 0.05, decay_s: 60.0)` in its world, each field optional.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "sim", derive(bevy::reflect::Reflect))]
 #[cfg_attr(
@@ -47,11 +47,12 @@ pub struct OccupancyParams {
 }
 
 impl Default for OccupancyParams {
-    /// 10 cm cells fading with a 60 s time constant; one hit marks a cell occupied and
-    /// two rays through it clear it.
+    /// 5 cm cells (a cell grows an obstacle on the planner's map by up to its side: at
+    /// 10 cm, gaps a formation fits through close as it comes near), fading with a 60 s
+    /// time constant; one hit marks a cell occupied and two rays through it clear it.
     fn default() -> Self {
         Self {
-            cell_m: 0.1,
+            cell_m: 0.05,
             decay_s: 60.0,
             hit_log_odds: 0.85,
             miss_log_odds: -0.4,

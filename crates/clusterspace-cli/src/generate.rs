@@ -322,7 +322,11 @@ pub fn obstacle_field(params: &FieldParams) -> Result<SceneFile, String> {
             params.boxes,
             params.seed,
             params.min_gap_m,
-            params.formation.describe(),
+            if params.sensing == FieldSensing::Sonar {
+                "an AmigoBot pair"
+            } else {
+                params.formation.describe()
+            },
             match params.sensing {
                 FieldSensing::Overhead => String::new(),
                 s => format!(", sensing by {}", s.name()),
