@@ -13,8 +13,8 @@ use super::{Cluster, ClusterDesired, ClusterEstimate, ClusterMap, ClusterReferen
 use super::{ControllerClock, NominalCommand, Obstacle};
 use crate::chassis::Chassis;
 use crate::math::{
-    Mission, MissionSchedule, PathSearch, PlacedShape, PlanRequest, PlannedPath, PlannerParams,
-    ProgressMonitor, Shape, Waypoint,
+    Mission, MissionSchedule, OccupancyGrid, PathSearch, PlacedShape, PlanRequest, PlannedPath,
+    PlannerParams, ProgressMonitor, Shape, Waypoint,
 };
 use crate::sim::state_time_s;
 
@@ -92,13 +92,13 @@ impl PartialEq for ClusterPlan {
     }
 }
 
-/// Cell (i, j) of a map with cells of `cell_m` from `origin_m`, as an obstacle.
-fn cell_square(origin_m: Point2<f64>, cell_m: f64, (i, j): (usize, usize)) -> PlacedShape {
+/// Cell `cell` of `grid` as an obstacle: its square.
+fn cell_square(grid: &OccupancyGrid, cell: (usize, usize)) -> PlacedShape {
     PlacedShape {
         shape: Shape::Box {
-            half_extents_m: Vector2::repeat(0.5 * cell_m),
+            half_extents_m: Vector2::repeat(0.5 * grid.params().cell_m),
         },
-        position_m: origin_m + Vector2::new(i as f64 + 0.5, j as f64 + 0.5) * cell_m,
+        position_m: grid.cell_centre_m(cell),
         rotation_rad: 0.0,
     }
 }
@@ -144,11 +144,8 @@ pub fn plan_goal_paths(
         };
         let plan = &mut *plan;
         let fresh: Vec<PlacedShape> = map.grid.as_mut().map_or_else(Vec::new, |grid| {
-            let (origin, cell) = (grid.origin_m(), grid.params().cell_m);
-            grid.take_newly_occupied()
-                .into_iter()
-                .map(|c| cell_square(origin, cell, c))
-                .collect()
+            let cells = grid.take_newly_occupied();
+            cells.into_iter().map(|c| cell_square(grid, c)).collect()
         });
         let grid = map.grid.as_ref();
         let kind = &cluster.kind;

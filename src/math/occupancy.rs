@@ -255,21 +255,21 @@ impl OccupancyGrid {
 
     /// Cell (i, j)'s log-odds at `now_s`, decayed since its last update.
     pub fn log_odds(&self, (i, j): (usize, usize), now_s: f64) -> f64 {
-        let cell = self.cells[j * self.columns + i];
-        f64::from(cell.log_odds)
-            * (-(now_s - f64::from(cell.updated_s)).max(0.0) / self.params.decay_s).exp()
+        self.decayed(&self.cells[j * self.columns + i], now_s)
+    }
+
+    /// `cell`'s log-odds at `now_s`: its last value faded by the time since.
+    fn decayed(&self, cell: &Cell, now_s: f64) -> f64 {
+        let age_s = (now_s - f64::from(cell.updated_s)).max(0.0);
+        f64::from(cell.log_odds) * (-age_s / self.params.decay_s).exp()
     }
 
     /// Every cell's log-odds at `now_s`, row by row from the lower-left corner (cell
     /// (i, j) at `j * columns + i`).
     pub fn log_odds_rows(&self, now_s: f64) -> Vec<f32> {
-        let decay_s = self.params.decay_s;
         self.cells
             .iter()
-            .map(|c| {
-                let age_s = (now_s - f64::from(c.updated_s)).max(0.0);
-                (f64::from(c.log_odds) * (-age_s / decay_s).exp()) as f32
-            })
+            .map(|c| self.decayed(c, now_s) as f32)
             .collect()
     }
 
@@ -334,9 +334,7 @@ impl OccupancyGrid {
         let p = self.params;
         let cell = self.cells[k];
         let was_occupied = (now_s as f32) < cell.occupied_until_s;
-        let decayed = f64::from(cell.log_odds)
-            * (-(now_s - f64::from(cell.updated_s)).max(0.0) / p.decay_s).exp();
-        let l = (decayed + delta).clamp(-p.max_log_odds, p.max_log_odds);
+        let l = (self.decayed(&cell, now_s) + delta).clamp(-p.max_log_odds, p.max_log_odds);
         let occupied_until_s = if l > p.occupied_log_odds {
             (now_s + p.decay_s * (l / p.occupied_log_odds).ln()) as f32
         } else {
