@@ -1,7 +1,8 @@
 //! Tests for the closed loop: the cluster-space controller holds the cluster's shape while
 //! it moves, for omniwheel and differential-drive pairs, turns omni robots with their
-//! cluster, avoids obstacles, scales commands the wheels cannot follow as one, runs at its
-//! own rate and stops the robots when it has no estimate.
+//! cluster, brings a differential-drive pair to rest on its goal, avoids obstacles, scales
+//! commands the wheels cannot follow as one, runs at its own rate and stops the robots when
+//! it has no estimate.
 #![cfg(feature = "sim")]
 
 mod common;
@@ -17,6 +18,8 @@ use clusterspace::math::{
     ClusterSpaceVelocity, Mission, PlacedShape, RobotSpacePose, Shape, Waypoint, angle_difference,
     forward_kinematics, inverse_kinematics,
 };
+use clusterspace::runner::HeadlessSim;
+use clusterspace::scene::parse_scene;
 use clusterspace::sim::DEFAULT_PHYSICS_RATE_HZ;
 use common::*;
 use nalgebra::Point2;
@@ -249,6 +252,51 @@ fn differential_drive_pair_drives_abreast_with_headings_following() {
         let (forward, _, _) = body_velocity(&app, robot);
         assert!((forward - speed).abs() < 0.01, "forward speed {forward}");
     }
+}
+
+/// An AmigoBot pair abreast, sent 1 m east and 0.3 m north, to hold there.
+const AMIGOBOT_PAIR_TO_A_POINT: &str = r#"Scene(
+    name: "amigobot_pair_to_a_point",
+    duration_s: 90.0,
+    world: (min: (0.0, 0.0), max: (4.0, 4.0)),
+    robots: [
+        (name: "left", chassis: "amigobot", pose: (x: 1.0, y: 2.25)),
+        (name: "right", chassis: "amigobot", pose: (x: 1.0, y: 1.75)),
+    ],
+    clusters: [(
+        robots: ["left", "right"],
+        mission: Waypoints(waypoints: [(xc: 2.0, yc: 2.3, d_m: 0.25, speed_m_s: 0.1)]),
+        controller: (rate_hz: 4.0, gains: (xc: 0.5, yc: 0.5, d: 0.5, theta_c: 0.5)),
+    )],
+)
+"#;
+
+#[test]
+fn differential_drive_pair_comes_to_rest_on_its_goal_instead_of_circling_it() {
+    // The AmigoBot's centre of mass, its position, is 19.5 mm behind its axle: the
+    // point-offset mapping alone leaves each robot circling its target some 6 cm off.
+    let scene = parse_scene(AMIGOBOT_PAIR_TO_A_POINT, "amigobot_pair_to_a_point.ron").unwrap();
+    let mut sim = HeadlessSim::from_scene(&scene);
+    sim.run_for(30.0);
+    let (mut farthest_m, mut turned_rad) = (0.0f64, 0.0f64);
+    let mut headings: Option<[f64; 2]> = None;
+    while sim.time_s() < 90.0 {
+        sim.run_for(0.5);
+        let row = sim.series().clusters[0].rows.last().unwrap().clone();
+        let c = &row.true_cluster;
+        farthest_m = farthest_m.max((c[0] - 2.0).hypot(c[1] - 2.3));
+        let now = [
+            row.true_robots[0].heading_rad(),
+            row.true_robots[1].heading_rad(),
+        ];
+        let first = *headings.get_or_insert(now);
+        for (a, b) in first.iter().zip(now) {
+            turned_rad = turned_rad.max(angle_difference(b, *a).abs());
+        }
+    }
+    assert!(farthest_m < 0.005, "strayed {farthest_m} m from the goal");
+    // Circling turns the robots round and round; holding, they creep a few degrees.
+    assert!(turned_rad < 0.2, "a robot turned {turned_rad} rad at rest");
 }
 
 #[test]

@@ -46,6 +46,15 @@ impl ChassisModel {
         self.body.mass_kg * gravity_m_s2 * self.driven_load_fraction / self.wheels.len() as f64
     }
 
+    /// How far the driven wheels' axle is ahead of the body origin (the centre of mass),
+    /// m: the mean of their contact points' forward coordinates (0 with no wheels).
+    pub fn drive_axle_ahead_m(&self) -> f64 {
+        match self.wheels.len() {
+            0 => 0.0,
+            n => self.wheels.iter().map(|w| w.position_m.x).sum::<f64>() / n as f64,
+        }
+    }
+
     /// Checks every parameter, naming the first one out of range.
     pub fn validate(&self) -> MathResult<()> {
         positive("chassis mass (kg)", self.body.mass_kg, false)?;

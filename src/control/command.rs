@@ -6,15 +6,27 @@ use nalgebra::Vector2;
 
 use super::safety::apply_safety_layer;
 use super::{
-    Cluster, ClusterAvoidance, ClusterEscape, ClusterEstimate, ControllerClock, NominalCommand,
-    SeenObstacles, robot_poses,
+    Cluster, ClusterAvoidance, ClusterDesired, ClusterEscape, ClusterEstimate, ControllerClock,
+    NominalCommand, SeenObstacles, robot_poses,
 };
 use crate::chassis::{Chassis, DriveCommand, DriveKind};
 use crate::math::{
-    BodyVelocity, ClusterKind, ClusterVector, holonomic_command, point_offset_command,
+    BodyVelocity, ClusterKind, ClusterVector, Settling, holonomic_command, settling_command,
     wheel_speed_headroom,
 };
 use crate::sensors::{SonarReadings, SonarRing};
+
+/// A differential drive settles on its target ([`settling_command`]) while its cluster's
+/// reference holds still (C_dot_des = 0) and its demand is below the law's largest gain
+/// times this share of the point offset: within about half
+/// the offset of the target, beyond the circle of about sqrt(b l) the point-offset mapping
+/// would leave it on (b the axle's offset from the body origin, l the look-ahead).
+const SETTLING_REACH_PER_OFFSET: f64 = 0.5;
+
+/// Settling with the axle at the body origin: the heading's gain towards the demand over
+/// the law's largest gain, above 1 so that the heading turns faster than the robot closes
+/// on its target; 2 for a margin over the controller's sampling.
+const SETTLING_HEADING_GAIN_PER_GAIN: f64 = 2.0;
 
 /// One robot's commanded velocity in the world frame.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Reflect, serde::Serialize, serde::Deserialize)]
@@ -97,6 +109,7 @@ type CommandItem = (
     &'static Cluster,
     &'static ClusterEstimate,
     &'static ControllerClock,
+    &'static ClusterDesired,
     &'static NominalCommand,
     &'static SeenObstacles,
     &'static ClusterAvoidance,
@@ -123,8 +136,18 @@ pub fn command_cluster_robots(
     mut clusters: Query<CommandItem>,
     mut robots: Query<RobotActuatorItem>,
 ) {
-    for (cluster, estimate, clock, nominal, seen, avoidance, escape, mut command, mut status) in
-        &mut clusters
+    for (
+        cluster,
+        estimate,
+        clock,
+        desired,
+        nominal,
+        seen,
+        avoidance,
+        escape,
+        mut command,
+        mut status,
+    ) in &mut clusters
     {
         if !clock.due {
             continue;
@@ -173,7 +196,8 @@ pub fn command_cluster_robots(
                 continue;
             }
         };
-        let (drives, scale) = drive_commands(&rates, estimate, cluster, &robots);
+        let holding_still = desired.rate.0.iter().all(|rate| *rate == 0.0);
+        let (drives, scale) = drive_commands(&rates, estimate, cluster, holding_still, &robots);
         command.scale = scale;
         if scale < 1.0 {
             command.scaled_updates += 1;
@@ -227,7 +251,8 @@ pub(super) fn robot_rates(
 }
 
 /// Each robot's body-frame command for its velocity in `rates` (omniwheels directly,
-/// differential drives by the point-offset mapping), and the factor in (0, 1] that keeps
+/// differential drives by the point-offset mapping, settling on their targets while the
+/// reference is `holding_still`), and the factor in (0, 1] that keeps
 /// every robot's wheels within their speed limit. Every command is linear in the rates,
 /// so multiplying them all by that one factor keeps the cluster's shape while the
 /// fastest wheel is at its limit.
@@ -235,6 +260,7 @@ pub(super) fn drive_commands(
     rates: &[RobotRate],
     estimate: &ClusterEstimate,
     cluster: &Cluster,
+    holding_still: bool,
     robots: &Query<RobotActuatorItem>,
 ) -> (Vec<BodyVelocity>, f64) {
     let mut drives = vec![BodyVelocity::default(); rates.len()];
@@ -254,7 +280,22 @@ pub(super) fn drive_commands(
         drives[i] = match model.drive {
             DriveKind::Omni => holonomic_command(velocity, yaw_rate, heading),
             DriveKind::Differential => {
-                point_offset_command(velocity, heading, cluster.controller.point_offset_m)
+                let gain_per_s = cluster.controller.law.largest_gain_per_s();
+                let settling = Settling {
+                    below_speed_m_s: if holding_still {
+                        SETTLING_REACH_PER_OFFSET * gain_per_s * cluster.controller.point_offset_m
+                    } else {
+                        0.0
+                    },
+                    axle_ahead_m: model.drive_axle_ahead_m(),
+                    heading_gain_per_s: SETTLING_HEADING_GAIN_PER_GAIN * gain_per_s,
+                };
+                settling_command(
+                    velocity,
+                    heading,
+                    cluster.controller.point_offset_m,
+                    &settling,
+                )
             }
         };
         scale = scale.min(wheel_speed_headroom(

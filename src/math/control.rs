@@ -25,6 +25,12 @@ impl ClusterController {
         }
     }
 
+    /// The largest gain, 1/s (0 with none): the fastest rate at which the law closes an
+    /// error.
+    pub fn largest_gain_per_s(&self) -> f64 {
+        self.gains_per_s.iter().copied().fold(0.0, f64::max)
+    }
+
     /// Checks there is a gain and a limit for each variable of `kind`, gains finite and
     /// >= 0, limits > 0 (infinity allowed), naming the first one out of range.
     pub fn validate(&self, kind: &ClusterKind) -> MathResult<()> {
