@@ -390,8 +390,8 @@ fn post_at(at: Point2<f64>) -> clusterspace::math::PlacedShape {
 /// After the first plan through the field (a nearly straight path, which the first
 /// search found expanding few states), a post appears on the path 1.2 m ahead of the
 /// cluster: `full` plans from nothing through the grown field, `repair` repairs the kept
-/// search (D* Lite), which must search the detour's band back to the goal as a new plan
-/// would.
+/// search, splicing a detour onto the rest of the path (D* Lite alone would search the
+/// detour's band back to the goal as a new plan does).
 #[divan::bench(args = ["full", "repair"], sample_count = 20)]
 fn plan_after_a_new_post_on_a_straight_path(bencher: Bencher, how: &str) {
     use clusterspace::math::{PathSearch, PlacedShape};

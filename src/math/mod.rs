@@ -22,7 +22,7 @@
 //! | [`WheelEncoder`], [`Odometer`] | wheel odometry: encoder counts and the body's motion dead-reckoned from them (beyond the paper) |
 //! | [`PlacedShape`] | obstacle outlines: nearest surface points, distances, ray casts |
 //! | [`OccupancyGrid`] | a cluster's log-odds map of what its robots sensed, fading with time (beyond the paper) |
-//! | [`holonomic_command`], [`point_offset_command`] | robot velocities to chassis commands |
+//! | [`holonomic_command`], [`point_offset_command`], [`settling_command`] | robot velocities to chassis commands |
 
 /// Serde's default and skip-when-default functions for an `f64` field of a scene's
 /// parameters whose default is `$value`.

@@ -11,7 +11,7 @@
 //! | lattice | centroids `cell_m` apart from the first plan's start, `headings` headings a turn from its heading; moves to the 8 neighbouring centroids (cost: the distance) and to the next heading either way (cost: the farthest robot's arc) |
 //! | footprint | a state is free when every robot's disc, grown by `margin_m`, is clear of every obstacle and occupied cell and inside the bounds |
 //! | search | D* Lite from the goal back to the cluster's node, with the octile distance plus the heading bins between times their arc as the (consistent) heuristic, at most `max_expansions` states a plan |
-//! | repair | the states and turns new obstacles block are blocked, their neighbours' costs made again, and the search goes on from the cluster's node: only what the change touched is searched again |
+//! | repair | the states and turns new obstacles block are blocked and their neighbours' costs made again; then a forward A* from the cluster's node splices a detour onto the rest of the last path that is still free (the kept costs as its estimates), or, where the kept search was wide or the splice grows as large, D* Lite goes on from the cluster's node: only what the change touched is searched again |
 //! | smoothing | from each kept pose, the farthest later pose of the lattice path that a straight interpolation reaches free |
 //!
 //! The avoidance law stays on top of the planned reference for what the map does not hold.
@@ -342,6 +342,13 @@ impl Lattice {
             + u64::from(self.bins_apart(a.2, b.2)) * self.turn_cost()
     }
 
+    /// The cost of the move from `a` to `b`, when `b` is one of `a`'s neighbours.
+    fn move_cost(&self, a: Node, b: Node) -> Option<u64> {
+        self.neighbours(a)
+            .into_iter()
+            .find_map(|(next, cost)| (next == b).then_some(cost))
+    }
+
     /// A node's neighbours and the moves' costs: the 8 cells around at the same heading,
     /// then the next heading either way in the same cell.
     fn neighbours(&self, (i, j, k): Node) -> [(Node, u64); 10] {
@@ -390,6 +397,11 @@ fn stretch_is_free(
 /// A search key of D* Lite: (min(g, rhs) + h + k_m, min(g, rhs)).
 type Key = (u64, u64);
 
+/// A repair splices ([`PathSearch::plan`]) while the kept search holds costs for at most
+/// this many states a node of its path: a few in an open field, 23 through the bench's field
+/// of posts, 177 behind its fence whose gap is far off the straight line.
+const SPLICE_STATES_PER_PATH_NODE: usize = 50;
+
 /// A cost that is no path.
 const UNREACHED: u64 = u64::MAX;
 
@@ -419,6 +431,9 @@ pub struct PathSearch {
     free: HashMap<Node, bool>,
     /// Whether each turn from heading k to k + 1 in a cell is free, keyed by (i, j, k).
     turns: HashMap<Node, bool>,
+    /// The last plan's lattice path, each node with its cost to the goal along it (empty
+    /// before the first plan).
+    last_path: Vec<(Node, u64)>,
 }
 
 impl PathSearch {
@@ -477,6 +492,7 @@ impl PathSearch {
             queued: HashMap::new(),
             free: HashMap::new(),
             turns: HashMap::new(),
+            last_path: Vec::new(),
         };
         search.costs.insert(goal_node, (UNREACHED, 0));
         let key = search.key(goal_node);
@@ -508,8 +524,23 @@ impl PathSearch {
                 self.update_around(&footprint, node);
             }
         }
-        let expanded = self.compute(&footprint)?;
-        let nodes = self.extract(&footprint)?;
+        let (nodes, expanded) = match self.splice(&footprint) {
+            Ok(spliced) => spliced,
+            Err(tried) => {
+                let expanded = self.compute(&footprint).map_err(|e| match e {
+                    PlanError::NoPath {
+                        expanded,
+                        exhausted,
+                    } => PlanError::NoPath {
+                        expanded: expanded + tried,
+                        exhausted,
+                    },
+                    other => other,
+                })?;
+                (self.extract(&footprint)?, expanded + tried)
+            }
+        };
+        self.keep_path(&nodes);
         let mut lattice_path: Vec<ClusterVector> =
             nodes.iter().map(|n| self.lattice.state(*n)).collect();
         lattice_path[0] = request.start.clone();
@@ -595,6 +626,102 @@ impl PathSearch {
         for node in changed {
             self.update_around(&footprint, node);
         }
+    }
+
+    /// A repair by splicing: a forward A* from the start to the goal or to the last plan's
+    /// path after the last node or move on it that is now blocked, whose costs to the goal
+    /// still hold (blocking only raises costs, so that part stays optimal). Elsewhere a
+    /// node's estimate is the largest of the lattice's heuristic and the kept search's g
+    /// and rhs (each a cost that held before obstacles were added, so a lower bound now):
+    /// every estimate is a lower bound, and the first node of that part taken from the
+    /// queue ends an optimal path. The nodes and the states
+    /// expanded; or the states it expanded, for D* Lite's repair to go on: before a first
+    /// plan, when the kept search holds costs for more than
+    /// [`SPLICE_STATES_PER_PATH_NODE`] states a node of its path (its heuristic was poor
+    /// there, so a forward search would be wide, while D* Lite reuses those costs), with
+    /// no path, or once the splice has expanded as many states as the kept search holds.
+    fn splice(&mut self, footprint: &Footprint) -> Result<(Vec<Node>, usize), usize> {
+        if self.last_path.is_empty()
+            || self.costs.len() > SPLICE_STATES_PER_PATH_NODE * self.last_path.len()
+        {
+            return Err(0);
+        }
+        let mut trusted_from = 0;
+        for i in 1..self.last_path.len() {
+            let (a, b) = (self.last_path[i - 1].0, self.last_path[i].0);
+            let blocked = match self.lattice.move_cost(a, b) {
+                Some(cost) => self.edge(footprint, a, b, cost) == UNREACHED,
+                None => true,
+            };
+            if blocked {
+                trusted_from = i;
+            }
+        }
+        let on_path: HashMap<Node, usize> = self.last_path[trusted_from..]
+            .iter()
+            .enumerate()
+            .map(|(i, (node, _))| (*node, trusted_from + i))
+            .collect();
+        let estimate = |search: &Self, node: Node| match on_path.get(&node) {
+            Some(&i) => search.last_path[i].1,
+            None => [search.g(node), search.rhs(node)]
+                .into_iter()
+                .filter(|cost| *cost != UNREACHED)
+                .fold(search.lattice.heuristic(node, search.goal_node), u64::max),
+        };
+        let budget = self.costs.len();
+        let mut reached: HashMap<Node, (u64, Node)> =
+            HashMap::from([(self.start, (0, self.start))]);
+        let mut open = BinaryHeap::from([Reverse((estimate(self, self.start), 0, self.start))]);
+        let mut expanded = 0;
+        while let Some(Reverse((_, g, node))) = open.pop() {
+            if reached.get(&node).is_some_and(|r| r.0 < g) {
+                continue;
+            }
+            if node == self.goal_node || on_path.contains_key(&node) {
+                let mut nodes = vec![node];
+                while let Some(&(_, from)) = reached.get(nodes.last().unwrap())
+                    && from != *nodes.last().unwrap()
+                {
+                    nodes.push(from);
+                }
+                nodes.reverse();
+                if let Some(&i) = on_path.get(&node) {
+                    nodes.extend(self.last_path[i + 1..].iter().map(|(n, _)| *n));
+                }
+                return Ok((nodes, expanded));
+            }
+            if expanded >= budget {
+                return Err(expanded);
+            }
+            expanded += 1;
+            for (next, cost) in self.lattice.neighbours(node) {
+                let c = self.edge(footprint, node, next, cost);
+                if c == UNREACHED {
+                    continue;
+                }
+                let through = g + c;
+                if reached.get(&next).is_none_or(|r| through < r.0) {
+                    reached.insert(next, (through, node));
+                    open.push(Reverse((through + estimate(self, next), through, next)));
+                }
+            }
+        }
+        Err(expanded)
+    }
+
+    /// Keeps `nodes`, a path to the goal, with each node's cost to the goal along it.
+    fn keep_path(&mut self, nodes: &[Node]) {
+        let mut to_goal = 0;
+        let mut kept: Vec<(Node, u64)> = Vec::with_capacity(nodes.len());
+        for (i, node) in nodes.iter().enumerate().rev() {
+            if let Some(next) = nodes.get(i + 1) {
+                to_goal += self.lattice.move_cost(*node, *next).unwrap_or(UNREACHED);
+            }
+            kept.push((*node, to_goal));
+        }
+        kept.reverse();
+        self.last_path = kept;
     }
 
     fn g(&self, node: Node) -> u64 {
@@ -1089,6 +1216,55 @@ mod tests {
             repaired.expanded,
             fresh.expanded
         );
+    }
+
+    #[test]
+    fn a_repair_on_a_straight_path_splices_round_new_posts_for_a_fraction_of_a_plan() {
+        // The first search of an open field expands little more than its path, so D* Lite
+        // alone would search the detour's band back to the goal as a new plan does.
+        let (start, goal) = (pair(0.0, 0.0, 0.4, 0.0), pair(8.0, 0.0, 0.4, 0.0));
+        let request = PlanRequest {
+            kind: &ClusterKind::Pair,
+            start: &start,
+            goal: &goal,
+            obstacles: &[],
+            map: None,
+            robot_radii_m: &[0.15, 0.15],
+            bounds_m: Some((Point2::new(-1.0, -4.0), Point2::new(9.0, 4.0))),
+        };
+        let params = PlannerParams::default();
+        let mut search = PathSearch::new(&request, &params).unwrap();
+        search.plan(&request).unwrap();
+        let mut posts = Vec::new();
+        // Each post on a robot's track (the robots are 0.4 m either side of the line).
+        for (x, y) in [(1.2, 0.4), (4.0, -0.4)] {
+            let new_post = post(x, y, 0.15);
+            posts.push(new_post.clone());
+            let now = PlanRequest {
+                obstacles: &posts,
+                ..request
+            };
+            search.block(&now, std::slice::from_ref(&new_post));
+            let repaired = search.plan(&now).unwrap();
+            assert_free(&now, &params, &repaired);
+            let fresh = plan_cluster_path(&now, &params).unwrap();
+            assert!(
+                repaired.length_m < 1.02 * fresh.length_m,
+                "post at ({x}, {y}): repaired {} m, planned {} m",
+                repaired.length_m,
+                fresh.length_m
+            );
+            // The first repair; the second, from the same start, searches the first's
+            // detour again and is only checked for its length.
+            if posts.len() == 1 {
+                assert!(
+                    repaired.expanded * 5 < fresh.expanded,
+                    "repair expanded {}, a plan {}",
+                    repaired.expanded,
+                    fresh.expanded
+                );
+            }
+        }
     }
 
     #[test]
