@@ -49,6 +49,12 @@ pub mod sim;
 #[cfg(feature = "sim")]
 pub use plugins::ClusterSpacePlugins;
 
+/// The bevy_rapier2d this library is built on (0.36, `dim2`), for a game that adds its
+/// own `RapierPhysicsPlugin` ([`ClusterSpacePlugins::with_app_rapier`]) without a
+/// dependency of its own to keep in step.
+#[cfg(feature = "sim")]
+pub use bevy_rapier2d;
+
 /// What an app that adds cluster-space robots, and a test of it, usually needs:
 /// `use clusterspace::prelude::*;`.
 #[cfg(feature = "sim")]
@@ -58,7 +64,7 @@ pub mod prelude {
         Cluster, ClusterCommand, ClusterDesired, ClusterEstimate, ControlSystems, ControllerClock,
         CustomControlLaw, NominalCommand, PilotInput,
     };
-    pub use crate::math::{AngularLaw, ClusterSpacePose, ClusterSpaceVelocity};
+    pub use crate::math::{AngularLaw, ClusterSpacePose, ClusterSpaceVelocity, ClusterVector};
     pub use crate::metrics::RunMetrics;
     pub use crate::runner::{
         ExpectationResult, HeadlessSim, HeadlessSimBuilder, RunOutcome, RunReport, judge,

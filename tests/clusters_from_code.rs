@@ -1,7 +1,8 @@
 //! Tests for clusters built in code: blueprints checked by the scene files' rules with
 //! field paths, spawned with one call from `Commands` or the test harness, measured in the
 //! report however many there are, piloted by an app's own input system, and placed and
-//! tuned per kind so that a pair, a triangle and a formation pass a post out of the box.
+//! tuned per kind so that a pair, a triangle and a formation pass a post out of the box;
+//! a mission built for another kind is named with the right constructor.
 #![cfg(feature = "sim")]
 
 use bevy::prelude::*;
@@ -353,4 +354,22 @@ fn a_triangle_given_a_pairs_gains_is_refused_naming_each_of_its_gains_once() {
         d.help, "its gains are xc, yc, theta_c, phi, p, q, beta",
         "{errors}"
     );
+}
+
+#[test]
+fn a_mission_built_for_another_kind_names_the_constructor_of_the_right_one() {
+    let mut triangle =
+        ClusterBlueprint::triangle("t", "omnibot", (0.5, 0.5, 60.0), (0.0, 0.0), 0.0).unwrap();
+    triangle.mission = MissionSpec::pair_velocity((0.1, 0.0), 0.25);
+    let text = triangle.check().unwrap_err().to_string();
+    assert!(
+        text.contains("mission.d_m") && text.contains("MissionSpec::velocity("),
+        "{text}"
+    );
+    let pair = ClusterBlueprint {
+        mission: MissionSpec::velocity((0.1, 0.0), 0.0),
+        ..default()
+    };
+    let text = pair.check().unwrap_err().to_string();
+    assert!(text.contains("MissionSpec::pair_velocity("), "{text}");
 }

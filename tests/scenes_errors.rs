@@ -492,3 +492,34 @@ fn encoders_without_counts_are_refused() {
         &["clusters[0].sensing.odometry.counts_per_rev", "at least 1"],
     );
 }
+
+#[test]
+fn an_unwrapped_error_prints_its_located_messages_not_a_debug_dump() {
+    let (_, errors) = errors_with("duration_s: 5.0", "duration_s: -5.0");
+    let debug = format!("{errors:?}");
+    assert_eq!(debug, errors.to_string());
+    assert!(debug.starts_with("error: scenes/bad.ron:"), "{debug}");
+    assert!(!debug.contains("SceneError {"), "{debug}");
+    // A blueprint's errors, which `spawn_cluster(..).unwrap()` prints, the same way.
+    let mut pair = clusterspace::scene::ClusterBlueprint::default();
+    pair.controller.rate_hz = 0.0;
+    let spec_errors = pair.check().expect_err("a zero rate is refused");
+    let debug = format!("{spec_errors:?}");
+    assert_eq!(debug, spec_errors.to_string());
+    assert!(debug.contains("controller.rate_hz"), "{debug}");
+}
+
+#[test]
+fn a_scene_is_loaded_from_a_string_path_and_a_missing_file_is_named() {
+    let root = env!("CARGO_MANIFEST_DIR");
+    let scene = clusterspace::scene::load_scene(format!("{root}/scenes/dense_posts.ron"))
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(scene.file.name, "dense_posts");
+    let missing = clusterspace::scene::load_scene("scenes/no_such_scene.ron")
+        .expect_err("a missing file is refused");
+    let text = missing.to_string();
+    assert!(
+        text.contains("scenes/no_such_scene.ron") && text.contains("cannot read"),
+        "{text}"
+    );
+}

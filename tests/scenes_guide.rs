@@ -160,7 +160,7 @@ fn a_method_escape_and_safety_write_only_what_differs_from_their_defaults() {
     use clusterspace::control::AvoidanceMethod;
     use clusterspace::math::{BarrierParams, EscapeField, EscapeMotion, EscapeParams, OrcaParams};
     let base = clusterspace::scene::load_scene(
-        &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/paper_iv_b_rotational.ron"),
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/paper_iv_b_rotational.ron"),
     )
     .unwrap()
     .file;

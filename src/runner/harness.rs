@@ -108,9 +108,14 @@ impl HeadlessSim {
     /// schedule gets the single-threaded executor, and the first update (which runs no
     /// tick) is run, so that the first [`HeadlessSim::step`] is the tick at t = 0.
     ///
+    /// With the group's own Rapier the tick is the group's rate (240 Hz unless
+    /// `with_physics_rate_hz` says otherwise); with the app's, it is the app's: set it, as
+    /// below, for Bevy's default is 64 Hz, too slow for the chassis' wheel loops. An app
+    /// left at that default is warned on standard error, with the fix.
+    ///
     /// ```
     /// use bevy::prelude::*;
-    /// use bevy_rapier2d::prelude::*;
+    /// use clusterspace::bevy_rapier2d::prelude::*;
     /// use clusterspace::prelude::*;
     ///
     /// let mut app = App::new();
@@ -118,14 +123,26 @@ impl HeadlessSim {
     ///     MinimalPlugins,
     ///     RapierPhysicsPlugin::<NoUserData>::default().in_fixed_schedule(),
     ///     ClusterSpacePlugins::default().with_app_rapier(),
-    /// ));
+    /// ))
+    /// .insert_resource(Time::<Fixed>::from_hz(240.0))
+    /// .insert_resource(TimestepMode::Fixed { dt: 1.0 / 240.0, substeps: 1 });
     /// let mut sim = HeadlessSim::from_app(app);
+    /// assert!((sim.tick_rate_hz() - 240.0).abs() < 1e-3);
     /// sim.spawn_cluster(&ClusterBlueprint::default()).unwrap();
     /// sim.run_for(1.0);
     /// assert!(sim.time_s() > 0.99);
     /// ```
     pub fn from_app(mut app: App) -> Self {
         let timestep = app.world().resource::<Time<Fixed>>().timestep();
+        if timestep == Time::<Fixed>::default().timestep() {
+            eprintln!(
+                "warning: HeadlessSim::from_app: the app's fixed clock is Bevy's default, \
+                 {:.0} Hz, so the robots tick at that rate; insert \
+                 `Time::<Fixed>::from_hz(240.0)` (and Rapier's `TimestepMode::Fixed {{ dt: \
+                 1.0 / 240.0, substeps: 1 }}`) for the rate the chassis are tuned at",
+                1.0 / timestep.as_secs_f64()
+            );
+        }
         app.insert_resource(TimeUpdateStrategy::ManualDuration(timestep));
         if app.plugins_state() != PluginsState::Cleaned {
             while app.plugins_state() == PluginsState::Adding {
@@ -286,6 +303,16 @@ impl HeadlessSim {
     pub fn run_for(&mut self, seconds: f64) {
         let dt = self.app.world().resource::<Time<Fixed>>().timestep();
         self.step((seconds / dt.as_secs_f64()).round() as u64);
+    }
+
+    /// The fixed tick's rate, Hz: one over `Time<Fixed>`'s timestep (whole nanoseconds).
+    pub fn tick_rate_hz(&self) -> f64 {
+        1.0 / self
+            .app
+            .world()
+            .resource::<Time<Fixed>>()
+            .timestep()
+            .as_secs_f64()
     }
 
     /// Simulated time of the last tick, s.

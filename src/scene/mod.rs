@@ -69,9 +69,17 @@ impl fmt::Display for SceneError {
     }
 }
 
-/// Every problem found in a scene; a scene with any never runs.
-#[derive(Debug, Clone, PartialEq, Eq)]
+/// Every problem found in a scene; a scene with any never runs. Its `Debug` is its
+/// `Display`, one located message a line, so that an `unwrap()` or a `main` that returns
+/// it prints what to fix.
+#[derive(Clone, PartialEq, Eq)]
 pub struct SceneErrors(pub Vec<SceneError>);
+
+impl fmt::Debug for SceneErrors {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write_error_list(f, &self.0)
+    }
+}
 
 /// Writes `errors` one per line, each as `error: ...`.
 pub(crate) fn write_error_list<E: fmt::Display>(
@@ -228,8 +236,15 @@ pub fn check_scene_file(file: SceneFile, origin: &str) -> Result<Scene, SpecErro
     check::check_scene(file, origin)
 }
 
-/// Reads, parses and checks the scene file at `path`.
-pub fn load_scene(path: &Path) -> Result<Scene, SceneErrors> {
+/// Reads, parses and checks the scene file at `path` (a `&str`, a `String`, a `Path` or
+/// a `PathBuf`).
+///
+/// ```no_run
+/// let scene = clusterspace::scene::load_scene("scenes/paper_iv_b_rotational.ron")?;
+/// # Ok::<(), clusterspace::scene::SceneErrors>(())
+/// ```
+pub fn load_scene(path: impl AsRef<Path>) -> Result<Scene, SceneErrors> {
+    let path = path.as_ref();
     let origin = path.display().to_string();
     let source = std::fs::read_to_string(path).map_err(|e| {
         SceneErrors(vec![SceneError {

@@ -139,7 +139,7 @@ pub fn root() -> std::path::PathBuf {
 
 /// A shipped scene from `scenes/`, loaded and checked.
 pub fn shipped(file: &str) -> clusterspace::scene::Scene {
-    clusterspace::scene::load_scene(&root().join("scenes").join(file))
+    clusterspace::scene::load_scene(root().join("scenes").join(file))
         .unwrap_or_else(|e| panic!("{e}"))
 }
 

@@ -57,7 +57,7 @@ fn eight_runs_on_threads(bencher: Bencher, threads: usize) {
 )]
 fn dense_posts_forty_seconds_by_method(bencher: Bencher, method: &str) {
     use clusterspace_cli::compare::Method;
-    let scene = load_scene(&scene_path("dense_posts")).unwrap_or_else(|e| panic!("{e}"));
+    let scene = load_scene(scene_path("dense_posts")).unwrap_or_else(|e| panic!("{e}"));
     let mut file = Method::parse(method)
         .unwrap()
         .apply(scene.file.clone(), None)

@@ -24,7 +24,7 @@ fn temp(name: &str) -> PathBuf {
 
 /// The scene of `scene_file`, run for `duration_s` only.
 fn shortened(scene_file: &str, duration_s: f64) -> Scene {
-    let mut file = load_scene(&common::root().join(scene_file)).unwrap().file;
+    let mut file = load_scene(common::root().join(scene_file)).unwrap().file;
     file.duration_s = duration_s;
     check_scene_file(file, scene_file).unwrap()
 }
@@ -207,7 +207,7 @@ fn a_state_restored_into_another_scene_is_refused_with_what_differs() {
         .to_string();
     assert!(error.contains("someone else"), "{error}");
 
-    let fewer = load_scene(&common::root().join("scenes/triangle_posts.ron")).unwrap();
+    let fewer = load_scene(common::root().join("scenes/triangle_posts.ron")).unwrap();
     let mut sim = HeadlessSim::from_scene(&fewer);
     let error = restore_state(sim.world_mut(), &state)
         .unwrap_err()

@@ -24,7 +24,7 @@ fn a_run_in_a_parallel_batch_matches_the_same_run_alone() {
         ("paper_iv_b_rotational", 6),
         ("triangle_posts", 1),
     ] {
-        let mut scene = load_scene(&dir.join(format!("{name}.ron"))).unwrap();
+        let mut scene = load_scene(dir.join(format!("{name}.ron"))).unwrap();
         scene.file.seed = seed;
         scene.file.duration_s = 8.0;
         scenes.push(scene);

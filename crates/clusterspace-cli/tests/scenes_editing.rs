@@ -56,7 +56,7 @@ fn every_shipped_scene_survives_a_save_and_load_unchanged() {
 #[test]
 fn an_edited_scene_saves_to_a_file_that_check_and_run_accept() {
     let dir = temp_dir("edit");
-    let mut scene = load_scene(&scenes_dir().join("paper_iv_b_translational.ron")).unwrap();
+    let mut scene = load_scene(scenes_dir().join("paper_iv_b_translational.ron")).unwrap();
     let file = &mut scene.file;
     let post = add_obstacle(file, ShapeSpec::Circle { radius_m: 0.08 }, (3.2, 2.9));
     let wall = add_obstacle(
@@ -135,7 +135,7 @@ fn an_edited_scene_saves_to_a_file_that_check_and_run_accept() {
 #[test]
 fn an_edit_that_breaks_the_scene_is_not_saved() {
     let dir = temp_dir("bad-edit");
-    let mut scene = load_scene(&scenes_dir().join("paper_iv_b_rotational.ron")).unwrap();
+    let mut scene = load_scene(scenes_dir().join("paper_iv_b_rotational.ron")).unwrap();
     // A post dropped on robot 1.
     add_obstacle(
         &mut scene.file,
@@ -154,7 +154,7 @@ fn an_edit_that_breaks_the_scene_is_not_saved() {
 
 #[test]
 fn picking_finds_the_obstacle_under_the_pointer() {
-    let scene = load_scene(&scenes_dir().join("paper_iv_a_diffdrive.ron")).unwrap();
+    let scene = load_scene(scenes_dir().join("paper_iv_a_diffdrive.ron")).unwrap();
     // The cardboard is a 2 cm box at (25, 26.7) turned 90 deg.
     assert_eq!(obstacle_at(&scene, Point2::new(25.0, 26.0), 0.0), Some(0));
     assert_eq!(obstacle_at(&scene, Point2::new(25.05, 26.0), 0.0), None);

@@ -231,7 +231,7 @@ fn the_shipped_sweeps_and_the_guides_example_load_with_every_run_checked() {
         .from_str(block)
         .unwrap_or_else(|e| panic!("docs/sweeps.md: {e}"));
     let base =
-        clusterspace::scene::load_scene(&root.join("scenes/paper_iv_b_rotational.ron")).unwrap();
+        clusterspace::scene::load_scene(root.join("scenes/paper_iv_b_rotational.ron")).unwrap();
     let sweep = clusterspace_cli::sweep::plan(file, "docs/sweeps.md".into(), base).unwrap();
     assert_eq!(sweep.run_count(), 12);
 }
@@ -240,7 +240,7 @@ fn the_shipped_sweeps_and_the_guides_example_load_with_every_run_checked() {
 fn fields_reach_through_enum_variants_and_set_optional_numbers() {
     let root = common::root();
     let scene =
-        clusterspace::scene::load_scene(&root.join("scenes/paper_iv_b_rotational.ron")).unwrap();
+        clusterspace::scene::load_scene(root.join("scenes/paper_iv_b_rotational.ron")).unwrap();
     let fields = [
         "clusters[0].avoidance.angular.gain".to_string(),
         "clusters[0].mission.centroid_velocity_m_s[0]".to_string(),

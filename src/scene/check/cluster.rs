@@ -149,6 +149,16 @@ fn mission_pose(
     f: &PoseFields,
 ) -> Option<ClusterVector> {
     let n = kind.robot_count();
+    // A pose built in code with another kind's constructor is named with the right one.
+    let from_code = match kind_spec {
+        ClusterKindSpec::Pair => {
+            "from code, a pair's velocity mission is `MissionSpec::pair_velocity(velocity, d_m)`"
+        }
+        _ => {
+            "from code, a triangle's or a formation's velocity mission is \
+             `MissionSpec::velocity(velocity, theta_c_deg)`"
+        }
+    };
     let wrong = |c: &mut Checker, field: &'static str, help: &str| {
         c.fail(
             &path.field(field),
@@ -156,7 +166,7 @@ fn mission_pose(
                 "`{field}` is not a field of a {} cluster's pose",
                 kind.name()
             ),
-            help.to_string(),
+            format!("{help}; {from_code}"),
         );
     };
     let shape = match kind_spec {
@@ -175,7 +185,7 @@ fn mission_pose(
                 c.fail(
                     path,
                     "a pair's pose needs its half-separation d_m",
-                    "add d_m: half the distance between the robots, m",
+                    format!("add d_m: half the distance between the robots, m; {from_code}"),
                 );
                 return None;
             };

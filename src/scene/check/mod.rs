@@ -67,13 +67,21 @@ impl fmt::Display for SpecError {
     }
 }
 
-/// Every problem found in a spec; a spec with any is never spawned.
-#[derive(Debug, Clone, PartialEq, Eq)]
+/// Every problem found in a spec; a spec with any is never spawned. Its `Debug` is its
+/// `Display`, one message with its field path a line, so that an `unwrap()` prints what
+/// to fix.
+#[derive(Clone, PartialEq, Eq)]
 pub struct SpecErrors(pub Vec<SpecError>);
 
 impl fmt::Display for SpecErrors {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         super::write_error_list(f, &self.0)
+    }
+}
+
+impl fmt::Debug for SpecErrors {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        fmt::Display::fmt(self, f)
     }
 }
 
