@@ -7,11 +7,11 @@ use bevy::prelude::*;
 use nalgebra::{Point2, Vector2};
 
 use super::barrier::barrier_velocity;
-use super::command::{RobotActuatorItem, robot_rates};
 use super::escape::update_escape;
 use super::mapping::keeps_map;
 use super::orca::OrcaWorld;
 use super::perception::{RobotBodyItem, RobotView, SeenWorld, seen_outlines};
+use super::robots::{RobotActuatorItem, partner_poses, robot_rates};
 use super::{
     AvoidanceMethod, Cluster, ClusterCommand, ClusterEscape, ClusterEstimate, ControllerClock,
     MeasuredPose, NominalCommand, Obstacle, ObstacleScan, ObstacleSensing, SeenObstacles,
@@ -228,25 +228,6 @@ pub fn compute_cluster_avoidance(
             }
         }
     }
-}
-
-/// Each robot of `cluster` at its measured pose, with its bounding radius, m.
-pub(super) fn partner_poses(
-    cluster: &Cluster,
-    poses: &[MeasuredPose],
-    robots: &Query<RobotActuatorItem>,
-) -> Vec<(MeasuredPose, f64)> {
-    cluster
-        .robots
-        .iter()
-        .zip(poses)
-        .map(|(r, pose)| {
-            let radius = robots
-                .get(*r)
-                .map_or(0.0, |(c, ..)| c.0.bounding_radius_m());
-            (*pose, radius)
-        })
-        .collect()
 }
 
 /// Whether a robot's sonar ring has pinged within its last cycle (every transducer once):

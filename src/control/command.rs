@@ -4,17 +4,17 @@
 use bevy::prelude::*;
 use nalgebra::Vector2;
 
+use super::robots::{RobotActuatorItem, RobotRate, robot_rates};
 use super::safety::apply_safety_layer;
 use super::{
     Cluster, ClusterAvoidance, ClusterDesired, ClusterEscape, ClusterEstimate, ControllerClock,
-    NominalCommand, SeenObstacles, robot_poses,
+    NominalCommand, SeenObstacles,
 };
-use crate::chassis::{Chassis, DriveCommand, DriveKind};
+use crate::chassis::{Chassis, DriveKind};
 use crate::math::{
-    BodyVelocity, ClusterKind, ClusterVector, Settling, holonomic_command, settling_command,
+    BodyVelocity, ClusterVector, Settling, holonomic_command, settling_command,
     wheel_speed_headroom,
 };
-use crate::sensors::{SonarReadings, SonarRing};
 
 /// A differential drive settles on its target ([`settling_command`]) while its cluster's
 /// reference holds still (C_dot_des = 0) and its demand is below the law's largest gain
@@ -27,15 +27,6 @@ const SETTLING_REACH_PER_OFFSET: f64 = 0.5;
 /// the law's largest gain, above 1 so that the heading turns faster than the robot closes
 /// on its target; 2 for a margin over the controller's sampling.
 const SETTLING_HEADING_GAIN_PER_GAIN: f64 = 2.0;
-
-/// One robot's commanded velocity in the world frame.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Reflect, serde::Serialize, serde::Deserialize)]
-pub struct RobotRate {
-    /// Velocity (x, y), m/s.
-    pub velocity_m_s: [f64; 2],
-    /// Yaw rate, rad/s, counter-clockwise positive (a body's sense).
-    pub yaw_rate_rad_s: f64,
-}
 
 /// The total command at a cluster's last controller update, and how often it was scaled
 /// down or changed by the safety layer ([`ControlSystems::Command`] writes it).
@@ -116,14 +107,6 @@ type CommandItem = (
     &'static ClusterEscape,
     &'static mut ClusterCommand,
     &'static mut ControlStatus,
-);
-
-/// What the control systems read and write of each robot.
-pub(super) type RobotActuatorItem = (
-    &'static Chassis,
-    Option<&'static SonarRing>,
-    Option<&'static SonarReadings>,
-    &'static mut DriveCommand,
 );
 
 /// [`ControlSystems::Command`]: for every due cluster, the law's output plus the
@@ -217,37 +200,6 @@ pub fn command_cluster_robots(
             }
         }
     }
-}
-
-/// Each robot's velocity for the cluster-space command `c_dot` at the estimate
-/// `measured`: the inverse Jacobian's, plus for a rigid formation the pull of each robot
-/// to its slot at the formation gain. `None` at a singular configuration.
-pub(super) fn robot_rates(
-    cluster: &Cluster,
-    estimate: &ClusterEstimate,
-    measured: &ClusterVector,
-    c_dot: &ClusterVector,
-) -> Option<Vec<RobotRate>> {
-    let kind = &cluster.kind;
-    let r_dot = kind.inverse_jacobian(measured).ok()? * c_dot.to_dvector();
-    let residual = match kind {
-        ClusterKind::Rigid(_) => kind
-            .formation_residual(&robot_poses(&estimate.robots)?)
-            .ok()?,
-        _ => vec![Vector2::zeros(); kind.robot_count()],
-    };
-    let k = cluster.controller.formation_gain_per_s;
-    Some(
-        residual
-            .iter()
-            .enumerate()
-            .map(|(i, e)| RobotRate {
-                velocity_m_s: [r_dot[3 * i] + k * e.x, r_dot[3 * i + 1] + k * e.y],
-                // The paper's yaw rates are clockwise; a body turns counter-clockwise.
-                yaw_rate_rad_s: -r_dot[3 * i + 2],
-            })
-            .collect(),
-    )
 }
 
 /// Each robot's body-frame command for its velocity in `rates` (omniwheels directly,

@@ -31,6 +31,7 @@ mod planning;
 mod plugin;
 mod reference;
 mod robot_paths;
+mod robots;
 mod safety;
 
 pub use avoidance::*;
@@ -45,6 +46,7 @@ pub use planning::{ClusterPlan, PlanningBounds, plan_goal_paths};
 pub use plugin::*;
 pub use reference::*;
 pub use robot_paths::*;
+pub use robots::RobotRate;
 
 use bevy::ecs::query::QueryData;
 use bevy::prelude::*;

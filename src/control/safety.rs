@@ -4,10 +4,9 @@
 use bevy::prelude::*;
 use nalgebra::Vector2;
 
-use super::avoidance::partner_poses;
 use super::barrier::barrier_velocity;
-use super::command::RobotActuatorItem;
-use super::{Cluster, ClusterEstimate, RobotRate, SeenObstacles};
+use super::robots::{RobotActuatorItem, RobotRate, partner_poses};
+use super::{Cluster, ClusterEstimate, SeenObstacles};
 use crate::math::BarrierParams;
 
 /// The safety layer: each robot's velocity in `rates` through the barrier filter of

@@ -9,7 +9,7 @@ use bevy::prelude::*;
 use bevy::time::TimeUpdateStrategy;
 
 use super::{ExpectationResult, RunReport, judge, with_world_faults};
-use crate::ClusterSpacePlugins;
+use crate::plugins::ClusterSpacePlugins;
 use crate::metrics::{RunMetrics, RunSeries};
 use crate::scene::{
     ClusterBlueprint, ClusterEntities, ExpectationsSpec, ObstacleSpec, Scene, SceneEntities,
