@@ -139,7 +139,10 @@ fn circles_within(module: &str) -> Vec<Vec<String>> {
         let mut stack = vec![vec![start.clone()]];
         while let Some(path) = stack.pop() {
             let last = path.last().unwrap();
-            let next = names.iter().find(|(f, _)| f == last).map_or(&[][..], |(_, n)| n);
+            let next = names
+                .iter()
+                .find(|(f, _)| f == last)
+                .map_or(&[][..], |(_, n)| n);
             for n in next {
                 if n == start {
                     let mut circle = path.clone();
@@ -169,4 +172,3 @@ fn no_files_of_a_folder_name_one_another_in_a_circle() {
     }
     assert!(found.is_empty(), "circles:\n{}", found.join("\n"));
 }
-

@@ -8,7 +8,7 @@
 mod common;
 
 use clusterspace::control::{Cluster, ControlStatus};
-use clusterspace::math::ClusterKind;
+use clusterspace::math::{ClusterKind, ClusterKindName};
 use common::shipped;
 
 use clusterspace::runner::{HeadlessSim, RunOutcome, run_scene};
@@ -25,7 +25,7 @@ fn a_triangle_crosses_the_post_field_keeping_its_shape() {
     let outcome = run_scene(&scene, |_| {});
     assert_passed(&outcome);
     let c = &outcome.report.cluster;
-    assert_eq!(c.kind, "triangle");
+    assert_eq!(c.kind, Some(ClusterKindName::Triangle));
     let names: Vec<&str> = c.shape_errors.iter().map(|e| e.variable.as_str()).collect();
     assert_eq!(names, ["p", "q", "beta"]);
     assert_eq!(c.shape_errors[2].unit, "deg");
@@ -52,7 +52,7 @@ fn a_five_robot_formation_shrinks_through_the_corridor() {
     let outcome = run_scene(&scene, |_| {});
     assert_passed(&outcome);
     let c = &outcome.report.cluster;
-    assert_eq!(c.kind, "rigid");
+    assert_eq!(c.kind, Some(ClusterKindName::Rigid));
     assert_eq!(c.shape_errors[0].variable, "scale");
     // The formation shrank to 0.6 in the narrow part and grew back.
     let rows = outcome.first_rows();

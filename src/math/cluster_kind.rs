@@ -331,14 +331,54 @@ fn rotate_cw(theta: f64, v: [f64; 2]) -> Vector2<f64> {
     Vector2::new(v[0] * k + v[1] * s, -v[0] * s + v[1] * k)
 }
 
-impl ClusterKind {
-    /// The kind's name in reports: `pair`, `triangle` or `rigid`.
-    pub fn name(&self) -> &'static str {
+/// Which cluster definition a kind is, without a formation's offsets: what a report and
+/// a metric name (`pair`, `triangle`, `rigid` as text).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "sim", derive(bevy::reflect::Reflect))]
+#[cfg_attr(
+    feature = "sim",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(rename_all = "lowercase")
+)]
+pub enum ClusterKindName {
+    /// [`ClusterKind::Pair`].
+    Pair,
+    /// [`ClusterKind::Triangle`].
+    Triangle,
+    /// [`ClusterKind::Rigid`].
+    Rigid,
+}
+
+impl ClusterKindName {
+    /// `pair`, `triangle` or `rigid`.
+    pub fn as_str(self) -> &'static str {
         match self {
             Self::Pair => "pair",
             Self::Triangle => "triangle",
-            Self::Rigid(_) => "rigid",
+            Self::Rigid => "rigid",
         }
+    }
+}
+
+impl std::fmt::Display for ClusterKindName {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+impl ClusterKind {
+    /// Which definition this kind is.
+    pub fn kind_name(&self) -> ClusterKindName {
+        match self {
+            Self::Pair => ClusterKindName::Pair,
+            Self::Triangle => ClusterKindName::Triangle,
+            Self::Rigid(_) => ClusterKindName::Rigid,
+        }
+    }
+
+    /// The kind's name in reports: `pair`, `triangle` or `rigid`.
+    pub fn name(&self) -> &'static str {
+        self.kind_name().as_str()
     }
 
     /// How many robots a cluster of this kind has.

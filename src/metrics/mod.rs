@@ -41,7 +41,8 @@ use crate::control::{
     Cluster, ClusterMember, ClusterRead, ClusterReadItem, ClusterReference, Obstacle,
 };
 use crate::math::{
-    ClusterKind, ClusterVector, MissionSchedule, ProgressMonitor, RobotPose, RobotPoses,
+    ClusterKind, ClusterKindName, ClusterVector, MissionSchedule, ProgressMonitor, RobotPose,
+    RobotPoses,
 };
 
 /// How close a waypoint mission's centroid must come to its last waypoint to have reached
@@ -218,8 +219,8 @@ pub struct ClusterMetrics {
     pub cluster: Entity,
     /// Its name.
     pub name: String,
-    /// Its kind's name (`pair`, `triangle`, `rigid`; empty before the first tick).
-    pub kind: String,
+    /// Its kind (`None` before the first tick).
+    pub kind: Option<ClusterKindName>,
     /// Ticks recorded for it.
     pub steps: u64,
     /// Each shape variable's error, in the kind's order.
@@ -280,7 +281,7 @@ impl ClusterMetrics {
         Self {
             cluster,
             name,
-            kind: String::new(),
+            kind: None,
             steps: 0,
             shape_variables: Vec::new(),
             shape_error_m: ErrorStats::default(),
@@ -343,8 +344,8 @@ impl ClusterMetrics {
             ClusterKind::Pair => 2.0 * error[2],
             _ => 0.0,
         };
-        if self.kind.is_empty() {
-            self.kind = kind.name().to_string();
+        if self.kind.is_none() {
+            self.kind = Some(kind.kind_name());
             self.shape_variables = kind
                 .variables()
                 .into_iter()

@@ -9,8 +9,8 @@ use bevy::prelude::*;
 use bevy::time::TimeUpdateStrategy;
 
 use super::{ExpectationResult, RunReport, judge, with_world_faults};
-use crate::plugins::ClusterSpacePlugins;
 use crate::metrics::{RunMetrics, RunSeries};
+use crate::plugins::ClusterSpacePlugins;
 use crate::scene::{
     ClusterBlueprint, ClusterEntities, ExpectationsSpec, ObstacleSpec, Scene, SceneEntities,
     SpecErrors, check_obstacle, spawn_cluster, spawn_scene,

@@ -13,6 +13,7 @@ use bevy::prelude::*;
 use serde::Serialize;
 
 use crate::faults::FaultSchedule;
+use crate::math::ClusterKindName;
 use crate::metrics::{
     ClusterMetrics, ClusterSeries, CollisionCounts, RobotEstimationMetrics, RunMetrics, RunSeries,
     SeriesRow,
@@ -54,8 +55,8 @@ pub struct ShapeErrorReport {
 pub struct ClusterReport {
     /// The cluster's name.
     pub name: String,
-    /// Its kind: `pair`, `triangle` or `rigid`.
-    pub kind: String,
+    /// Its kind: `pair`, `triangle` or `rigid` (null for a cluster that never ticked).
+    pub kind: Option<ClusterKindName>,
     /// Each shape variable's errors against the reference, in the kind's own variables.
     pub shape_errors: Vec<ShapeErrorReport>,
     /// Largest distance from a robot to where the reference's shape, placed at the true
@@ -437,7 +438,7 @@ pub fn judge(e: &ExpectationsSpec, report: &RunReport) -> Vec<ExpectationResult>
 impl ClusterReport {
     /// The report of one cluster's metrics.
     pub fn of(m: &ClusterMetrics) -> Self {
-        let pair = m.kind == "pair";
+        let pair = m.kind == Some(ClusterKindName::Pair);
         let shape_errors = m
             .shape_variables
             .iter()
@@ -457,7 +458,7 @@ impl ClusterReport {
             .collect();
         Self {
             name: m.name.clone(),
-            kind: m.kind.clone(),
+            kind: m.kind,
             shape_errors,
             max_shape_error_m: m.shape_error_m.max_abs,
             rms_shape_error_m: m.shape_error_m.rms(),

@@ -46,7 +46,7 @@ pub fn summary_rows(report: &RunReport) -> Vec<(&'static str, String)> {
                 c.max_abs_theta_c_error_deg, c.rms_theta_c_error_deg
             ),
         ),
-        ("kind", c.kind.clone()),
+        ("kind", c.kind.map_or("-".into(), |k| k.to_string())),
         (
             "separation error max / rms",
             match (c.max_abs_separation_error_m, c.rms_separation_error_m) {
@@ -169,7 +169,7 @@ pub fn summary_table(report: &RunReport) -> String {
             out,
             "  {:<30} {}: theta_c max {:.2} deg, shape max {:.3} m ({}), ends at ({:.3}, {:.3}) m",
             format!("cluster {}", c.name),
-            c.kind,
+            c.kind.map_or("-", |k| k.as_str()),
             c.max_abs_theta_c_error_deg,
             c.max_shape_error_m,
             shape_errors_line(c),

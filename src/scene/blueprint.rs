@@ -10,7 +10,7 @@ use super::schema::{
     SensingSpec,
 };
 use super::spawn::{ClusterEntities, spawn_cluster_into};
-use super::{ClusterPlan, FieldPath, SpecErrors};
+use super::{FieldPath, SceneCluster, SpecErrors};
 use crate::control::PlacedObstacle;
 use crate::math::{ClusterSpacePose, OccupancyParams, RobotPose, inverse_kinematics};
 use crate::sensors::VisionTarget;
@@ -223,7 +223,7 @@ impl ClusterBlueprint {
     /// fields, and returns the cluster ready to spawn. The overhead tracker and the GPS
     /// error all receivers share are the world's: the `OverheadTracker` and
     /// `GpsCommonError` resources, which an app sets as it likes.
-    pub fn check(&self) -> Result<ClusterPlan, SpecErrors> {
+    pub fn check(&self) -> Result<SceneCluster, SpecErrors> {
         let mut c = Checker::default();
         let root = FieldPath::default();
         if self.name.is_empty() {
@@ -287,7 +287,7 @@ impl ClusterBlueprint {
             &members,
             None,
         );
-        c.finish(ClusterPlan {
+        c.finish(SceneCluster {
             name: self.name.clone(),
             kind,
             robots,

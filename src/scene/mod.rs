@@ -163,9 +163,10 @@ impl ClusterSensing {
     }
 }
 
-/// A checked cluster, ready to spawn: its kind, robots, reference, controller and sensing.
+/// A cluster of a checked scene (or a checked blueprint), ready to spawn: its kind, robots,
+/// reference, controller and sensing.
 #[derive(Debug, Clone, PartialEq)]
-pub struct ClusterPlan {
+pub struct SceneCluster {
     /// Its name (the cluster entity's `Name`).
     pub name: String,
     /// Its definition.
@@ -196,7 +197,7 @@ pub struct Scene {
     /// The obstacles, in file order.
     pub obstacles: Vec<PlacedObstacle>,
     /// The clusters, in file order.
-    pub clusters: Vec<ClusterPlan>,
+    pub clusters: Vec<SceneCluster>,
     /// Per cluster, the indices into `robots` of its robots, robot 1 first.
     pub cluster_robots: Vec<Vec<usize>>,
     /// The overhead tracker every cluster that senses by vision shares.

@@ -4,7 +4,7 @@
 use bevy::prelude::*;
 use bevy_rapier2d::prelude::*;
 
-use super::{ClusterPlan, ClusterSensing, Scene, SceneRobot};
+use super::{ClusterSensing, Scene, SceneCluster, SceneRobot};
 use crate::chassis::{CommandWatchdog, chassis_bundle};
 use crate::control::{Cluster, ClusterMap, ClusterMember, ObstacleSensing, PoseSensing};
 use crate::faults::{FaultAction, FaultSchedule};
@@ -92,7 +92,7 @@ pub const WATCHDOG_CONTROLLER_PERIODS: f64 = 3.0;
 /// Makes `cluster` the cluster entity of `plan` over its robots.
 /// Each robot gets a [`CommandWatchdog`] of [`WATCHDOG_CONTROLLER_PERIODS`] of the
 /// cluster's controller.
-fn insert_cluster(world: &mut World, plan: &ClusterPlan, cluster: Entity, robots: Vec<Entity>) {
+fn insert_cluster(world: &mut World, plan: &SceneCluster, cluster: Entity, robots: Vec<Entity>) {
     let timeout_s = WATCHDOG_CONTROLLER_PERIODS / plan.controller.rate_hz;
     for robot in &robots {
         world
@@ -118,7 +118,7 @@ fn insert_cluster(world: &mut World, plan: &ClusterPlan, cluster: Entity, robots
 /// Spawns a checked cluster into `world`: its robots with their sensors and the
 /// cluster entity. The tracker and the shared GPS error are the world's resources
 /// (`OverheadTracker`, `GpsCommonError`).
-pub fn spawn_cluster(world: &mut World, plan: &ClusterPlan) -> ClusterEntities {
+pub fn spawn_cluster(world: &mut World, plan: &SceneCluster) -> ClusterEntities {
     let cluster = world.spawn_empty().id();
     let robots = plan
         .robots
@@ -134,7 +134,7 @@ pub fn spawn_cluster(world: &mut World, plan: &ClusterPlan) -> ClusterEntities {
 /// `Commands`), one robot entity per robot of the plan.
 pub(crate) fn spawn_cluster_into(
     world: &mut World,
-    plan: &ClusterPlan,
+    plan: &SceneCluster,
     entities: &ClusterEntities,
 ) {
     let slots = plan.robots.len();

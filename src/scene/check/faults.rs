@@ -8,7 +8,7 @@ use super::{Checker, root};
 use crate::control::PlacedObstacle;
 use crate::faults::{Fault, FaultAction};
 use crate::scene::schema::{FaultKindSpec, FaultSpec, WorldSpec};
-use crate::scene::{ClusterPlan, SceneRobot};
+use crate::scene::{SceneCluster, SceneRobot};
 use crate::sensors::{FaultSensor, SensorHealth};
 
 /// Largest speed change a shove may give a robot, m/s: a push, not a launch.
@@ -24,7 +24,7 @@ pub(super) struct FaultContext<'a> {
     /// The robots, in file order.
     pub robots: &'a [SceneRobot],
     /// The clusters, in file order (those that checked).
-    pub clusters: &'a [ClusterPlan],
+    pub clusters: &'a [SceneCluster],
     /// Per cluster, its robots' indices into `robots`.
     pub cluster_robots: &'a [Vec<usize>],
     /// Whether the tracker follows every robot (some cluster sees obstacles by vision).
@@ -33,7 +33,7 @@ pub(super) struct FaultContext<'a> {
 
 impl FaultContext<'_> {
     /// The cluster robot `i` belongs to.
-    fn cluster_of(&self, i: usize) -> Option<&ClusterPlan> {
+    fn cluster_of(&self, i: usize) -> Option<&SceneCluster> {
         self.cluster_robots
             .iter()
             .position(|members| members.contains(&i))
@@ -42,7 +42,7 @@ impl FaultContext<'_> {
 
     /// Whether robot `i` (or, with none, some robot) carries `sensor`.
     fn carries(&self, robot: Option<usize>, sensor: FaultSensor) -> bool {
-        let has = |plan: &ClusterPlan| match sensor {
+        let has = |plan: &SceneCluster| match sensor {
             FaultSensor::Gps | FaultSensor::Compass => plan.sensing.gps_compass.is_some(),
             FaultSensor::Sonar => plan.sensing.sonar.is_some(),
             FaultSensor::Vision => {

@@ -280,7 +280,7 @@ pub(crate) fn check_scene(file: SceneFile, origin: &str) -> Result<Scene, SpecEr
             &members,
             Some(&file.world),
         );
-        clusters.push(super::ClusterPlan {
+        clusters.push(super::SceneCluster {
             name: spec.name_at(k),
             kind,
             robots: indices.iter().map(|&i| robots[i].clone()).collect(),

@@ -6,7 +6,7 @@ use super::{Checker, root};
 use crate::chassis::Floor;
 use crate::control::ClusterReference;
 use crate::math::{MAX_GRID_CELLS, Mission};
-use crate::scene::ClusterPlan;
+use crate::scene::SceneCluster;
 use crate::scene::schema::{SceneFile, WorldSpec};
 
 /// The most cells the maps of all a scene's `Goal` missions may hold together (12 bytes
@@ -71,7 +71,7 @@ pub(super) fn check_world(c: &mut Checker, file: &SceneFile) -> Floor {
 
 /// Checks the world's map settings and that the maps its `Goal` missions keep (one each,
 /// over the world) fit in memory.
-pub(super) fn check_maps(c: &mut Checker, world: &WorldSpec, clusters: &[ClusterPlan]) {
+pub(super) fn check_maps(c: &mut Checker, world: &WorldSpec, clusters: &[SceneCluster]) {
     let path = root().field("world").field("map");
     let errors = world.map.check();
     let valid = errors.is_empty();
