@@ -1124,3 +1124,66 @@ pub enum FaultKindSpec {
         cluster: String,
     },
 }
+
+impl FaultKindSpec {
+    /// The kind's name as a scene file writes it (`DeadWheel`, `Blackout`, ...).
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::DeadWheel { .. } => "DeadWheel",
+            Self::WeakWheel { .. } => "WeakWheel",
+            Self::Blackout { .. } => "Blackout",
+            Self::Frozen { .. } => "Frozen",
+            Self::Shove { .. } => "Shove",
+            Self::Obstacle { .. } => "Obstacle",
+            Self::LostController { .. } => "LostController",
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_fault_kinds_name_is_the_variant_a_scene_file_writes() {
+        let robot = || "r".to_string();
+        let kinds = [
+            FaultKindSpec::DeadWheel {
+                robot: robot(),
+                wheel: 0,
+            },
+            FaultKindSpec::WeakWheel {
+                robot: robot(),
+                wheel: 0,
+                torque_fraction: 0.5,
+            },
+            FaultKindSpec::Blackout {
+                sensor: FaultSensor::Gps,
+                robot: None,
+            },
+            FaultKindSpec::Frozen {
+                sensor: FaultSensor::Gps,
+                robot: None,
+            },
+            FaultKindSpec::Shove {
+                robot: robot(),
+                impulse_n_s: (1.0, 0.0),
+                angular_impulse_n_m_s: 0.0,
+            },
+            FaultKindSpec::Obstacle {
+                obstacle: ObstacleSpec::post((1.0, 1.0), 0.1),
+            },
+            FaultKindSpec::LostController {
+                cluster: "c".into(),
+            },
+        ];
+        for kind in kinds {
+            let written = ron::to_string(&kind).unwrap();
+            assert!(
+                written.starts_with(&format!("{}(", kind.name())),
+                "{} for {written}",
+                kind.name()
+            );
+        }
+    }
+}
