@@ -111,7 +111,7 @@ type CommandItem = (
 
 /// [`ControlSystems::Command`]: for every due cluster, the law's output plus the
 /// avoidance, scaled as one to the wheels' limits, through the inverse Jacobian to each
-/// robot's [`DriveCommand`], held until the next update; robots of a cluster without an
+/// robot's [`DriveCommand`](crate::chassis::DriveCommand), held until the next update; robots of a cluster without an
 /// estimate, or whose sonar has gone quiet, are told to stop.
 ///
 /// [`ControlSystems::Command`]: super::ControlSystems::Command

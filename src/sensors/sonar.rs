@@ -1,5 +1,6 @@
 //! Sonar rings: transducers fired in sequence, each beam a cone sampled by ray casts.
 
+use bevy::ecs::query::QueryData;
 use bevy::prelude::*;
 use bevy_rapier2d::prelude::*;
 use bevy_rapier2d::rapier::dynamics::RigidBodyHandle;
@@ -489,22 +490,26 @@ fn apply_effects(
 }
 
 /// What [`fire_sonar_rings`] reads and writes of each robot with a ring.
-type SonarRingItem = (
-    Entity,
-    Option<&'static Name>,
-    &'static SonarRing,
-    &'static Transform,
-    Option<&'static RapierRigidBodyHandle>,
-    &'static mut SonarReadings,
-    &'static mut SonarDebugRays,
-    Option<&'static SensorFaults>,
-);
+#[derive(QueryData)]
+#[query_data(mutable)]
+pub struct SonarRingItem {
+    entity: Entity,
+    name: Option<&'static Name>,
+    ring: &'static SonarRing,
+    pose: &'static Transform,
+    body: Option<&'static RapierRigidBodyHandle>,
+    readings: &'static mut SonarReadings,
+    debug: &'static mut SonarDebugRays,
+    faults: Option<&'static SensorFaults>,
+}
 
 /// Fires each ring's transducers on schedule (all of them every tick in ground-truth
 /// mode) and records their readings and rays; a ring in a blackout does not fire, a frozen
 /// one repeats each transducer's last reading with a fresh time ([`SensorFaults`]). A
 /// ring with cross-talk publishes each reading when its listening window closes, the
-/// first of its own echo and any other ring's ping it heard.
+/// first of its own echo and any other ring's ping it heard. In steps: who is due, the
+/// ring's faults, each transducer's cast with the sonar's effects, then the closed
+/// windows' cross-talk.
 pub fn fire_sonar_rings(
     time: Res<Time>,
     seed: Res<SensorSeed>,
@@ -517,8 +522,8 @@ pub fn fire_sonar_rings(
     // One query pipeline a tick for every ring; each ring leaves out its own body's
     // colliders when it gathers a cone's candidates.
     context.with_query_pipeline(QueryFilter::default().exclude_sensors(), |pipeline| {
-        for (entity, name, ring, pose, body, mut readings, mut debug, faults) in &mut rings {
-            let readings = &mut *readings;
+        for mut item in &mut rings {
+            let readings = &mut *item.readings;
             while readings
                 .pings
                 .front()
@@ -526,140 +531,206 @@ pub fn fire_sonar_rings(
             {
                 readings.pings.pop_front();
             }
-            let count = ring.transducers.len();
-            readings.latest.resize(count, None);
-            let clock = readings.clock.get_or_insert_with(|| {
-                SampleClock::new(1.0 / ring.firing_interval_s, now_s + ring.firing_offset_s)
-            });
-            let firing = if ring.ground_truth {
-                0..count
-            } else if clock.due(now_s) {
-                let index = readings.next_transducer % count;
-                readings.next_transducer = (index + 1) % count;
-                index..index + 1
-            } else {
+            let Some(firing) = due_transducers(item.ring, readings, now_s) else {
                 continue;
             };
-            let health = sensor_health(faults, FaultSensor::Sonar);
-            if health == SensorHealth::Blackout {
-                debug.0.clear();
-                continue;
-            }
-            if health == SensorHealth::Frozen {
-                for index in firing {
-                    if let Some(reading) = &mut readings.latest[index] {
-                        reading.time_s = now_s;
-                    }
-                }
-                continue;
-            }
-            let stream = readings
-                .stream
-                .get_or_insert_with(|| noise_stream(&seed, "sonar", entity, name));
-            let own_body = body.map(|handle| handle.0);
-            debug.0.clear();
-            for index in firing {
-                let transducer = &ring.transducers[index];
-                let truth = cast_cone(ring, transducer, pose, own_body, &pipeline, &mut debug.0);
-                let robot_echo = truth.is_some_and(|(_, robot)| robot);
-                let truth = truth.map(|(range, _)| range);
-                let range = if ring.ground_truth {
-                    truth
-                } else {
-                    // Nothing arriving after the transducer stops listening is heard.
-                    let heard_m = 0.5 * SPEED_OF_SOUND_M_S * ring.listening_window_s(transducer);
-                    apply_effects(&ring.effects, transducer, truth, stream)
-                        .filter(|r| *r <= heard_m + 1e-9)
-                };
-                if !ring.ground_truth {
-                    let ping = SonarPing {
-                        time_s: now_s,
-                        origin_m: pose
-                            .transform_point(transducer.position_m.extend(0.0))
-                            .truncate(),
-                        axis: Vec2::from_angle(heading_rad(pose) as f32 + transducer.azimuth_rad),
-                        half_aperture_rad: 0.5 * transducer.aperture_rad,
-                    };
-                    readings.pings.push_back(ping);
-                    if ring.crosstalk {
-                        readings.listening.push(Listening {
-                            transducer: index,
-                            ping,
-                            window_s: ring.listening_window_s(transducer),
-                            echo_range_m: range,
-                            robot_echo,
-                        });
-                        continue;
-                    }
-                }
-                let axis = Vec2::from_angle(transducer.azimuth_rad);
-                let echo_body = range.map(|r| transducer.position_m + axis * r as f32);
-                readings.latest[index] = Some(SonarReading {
-                    transducer: index,
-                    time_s: now_s,
-                    range_m: range,
-                    echo_body_m: echo_body,
-                    echo_world_m: echo_body.map(|p| pose.transform_point(p.extend(0.0)).truncate()),
-                    robot_echo: robot_echo && range.is_some(),
-                });
-            }
-        }
-        if !rings.iter().any(|r| !r.5.listening.is_empty()) {
-            return;
-        }
-        // Cross-talk: every listening window that has closed hears, besides its own echo,
-        // the other rings' pings that reached it while it listened.
-        heard.clear();
-        for (entity, _, _, _, body, readings, ..) in &rings {
-            let body = body.map(|handle| handle.0);
-            heard.extend(readings.pings.iter().map(|p| (entity, body, *p)));
-        }
-        for (entity, _, ring, _, body, mut readings, ..) in &mut rings {
-            let readings = &mut *readings;
-            let own_body = body.map(|handle| handle.0);
-            let mut k = 0;
-            while k < readings.listening.len() {
-                let l = readings.listening[k];
-                if now_s + 1e-9 < l.ping.time_s + l.window_s {
-                    k += 1;
+            match sensor_health(item.faults, FaultSensor::Sonar) {
+                SensorHealth::Blackout => {
+                    item.debug.0.clear();
                     continue;
                 }
-                readings.listening.remove(k);
-                let transducer = &ring.transducers[l.transducer];
-                let phantom = heard
-                    .iter()
-                    .filter(|(other, ..)| *other != entity)
-                    .filter_map(|(_, other_body, ping)| {
-                        let range = crosstalk_range_m(&l, ping, transducer.min_range_m)?;
-                        line_of_sight(
-                            &pipeline,
-                            l.ping.origin_m,
-                            ping.origin_m,
-                            [own_body, *other_body],
-                        )
-                        .then_some(range)
-                    })
-                    .reduce(f64::min);
-                // The first sound to arrive is what the transducer reads.
-                let range = match (l.echo_range_m, phantom) {
-                    (Some(echo), Some(phantom)) => Some(echo.min(phantom)),
-                    (echo, phantom) => echo.or(phantom),
-                };
-                let robot_echo =
-                    l.robot_echo && l.echo_range_m.is_some() && range == l.echo_range_m;
-                let axis = Vec2::from_angle(transducer.azimuth_rad);
-                readings.latest[l.transducer] = Some(SonarReading {
-                    transducer: l.transducer,
-                    time_s: l.ping.time_s,
-                    range_m: range,
-                    echo_body_m: range.map(|r| transducer.position_m + axis * r as f32),
-                    echo_world_m: range.map(|r| l.ping.origin_m + l.ping.axis * r as f32),
-                    robot_echo,
-                });
+                SensorHealth::Frozen => {
+                    for index in firing {
+                        if let Some(reading) = &mut readings.latest[index] {
+                            reading.time_s = now_s;
+                        }
+                    }
+                    continue;
+                }
+                _ => {}
             }
+            let mut stream = readings
+                .stream
+                .take()
+                .unwrap_or_else(|| noise_stream(&seed, "sonar", item.entity, item.name));
+            item.debug.0.clear();
+            for index in firing {
+                let ring = Fired {
+                    ring: item.ring,
+                    pose: item.pose,
+                    own_body: item.body.map(|handle| handle.0),
+                    pipeline: &pipeline,
+                };
+                fire_transducer(
+                    &ring,
+                    index,
+                    now_s,
+                    readings,
+                    &mut stream,
+                    &mut item.debug.0,
+                );
+            }
+            readings.stream = Some(stream);
+        }
+        if rings.iter().any(|r| !r.readings.listening.is_empty()) {
+            hear_crosstalk(&mut rings, &pipeline, now_s, &mut heard);
         }
     });
     Ok(())
+}
+
+/// The transducers of `ring` due to fire at `now_s`: every one in ground-truth mode, else
+/// the next in turn when the ring's clock is due (`None` when it is not).
+fn due_transducers(
+    ring: &SonarRing,
+    readings: &mut SonarReadings,
+    now_s: f64,
+) -> Option<std::ops::Range<usize>> {
+    let count = ring.transducers.len();
+    readings.latest.resize(count, None);
+    let clock = readings.clock.get_or_insert_with(|| {
+        SampleClock::new(1.0 / ring.firing_interval_s, now_s + ring.firing_offset_s)
+    });
+    if ring.ground_truth {
+        Some(0..count)
+    } else if clock.due(now_s) {
+        let index = readings.next_transducer % count;
+        readings.next_transducer = (index + 1) % count;
+        Some(index..index + 1)
+    } else {
+        None
+    }
+}
+
+/// A ring as it fires: where it is and what it may hit.
+struct Fired<'a, 'p> {
+    ring: &'a SonarRing,
+    pose: &'a Transform,
+    own_body: Option<RigidBodyHandle>,
+    pipeline: &'a RapierQueryPipeline<'p>,
+}
+
+/// Fires transducer `index` of `fired` at `now_s`: its cone cast (rays into `debug`),
+/// the sonar's effects and listening window on the range, the ping kept for other rings
+/// to hear, and the reading recorded, or, with cross-talk, left listening until its
+/// window closes.
+fn fire_transducer(
+    fired: &Fired,
+    index: usize,
+    now_s: f64,
+    readings: &mut SonarReadings,
+    stream: &mut NoiseStream,
+    debug: &mut Vec<DebugRay>,
+) {
+    let (ring, pose) = (fired.ring, fired.pose);
+    let transducer = &ring.transducers[index];
+    let truth = cast_cone(
+        ring,
+        transducer,
+        pose,
+        fired.own_body,
+        fired.pipeline,
+        debug,
+    );
+    let robot_echo = truth.is_some_and(|(_, robot)| robot);
+    let truth = truth.map(|(range, _)| range);
+    let range = if ring.ground_truth {
+        truth
+    } else {
+        // Nothing arriving after the transducer stops listening is heard.
+        let heard_m = 0.5 * SPEED_OF_SOUND_M_S * ring.listening_window_s(transducer);
+        apply_effects(&ring.effects, transducer, truth, stream).filter(|r| *r <= heard_m + 1e-9)
+    };
+    if !ring.ground_truth {
+        let ping = SonarPing {
+            time_s: now_s,
+            origin_m: pose
+                .transform_point(transducer.position_m.extend(0.0))
+                .truncate(),
+            axis: Vec2::from_angle(heading_rad(pose) as f32 + transducer.azimuth_rad),
+            half_aperture_rad: 0.5 * transducer.aperture_rad,
+        };
+        readings.pings.push_back(ping);
+        if ring.crosstalk {
+            readings.listening.push(Listening {
+                transducer: index,
+                ping,
+                window_s: ring.listening_window_s(transducer),
+                echo_range_m: range,
+                robot_echo,
+            });
+            return;
+        }
+    }
+    let axis = Vec2::from_angle(transducer.azimuth_rad);
+    let echo_body = range.map(|r| transducer.position_m + axis * r as f32);
+    readings.latest[index] = Some(SonarReading {
+        transducer: index,
+        time_s: now_s,
+        range_m: range,
+        echo_body_m: echo_body,
+        echo_world_m: echo_body.map(|p| pose.transform_point(p.extend(0.0)).truncate()),
+        robot_echo: robot_echo && range.is_some(),
+    });
+}
+
+/// Cross-talk: every listening window that has closed by `now_s` hears, besides its own
+/// echo, the other rings' pings that reached it while it listened (in sight of it), and
+/// reads the first sound to arrive. `heard` is scratch space for every ring's pings.
+fn hear_crosstalk(
+    rings: &mut Query<SonarRingItem>,
+    pipeline: &RapierQueryPipeline<'_>,
+    now_s: f64,
+    heard: &mut Vec<(Entity, Option<RigidBodyHandle>, SonarPing)>,
+) {
+    heard.clear();
+    for r in rings.iter() {
+        let body = r.body.map(|handle| handle.0);
+        heard.extend(r.readings.pings.iter().map(|p| (r.entity, body, *p)));
+    }
+    for mut item in rings.iter_mut() {
+        let readings = &mut *item.readings;
+        let own_body = item.body.map(|handle| handle.0);
+        let mut k = 0;
+        while k < readings.listening.len() {
+            let l = readings.listening[k];
+            if now_s + 1e-9 < l.ping.time_s + l.window_s {
+                k += 1;
+                continue;
+            }
+            readings.listening.remove(k);
+            let transducer = &item.ring.transducers[l.transducer];
+            let phantom = heard
+                .iter()
+                .filter(|(other, ..)| *other != item.entity)
+                .filter_map(|(_, other_body, ping)| {
+                    let range = crosstalk_range_m(&l, ping, transducer.min_range_m)?;
+                    line_of_sight(
+                        pipeline,
+                        l.ping.origin_m,
+                        ping.origin_m,
+                        [own_body, *other_body],
+                    )
+                    .then_some(range)
+                })
+                .reduce(f64::min);
+            // The first sound to arrive is what the transducer reads.
+            let range = match (l.echo_range_m, phantom) {
+                (Some(echo), Some(phantom)) => Some(echo.min(phantom)),
+                (echo, phantom) => echo.or(phantom),
+            };
+            let robot_echo = l.robot_echo && l.echo_range_m.is_some() && range == l.echo_range_m;
+            let axis = Vec2::from_angle(transducer.azimuth_rad);
+            readings.latest[l.transducer] = Some(SonarReading {
+                transducer: l.transducer,
+                time_s: l.ping.time_s,
+                range_m: range,
+                echo_body_m: range.map(|r| transducer.position_m + axis * r as f32),
+                echo_world_m: range.map(|r| l.ping.origin_m + l.ping.axis * r as f32),
+                robot_echo,
+            });
+        }
+    }
 }
 
 /// The range at which a transducer listening after its ping `l` reads another ring's
