@@ -13,8 +13,8 @@ use super::{Cluster, ClusterDesired, ClusterEstimate, ClusterMap, ClusterReferen
 use super::{ControllerClock, NominalCommand, Obstacle};
 use crate::chassis::Chassis;
 use crate::math::{
-    Mission, MissionSchedule, OccupancyGrid, PathSearch, PlacedShape, PlanRequest, PlannedPath,
-    PlannerParams, ProgressMonitor, Shape, Waypoint,
+    Mission, MissionSchedule, OccupancyGrid, PathSearch, PlacedShape, PlanError, PlanRequest,
+    PlannedPath, PlannerParams, ProgressMonitor, Shape, Waypoint,
 };
 use crate::sim::state_time_s;
 
@@ -103,6 +103,64 @@ fn cell_square(grid: &OccupancyGrid, cell: (usize, usize)) -> PlacedShape {
     }
 }
 
+/// Whether `fresh` cells block the rest of the `path` from the cluster at `centroid`:
+/// when they stand in a robot's body's way on it, or within the margin near the cluster.
+/// Cells farther ahead that only eat into the margin (the far flank of a post seen
+/// before) wait until the cluster comes near them or a repair plans round them anyway.
+fn path_blocked(
+    path: Option<&PlannedPath>,
+    request: &PlanRequest,
+    planner: &PlannerParams,
+    fresh: &[PlacedShape],
+    centroid: Point2<f64>,
+) -> bool {
+    let near_m = request.kind.largest_arm_m(request.goal) + NEAR_MARGIN_REACH_M;
+    let margin_now = fresh
+        .iter()
+        .any(|cell| (cell.position_m - centroid).norm() < near_m);
+    let check = PlannerParams {
+        margin_m: if margin_now { planner.margin_m } else { 0.0 },
+        ..*planner
+    };
+    path.is_some_and(|path| {
+        !fresh.is_empty()
+            && !path.stays_free(request, &check, fresh, path.current_stretch(centroid))
+    })
+}
+
+/// The path for `request`: the kept search repaired with the cells found since the last
+/// plan when `repair` allows and the search is for this goal and planner, else a new
+/// search (kept for the next repair); the wall time goes into the plan's total. Also
+/// whether it was a repair.
+fn plan_or_repair(
+    plan: &mut ClusterPlan,
+    request: &PlanRequest,
+    goal: &Waypoint,
+    planner: &PlannerParams,
+    repair: bool,
+) -> (Result<PlannedPath, PlanError>, bool) {
+    let started = std::time::Instant::now();
+    let pending = std::mem::take(&mut plan.pending);
+    let kept = plan
+        .search
+        .as_mut()
+        .filter(|search| repair && search.is_for(&goal.pose, planner));
+    let repaired = kept.is_some();
+    let planned = if let Some(search) = kept {
+        search.block(request, &pending);
+        search.plan(request)
+    } else {
+        plan.search = None;
+        PathSearch::new(request, planner).and_then(|mut search| {
+            let path = search.plan(request);
+            plan.search = Some(search);
+            path
+        })
+    };
+    plan.planning_time_s += started.elapsed().as_secs_f64();
+    (planned, repaired)
+}
+
 /// What [`plan_goal_paths`] reads and writes of each cluster.
 type PlanItem = (
     &'static Cluster,
@@ -172,23 +230,13 @@ pub fn plan_goal_paths(
             _ => nalgebra::Vector2::zeros(),
         };
         let stalled = monitor.add(now_s, measured.centroid(), commanded);
-        // Blocked when new cells stand in a robot's body's way on the rest of the path, or
-        // within the margin near the cluster: cells farther ahead that only eat into the
-        // margin (the far flank of a post seen before) wait until the cluster comes near
-        // them or a repair plans round them anyway.
-        let near_m = kind.largest_arm_m(&goal.pose) + NEAR_MARGIN_REACH_M;
-        let centroid = measured.centroid();
-        let margin_now = fresh
-            .iter()
-            .any(|cell| (cell.position_m - centroid).norm() < near_m);
-        let check = PlannerParams {
-            margin_m: if margin_now { planner.margin_m } else { 0.0 },
-            ..*planner
-        };
-        let blocked = plan.path.as_ref().is_some_and(|path| {
-            !fresh.is_empty()
-                && !path.stays_free(&request, &check, &fresh, path.current_stretch(centroid))
-        });
+        let blocked = path_blocked(
+            plan.path.as_ref(),
+            &request,
+            planner,
+            &fresh,
+            measured.centroid(),
+        );
         plan.pending.extend(fresh);
         let first = plan.planned_at_s.is_none();
         if !(first || blocked || stalled) {
@@ -208,29 +256,12 @@ pub fn plan_goal_paths(
             map: grid.map(|g| (g, now_s)),
             ..request
         };
-        let started = std::time::Instant::now();
-        let pending = std::mem::take(&mut plan.pending);
-        let kept = plan
-            .search
-            .as_mut()
-            .filter(|search| !(first || stalled) && search.is_for(&goal.pose, planner));
-        let repair = kept.is_some();
-        let planned = if let Some(search) = kept {
-            search.block(&request, &pending);
-            search.plan(&request)
-        } else {
-            plan.search = None;
-            PathSearch::new(&request, planner).and_then(|mut search| {
-                let path = search.plan(&request);
-                plan.search = Some(search);
-                path
-            })
-        };
-        plan.planning_time_s += started.elapsed().as_secs_f64();
+        let repair = !(first || stalled);
+        let (planned, repaired) = plan_or_repair(plan, &request, goal, planner, repair);
         match planned {
             Ok(path) => {
                 plan.expanded += path.expanded as u64;
-                plan.repairs += u64::from(repair);
+                plan.repairs += u64::from(repaired);
                 let schedule =
                     MissionSchedule::along_path(kind, &path, goal.speed_m_s, now_s - started_s);
                 (desired.pose, desired.rate) = schedule.reference(now_s - started_s);

@@ -213,6 +213,25 @@ fn refuse_the_one_cluster_form(c: &mut Checker, file: &SceneFile) {
     }
 }
 
+/// Refuses a path of its own on any robot of the cluster at `path` (`indices` into
+/// `robots`): a cluster's robots follow the cluster.
+fn refuse_paths_in_a_cluster(
+    c: &mut Checker,
+    path: &FieldPath,
+    indices: &[usize],
+    robots: &[SceneRobot],
+) {
+    for (j, &i) in indices.iter().enumerate() {
+        if robots[i].path.is_some() {
+            c.fail(
+                &path.field("robots").index(j),
+                format!("robot {:?} has a path of its own", robots[i].name),
+                "a cluster's robots follow the cluster; give paths to robots in no cluster",
+            );
+        }
+    }
+}
+
 /// Checks `file` completely, section by section, and converts it, or returns every
 /// problem found.
 pub(crate) fn check_scene(file: SceneFile, origin: &str) -> Result<Scene, SpecErrors> {
@@ -260,15 +279,7 @@ pub(crate) fn check_scene(file: SceneFile, origin: &str) -> Result<Scene, SpecEr
         let Some(indices) = indices else {
             continue;
         };
-        for (j, &i) in indices.iter().enumerate() {
-            if robots[i].path.is_some() {
-                c.fail(
-                    &path.field("robots").index(j),
-                    format!("robot {:?} has a path of its own", robots[i].name),
-                    "a cluster's robots follow the cluster; give paths to robots in no cluster",
-                );
-            }
-        }
+        refuse_paths_in_a_cluster(&mut c, &path, &indices, &robots);
         taken.extend(indices.iter().copied());
         let members: Vec<&SceneRobot> = indices.iter().map(|&i| &robots[i]).collect();
         let reference = cluster::check_mission(
