@@ -188,7 +188,7 @@ fn sonar_gone_quiet(cluster: &Cluster, robots: &Query<RobotActuatorItem>, now_s:
     cluster.robots.iter().any(|r| {
         robots
             .get(*r)
-            .is_ok_and(|(_, ring, readings, _)| !sonar_heard_within_cycle(ring, readings, now_s))
+            .is_ok_and(|robot| !sonar_heard_within_cycle(robot.ring, robot.readings, now_s))
     })
 }
 
@@ -243,7 +243,7 @@ fn look_around(
         let sonar = robots
             .get(*robot)
             .ok()
-            .and_then(|(_, ring, readings, _)| ring.zip(readings));
+            .and_then(|robot| robot.ring.zip(robot.readings));
         let others: Vec<(MeasuredPose, f64)> = partners
             .iter()
             .enumerate()
@@ -328,7 +328,7 @@ fn orca_velocities(
             .map(|i| {
                 let top_speed = robots
                     .get(cluster.robots[i])
-                    .map_or(f64::INFINITY, |(c, ..)| c.0.top_speed_m_s());
+                    .map_or(f64::INFINITY, |robot| robot.chassis.0.top_speed_m_s());
                 let v = world.velocity(i, &cluster.robots, &inputs.points[i], top_speed);
                 let p = preferred[i].velocity_m_s;
                 [v.x - p[0], v.y - p[1]]

@@ -4,7 +4,7 @@
 use bevy::prelude::*;
 use nalgebra::Vector2;
 
-use super::robots::{RobotActuatorItem, RobotRate, robot_rates};
+use super::robots::{RobotActuatorItem, RobotActuatorItemReadOnlyItem, RobotRate, robot_rates};
 use super::safety::apply_safety_layer;
 use super::{
     Cluster, ClusterAvoidance, ClusterDesired, ClusterEscape, ClusterEstimate, ControllerClock,
@@ -172,8 +172,8 @@ pub fn command_cluster_robots(
             Err(stopped) => {
                 *status = stopped;
                 for robot in &cluster.robots {
-                    if let Ok((.., mut drive)) = robots.get_mut(*robot) {
-                        drive.0 = Default::default();
+                    if let Ok(mut robot) = robots.get_mut(*robot) {
+                        robot.drive.0 = Default::default();
                     }
                 }
                 continue;
@@ -195,8 +195,8 @@ pub fn command_cluster_robots(
             .collect();
         *status = ControlStatus::Tracking;
         for (robot, drive) in cluster.robots.iter().zip(drives) {
-            if let Ok((.., mut robot_command)) = robots.get_mut(*robot) {
-                robot_command.0 = drive.scaled(scale);
+            if let Ok(mut robot) = robots.get_mut(*robot) {
+                robot.drive.0 = drive.scaled(scale);
             }
         }
     }
@@ -220,7 +220,11 @@ pub(super) fn drive_commands(
     for (i, rate) in rates.iter().enumerate() {
         let velocity = Vector2::new(rate.velocity_m_s[0], rate.velocity_m_s[1]);
         let yaw_rate = rate.yaw_rate_rad_s;
-        let Ok((Chassis(model), ..)) = robots.get(cluster.robots[i]) else {
+        let Ok(RobotActuatorItemReadOnlyItem {
+            chassis: Chassis(model),
+            ..
+        }) = robots.get(cluster.robots[i])
+        else {
             continue;
         };
         let heading = estimate

@@ -3,6 +3,7 @@
 //! their measured poses with their sizes. Below avoidance, the command and the safety
 //! layer, which all read it.
 
+use bevy::ecs::query::QueryData;
 use bevy::prelude::*;
 use nalgebra::Vector2;
 
@@ -21,12 +22,18 @@ pub struct RobotRate {
 }
 
 /// What the control systems read and write of each robot.
-pub(super) type RobotActuatorItem = (
-    &'static Chassis,
-    Option<&'static SonarRing>,
-    Option<&'static SonarReadings>,
-    &'static mut DriveCommand,
-);
+#[derive(QueryData)]
+#[query_data(mutable)]
+pub struct RobotActuatorItem {
+    /// Its chassis.
+    pub(super) chassis: &'static Chassis,
+    /// Its sonar ring, if it has one.
+    pub(super) ring: Option<&'static SonarRing>,
+    /// That ring's readings.
+    pub(super) readings: Option<&'static SonarReadings>,
+    /// What the controller tells its wheels.
+    pub(super) drive: &'static mut DriveCommand,
+}
 
 /// Each robot's velocity for the cluster-space command `c_dot` at the estimate
 /// `measured`: the inverse Jacobian's, plus for a rigid formation the pull of each robot
@@ -72,7 +79,7 @@ pub(super) fn partner_poses(
         .map(|(r, pose)| {
             let radius = robots
                 .get(*r)
-                .map_or(0.0, |(c, ..)| c.0.bounding_radius_m());
+                .map_or(0.0, |robot| robot.chassis.0.bounding_radius_m());
             (*pose, radius)
         })
         .collect()
