@@ -38,91 +38,11 @@ pub(crate) fn check_controller(
     }
     c.positive(&path.field("point_offset_m"), spec.point_offset_m, false);
     let g = &spec.gains;
-    let l = &spec.limits;
     let gains_path = path.field("gains");
     let limits_path = path.field("limits");
-    let deg = 1f64.to_radians();
-    // Each variable's gain and limit field (and the limit's unit), in the kind's order.
-    type Field = (&'static str, f64, &'static str, Option<f64>, f64);
-    let centroid: [Field; 2] = [
-        ("xc", g.xc, "xc_m_s", l.xc_m_s, 1.0),
-        ("yc", g.yc, "yc_m_s", l.yc_m_s, 1.0),
-    ];
-    let theta_c: Field = ("theta_c", g.theta_c, "theta_c_deg_s", l.theta_c_deg_s, deg);
-    let phi: Field = ("phi", g.phi, "phi_deg_s", l.phi_deg_s, deg);
-    let mut fields: Vec<Field> = centroid.to_vec();
-    match kind {
-        ClusterKind::Pair => fields.extend([
-            ("d", g.d, "d_m_s", l.d_m_s, 1.0),
-            theta_c,
-            ("phi1", g.phi1, "phi1_deg_s", l.phi1_deg_s, deg),
-            ("phi2", g.phi2, "phi2_deg_s", l.phi2_deg_s, deg),
-        ]),
-        ClusterKind::Triangle => {
-            fields.push(theta_c);
-            fields.extend([phi; 3]);
-            fields.extend([
-                ("p", g.p, "p_m_s", l.p_m_s, 1.0),
-                ("q", g.q, "q_m_s", l.q_m_s, 1.0),
-                ("beta", g.beta, "beta_deg_s", l.beta_deg_s, deg),
-            ]);
-        }
-        ClusterKind::Rigid(_) => {
-            fields.push(theta_c);
-            fields.extend(std::iter::repeat_n(phi, kind.robot_count()));
-            fields.push(("scale", g.scale, "scale_per_s", l.scale_per_s, 1.0));
-        }
-    }
-    // Gains and limits a kind does not have are refused, not silently ignored.
-    let all_gains = [
-        ("d", g.d),
-        ("phi1", g.phi1),
-        ("phi2", g.phi2),
-        ("phi", g.phi),
-        ("p", g.p),
-        ("q", g.q),
-        ("beta", g.beta),
-        ("scale", g.scale),
-        ("formation", g.formation),
-    ];
-    let all_limits = [
-        ("d_m_s", l.d_m_s),
-        ("phi1_deg_s", l.phi1_deg_s),
-        ("phi2_deg_s", l.phi2_deg_s),
-        ("phi_deg_s", l.phi_deg_s),
-        ("p_m_s", l.p_m_s),
-        ("q_m_s", l.q_m_s),
-        ("beta_deg_s", l.beta_deg_s),
-        ("scale_per_s", l.scale_per_s),
-    ];
-    // Each name once: the relative yaws share one `phi` gain and one `phi_deg_s` limit.
-    let mut own_gains: Vec<&str> = fields.iter().map(|f| f.0).collect();
-    own_gains.dedup();
-    let mut own_limits: Vec<&str> = fields.iter().map(|f| f.2).collect();
-    own_limits.dedup();
+    let fields = law_fields(kind, spec);
+    refuse_other_kinds_fields(c, kind, spec, &fields, (&gains_path, &limits_path));
     let formation = matches!(kind, ClusterKind::Rigid(_));
-    for (name, value) in all_gains {
-        let own = own_gains.contains(&name) || (formation && name == "formation");
-        if !own && value != 0.0 {
-            c.fail(
-                &gains_path.field(name),
-                format!("a {} cluster has no gain `{name}`", kind.name()),
-                format!(
-                    "its gains are {}",
-                    own_gains.join(", ") + if formation { ", formation" } else { "" }
-                ),
-            );
-        }
-    }
-    for (name, value) in all_limits {
-        if !own_limits.contains(&name) && value.is_some() {
-            c.fail(
-                &limits_path.field(name),
-                format!("a {} cluster has no limit `{name}`", kind.name()),
-                format!("its limits are {}", own_limits.join(", ")),
-            );
-        }
-    }
     let mut gains_per_s = Vec::new();
     let mut rate_limits = Vec::new();
     for (i, &(gain_name, gain, limit_name, limit, unit)) in fields.iter().enumerate() {
@@ -159,6 +79,108 @@ pub(crate) fn check_controller(
         }),
         obstacle_sensing,
         point_offset_m: spec.point_offset_m,
+    }
+}
+
+/// A variable's gain field, its gain, its limit field, its limit and the limit's unit.
+type Field = (&'static str, f64, &'static str, Option<f64>, f64);
+
+/// Each variable's gain and limit field of a `kind` cluster (and the limit's unit), in the
+/// kind's order.
+fn law_fields(kind: &ClusterKind, spec: &ControllerSpec) -> Vec<Field> {
+    let g = &spec.gains;
+    let l = &spec.limits;
+    let deg = 1f64.to_radians();
+    let centroid: [Field; 2] = [
+        ("xc", g.xc, "xc_m_s", l.xc_m_s, 1.0),
+        ("yc", g.yc, "yc_m_s", l.yc_m_s, 1.0),
+    ];
+    let theta_c: Field = ("theta_c", g.theta_c, "theta_c_deg_s", l.theta_c_deg_s, deg);
+    let phi: Field = ("phi", g.phi, "phi_deg_s", l.phi_deg_s, deg);
+    let mut fields: Vec<Field> = centroid.to_vec();
+    match kind {
+        ClusterKind::Pair => fields.extend([
+            ("d", g.d, "d_m_s", l.d_m_s, 1.0),
+            theta_c,
+            ("phi1", g.phi1, "phi1_deg_s", l.phi1_deg_s, deg),
+            ("phi2", g.phi2, "phi2_deg_s", l.phi2_deg_s, deg),
+        ]),
+        ClusterKind::Triangle => {
+            fields.push(theta_c);
+            fields.extend([phi; 3]);
+            fields.extend([
+                ("p", g.p, "p_m_s", l.p_m_s, 1.0),
+                ("q", g.q, "q_m_s", l.q_m_s, 1.0),
+                ("beta", g.beta, "beta_deg_s", l.beta_deg_s, deg),
+            ]);
+        }
+        ClusterKind::Rigid(_) => {
+            fields.push(theta_c);
+            fields.extend(std::iter::repeat_n(phi, kind.robot_count()));
+            fields.push(("scale", g.scale, "scale_per_s", l.scale_per_s, 1.0));
+        }
+    }
+    fields
+}
+
+/// Refuses the gains and limits `spec` sets that a `kind` cluster does not have (not
+/// silently ignored), at their fields under `gains_path` and `limits_path`.
+fn refuse_other_kinds_fields(
+    c: &mut Checker,
+    kind: &ClusterKind,
+    spec: &ControllerSpec,
+    fields: &[Field],
+    (gains_path, limits_path): (&FieldPath, &FieldPath),
+) {
+    let (g, l) = (&spec.gains, &spec.limits);
+    let formation = matches!(kind, ClusterKind::Rigid(_));
+    let all_gains = [
+        ("d", g.d),
+        ("phi1", g.phi1),
+        ("phi2", g.phi2),
+        ("phi", g.phi),
+        ("p", g.p),
+        ("q", g.q),
+        ("beta", g.beta),
+        ("scale", g.scale),
+        ("formation", g.formation),
+    ];
+    let all_limits = [
+        ("d_m_s", l.d_m_s),
+        ("phi1_deg_s", l.phi1_deg_s),
+        ("phi2_deg_s", l.phi2_deg_s),
+        ("phi_deg_s", l.phi_deg_s),
+        ("p_m_s", l.p_m_s),
+        ("q_m_s", l.q_m_s),
+        ("beta_deg_s", l.beta_deg_s),
+        ("scale_per_s", l.scale_per_s),
+    ];
+    // Each name once: the relative yaws share one `phi` gain and one `phi_deg_s` limit.
+    let mut own_gains: Vec<&str> = fields.iter().map(|f| f.0).collect();
+    own_gains.dedup();
+    let mut own_limits: Vec<&str> = fields.iter().map(|f| f.2).collect();
+    own_limits.dedup();
+    for (name, value) in all_gains {
+        let own = own_gains.contains(&name) || (formation && name == "formation");
+        if !own && value != 0.0 {
+            c.fail(
+                &gains_path.field(name),
+                format!("a {} cluster has no gain `{name}`", kind.name()),
+                format!(
+                    "its gains are {}",
+                    own_gains.join(", ") + if formation { ", formation" } else { "" }
+                ),
+            );
+        }
+    }
+    for (name, value) in all_limits {
+        if !own_limits.contains(&name) && value.is_some() {
+            c.fail(
+                &limits_path.field(name),
+                format!("a {} cluster has no limit `{name}`", kind.name()),
+                format!("its limits are {}", own_limits.join(", ")),
+            );
+        }
     }
 }
 
