@@ -4,13 +4,13 @@
 use bevy::prelude::*;
 use nalgebra::Vector2;
 
-use super::robots::{RobotActuatorItem, RobotActuatorItemReadOnlyItem, RobotRate, robot_rates};
+use super::robots::{RobotActuatorItem, RobotRate, robot_rates};
 use super::safety::apply_safety_layer;
 use super::{
     Cluster, ClusterAvoidance, ClusterDesired, ClusterEscape, ClusterEstimate, ControllerClock,
     NominalCommand, SeenObstacles,
 };
-use crate::chassis::{Chassis, DriveKind};
+use crate::chassis::DriveKind;
 use crate::math::{
     BodyVelocity, ClusterVector, Settling, holonomic_command, settling_command,
     wheel_speed_headroom,
@@ -217,16 +217,20 @@ pub(super) fn drive_commands(
 ) -> (Vec<BodyVelocity>, f64) {
     let mut drives = vec![BodyVelocity::default(); rates.len()];
     let mut scale: f64 = 1.0;
+    let gain_per_s = cluster.controller.law.largest_gain_per_s();
+    let offset_m = cluster.controller.point_offset_m;
+    let settle_below_m_s = if holding_still {
+        SETTLING_REACH_PER_OFFSET * gain_per_s * offset_m
+    } else {
+        0.0
+    };
     for (i, rate) in rates.iter().enumerate() {
         let velocity = Vector2::new(rate.velocity_m_s[0], rate.velocity_m_s[1]);
         let yaw_rate = rate.yaw_rate_rad_s;
-        let Ok(RobotActuatorItemReadOnlyItem {
-            chassis: Chassis(model),
-            ..
-        }) = robots.get(cluster.robots[i])
-        else {
+        let Ok(robot) = robots.get(cluster.robots[i]) else {
             continue;
         };
+        let model = &robot.chassis.0;
         let heading = estimate
             .robots
             .get(i)
@@ -236,22 +240,12 @@ pub(super) fn drive_commands(
         drives[i] = match model.drive {
             DriveKind::Omni => holonomic_command(velocity, yaw_rate, heading),
             DriveKind::Differential => {
-                let gain_per_s = cluster.controller.law.largest_gain_per_s();
                 let settling = Settling {
-                    below_speed_m_s: if holding_still {
-                        SETTLING_REACH_PER_OFFSET * gain_per_s * cluster.controller.point_offset_m
-                    } else {
-                        0.0
-                    },
+                    below_speed_m_s: settle_below_m_s,
                     axle_ahead_m: model.drive_axle_ahead_m(),
                     heading_gain_per_s: SETTLING_HEADING_GAIN_PER_GAIN * gain_per_s,
                 };
-                settling_command(
-                    velocity,
-                    heading,
-                    cluster.controller.point_offset_m,
-                    &settling,
-                )
+                settling_command(velocity, heading, offset_m, &settling)
             }
         };
         scale = scale.min(wheel_speed_headroom(

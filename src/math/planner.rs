@@ -716,7 +716,8 @@ impl PathSearch {
         let mut kept: Vec<(Node, u64)> = Vec::with_capacity(nodes.len());
         for (i, node) in nodes.iter().enumerate().rev() {
             if let Some(next) = nodes.get(i + 1) {
-                to_goal += self.lattice.move_cost(*node, *next).unwrap_or(UNREACHED);
+                let cost = self.lattice.move_cost(*node, *next).unwrap_or(UNREACHED);
+                to_goal = cost.saturating_add(to_goal);
             }
             kept.push((*node, to_goal));
         }
@@ -1005,6 +1006,28 @@ mod tests {
         }
     }
 
+    /// `search` repaired after `new` joined `now`'s obstacles, checked free and no longer
+    /// than a plan made from nothing (whose lattice lies a little otherwise), with that
+    /// plan.
+    fn repair_against_a_fresh_plan(
+        search: &mut PathSearch,
+        now: &PlanRequest,
+        new: &[PlacedShape],
+        params: &PlannerParams,
+    ) -> (PlannedPath, PlannedPath) {
+        search.block(now, new);
+        let repaired = search.plan(now).unwrap();
+        assert_free(now, params, &repaired);
+        let fresh = plan_cluster_path(now, params).unwrap();
+        assert!(
+            repaired.length_m < 1.02 * fresh.length_m,
+            "repaired {} m, planned {} m",
+            repaired.length_m,
+            fresh.length_m
+        );
+        (repaired, fresh)
+    }
+
     #[test]
     fn an_open_field_gives_the_straight_line() {
         let (start, goal) = (pair(0.0, 0.0, 0.5, 0.0), pair(4.0, 1.0, 0.5, 0.0));
@@ -1200,16 +1223,8 @@ mod tests {
             obstacles: &grown,
             ..request
         };
-        search.block(&now, std::slice::from_ref(&new_post));
-        let repaired = search.plan(&now).unwrap();
-        assert_free(&now, &params, &repaired);
-        let fresh = plan_cluster_path(&now, &params).unwrap();
-        assert!(
-            repaired.length_m < 1.02 * fresh.length_m,
-            "repaired {} m, planned {} m",
-            repaired.length_m,
-            fresh.length_m
-        );
+        let (repaired, fresh) =
+            repair_against_a_fresh_plan(&mut search, &now, &[new_post], &params);
         assert!(
             repaired.expanded * 5 < fresh.expanded,
             "repair expanded {}, a plan {}",
@@ -1244,16 +1259,8 @@ mod tests {
                 obstacles: &posts,
                 ..request
             };
-            search.block(&now, std::slice::from_ref(&new_post));
-            let repaired = search.plan(&now).unwrap();
-            assert_free(&now, &params, &repaired);
-            let fresh = plan_cluster_path(&now, &params).unwrap();
-            assert!(
-                repaired.length_m < 1.02 * fresh.length_m,
-                "post at ({x}, {y}): repaired {} m, planned {} m",
-                repaired.length_m,
-                fresh.length_m
-            );
+            let (repaired, fresh) =
+                repair_against_a_fresh_plan(&mut search, &now, &[new_post], &params);
             // The first repair; the second, from the same start, searches the first's
             // detour again and is only checked for its length.
             if posts.len() == 1 {

@@ -119,6 +119,27 @@ pub(super) fn check_faults(
 /// A checked fault: its label for reports and what it does.
 type Planned = Option<(String, FaultAction<usize>)>;
 
+/// The index of `name` among `names`, a `what` (robot, cluster) of the scene, or an error
+/// at `at.what` naming them all.
+fn index_by_name<'a>(
+    c: &mut Checker,
+    at: &FieldPath,
+    what: &'static str,
+    names: impl Iterator<Item = &'a str> + Clone,
+    name: &str,
+) -> Option<usize> {
+    let found = names.clone().position(|n| n == name);
+    if found.is_none() {
+        let names: Vec<&str> = names.collect();
+        c.fail(
+            &at.field(what),
+            format!("no {what} is called {name:?}"),
+            format!("name one of the scene's {what}s: {names:?}"),
+        );
+    }
+    found
+}
+
 /// The index of the robot called `name`, or an error at `at.robot` naming the robots.
 fn robot_index(
     c: &mut Checker,
@@ -126,16 +147,8 @@ fn robot_index(
     cx: &FaultContext<'_>,
     name: &str,
 ) -> Option<usize> {
-    let found = cx.robots.iter().position(|r| r.name == name);
-    if found.is_none() {
-        let names: Vec<&str> = cx.robots.iter().map(|r| r.name.as_str()).collect();
-        c.fail(
-            &at.field("robot"),
-            format!("no robot is called {name:?}"),
-            format!("name one of the scene's robots: {names:?}"),
-        );
-    }
-    found
+    let names = cx.robots.iter().map(|r| r.name.as_str());
+    index_by_name(c, at, "robot", names, name)
 }
 
 /// `DeadWheel`: the wheel's motor gives no torque.
@@ -360,16 +373,8 @@ fn lost_controller(
     cx: &FaultContext<'_>,
     cluster: &str,
 ) -> Planned {
-    let found = cx.clusters.iter().position(|p| p.name == cluster);
-    if found.is_none() {
-        let names: Vec<&str> = cx.clusters.iter().map(|p| p.name.as_str()).collect();
-        c.fail(
-            &at.field("cluster"),
-            format!("no cluster is called {cluster:?}"),
-            format!("name one of the scene's clusters: {names:?}"),
-        );
-    }
-    found.map(|k| {
+    let names = cx.clusters.iter().map(|p| p.name.as_str());
+    index_by_name(c, at, "cluster", names, cluster).map(|k| {
         (
             format!("lost controller of cluster {cluster:?}"),
             FaultAction::LostController { cluster: k },
