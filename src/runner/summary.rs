@@ -8,8 +8,15 @@ use super::{ClusterReport, RunReport};
 /// The summary's rows, name and value with units, as [`summary_table`] prints them and
 /// the viewer's panel shows them.
 pub fn summary_rows(report: &RunReport) -> Vec<(&'static str, String)> {
-    let c = &report.cluster;
-    let mut rows = vec![
+    let mut rows = run_rows(report);
+    rows.extend(cluster_rows(&report.cluster));
+    rows.extend(event_rows(report));
+    rows
+}
+
+/// The run's own rows: the scene, the times, the contacts and the clearances.
+fn run_rows(report: &RunReport) -> Vec<(&'static str, String)> {
+    vec![
         ("scene", report.scene.clone()),
         ("seed", report.seed.to_string()),
         ("simulated time", format!("{:.1} s", report.sim_time_s)),
@@ -39,6 +46,13 @@ pub fn summary_rows(report: &RunReport) -> Vec<(&'static str, String)> {
                     format!("{m:.3} m")
                 }),
         ),
+    ]
+}
+
+/// The first cluster's rows: its errors, its path and progress, and its plans, escapes
+/// and safety interventions when it had any.
+fn cluster_rows(c: &ClusterReport) -> Vec<(&'static str, String)> {
+    let mut rows = vec![
         (
             "theta_c error max / rms",
             format!(
@@ -110,6 +124,12 @@ pub fn summary_rows(report: &RunReport) -> Vec<(&'static str, String)> {
             c.safety_interventions.to_string(),
         ));
     }
+    rows
+}
+
+/// What happened during the run: the faults, the pose filters' errors, a halt.
+fn event_rows(report: &RunReport) -> Vec<(&'static str, String)> {
+    let mut rows = Vec::new();
     for fault in &report.faults {
         let when = match fault.ended_at_s {
             Some(t) if t == fault.fired_at_s => format!("at {t:.2} s"),

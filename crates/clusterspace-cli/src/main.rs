@@ -30,7 +30,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 use clusterspace::metrics::RunSeries;
-use clusterspace::runner::{HeadlessSim, play_scene, summary_table};
+use clusterspace::runner::{HeadlessSim, RunOutcome, play_scene, summary_table};
 use clusterspace::scene::{
     DEFAULT_SCENE, DEFAULT_SCENE_ORIGIN, MAX_DURATION_S, Scene, load_scene, parse_scene,
 };
@@ -726,6 +726,31 @@ fn progress_bar() -> impl FnMut(f64) {
     }
 }
 
+/// The files `run` was asked for: the JSON report, the CSV series and the plots, each
+/// path printed as it is written; the first that cannot be written is the error.
+fn write_run_outputs(args: &RunArgs, scene: &Scene, outcome: &RunOutcome) -> Result<(), String> {
+    if let Some(path) = &args.report {
+        write_json_report(path, &outcome.report)
+            .map_err(|e| format!("cannot write the report {}: {e}", path.display()))?;
+        println!("  report: {}", path.display());
+    }
+    if let Some(dir) = &args.csv {
+        let paths = write_csv(dir, &outcome.series)
+            .map_err(|e| format!("cannot write the CSV into {}: {e}", dir.display()))?;
+        paths
+            .iter()
+            .for_each(|p| println!("  time series: {}", p.display()));
+    }
+    if let Some(dir) = &args.plots {
+        let paths = write_plots(dir, scene, &outcome.series)
+            .map_err(|e| format!("cannot write the plots into {}: {e}", dir.display()))?;
+        for path in paths {
+            println!("  plot: {}", path.display());
+        }
+    }
+    Ok(())
+}
+
 fn run(args: RunArgs) -> ExitCode {
     let mut scene = match load(args.scene.as_ref()) {
         Ok(scene) => scene,
@@ -804,36 +829,9 @@ fn run(args: RunArgs) -> ExitCode {
         _ => {}
     }
     print!("{}", summary_table(&outcome.report));
-    if let Some(path) = &args.report {
-        if let Err(e) = write_json_report(path, &outcome.report) {
-            eprintln!("error: cannot write the report {}: {e}", path.display());
-            return ExitCode::from(2);
-        }
-        println!("  report: {}", path.display());
-    }
-    if let Some(dir) = &args.csv {
-        match write_csv(dir, &outcome.series) {
-            Ok(paths) => paths
-                .iter()
-                .for_each(|p| println!("  time series: {}", p.display())),
-            Err(e) => {
-                eprintln!("error: cannot write the CSV into {}: {e}", dir.display());
-                return ExitCode::from(2);
-            }
-        }
-    }
-    if let Some(dir) = &args.plots {
-        match write_plots(dir, &scene, &outcome.series) {
-            Ok(paths) => {
-                for path in paths {
-                    println!("  plot: {}", path.display());
-                }
-            }
-            Err(e) => {
-                eprintln!("error: cannot write the plots into {}: {e}", dir.display());
-                return ExitCode::from(2);
-            }
-        }
+    if let Err(e) = write_run_outputs(&args, &scene, &outcome) {
+        eprintln!("error: {e}");
+        return ExitCode::from(2);
     }
     let status = outcome.report.exit_status(args.check);
     if let Some(halt) = &outcome.report.halt {
