@@ -215,6 +215,74 @@ const FIELD_CENTROID_LIMIT_M_S: f64 = 0.12;
 /// round the start or the goal, or leaves the room. A `Goal` field is one the planner
 /// finds a path through from the start. Errors say which parameter to change.
 pub fn obstacle_field(params: &FieldParams) -> Result<SceneFile, String> {
+    check_field_params(params)?;
+    let (width, height) = params.size_m;
+    let start = (1.0, 0.5 * height);
+    let goal = (width - 1.0, 0.5 * height);
+    let obstacles = place_obstacles(params, start, goal)?;
+    let (robots, cluster) = field_cluster(params, start, goal);
+    let nominal_s = (goal.0 - start.0) / FIELD_CRUISE_M_S;
+    let file = SceneFile {
+        faults: Vec::new(),
+        name: format!("field_{}_{}", params.formation.name(), params.seed),
+        description: format!(
+            "A generated field of {} {}posts and {} boxes (seed {}, gap {} m) for {}{}",
+            params.posts,
+            if params.unmapped { "unmapped " } else { "" },
+            params.boxes,
+            params.seed,
+            params.min_gap_m,
+            if params.sensing == FieldSensing::Sonar {
+                "an AmigoBot pair"
+            } else {
+                params.formation.describe()
+            },
+            match params.sensing {
+                FieldSensing::Overhead => String::new(),
+                s => format!(", sensing by {}", s.name()),
+            }
+        ),
+        seed: params.seed,
+        duration_s: match params.mission {
+            FieldMission::Goal => 2.0 * nominal_s + 20.0,
+            FieldMission::Velocity => nominal_s + 20.0,
+        },
+        physics_rate_hz: clusterspace::sim::DEFAULT_PHYSICS_RATE_HZ,
+        world: WorldSpec {
+            min: (0.0, 0.0),
+            max: (width, height),
+            floor_friction: clusterspace::chassis::DEFAULT_FLOOR_FRICTION,
+            map: Default::default(),
+        },
+        obstacles,
+        robots,
+        clusters: vec![cluster],
+        tracker: VisionSpec::default(),
+        gps_bias: Default::default(),
+        expectations: ExpectationsSpec::default(),
+        cluster: None,
+        controller: None,
+        avoidance: None,
+        sensing: None,
+    };
+    if params.mission == FieldMission::Goal {
+        let scene = check_scene_file(file.clone(), "<generated>")
+            .map_err(|e| format!("the generated scene does not check (a bug): {}", e.0[0]))?;
+        if let Some(Some(Err(e))) = scene.plans_at_start().into_iter().next() {
+            return Err(format!(
+                "seed {}: the planner finds no path for the {} through this field ({e}): use \
+                 fewer obstacles, a larger --min-gap or another seed",
+                params.seed,
+                params.formation.name()
+            ));
+        }
+    }
+    Ok(file)
+}
+
+/// Refuses a room too small, a gap, keep-out or size that is not above zero, a size
+/// range upside down, and sonar for a formation without rings.
+fn check_field_params(params: &FieldParams) -> Result<(), String> {
     let (width, height) = params.size_m;
     if !(width.is_finite() && height.is_finite() && width > 3.0 && height > 2.0) {
         return Err(format!(
@@ -248,8 +316,17 @@ pub fn obstacle_field(params: &FieldParams) -> Result<SceneFile, String> {
             params.formation.name()
         ));
     }
-    let start = (1.0, 0.5 * height);
-    let goal = (width - 1.0, 0.5 * height);
+    Ok(())
+}
+
+/// The field's obstacles, placed at random from the seed's stream: each at least the gap
+/// from the others and the keep-out from `start` and `goal`.
+fn place_obstacles(
+    params: &FieldParams,
+    start: (f64, f64),
+    goal: (f64, f64),
+) -> Result<Vec<ObstacleSpec>, String> {
+    let (width, height) = params.size_m;
     let mut stream = NoiseStream::new(params.seed, "generated-field", 0);
     let mut placed: Vec<((f64, f64), f64)> = Vec::new();
     let mut obstacles = Vec::new();
@@ -310,64 +387,7 @@ pub fn obstacle_field(params: &FieldParams) -> Result<SceneFile, String> {
             ..ObstacleSpec::new(shape, at)
         });
     }
-    let (robots, cluster) = field_cluster(params, start, goal);
-    let nominal_s = (goal.0 - start.0) / FIELD_CRUISE_M_S;
-    let file = SceneFile {
-        faults: Vec::new(),
-        name: format!("field_{}_{}", params.formation.name(), params.seed),
-        description: format!(
-            "A generated field of {} {}posts and {} boxes (seed {}, gap {} m) for {}{}",
-            params.posts,
-            if params.unmapped { "unmapped " } else { "" },
-            params.boxes,
-            params.seed,
-            params.min_gap_m,
-            if params.sensing == FieldSensing::Sonar {
-                "an AmigoBot pair"
-            } else {
-                params.formation.describe()
-            },
-            match params.sensing {
-                FieldSensing::Overhead => String::new(),
-                s => format!(", sensing by {}", s.name()),
-            }
-        ),
-        seed: params.seed,
-        duration_s: match params.mission {
-            FieldMission::Goal => 2.0 * nominal_s + 20.0,
-            FieldMission::Velocity => nominal_s + 20.0,
-        },
-        physics_rate_hz: clusterspace::sim::DEFAULT_PHYSICS_RATE_HZ,
-        world: WorldSpec {
-            min: (0.0, 0.0),
-            max: (width, height),
-            floor_friction: clusterspace::chassis::DEFAULT_FLOOR_FRICTION,
-            map: Default::default(),
-        },
-        obstacles,
-        robots,
-        clusters: vec![cluster],
-        tracker: VisionSpec::default(),
-        gps_bias: Default::default(),
-        expectations: ExpectationsSpec::default(),
-        cluster: None,
-        controller: None,
-        avoidance: None,
-        sensing: None,
-    };
-    if params.mission == FieldMission::Goal {
-        let scene = check_scene_file(file.clone(), "<generated>")
-            .map_err(|e| format!("the generated scene does not check (a bug): {}", e.0[0]))?;
-        if let Some(Some(Err(e))) = scene.plans_at_start().into_iter().next() {
-            return Err(format!(
-                "seed {}: the planner finds no path for the {} through this field ({e}): use \
-                 fewer obstacles, a larger --min-gap or another seed",
-                params.seed,
-                params.formation.name()
-            ));
-        }
-    }
-    Ok(file)
+    Ok(obstacles)
 }
 
 /// The robots and the cluster of a generated field: the formation at `start` facing +x,
