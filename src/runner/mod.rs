@@ -1,11 +1,15 @@
 //! The headless runner: plays a checked scene (or a world built in code, [`HeadlessSim`])
 //! with Bevy's single-threaded executor and no renderer, and reports what happened.
 
+mod figures;
 mod harness;
 mod summary;
 
+pub use figures::{Combine, Figure, FigureValue};
 pub use harness::*;
 pub use summary::*;
+
+use figures::report_with_figures;
 
 use std::time::Instant;
 
@@ -50,114 +54,147 @@ pub struct ShapeErrorReport {
     pub final_error: f64,
 }
 
-/// One cluster's part of a [`RunReport`].
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct ClusterReport {
-    /// The cluster's name.
-    pub name: String,
-    /// Its kind: `pair`, `triangle` or `rigid` (null for a cluster that never ticked).
-    pub kind: Option<ClusterKindName>,
-    /// Each shape variable's errors against the reference, in the kind's own variables.
-    pub shape_errors: Vec<ShapeErrorReport>,
-    /// Largest distance from a robot to where the reference's shape, placed at the true
-    /// centroid and heading, puts it, m (any kind; |d - d_des| for a pair).
-    pub max_shape_error_m: f64,
-    /// RMS of that distance, m.
-    pub rms_shape_error_m: f64,
-    /// That distance at the end, m.
-    pub final_shape_error_m: f64,
-    /// Largest |theta_c - theta_c_des|, deg.
-    pub max_abs_theta_c_error_deg: f64,
-    /// RMS of theta_c - theta_c_des, deg.
-    pub rms_theta_c_error_deg: f64,
-    /// A pair's largest |2d - 2d_des|, m (null for other kinds).
-    pub max_abs_separation_error_m: Option<f64>,
-    /// A pair's RMS of 2d - 2d_des, m (null for other kinds).
-    pub rms_separation_error_m: Option<f64>,
-    /// theta_c - theta_c_des at the end, deg.
-    pub final_theta_c_error_deg: f64,
-    /// A pair's 2d - 2d_des at the end, m (null for other kinds).
-    pub final_separation_error_m: Option<f64>,
-    /// The true centroid at the end [x, y], m.
-    pub final_centroid: [f64; 2],
-    /// Length of the centroid's path, m.
-    pub path_length_m: f64,
-    /// Fraction of controller updates whose command was scaled down, as one factor for the
-    /// whole cluster command, so that every robot's wheels stay within their speed limit.
-    pub saturated_fraction: f64,
-    /// Time deadlocked: progress below a fifth of the commanded distance over the last
-    /// 5 s while told to move, s.
-    pub deadlock_s: f64,
-    /// Progress along the nominal command over the distance it commanded (null before
-    /// any command).
-    pub efficacy: Option<f64>,
-    /// A waypoint or goal mission's time to reach its last waypoint, s (null: not
-    /// reached, or no such mission).
-    pub time_to_goal_s: Option<f64>,
-    /// Paths a `Goal` mission's planner made, the first included (0 for other missions).
-    pub plans: u64,
-    /// Of those, repairs of its kept search from the cluster's state (the rest searched
-    /// from nothing).
-    pub repairs: u64,
-    /// Lattice states its plans and repairs expanded.
-    pub planning_states: u64,
-    /// Wall time its planning took, s (the only figure that differs between two runs of
-    /// one scene and seed, besides the run's wall time).
-    pub planning_time_s: f64,
-    /// The length of a `Goal` mission's first planned path, m (null for other missions,
-    /// or when none was found).
-    pub planned_length_m: Option<f64>,
-    /// The time to goal over the first planned path's length at the cruise speed (null
-    /// without both).
-    pub time_to_goal_ratio: Option<f64>,
-    /// Escapes from a deadlock the controller started.
-    pub escapes: u64,
-    /// Robot commands the safety layer changed (one per robot and controller update).
-    pub safety_interventions: u64,
-    /// Contact starts of this cluster's robots: with an obstacle, with each other, or with
-    /// another robot.
-    pub collisions: u32,
+report_with_figures! {
+    /// One cluster's part of a [`RunReport`].
+    #[derive(Debug, Clone, PartialEq, Serialize)]
+    pub struct ClusterReport {
+        /// The cluster's name.
+        pub name: String,
+        /// Its kind: `pair`, `triangle` or `rigid` (null for a cluster that never ticked).
+        pub kind: Option<ClusterKindName>,
+        /// Each shape variable's errors against the reference, in the kind's own variables.
+        pub shape_errors: Vec<ShapeErrorReport>,
+        /// Largest distance from a robot to where the reference's shape, placed at the true
+        /// centroid and heading, puts it, m (any kind; |d - d_des| for a pair).
+        ["max shape error", "m", 4, Max, Mean]
+        pub max_shape_error_m: f64,
+        /// RMS of that distance, m.
+        ["rms shape error", "m", 4, Rms, Mean]
+        pub rms_shape_error_m: f64,
+        /// That distance at the end, m.
+        ["final shape error", "m", 4, None, None]
+        pub final_shape_error_m: f64,
+        /// Largest |theta_c - theta_c_des|, deg.
+        ["max theta_c error", "deg", 2, Max, Mean]
+        pub max_abs_theta_c_error_deg: f64,
+        /// RMS of theta_c - theta_c_des, deg.
+        ["rms theta_c error", "deg", 2, Rms, Mean]
+        pub rms_theta_c_error_deg: f64,
+        /// A pair's largest |2d - 2d_des|, m (null for other kinds).
+        ["max separation error", "m", 3, None, None]
+        pub max_abs_separation_error_m: Option<f64>,
+        /// A pair's RMS of 2d - 2d_des, m (null for other kinds).
+        ["rms separation error", "m", 3, None, None]
+        pub rms_separation_error_m: Option<f64>,
+        /// theta_c - theta_c_des at the end, deg.
+        ["final theta_c error", "deg", 2, None, None]
+        pub final_theta_c_error_deg: f64,
+        /// A pair's 2d - 2d_des at the end, m (null for other kinds).
+        ["final separation error", "m", 3, None, None]
+        pub final_separation_error_m: Option<f64>,
+        /// The true centroid at the end [x, y], m.
+        pub final_centroid: [f64; 2],
+        /// Length of the centroid's path, m.
+        ["centroid path length", "m", 3, None, None]
+        pub path_length_m: f64,
+        /// Fraction of controller updates whose command was scaled down, as one factor for the
+        /// whole cluster command, so that every robot's wheels stay within their speed limit.
+        ["commands scaled to the wheels", "%", 1, None, None]
+        pub saturated_fraction: f64,
+        /// Time deadlocked: progress below a fifth of the commanded distance over the last
+        /// 5 s while told to move, s.
+        ["deadlocked", "s", 1, Max, Mean]
+        pub deadlock_s: f64,
+        /// Progress along the nominal command over the distance it commanded (null before
+        /// any command).
+        ["efficacy", "", 2, Mean, Mean]
+        pub efficacy: Option<f64>,
+        /// A waypoint or goal mission's time to reach its last waypoint, s (null: not
+        /// reached, or no such mission).
+        ["time to goal", "s", 1, MaxOfAll, Mean]
+        pub time_to_goal_s: Option<f64>,
+        /// Paths a `Goal` mission's planner made, the first included (0 for other missions).
+        ["plans", "", 0, Sum, None]
+        pub plans: u64,
+        /// Of those, repairs of its kept search from the cluster's state (the rest searched
+        /// from nothing).
+        ["repairs", "", 0, None, None]
+        pub repairs: u64,
+        /// Lattice states its plans and repairs expanded.
+        ["planning states", "", 0, None, None]
+        pub planning_states: u64,
+        /// Wall time its planning took, s (the only figure that differs between two runs of
+        /// one scene and seed, besides the run's wall time).
+        ["planning time", "s", 3, Sum, None]
+        pub planning_time_s: f64,
+        /// The length of a `Goal` mission's first planned path, m (null for other missions,
+        /// or when none was found).
+        ["planned path length", "m", 2, None, None]
+        pub planned_length_m: Option<f64>,
+        /// The time to goal over the first planned path's length at the cruise speed (null
+        /// without both).
+        ["time ratio to planned path", "", 2, None, None]
+        pub time_to_goal_ratio: Option<f64>,
+        /// Escapes from a deadlock the controller started.
+        ["escapes from deadlock", "", 0, Sum, None]
+        pub escapes: u64,
+        /// Robot commands the safety layer changed (one per robot and controller update).
+        ["safety interventions", "", 0, Sum, Mean]
+        pub safety_interventions: u64,
+        /// Contact starts of this cluster's robots: with an obstacle, with each other, or with
+        /// another robot.
+        ["collisions of its robots", "", 0, None, None]
+        pub collisions: u32,
+    }
 }
 
-/// What a run did: the JSON report's content (keys documented in README.md).
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct RunReport {
-    /// The scene's name.
-    pub scene: String,
-    /// The seed used.
-    pub seed: u64,
-    /// Simulated time, s.
-    pub sim_time_s: f64,
-    /// Wall-clock time of the run, s.
-    pub wall_time_s: f64,
-    /// Physics ticks run.
-    pub steps: u64,
-    /// Contact starts between a robot and an obstacle or another robot.
-    pub collisions: u32,
-    /// The same, by kind: `robot_obstacle`, `within_cluster`, `between_clusters`.
-    pub collisions_by_kind: CollisionCounts,
-    /// Smallest distance between a robot's body and an obstacle, m (null without
-    /// obstacles).
-    pub min_clearance_m: Option<f64>,
-    /// Smallest distance between the bodies of robots of different clusters, or of a
-    /// cluster's robot and a robot in no cluster, m (null without such a pair).
-    pub min_robot_clearance_m: Option<f64>,
-    /// The first cluster's errors against its reference, from ground truth (a scene's
-    /// cluster; the expectations judge it).
-    pub cluster: ClusterReport,
-    /// Every cluster's, in the order they were spawned (the first is `cluster`).
-    pub clusters: Vec<ClusterReport>,
-    /// The scene's expectations and how the run met them.
-    pub expectations: Vec<ExpectationResult>,
-    /// The faults that fired, in the scene's order.
-    pub faults: Vec<FaultReport>,
-    /// Where the run stopped at a number that was not finite, if it did; the report and
-    /// the series cover the ticks before it.
-    pub halt: Option<HaltReport>,
-    /// Each filtered robot's estimation errors next to its raw readings', and its filter's
-    /// consistency (absent when no robot is filtered).
-    #[serde(skip_serializing_if = "Vec::is_empty")]
-    pub estimation: Vec<EstimationReport>,
+report_with_figures! {
+    /// What a run did: the JSON report's content (keys documented in README.md).
+    #[derive(Debug, Clone, PartialEq, Serialize)]
+    pub struct RunReport {
+        /// The scene's name.
+        pub scene: String,
+        /// The seed used.
+        pub seed: u64,
+        /// Simulated time, s.
+        ["simulated time", "s", 1, None, None]
+        pub sim_time_s: f64,
+        /// Wall-clock time of the run, s.
+        ["wall time", "s", 2, None, None]
+        pub wall_time_s: f64,
+        /// Physics ticks run.
+        ["physics steps", "", 0, None, None]
+        pub steps: u64,
+        /// Contact starts between a robot and an obstacle or another robot.
+        ["collisions", "", 0, None, Mean]
+        pub collisions: u32,
+        /// The same, by kind: `robot_obstacle`, `within_cluster`, `between_clusters`.
+        pub collisions_by_kind: CollisionCounts,
+        /// Smallest distance between a robot's body and an obstacle, m (null without
+        /// obstacles).
+        ["min clearance", "m", 3, None, Min]
+        pub min_clearance_m: Option<f64>,
+        /// Smallest distance between the bodies of robots of different clusters, or of a
+        /// cluster's robot and a robot in no cluster, m (null without such a pair).
+        ["min robot clearance", "m", 3, None, Min]
+        pub min_robot_clearance_m: Option<f64>,
+        /// The first cluster's errors against its reference, from ground truth (a scene's
+        /// cluster; the expectations judge it).
+        pub cluster: ClusterReport,
+        /// Every cluster's, in the order they were spawned (the first is `cluster`).
+        pub clusters: Vec<ClusterReport>,
+        /// The scene's expectations and how the run met them.
+        pub expectations: Vec<ExpectationResult>,
+        /// The faults that fired, in the scene's order.
+        pub faults: Vec<FaultReport>,
+        /// Where the run stopped at a number that was not finite, if it did; the report and
+        /// the series cover the ticks before it.
+        pub halt: Option<HaltReport>,
+        /// Each filtered robot's estimation errors next to its raw readings', and its filter's
+        /// consistency (absent when no robot is filtered).
+        #[serde(skip_serializing_if = "Vec::is_empty")]
+        pub estimation: Vec<EstimationReport>,
+    }
 }
 
 /// One filtered robot's estimation, in a [`RunReport`].

@@ -3,7 +3,7 @@
 
 use std::fmt::Write as _;
 
-use super::{ClusterReport, RunReport};
+use super::{ClusterReport, Figure, RunReport};
 
 /// The summary's rows, name and value with units, as [`summary_table`] prints them and
 /// the viewer's panel shows them.
@@ -14,117 +14,45 @@ pub fn summary_rows(report: &RunReport) -> Vec<(&'static str, String)> {
     rows
 }
 
-/// The run's own rows: the scene, the times, the contacts and the clearances.
+/// The run's own rows: the scene and seed, then its figures ([`RunReport::FIGURES`]),
+/// the contacts by kind after them.
 fn run_rows(report: &RunReport) -> Vec<(&'static str, String)> {
-    vec![
+    let mut rows = vec![
         ("scene", report.scene.clone()),
         ("seed", report.seed.to_string()),
-        ("simulated time", format!("{:.1} s", report.sim_time_s)),
-        ("wall time", format!("{:.2} s", report.wall_time_s)),
-        ("physics steps", report.steps.to_string()),
-        (
-            "collisions",
-            format!(
-                "{} (robot-obstacle {}, within clusters {}, between clusters {})",
-                report.collisions,
-                report.collisions_by_kind.robot_obstacle,
-                report.collisions_by_kind.within_cluster,
-                report.collisions_by_kind.between_clusters
-            ),
+    ];
+    rows.extend(figure_rows(RunReport::FIGURES, report));
+    let by_kind = report.collisions_by_kind;
+    rows.push((
+        "collisions by kind",
+        format!(
+            "robot-obstacle {}, within clusters {}, between clusters {}",
+            by_kind.robot_obstacle, by_kind.within_cluster, by_kind.between_clusters
         ),
-        (
-            "min clearance",
-            report
-                .min_clearance_m
-                .map_or("no obstacles".into(), |m| format!("{m:.3} m")),
-        ),
-        (
-            "min robot clearance",
-            report
-                .min_robot_clearance_m
-                .map_or("no robots of other clusters".into(), |m| {
-                    format!("{m:.3} m")
-                }),
-        ),
-    ]
+    ));
+    rows
 }
 
-/// The first cluster's rows: its errors, its path and progress, and its plans, escapes
-/// and safety interventions when it had any.
+/// The first cluster's rows: its kind, its figures ([`ClusterReport::FIGURES`]) but
+/// those it has none of (a separation for a cluster that is not a pair), each shape
+/// variable's largest error and where it ended.
 fn cluster_rows(c: &ClusterReport) -> Vec<(&'static str, String)> {
-    let mut rows = vec![
-        (
-            "theta_c error max / rms",
-            format!(
-                "{:.2} / {:.2} deg",
-                c.max_abs_theta_c_error_deg, c.rms_theta_c_error_deg
-            ),
-        ),
-        ("kind", c.kind.map_or("-".into(), |k| k.to_string())),
-        (
-            "separation error max / rms",
-            match (c.max_abs_separation_error_m, c.rms_separation_error_m) {
-                (Some(max), Some(rms)) => format!("{max:.3} / {rms:.3} m"),
-                _ => "not a pair".into(),
-            },
-        ),
-        (
-            "shape error max / rms / final",
-            format!(
-                "{:.3} / {:.3} / {:.3} m",
-                c.max_shape_error_m, c.rms_shape_error_m, c.final_shape_error_m
-            ),
-        ),
-        ("shape variables max error", shape_errors_line(c)),
-        (
-            "final theta_c error",
-            format!("{:.2} deg", c.final_theta_c_error_deg),
-        ),
-        (
-            "final centroid",
-            format!("({:.3}, {:.3}) m", c.final_centroid[0], c.final_centroid[1]),
-        ),
-        ("centroid path length", format!("{:.3} m", c.path_length_m)),
-        (
-            "commands scaled to the wheels",
-            format!("{:.1} % of updates", 100.0 * c.saturated_fraction),
-        ),
-        (
-            "deadlocked / efficacy",
-            format!(
-                "{:.1} s / {}",
-                c.deadlock_s,
-                c.efficacy
-                    .map_or("no command".into(), |e| format!("{:.0} %", 100.0 * e))
-            ),
-        ),
-        (
-            "time to goal",
-            c.time_to_goal_s
-                .map_or("not reached (or no goal)".into(), |t| format!("{t:.1} s")),
-        ),
-    ];
-    if let Some(length) = c.planned_length_m {
-        rows.push((
-            "planned path",
-            format!(
-                "{length:.2} m, {} plan(s), time to goal {}",
-                c.plans,
-                c.time_to_goal_ratio
-                    .map_or("-".into(), |r| format!("{r:.2} x the path at cruise speed"))
-            ),
-        ));
-    }
-    if c.escapes > 0 {
-        rows.push(("escapes from deadlock", c.escapes.to_string()));
-    }
-    if c.safety_interventions > 0 {
-        rows.push((
-            "safety layer interventions",
-            c.safety_interventions.to_string(),
-        ));
-    }
+    let mut rows = vec![("kind", c.kind.map_or("-".into(), |k| k.to_string()))];
+    rows.extend(figure_rows(ClusterReport::FIGURES, c));
+    rows.push(("shape variables max error", shape_errors_line(c)));
+    rows.push((
+        "final centroid",
+        format!("({:.3}, {:.3}) m", c.final_centroid[0], c.final_centroid[1]),
+    ));
     rows
+}
+
+/// A row for each of `figures` that `report` has a value of.
+fn figure_rows<R>(figures: &'static [Figure<R>], report: &R) -> Vec<(&'static str, String)> {
+    figures
+        .iter()
+        .filter_map(|f| (f.value)(report).map(|v| (f.label, f.format(Some(v)))))
+        .collect()
 }
 
 /// What happened during the run: the faults, the pose filters' errors, a halt.

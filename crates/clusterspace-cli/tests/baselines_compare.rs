@@ -39,22 +39,22 @@ fn the_cluster_law_keeps_the_shape_better_than_robot_level_fields_on_the_paper_s
         let figures: Vec<RunFigures> = runs.iter().map(RunFigures::of_run).collect();
         let (cluster, robot) = (&figures[0], &figures[1]);
         assert!(
-            cluster.max_shape_error_m < robot.max_shape_error_m,
+            cluster.get("max_shape_error_m").unwrap() < robot.get("max_shape_error_m").unwrap(),
             "{file}: shape error {} (cluster law) vs {} (robot fields)",
-            cluster.max_shape_error_m,
-            robot.max_shape_error_m
+            cluster.get("max_shape_error_m").unwrap(),
+            robot.get("max_shape_error_m").unwrap()
         );
         assert!(
-            cluster.rms_shape_error_m < robot.rms_shape_error_m,
+            cluster.get("rms_shape_error_m").unwrap() < robot.get("rms_shape_error_m").unwrap(),
             "{file}: rms shape error {} vs {}",
-            cluster.rms_shape_error_m,
-            robot.rms_shape_error_m
+            cluster.get("rms_shape_error_m").unwrap(),
+            robot.get("rms_shape_error_m").unwrap()
         );
         assert!(
-            cluster.collisions <= robot.collisions,
+            cluster.get("collisions").unwrap() <= robot.get("collisions").unwrap(),
             "{file}: collisions {} vs {}",
-            cluster.collisions,
-            robot.collisions
+            cluster.get("collisions").unwrap(),
+            robot.get("collisions").unwrap()
         );
     }
 }
@@ -100,7 +100,8 @@ fn each_method_sets_every_avoiding_cluster_and_runs() {
                 continue;
             }
             assert!(
-                (a.rms_shape_error_m - b.rms_shape_error_m).abs() > 1e-6,
+                (a.get("rms_shape_error_m").unwrap() - b.get("rms_shape_error_m").unwrap()).abs()
+                    > 1e-6,
                 "{} and {} ran alike",
                 a.method,
                 b.method
@@ -109,7 +110,8 @@ fn each_method_sets_every_avoiding_cluster_and_runs() {
     }
     let barrier = summaries.iter().find(|s| s.method == "barrier").unwrap();
     assert_eq!(
-        barrier.collisions, 0.0,
+        barrier.get("collisions"),
+        Some(0.0),
         "the barrier filter keeps off the posts"
     );
     let table = summary_table(&summaries);

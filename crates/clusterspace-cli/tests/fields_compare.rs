@@ -156,7 +156,7 @@ fn over_a_few_fields_the_planner_reaches_every_goal_without_contact() {
         assert_eq!(figures.success, Some(true), "{figures:?}");
         let ratio = figures.time_ratio.unwrap();
         assert!((0.95..=1.3).contains(&ratio), "time ratio {ratio}");
-        assert_eq!(figures.deadlock_s, 0.0);
+        assert_eq!(figures.get("deadlock_s"), Some(0.0));
     }
     let summaries = summarise(&comparison.methods, &runs);
     assert_eq!(summaries[1].successes, (2, 2));

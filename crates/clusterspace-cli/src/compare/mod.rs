@@ -17,15 +17,13 @@ pub use plots::*;
 use std::fmt::Write as _;
 use std::path::Path;
 
-use serde::Serialize;
-
 use rayon::prelude::*;
 
 use clusterspace::control::AvoidanceMethod;
 use clusterspace::math::{
     AngularLaw, BarrierParams, EscapeField, EscapeMotion, EscapeParams, OrcaParams,
 };
-use clusterspace::runner::{ClusterReport, RunOutcome, RunReport, run_scene};
+use clusterspace::runner::{ClusterReport, Combine, Figure, RunOutcome, RunReport, run_scene};
 use clusterspace::scene::{MissionSpec, Scene, SceneFile, check_scene_file};
 
 /// The escape the `escape` method gives a cluster whose scene has none: the mode that did
@@ -311,9 +309,85 @@ impl Comparison {
     }
 }
 
-/// One run's figures in a comparison's table: the worst of its clusters (largest error,
-/// most deadlocked, slowest to its goal), their mean efficacy.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+/// A figure compare pools: a run's own ([`RunReport::FIGURES`] pooled over runs), or
+/// a cluster's pooled over the run's clusters ([`ClusterReport::FIGURES`] with an
+/// `over_clusters`).
+#[derive(Debug, Clone, Copy)]
+pub enum ComparedFigure {
+    /// A run's figure.
+    Run(&'static Figure<RunReport>),
+    /// A cluster's figure and how a run's clusters pool it.
+    Cluster(&'static Figure<ClusterReport>, Combine),
+}
+
+impl ComparedFigure {
+    /// Every figure compare writes, in its CSV's order: the run's, then the clusters'.
+    pub fn all() -> impl Iterator<Item = ComparedFigure> {
+        let run = RunReport::FIGURES
+            .iter()
+            .filter(|f| f.over_runs.is_some())
+            .map(ComparedFigure::Run);
+        let cluster = ClusterReport::FIGURES
+            .iter()
+            .filter_map(|f| Some(ComparedFigure::Cluster(f, f.over_clusters?)));
+        run.chain(cluster)
+    }
+
+    /// Its key, as in the report and the CSV's heading.
+    pub fn key(&self) -> &'static str {
+        match self {
+            ComparedFigure::Run(f) => f.key,
+            ComparedFigure::Cluster(f, _) => f.key,
+        }
+    }
+
+    /// How the table pools it over a method's runs (none: only in the CSV).
+    fn over_runs(&self) -> Option<Combine> {
+        match self {
+            ComparedFigure::Run(f) => f.over_runs,
+            ComparedFigure::Cluster(f, _) => f.over_runs,
+        }
+    }
+
+    /// Its heading in the table: its label and unit.
+    fn heading(&self) -> String {
+        match self {
+            ComparedFigure::Run(f) => f.heading(),
+            ComparedFigure::Cluster(f, _) => f.heading(),
+        }
+    }
+
+    /// `value` as the table prints it, with no unit (the heading has it); a mean keeps
+    /// two digits at least, so that a mean count still shows.
+    fn format(&self, value: f64) -> String {
+        let (digits, unit, combine) = match self {
+            ComparedFigure::Run(f) => (f.digits, f.unit, f.over_runs),
+            ComparedFigure::Cluster(f, _) => (f.digits, f.unit, f.over_runs),
+        };
+        let digits = if combine == Some(Combine::Mean) {
+            digits.max(2)
+        } else {
+            digits
+        };
+        match unit {
+            "%" => format!("{:.digits$}", 100.0 * value),
+            _ => format!("{value:.digits$}"),
+        }
+    }
+
+    /// Its value for the run `report`; a cluster's pooled over `clusters`, the
+    /// report's clusters.
+    fn of(&self, report: &RunReport, clusters: &[ClusterReport]) -> Option<f64> {
+        match self {
+            ComparedFigure::Run(f) => (f.value)(report),
+            ComparedFigure::Cluster(f, combine) => combine.of(clusters.iter().map(f.value)),
+        }
+    }
+}
+
+/// One run's figures in a comparison: whether it succeeded, its time ratio, and each
+/// [`ComparedFigure`] of the run.
+#[derive(Debug, Clone, PartialEq)]
 pub struct RunFigures {
     /// The scene it ran (its file).
     pub scene: String,
@@ -327,34 +401,8 @@ pub struct RunFigures {
     /// The slowest cluster's time to goal over the time its start's planned path takes
     /// at the cruise speed (null: a cluster did not reach its goal or has no plan).
     pub time_ratio: Option<f64>,
-    /// Contact starts with obstacles and robots.
-    pub collisions: u32,
-    /// Smallest robot-obstacle distance, m (null without obstacles).
-    pub min_clearance_m: Option<f64>,
-    /// Smallest distance between robots of different clusters, or a cluster's and a
-    /// robot in none, m (null without such robots).
-    pub min_robot_clearance_m: Option<f64>,
-    /// Largest distance from a robot to its place in the reference's shape, m.
-    pub max_shape_error_m: f64,
-    /// RMS of that distance, m (the clusters' root mean square).
-    pub rms_shape_error_m: f64,
-    /// Largest |theta_c error|, deg.
-    pub max_theta_c_error_deg: f64,
-    /// RMS of the theta_c error, deg.
-    pub rms_theta_c_error_deg: f64,
-    /// The last cluster's time to its goal, s (null: a cluster did not reach it, or has
-    /// no goal).
-    pub time_to_goal_s: Option<f64>,
-    /// The most time a cluster was deadlocked, s.
-    pub deadlock_s: f64,
-    /// Mean progress over commanded distance (null: nothing commanded).
-    pub efficacy: Option<f64>,
-    /// Robot commands the safety layer changed.
-    pub safety_interventions: u64,
-    /// Paths the clusters' `Goal` planners made, repairs included.
-    pub plans: u64,
-    /// Wall time their planning took, s.
-    pub planning_time_s: f64,
+    /// Each [`ComparedFigure`]'s key and value, in [`ComparedFigure::all`]'s order.
+    pub figures: Vec<(&'static str, Option<f64>)>,
 }
 
 impl RunFigures {
@@ -390,17 +438,7 @@ impl RunFigures {
         } else {
             &report.clusters
         };
-        let max = |f: fn(&ClusterReport) -> f64| clusters.iter().map(f).fold(0.0, f64::max);
-        let rms = |f: fn(&ClusterReport) -> f64| {
-            (clusters.iter().map(|c| f(c).powi(2)).sum::<f64>() / clusters.len().max(1) as f64)
-                .sqrt()
-        };
-        let efficacies: Vec<f64> = clusters.iter().filter_map(|c| c.efficacy).collect();
-        let time_to_goal_s = clusters
-            .iter()
-            .map(|c| c.time_to_goal_s)
-            .collect::<Option<Vec<f64>>>()
-            .map(|t| t.into_iter().fold(0.0, f64::max));
+        let arrived = clusters.iter().all(|c| c.time_to_goal_s.is_some());
         let time_ratio = clusters
             .iter()
             .enumerate()
@@ -411,29 +449,47 @@ impl RunFigures {
             scene: origin.to_string(),
             method: method.name().to_string(),
             seed: report.seed,
-            success: goals.then_some(time_to_goal_s.is_some() && report.collisions == 0),
+            success: goals.then_some(arrived && report.collisions == 0),
             time_ratio,
-            collisions: report.collisions,
-            min_clearance_m: report.min_clearance_m,
-            min_robot_clearance_m: report.min_robot_clearance_m,
-            max_shape_error_m: max(|c| c.max_shape_error_m),
-            rms_shape_error_m: rms(|c| c.rms_shape_error_m),
-            max_theta_c_error_deg: max(|c| c.max_abs_theta_c_error_deg),
-            rms_theta_c_error_deg: rms(|c| c.rms_theta_c_error_deg),
-            time_to_goal_s,
-            deadlock_s: max(|c| c.deadlock_s),
-            efficacy: (!efficacies.is_empty())
-                .then(|| efficacies.iter().sum::<f64>() / efficacies.len() as f64),
-            safety_interventions: clusters.iter().map(|c| c.safety_interventions).sum(),
-            plans: clusters.iter().map(|c| c.plans).sum(),
-            planning_time_s: clusters.iter().map(|c| c.planning_time_s).sum(),
+            figures: ComparedFigure::all()
+                .map(|f| (f.key(), f.of(report, clusters)))
+                .collect(),
         }
+    }
+
+    /// The figure called `key` (none: null for this run, or no such figure).
+    pub fn get(&self, key: &str) -> Option<f64> {
+        self.figures
+            .iter()
+            .find(|(k, _)| *k == key)
+            .and_then(|(_, v)| *v)
+    }
+
+    /// The CSV's heading: the run's names, then each figure's key.
+    fn csv_heading() -> Vec<&'static str> {
+        let mut heading = vec!["scene", "method", "seed", "success", "time_ratio"];
+        heading.extend(ComparedFigure::all().map(|f| f.key()));
+        heading
+    }
+
+    /// The run's CSV record, in [`Self::csv_heading`]'s order (empty for a null).
+    fn csv_record(&self) -> Vec<String> {
+        let number = |v: Option<f64>| v.map_or(String::new(), |v| v.to_string());
+        let mut record = vec![
+            self.scene.clone(),
+            self.method.clone(),
+            self.seed.to_string(),
+            self.success.map_or(String::new(), |s| s.to_string()),
+            number(self.time_ratio),
+        ];
+        record.extend(self.figures.iter().map(|(_, v)| number(*v)));
+        record
     }
 }
 
-/// One method's row of the table: its runs' figures combined (means over seeds; the
-/// smallest clearance; the time to goal over the runs that reached it).
-#[derive(Debug, Clone, PartialEq, Serialize)]
+/// One method's row of the table: its runs' success and time ratio, and each
+/// [`ComparedFigure`] the table shows, pooled over the runs as the figure says.
+#[derive(Debug, Clone)]
 pub struct MethodSummary {
     /// The method's name.
     pub method: String,
@@ -443,43 +499,25 @@ pub struct MethodSummary {
     pub successes: (usize, usize),
     /// Mean time ratio of the successful runs, and the largest.
     pub time_ratio: Option<(f64, f64)>,
-    /// Mean collisions per run.
-    pub collisions: f64,
-    /// Smallest clearance of any run, m.
-    pub min_clearance_m: Option<f64>,
-    /// Smallest robot clearance of any run, m.
-    pub min_robot_clearance_m: Option<f64>,
-    /// Mean of the runs' largest shape errors, m.
-    pub max_shape_error_m: f64,
-    /// Mean RMS shape error, m.
-    pub rms_shape_error_m: f64,
-    /// Mean of the runs' largest theta_c errors, deg.
-    pub max_theta_c_error_deg: f64,
-    /// Mean RMS theta_c error, deg.
-    pub rms_theta_c_error_deg: f64,
-    /// Mean time to goal of the runs that reached it, s, and how many did.
-    pub time_to_goal_s: Option<f64>,
-    /// Runs that reached their goal.
-    pub reached_goal: usize,
-    /// Mean time deadlocked, s.
-    pub deadlock_s: f64,
-    /// Mean efficacy.
-    pub efficacy: Option<f64>,
-    /// Mean safety-layer interventions per run.
-    pub safety_interventions: f64,
+    /// Each figure the table shows, its pooled value and how many runs had one.
+    pub figures: Vec<(ComparedFigure, Option<f64>, usize)>,
 }
 
 impl MethodSummary {
     /// The summary of `runs`, all of `method`.
     pub fn of(method: Method, runs: &[RunFigures]) -> Self {
-        let n = runs.len().max(1) as f64;
-        let mean = |f: fn(&RunFigures) -> f64| runs.iter().map(f).sum::<f64>() / n;
-        let times: Vec<f64> = runs.iter().filter_map(|r| r.time_to_goal_s).collect();
-        let efficacies: Vec<f64> = runs.iter().filter_map(|r| r.efficacy).collect();
         let ratios: Vec<f64> = runs
             .iter()
             .filter(|r| r.success == Some(true))
             .filter_map(|r| r.time_ratio)
+            .collect();
+        let figures = ComparedFigure::all()
+            .filter_map(|f| {
+                let combine = f.over_runs()?;
+                let values: Vec<Option<f64>> = runs.iter().map(|r| r.get(f.key())).collect();
+                let count = values.iter().flatten().count();
+                Some((f, combine.of(values), count))
+            })
             .collect();
         Self {
             method: method.name().to_string(),
@@ -494,27 +532,17 @@ impl MethodSummary {
                     ratios.iter().copied().fold(0.0, f64::max),
                 )
             }),
-            collisions: mean(|r| f64::from(r.collisions)),
-            min_clearance_m: runs
-                .iter()
-                .filter_map(|r| r.min_clearance_m)
-                .reduce(f64::min),
-            min_robot_clearance_m: runs
-                .iter()
-                .filter_map(|r| r.min_robot_clearance_m)
-                .reduce(f64::min),
-            max_shape_error_m: mean(|r| r.max_shape_error_m),
-            rms_shape_error_m: mean(|r| r.rms_shape_error_m),
-            max_theta_c_error_deg: mean(|r| r.max_theta_c_error_deg),
-            rms_theta_c_error_deg: mean(|r| r.rms_theta_c_error_deg),
-            time_to_goal_s: (!times.is_empty())
-                .then(|| times.iter().sum::<f64>() / times.len() as f64),
-            reached_goal: times.len(),
-            deadlock_s: mean(|r| r.deadlock_s),
-            efficacy: (!efficacies.is_empty())
-                .then(|| efficacies.iter().sum::<f64>() / efficacies.len() as f64),
-            safety_interventions: mean(|r| r.safety_interventions as f64),
+            figures,
         }
+    }
+
+    /// The pooled figure called `key` (none: no run had one, or the table leaves it
+    /// out).
+    pub fn get(&self, key: &str) -> Option<f64> {
+        self.figures
+            .iter()
+            .find(|(f, _, _)| f.key() == key)
+            .and_then(|(_, v, _)| *v)
     }
 }
 
@@ -533,22 +561,19 @@ pub fn summarise(methods: &[Method], runs: &[ComparedRun]) -> Vec<MethodSummary>
         .collect()
 }
 
-/// The table as text (Markdown), one row per method.
+/// The table as text (Markdown), one row per method: its runs, success and time ratio,
+/// then a column per figure; a figure fewer runs had than ran says how many.
 pub fn summary_table(summaries: &[MethodSummary]) -> String {
-    let opt =
-        |v: Option<f64>, digits: usize| v.map_or("-".to_string(), |v| format!("{v:.digits$}"));
-    let mut out = String::from(
-        "| method | runs | success | collisions | min clearance (m) | shape error max / rms (m) | \
-         theta_c error max / rms (deg) | time to goal (s) | time ratio mean / max | \
-         deadlocked (s) | efficacy | safety interventions |\n\
-         |---|---|---|---|---|---|---|---|---|---|---|---|\n",
+    let headings: Vec<String> = summaries
+        .first()
+        .map(|s| s.figures.iter().map(|(f, _, _)| f.heading()).collect())
+        .unwrap_or_default();
+    let mut out = format!(
+        "| method | runs | success | time ratio mean / max | {} |\n|{}\n",
+        headings.join(" | "),
+        "---|".repeat(4 + headings.len())
     );
     for s in summaries {
-        let goal = match s.time_to_goal_s {
-            Some(t) if s.reached_goal == s.runs => format!("{t:.1}"),
-            Some(t) => format!("{t:.1} ({} of {})", s.reached_goal, s.runs),
-            None => "-".into(),
-        };
         let ratio = s
             .time_ratio
             .map_or("-".into(), |(mean, max)| format!("{mean:.2} / {max:.2}"));
@@ -556,21 +581,21 @@ pub fn summary_table(summaries: &[MethodSummary]) -> String {
             (_, 0) => "-".into(),
             (n, of) => format!("{:.0} %", 100.0 * n as f64 / of as f64),
         };
+        let cells: Vec<String> = s
+            .figures
+            .iter()
+            .map(|(f, value, count)| match value {
+                None => "-".into(),
+                Some(v) if *count == s.runs => f.format(*v),
+                Some(v) => format!("{} ({count} of {})", f.format(*v), s.runs),
+            })
+            .collect();
         let _ = writeln!(
             out,
-            "| {} | {} | {success} | {:.2} | {} | {:.4} / {:.4} | {:.2} / {:.2} | {goal} | {ratio} | \
-             {:.1} | {} | {:.0} |",
+            "| {} | {} | {success} | {ratio} | {} |",
             s.method,
             s.runs,
-            s.collisions,
-            opt(s.min_clearance_m, 3),
-            s.max_shape_error_m,
-            s.rms_shape_error_m,
-            s.max_theta_c_error_deg,
-            s.rms_theta_c_error_deg,
-            s.deadlock_s,
-            opt(s.efficacy, 2),
-            s.safety_interventions,
+            cells.join(" | ")
         );
     }
     out
@@ -578,12 +603,15 @@ pub fn summary_table(summaries: &[MethodSummary]) -> String {
 
 /// Writes every run's figures to `path` as CSV, one row per run.
 pub fn write_runs_csv(path: &Path, runs: &[ComparedRun]) -> Result<(), String> {
-    let mut writer = csv::Writer::from_path(path)
-        .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+    let failed = |e: csv::Error| format!("cannot write {}: {e}", path.display());
+    let mut writer = csv::Writer::from_path(path).map_err(failed)?;
+    writer
+        .write_record(RunFigures::csv_heading())
+        .map_err(failed)?;
     for run in runs {
         writer
-            .serialize(RunFigures::of_run(run))
-            .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+            .write_record(RunFigures::of_run(run).csv_record())
+            .map_err(failed)?;
     }
     writer
         .flush()

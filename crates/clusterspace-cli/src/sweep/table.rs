@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 
 use super::Sweep;
 use crate::output::LINE_COLOURS;
-use clusterspace::runner::RunReport;
+use clusterspace::runner::{ClusterReport, RunReport};
 
 /// One run's row of a sweep's table.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -290,11 +290,15 @@ pub fn merge_shards(out: &Path) -> Result<(PathBuf, Vec<SweepRow>), String> {
     Ok((table, rows))
 }
 
-/// The report keys the summary plots show, with their axis labels.
-const PLOTTED: [(&str, &str); 2] = [
-    ("min_clearance_m", "min clearance (m)"),
-    ("cluster.max_shape_error_m", "largest shape error (m)"),
-];
+/// The report keys the summary plots show, with their figures' headings as axis labels.
+fn plotted() -> [(String, String); 2] {
+    let run = RunReport::figure("min_clearance_m").expect("a run figure");
+    let cluster = ClusterReport::figure("max_shape_error_m").expect("a cluster figure");
+    [
+        (run.key.to_string(), run.heading()),
+        (format!("cluster.{}", cluster.key), cluster.heading()),
+    ]
+}
 
 /// Writes `sweep_<key>.png` into `out` for each plotted report key: its mean over the
 /// seeds against the first varied field, one line per value of the second (when it takes
@@ -304,7 +308,7 @@ pub fn write_sweep_plots(out: &Path, fields: &[String], rows: &[SweepRow]) -> Re
         return Ok(());
     };
     crate::output::register_plot_font();
-    for (key, label) in PLOTTED {
+    for (key, label) in plotted() {
         // (line, x) -> values over the seeds and the other fields.
         let mut groups: BTreeMap<(u64, u64), (f64, f64, Vec<f64>)> = BTreeMap::new();
         let line_of = |row: &SweepRow| row.values.get(1).copied();
@@ -316,7 +320,7 @@ pub fn write_sweep_plots(out: &Path, fields: &[String], rows: &[SweepRow]) -> Re
         };
         let split = (1..=LINE_COLOURS.len()).contains(&lines.len());
         for row in rows {
-            let Some(y) = row.number(key) else {
+            let Some(y) = row.number(&key) else {
                 continue;
             };
             let line = if split {
@@ -348,7 +352,7 @@ pub fn write_sweep_plots(out: &Path, fields: &[String], rows: &[SweepRow]) -> Re
             ((x_hi - x_lo) * 0.05).max(1e-9),
             ((y_hi - y_lo) * 0.1).max(1e-6),
         );
-        let name = key.rsplit('.').next().unwrap_or(key);
+        let name = key.rsplit('.').next().unwrap_or(&key);
         let path = out.join(format!("sweep_{name}.png"));
         let draw = || -> Result<(), Box<dyn std::error::Error>> {
             let root = BitMapBackend::new(&path, (900, 500)).into_drawing_area();
