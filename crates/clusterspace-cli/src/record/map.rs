@@ -9,7 +9,8 @@ use foxglove::Channel;
 use foxglove::messages::packed_element_field::NumericType;
 use foxglove::messages::{Grid, PackedElementField, Vector2};
 
-use super::{Outgoing, Recording, name_of, pose, stamp};
+use super::publisher::{Outgoing, pose, stamp};
+use super::{Recording, name_of};
 use clusterspace::control::ClusterMap;
 use clusterspace::math::OccupancyGrid;
 use clusterspace::sim::SampleClock;
