@@ -392,6 +392,14 @@ type SensorSwitches<'w, 's> = (
     Query<'w, 's, &'static mut Compass>,
 );
 
+/// The sensors' switches as [`overlay_controls`] takes them.
+type SensorSwitchesMut<'a, 'w, 's> = (
+    &'a mut ResMut<'w, OverheadTracker>,
+    &'a mut Query<'w, 's, &'static mut SonarRing>,
+    &'a mut Query<'w, 's, &'static mut GpsReceiver>,
+    &'a mut Query<'w, 's, &'static mut Compass>,
+);
+
 /// The side panel: playback, overlays, live gains, metrics and plots.
 #[allow(
     clippy::too_many_arguments,
@@ -438,89 +446,25 @@ pub fn side_panel(
                 }
                 ui.separator();
 
-                ui.horizontal(|ui| {
-                    let label = if time.is_paused() { "Play" } else { "Pause" };
-                    if ui.button(label).clicked() {
-                        if time.is_paused() {
-                            time.unpause();
-                        } else {
-                            time.pause();
-                        }
-                    }
-                    if ui
-                        .add_enabled(time.is_paused(), egui::Button::new("Step"))
-                        .clicked()
-                    {
-                        playback.step = true;
-                    }
-                    if ui.button("Reset").clicked() {
-                        playback.reset = true;
-                    }
-                    ui.checkbox(&mut playback.follow, "Follow");
-                });
                 let replaying = replay
                     .as_ref()
                     .is_some_and(|r| r.mode == ReplayMode::Replaying);
-                ui.add_enabled(
-                    !replaying,
-                    egui::Checkbox::new(
-                        &mut playback.piloting,
-                        "Pilot (P): WASD/arrows move, Q/E turn, Z/X size",
-                    ),
+                playback_controls(
+                    ui,
+                    &mut time,
+                    &mut playback,
+                    &mut editing,
+                    (fixed.elapsed_secs_f64(), scene.0.file.duration_s),
+                    replaying,
+                    replay.is_none(),
                 );
-                let mut speed = time.relative_speed_f64();
-                egui::ComboBox::from_label("speed")
-                    .selected_text(format!("x{speed}"))
-                    .show_ui(ui, |ui| {
-                        for s in SPEEDS {
-                            ui.selectable_value(&mut speed, s, format!("x{s}"));
-                        }
-                    });
-                if speed != time.relative_speed_f64() {
-                    time.set_relative_speed_f64(speed);
-                }
-                ui.horizontal(|ui| {
-                    ui.label(format!(
-                        "t = {:.1} s of {:.0} s",
-                        fixed.elapsed_secs_f64(),
-                        scene.0.file.duration_s
-                    ));
-                    let mut seed = editing.editor.draft().seed;
-                    if replay.is_none()
-                        && ui
-                            .add(egui::DragValue::new(&mut seed).prefix("seed "))
-                            .on_hover_text("sensor noise seed: a new one restarts the run")
-                            .changed()
-                    {
-                        editing.editor.set_seed(seed);
-                    }
-                });
                 ui.separator();
-
-                ui.label("Overlays");
-                ui.horizontal_wrapped(|ui| {
-                    ui.checkbox(&mut overlays.grid, "grid");
-                    ui.checkbox(&mut overlays.cluster_frame, "cluster frame");
-                    ui.checkbox(&mut overlays.avoidance, "avoidance");
-                    ui.checkbox(&mut overlays.sonar, "sonar");
-                    ui.checkbox(&mut overlays.vision, "vision");
-                    ui.checkbox(&mut overlays.wheel_forces, "wheel forces");
-                    ui.checkbox(&mut overlays.paths, "paths");
-                    ui.checkbox(&mut overlays.maps, "maps");
-                });
-                let mut noise = !tracker.ground_truth;
-                // Replaying, the world keeps the recording's sensors.
-                if ui
-                    .add_enabled(!replaying, egui::Checkbox::new(&mut noise, "sensor noise"))
-                    .changed()
-                {
-                    tracker.ground_truth = !noise;
-                    sonars.iter_mut().for_each(|mut s| s.ground_truth = !noise);
-                    gps.iter_mut().for_each(|mut g| g.ground_truth = !noise);
-                    compasses
-                        .iter_mut()
-                        .for_each(|mut c| c.ground_truth = !noise);
-                }
+                overlay_controls(
+                    ui,
+                    &mut overlays,
+                    (&mut tracker, &mut sonars, &mut gps, &mut compasses),
+                    replaying,
+                );
                 ui.separator();
 
                 let first = entities.as_ref().and_then(|e| e.clusters.first().copied());
@@ -558,6 +502,110 @@ pub fn side_panel(
             });
         });
     Ok(())
+}
+
+/// Play, pause, step and reset; follow, pilot (not while `replaying`), the speed, the
+/// time `now_s` of `duration_s`, and the noise seed when the run is `editable`.
+fn playback_controls(
+    ui: &mut egui::Ui,
+    time: &mut Time<Virtual>,
+    playback: &mut Playback,
+    editing: &mut Editing,
+    (now_s, duration_s): (f64, f64),
+    replaying: bool,
+    editable: bool,
+) {
+    ui.horizontal(|ui| {
+        let label = if time.is_paused() { "Play" } else { "Pause" };
+        if ui.button(label).clicked() {
+            if time.is_paused() {
+                time.unpause();
+            } else {
+                time.pause();
+            }
+        }
+        if ui
+            .add_enabled(time.is_paused(), egui::Button::new("Step"))
+            .clicked()
+        {
+            playback.step = true;
+        }
+        if ui.button("Reset").clicked() {
+            playback.reset = true;
+        }
+        ui.checkbox(&mut playback.follow, "Follow");
+    });
+    ui.add_enabled(
+        !replaying,
+        egui::Checkbox::new(
+            &mut playback.piloting,
+            "Pilot (P): WASD/arrows move, Q/E turn, Z/X size",
+        ),
+    );
+    let mut speed = time.relative_speed_f64();
+    egui::ComboBox::from_label("speed")
+        .selected_text(format!("x{speed}"))
+        .show_ui(ui, |ui| {
+            for s in SPEEDS {
+                ui.selectable_value(&mut speed, s, format!("x{s}"));
+            }
+        });
+    if speed != time.relative_speed_f64() {
+        time.set_relative_speed_f64(speed);
+    }
+    ui.horizontal(|ui| {
+        ui.label(format!("t = {now_s:.1} s of {duration_s:.0} s"));
+        let mut seed = editing.editor.draft().seed;
+        if editable
+            && ui
+                .add(egui::DragValue::new(&mut seed).prefix("seed "))
+                .on_hover_text("sensor noise seed: a new one restarts the run")
+                .changed()
+        {
+            editing.editor.set_seed(seed);
+        }
+    });
+}
+
+/// The overlays' switches, and sensor noise on or off for every sensor (`switches`: the
+/// tracker, the sonar rings, the GPS receivers and the compasses), not while `replaying`.
+fn overlay_controls(
+    ui: &mut egui::Ui,
+    overlays: &mut Overlays,
+    switches: SensorSwitchesMut<'_, '_, '_>,
+    replaying: bool,
+) {
+    ui.label("Overlays");
+    ui.horizontal_wrapped(|ui| {
+        ui.checkbox(&mut overlays.grid, "grid");
+        ui.checkbox(&mut overlays.cluster_frame, "cluster frame");
+        ui.checkbox(&mut overlays.avoidance, "avoidance");
+        ui.checkbox(&mut overlays.sonar, "sonar");
+        ui.checkbox(&mut overlays.vision, "vision");
+        ui.checkbox(&mut overlays.wheel_forces, "wheel forces");
+        ui.checkbox(&mut overlays.paths, "paths");
+        ui.checkbox(&mut overlays.maps, "maps");
+    });
+    let mut noise = !switches.0.ground_truth;
+    // Replaying, the world keeps the recording's sensors.
+    if ui
+        .add_enabled(!replaying, egui::Checkbox::new(&mut noise, "sensor noise"))
+        .changed()
+    {
+        switches.0.ground_truth = !noise;
+        switches
+            .1
+            .iter_mut()
+            .for_each(|mut s| s.ground_truth = !noise);
+        switches
+            .2
+            .iter_mut()
+            .for_each(|mut g| g.ground_truth = !noise);
+        switches
+            .3
+            .iter_mut()
+            .for_each(|mut c| c.ground_truth = !noise);
+    }
 }
 
 /// The first cluster's gains and avoidance law: `controller` of a cluster of `kind`,

@@ -374,6 +374,49 @@ pub fn restore_state(world: &mut World, state: &SimState) -> Result<(), StateMis
         .get_resource::<SceneEntities>()
         .cloned()
         .ok_or_else(|| StateMismatch("the world has no scene spawned".into()))?;
+    check_same_world(world, state, &entities)?;
+    let timestep = world.resource::<Time<Fixed>>().timestep();
+    let mut fixed = Time::<Fixed>::from_duration(timestep);
+    fixed.advance_by(Duration::from_nanos(state.elapsed_ns));
+    world.insert_resource(fixed);
+    for (saved, &robot) in state.robots.iter().zip(&entities.robots) {
+        restore_robot(&mut world.entity_mut(robot), saved);
+    }
+    for (saved, &cluster) in state.clusters.iter().zip(&entities.clusters) {
+        world.entity_mut(cluster).insert((
+            saved.control.components(),
+            saved.estimate.clone(),
+            saved.pilot.clone(),
+        ));
+    }
+    for (vision, &obstacle) in state.obstacles.iter().zip(&entities.obstacles) {
+        if let Some(vision) = vision {
+            world.entity_mut(obstacle).insert(*vision);
+        }
+    }
+    let schedule = restore_faults(world, state);
+    let tracker = TrackerState::restore(&state.tracker, |key| match *key {
+        TargetKey::Robot(k) => entities.robots.get(k).copied(),
+        TargetKey::Obstacle(k) => entities.obstacles.get(k).copied(),
+        TargetKey::FaultObstacle(k) => match schedule.0.get(k).map(|f| &f.action) {
+            Some(FaultAction::Obstacle { spawned, .. }) => *spawned,
+            _ => None,
+        },
+    });
+    world.insert_resource(schedule);
+    world.insert_resource(tracker);
+    world.insert_resource(state.gps_common_bias.clone());
+    reapply_fault_states(world, state.elapsed_ns as f64 * 1e-9);
+    Ok(())
+}
+
+/// Refuses a `state` saved from another world than `entities`: other counts of robots,
+/// clusters, obstacles or faults, or a robot or cluster of another name.
+fn check_same_world(
+    world: &World,
+    state: &SimState,
+    entities: &SceneEntities,
+) -> Result<(), StateMismatch> {
     let count = |what: &str, saved: usize, here: usize| {
         if saved == here {
             Ok(())
@@ -404,73 +447,61 @@ pub fn restore_state(world: &mut World, state: &SimState) -> Result<(), StateMis
     for (saved, &cluster) in state.clusters.iter().zip(&entities.clusters) {
         same_name(world, cluster, &saved.name, "cluster")?;
     }
+    Ok(())
+}
 
-    let timestep = world.resource::<Time<Fixed>>().timestep();
-    let mut fixed = Time::<Fixed>::from_duration(timestep);
-    fixed.advance_by(Duration::from_nanos(state.elapsed_ns));
-    world.insert_resource(fixed);
+/// Puts a robot's saved state `saved` on its entity `e`: its pose, velocities, wheels
+/// and drive, its body's exact rotation, and each sensor's and filter's state it has.
+fn restore_robot(e: &mut EntityWorldMut, saved: &RobotState) {
+    let [x, y] = saved.translation_m;
+    let [z, w] = saved.rotation_zw;
+    let transform = Transform::from_xyz(x, y, 0.0).with_rotation(Quat::from_xyzw(0.0, 0.0, z, w));
+    e.insert((
+        transform,
+        GlobalTransform::from(transform),
+        Velocity {
+            linear: Vec2::from_array(saved.linear_velocity_m_s),
+            angular: saved.angular_velocity_rad_s,
+        },
+        saved.wheels.clone(),
+        saved.drive,
+    ));
+    if let Some([cos, sin]) = saved.body_rotation_cos_sin {
+        e.insert(RestoredBody(Pose::from_parts(
+            Vec2::new(x, y),
+            Rotation::from_cos_sin_unchecked(cos, sin),
+        )));
+    }
+    if let Some(watchdog) = saved.watchdog {
+        e.insert(watchdog);
+    }
+    if let Some(sonar) = &saved.sonar {
+        e.insert(sonar.clone());
+    }
+    if let Some(gps) = &saved.gps {
+        e.insert(gps.clone());
+    }
+    if let Some(compass) = &saved.compass {
+        e.insert(compass.clone());
+    }
+    if let Some(vision) = saved.vision {
+        e.insert(vision);
+    }
+    if let Some(odometry) = &saved.odometry {
+        e.insert(odometry.clone());
+    }
+    if let Some(filter) = &saved.filter {
+        e.insert(filter.clone());
+    }
+    if let (Some(next), Some(mut path)) = (saved.path_next, e.get_mut::<RobotPath>()) {
+        path.next = next;
+    }
+}
 
-    for (saved, &robot) in state.robots.iter().zip(&entities.robots) {
-        let [x, y] = saved.translation_m;
-        let [z, w] = saved.rotation_zw;
-        let transform =
-            Transform::from_xyz(x, y, 0.0).with_rotation(Quat::from_xyzw(0.0, 0.0, z, w));
-        let mut e = world.entity_mut(robot);
-        e.insert((
-            transform,
-            GlobalTransform::from(transform),
-            Velocity {
-                linear: Vec2::from_array(saved.linear_velocity_m_s),
-                angular: saved.angular_velocity_rad_s,
-            },
-            saved.wheels.clone(),
-            saved.drive,
-        ));
-        if let Some([cos, sin]) = saved.body_rotation_cos_sin {
-            e.insert(RestoredBody(Pose::from_parts(
-                Vec2::new(x, y),
-                Rotation::from_cos_sin_unchecked(cos, sin),
-            )));
-        }
-        if let Some(watchdog) = saved.watchdog {
-            e.insert(watchdog);
-        }
-        if let Some(sonar) = &saved.sonar {
-            e.insert(sonar.clone());
-        }
-        if let Some(gps) = &saved.gps {
-            e.insert(gps.clone());
-        }
-        if let Some(compass) = &saved.compass {
-            e.insert(compass.clone());
-        }
-        if let Some(vision) = saved.vision {
-            e.insert(vision);
-        }
-        if let Some(odometry) = &saved.odometry {
-            e.insert(odometry.clone());
-        }
-        if let Some(filter) = &saved.filter {
-            e.insert(filter.clone());
-        }
-        if let (Some(next), Some(mut path)) = (saved.path_next, e.get_mut::<RobotPath>()) {
-            path.next = next;
-        }
-    }
-    for (saved, &cluster) in state.clusters.iter().zip(&entities.clusters) {
-        world.entity_mut(cluster).insert((
-            saved.control.components(),
-            saved.estimate.clone(),
-            saved.pilot.clone(),
-        ));
-    }
-    for (vision, &obstacle) in state.obstacles.iter().zip(&entities.obstacles) {
-        if let Some(vision) = vision {
-            world.entity_mut(obstacle).insert(*vision);
-        }
-    }
-
-    // Each fault's progress, with the obstacles that are in the world at the saved tick.
+/// Each fault's progress from `state`, with the obstacles of faults that are in the world
+/// at the saved tick spawned (and those of the fresh spawn despawned): the schedule to
+/// insert.
+fn restore_faults(world: &mut World, state: &SimState) -> FaultSchedule {
     let mut schedule = world.resource::<FaultSchedule>().clone();
     for (fault, saved) in schedule.0.iter_mut().zip(&state.faults) {
         fault.fired_at_s = saved.fired_at_s;
@@ -488,19 +519,7 @@ pub fn restore_state(world: &mut World, state: &SimState) -> Result<(), StateMis
             }
         }
     }
-    let tracker = TrackerState::restore(&state.tracker, |key| match *key {
-        TargetKey::Robot(k) => entities.robots.get(k).copied(),
-        TargetKey::Obstacle(k) => entities.obstacles.get(k).copied(),
-        TargetKey::FaultObstacle(k) => match schedule.0.get(k).map(|f| &f.action) {
-            Some(FaultAction::Obstacle { spawned, .. }) => *spawned,
-            _ => None,
-        },
-    });
-    world.insert_resource(schedule);
-    world.insert_resource(tracker);
-    world.insert_resource(state.gps_common_bias.clone());
-    reapply_fault_states(world, state.elapsed_ns as f64 * 1e-9);
-    Ok(())
+    schedule
 }
 
 #[cfg(test)]
