@@ -1,6 +1,7 @@
 //! The chassis' part of the guard against numbers that are not finite: every robot's
 //! pose, velocity, drive command and wheels, after each physics step.
 
+use bevy::ecs::query::QueryData;
 use bevy::prelude::*;
 use bevy_rapier2d::prelude::*;
 
@@ -8,23 +9,20 @@ use super::{DriveCommand, WheelStates};
 use crate::sim::{SimulationHalt, all_finite, halt_at_non_finite};
 
 /// What the guard reads of each robot.
-type RobotItem = (
-    Entity,
-    Option<&'static Name>,
-    &'static Transform,
-    Option<&'static Velocity>,
-    &'static DriveCommand,
-    &'static WheelStates,
-);
+#[derive(QueryData)]
+pub struct GuardedRobot {
+    entity: Entity,
+    name: Option<&'static Name>,
+    transform: &'static Transform,
+    velocity: Option<&'static Velocity>,
+    command: &'static DriveCommand,
+    wheels: &'static WheelStates,
+}
 
 /// A robot's checked quantities, with their names and units, in the order they are
 /// reported.
-fn robot_quantities(
-    (_, _, transform, velocity, command, wheels): &<RobotItem as bevy::ecs::query::QueryData>::Item<
-        '_,
-        '_,
-    >,
-) -> Vec<(String, f64)> {
+fn robot_quantities(robot: &GuardedRobotItem<'_, '_>) -> Vec<(String, f64)> {
+    let (transform, velocity, wheels) = (robot.transform, robot.velocity, robot.wheels);
     let mut q = vec![
         ("x (m)".to_string(), f64::from(transform.translation.x)),
         ("y (m)".to_string(), f64::from(transform.translation.y)),
@@ -53,7 +51,7 @@ fn robot_quantities(
             ("yaw rate (rad/s)".to_string(), f64::from(v.angular)),
         ]);
     }
-    let c = command.0;
+    let c = robot.command.0;
     q.extend([
         (
             "drive command forward speed (m/s)".to_string(),
@@ -83,13 +81,9 @@ fn robot_quantities(
 }
 
 /// Whether every number a robot's guard checks is finite, without naming them.
-fn robot_is_finite(
-    (_, _, transform, velocity, command, wheels): &<RobotItem as bevy::ecs::query::QueryData>::Item<
-        '_,
-        '_,
-    >,
-) -> bool {
-    let c = command.0;
+fn robot_is_finite(robot: &GuardedRobotItem<'_, '_>) -> bool {
+    let (transform, velocity, wheels) = (robot.transform, robot.velocity, robot.wheels);
+    let c = robot.command.0;
     let g = &wheels.ground;
     transform.translation.is_finite()
         && transform.rotation.is_finite()
@@ -109,20 +103,24 @@ fn robot_is_finite(
 /// [`crate::sim::TickSystems::Guard`], first: halts the run at the first robot (in entity
 /// order, so that the message does not depend on the query's) holding a number that is
 /// not finite, naming the robot, the quantity and the tick.
-pub fn guard_robots(time: Res<Time>, mut halt: ResMut<SimulationHalt>, robots: Query<RobotItem>) {
+pub fn guard_robots(
+    time: Res<Time>,
+    mut halt: ResMut<SimulationHalt>,
+    robots: Query<GuardedRobot>,
+) {
     if halt.halted() {
         return;
     }
     let bad = robots
         .iter()
         .filter(|robot| !robot_is_finite(robot))
-        .map(|robot| robot.0)
+        .map(|robot| robot.entity)
         .min();
     if let Some(robot) = bad.and_then(|e| robots.get(e).ok()) {
         halt_at_non_finite(
             &mut halt,
             &time,
-            ("robot", robot.0, robot.1),
+            ("robot", robot.entity, robot.name),
             robot_quantities(&robot),
         );
     }
