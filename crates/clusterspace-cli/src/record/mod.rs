@@ -63,10 +63,10 @@ pub const DEFAULT_LIVE_ADDRESS: &str = "127.0.0.1:8765";
 const LIVE_RESEND_PERIOD_S: f64 = 1.0;
 
 /// A run's messages on Foxglove's channels, going to an MCAP file, a live WebSocket
-/// server, or both: a resource; the sample's systems ([`sample`]) read each sample on the run's
-/// thread in `TickSystems::Record`, and the recording's publisher thread makes it into
-/// messages and logs them, in order, so that encoding, writing and serving cost the run
-/// only the reading.
+/// server, or both: a resource; the sample's systems (`record/sample.rs`) read each
+/// sample on the run's thread in `TickSystems::Record`, and the recording's publisher
+/// thread makes it into messages and logs them, in order, so that encoding, writing and
+/// serving cost the run only the reading.
 #[derive(Resource)]
 pub struct Recording {
     context: Arc<Context>,
@@ -102,8 +102,8 @@ pub struct Recording {
     pub samples: u64,
     /// State keyframes written so far.
     pub keyframes_written: u64,
-    /// The sample being read this tick, between [`sample::begin_sample`] and
-    /// [`sample::queue_sample`].
+    /// The sample being read this tick, between `begin_sample` and
+    /// `queue_sample`.
     pending: Option<PendingSample>,
 }
 
@@ -395,7 +395,8 @@ fn json_channel(
 const OBJECT_SCHEMA: &str = r#"{"type": "object"}"#;
 
 /// Starts `recording` the app's world: inserts it and adds the sample's systems
-/// ([`sample`]), the maps and the keyframes to the tick (after the metrics), and [`Recording::restart`] to `ResetSimulation`.
+/// (`record/sample.rs`), the maps and the keyframes to the tick (after the metrics), and
+/// [`Recording::restart`] to `ResetSimulation`.
 /// [`Recording::close`] finishes the file at the end of the run ([`run_scene_recorded`]).
 pub fn install_recording(app: &mut App, recording: Recording) {
     let schedule = tick_schedule(app);
