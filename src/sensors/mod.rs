@@ -4,7 +4,7 @@
 //!
 //! | sensor | configure with | reads out | set |
 //! |---|---|---|---|
-//! | sonar ring (IV.A) | [`SonarRing`] on a robot | [`SonarReadings`], [`SonarDebugRays`] | [`SensorSystems::Sonar`] |
+//! | sonar ring (IV.A) | [`SonarRing`] on a robot | [`SonarReadings`], [`SonarDebugRays`] (its sampling state apart, [`SonarSampler`]) | [`SensorSystems::Sonar`] |
 //! | overhead vision tracker (IV.B) | [`OverheadTracker`] resource, [`VisionTarget`] on robots and obstacles | [`VisionFix`] | [`SensorSystems::Vision`] |
 //! | GPS (IV.A) | [`GpsReceiver`] on a robot, [`GpsCommonError`] resource | [`GpsFix`] | [`SensorSystems::Gps`] |
 //! | compass (IV.A) | [`Compass`] on a robot | [`CompassReading`] | [`SensorSystems::Compass`] |

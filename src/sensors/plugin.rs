@@ -4,9 +4,9 @@ use bevy::prelude::*;
 
 use super::{
     Compass, CompassReading, GpsCommonBias, GpsCommonError, GpsFix, GpsReceiver, OverheadTracker,
-    SensorFaults, SensorSeed, SonarDebugRays, SonarReadings, SonarRing, TrackerState, VisionFix,
-    VisionTarget, drift_gps_common_bias, fire_sonar_rings, read_compasses, run_overhead_tracker,
-    take_gps_fixes,
+    SensorFaults, SensorSeed, SonarDebugRays, SonarReadings, SonarRing, SonarSampler, TrackerState,
+    VisionFix, VisionTarget, drift_gps_common_bias, fire_sonar_rings, read_compasses,
+    run_overhead_tracker, take_gps_fixes,
 };
 use crate::sim::{ResetSimulation, TickSystems, tick_schedule};
 
@@ -40,6 +40,7 @@ impl Plugin for SensorPlugin {
         app.register_type::<SensorFaults>()
             .register_type::<SonarRing>()
             .register_type::<SonarReadings>()
+            .register_type::<SonarSampler>()
             .register_type::<SonarDebugRays>()
             .register_type::<GpsReceiver>()
             .register_type::<GpsCommonError>()

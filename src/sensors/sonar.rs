@@ -65,7 +65,7 @@ pub struct SonarEffects {
 /// A ring of sonar transducers on a robot.
 #[derive(Component, Debug, Clone, PartialEq, Reflect)]
 #[reflect(Component)]
-#[require(SonarReadings, SonarDebugRays)]
+#[require(SonarReadings, SonarSampler, SonarDebugRays)]
 pub struct SonarRing {
     /// The transducers, in firing order.
     pub transducers: Vec<Transducer>,
@@ -266,7 +266,7 @@ pub struct SonarReading {
     pub robot_echo: bool,
 }
 
-/// The latest reading of each transducer, and the sonar's sampling state.
+/// A ring's output: the latest reading of each transducer.
 #[derive(
     Component, Debug, Clone, PartialEq, Default, Reflect, serde::Serialize, serde::Deserialize,
 )]
@@ -274,8 +274,22 @@ pub struct SonarReading {
 pub struct SonarReadings {
     /// Per transducer, its latest reading (`None` before it first fires).
     pub latest: Vec<Option<SonarReading>>,
+}
+
+/// A ring's sampling state, apart from its settings ([`SonarRing`]) and its output
+/// ([`SonarReadings`]): whose turn it is, when the next ping is due, its noise stream, the
+/// pings other rings may hear and those still listening. Saved and restored whole with
+/// the readings, so that a restored run fires and draws as the saved one would.
+#[derive(
+    Component, Debug, Clone, PartialEq, Default, Reflect, serde::Serialize, serde::Deserialize,
+)]
+#[reflect(Component)]
+pub struct SonarSampler {
+    /// The transducer that fires next, in firing order.
     next_transducer: usize,
+    /// When the next transducer fires (from the first tick the ring is seen).
     clock: Option<SampleClock>,
+    /// The ring's noise, drawn every ping (taken while the ring fires).
     stream: Option<NoiseStream>,
     /// The ring's pings of the last [`PING_MEMORY_S`], for other rings to hear.
     #[reflect(ignore)]
@@ -499,6 +513,7 @@ pub struct SonarRingItem {
     pose: &'static Transform,
     body: Option<&'static RapierRigidBodyHandle>,
     readings: &'static mut SonarReadings,
+    sampler: &'static mut SonarSampler,
     debug: &'static mut SonarDebugRays,
     faults: Option<&'static SensorFaults>,
 }
@@ -523,15 +538,15 @@ pub fn fire_sonar_rings(
     // colliders when it gathers a cone's candidates.
     context.with_query_pipeline(QueryFilter::default().exclude_sensors(), |pipeline| {
         for mut item in &mut rings {
-            let readings = &mut *item.readings;
-            while readings
+            let (readings, sampler) = (&mut *item.readings, &mut *item.sampler);
+            while sampler
                 .pings
                 .front()
                 .is_some_and(|p| p.time_s < now_s - PING_MEMORY_S)
             {
-                readings.pings.pop_front();
+                sampler.pings.pop_front();
             }
-            let Some(firing) = due_transducers(item.ring, readings, now_s) else {
+            let Some(firing) = due_transducers(item.ring, readings, sampler, now_s) else {
                 continue;
             };
             match sensor_health(item.faults, FaultSensor::Sonar) {
@@ -549,7 +564,7 @@ pub fn fire_sonar_rings(
                 }
                 _ => {}
             }
-            let mut stream = readings
+            let mut stream = sampler
                 .stream
                 .take()
                 .unwrap_or_else(|| noise_stream(&seed, "sonar", item.entity, item.name));
@@ -565,14 +580,14 @@ pub fn fire_sonar_rings(
                     &ring,
                     index,
                     now_s,
-                    readings,
+                    (readings, sampler),
                     &mut stream,
                     &mut item.debug.0,
                 );
             }
-            readings.stream = Some(stream);
+            sampler.stream = Some(stream);
         }
-        if rings.iter().any(|r| !r.readings.listening.is_empty()) {
+        if rings.iter().any(|r| !r.sampler.listening.is_empty()) {
             hear_crosstalk(&mut rings, &pipeline, now_s, &mut heard);
         }
     });
@@ -580,22 +595,24 @@ pub fn fire_sonar_rings(
 }
 
 /// The transducers of `ring` due to fire at `now_s`: every one in ground-truth mode, else
-/// the next in turn when the ring's clock is due (`None` when it is not).
+/// the next in turn when the ring's clock in `sampler` is due (`None` when it is not);
+/// `readings` keeps a place for each transducer.
 fn due_transducers(
     ring: &SonarRing,
     readings: &mut SonarReadings,
+    sampler: &mut SonarSampler,
     now_s: f64,
 ) -> Option<std::ops::Range<usize>> {
     let count = ring.transducers.len();
     readings.latest.resize(count, None);
-    let clock = readings.clock.get_or_insert_with(|| {
+    let clock = sampler.clock.get_or_insert_with(|| {
         SampleClock::new(1.0 / ring.firing_interval_s, now_s + ring.firing_offset_s)
     });
     if ring.ground_truth {
         Some(0..count)
     } else if clock.due(now_s) {
-        let index = readings.next_transducer % count;
-        readings.next_transducer = (index + 1) % count;
+        let index = sampler.next_transducer % count;
+        sampler.next_transducer = (index + 1) % count;
         Some(index..index + 1)
     } else {
         None
@@ -618,7 +635,7 @@ fn fire_transducer(
     fired: &Fired,
     index: usize,
     now_s: f64,
-    readings: &mut SonarReadings,
+    (readings, sampler): (&mut SonarReadings, &mut SonarSampler),
     stream: &mut NoiseStream,
     debug: &mut Vec<DebugRay>,
 ) {
@@ -650,9 +667,9 @@ fn fire_transducer(
             axis: Vec2::from_angle(heading_rad(pose) as f32 + transducer.azimuth_rad),
             half_aperture_rad: 0.5 * transducer.aperture_rad,
         };
-        readings.pings.push_back(ping);
+        sampler.pings.push_back(ping);
         if ring.crosstalk {
-            readings.listening.push(Listening {
+            sampler.listening.push(Listening {
                 transducer: index,
                 ping,
                 window_s: ring.listening_window_s(transducer),
@@ -686,19 +703,19 @@ fn hear_crosstalk(
     heard.clear();
     for r in rings.iter() {
         let body = r.body.map(|handle| handle.0);
-        heard.extend(r.readings.pings.iter().map(|p| (r.entity, body, *p)));
+        heard.extend(r.sampler.pings.iter().map(|p| (r.entity, body, *p)));
     }
     for mut item in rings.iter_mut() {
-        let readings = &mut *item.readings;
+        let (readings, sampler) = (&mut *item.readings, &mut *item.sampler);
         let own_body = item.body.map(|handle| handle.0);
         let mut k = 0;
-        while k < readings.listening.len() {
-            let l = readings.listening[k];
+        while k < sampler.listening.len() {
+            let l = sampler.listening[k];
             if now_s + 1e-9 < l.ping.time_s + l.window_s {
                 k += 1;
                 continue;
             }
-            readings.listening.remove(k);
+            sampler.listening.remove(k);
             let transducer = &item.ring.transducers[l.transducer];
             let phantom = heard
                 .iter()

@@ -21,7 +21,8 @@ use clusterspace::faults::{FaultAction, FaultSchedule, appearing_obstacle, reapp
 use clusterspace::math::{ClusterRepulsion, ClusterVector, ObstaclePoint, ProgressMonitor};
 use clusterspace::scene::SceneEntities;
 use clusterspace::sensors::{
-    CompassReading, GpsCommonBias, GpsFix, SavedTracker, SonarReadings, TrackerState, VisionFix,
+    CompassReading, GpsCommonBias, GpsFix, SavedTracker, SonarReadings, SonarSampler, TrackerState,
+    VisionFix,
 };
 
 /// The state of a scene's world after a tick: the robots' bodies, wheel loops, drive
@@ -71,7 +72,7 @@ pub struct RobotState {
     /// Its command watchdog, if it has one.
     pub watchdog: Option<CommandWatchdog>,
     /// Its sonar's readings, clock and noise, if it has a ring.
-    pub sonar: Option<SonarReadings>,
+    pub sonar: Option<SavedSonar>,
     /// Its GPS receiver's fix, clock, noise and fixes in flight.
     pub gps: Option<GpsFix>,
     /// Its compass's reading, clock, noise and readings in flight.
@@ -87,6 +88,18 @@ pub struct RobotState {
     /// Its pose filter, when it has one.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub filter: Option<RobotFilter>,
+}
+
+/// A sonar ring's state in a [`RobotState`]: its readings and its sampling state, as one
+/// JSON object with both components' fields (the shape records have always had).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SavedSonar {
+    /// The latest reading of each transducer.
+    #[serde(flatten)]
+    pub readings: SonarReadings,
+    /// Whose turn it is, the clock, the noise and the pings in flight.
+    #[serde(flatten)]
+    pub sampler: SonarSampler,
 }
 
 /// One cluster's saved state.
@@ -320,7 +333,12 @@ pub fn capture_state(world: &mut World) -> Option<SimState> {
                 wheels: e.get::<WheelStates>().cloned().expect("a robot has wheels"),
                 drive: e.get::<DriveCommand>().copied().unwrap_or_default(),
                 watchdog: e.get::<CommandWatchdog>().copied(),
-                sonar: e.get::<SonarReadings>().cloned(),
+                sonar: e.get::<SonarReadings>().zip(e.get::<SonarSampler>()).map(
+                    |(readings, sampler)| SavedSonar {
+                        readings: readings.clone(),
+                        sampler: sampler.clone(),
+                    },
+                ),
                 gps: e.get::<GpsFix>().cloned(),
                 compass: e.get::<CompassReading>().cloned(),
                 vision: e.get::<VisionFix>().copied(),
@@ -476,7 +494,7 @@ fn restore_robot(e: &mut EntityWorldMut, saved: &RobotState) {
         e.insert(watchdog);
     }
     if let Some(sonar) = &saved.sonar {
-        e.insert(sonar.clone());
+        e.insert((sonar.readings.clone(), sonar.sampler.clone()));
     }
     if let Some(gps) = &saved.gps {
         e.insert(gps.clone());
@@ -525,6 +543,25 @@ fn restore_faults(world: &mut World, state: &SimState) -> FaultSchedule {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_sonar_keyframe_keeps_one_object_for_the_readings_and_the_sampler() {
+        // A ring's state as records wrote it when readings and sampling state were one
+        // component: the sampler's fields beside `latest`.
+        let written = r#"{"latest": [null, null], "next_transducer": 1,
+            "clock": {"period_s": 0.04, "next_due_s": 2.04, "last_sample_s": 2.0},
+            "stream": null}"#;
+        let sonar: SavedSonar = serde_json::from_str(written).unwrap();
+        assert_eq!(sonar.readings.latest.len(), 2);
+        let again = serde_json::to_value(&sonar).unwrap();
+        assert_eq!(again["next_transducer"], 1, "{again}");
+        assert_eq!(again["clock"]["next_due_s"], 2.04, "{again}");
+        assert_eq!(
+            serde_json::from_value::<SavedSonar>(again).unwrap(),
+            sonar,
+            "it reads back as it was saved"
+        );
+    }
 
     /// A cluster's keyframe as records made before the escape and the safety layer wrote
     /// it: the controller's state flat, without their fields.
