@@ -42,9 +42,10 @@ impl Combine {
     }
 }
 
-/// One figure of a report of type `R`.
+/// What a figure is, whatever report it is of: its key, words, unit, digits and how a
+/// comparison pools it.
 #[derive(Debug)]
-pub struct Figure<R> {
+pub struct FigureInfo {
     /// Its key in the report's JSON (the field's name) and in compare's CSV.
     pub key: &'static str,
     /// Its name in words, for tables.
@@ -58,20 +59,26 @@ pub struct Figure<R> {
     pub over_clusters: Option<Combine>,
     /// How a comparison's table pools it over a method's runs (none: only in its CSV).
     pub over_runs: Option<Combine>,
-    /// Its value in a report (none: null in the JSON).
-    pub value: fn(&R) -> Option<f64>,
 }
 
-impl<R> Figure<R> {
-    /// `value` as tables print it: its digits and unit, `-` for none; a `%` figure is
-    /// a fraction printed as a percentage.
+impl FigureInfo {
+    /// `value` as a number with at least `min_digits` digits after the point (more if the
+    /// figure has them), without its unit; a `%` figure is a fraction printed as a
+    /// percentage.
+    pub fn number(&self, value: f64, min_digits: usize) -> String {
+        let digits = self.digits.max(min_digits);
+        match self.unit {
+            "%" => format!("{:.digits$}", 100.0 * value),
+            _ => format!("{value:.digits$}"),
+        }
+    }
+
+    /// `value` as tables print it: its digits and unit, `-` for none.
     pub fn format(&self, value: Option<f64>) -> String {
-        let digits = self.digits;
         match (value, self.unit) {
             (None, _) => "-".into(),
-            (Some(v), "%") => format!("{:.digits$} %", 100.0 * v),
-            (Some(v), "") => format!("{v:.digits$}"),
-            (Some(v), unit) => format!("{v:.digits$} {unit}"),
+            (Some(v), "") => self.number(v, 0),
+            (Some(v), unit) => format!("{} {unit}", self.number(v, 0)),
         }
     }
 
@@ -82,6 +89,15 @@ impl<R> Figure<R> {
             unit => format!("{} ({unit})", self.label),
         }
     }
+}
+
+/// One figure of a report of type `R`: what it is, and its value in a report.
+#[derive(Debug)]
+pub struct Figure<R> {
+    /// What it is.
+    pub info: FigureInfo,
+    /// Its value in a report (none: null in the JSON).
+    pub value: fn(&R) -> Option<f64>,
 }
 
 /// A figure's field as a number: counts and optional numbers alike.
@@ -142,12 +158,14 @@ macro_rules! report_with_figures {
             pub const FIGURES: &'static [$crate::runner::Figure<$name>] = &[
                 $($(
                     $crate::runner::Figure {
-                        key: stringify!($field),
-                        label: $label,
-                        unit: $unit,
-                        digits: $digits,
-                        over_clusters: report_with_figures!(@combine $clusters),
-                        over_runs: report_with_figures!(@combine $runs),
+                        info: $crate::runner::FigureInfo {
+                            key: stringify!($field),
+                            label: $label,
+                            unit: $unit,
+                            digits: $digits,
+                            over_clusters: report_with_figures!(@combine $clusters),
+                            over_runs: report_with_figures!(@combine $runs),
+                        },
                         value: |r: &$name| $crate::runner::FigureValue::figure_value(&r.$field),
                     },
                 )?)*
@@ -155,7 +173,7 @@ macro_rules! report_with_figures {
 
             /// The figure called `key`.
             pub fn figure(key: &str) -> Option<&'static $crate::runner::Figure<$name>> {
-                Self::FIGURES.iter().find(|f| f.key == key)
+                Self::FIGURES.iter().find(|f| f.info.key == key)
             }
         }
     };
@@ -176,7 +194,7 @@ mod tests {
 
     #[test]
     fn a_figure_prints_its_digits_and_unit_and_a_fraction_as_a_percentage() {
-        let figure = |key| ClusterReport::figure(key).unwrap();
+        let figure = |key| &ClusterReport::figure(key).unwrap().info;
         assert_eq!(
             figure("max_shape_error_m").format(Some(0.01234)),
             "0.0123 m"
@@ -185,7 +203,7 @@ mod tests {
         assert_eq!(figure("plans").format(Some(3.0)), "3");
         assert_eq!(figure("time_to_goal_s").format(None), "-");
         assert_eq!(
-            RunReport::figure("min_clearance_m").unwrap().heading(),
+            RunReport::figure("min_clearance_m").unwrap().info.heading(),
             "min clearance (m)"
         );
         assert!(ClusterReport::figure("name").is_none(), "not a figure");
@@ -203,7 +221,7 @@ mod tests {
             .iter()
             .filter(|f| (f.value)(&report).is_some())
         {
-            assert!(has(f.label), "no row for {}", f.key);
+            assert!(has(f.info.label), "no row for {}", f.info.key);
         }
         assert!(has("wall time") && has("max shape error") && has("plans"));
         assert!(!has("max separation error"), "a triangle has no separation");

@@ -5,7 +5,7 @@ mod figures;
 mod harness;
 mod summary;
 
-pub use figures::{Combine, Figure, FigureValue};
+pub use figures::{Combine, Figure, FigureInfo, FigureValue};
 pub use harness::*;
 pub use summary::*;
 

@@ -51,7 +51,7 @@ fn cluster_rows(c: &ClusterReport) -> Vec<(&'static str, String)> {
 fn figure_rows<R>(figures: &'static [Figure<R>], report: &R) -> Vec<(&'static str, String)> {
     figures
         .iter()
-        .filter_map(|f| (f.value)(report).map(|v| (f.label, f.format(Some(v)))))
+        .filter_map(|f| (f.value)(report).map(|v| (f.info.label, f.info.format(Some(v)))))
         .collect()
 }
 

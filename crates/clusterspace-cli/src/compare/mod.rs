@@ -23,7 +23,9 @@ use clusterspace::control::AvoidanceMethod;
 use clusterspace::math::{
     AngularLaw, BarrierParams, EscapeField, EscapeMotion, EscapeParams, OrcaParams,
 };
-use clusterspace::runner::{ClusterReport, Combine, Figure, RunOutcome, RunReport, run_scene};
+use clusterspace::runner::{
+    ClusterReport, Combine, Figure, FigureInfo, RunOutcome, RunReport, run_scene,
+};
 use clusterspace::scene::{MissionSpec, Scene, SceneFile, check_scene_file};
 
 /// The escape the `escape` method gives a cluster whose scene has none: the mode that did
@@ -325,54 +327,32 @@ impl ComparedFigure {
     pub fn all() -> impl Iterator<Item = ComparedFigure> {
         let run = RunReport::FIGURES
             .iter()
-            .filter(|f| f.over_runs.is_some())
+            .filter(|f| f.info.over_runs.is_some())
             .map(ComparedFigure::Run);
         let cluster = ClusterReport::FIGURES
             .iter()
-            .filter_map(|f| Some(ComparedFigure::Cluster(f, f.over_clusters?)));
+            .filter_map(|f| Some(ComparedFigure::Cluster(f, f.info.over_clusters?)));
         run.chain(cluster)
     }
 
-    /// Its key, as in the report and the CSV's heading.
-    pub fn key(&self) -> &'static str {
+    /// What it is: its key, words, unit, digits and pooling.
+    pub fn info(&self) -> &'static FigureInfo {
         match self {
-            ComparedFigure::Run(f) => f.key,
-            ComparedFigure::Cluster(f, _) => f.key,
-        }
-    }
-
-    /// How the table pools it over a method's runs (none: only in the CSV).
-    fn over_runs(&self) -> Option<Combine> {
-        match self {
-            ComparedFigure::Run(f) => f.over_runs,
-            ComparedFigure::Cluster(f, _) => f.over_runs,
-        }
-    }
-
-    /// Its heading in the table: its label and unit.
-    fn heading(&self) -> String {
-        match self {
-            ComparedFigure::Run(f) => f.heading(),
-            ComparedFigure::Cluster(f, _) => f.heading(),
+            ComparedFigure::Run(f) => &f.info,
+            ComparedFigure::Cluster(f, _) => &f.info,
         }
     }
 
     /// `value` as the table prints it, with no unit (the heading has it); a mean keeps
     /// two digits at least, so that a mean count still shows.
     fn format(&self, value: f64) -> String {
-        let (digits, unit, combine) = match self {
-            ComparedFigure::Run(f) => (f.digits, f.unit, f.over_runs),
-            ComparedFigure::Cluster(f, _) => (f.digits, f.unit, f.over_runs),
-        };
-        let digits = if combine == Some(Combine::Mean) {
-            digits.max(2)
+        let info = self.info();
+        let min_digits = if info.over_runs == Some(Combine::Mean) {
+            2
         } else {
-            digits
+            0
         };
-        match unit {
-            "%" => format!("{:.digits$}", 100.0 * value),
-            _ => format!("{value:.digits$}"),
-        }
+        info.number(value, min_digits)
     }
 
     /// Its value for the run `report`; a cluster's pooled over `clusters`, the
@@ -452,7 +432,7 @@ impl RunFigures {
             success: goals.then_some(arrived && report.collisions == 0),
             time_ratio,
             figures: ComparedFigure::all()
-                .map(|f| (f.key(), f.of(report, clusters)))
+                .map(|f| (f.info().key, f.of(report, clusters)))
                 .collect(),
         }
     }
@@ -468,7 +448,7 @@ impl RunFigures {
     /// The CSV's heading: the run's names, then each figure's key.
     fn csv_heading() -> Vec<&'static str> {
         let mut heading = vec!["scene", "method", "seed", "success", "time_ratio"];
-        heading.extend(ComparedFigure::all().map(|f| f.key()));
+        heading.extend(ComparedFigure::all().map(|f| f.info().key));
         heading
     }
 
@@ -513,8 +493,8 @@ impl MethodSummary {
             .collect();
         let figures = ComparedFigure::all()
             .filter_map(|f| {
-                let combine = f.over_runs()?;
-                let values: Vec<Option<f64>> = runs.iter().map(|r| r.get(f.key())).collect();
+                let combine = f.info().over_runs?;
+                let values: Vec<Option<f64>> = runs.iter().map(|r| r.get(f.info().key)).collect();
                 let count = values.iter().flatten().count();
                 Some((f, combine.of(values), count))
             })
@@ -541,7 +521,7 @@ impl MethodSummary {
     pub fn get(&self, key: &str) -> Option<f64> {
         self.figures
             .iter()
-            .find(|(f, _, _)| f.key() == key)
+            .find(|(f, _, _)| f.info().key == key)
             .and_then(|(_, v, _)| *v)
     }
 }
@@ -566,7 +546,12 @@ pub fn summarise(methods: &[Method], runs: &[ComparedRun]) -> Vec<MethodSummary>
 pub fn summary_table(summaries: &[MethodSummary]) -> String {
     let headings: Vec<String> = summaries
         .first()
-        .map(|s| s.figures.iter().map(|(f, _, _)| f.heading()).collect())
+        .map(|s| {
+            s.figures
+                .iter()
+                .map(|(f, _, _)| f.info().heading())
+                .collect()
+        })
         .unwrap_or_default();
     let mut out = format!(
         "| method | runs | success | time ratio mean / max | {} |\n|{}\n",

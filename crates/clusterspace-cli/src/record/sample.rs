@@ -388,14 +388,12 @@ pub(super) fn sample_obstacles(
     mut recording: ResMut<Recording>,
     obstacles: Query<(Entity, Option<&Name>, &Obstacle)>,
 ) {
-    let Some(pending) = recording.pending.as_ref() else {
+    let Some(pending) = recording.pending.as_ref().filter(|p| p.obstacles) else {
         return;
     };
     let mut current: Vec<Entity> = obstacles.iter().map(|(e, ..)| e).collect();
     current.sort();
-    if !(pending.obstacles
-        && (recording.samples == 0 || pending.resend || current != recording.published_obstacles))
-    {
+    if !(recording.samples == 0 || pending.resend || current != recording.published_obstacles) {
         return;
     }
     let ts = stamp(pending.sample.nanos);

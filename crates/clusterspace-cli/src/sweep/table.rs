@@ -292,8 +292,12 @@ pub fn merge_shards(out: &Path) -> Result<(PathBuf, Vec<SweepRow>), String> {
 
 /// The report keys the summary plots show, with their figures' headings as axis labels.
 fn plotted() -> [(String, String); 2] {
-    let run = RunReport::figure("min_clearance_m").expect("a run figure");
-    let cluster = ClusterReport::figure("max_shape_error_m").expect("a cluster figure");
+    let run = &RunReport::figure("min_clearance_m")
+        .expect("a run figure")
+        .info;
+    let cluster = &ClusterReport::figure("max_shape_error_m")
+        .expect("a cluster figure")
+        .info;
     [
         (run.key.to_string(), run.heading()),
         (format!("cluster.{}", cluster.key), cluster.heading()),
