@@ -224,10 +224,13 @@ fn components_and_resources_are_registered_for_reflection() {
         TypeId::of::<clusterspace::control::PoseSensing>(),
         TypeId::of::<clusterspace::sensors::SonarRing>(),
         TypeId::of::<clusterspace::sensors::SonarReadings>(),
+        TypeId::of::<clusterspace::sensors::SonarSampler>(),
         TypeId::of::<clusterspace::sensors::GpsReceiver>(),
         TypeId::of::<clusterspace::sensors::GpsFix>(),
+        TypeId::of::<clusterspace::sensors::GpsSampler>(),
         TypeId::of::<clusterspace::sensors::Compass>(),
         TypeId::of::<clusterspace::sensors::CompassReading>(),
+        TypeId::of::<clusterspace::sensors::CompassSampler>(),
         TypeId::of::<clusterspace::sensors::VisionTarget>(),
         TypeId::of::<clusterspace::sensors::VisionFix>(),
     ];

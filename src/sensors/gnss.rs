@@ -13,7 +13,7 @@ use crate::sim::{SampleClock, heading_rad, state_time_s};
 /// shared by every receiver) plus an independent white part of its own.
 #[derive(Component, Debug, Clone, Copy, PartialEq, Reflect)]
 #[reflect(Component)]
-#[require(GpsFix)]
+#[require(GpsFix, GpsSampler)]
 pub struct GpsReceiver {
     /// Fixes per second, Hz.
     pub rate_hz: f64,
@@ -145,7 +145,7 @@ pub struct GpsMeasurement {
     pub time_s: f64,
 }
 
-/// A receiver's latest fix to have arrived, and its sampling state.
+/// A receiver's latest fix to have arrived.
 #[derive(
     Component, Debug, Clone, PartialEq, Default, Reflect, serde::Serialize, serde::Deserialize,
 )]
@@ -156,16 +156,30 @@ pub struct GpsFix {
     /// True when `latest` is older than the receiver's [`GpsReceiver::stale_after_s`], or
     /// missing.
     pub stale: bool,
+}
+
+/// A receiver's sampling state, apart from its settings ([`GpsReceiver`]) and its output
+/// ([`GpsFix`]): the fixes still on their way, when the next fix is due and its noise
+/// stream. Saved and restored whole with the fix, so that a restored run draws as the
+/// saved one would.
+#[derive(
+    Component, Debug, Clone, PartialEq, Default, Reflect, serde::Serialize, serde::Deserialize,
+)]
+#[reflect(Component)]
+pub struct GpsSampler {
+    /// Fixes taken whose latency has not yet passed.
     #[reflect(ignore)]
     in_flight: DelayLine<GpsMeasurement>,
+    /// When the next fix is due (from the first tick the receiver is seen).
     clock: Option<SampleClock>,
+    /// The receiver's own noise (taken at its first fix).
     stream: Option<NoiseStream>,
 }
 
 /// A digital compass on a robot.
 #[derive(Component, Debug, Clone, Copy, PartialEq, Reflect)]
 #[reflect(Component)]
-#[require(CompassReading)]
+#[require(CompassReading, CompassSampler)]
 pub struct Compass {
     /// Readings per second, Hz.
     pub rate_hz: f64,
@@ -199,7 +213,7 @@ pub struct CompassMeasurement {
     pub time_s: f64,
 }
 
-/// A compass's latest reading to have arrived, and its sampling state.
+/// A compass's latest reading to have arrived.
 #[derive(
     Component, Debug, Clone, PartialEq, Default, Reflect, serde::Serialize, serde::Deserialize,
 )]
@@ -210,9 +224,22 @@ pub struct CompassReading {
     /// True when `latest` is older than the compass's [`Compass::stale_after_s`], or
     /// missing.
     pub stale: bool,
+}
+
+/// A compass's sampling state, apart from its settings ([`Compass`]) and its output
+/// ([`CompassReading`]): the readings still on their way, when the next one is due and
+/// its noise stream. Saved and restored whole with the reading.
+#[derive(
+    Component, Debug, Clone, PartialEq, Default, Reflect, serde::Serialize, serde::Deserialize,
+)]
+#[reflect(Component)]
+pub struct CompassSampler {
+    /// Readings taken whose latency has not yet passed.
     #[reflect(ignore)]
     in_flight: DelayLine<CompassMeasurement>,
+    /// When the next reading is due (from the first tick the compass is seen).
     clock: Option<SampleClock>,
+    /// The compass's noise (taken at its first reading).
     stream: Option<NoiseStream>,
 }
 
@@ -247,6 +274,7 @@ type GpsReceiverItem = (
     &'static GpsReceiver,
     &'static Transform,
     &'static mut GpsFix,
+    &'static mut GpsSampler,
     Option<&'static SensorFaults>,
 );
 
@@ -257,6 +285,7 @@ type CompassItem = (
     &'static Compass,
     &'static Transform,
     &'static mut CompassReading,
+    &'static mut CompassSampler,
     Option<&'static SensorFaults>,
 );
 
@@ -285,12 +314,12 @@ pub fn take_gps_fixes(
     mut receivers: Query<GpsReceiverItem>,
 ) {
     let now_s = state_time_s(&time);
-    for (entity, name, receiver, pose, mut fix, faults) in &mut receivers {
-        let fix = &mut *fix;
+    for (entity, name, receiver, pose, mut fix, mut sampler, faults) in &mut receivers {
+        let sampler = &mut *sampler;
         let health = sensor_health(faults, FaultSensor::Gps);
         let last = fix.latest.map(|m| m.position_m);
         let truth = pose.translation.truncate();
-        let clock = fix
+        let clock = sampler
             .clock
             .get_or_insert_with(|| SampleClock::new(receiver.rate_hz, now_s));
         if receiver.ground_truth {
@@ -302,7 +331,7 @@ pub fn take_gps_fixes(
             }
         } else {
             if clock.due(now_s) {
-                let stream = fix
+                let stream = sampler
                     .stream
                     .get_or_insert_with(|| noise_stream(&seed, "gps", entity, name));
                 let own = Vec2::new(
@@ -310,7 +339,7 @@ pub fn take_gps_fixes(
                     stream.normal(receiver.sigma_m) as f32,
                 );
                 if let Some(position_m) = as_reported(health, truth + bias.value_m + own, last) {
-                    fix.in_flight.send(
+                    sampler.in_flight.send(
                         now_s + receiver.latency_s,
                         GpsMeasurement {
                             position_m,
@@ -319,7 +348,7 @@ pub fn take_gps_fixes(
                     );
                 }
             }
-            if let Some(arrived) = fix.in_flight.arrived(now_s).last() {
+            if let Some(arrived) = sampler.in_flight.arrived(now_s).last() {
                 fix.latest = Some(arrived);
             }
         }
@@ -339,12 +368,12 @@ pub fn take_gps_fixes(
 /// repeats its last heading ([`SensorFaults`]).
 pub fn read_compasses(time: Res<Time>, seed: Res<SensorSeed>, mut compasses: Query<CompassItem>) {
     let now_s = state_time_s(&time);
-    for (entity, name, compass, pose, mut reading, faults) in &mut compasses {
-        let reading = &mut *reading;
+    for (entity, name, compass, pose, mut reading, mut sampler, faults) in &mut compasses {
+        let sampler = &mut *sampler;
         let health = sensor_health(faults, FaultSensor::Compass);
         let last = reading.latest.map(|m| m.heading_rad);
         let truth = heading_rad(pose);
-        let clock = reading
+        let clock = sampler
             .clock
             .get_or_insert_with(|| SampleClock::new(compass.rate_hz, now_s));
         if compass.ground_truth {
@@ -356,12 +385,12 @@ pub fn read_compasses(time: Res<Time>, seed: Res<SensorSeed>, mut compasses: Que
             }
         } else {
             if clock.due(now_s) {
-                let noise = reading
+                let noise = sampler
                     .stream
                     .get_or_insert_with(|| noise_stream(&seed, "compass", entity, name))
                     .normal(compass.sigma_rad);
                 if let Some(heading_rad) = as_reported(health, wrap_angle(truth + noise), last) {
-                    reading.in_flight.send(
+                    sampler.in_flight.send(
                         now_s + compass.latency_s,
                         CompassMeasurement {
                             heading_rad,
@@ -370,7 +399,7 @@ pub fn read_compasses(time: Res<Time>, seed: Res<SensorSeed>, mut compasses: Que
                     );
                 }
             }
-            if let Some(arrived) = reading.in_flight.arrived(now_s).last() {
+            if let Some(arrived) = sampler.in_flight.arrived(now_s).last() {
                 reading.latest = Some(arrived);
             }
         }

@@ -6,8 +6,8 @@
 //! |---|---|---|---|
 //! | sonar ring (IV.A) | [`SonarRing`] on a robot | [`SonarReadings`], [`SonarDebugRays`] (its sampling state apart, [`SonarSampler`]) | [`SensorSystems::Sonar`] |
 //! | overhead vision tracker (IV.B) | [`OverheadTracker`] resource, [`VisionTarget`] on robots and obstacles | [`VisionFix`] | [`SensorSystems::Vision`] |
-//! | GPS (IV.A) | [`GpsReceiver`] on a robot, [`GpsCommonError`] resource | [`GpsFix`] | [`SensorSystems::Gps`] |
-//! | compass (IV.A) | [`Compass`] on a robot | [`CompassReading`] | [`SensorSystems::Compass`] |
+//! | GPS (IV.A) | [`GpsReceiver`] on a robot, [`GpsCommonError`] resource | [`GpsFix`] (its sampling state apart, [`GpsSampler`]) | [`SensorSystems::Gps`] |
+//! | compass (IV.A) | [`Compass`] on a robot | [`CompassReading`] (its sampling state apart, [`CompassSampler`]) | [`SensorSystems::Compass`] |
 //!
 //! Each configuration has a `ground_truth` switch: exact values, every tick. Each
 //! sensor obeys its fault switch in [`SensorFaults`] (out, or frozen at its last reading). All noise

@@ -3,10 +3,10 @@
 use bevy::prelude::*;
 
 use super::{
-    Compass, CompassReading, GpsCommonBias, GpsCommonError, GpsFix, GpsReceiver, OverheadTracker,
-    SensorFaults, SensorSeed, SonarDebugRays, SonarReadings, SonarRing, SonarSampler, TrackerState,
-    VisionFix, VisionTarget, drift_gps_common_bias, fire_sonar_rings, read_compasses,
-    run_overhead_tracker, take_gps_fixes,
+    Compass, CompassReading, CompassSampler, GpsCommonBias, GpsCommonError, GpsFix, GpsReceiver,
+    GpsSampler, OverheadTracker, SensorFaults, SensorSeed, SonarDebugRays, SonarReadings,
+    SonarRing, SonarSampler, TrackerState, VisionFix, VisionTarget, drift_gps_common_bias,
+    fire_sonar_rings, read_compasses, run_overhead_tracker, take_gps_fixes,
 };
 use crate::sim::{ResetSimulation, TickSystems, tick_schedule};
 
@@ -46,8 +46,10 @@ impl Plugin for SensorPlugin {
             .register_type::<GpsCommonError>()
             .register_type::<GpsCommonBias>()
             .register_type::<GpsFix>()
+            .register_type::<GpsSampler>()
             .register_type::<Compass>()
             .register_type::<CompassReading>()
+            .register_type::<CompassSampler>()
             .register_type::<SensorSeed>()
             .register_type::<OverheadTracker>()
             .register_type::<VisionTarget>()

@@ -21,8 +21,8 @@ use clusterspace::faults::{FaultAction, FaultSchedule, appearing_obstacle, reapp
 use clusterspace::math::{ClusterRepulsion, ClusterVector, ObstaclePoint, ProgressMonitor};
 use clusterspace::scene::SceneEntities;
 use clusterspace::sensors::{
-    CompassReading, GpsCommonBias, GpsFix, SavedTracker, SonarReadings, SonarSampler, TrackerState,
-    VisionFix,
+    CompassReading, CompassSampler, GpsCommonBias, GpsFix, GpsSampler, SavedTracker, SonarReadings,
+    SonarSampler, TrackerState, VisionFix,
 };
 
 /// The state of a scene's world after a tick: the robots' bodies, wheel loops, drive
@@ -74,9 +74,9 @@ pub struct RobotState {
     /// Its sonar's readings, clock and noise, if it has a ring.
     pub sonar: Option<SavedSonar>,
     /// Its GPS receiver's fix, clock, noise and fixes in flight.
-    pub gps: Option<GpsFix>,
+    pub gps: Option<SavedGps>,
     /// Its compass's reading, clock, noise and readings in flight.
-    pub compass: Option<CompassReading>,
+    pub compass: Option<SavedCompass>,
     /// The tracker's latest measurement of it.
     pub vision: Option<VisionFix>,
     /// The next point of its own path, if it drives one.
@@ -100,6 +100,30 @@ pub struct SavedSonar {
     /// Whose turn it is, the clock, the noise and the pings in flight.
     #[serde(flatten)]
     pub sampler: SonarSampler,
+}
+
+/// A GPS receiver's state in a [`RobotState`]: its fix and its sampling state, as one JSON
+/// object with both components' fields (the shape records have always had).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SavedGps {
+    /// The latest fix and whether it is stale.
+    #[serde(flatten)]
+    pub fix: GpsFix,
+    /// The fixes in flight, the clock and the noise.
+    #[serde(flatten)]
+    pub sampler: GpsSampler,
+}
+
+/// A compass's state in a [`RobotState`]: its reading and its sampling state, as one JSON
+/// object with both components' fields (the shape records have always had).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SavedCompass {
+    /// The latest reading and whether it is stale.
+    #[serde(flatten)]
+    pub reading: CompassReading,
+    /// The readings in flight, the clock and the noise.
+    #[serde(flatten)]
+    pub sampler: CompassSampler,
 }
 
 /// One cluster's saved state.
@@ -339,8 +363,20 @@ pub fn capture_state(world: &mut World) -> Option<SimState> {
                         sampler: sampler.clone(),
                     },
                 ),
-                gps: e.get::<GpsFix>().cloned(),
-                compass: e.get::<CompassReading>().cloned(),
+                gps: e
+                    .get::<GpsFix>()
+                    .zip(e.get::<GpsSampler>())
+                    .map(|(fix, sampler)| SavedGps {
+                        fix: fix.clone(),
+                        sampler: sampler.clone(),
+                    }),
+                compass: e
+                    .get::<CompassReading>()
+                    .zip(e.get::<CompassSampler>())
+                    .map(|(reading, sampler)| SavedCompass {
+                        reading: reading.clone(),
+                        sampler: sampler.clone(),
+                    }),
                 vision: e.get::<VisionFix>().copied(),
                 path_next: e.get::<RobotPath>().map(|p| p.next),
                 odometry: e.get::<OdometryReading>().cloned(),
@@ -497,10 +533,10 @@ fn restore_robot(e: &mut EntityWorldMut, saved: &RobotState) {
         e.insert((sonar.readings.clone(), sonar.sampler.clone()));
     }
     if let Some(gps) = &saved.gps {
-        e.insert(gps.clone());
+        e.insert((gps.fix.clone(), gps.sampler.clone()));
     }
     if let Some(compass) = &saved.compass {
-        e.insert(compass.clone());
+        e.insert((compass.reading.clone(), compass.sampler.clone()));
     }
     if let Some(vision) = saved.vision {
         e.insert(vision);
@@ -560,6 +596,32 @@ mod tests {
             serde_json::from_value::<SavedSonar>(again).unwrap(),
             sonar,
             "it reads back as it was saved"
+        );
+    }
+
+    #[test]
+    fn a_gps_and_a_compass_keyframe_keep_one_object_each_for_the_output_and_the_sampler() {
+        // A receiver's and a compass's state as records wrote them when the output and
+        // the sampling state were one component each.
+        let gps = r#"{"latest": {"position_m": [1.5, -2.0], "time_s": 3.0}, "stale": false,
+            "in_flight": {"in_flight": [[3.4, {"position_m": [1.6, -2.1], "time_s": 4.0}]]},
+            "clock": {"period_s": 1.0, "next_due_s": 5.0, "last_sample_s": 4.0},
+            "stream": null}"#;
+        let saved: SavedGps = serde_json::from_str(gps).unwrap();
+        assert_eq!(saved.fix.latest.unwrap().time_s, 3.0);
+        let again = serde_json::to_value(&saved).unwrap();
+        assert_eq!(again["in_flight"]["in_flight"][0][0], 3.4, "{again}");
+        assert_eq!(again["clock"]["next_due_s"], 5.0, "{again}");
+        assert_eq!(serde_json::from_value::<SavedGps>(again).unwrap(), saved);
+        let compass = r#"{"latest": null, "stale": true, "in_flight": {"in_flight": []},
+            "clock": null, "stream": null}"#;
+        let saved: SavedCompass = serde_json::from_str(compass).unwrap();
+        assert!(saved.reading.stale && saved.reading.latest.is_none());
+        let written = serde_json::to_string(&saved).unwrap();
+        assert_eq!(
+            written,
+            r#"{"latest":null,"stale":true,"in_flight":{"in_flight":[]},"clock":null,"stream":null}"#,
+            "the fields in the order records have always had"
         );
     }
 
