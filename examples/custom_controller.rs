@@ -18,7 +18,7 @@ use bevy::time::TimeUpdateStrategy;
 use clusterspace::ClusterSpacePlugins;
 use clusterspace::control::{
     Cluster, ClusterDesired, ClusterEstimate, ControlSystems, ControllerClock, CustomControlLaw,
-    NominalCommand,
+    NominalCommand, ProportionalLaw,
 };
 use clusterspace::math::{ClusterSpacePose, ClusterVector};
 use clusterspace::scene::{ClusterBlueprint, MissionSpec, SpawnClusterExt};
@@ -75,26 +75,26 @@ fn spawn_two_pairs(mut commands: Commands) {
     commands.entity(scheduled.cluster).insert(CustomControlLaw);
 }
 
+/// What the app's law reads of a cluster (its kind and gains Kp, C, C_des and C_dot_des),
+/// and the command it writes.
+type LawItem = (
+    &'static Cluster,
+    &'static ProportionalLaw,
+    &'static ClusterEstimate,
+    &'static ControllerClock,
+    &'static ClusterDesired,
+    &'static mut NominalCommand,
+);
+
 /// `C_dot_des + K(e) e` with `K(e) = Kp (1 + min(|e| / e0, 3))` per variable, for every
 /// due cluster that asked for the app's law.
-fn scheduled_law(
-    mut clusters: Query<
-        (
-            &Cluster,
-            &ClusterEstimate,
-            &ControllerClock,
-            &ClusterDesired,
-            &mut NominalCommand,
-        ),
-        With<CustomControlLaw>,
-    >,
-) {
-    for (cluster, estimate, clock, desired, mut nominal) in &mut clusters {
+fn scheduled_law(mut clusters: Query<LawItem, With<CustomControlLaw>>) {
+    for (cluster, law, estimate, clock, desired, mut nominal) in &mut clusters {
         let (true, Some(measured)) = (clock.due, &estimate.pose) else {
             continue;
         };
         let error = cluster.kind.difference(&desired.pose, measured);
-        let kp = &cluster.controller.law.gains_per_s;
+        let kp = &law.law.gains_per_s;
         let command = (0..error.0.len())
             .map(|i| {
                 let schedule = 1.0 + (error[i].abs() / ERROR_FOR_DOUBLE_GAIN).min(3.0);

@@ -10,8 +10,9 @@ mod common;
 use bevy::prelude::*;
 use clusterspace::chassis::{ChassisModel, amigobot, omnibot};
 use clusterspace::control::{
-    Cluster, ClusterCommand, ClusterControllerConfig, ClusterReference, ControlStatus,
-    ControllerClock, Obstacle, ObstacleSensing, PoseSensing,
+    AvoidanceLaw, Cluster, ClusterAvoidance, ClusterCommand, ClusterReference, ControlStatus,
+    ControllerClock, ControllerRate, Escape, Obstacle, PointOffset, PoseSensing, ProportionalLaw,
+    SafetyLayer,
 };
 use clusterspace::math::{
     AngularLaw, AvoidanceParams, ClusterController, ClusterKind, ClusterSpacePose,
@@ -41,29 +42,25 @@ fn spawn_cluster(
     let mut law = ClusterController::uniform(&ClusterKind::Pair, 0.4);
     law.gains_per_s[0] = 0.0;
     law.gains_per_s[1] = 0.0;
-    let cluster = app
-        .world_mut()
-        .spawn(Cluster {
+    let mut cluster = app.world_mut().spawn((
+        Cluster {
             kind: ClusterKind::Pair,
             robots: vec![a, b],
             reference: ClusterReference::Mission(Mission::VelocityRegulation {
                 start: start.into(),
                 centroid_velocity_m_s: velocity,
             }),
-            controller: ClusterControllerConfig {
-                rate_hz,
-                law,
-                formation_gain_per_s: 0.0,
-                avoidance,
-                method: Default::default(),
-                escape: None,
-                safety: None,
-                obstacle_sensing: ObstacleSensing::GroundTruth,
-                point_offset_m: 0.2,
-            },
-        })
-        .id();
-    (cluster, a, b)
+        },
+        ControllerRate { rate_hz },
+        ProportionalLaw {
+            law,
+            formation_gain_per_s: 0.0,
+        },
+    ));
+    if let Some(avoidance) = avoidance {
+        cluster.insert(AvoidanceLaw(avoidance));
+    }
+    (cluster.id(), a, b)
 }
 
 /// The true cluster pose.
@@ -374,6 +371,77 @@ fn avoidance_keeps_the_omni_pair_off_an_obstacle_in_its_path() {
 }
 
 #[test]
+fn removing_the_avoidance_law_switches_avoidance_off_and_inserting_it_back_on() {
+    let mut app = control_app();
+    let d = 0.25;
+    let start = ClusterSpacePose {
+        d,
+        ..Default::default()
+    };
+    let params = AvoidanceParams::paper(0.025, 2.0, AngularLaw::Off);
+    let (cluster, _, _) = spawn_cluster(&mut app, omnibot(), start, [0.1, 0.0], 2.0, Some(params));
+    app.world_mut().spawn((
+        Obstacle {
+            outline: PlacedShape {
+                shape: Shape::Circle { radius_m: 0.05 },
+                position_m: Point2::new(0.6, d),
+                rotation_rad: 0.0,
+            },
+            gain: None,
+            mapped: true,
+        },
+        bevy_rapier2d::prelude::RigidBody::Fixed,
+        bevy_rapier2d::prelude::Collider::ball(0.05),
+        Transform::from_xyz(0.6, d as f32, 0.0),
+    ));
+    let repulsion = |app: &App| {
+        app.world()
+            .get::<ClusterAvoidance>(cluster)
+            .unwrap()
+            .repulsion
+            .clone()
+    };
+    step(&mut app, ticks(1.0));
+    assert!(repulsion(&app).is_some(), "the law is on: a repulsion");
+    app.world_mut().entity_mut(cluster).remove::<AvoidanceLaw>();
+    step(&mut app, ticks(1.0));
+    assert_eq!(repulsion(&app), None, "no law, no repulsion");
+    app.world_mut()
+        .entity_mut(cluster)
+        .insert(AvoidanceLaw(params));
+    step(&mut app, ticks(1.0));
+    assert!(repulsion(&app).is_some(), "on again");
+}
+
+#[test]
+fn each_setting_component_checks_its_own_rules_at_its_field() {
+    let rate = ControllerRate { rate_hz: 0.0 };
+    assert_eq!(rate.check()[0].field, ["rate_hz"]);
+    assert!(ControllerRate::default().check().is_empty());
+    let law = ProportionalLaw::uniform(&ClusterKind::Pair, 0.5);
+    assert!(law.check(&ClusterKind::Pair).is_empty());
+    let wrong = law.check(&ClusterKind::Triangle);
+    assert_eq!(wrong[0].field, ["law"], "{wrong:?}");
+    assert!(wrong[0].fix.contains("theta_c"), "{}", wrong[0].fix);
+    assert!(
+        !ProportionalLaw::default()
+            .check(&ClusterKind::Pair)
+            .is_empty(),
+        "the default law has no gains: a cluster is given its kind's"
+    );
+    let mut avoidance = AvoidanceLaw::default();
+    assert!(avoidance.check().is_empty());
+    avoidance.0.exponent = 0.5;
+    assert_eq!(avoidance.check()[0].field, ["exponent"]);
+    let mut safety = SafetyLayer::default();
+    safety.0.rate_per_s = -1.0;
+    assert_eq!(safety.check()[0].field, ["rate_per_s"]);
+    assert!(Escape::default().check().is_empty());
+    let offset = PointOffset { offset_m: f64::NAN };
+    assert_eq!(offset.check()[0].field, ["offset_m"]);
+}
+
+#[test]
 fn controller_runs_at_its_rate_and_commands_are_held_between_updates() {
     let mut app = control_app();
     let start = ClusterSpacePose {
@@ -453,8 +521,11 @@ fn a_pilots_rates_drive_the_cluster_in_cluster_space() {
         c.reference = ClusterReference::Pilot {
             start: start.into(),
         };
-        c.controller.law.gains_per_s[0] = 0.5;
-        c.controller.law.gains_per_s[1] = 0.5;
+    }
+    {
+        let mut p = app.world_mut().get_mut::<ProportionalLaw>(cluster).unwrap();
+        p.law.gains_per_s[0] = 0.5;
+        p.law.gains_per_s[1] = 0.5;
     }
     // Forward in +y, turning theta_c at 0.05 rad/s, growing d at 0.01 m/s, for 10 s.
     app.world_mut().entity_mut(cluster).insert(PilotInput(

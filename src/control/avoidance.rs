@@ -13,13 +13,13 @@ use super::orca::OrcaWorld;
 use super::perception::{RobotBodyItem, RobotView, SeenWorld, seen_outlines};
 use super::robots::{RobotActuatorItem, RobotRate, partner_poses, robot_rates};
 use super::{
-    AvoidanceMethod, Cluster, ClusterCommand, ClusterEscape, ClusterEstimate, ControllerClock,
-    MeasuredPose, NominalCommand, Obstacle, ObstacleScan, ObstacleSensing, SeenObstacles,
-    SensedSpace,
+    Cluster, ClusterCommand, ClusterEscape, ClusterEstimate, ControllerClock, ControllerRate,
+    Escape, MeasuredPose, NominalCommand, Obstacle, ObstacleScan, ObstacleSensing, ProportionalLaw,
+    SafetyLayer, SeenObstacles, SensedSpace,
 };
 use crate::math::{
-    AvoidanceParams, BarrierParams, ClusterRepulsion, ClusterVector, EscapeParams, ObstaclePoint,
-    OrcaParams, RobotObstacles, cluster_repulsion,
+    AngularLaw, AvoidanceParams, BarrierParams, ClusterRepulsion, ClusterVector, ObstaclePoint,
+    OrcaParams, ParamError, RobotObstacles, cluster_repulsion,
 };
 use crate::sensors::{SensorSeed, SonarReadings, SonarRing, VisionFix};
 use crate::sim::state_time_s;
@@ -38,98 +38,237 @@ pub struct ClusterAvoidance {
     pub robot_velocity_m_s: Vec<[f64; 2]>,
 }
 
-/// What [`compute_cluster_avoidance`] reads and writes of each cluster.
+/// How a cluster avoids obstacles and other robots while it has an [`AvoidanceLaw`]: the
+/// paper's cluster-level law unless set. A scene file writes
+/// `method: Orca(time_horizon_s: 2.0)` or `method: Barrier(min_distance_m: 0.05)`, each
+/// parameter optional.
+#[derive(
+    Component, Debug, Clone, Copy, PartialEq, Default, Reflect, serde::Serialize, serde::Deserialize,
+)]
+#[reflect(Component)]
+#[serde(from = "MethodFields", into = "MethodFields")]
+pub enum AvoidanceMethod {
+    /// The paper's cluster-level law (eqs. 3 to 5): the robots' repulsions summed to a
+    /// cluster translation and, with an angular law, rotation, through the inverse
+    /// Jacobian.
+    #[default]
+    ClusterLaw,
+    /// Robot-level potential fields: each robot's own repulsion (eqs. 3 and 4) added to
+    /// its velocity from the formation controller.
+    RobotFields,
+    /// ORCA per robot, the formation controller's velocity its preferred one.
+    Orca(OrcaParams),
+    /// A barrier filter per robot on the formation controller's velocity, with no
+    /// repulsion.
+    Barrier(BarrierParams),
+}
+
+impl AvoidanceMethod {
+    /// Whether this is the cluster-level law (left out of written scenes).
+    pub fn is_cluster_law(&self) -> bool {
+        matches!(self, Self::ClusterLaw)
+    }
+
+    /// Every parameter of the method out of range, at its field.
+    pub fn check(&self) -> Vec<ParamError> {
+        match self {
+            Self::ClusterLaw | Self::RobotFields => Vec::new(),
+            Self::Orca(orca) => orca.check(),
+            Self::Barrier(barrier) => barrier.check(),
+        }
+    }
+}
+
+/// [`AvoidanceMethod`] as a scene file writes it, the parameters as the variant's own
+/// fields: RON would write a newtype variant `Orca((time_horizon_s: 2.0))`. A parameter
+/// left out is its default, and a default is left out.
+#[derive(serde::Serialize, serde::Deserialize)]
+#[serde(rename = "Method", deny_unknown_fields)]
+enum MethodFields {
+    ClusterLaw,
+    RobotFields,
+    Orca {
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        time_horizon_s: Option<f64>,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        obstacle_time_horizon_s: Option<f64>,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        margin_m: Option<f64>,
+    },
+    Barrier {
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        min_distance_m: Option<f64>,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        rate_per_s: Option<f64>,
+    },
+}
+
+impl From<MethodFields> for AvoidanceMethod {
+    fn from(method: MethodFields) -> Self {
+        let (orca, barrier) = (OrcaParams::DEFAULT, BarrierParams::DEFAULT);
+        match method {
+            MethodFields::ClusterLaw => Self::ClusterLaw,
+            MethodFields::RobotFields => Self::RobotFields,
+            MethodFields::Orca {
+                time_horizon_s,
+                obstacle_time_horizon_s,
+                margin_m,
+            } => Self::Orca(OrcaParams {
+                time_horizon_s: time_horizon_s.unwrap_or(orca.time_horizon_s),
+                obstacle_time_horizon_s: obstacle_time_horizon_s
+                    .unwrap_or(orca.obstacle_time_horizon_s),
+                margin_m: margin_m.unwrap_or(orca.margin_m),
+            }),
+            MethodFields::Barrier {
+                min_distance_m,
+                rate_per_s,
+            } => Self::Barrier(BarrierParams {
+                min_distance_m: min_distance_m.unwrap_or(barrier.min_distance_m),
+                rate_per_s: rate_per_s.unwrap_or(barrier.rate_per_s),
+            }),
+        }
+    }
+}
+
+impl From<AvoidanceMethod> for MethodFields {
+    fn from(method: AvoidanceMethod) -> Self {
+        let unless = |value: f64, default: f64| (value != default).then_some(value);
+        let (orca, barrier) = (OrcaParams::DEFAULT, BarrierParams::DEFAULT);
+        match method {
+            AvoidanceMethod::ClusterLaw => Self::ClusterLaw,
+            AvoidanceMethod::RobotFields => Self::RobotFields,
+            AvoidanceMethod::Orca(o) => Self::Orca {
+                time_horizon_s: unless(o.time_horizon_s, orca.time_horizon_s),
+                obstacle_time_horizon_s: unless(
+                    o.obstacle_time_horizon_s,
+                    orca.obstacle_time_horizon_s,
+                ),
+                margin_m: unless(o.margin_m, orca.margin_m),
+            },
+            AvoidanceMethod::Barrier(b) => Self::Barrier {
+                min_distance_m: unless(b.min_distance_m, barrier.min_distance_m),
+                rate_per_s: unless(b.rate_per_s, barrier.rate_per_s),
+            },
+        }
+    }
+}
+
+/// A cluster's avoidance law (eqs. 3 to 5): its gain K, exponent r, angular term,
+/// detection radius, speed cap and distance guard. A cluster avoids while it has one, by
+/// its [`AvoidanceMethod`]; without one its robots still look for the safety layer
+/// ([`super::SafetyLayer`]) and a `Goal` mission's map.
+#[derive(
+    Component, Debug, Clone, Copy, PartialEq, Reflect, serde::Serialize, serde::Deserialize,
+)]
+#[reflect(Component)]
+#[require(AvoidanceMethod)]
+pub struct AvoidanceLaw(pub AvoidanceParams);
+
+impl Default for AvoidanceLaw {
+    /// The law a cluster described in code starts with: r = 2 and K = 0.05 m^2/s
+    /// (magnitude K / |P|), points beyond 0.6 m ignored, translational only, no cap.
+    fn default() -> Self {
+        Self(AvoidanceParams {
+            detection_radius_m: Some(0.6),
+            ..AvoidanceParams::paper(0.05, 2.0, AngularLaw::Off)
+        })
+    }
+}
+
+impl AvoidanceLaw {
+    /// Every parameter out of range, at its field ([`AvoidanceParams::check`]).
+    pub fn check(&self) -> Vec<ParamError> {
+        self.0.check()
+    }
+}
+
+/// What [`perceive_obstacles`] reads and writes of each cluster.
 #[derive(QueryData)]
 #[query_data(mutable)]
-pub struct AvoidanceItem {
+pub struct PerceptionItem {
     cluster: &'static Cluster,
     estimate: &'static ClusterEstimate,
     clock: &'static ControllerClock,
-    nominal: &'static NominalCommand,
-    command: &'static ClusterCommand,
+    sensing: &'static ObstacleSensing,
+    law: Option<&'static AvoidanceLaw>,
+    safety: Has<SafetyLayer>,
     scan: Option<&'static ObstacleScan>,
     seen: &'static mut SeenObstacles,
     sensed: &'static mut SensedSpace,
     avoidance: &'static mut ClusterAvoidance,
-    escape: &'static mut ClusterEscape,
 }
 
-/// [`ControlSystems::Avoidance`]: the obstacle points each robot of a due cluster sees
-/// ([`SeenObstacles`]), and what its avoidance method makes of them
-/// ([`ClusterAvoidance`]): the cluster's repulsion (eqs. 3 to 5), with the escape when it
-/// is deadlocked ([`ClusterEscape`]), or a robot-level baseline's velocity for each robot.
-/// A cluster with only the safety layer gathers the points for it, and one that keeps a
-/// map ([`super::ClusterMap`]) what its robots sensed of space ([`SensedSpace`]).
+/// [`ControlSystems::Avoidance`], first: the obstacle points each robot of a due cluster
+/// sees ([`SeenObstacles`]) by the cluster's [`ObstacleSensing`], for its avoidance
+/// method, its safety layer, or its map ([`super::ClusterMap`], with what its robots
+/// sensed of space, [`SensedSpace`]); a cluster whose sonar has gone quiet sees nothing
+/// and is marked [`SeenObstacles::sensing_lost`]. Clears the last update's avoidance.
 ///
 /// [`ControlSystems::Avoidance`]: super::ControlSystems::Avoidance
-pub fn compute_cluster_avoidance(
+pub fn perceive_obstacles(
     time: Res<Time>,
-    seed: Option<Res<SensorSeed>>,
-    mut clusters: Query<AvoidanceItem>,
+    mut clusters: Query<PerceptionItem>,
     robots: Query<RobotActuatorItem>,
     bodies: Query<RobotBodyItem>,
     obstacles: Query<(&Obstacle, Option<&VisionFix>)>,
 ) {
     let now_s = state_time_s(&time);
-    let seed = seed.map_or(0, |s| s.0);
     // What is there to see, by each kind of sensing, computed once a tick when needed.
     let mut truth: Option<SeenWorld> = None;
     let mut vision: Option<SeenWorld> = None;
     for item in &mut clusters {
-        let AvoidanceItemItem {
+        let PerceptionItemItem {
             cluster,
             estimate,
             clock,
-            nominal,
-            command,
+            sensing,
+            law,
+            safety,
             scan,
             mut seen,
             mut sensed,
             mut avoidance,
-            mut escape,
         } = item;
         if !clock.due {
             continue;
         }
-        let (seen, avoidance) = (&mut *seen, &mut *avoidance);
+        let seen = &mut *seen;
         avoidance.repulsion = None;
         avoidance.robot_velocity_m_s.clear();
         seen.sensing_lost = false;
-        let config = &cluster.controller;
-        let (Some(measured), Some(robot_poses)) = (
+        let (Some(_), Some(robot_poses)) = (
             &estimate.pose,
             estimate.robots.iter().copied().collect::<Option<Vec<_>>>(),
         ) else {
             continue;
         };
-        let mapping = keeps_map(cluster);
-        if config.avoidance.is_none() && config.safety.is_none() && !mapping {
+        if law.is_none() && !safety && !keeps_map(cluster) {
             continue;
         }
         let since_s = sensed.restart(now_s);
-        let sensing = config.obstacle_sensing;
+        let sensing = *sensing;
         if sensing == ObstacleSensing::Sonar && sonar_gone_quiet(cluster, &robots, now_s) {
             seen.sensing_lost = true;
             continue;
         }
-        let world: Option<&SeenWorld> = match sensing {
-            ObstacleSensing::GroundTruth => Some(truth.get_or_insert_with(|| {
+        let world = match sensing {
+            ObstacleSensing::GroundTruth => Some(&*truth.get_or_insert_with(|| {
                 SeenWorld::new(seen_outlines(sensing, &obstacles, &bodies))
             })),
-            ObstacleSensing::Vision => Some(vision.get_or_insert_with(|| {
+            ObstacleSensing::Vision => Some(&*vision.get_or_insert_with(|| {
                 SeenWorld::new(seen_outlines(sensing, &obstacles, &bodies))
             })),
             ObstacleSensing::Sonar => None,
         };
-        let partners = partner_poses(cluster, &robot_poses, &robots);
         let look = Look {
             sensing,
             scan,
             world,
-            radius_m: config.avoidance.and_then(|a| a.detection_radius_m),
+            radius_m: law.and_then(|a| a.0.detection_radius_m),
             now_s,
             since_s,
         };
+        let partners = partner_poses(cluster, &robot_poses, &robots);
         look_around(
             &look,
             cluster,
@@ -139,47 +278,186 @@ pub fn compute_cluster_avoidance(
             seen,
             &mut sensed,
         );
-        let Some(params) = &config.avoidance else {
+    }
+}
+
+/// What an avoidance method's system reads of each cluster.
+#[derive(QueryData)]
+pub struct MethodItem {
+    cluster: &'static Cluster,
+    law: &'static AvoidanceLaw,
+    method: &'static AvoidanceMethod,
+    proportional: &'static ProportionalLaw,
+    estimate: &'static ClusterEstimate,
+    clock: &'static ControllerClock,
+    nominal: &'static NominalCommand,
+    seen: &'static SeenObstacles,
+}
+
+impl<'w, 's> MethodItemItem<'w, 's> {
+    /// What the method reads of the cluster at this update, if it avoids by `method` and
+    /// is due, with an estimate and its sensing working.
+    fn inputs(
+        &self,
+        method: fn(&AvoidanceMethod) -> bool,
+        robots: &Query<RobotActuatorItem>,
+    ) -> Option<MethodInputs<'w>> {
+        if !method(self.method) || !self.clock.due || self.seen.sensing_lost {
+            return None;
+        }
+        let measured = self.estimate.pose.as_ref()?;
+        let robot_poses: Vec<MeasuredPose> = self
+            .estimate
+            .robots
+            .iter()
+            .copied()
+            .collect::<Option<_>>()?;
+        let partners = partner_poses(self.cluster, &robot_poses, robots);
+        let cluster = self.cluster;
+        Some(MethodInputs {
+            cluster,
+            formation_gain_per_s: self.proportional.formation_gain_per_s,
+            estimate: self.estimate,
+            measured,
+            robot_poses,
+            partners,
+            points: &self.seen.points,
+            nominal: &self.nominal.0,
+        })
+    }
+}
+
+/// [`ControlSystems::Avoidance`], the paper's cluster-level law (eqs. 3 to 5): the
+/// robots' repulsions summed to the cluster's translation and, with an angular law,
+/// rotation ([`ClusterAvoidance::repulsion`]).
+///
+/// [`ControlSystems::Avoidance`]: super::ControlSystems::Avoidance
+pub fn apply_cluster_law(
+    mut clusters: Query<(MethodItem, &mut ClusterAvoidance)>,
+    robots: Query<RobotActuatorItem>,
+) {
+    for (item, mut avoidance) in &mut clusters {
+        if let Some(inputs) = item.inputs(AvoidanceMethod::is_cluster_law, &robots) {
+            avoidance.repulsion = repulsion(&item.law.0, &inputs);
+        }
+    }
+}
+
+/// [`ControlSystems::Avoidance`], robot-level potential fields: each robot's own
+/// repulsion (eqs. 3 and 4) as its velocity beside the formation controller's
+/// ([`ClusterAvoidance::robot_velocity_m_s`]).
+///
+/// [`ControlSystems::Avoidance`]: super::ControlSystems::Avoidance
+pub fn apply_robot_fields(
+    mut clusters: Query<(MethodItem, &mut ClusterAvoidance)>,
+    robots: Query<RobotActuatorItem>,
+) {
+    let robot_fields = |m: &AvoidanceMethod| *m == AvoidanceMethod::RobotFields;
+    for (item, mut avoidance) in &mut clusters {
+        if let Some(inputs) = item.inputs(robot_fields, &robots) {
+            avoidance.robot_velocity_m_s = repulsion(&item.law.0, &inputs)
+                .map(|r| r.robot_repulsion_m_s.iter().map(|v| [v.x, v.y]).collect())
+                .unwrap_or_default();
+        }
+    }
+}
+
+/// [`ControlSystems::Avoidance`], ORCA per robot with the formation controller's velocity
+/// its preferred one: what each robot adds to it ([`ClusterAvoidance::robot_velocity_m_s`]).
+///
+/// [`ControlSystems::Avoidance`]: super::ControlSystems::Avoidance
+pub fn apply_orca(
+    mut clusters: Query<(
+        MethodItem,
+        &ClusterCommand,
+        &ControllerRate,
+        &ObstacleSensing,
+        &mut ClusterAvoidance,
+    )>,
+    robots: Query<RobotActuatorItem>,
+    bodies: Query<RobotBodyItem>,
+    obstacles: Query<(&Obstacle, Option<&VisionFix>)>,
+) {
+    let orca = |m: &AvoidanceMethod| matches!(m, AvoidanceMethod::Orca(_));
+    // The outlines ground truth and vision place, computed once a tick when needed.
+    let mut worlds: [Option<SeenWorld>; 2] = [None, None];
+    for (item, command, rate, sensing, mut avoidance) in &mut clusters {
+        let (AvoidanceMethod::Orca(params), Some(inputs)) =
+            (item.method, item.inputs(orca, &robots))
+        else {
             continue;
         };
-        let inputs = MethodInputs {
-            cluster,
-            estimate,
-            measured,
-            robot_poses: &robot_poses,
-            partners: &partners,
-            points: &seen.points,
-            nominal: &nominal.0,
-        };
-        match config.method {
-            AvoidanceMethod::ClusterLaw => {
-                avoidance.repulsion = repulsion(params, &inputs);
-                if let Some(escape_params) = &config.escape {
-                    let repulsion = avoidance.repulsion.as_ref();
-                    escape_if_stalled(escape_params, &inputs, seed, now_s, repulsion, &mut escape);
-                }
-            }
-            AvoidanceMethod::RobotFields => {
-                avoidance.robot_velocity_m_s = repulsion(params, &inputs)
-                    .map(|r| r.robot_repulsion_m_s.iter().map(|v| [v.x, v.y]).collect())
-                    .unwrap_or_default();
-            }
-            AvoidanceMethod::Orca(orca) => {
-                let around = OrcaAround {
-                    params: &orca,
-                    last: &command.robot_velocity,
-                    seen: look.world,
-                    radius_m: look.radius_m,
-                    time_step_s: 1.0 / config.rate_hz,
-                };
-                avoidance.robot_velocity_m_s =
-                    orca_velocities(&around, &inputs, &robots).unwrap_or_default();
-            }
-            AvoidanceMethod::Barrier(barrier) => {
-                avoidance.robot_velocity_m_s =
-                    barrier_velocities(&barrier, &inputs).unwrap_or_default();
-            }
+        let sensing = *sensing;
+        let seen = match sensing {
+            ObstacleSensing::GroundTruth => Some(0),
+            ObstacleSensing::Vision => Some(1),
+            ObstacleSensing::Sonar => None,
         }
+        .map(|k| {
+            &*worlds[k]
+                .get_or_insert_with(|| SeenWorld::new(seen_outlines(sensing, &obstacles, &bodies)))
+        });
+        let around = OrcaAround {
+            params,
+            last: &command.robot_velocity,
+            seen,
+            radius_m: item.law.0.detection_radius_m,
+            time_step_s: 1.0 / rate.rate_hz,
+        };
+        avoidance.robot_velocity_m_s =
+            orca_velocities(&around, &inputs, &robots).unwrap_or_default();
+    }
+}
+
+/// [`ControlSystems::Avoidance`], a barrier filter per robot on the formation
+/// controller's velocity, with no repulsion: what each robot adds to it
+/// ([`ClusterAvoidance::robot_velocity_m_s`]).
+///
+/// [`ControlSystems::Avoidance`]: super::ControlSystems::Avoidance
+pub fn apply_barrier(
+    mut clusters: Query<(MethodItem, &mut ClusterAvoidance)>,
+    robots: Query<RobotActuatorItem>,
+) {
+    let barrier = |m: &AvoidanceMethod| matches!(m, AvoidanceMethod::Barrier(_));
+    for (item, mut avoidance) in &mut clusters {
+        let (AvoidanceMethod::Barrier(params), Some(inputs)) =
+            (item.method, item.inputs(barrier, &robots))
+        else {
+            continue;
+        };
+        avoidance.robot_velocity_m_s = barrier_velocities(params, &inputs).unwrap_or_default();
+    }
+}
+
+/// [`ControlSystems::Avoidance`], after the cluster-level law: the escape of every cluster
+/// that has one ([`Escape`]) and avoids by that law, started when it stalls and ended when
+/// it moves on ([`ClusterEscape`]).
+///
+/// [`ControlSystems::Avoidance`]: super::ControlSystems::Avoidance
+pub fn escape_deadlocks(
+    time: Res<Time>,
+    seed: Option<Res<SensorSeed>>,
+    mut clusters: Query<(MethodItem, &Escape, &ClusterAvoidance, &mut ClusterEscape)>,
+    robots: Query<RobotActuatorItem>,
+) {
+    let now_s = state_time_s(&time);
+    let seed = seed.map_or(0, |s| s.0);
+    for (item, escape, avoidance, mut state) in &mut clusters {
+        let Some(inputs) = item.inputs(AvoidanceMethod::is_cluster_law, &robots) else {
+            continue;
+        };
+        let positions: Vec<Point2<f64>> = inputs.robot_poses.iter().map(|p| p.position_m).collect();
+        update_escape(
+            &escape.0,
+            inputs.cluster,
+            &positions,
+            inputs.measured,
+            seed,
+            now_s,
+            inputs.nominal,
+            avoidance.repulsion.as_ref(),
+            &mut state,
+        );
     }
 }
 
@@ -190,29 +468,6 @@ fn sonar_gone_quiet(cluster: &Cluster, robots: &Query<RobotActuatorItem>, now_s:
             .get(*r)
             .is_ok_and(|robot| !sonar_heard_within_cycle(robot.ring, robot.readings, now_s))
     })
-}
-
-/// The cluster law's escape ([`update_escape`]) from the method's inputs.
-fn escape_if_stalled(
-    params: &EscapeParams,
-    inputs: &MethodInputs,
-    seed: u64,
-    now_s: f64,
-    repulsion: Option<&ClusterRepulsion>,
-    escape: &mut ClusterEscape,
-) {
-    let positions: Vec<Point2<f64>> = inputs.robot_poses.iter().map(|p| p.position_m).collect();
-    update_escape(
-        params,
-        inputs.cluster,
-        &positions,
-        inputs.measured,
-        seed,
-        now_s,
-        inputs.nominal,
-        repulsion,
-        escape,
-    );
 }
 
 /// How a cluster's robots look, this update.
@@ -269,12 +524,14 @@ fn look_around(
 /// What an avoidance method reads of a due cluster once its robots have looked.
 struct MethodInputs<'a> {
     cluster: &'a Cluster,
+    /// The pull of a formation's robots to their slots, 1/s ([`ProportionalLaw`]).
+    formation_gain_per_s: f64,
     estimate: &'a ClusterEstimate,
     /// The measured cluster state C.
     measured: &'a ClusterVector,
-    robot_poses: &'a [MeasuredPose],
+    robot_poses: Vec<MeasuredPose>,
     /// Each robot at its measured pose, with its bounding radius, m.
-    partners: &'a [(MeasuredPose, f64)],
+    partners: Vec<(MeasuredPose, f64)>,
     /// Each robot's obstacle points.
     points: &'a [Vec<ObstaclePoint>],
     /// The nominal law's command.
@@ -313,10 +570,16 @@ fn orca_velocities(
     robots: &Query<RobotActuatorItem>,
 ) -> Option<Vec<[f64; 2]>> {
     let cluster = inputs.cluster;
-    let preferred = robot_rates(cluster, inputs.estimate, inputs.measured, inputs.nominal)?;
+    let preferred = robot_rates(
+        cluster,
+        inputs.formation_gain_per_s,
+        inputs.estimate,
+        inputs.measured,
+        inputs.nominal,
+    )?;
     let world = OrcaWorld {
         params: around.params,
-        partners: inputs.partners,
+        partners: &inputs.partners,
         preferred: &preferred,
         last: around.last,
         seen: around.seen,
@@ -342,6 +605,7 @@ fn orca_velocities(
 fn barrier_velocities(barrier: &BarrierParams, inputs: &MethodInputs) -> Option<Vec<[f64; 2]>> {
     let preferred = robot_rates(
         inputs.cluster,
+        inputs.formation_gain_per_s,
         inputs.estimate,
         inputs.measured,
         inputs.nominal,
@@ -352,7 +616,7 @@ fn barrier_velocities(barrier: &BarrierParams, inputs: &MethodInputs) -> Option<
             .enumerate()
             .map(|(i, rate)| {
                 let p = Vector2::from(rate.velocity_m_s);
-                let v = barrier_velocity(barrier, i, inputs.partners, &inputs.points[i], p).0;
+                let v = barrier_velocity(barrier, i, &inputs.partners, &inputs.points[i], p).0;
                 [v.x - p.x, v.y - p.y]
             })
             .collect(),

@@ -1,19 +1,20 @@
 //! [`super::ControlSystems::Command`]: the cluster command through the inverse Jacobian to
 //! each robot's rates, scaled to the wheels' limits, as drive commands.
 
+use bevy::ecs::query::QueryData;
 use bevy::prelude::*;
 use nalgebra::Vector2;
 
 use super::robots::{RobotActuatorItem, RobotRate, robot_rates};
-use super::safety::apply_safety_layer;
+use super::safety::{SafetyLayer, apply_safety_layer};
 use super::{
     Cluster, ClusterAvoidance, ClusterDesired, ClusterEscape, ClusterEstimate, ControllerClock,
-    NominalCommand, SeenObstacles,
+    NominalCommand, ProportionalLaw, SeenObstacles,
 };
 use crate::chassis::DriveKind;
 use crate::math::{
-    BodyVelocity, ClusterVector, Settling, holonomic_command, settling_command,
-    wheel_speed_headroom,
+    BodyVelocity, ClusterVector, ParamCheck, ParamError, Settling, holonomic_command,
+    settling_command, wheel_speed_headroom,
 };
 
 /// A differential drive settles on its target ([`settling_command`]) while its cluster's
@@ -27,6 +28,33 @@ const SETTLING_REACH_PER_OFFSET: f64 = 0.5;
 /// the law's largest gain, above 1 so that the heading turns faster than the robot closes
 /// on its target; 2 for a margin over the controller's sampling.
 const SETTLING_HEADING_GAIN_PER_GAIN: f64 = 2.0;
+
+/// The look-ahead of the point-offset mapping a cluster's differential drives are steered
+/// by (`math::point_offset_command`): every [`Cluster`] has one, 0.2 m unless set.
+#[derive(
+    Component, Debug, Clone, Copy, PartialEq, Reflect, serde::Serialize, serde::Deserialize,
+)]
+#[reflect(Component)]
+pub struct PointOffset {
+    /// The controlled point's distance ahead of the robot's origin, m.
+    pub offset_m: f64,
+}
+
+impl Default for PointOffset {
+    /// 0.2 m.
+    fn default() -> Self {
+        Self { offset_m: 0.2 }
+    }
+}
+
+impl PointOffset {
+    /// Every parameter out of range, at its field.
+    pub fn check(&self) -> Vec<ParamError> {
+        let mut c = ParamCheck::default();
+        c.positive("offset_m", "point offset (m)", self.offset_m, false);
+        c.done()
+    }
+}
 
 /// The total command at a cluster's last controller update, and how often it was scaled
 /// down or changed by the safety layer ([`ControlSystems::Command`] writes it).
@@ -96,18 +124,23 @@ pub enum ControlStatus {
 }
 
 /// What [`command_cluster_robots`] reads and writes of each cluster.
-type CommandItem = (
-    &'static Cluster,
-    &'static ClusterEstimate,
-    &'static ControllerClock,
-    &'static ClusterDesired,
-    &'static NominalCommand,
-    &'static SeenObstacles,
-    &'static ClusterAvoidance,
-    &'static ClusterEscape,
-    &'static mut ClusterCommand,
-    &'static mut ControlStatus,
-);
+#[derive(QueryData)]
+#[query_data(mutable)]
+pub struct CommandItem {
+    cluster: &'static Cluster,
+    law: &'static ProportionalLaw,
+    offset: &'static PointOffset,
+    safety: Option<&'static SafetyLayer>,
+    estimate: &'static ClusterEstimate,
+    clock: &'static ControllerClock,
+    desired: &'static ClusterDesired,
+    nominal: &'static NominalCommand,
+    seen: &'static SeenObstacles,
+    avoidance: &'static ClusterAvoidance,
+    escape: &'static ClusterEscape,
+    command: &'static mut ClusterCommand,
+    status: &'static mut ControlStatus,
+}
 
 /// [`ControlSystems::Command`]: for every due cluster, the law's output plus the
 /// avoidance, scaled as one to the wheels' limits, through the inverse Jacobian to each
@@ -119,24 +152,28 @@ pub fn command_cluster_robots(
     mut clusters: Query<CommandItem>,
     mut robots: Query<RobotActuatorItem>,
 ) {
-    for (
-        cluster,
-        estimate,
-        clock,
-        desired,
-        nominal,
-        seen,
-        avoidance,
-        escape,
-        mut command,
-        mut status,
-    ) in &mut clusters
-    {
+    for item in &mut clusters {
+        let CommandItemItem {
+            cluster,
+            law,
+            offset,
+            safety,
+            estimate,
+            clock,
+            desired,
+            nominal,
+            seen,
+            avoidance,
+            escape,
+            mut command,
+            mut status,
+        } = item;
         if !clock.due {
             continue;
         }
         let command = &mut *command;
         let kind = &cluster.kind;
+        let formation_gain_per_s = law.formation_gain_per_s;
         let rates = estimate
             .pose
             .as_ref()
@@ -155,15 +192,16 @@ pub fn command_cluster_robots(
                     unscaled[1] += y;
                     unscaled[kind.theta_c_index()] += theta_rate;
                 }
-                let mut rates = robot_rates(cluster, estimate, measured, &unscaled)
-                    .ok_or(ControlStatus::Singular)?;
+                let mut rates =
+                    robot_rates(cluster, formation_gain_per_s, estimate, measured, &unscaled)
+                        .ok_or(ControlStatus::Singular)?;
                 for (rate, [x, y]) in rates.iter_mut().zip(&avoidance.robot_velocity_m_s) {
                     rate.velocity_m_s[0] += x;
                     rate.velocity_m_s[1] += y;
                 }
-                if let Some(safety) = &cluster.controller.safety {
+                if let Some(safety) = safety {
                     command.safety_interventions +=
-                        apply_safety_layer(safety, cluster, estimate, seen, &robots, &mut rates);
+                        apply_safety_layer(&safety.0, cluster, estimate, seen, &robots, &mut rates);
                 }
                 Ok((unscaled, rates))
             });
@@ -180,7 +218,12 @@ pub fn command_cluster_robots(
             }
         };
         let holding_still = desired.rate.0.iter().all(|rate| *rate == 0.0);
-        let (drives, scale) = drive_commands(&rates, estimate, cluster, holding_still, &robots);
+        let mapping = DriveMapping {
+            gain_per_s: law.law.largest_gain_per_s(),
+            offset_m: offset.offset_m,
+            holding_still,
+        };
+        let (drives, scale) = drive_commands(&rates, estimate, cluster, &mapping, &robots);
         command.scale = scale;
         if scale < 1.0 {
             command.scaled_updates += 1;
@@ -202,9 +245,17 @@ pub fn command_cluster_robots(
     }
 }
 
+/// How a cluster's velocities become its differential drives' commands: the P law's
+/// largest gain, 1/s, the point offset, m, and whether the reference holds still.
+pub(super) struct DriveMapping {
+    pub(super) gain_per_s: f64,
+    pub(super) offset_m: f64,
+    pub(super) holding_still: bool,
+}
+
 /// Each robot's body-frame command for its velocity in `rates` (omniwheels directly,
 /// differential drives by the point-offset mapping, settling on their targets while the
-/// reference is `holding_still`), and the factor in (0, 1] that keeps
+/// reference holds still, per `mapping`), and the factor in (0, 1] that keeps
 /// every robot's wheels within their speed limit. Every command is linear in the rates,
 /// so multiplying them all by that one factor keeps the cluster's shape while the
 /// fastest wheel is at its limit.
@@ -212,14 +263,13 @@ pub(super) fn drive_commands(
     rates: &[RobotRate],
     estimate: &ClusterEstimate,
     cluster: &Cluster,
-    holding_still: bool,
+    mapping: &DriveMapping,
     robots: &Query<RobotActuatorItem>,
 ) -> (Vec<BodyVelocity>, f64) {
     let mut drives = vec![BodyVelocity::default(); rates.len()];
     let mut scale: f64 = 1.0;
-    let gain_per_s = cluster.controller.law.largest_gain_per_s();
-    let offset_m = cluster.controller.point_offset_m;
-    let settle_below_m_s = if holding_still {
+    let (gain_per_s, offset_m) = (mapping.gain_per_s, mapping.offset_m);
+    let settle_below_m_s = if mapping.holding_still {
         SETTLING_REACH_PER_OFFSET * gain_per_s * offset_m
     } else {
         0.0

@@ -6,9 +6,37 @@ use nalgebra::{Point2, Vector2};
 
 use super::Cluster;
 use crate::math::{
-    ClusterRepulsion, ClusterVector, EscapeField, EscapeMotion, EscapeParams, NoiseStream,
-    ProgressMonitor,
+    ClusterRepulsion, ClusterVector, DEFAULT_DEADLOCK_WINDOW_S, DEFAULT_STALL_FRACTION,
+    EscapeField, EscapeMotion, EscapeParams, NoiseStream, ParamError, ProgressMonitor,
 };
+
+/// A cluster's local-minimum escape, for the cluster-level law: what it does once it finds
+/// itself deadlocked, while it has this component ([`super::escape_deadlocks`]).
+#[derive(
+    Component, Debug, Clone, Copy, PartialEq, Reflect, serde::Serialize, serde::Deserialize,
+)]
+#[reflect(Component)]
+pub struct Escape(pub EscapeParams);
+
+impl Default for Escape {
+    /// The vortex field with k = 1, translating, judged over the default window and stall
+    /// share.
+    fn default() -> Self {
+        Self(EscapeParams {
+            field: EscapeField::Vortex { gain: 1.0 },
+            motion: EscapeMotion::Translate,
+            window_s: DEFAULT_DEADLOCK_WINDOW_S,
+            stall_fraction: DEFAULT_STALL_FRACTION,
+        })
+    }
+}
+
+impl Escape {
+    /// Every parameter out of range, at its field ([`EscapeParams::check`]).
+    pub fn check(&self) -> Vec<ParamError> {
+        self.0.check()
+    }
+}
 
 /// A cluster's escape from a local minimum while it is on ([`EscapeParams`]).
 #[derive(Debug, Clone, Copy, PartialEq, Reflect, serde::Serialize, serde::Deserialize)]

@@ -36,7 +36,7 @@ mod safety;
 
 pub use avoidance::*;
 pub use command::*;
-pub use escape::{ClusterEscape, EscapeState};
+pub use escape::{ClusterEscape, Escape, EscapeState};
 pub use estimation::*;
 pub use filter::*;
 pub use guard::*;
@@ -47,16 +47,14 @@ pub use plugin::*;
 pub use reference::*;
 pub use robot_paths::*;
 pub use robots::RobotRate;
+pub use safety::SafetyLayer;
 
 use bevy::ecs::query::QueryData;
 use bevy::prelude::*;
 use bevy_rapier2d::prelude::RigidBody;
 use nalgebra::{Matrix3, Point2};
 
-use crate::math::{
-    AvoidanceParams, BarrierParams, ClusterController, ClusterKind, ClusterVector, EscapeParams,
-    Mission, OrcaParams, ParamError, PlacedShape, VariableRole,
-};
+use crate::math::{ClusterKind, ClusterVector, Mission, PlacedShape, VariableRole};
 use crate::shapes::obstacle_collider;
 
 /// How a robot's pose is measured for the controller (a scene's `sensing.robots`).
@@ -85,10 +83,21 @@ pub enum PoseSensing {
     Vision,
 }
 
-/// How the cluster's robots see obstacles (a scene's `sensing.obstacles`).
+/// How the cluster's robots see obstacles (a scene's `sensing.obstacles`); every
+/// [`Cluster`] has one, ground truth unless set.
 #[derive(
-    Debug, Clone, Copy, PartialEq, Eq, Default, Reflect, serde::Serialize, serde::Deserialize,
+    Component,
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    Default,
+    Reflect,
+    serde::Serialize,
+    serde::Deserialize,
 )]
+#[reflect(Component)]
 pub enum ObstacleSensing {
     /// The nearest surface point of every [`Obstacle`]'s true outline.
     #[default]
@@ -253,148 +262,18 @@ impl PilotSettings {
     }
 }
 
-/// The controller's settings.
-#[derive(Debug, Clone, PartialEq, Reflect)]
-pub struct ClusterControllerConfig {
-    /// Controller rate, Hz (about 3 Hz in IV.A, 2 Hz in IV.B).
-    pub rate_hz: f64,
-    /// Proportional gains and saturation.
-    pub law: ClusterController,
-    /// For a rigid formation, the rate, 1/s, at which each robot is pulled to its slot in
-    /// the formation fitted to the robots (the part of robot space the cluster variables
-    /// do not reach); unused by the other kinds.
-    pub formation_gain_per_s: f64,
-    /// The avoidance law's parameters; `None` to switch avoidance off.
-    pub avoidance: Option<AvoidanceParams>,
-    /// How the cluster avoids, while `avoidance` is on: the paper's cluster-level law, or
-    /// a robot-level baseline.
-    pub method: AvoidanceMethod,
-    /// Local-minimum escape, for the cluster-level law; `None` for none.
-    pub escape: Option<EscapeParams>,
-    /// The robot-level safety layer: a barrier filter on every robot's commanded velocity,
-    /// after the cluster law and any baseline; `None` for none.
-    pub safety: Option<BarrierParams>,
-    /// Obstacle sensing.
-    pub obstacle_sensing: ObstacleSensing,
-    /// Look-ahead of the point-offset mapping for differential drives, m.
-    pub point_offset_m: f64,
-}
-
-/// How a cluster avoids obstacles and other robots ([`ClusterControllerConfig::method`]).
-/// A scene file writes `method: Orca(time_horizon_s: 2.0)` or
-/// `method: Barrier(min_distance_m: 0.05)`, each parameter optional.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Reflect, serde::Serialize, serde::Deserialize)]
-#[serde(from = "MethodFields", into = "MethodFields")]
-pub enum AvoidanceMethod {
-    /// The paper's cluster-level law (eqs. 3 to 5): the robots' repulsions summed to a
-    /// cluster translation and, with an angular law, rotation, through the inverse
-    /// Jacobian.
-    #[default]
-    ClusterLaw,
-    /// Robot-level potential fields: each robot's own repulsion (eqs. 3 and 4) added to
-    /// its velocity from the formation controller.
-    RobotFields,
-    /// ORCA per robot, the formation controller's velocity its preferred one.
-    Orca(OrcaParams),
-    /// A barrier filter per robot on the formation controller's velocity, with no
-    /// repulsion.
-    Barrier(BarrierParams),
-}
-
-impl AvoidanceMethod {
-    /// Whether this is the cluster-level law (left out of written scenes).
-    pub fn is_cluster_law(&self) -> bool {
-        matches!(self, Self::ClusterLaw)
-    }
-
-    /// Every parameter of the method out of range, at its field.
-    pub fn check(&self) -> Vec<ParamError> {
-        match self {
-            Self::ClusterLaw | Self::RobotFields => Vec::new(),
-            Self::Orca(orca) => orca.check(),
-            Self::Barrier(barrier) => barrier.check(),
-        }
-    }
-}
-
-/// [`AvoidanceMethod`] as a scene file writes it, the parameters as the variant's own
-/// fields: RON would write a newtype variant `Orca((time_horizon_s: 2.0))`. A parameter
-/// left out is its default, and a default is left out.
-#[derive(serde::Serialize, serde::Deserialize)]
-#[serde(rename = "Method", deny_unknown_fields)]
-enum MethodFields {
-    ClusterLaw,
-    RobotFields,
-    Orca {
-        #[serde(default, skip_serializing_if = "Option::is_none")]
-        time_horizon_s: Option<f64>,
-        #[serde(default, skip_serializing_if = "Option::is_none")]
-        obstacle_time_horizon_s: Option<f64>,
-        #[serde(default, skip_serializing_if = "Option::is_none")]
-        margin_m: Option<f64>,
-    },
-    Barrier {
-        #[serde(default, skip_serializing_if = "Option::is_none")]
-        min_distance_m: Option<f64>,
-        #[serde(default, skip_serializing_if = "Option::is_none")]
-        rate_per_s: Option<f64>,
-    },
-}
-
-impl From<MethodFields> for AvoidanceMethod {
-    fn from(method: MethodFields) -> Self {
-        let (orca, barrier) = (OrcaParams::DEFAULT, BarrierParams::DEFAULT);
-        match method {
-            MethodFields::ClusterLaw => Self::ClusterLaw,
-            MethodFields::RobotFields => Self::RobotFields,
-            MethodFields::Orca {
-                time_horizon_s,
-                obstacle_time_horizon_s,
-                margin_m,
-            } => Self::Orca(OrcaParams {
-                time_horizon_s: time_horizon_s.unwrap_or(orca.time_horizon_s),
-                obstacle_time_horizon_s: obstacle_time_horizon_s
-                    .unwrap_or(orca.obstacle_time_horizon_s),
-                margin_m: margin_m.unwrap_or(orca.margin_m),
-            }),
-            MethodFields::Barrier {
-                min_distance_m,
-                rate_per_s,
-            } => Self::Barrier(BarrierParams {
-                min_distance_m: min_distance_m.unwrap_or(barrier.min_distance_m),
-                rate_per_s: rate_per_s.unwrap_or(barrier.rate_per_s),
-            }),
-        }
-    }
-}
-
-impl From<AvoidanceMethod> for MethodFields {
-    fn from(method: AvoidanceMethod) -> Self {
-        let unless = |value: f64, default: f64| (value != default).then_some(value);
-        let (orca, barrier) = (OrcaParams::DEFAULT, BarrierParams::DEFAULT);
-        match method {
-            AvoidanceMethod::ClusterLaw => Self::ClusterLaw,
-            AvoidanceMethod::RobotFields => Self::RobotFields,
-            AvoidanceMethod::Orca(o) => Self::Orca {
-                time_horizon_s: unless(o.time_horizon_s, orca.time_horizon_s),
-                obstacle_time_horizon_s: unless(
-                    o.obstacle_time_horizon_s,
-                    orca.obstacle_time_horizon_s,
-                ),
-                margin_m: unless(o.margin_m, orca.margin_m),
-            },
-            AvoidanceMethod::Barrier(b) => Self::Barrier {
-                min_distance_m: unless(b.min_distance_m, barrier.min_distance_m),
-                rate_per_s: unless(b.rate_per_s, barrier.rate_per_s),
-            },
-        }
-    }
-}
-
-/// A cluster: its kind, its robots (robot 1 first), reference and controller.
+/// A cluster: its kind, its robots (robot 1 first) and reference. Its controller's
+/// settings are components of its own beside it: every cluster has a [`ControllerRate`],
+/// a [`ProportionalLaw`], a [`PointOffset`] and an [`ObstacleSensing`]; it avoids while it
+/// has an [`AvoidanceLaw`] (by its [`AvoidanceMethod`], with an [`Escape`] if it has one),
+/// and filters its robots' velocities while it has a [`SafetyLayer`].
 #[derive(Component, Debug, Clone, PartialEq, Reflect)]
 #[reflect(Component)]
 #[require(
+    ControllerRate,
+    ProportionalLaw,
+    PointOffset,
+    ObstacleSensing,
     ClusterEstimate,
     ControllerClock,
     ClusterDesired,
@@ -416,8 +295,6 @@ pub struct Cluster {
     pub robots: Vec<Entity>,
     /// The reference to track.
     pub reference: ClusterReference,
-    /// The controller.
-    pub controller: ClusterControllerConfig,
 }
 
 /// Marks a robot as one of a cluster's: the cluster's entity. Its cluster does not avoid

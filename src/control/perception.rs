@@ -193,7 +193,8 @@ impl SeenWorld {
     }
 }
 
-/// What [`compute_cluster_avoidance`] reads of every robot, for the other clusters.
+/// What [`super::perceive_obstacles`] and [`super::apply_orca`] read of every robot, for
+/// the other clusters.
 pub(super) type RobotBodyItem = (
     Entity,
     &'static Transform,

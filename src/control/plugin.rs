@@ -3,13 +3,15 @@
 use bevy::prelude::*;
 
 use super::{
-    Cluster, ClusterAvoidance, ClusterCommand, ClusterDesired, ClusterEscape, ClusterEstimate,
-    ClusterMap, ClusterMember, ClusterPlan, ControlStatus, ControllerClock, ControllerLost,
-    CustomControlLaw, NominalCommand, Obstacle, ObstacleScan, PilotInput, PilotSettings,
-    PlanningBounds, PoseEstimator, PoseSensing, RobotFilter, RobotPath, SeenObstacles, SensedSpace,
-    apply_proportional_law, command_cluster_robots, compute_cluster_avoidance, drive_robot_paths,
-    estimate_clusters, filter_robot_poses, guard_clusters, plan_goal_paths, update_cluster_maps,
-    update_cluster_references,
+    AvoidanceLaw, AvoidanceMethod, Cluster, ClusterAvoidance, ClusterCommand, ClusterDesired,
+    ClusterEscape, ClusterEstimate, ClusterMap, ClusterMember, ClusterPlan, ControlStatus,
+    ControllerClock, ControllerLost, ControllerRate, CustomControlLaw, Escape, NominalCommand,
+    Obstacle, ObstacleScan, ObstacleSensing, PilotInput, PilotSettings, PlanningBounds,
+    PointOffset, PoseEstimator, PoseSensing, ProportionalLaw, RobotFilter, RobotPath, SafetyLayer,
+    SeenObstacles, SensedSpace, apply_barrier, apply_cluster_law, apply_orca,
+    apply_proportional_law, apply_robot_fields, command_cluster_robots, drive_robot_paths,
+    escape_deadlocks, estimate_clusters, filter_robot_poses, guard_clusters, perceive_obstacles,
+    plan_goal_paths, update_cluster_maps, update_cluster_references,
 };
 use crate::sim::{TickSystems, tick_schedule};
 
@@ -23,9 +25,10 @@ pub enum ControlSystems {
     Reference,
     /// The nominal law (the P law): [`super::NominalCommand`].
     Law,
-    /// What each robot sees ([`super::SeenObstacles`], [`super::SensedSpace`]), the
-    /// avoidance law ([`super::ClusterAvoidance`], [`super::ClusterEscape`]), then each
-    /// `Goal` mission's map ([`super::ClusterMap`]).
+    /// What each robot sees ([`super::SeenObstacles`], [`super::SensedSpace`]); each
+    /// avoidance method's system, the cluster law, its escape, robot fields, ORCA and the
+    /// barrier, each for the clusters that avoid by it ([`super::ClusterAvoidance`],
+    /// [`super::ClusterEscape`]); then each `Goal` mission's map ([`super::ClusterMap`]).
     Avoidance,
     /// The total command ([`super::ClusterCommand`], [`super::ControlStatus`]), scaled to
     /// the wheels, through the inverse Jacobian to the robots.
@@ -49,6 +52,14 @@ impl Plugin for ControlPlugin {
             .register_type::<PilotSettings>()
             .register_type::<PlanningBounds>()
             .register_type::<Cluster>()
+            .register_type::<ControllerRate>()
+            .register_type::<ProportionalLaw>()
+            .register_type::<PointOffset>()
+            .register_type::<ObstacleSensing>()
+            .register_type::<AvoidanceLaw>()
+            .register_type::<AvoidanceMethod>()
+            .register_type::<Escape>()
+            .register_type::<SafetyLayer>()
             .register_type::<ClusterEstimate>()
             .register_type::<ControllerClock>()
             .register_type::<ClusterDesired>()
@@ -86,7 +97,14 @@ impl Plugin for ControlPlugin {
                         .chain()
                         .in_set(ControlSystems::Reference),
                     apply_proportional_law.in_set(ControlSystems::Law),
-                    (compute_cluster_avoidance, update_cluster_maps)
+                    (
+                        perceive_obstacles,
+                        (apply_cluster_law, escape_deadlocks).chain(),
+                        apply_robot_fields,
+                        apply_orca,
+                        apply_barrier,
+                        update_cluster_maps,
+                    )
                         .chain()
                         .in_set(ControlSystems::Avoidance),
                     (command_cluster_robots, drive_robot_paths).in_set(ControlSystems::Command),

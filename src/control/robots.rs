@@ -40,6 +40,7 @@ pub struct RobotActuatorItem {
 /// to its slot at the formation gain. `None` at a singular configuration.
 pub(super) fn robot_rates(
     cluster: &Cluster,
+    formation_gain_per_s: f64,
     estimate: &ClusterEstimate,
     measured: &ClusterVector,
     c_dot: &ClusterVector,
@@ -52,7 +53,7 @@ pub(super) fn robot_rates(
             .ok()?,
         _ => vec![Vector2::zeros(); kind.robot_count()],
     };
-    let k = cluster.controller.formation_gain_per_s;
+    let k = formation_gain_per_s;
     Some(
         residual
             .iter()

@@ -7,7 +7,22 @@ use nalgebra::Vector2;
 use super::barrier::barrier_velocity;
 use super::robots::{RobotActuatorItem, RobotRate, partner_poses};
 use super::{Cluster, ClusterEstimate, SeenObstacles};
-use crate::math::BarrierParams;
+use crate::math::{BarrierParams, ParamError};
+
+/// A cluster's robot-level safety layer: the barrier filter on every robot's commanded
+/// velocity, after the cluster law and any baseline, while the cluster has this component.
+#[derive(
+    Component, Debug, Clone, Copy, PartialEq, Default, Reflect, serde::Serialize, serde::Deserialize,
+)]
+#[reflect(Component)]
+pub struct SafetyLayer(pub BarrierParams);
+
+impl SafetyLayer {
+    /// Every parameter out of range, at its field ([`BarrierParams::check`]).
+    pub fn check(&self) -> Vec<ParamError> {
+        self.0.check()
+    }
+}
 
 /// The safety layer: each robot's velocity in `rates` through the barrier filter of
 /// `params` against the obstacle points it saw at this update and the cluster's other

@@ -112,6 +112,7 @@ impl AngularLaw {
 /// Parameters of the avoidance law. [`AvoidanceParams::paper`] gives the paper's defaults.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "sim", derive(bevy::reflect::Reflect))]
+#[cfg_attr(feature = "sim", derive(serde::Serialize, serde::Deserialize))]
 pub struct AvoidanceParams {
     /// Default obstacle gain K, m^r/s, used for points without a gain of their own.
     pub gain: f64,

@@ -6,8 +6,9 @@ use super::error::{MathError, MathResult, positive};
 
 /// A proportional controller in cluster space with per-variable saturation, its gains
 /// and limits in the order of its cluster kind's variables ([`ClusterKind::variables`]).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Default)]
 #[cfg_attr(feature = "sim", derive(bevy::reflect::Reflect))]
+#[cfg_attr(feature = "sim", derive(serde::Serialize, serde::Deserialize))]
 pub struct ClusterController {
     /// Proportional gain per cluster variable, 1/s.
     pub gains_per_s: Vec<f64>,

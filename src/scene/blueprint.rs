@@ -268,9 +268,7 @@ impl ClusterBlueprint {
             &self.controller,
             &kind,
             None,
-            &root.field("avoidance"),
-            &self.avoidance,
-            sensing.obstacles,
+            (&root.field("avoidance"), &self.avoidance),
             (&root.field("safety"), self.safety.as_ref()),
         );
         // An invalid robot has been reported; the mission needs them all.

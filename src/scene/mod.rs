@@ -32,8 +32,9 @@ use std::path::Path;
 
 use crate::chassis::{ChassisModel, Floor, WheelOdometry};
 use crate::control::{
-    ClusterControllerConfig, ClusterReference, ObstacleScan, ObstacleSensing, PlacedObstacle,
-    PoseEstimator, PoseSensing, RobotPath,
+    AvoidanceLaw, AvoidanceMethod, ClusterReference, ControllerRate, Escape, ObstacleScan,
+    ObstacleSensing, PlacedObstacle, PointOffset, PoseEstimator, PoseSensing, ProportionalLaw,
+    RobotPath, SafetyLayer,
 };
 use crate::math::{ClusterKind, OccupancyParams};
 use crate::sensors::{Compass, GpsCommonError, GpsReceiver, OverheadTracker, SonarRing};
@@ -176,11 +177,55 @@ pub struct SceneCluster {
     /// The reference it tracks.
     pub reference: ClusterReference,
     /// The controller with avoidance.
-    pub controller: ClusterControllerConfig,
+    pub controller: ControllerSettings,
     /// How it senses.
     pub sensing: ClusterSensing,
     /// The settings of the map a `Goal` mission keeps (the scene world's `map`).
     pub map: OccupancyParams,
+}
+
+/// A cluster's controller as a checked scene gives it: the settings components its entity
+/// gets ([`ControllerSettings::insert_into`]), each switch that is off absent.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct ControllerSettings {
+    /// How often it runs.
+    pub rate: ControllerRate,
+    /// The P law.
+    pub law: ProportionalLaw,
+    /// The differential drives' look-ahead.
+    pub point_offset: PointOffset,
+    /// The avoidance law; `None`: off.
+    pub avoidance: Option<AvoidanceLaw>,
+    /// How it avoids, while the law is on.
+    pub method: AvoidanceMethod,
+    /// The escape, for the cluster-level law; `None`: none.
+    pub escape: Option<Escape>,
+    /// The robot-level safety layer; `None`: none.
+    pub safety: Option<SafetyLayer>,
+}
+
+impl ControllerSettings {
+    /// Gives the cluster `entity` these settings: inserts each one that is on and removes
+    /// each one that is off.
+    pub fn insert_into(&self, entity: &mut bevy::prelude::EntityWorldMut) {
+        entity.insert((self.rate, self.law.clone(), self.point_offset, self.method));
+        fn switch<C: bevy::prelude::Component>(
+            entity: &mut bevy::prelude::EntityWorldMut,
+            on: Option<C>,
+        ) {
+            match on {
+                Some(component) => {
+                    entity.insert(component);
+                }
+                None => {
+                    entity.remove::<C>();
+                }
+            }
+        }
+        switch(entity, self.avoidance);
+        switch(entity, self.escape);
+        switch(entity, self.safety);
+    }
 }
 
 /// A checked scene, in the simulator's own types.

@@ -778,17 +778,21 @@ impl Default for AvoidanceSpec {
 }
 
 impl AvoidanceSpec {
-    /// The law a cluster described in code starts with (blueprints): on, the cluster-level
-    /// law with r = 2 and K = 0.05 m^2/s (magnitude K / |P|), points beyond 0.6 m ignored,
-    /// translational only. With [`GainsSpec::for_kind`] it takes a pair of omnibots 0.5 m
+    /// The law a cluster described in code starts with (blueprints), on: the cluster-level
+    /// method with [`crate::control::AvoidanceLaw`]'s default, r = 2 and K = 0.05 m^2/s
+    /// (magnitude K / |P|), points beyond 0.6 m ignored, translational only. With [`GainsSpec::for_kind`] it takes a pair of omnibots 0.5 m
     /// apart, driving at 0.1 m/s, round a 5 cm post anywhere across its path, 4 cm clear
     /// (`tests/clusters_from_code.rs`).
     pub fn blueprint_default() -> Self {
+        let law = crate::control::AvoidanceLaw::default().0;
         Self {
             enabled: true,
-            gain: 0.05,
-            exponent: 2.0,
-            detection_radius_m: Some(0.6),
+            gain: law.gain,
+            exponent: law.exponent,
+            angular: law.angular,
+            detection_radius_m: law.detection_radius_m,
+            max_speed_m_s: law.max_speed_m_s,
+            min_distance_m: law.min_distance_m,
             ..Self::default()
         }
     }

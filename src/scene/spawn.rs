@@ -93,7 +93,7 @@ pub const WATCHDOG_CONTROLLER_PERIODS: f64 = 3.0;
 /// Each robot gets a [`CommandWatchdog`] of [`WATCHDOG_CONTROLLER_PERIODS`] of the
 /// cluster's controller.
 fn insert_cluster(world: &mut World, plan: &SceneCluster, cluster: Entity, robots: Vec<Entity>) {
-    let timeout_s = WATCHDOG_CONTROLLER_PERIODS / plan.controller.rate_hz;
+    let timeout_s = WATCHDOG_CONTROLLER_PERIODS / plan.controller.rate.rate_hz;
     for robot in &robots {
         world
             .entity_mut(*robot)
@@ -106,10 +106,11 @@ fn insert_cluster(world: &mut World, plan: &SceneCluster, cluster: Entity, robot
             kind: plan.kind.clone(),
             robots,
             reference: plan.reference.clone(),
-            controller: plan.controller.clone(),
         },
+        plan.sensing.obstacles,
         ClusterMap::new(plan.map),
     ));
+    plan.controller.insert_into(&mut entity);
     if let Some(scan) = plan.sensing.scan {
         entity.insert(scan);
     }

@@ -11,7 +11,7 @@ mod support;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use clusterspace::control::Cluster;
+use clusterspace::control::AvoidanceLaw;
 use clusterspace::runner::HeadlessSim;
 use clusterspace::scene::{Scene, check_scene_file, load_scene, parse_scene};
 use clusterspace_cli::record::{Recording, install_recording, run_scene_recorded};
@@ -160,13 +160,8 @@ fn a_branch_with_a_stronger_repulsion_goes_another_way() {
     let mut sim = branch_sim(&run.parse_scene().unwrap(), run.keyframe_at(at_s), at_s).unwrap();
     let cluster = sim.scene_entities().unwrap().clusters[0];
     let mut entity = sim.world_mut().entity_mut(cluster);
-    let mut cluster = entity.get_mut::<Cluster>().unwrap();
-    let avoidance = cluster
-        .controller
-        .avoidance
-        .as_mut()
-        .expect("the scene avoids");
-    avoidance.gain *= 10.0;
+    let mut avoidance = entity.get_mut::<AvoidanceLaw>().expect("the scene avoids");
+    avoidance.0.gain *= 10.0;
     sim.run_for(15.0);
     let t_s = sim.time_s();
     let recorded = run.poses_at(t_s).unwrap();

@@ -2,28 +2,30 @@
 //! drives' mapping, and the avoidance law.
 
 use super::Checker;
-use crate::control::{ClusterControllerConfig, ObstacleSensing};
-use crate::math::{AvoidanceParams, BarrierParams, ClusterController, ClusterKind, EscapeParams};
-use crate::scene::FieldPath;
+use crate::control::{
+    AvoidanceLaw, ControllerRate, Escape, PointOffset, ProportionalLaw, SafetyLayer,
+};
+use crate::math::{BarrierParams, ClusterController, ClusterKind};
 use crate::scene::schema::{AvoidanceSpec, ControllerSpec};
+use crate::scene::{ControllerSettings, FieldPath};
 
 /// Checks the controller of a `kind` cluster at `path` (no faster than
 /// `physics_rate_hz`, when known; only the gains and limits of the kind's variables), the
 /// avoidance law at `avoidance_path` and the safety layer at `safety_path`, and returns
 /// the controller's settings.
-#[allow(clippy::too_many_arguments)]
 pub(crate) fn check_controller(
     c: &mut Checker,
     path: &FieldPath,
     spec: &ControllerSpec,
     kind: &ClusterKind,
     physics_rate_hz: Option<f64>,
-    avoidance_path: &FieldPath,
-    avoidance: &AvoidanceSpec,
-    obstacle_sensing: ObstacleSensing,
+    (avoidance_path, avoidance): (&FieldPath, &AvoidanceSpec),
     (safety_path, safety): (&FieldPath, Option<&BarrierParams>),
-) -> ClusterControllerConfig {
-    c.positive(&path.field("rate_hz"), spec.rate_hz, false);
+) -> ControllerSettings {
+    let rate = ControllerRate {
+        rate_hz: spec.rate_hz,
+    };
+    c.params(path, rate.check());
     if let Some(physics) = physics_rate_hz
         && spec.rate_hz > physics
     {
@@ -36,7 +38,13 @@ pub(crate) fn check_controller(
             "use a controller rate at most the physics rate",
         );
     }
-    c.positive(&path.field("point_offset_m"), spec.point_offset_m, false);
+    let point_offset = PointOffset {
+        offset_m: spec.point_offset_m,
+    };
+    // The scene names the component's one field after the component.
+    for e in point_offset.check() {
+        c.fail(&path.field("point_offset_m"), e.error.to_string(), e.fix);
+    }
     let g = &spec.gains;
     let gains_path = path.field("gains");
     let limits_path = path.field("limits");
@@ -60,13 +68,16 @@ pub(crate) fn check_controller(
     if formation {
         c.positive(&gains_path.field("formation"), g.formation, true);
     }
-    ClusterControllerConfig {
-        rate_hz: spec.rate_hz,
-        law: ClusterController {
-            gains_per_s,
-            rate_limits,
+    ControllerSettings {
+        rate,
+        law: ProportionalLaw {
+            law: ClusterController {
+                gains_per_s,
+                rate_limits,
+            },
+            formation_gain_per_s: g.formation,
         },
-        formation_gain_per_s: g.formation,
+        point_offset,
         avoidance: check_avoidance(c, avoidance_path, avoidance),
         method: {
             c.params(&avoidance_path.field("method"), avoidance.method.check());
@@ -74,11 +85,10 @@ pub(crate) fn check_controller(
         },
         escape: check_escape(c, avoidance_path, avoidance),
         safety: safety.map(|s| {
-            c.params(safety_path, s.check());
-            *s
+            let layer = SafetyLayer(*s);
+            c.params(safety_path, layer.check());
+            layer
         }),
-        obstacle_sensing,
-        point_offset_m: spec.point_offset_m,
     }
 }
 
@@ -184,25 +194,21 @@ fn refuse_other_kinds_fields(
     }
 }
 
-/// Checks the avoidance law at `path` (its own rules, [`AvoidanceParams::check`]) and
-/// returns its parameters, or `None` when it is off.
-fn check_avoidance(
-    c: &mut Checker,
-    path: &FieldPath,
-    a: &AvoidanceSpec,
-) -> Option<AvoidanceParams> {
+/// Checks the avoidance law at `path` (its own rules, [`AvoidanceLaw::check`]) and
+/// returns it, or `None` when it is off.
+fn check_avoidance(c: &mut Checker, path: &FieldPath, a: &AvoidanceSpec) -> Option<AvoidanceLaw> {
     if !a.enabled {
         return None;
     }
-    let law = a.law();
+    let law = AvoidanceLaw(a.law());
     c.params(path, law.check());
     Some(law)
 }
 
 /// Checks the escape of the avoidance law at `path`: it needs the law on, and the
 /// cluster-level method; its own rules are [`EscapeParams::check`]'s.
-fn check_escape(c: &mut Checker, path: &FieldPath, a: &AvoidanceSpec) -> Option<EscapeParams> {
-    let escape = a.escape?;
+fn check_escape(c: &mut Checker, path: &FieldPath, a: &AvoidanceSpec) -> Option<Escape> {
+    let escape = Escape(a.escape?);
     let at = path.field("escape");
     if !a.enabled {
         c.fail(

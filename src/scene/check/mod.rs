@@ -271,9 +271,7 @@ pub(crate) fn check_scene(file: SceneFile, origin: &str) -> Result<Scene, SpecEr
             &spec.controller,
             &kind,
             Some(file.physics_rate_hz),
-            &path.field("avoidance"),
-            &spec.avoidance,
-            sensing.obstacles,
+            (&path.field("avoidance"), &spec.avoidance),
             (&path.field("safety"), spec.safety.as_ref()),
         );
         let Some(indices) = indices else {

@@ -26,6 +26,7 @@ mod replay;
 
 pub use layout::PANEL_WIDTH_PX;
 pub use mouse_editing::Editing;
+pub use panel::ControllerEdit;
 pub use replay::{ReplayMode, ReplayView};
 
 use std::path::PathBuf;

@@ -10,8 +10,8 @@ use super::replay::{ReplayMode, ReplayView, replay_controls};
 use super::{Overlays, Playback, SceneFileState, ViewedScene};
 use crate::editor::SceneEditor;
 use clusterspace::control::{
-    Cluster, ClusterControllerConfig, ClusterDesired, ClusterReference, ControlStatus,
-    ControllerClock, PilotInput, PilotSettings, PilotSticks,
+    AvoidanceLaw, Cluster, ClusterDesired, ClusterReference, ControlStatus, ControllerClock,
+    PilotInput, PilotSettings, PilotSticks, ProportionalLaw,
 };
 use clusterspace::faults::FaultSchedule;
 use clusterspace::math::AngularLaw;
@@ -400,6 +400,36 @@ type SensorSwitchesMut<'a, 'w, 's> = (
     &'a mut Query<'w, 's, &'static mut Compass>,
 );
 
+/// What the panel reads and edits of the first cluster.
+type FirstClusterItem = (
+    Entity,
+    &'static Cluster,
+    &'static mut ProportionalLaw,
+    Option<&'static AvoidanceLaw>,
+    &'static ControlStatus,
+    &'static ControllerClock,
+);
+
+/// The first cluster's settings the panel edits: its P law and its avoidance law.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ControllerEdit {
+    /// The P law (its gains).
+    pub law: ProportionalLaw,
+    /// The avoidance law; `None`: off.
+    pub avoidance: Option<AvoidanceLaw>,
+}
+
+impl ControllerEdit {
+    /// Gives the cluster `entity` these settings.
+    pub fn apply(self, entity: &mut EntityWorldMut) {
+        entity.insert(self.law);
+        match self.avoidance {
+            Some(law) => entity.insert(law),
+            None => entity.remove::<AvoidanceLaw>(),
+        };
+    }
+}
+
 /// The side panel: playback, overlays, live gains, metrics and plots.
 #[allow(
     clippy::too_many_arguments,
@@ -414,7 +444,7 @@ pub fn side_panel(
     scene: Res<ViewedScene>,
     metrics: Res<RunMetrics>,
     series: Res<RunSeries>,
-    mut clusters: Query<(&mut Cluster, &ControlStatus, &ControllerClock)>,
+    (mut clusters, mut commands): (Query<FirstClusterItem>, Commands),
     entities: Option<Res<SceneEntities>>,
     (mut tracker, mut sonars, mut gps, mut compasses): SensorSwitches,
     mut file: ResMut<SceneFileState>,
@@ -468,7 +498,7 @@ pub fn side_panel(
                 ui.separator();
 
                 let first = entities.as_ref().and_then(|e| e.clusters.first().copied());
-                if let Some((mut cluster, status, clock)) =
+                if let Some((entity, cluster, mut law, avoidance, status, clock)) =
                     first.and_then(|e| clusters.get_mut(e).ok())
                 {
                     ui.label(format!(
@@ -477,16 +507,27 @@ pub fn side_panel(
                     ));
                     let kind = cluster.kind.clone();
                     let scene_avoidance = scene.0.file.first_cluster().map(|c| &c.avoidance);
+                    let now = ControllerEdit {
+                        law: law.clone(),
+                        avoidance: avoidance.copied(),
+                    };
                     match replay.as_deref_mut() {
                         Some(replay) if replay.mode == ReplayMode::Replaying => {
                             ui.label("parameters for the next branch:");
-                            let controller = replay
-                                .branch_controller
-                                .get_or_insert_with(|| cluster.controller.clone());
-                            controller_controls(ui, &kind, scene_avoidance, controller);
+                            let edit = replay.branch_controller.get_or_insert(now);
+                            controller_controls(ui, &kind, scene_avoidance, edit);
                         }
                         _ => {
-                            controller_controls(ui, &kind, scene_avoidance, &mut cluster.controller)
+                            let mut edit = now;
+                            controller_controls(ui, &kind, scene_avoidance, &mut edit);
+                            if edit.law != *law {
+                                *law = edit.law.clone();
+                            }
+                            if edit.avoidance != avoidance.copied() {
+                                commands
+                                    .entity(entity)
+                                    .queue(move |mut e: EntityWorldMut| edit.apply(&mut e));
+                            }
                         }
                     }
                 }
@@ -615,11 +656,11 @@ fn controller_controls(
     ui: &mut egui::Ui,
     cluster_kind: &ClusterKind,
     scene_avoidance: Option<&AvoidanceSpec>,
-    controller: &mut ClusterControllerConfig,
+    controller: &mut ControllerEdit,
 ) {
     egui::CollapsingHeader::new("Gains Kp (1/s)").show(ui, |ui| {
         let names = cluster_kind.variables();
-        for (variable, value) in names.iter().zip(controller.law.gains_per_s.iter_mut()) {
+        for (variable, value) in names.iter().zip(controller.law.law.gains_per_s.iter_mut()) {
             ui.add(egui::Slider::new(value, 0.0..=2.0).text(&variable.name));
         }
     });
@@ -635,12 +676,12 @@ fn controller_controls(
                     || AvoidanceSpec::blueprint_default().law(),
                     AvoidanceSpec::law,
                 );
-                controller.avoidance = Some(law);
+                controller.avoidance = Some(AvoidanceLaw(law));
             }
             if !on {
                 controller.avoidance = None;
             }
-            if let Some(a) = &mut controller.avoidance {
+            if let Some(AvoidanceLaw(a)) = &mut controller.avoidance {
                 angular_law_picker(ui, &mut a.angular);
                 ui.add(
                     egui::Slider::new(&mut a.gain, 0.0..=0.5)

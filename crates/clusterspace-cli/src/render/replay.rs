@@ -13,9 +13,10 @@ use bevy::prelude::*;
 use bevy_egui::egui;
 
 use super::Playback;
+use super::panel::ControllerEdit;
 use crate::replay::{RecordedClusterSample, RecordedRun, restore_state, ticks_between};
 use clusterspace::chassis::Chassis;
-use clusterspace::control::{Cluster, ClusterControllerConfig};
+
 use clusterspace::scene::SceneEntities;
 
 /// The ghost of the recording's robots.
@@ -44,7 +45,7 @@ pub struct ReplayView {
     pub seek_to: Option<f64>,
     /// The first cluster's controller for the next branch, as set in the panel while
     /// replaying (`None`: the recording's).
-    pub branch_controller: Option<ClusterControllerConfig>,
+    pub branch_controller: Option<ControllerEdit>,
     /// A branch asked for in the panel, applied before the next tick.
     pub branch_requested: bool,
     /// Draw the recording's robots.
@@ -153,9 +154,9 @@ fn branch(world: &mut World) {
         .get_resource::<SceneEntities>()
         .and_then(|e| e.clusters.first().copied());
     if let (Some(controller), Some(cluster)) = (controller, first)
-        && let Some(mut cluster) = world.get_mut::<Cluster>(cluster)
+        && let Ok(mut cluster) = world.get_entity_mut(cluster)
     {
-        cluster.controller = controller;
+        controller.apply(&mut cluster);
     }
     world.resource_mut::<ReplayView>().mode = ReplayMode::Branched { from_s: now_s };
 }
