@@ -123,17 +123,14 @@ pub enum ControlStatus {
     ObstaclesUnseen,
 }
 
-/// What [`command_cluster_robots`] reads and writes of each cluster.
+/// What [`sum_cluster_commands`] reads and writes of each cluster.
 #[derive(QueryData)]
 #[query_data(mutable)]
-pub struct CommandItem {
+pub struct CommandSumItem {
     cluster: &'static Cluster,
     law: &'static ProportionalLaw,
-    offset: &'static PointOffset,
-    safety: Option<&'static SafetyLayer>,
     estimate: &'static ClusterEstimate,
     clock: &'static ControllerClock,
-    desired: &'static ClusterDesired,
     nominal: &'static NominalCommand,
     seen: &'static SeenObstacles,
     avoidance: &'static ClusterAvoidance,
@@ -142,25 +139,24 @@ pub struct CommandItem {
     status: &'static mut ControlStatus,
 }
 
-/// [`ControlSystems::Command`]: for every due cluster, the law's output plus the
-/// avoidance, scaled as one to the wheels' limits, through the inverse Jacobian to each
-/// robot's [`DriveCommand`](crate::chassis::DriveCommand), held until the next update; robots of a cluster without an
-/// estimate, or whose sonar has gone quiet, are told to stop.
+/// [`ControlSystems::Command`], first: for every due cluster, the law's output plus the
+/// avoidance and any escape ([`ClusterCommand::total`], not yet scaled), through the
+/// inverse Jacobian to each robot's velocity, a robot-level method's added
+/// ([`ClusterCommand::robot_velocity`]), and [`ControlStatus::Tracking`]; robots of a
+/// cluster without an estimate, at a singular configuration, or whose sonar has gone
+/// quiet, are told to stop, with the reason as the status.
 ///
 /// [`ControlSystems::Command`]: super::ControlSystems::Command
-pub fn command_cluster_robots(
-    mut clusters: Query<CommandItem>,
+pub fn sum_cluster_commands(
+    mut clusters: Query<CommandSumItem>,
     mut robots: Query<RobotActuatorItem>,
 ) {
     for item in &mut clusters {
-        let CommandItemItem {
+        let CommandSumItemItem {
             cluster,
             law,
-            offset,
-            safety,
             estimate,
             clock,
-            desired,
             nominal,
             seen,
             avoidance,
@@ -171,10 +167,8 @@ pub fn command_cluster_robots(
         if !clock.due {
             continue;
         }
-        let command = &mut *command;
         let kind = &cluster.kind;
-        let formation_gain_per_s = law.formation_gain_per_s;
-        let rates = estimate
+        let summed = estimate
             .pose
             .as_ref()
             .ok_or(ControlStatus::NoEstimate)
@@ -192,21 +186,22 @@ pub fn command_cluster_robots(
                     unscaled[1] += y;
                     unscaled[kind.theta_c_index()] += theta_rate;
                 }
-                let mut rates =
-                    robot_rates(cluster, formation_gain_per_s, estimate, measured, &unscaled)
-                        .ok_or(ControlStatus::Singular)?;
+                let gain = law.formation_gain_per_s;
+                let mut rates = robot_rates(cluster, gain, estimate, measured, &unscaled)
+                    .ok_or(ControlStatus::Singular)?;
                 for (rate, [x, y]) in rates.iter_mut().zip(&avoidance.robot_velocity_m_s) {
                     rate.velocity_m_s[0] += x;
                     rate.velocity_m_s[1] += y;
                 }
-                if let Some(safety) = safety {
-                    command.safety_interventions +=
-                        apply_safety_layer(&safety.0, cluster, estimate, seen, &robots, &mut rates);
-                }
                 Ok((unscaled, rates))
             });
-        let (unscaled, rates) = match rates {
-            Ok(ok) => ok,
+        match summed {
+            Ok((unscaled, rates)) => {
+                let command = &mut *command;
+                command.total = unscaled;
+                command.robot_velocity = rates;
+                *status = ControlStatus::Tracking;
+            }
             Err(stopped) => {
                 *status = stopped;
                 for robot in &cluster.robots {
@@ -214,21 +209,104 @@ pub fn command_cluster_robots(
                         robot.drive.0 = Default::default();
                     }
                 }
-                continue;
             }
-        };
-        let holding_still = desired.rate.0.iter().all(|rate| *rate == 0.0);
+        }
+    }
+}
+
+/// What [`apply_safety_layers`] reads and writes of each cluster.
+#[derive(QueryData)]
+#[query_data(mutable)]
+pub struct SafetyItem {
+    cluster: &'static Cluster,
+    safety: &'static SafetyLayer,
+    estimate: &'static ClusterEstimate,
+    clock: &'static ControllerClock,
+    seen: &'static SeenObstacles,
+    status: &'static ControlStatus,
+    command: &'static mut ClusterCommand,
+}
+
+/// [`ControlSystems::Command`], second: each robot's velocity of every due cluster that
+/// has a [`SafetyLayer`] and is tracking, through the barrier filter against the points
+/// it saw and the cluster's other robots ([`ClusterCommand::safety_interventions`] counts
+/// the robots it changed).
+///
+/// [`ControlSystems::Command`]: super::ControlSystems::Command
+pub fn apply_safety_layers(mut clusters: Query<SafetyItem>, robots: Query<RobotActuatorItem>) {
+    for item in &mut clusters {
+        let SafetyItemItem {
+            cluster,
+            safety,
+            estimate,
+            clock,
+            seen,
+            status,
+            mut command,
+        } = item;
+        if !clock.due || *status != ControlStatus::Tracking {
+            continue;
+        }
+        let command = &mut *command;
+        command.safety_interventions += apply_safety_layer(
+            &safety.0,
+            cluster,
+            estimate,
+            seen,
+            &robots,
+            &mut command.robot_velocity,
+        );
+    }
+}
+
+/// What [`drive_cluster_robots`] reads and writes of each cluster.
+#[derive(QueryData)]
+#[query_data(mutable)]
+pub struct DriveItem {
+    cluster: &'static Cluster,
+    law: &'static ProportionalLaw,
+    offset: &'static PointOffset,
+    estimate: &'static ClusterEstimate,
+    clock: &'static ControllerClock,
+    desired: &'static ClusterDesired,
+    status: &'static ControlStatus,
+    command: &'static mut ClusterCommand,
+}
+
+/// [`ControlSystems::Command`], last: every due, tracking cluster's robot velocities as
+/// each robot's [`DriveCommand`](crate::chassis::DriveCommand), all scaled by one factor
+/// to the wheels' limits ([`ClusterCommand::scale`], applied to the command too), held
+/// until the next update.
+///
+/// [`ControlSystems::Command`]: super::ControlSystems::Command
+pub fn drive_cluster_robots(mut clusters: Query<DriveItem>, mut robots: Query<RobotActuatorItem>) {
+    for item in &mut clusters {
+        let DriveItemItem {
+            cluster,
+            law,
+            offset,
+            estimate,
+            clock,
+            desired,
+            status,
+            mut command,
+        } = item;
+        if !clock.due || *status != ControlStatus::Tracking {
+            continue;
+        }
+        let command = &mut *command;
         let mapping = DriveMapping {
             gain_per_s: law.law.largest_gain_per_s(),
             offset_m: offset.offset_m,
-            holding_still,
+            holding_still: desired.rate.0.iter().all(|rate| *rate == 0.0),
         };
-        let (drives, scale) = drive_commands(&rates, estimate, cluster, &mapping, &robots);
+        let rates = &command.robot_velocity;
+        let (drives, scale) = drive_commands(rates, estimate, cluster, &mapping, &robots);
         command.scale = scale;
         if scale < 1.0 {
             command.scaled_updates += 1;
         }
-        command.total = unscaled.scaled(scale);
+        command.total = command.total.scaled(scale);
         command.robot_velocity = rates
             .iter()
             .map(|r| RobotRate {
@@ -236,7 +314,6 @@ pub fn command_cluster_robots(
                 yaw_rate_rad_s: r.yaw_rate_rad_s * scale,
             })
             .collect();
-        *status = ControlStatus::Tracking;
         for (robot, drive) in cluster.robots.iter().zip(drives) {
             if let Ok(mut robot) = robots.get_mut(*robot) {
                 robot.drive.0 = drive.scaled(scale);

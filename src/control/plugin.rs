@@ -9,9 +9,10 @@ use super::{
     Obstacle, ObstacleScan, ObstacleSensing, PilotInput, PilotSettings, PlanningBounds,
     PointOffset, PoseEstimator, PoseSensing, ProportionalLaw, RobotFilter, RobotPath, SafetyLayer,
     SeenObstacles, SensedSpace, apply_barrier, apply_cluster_law, apply_orca,
-    apply_proportional_law, apply_robot_fields, command_cluster_robots, drive_robot_paths,
-    escape_deadlocks, estimate_clusters, filter_robot_poses, guard_clusters, perceive_obstacles,
-    plan_goal_paths, update_cluster_maps, update_cluster_references,
+    apply_proportional_law, apply_robot_fields, apply_safety_layers, drive_cluster_robots,
+    drive_robot_paths, escape_deadlocks, estimate_clusters, filter_robot_poses, guard_clusters,
+    perceive_obstacles, plan_goal_paths, sum_cluster_commands, update_cluster_maps,
+    update_cluster_references,
 };
 use crate::sim::{TickSystems, tick_schedule};
 
@@ -30,8 +31,9 @@ pub enum ControlSystems {
     /// barrier, each for the clusters that avoid by it ([`super::ClusterAvoidance`],
     /// [`super::ClusterEscape`]); then each `Goal` mission's map ([`super::ClusterMap`]).
     Avoidance,
-    /// The total command ([`super::ClusterCommand`], [`super::ControlStatus`]), scaled to
-    /// the wheels, through the inverse Jacobian to the robots.
+    /// The total command ([`super::ClusterCommand`], [`super::ControlStatus`]) through the
+    /// inverse Jacobian to each robot's velocity, the safety layer of each cluster that
+    /// has one, then the drive commands, scaled to the wheels.
     Command,
 }
 
@@ -107,7 +109,16 @@ impl Plugin for ControlPlugin {
                     )
                         .chain()
                         .in_set(ControlSystems::Avoidance),
-                    (command_cluster_robots, drive_robot_paths).in_set(ControlSystems::Command),
+                    (
+                        (
+                            sum_cluster_commands,
+                            apply_safety_layers,
+                            drive_cluster_robots,
+                        )
+                            .chain(),
+                        drive_robot_paths,
+                    )
+                        .in_set(ControlSystems::Command),
                     guard_clusters
                         .in_set(TickSystems::Guard)
                         .after(crate::chassis::guard_robots),
