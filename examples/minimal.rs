@@ -11,11 +11,9 @@ use std::time::Duration;
 use bevy::prelude::*;
 use bevy::time::TimeUpdateStrategy;
 use clusterspace::ClusterSpacePlugins;
-use clusterspace::control::ClusterEstimate;
+use clusterspace::control::{AvoidanceLaw, ClusterEstimate};
 use clusterspace::math::ClusterSpacePose;
-use clusterspace::scene::{
-    AvoidanceSpec, ClusterBlueprint, MissionSpec, ObstacleSpec, SpawnClusterExt,
-};
+use clusterspace::scene::{ClusterBlueprint, MissionSpec, ObstacleSpec, SpawnClusterExt};
 
 /// The physics rate, Hz: one app update is one tick of 1/240 s.
 const RATE_HZ: f64 = 240.0;
@@ -52,7 +50,7 @@ fn build_the_world(mut commands: Commands) {
             scale: None,
             phi_deg: None,
         },
-        avoidance: AvoidanceSpec::normalised_r2(0.005, 0.6),
+        avoidance: Some(AvoidanceLaw::normalised_r2(0.005, 0.6)),
         ..ClusterBlueprint::pair(
             "pair",
             "omnibot",

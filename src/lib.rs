@@ -61,8 +61,9 @@ pub use bevy_rapier2d;
 pub mod prelude {
     pub use crate::ClusterSpacePlugins;
     pub use crate::control::{
-        Cluster, ClusterCommand, ClusterDesired, ClusterEstimate, ControlSystems, ControllerClock,
-        CustomControlLaw, NominalCommand, PilotInput,
+        AvoidanceLaw, AvoidanceMethod, Cluster, ClusterCommand, ClusterDesired, ClusterEstimate,
+        ControlSystems, ControllerClock, ControllerRate, CustomControlLaw, Escape, NominalCommand,
+        PilotInput, ProportionalLaw, SafetyLayer,
     };
     pub use crate::math::{AngularLaw, ClusterSpacePose, ClusterSpaceVelocity, ClusterVector};
     pub use crate::metrics::RunMetrics;
@@ -71,9 +72,9 @@ pub mod prelude {
         play_scene, report_of, run_scene, summary_table,
     };
     pub use crate::scene::{
-        AvoidanceSpec, ClusterBlueprint, ClusterKindSpec, ControllerSpec, ExpectationsSpec,
-        GainsSpec, MissionSpec, ObstacleSpec, RobotSpec, Scene, SensingSpec, SpawnClusterExt,
-        load_scene, parse_scene,
+        ClusterBlueprint, ClusterKindSpec, ControllerSpec, ExpectationsSpec, GainsSpec,
+        MissionSpec, ObstacleSpec, RobotSpec, Scene, SensingSpec, SpawnClusterExt, load_scene,
+        parse_scene,
     };
     pub use crate::sim::{RapierSetup, TickSystems};
 }

@@ -32,7 +32,6 @@ fn one_post_run(angular: &str) -> RunOutcome {
         mission: Velocity(centroid_velocity_m_s: (0.04, 0.0), d_m: 0.3),
         controller: (rate_hz: 2.0, gains: (yc: 0.1, d: 0.2, theta_c: 0.1, phi1: 0.5, phi2: 0.5)),
         avoidance: (
-            enabled: true,
             gain: 0.003,
             exponent: 2.0,
             angular: {angular},

@@ -5,9 +5,10 @@
 use bevy::prelude::*;
 use bevy::tasks::ComputeTaskPool;
 use clusterspace::chassis::{Chassis, WheelStates};
+use clusterspace::control::AvoidanceLaw;
 use clusterspace::math::ClusterSpacePose;
 use clusterspace::runner::HeadlessSim;
-use clusterspace::scene::{AvoidanceSpec, ClusterBlueprint, MissionSpec};
+use clusterspace::scene::{ClusterBlueprint, MissionSpec};
 use clusterspace::sim::RobotParallelism;
 
 /// 100 omnibot pairs in two facing groups that meet, with loops that split from
@@ -21,7 +22,7 @@ fn crossing_pairs(min_robots: usize) -> HeadlessSim {
         let direction = if side == 0 { 1.0 } else { -1.0 };
         let blueprint = ClusterBlueprint {
             mission: MissionSpec::pair_velocity((0.3 * direction, 0.0), 0.25),
-            avoidance: AvoidanceSpec::normalised_r2(0.03, 1.0),
+            avoidance: Some(AvoidanceLaw::normalised_r2(0.03, 1.0)),
             ..ClusterBlueprint::pair(
                 &format!("pair{k}"),
                 "omnibot",

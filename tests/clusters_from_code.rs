@@ -7,13 +7,12 @@
 
 use bevy::prelude::*;
 use clusterspace::control::{
-    Cluster, ClusterCommand, ClusterEstimate, ControllerClock, PilotInput,
+    AvoidanceLaw, Cluster, ClusterCommand, ClusterEstimate, ControllerClock, PilotInput,
 };
 use clusterspace::math::{ClusterSpacePose, ClusterSpaceVelocity};
 use clusterspace::runner::{HeadlessSim, RunReport};
 use clusterspace::scene::{
-    AvoidanceSpec, ClusterBlueprint, ControllerSpec, MissionSpec, ObstacleSpec, SpawnClusterExt,
-    parse_scene,
+    ClusterBlueprint, ControllerSpec, MissionSpec, ObstacleSpec, SpawnClusterExt, parse_scene,
 };
 
 /// A pair called `name` abreast about (x, y), 0.6 m apart, driving +x at `speed_m_s`.
@@ -46,11 +45,9 @@ fn a_bad_blueprint_gets_the_scene_files_messages_with_its_field_paths() {
     let mut bad = pair("bad", 0.0, 0.0, 0.1);
     bad.robots[1].pose.x = f64::NAN;
     bad.controller.rate_hz = 0.0;
-    bad.avoidance = AvoidanceSpec {
-        enabled: true,
-        exponent: 0.5,
-        ..Default::default()
-    };
+    let mut law = AvoidanceLaw::default();
+    law.0.exponent = 0.5;
+    bad.avoidance = Some(law);
     bad.robots[0].chassis = "tank".into();
     let errors = bad.check().unwrap_err();
     let paths: Vec<String> = errors.0.iter().map(|e| e.path.to_string()).collect();
@@ -141,14 +138,10 @@ fn clusters_and_obstacles_spawn_from_commands_and_avoid() {
             .spawn_obstacle(&ObstacleSpec::post((1.0, 0.42), 0.05).named("post"))
             .unwrap();
         let mut avoiding = pair("avoiding", 0.0, 0.0, 0.1);
-        avoiding.avoidance = AvoidanceSpec {
-            enabled: true,
-            // r = 2: the repulsion balances the 0.1 m/s drive 0.3 m from a robot's centre.
-            gain: 0.03,
-            exponent: 2.0,
-            detection_radius_m: Some(0.6),
-            ..Default::default()
-        };
+        // r = 2: the repulsion balances the 0.1 m/s drive 0.3 m from a robot's centre.
+        let mut law = AvoidanceLaw::default();
+        law.0.gain = 0.03;
+        avoiding.avoidance = Some(law);
         commands.spawn_cluster(&avoiding).unwrap()
     });
     // The same entities as HeadlessSim::spawn_cluster returns: the cluster and its robots.
@@ -178,7 +171,7 @@ fn clusters_and_obstacles_spawn_from_commands_and_avoid() {
     sim.spawn_obstacle(&ObstacleSpec::post((1.0, 0.42), 0.05))
         .unwrap();
     let mut blind = pair("blind", 0.0, 0.0, 0.1);
-    blind.avoidance.enabled = false;
+    blind.avoidance = None;
     sim.spawn_cluster(&blind).unwrap();
     sim.run_for(20.0);
     assert!(sim.report("post").collisions > 0);
@@ -265,7 +258,7 @@ fn a_pairs_defaults_take_it_round_a_post_anywhere_across_its_path() {
     // touches the post in robot 1's path.
     let stiff = ClusterBlueprint {
         controller: ControllerSpec::default(),
-        avoidance: AvoidanceSpec::default(),
+        avoidance: None,
         ..pair
     };
     assert!(past_a_post(&stiff, (1.5, 0.3), 30.0).collisions > 0);

@@ -43,7 +43,6 @@ const WALL_AHEAD: &str = r#"Scene(
         robots: ["a", "b"],
         mission: Velocity(centroid_velocity_m_s: (0.2, 0.0), d_m: 0.5),
         controller: (rate_hz: 5.0, gains: (d: 0.5, theta_c: 0.5)),
-        avoidance: (enabled: false),
     )],
 )
 "#;

@@ -14,7 +14,7 @@ use clusterspace::scene::{Scene, check_scene_file};
 fn with_escape(scene: &Scene, escape: Option<EscapeParams>) -> Scene {
     let mut file = scene.file.clone();
     for cluster in &mut file.clusters {
-        cluster.avoidance.escape = escape;
+        cluster.escape = escape.map(clusterspace::control::Escape);
     }
     check_scene_file(file, &scene.origin).unwrap_or_else(|e| panic!("{e:?}"))
 }

@@ -9,7 +9,7 @@ use clusterspace::control::{
     Cluster, ClusterEstimate, ControlStatus, ControllerClock, Obstacle, RobotFilter,
 };
 use clusterspace::runner::{HeadlessSim, run_scene};
-use clusterspace::scene::{Scene, parse_scene};
+use clusterspace::scene::{Scene, check_scene_file, parse_scene};
 use clusterspace::sensors::{CompassReading, GpsFix, SonarReadings};
 
 /// An omnibot pair 1 m apart driving from x = 2 m to a waypoint at x = 8 m at 0.2 m/s,
@@ -27,7 +27,7 @@ const SCENE: &str = r#"Scene(
         robots: ["a", "b"],
         mission: Waypoints(waypoints: [(xc: 8.0, yc: 5.0, d_m: 1.0, speed_m_s: 0.2)]),
         controller: (rate_hz: 2.0, gains: (xc: 0.5, yc: 0.5, d: 0.5, theta_c: 0.5, phi1: 0.5, phi2: 0.5)),
-        avoidance: (enabled: true, gain: 0.01, exponent: 2.0, detection_radius_m: 1.0),
+        avoidance: (gain: 0.01, exponent: 2.0, detection_radius_m: 1.0),
         sensing: SENSING,
     )],
     faults: [FAULTS],
@@ -476,12 +476,18 @@ fn velocity_scene(faults: &str, enabled: bool) -> Scene {
         )
         .replace("gains: (xc: 0.5, yc: 0.5,", "gains: (xc: 0.0, yc: 0.0,")
         .replace(
-            "avoidance: (enabled: true, gain: 0.01,",
-            &format!("avoidance: (enabled: {enabled}, gain: 0.05, angular: Normalised(gain: 1.0),"),
+            "avoidance: (gain: 0.01,",
+            "avoidance: (gain: 0.05, angular: Normalised(gain: 1.0),",
         )
         .replace("SENSING", "(robots: GroundTruth, obstacles: GroundTruth)")
         .replace("FAULTS", faults);
-    parse_scene(&text, "velocity.ron").unwrap_or_else(|e| panic!("{e}"))
+    let mut file = parse_scene(&text, "velocity.ron")
+        .unwrap_or_else(|e| panic!("{e}"))
+        .file;
+    if !enabled {
+        file.clusters[0].avoidance = None;
+    }
+    check_scene_file(file, "velocity.ron").unwrap_or_else(|e| panic!("{e:?}"))
 }
 
 #[test]

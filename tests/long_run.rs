@@ -13,11 +13,12 @@ use std::time::Instant;
 
 use bevy::prelude::*;
 use clusterspace::chassis::Chassis;
+use clusterspace::control::AvoidanceLaw;
 use clusterspace::metrics::RunSeries;
 use clusterspace::runner::HeadlessSim;
 use clusterspace::scene::{
-    AvoidanceSpec, ClusterKindSpec, ClusterSpec, ControllerSpec, MissionSpec, RobotSpec, SceneFile,
-    SensingSpec, WaypointSpec, WorldSpec, parse_scene, scene_to_ron,
+    ClusterKindSpec, ClusterSpec, ControllerSpec, MissionSpec, RobotSpec, SceneFile, SensingSpec,
+    WaypointSpec, WorldSpec, parse_scene, scene_to_ron,
 };
 
 /// Pairs along each side of the grid, and its pitch, m.
@@ -62,7 +63,9 @@ fn long_run_scene(duration_s: f64) -> SceneFile {
                 rate_hz: 4.0,
                 ..ControllerSpec::default()
             },
-            avoidance: AvoidanceSpec::normalised_r2(0.03, 1.0),
+            avoidance: Some(AvoidanceLaw::normalised_r2(0.03, 1.0)),
+            method: Default::default(),
+            escape: None,
             safety: None,
             sensing: SensingSpec {
                 robots: clusterspace::control::PoseSensing::Vision,

@@ -11,12 +11,12 @@ use bevy::prelude::*;
 use bevy_rapier2d::parry;
 use bevy_rapier2d::prelude::Collider;
 use clusterspace::chassis::Chassis;
-use clusterspace::control::{ClusterMember, Obstacle};
+use clusterspace::control::{AvoidanceLaw, ClusterMember, Obstacle};
 use clusterspace::math::{ClusterSpacePose, NoiseStream};
 use clusterspace::metrics::record_run;
 use clusterspace::runner::{HeadlessSim, run_scene};
 use clusterspace::scene::{
-    AvoidanceSpec, ClusterBlueprint, MissionSpec, ObstacleSpec, check_scene_file, parse_scene,
+    ClusterBlueprint, MissionSpec, ObstacleSpec, check_scene_file, parse_scene,
 };
 use clusterspace::sim::heading_rad;
 
@@ -59,7 +59,7 @@ fn indexed_clearance_equals_all_pairs_in_a_post_field_with_a_moved_post() {
     }
     let pair = ClusterBlueprint {
         mission: MissionSpec::pair_velocity((0.2, 0.0), 0.25),
-        avoidance: AvoidanceSpec::normalised_r2(0.01, 0.8),
+        avoidance: Some(AvoidanceLaw::normalised_r2(0.01, 0.8)),
         ..ClusterBlueprint::pair(
             "pair",
             "omnibot",
@@ -156,14 +156,14 @@ const HEAD_ON: &str = r#"Scene(
             robots: ["e1", "e2"],
             mission: Velocity(centroid_velocity_m_s: (0.2, 0.0), d_m: 0.5),
             controller: (rate_hz: 5.0, gains: (d: 0.5, theta_c: 0.5)),
-            avoidance: (enabled: true, gain: 0.01, exponent: 2.0, detection_radius_m: 1.0),
+            avoidance: (gain: 0.01, exponent: 2.0, detection_radius_m: 1.0),
         ),
         (
             name: "west",
             robots: ["w1", "w2"],
             mission: Velocity(centroid_velocity_m_s: (-0.2, 0.0), d_m: 0.5),
             controller: (rate_hz: 5.0, gains: (d: 0.5, theta_c: 0.5)),
-            avoidance: (enabled: true, gain: 0.01, exponent: 2.0, detection_radius_m: 1.0),
+            avoidance: (gain: 0.01, exponent: 2.0, detection_radius_m: 1.0),
         ),
     ],
     expectations: (min_robot_clearance_m: 0.02),
@@ -214,7 +214,7 @@ fn the_robot_grid_finds_the_all_pairs_clearance_in_a_crossing_crowd_every_second
         let direction = if side == 0 { 1.0 } else { -1.0 };
         let pair = ClusterBlueprint {
             mission: MissionSpec::pair_velocity((0.3 * direction, 0.0), 0.25),
-            avoidance: AvoidanceSpec::normalised_r2(0.03, 1.0),
+            avoidance: Some(AvoidanceLaw::normalised_r2(0.03, 1.0)),
             ..ClusterBlueprint::pair(
                 &format!("pair{k}"),
                 "omnibot",

@@ -33,7 +33,7 @@ const BEHIND_A_WALL: &str = r#"Scene(
         robots: ["a", "b"],
         mission: Goal(goal: (xc: 0.0, yc: 0.0, d_m: 0.4, theta_c_deg: 90.0, speed_m_s: 0.1)),
         controller: (rate_hz: 4.0, gains: (xc: 0.5, yc: 0.5, d: 0.5, theta_c: 0.5)),
-        avoidance: (enabled: true, gain: 0.001, exponent: 2.0, detection_radius_m: 0.3),
+        avoidance: (gain: 0.001, exponent: 2.0, detection_radius_m: 0.3),
         sensing: SENSING,
     )],
 )
@@ -152,7 +152,7 @@ const ANOTHER_CLUSTER: &str = r#"Scene(
             robots: ["a", "b"],
             mission: Goal(goal: (xc: 0.0, yc: 0.0, d_m: 0.4, theta_c_deg: 90.0, speed_m_s: 0.1)),
             controller: (rate_hz: 4.0, gains: (xc: 0.5, yc: 0.5, d: 0.5, theta_c: 0.5)),
-            avoidance: (enabled: true, gain: 0.001, exponent: 2.0, detection_radius_m: 0.3),
+            avoidance: (gain: 0.001, exponent: 2.0, detection_radius_m: 0.3),
             sensing: (obstacles: GroundTruth, scan: (range_m: 4.0)),
         ),
         (
@@ -219,7 +219,7 @@ const UNMAPPED_WALL: &str = r#"Scene(
         robots: ["a", "b"],
         mission: Goal(goal: (xc: 7.0, yc: 0.0, d_m: 0.4, speed_m_s: 0.15)),
         controller: (rate_hz: 5.0, gains: (xc: 0.5, yc: 0.5, d: 0.5, theta_c: 0.5)),
-        avoidance: (enabled: true, gain: 0.003, exponent: 2.0, detection_radius_m: 0.5),
+        avoidance: (gain: 0.003, exponent: 2.0, detection_radius_m: 0.5),
         sensing: (obstacles: GroundTruth, scan: (range_m: 2.0)),
     )],
     expectations: (max_collisions: 0, min_clearance_m: 0.03),
@@ -269,7 +269,7 @@ const SONAR_POST: &str = r#"Scene(
         robots: ["a", "b"],
         mission: Goal(goal: (xc: 0.0, yc: 0.0, d_m: 0.5, theta_c_deg: 0.0, speed_m_s: 0.1)),
         controller: (rate_hz: 3.0, gains: (xc: 0.5, yc: 0.5, d: 0.5, theta_c: 0.5)),
-        avoidance: (enabled: true, gain: 0.001, exponent: 2.0, detection_radius_m: 0.3),
+        avoidance: (gain: 0.001, exponent: 2.0, detection_radius_m: 0.3),
         sensing: (obstacles: Sonar),
     )],
 )

@@ -50,7 +50,7 @@ const UNMAPPED_WALL: &str = r#"Scene(
         robots: ["a", "b"],
         mission: Goal(goal: (xc: 7.0, yc: 0.0, d_m: 0.4, speed_m_s: 0.15)),
         controller: (rate_hz: 5.0, gains: (xc: 0.5, yc: 0.5, d: 0.5, theta_c: 0.5)),
-        avoidance: (enabled: true, gain: 0.003, exponent: 2.0, detection_radius_m: 1.0),
+        avoidance: (gain: 0.003, exponent: 2.0, detection_radius_m: 1.0),
     )],
     expectations: (max_collisions: 0, min_clearance_m: 0.05),
 )
@@ -116,7 +116,7 @@ fn through_posts(kind: &str, gains: &str, robots: &str, goal: &str) -> String {
         robots: ["r1", "r2", "r3"],
         mission: Goal(goal: {goal}),
         controller: (rate_hz: 5.0, gains: {gains}),
-        avoidance: (enabled: true, gain: 0.002, exponent: 2.0, detection_radius_m: 0.3),
+        avoidance: (gain: 0.002, exponent: 2.0, detection_radius_m: 0.3),
     )],
     expectations: (max_collisions: 0, max_time_to_goal_ratio: 1.3),
 )
@@ -212,7 +212,7 @@ const WALL_AT_THE_EDGE: &str = r#"Scene(
         robots: ["a", "b"],
         mission: Goal(goal: (xc: 7.0, yc: 1.0, d_m: 0.25, speed_m_s: 0.1)),
         controller: (rate_hz: 4.0, gains: (xc: 0.5, yc: 0.5, d: 0.5, theta_c: 0.5)),
-        avoidance: (enabled: true, gain: 0.003, exponent: 2.0, detection_radius_m: 0.3),
+        avoidance: (gain: 0.003, exponent: 2.0, detection_radius_m: 0.3),
     )],
 )
 "#;

@@ -174,14 +174,14 @@ fn the_one_cluster_form_of_earlier_files_is_refused_with_how_to_move_it() {
         robots: ["a", "b"],
         mission: Waypoints(waypoints: [(xc: 8.0, yc: 5.0, d_m: 1.0, speed_m_s: 0.2)]),
         controller: (rate_hz: 2.0, gains: (d: 0.5, theta_c: 0.5)),
-        avoidance: (enabled: true, gain: 0.01, exponent: 2.0),
+        avoidance: (gain: 0.01, exponent: 2.0),
     )],"#,
         r#"    cluster: (
         robots: ("a", "b"),
         mission: Waypoints(waypoints: [(xc: 8.0, yc: 5.0, d_m: 1.0, speed_m_s: 0.2)]),
     ),
     controller: (rate_hz: 2.0, gains: (d: 0.5, theta_c: 0.5)),
-    avoidance: (enabled: true, gain: 0.01, exponent: 2.0),
+    avoidance: (gain: 0.01, exponent: 2.0),
     clusters: [],"#,
     );
     let errors = parse_scene(&old, "scenes/bad.ron").unwrap_err();
@@ -395,27 +395,47 @@ fn an_appearing_obstacle_outside_the_world_and_a_missing_cluster_are_refused() {
 }
 
 #[test]
-fn an_escape_with_a_robot_level_method_is_refused_at_the_avoidance() {
+fn an_escape_with_a_robot_level_method_is_refused_at_the_escape() {
     let (source, errors) = errors_with(
-        "avoidance: (enabled: true, gain: 0.01, exponent: 2.0),",
-        "avoidance: (enabled: true, gain: 0.01, exponent: 2.0, method: RobotFields,\n            escape: (field: Vortex(gain: 1.0))),",
+        "avoidance: (gain: 0.01, exponent: 2.0),",
+        "avoidance: (gain: 0.01, exponent: 2.0),\n        method: RobotFields,\n        escape: (field: Vortex(gain: 1.0)),",
     );
     assert_error(
         &errors,
         line_of(&source, "escape: (field"),
-        &[
-            "clusters[0].avoidance.escape",
-            "robot-level method",
-            "ClusterLaw",
-        ],
+        &["clusters[0].escape", "robot-level method", "ClusterLaw"],
     );
+}
+
+#[test]
+fn an_earlier_files_avoidance_switch_method_and_escape_are_refused_with_how_to_move_them() {
+    let (source, errors) = errors_with(
+        "avoidance: (gain: 0.01, exponent: 2.0),",
+        "avoidance: (enabled: true, gain: 0.01, exponent: 2.0),",
+    );
+    assert_error(
+        &errors,
+        line_of(&source, "enabled: true"),
+        &["enabled", "drop `enabled: true`", "scenes/README.md"],
+    );
+    for moved in ["method: Orca()", "escape: (field: Vortex())"] {
+        let (source, errors) = errors_with(
+            "avoidance: (gain: 0.01, exponent: 2.0),",
+            &format!("avoidance: (gain: 0.01, exponent: 2.0,\n            {moved}),"),
+        );
+        assert_error(
+            &errors,
+            line_of(&source, moved),
+            &["inside `avoidance`", "beside `avoidance`"],
+        );
+    }
 }
 
 #[test]
 fn an_escape_with_a_bad_window_or_fraction_is_refused() {
     let (source, errors) = errors_with(
-        "avoidance: (enabled: true, gain: 0.01, exponent: 2.0),",
-        "avoidance: (enabled: true, gain: 0.01, exponent: 2.0,\n            escape: (field: Dither(gain: 1.0), stall_fraction: 1.5)),",
+        "avoidance: (gain: 0.01, exponent: 2.0),",
+        "avoidance: (gain: 0.01, exponent: 2.0),\n        escape: (field: Dither(gain: 1.0), stall_fraction: 1.5),",
     );
     assert_error(
         &errors,
@@ -427,17 +447,17 @@ fn an_escape_with_a_bad_window_or_fraction_is_refused() {
 #[test]
 fn an_orca_horizon_or_a_safety_rate_that_is_not_positive_is_refused() {
     let (source, errors) = errors_with(
-        "avoidance: (enabled: true, gain: 0.01, exponent: 2.0),",
-        "avoidance: (enabled: true, gain: 0.01, exponent: 2.0,\n            method: Orca(time_horizon_s: 0.0)),",
+        "avoidance: (gain: 0.01, exponent: 2.0),",
+        "avoidance: (gain: 0.01, exponent: 2.0),\n        method: Orca(time_horizon_s: 0.0),",
     );
     assert_error(
         &errors,
         line_of(&source, "time_horizon_s: 0.0"),
-        &["avoidance.method.time_horizon_s", "> 0"],
+        &["clusters[0].method.time_horizon_s", "> 0"],
     );
     let (source, errors) = errors_with(
-        "avoidance: (enabled: true, gain: 0.01, exponent: 2.0),",
-        "avoidance: (enabled: true, gain: 0.01, exponent: 2.0),\n        safety: (rate_per_s: -1.0),",
+        "avoidance: (gain: 0.01, exponent: 2.0),",
+        "avoidance: (gain: 0.01, exponent: 2.0),\n        safety: (rate_per_s: -1.0),",
     );
     assert_error(
         &errors,

@@ -1,14 +1,15 @@
 //! Tests that every `ron` code block of the scene authoring guide (scenes/README.md) is
 //! what the parser accepts: a whole scene parses and passes every check, and a block for
-//! one field (fenced as ```` ```ron mission ````, `avoidance`, `sensing`, `tracker`,
-//! `robots` or `faults`)
+//! one field (fenced as ```` ```ron mission ````, `avoidance`, `method`, `escape`,
+//! `safety`, `sensing`, `tracker`, `robots` or `faults`)
 //! passes every check in place of that field of the guide's first, complete example (of
 //! its first cluster, for a cluster's fields).
 #![cfg(feature = "sim")]
 
+use clusterspace::control::{AvoidanceLaw, AvoidanceMethod, Escape, SafetyLayer};
 use clusterspace::scene::{
-    AvoidanceSpec, FaultSpec, MissionSpec, RobotSpec, SceneFile, SensingSpec, VisionSpec,
-    parse_scene, scene_to_ron,
+    FaultSpec, MissionSpec, RobotSpec, SceneFile, SensingSpec, VisionSpec, parse_scene,
+    ron_options, scene_to_ron,
 };
 use serde::de::DeserializeOwned;
 
@@ -31,10 +32,6 @@ fn ron_blocks(markdown: &str) -> Vec<(String, String, usize)> {
         blocks.push((info.trim().to_string(), body.join("\n"), number + 1));
     }
     blocks
-}
-
-fn ron_options() -> ron::Options {
-    ron::Options::default().with_default_extension(ron::extensions::Extensions::IMPLICIT_SOME)
 }
 
 /// The value of a `field: value` block, parsed as `T`.
@@ -68,13 +65,13 @@ fn every_ron_block_of_the_guide_is_accepted() {
             }
             "mission" => file.clusters[0].mission = field_value::<MissionSpec>(tag, block, *line),
             "avoidance" => {
-                file.clusters[0].avoidance = field_value::<AvoidanceSpec>(tag, block, *line)
+                file.clusters[0].avoidance = Some(field_value::<AvoidanceLaw>(tag, block, *line))
             }
+            "method" => file.clusters[0].method = field_value::<AvoidanceMethod>(tag, block, *line),
+            "escape" => file.clusters[0].escape = Some(field_value::<Escape>(tag, block, *line)),
             "sensing" => file.clusters[0].sensing = field_value::<SensingSpec>(tag, block, *line),
             "safety" => {
-                file.clusters[0].safety = Some(field_value::<clusterspace::math::BarrierParams>(
-                    tag, block, *line,
-                ))
+                file.clusters[0].safety = Some(field_value::<SafetyLayer>(tag, block, *line))
             }
             "tracker" => file.tracker = field_value::<VisionSpec>(tag, block, *line),
             "robots" => file.robots = field_value::<Vec<RobotSpec>>(tag, block, *line),
@@ -88,6 +85,8 @@ fn every_ron_block_of_the_guide_is_accepted() {
     for kind in [
         "mission",
         "avoidance",
+        "method",
+        "escape",
         "sensing",
         "safety",
         "tracker",
@@ -157,7 +156,6 @@ fn a_written_scene_reads_like_the_guide_and_back_to_the_same_file() {
 
 #[test]
 fn a_method_escape_and_safety_write_only_what_differs_from_their_defaults() {
-    use clusterspace::control::AvoidanceMethod;
     use clusterspace::math::{BarrierParams, EscapeField, EscapeMotion, EscapeParams, OrcaParams};
     let base = clusterspace::scene::load_scene(
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/paper_iv_b_rotational.ron"),
@@ -173,16 +171,16 @@ fn a_method_escape_and_safety_write_only_what_differs_from_their_defaults() {
         text
     };
     let text = write(&|c| {
-        c.avoidance.method = AvoidanceMethod::Orca(OrcaParams {
+        c.method = AvoidanceMethod::Orca(OrcaParams {
             time_horizon_s: 3.0,
             ..OrcaParams::DEFAULT
         })
     });
     assert!(text.contains("method: Orca(time_horizon_s: 3.0)"), "{text}");
-    let text = write(&|c| c.avoidance.method = AvoidanceMethod::Barrier(BarrierParams::DEFAULT));
+    let text = write(&|c| c.method = AvoidanceMethod::Barrier(BarrierParams::DEFAULT));
     assert!(text.contains("method: Barrier()"), "{text}");
     let text = write(&|c| {
-        c.avoidance.escape = Some(EscapeParams {
+        c.escape = Some(Escape(EscapeParams {
             field: EscapeField::Dither {
                 gain: 2.0,
                 period_s: 2.0,
@@ -190,11 +188,11 @@ fn a_method_escape_and_safety_write_only_what_differs_from_their_defaults() {
             motion: EscapeMotion::Rotate,
             window_s: clusterspace::math::DEFAULT_DEADLOCK_WINDOW_S,
             stall_fraction: clusterspace::math::DEFAULT_STALL_FRACTION,
-        });
-        c.safety = Some(BarrierParams {
+        }));
+        c.safety = Some(SafetyLayer(BarrierParams {
             rate_per_s: 2.0,
             ..BarrierParams::DEFAULT
-        });
+        }));
     });
     assert!(
         text.contains("escape: (field: Dither(gain: 2.0), motion: Rotate)"),

@@ -87,7 +87,7 @@ fn head_on(sensing: &str, parked_y: f64) -> Scene {
             robots: ["a1", "a2"],
             mission: Velocity(centroid_velocity_m_s: (0.08, 0.0), d_m: 0.25),
             controller: (rate_hz: 4.0, gains: (d: 0.5, theta_c: 0.3, phi1: 0.5, phi2: 0.5)),
-            avoidance: (enabled: true, gain: 0.03, exponent: 2.0, detection_radius_m: 1.0),
+            avoidance: (gain: 0.03, exponent: 2.0, detection_radius_m: 1.0),
             sensing: {sensing},
         ),
         (
@@ -95,7 +95,7 @@ fn head_on(sensing: &str, parked_y: f64) -> Scene {
             robots: ["b1", "b2"],
             mission: Velocity(centroid_velocity_m_s: (-0.08, 0.0), d_m: 0.25, theta_c_deg: 180.0),
             controller: (rate_hz: 4.0, gains: (d: 0.5, theta_c: 0.3, phi1: 0.5, phi2: 0.5)),
-            avoidance: (enabled: true, gain: 0.03, exponent: 2.0, detection_radius_m: 1.0),
+            avoidance: (gain: 0.03, exponent: 2.0, detection_radius_m: 1.0),
             sensing: {sensing},
         ),
     ],
@@ -175,7 +175,7 @@ fn a_robot_on_its_own_path_is_a_moving_obstacle_the_cluster_avoids() {
         robots: ["a1", "a2"],
         mission: Velocity(centroid_velocity_m_s: (0.1, 0.0), d_m: 0.25),
         controller: (rate_hz: 4.0, gains: (d: 0.5, theta_c: 0.3, phi1: 0.5, phi2: 0.5)),
-        avoidance: (enabled: true, gain: 0.03, exponent: 2.0, detection_radius_m: 1.0),
+        avoidance: (gain: 0.03, exponent: 2.0, detection_radius_m: 1.0),
     )],
 )"#;
     let scene = parse_scene(source, "crossing_traffic.ron").unwrap_or_else(|e| panic!("{e}"));

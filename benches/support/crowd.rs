@@ -2,11 +2,10 @@
 //! towards each other (omnibots, the avoidance law with a 1 m detection radius), sensing
 //! as asked.
 
+use clusterspace::control::AvoidanceLaw;
 use clusterspace::math::ClusterSpacePose;
 use clusterspace::runner::HeadlessSim;
-use clusterspace::scene::{
-    AvoidanceSpec, ClusterBlueprint, ControllerSpec, MissionSpec, SensingSpec,
-};
+use clusterspace::scene::{ClusterBlueprint, ControllerSpec, MissionSpec, SensingSpec};
 
 /// `clusters` pairs (half from the west moving east, half from the east moving west) in
 /// lanes 1.5 m apart, 2 m between ranks, the two groups 4 m apart at the start, each
@@ -32,7 +31,7 @@ pub fn crowd(clusters: usize, sensing: &SensingSpec) -> HeadlessSim {
                 scale: None,
                 phi_deg: None,
             },
-            avoidance: AvoidanceSpec::normalised_r2(0.03, 1.0),
+            avoidance: Some(AvoidanceLaw::normalised_r2(0.03, 1.0)),
             // The pair gains of a scene file (0.5/s on every variable), which the figures in
             // BENCHMARKS.md were measured with.
             controller: ControllerSpec::default(),

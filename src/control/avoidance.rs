@@ -39,14 +39,14 @@ pub struct ClusterAvoidance {
 }
 
 /// How a cluster avoids obstacles and other robots while it has an [`AvoidanceLaw`]: the
-/// paper's cluster-level law unless set. A scene file writes
+/// paper's cluster-level law unless set. A scene file writes, beside its `avoidance`,
 /// `method: Orca(time_horizon_s: 2.0)` or `method: Barrier(min_distance_m: 0.05)`, each
-/// parameter optional.
+/// parameter optional (the variant's parameters as its own fields: RON's
+/// `unwrap_variant_newtypes`, which scene files are read with).
 #[derive(
     Component, Debug, Clone, Copy, PartialEq, Default, Reflect, serde::Serialize, serde::Deserialize,
 )]
 #[reflect(Component)]
-#[serde(from = "MethodFields", into = "MethodFields")]
 pub enum AvoidanceMethod {
     /// The paper's cluster-level law (eqs. 3 to 5): the robots' repulsions summed to a
     /// cluster translation and, with an angular law, rotation, through the inverse
@@ -79,80 +79,6 @@ impl AvoidanceMethod {
     }
 }
 
-/// [`AvoidanceMethod`] as a scene file writes it, the parameters as the variant's own
-/// fields: RON would write a newtype variant `Orca((time_horizon_s: 2.0))`. A parameter
-/// left out is its default, and a default is left out.
-#[derive(serde::Serialize, serde::Deserialize)]
-#[serde(rename = "Method", deny_unknown_fields)]
-enum MethodFields {
-    ClusterLaw,
-    RobotFields,
-    Orca {
-        #[serde(default, skip_serializing_if = "Option::is_none")]
-        time_horizon_s: Option<f64>,
-        #[serde(default, skip_serializing_if = "Option::is_none")]
-        obstacle_time_horizon_s: Option<f64>,
-        #[serde(default, skip_serializing_if = "Option::is_none")]
-        margin_m: Option<f64>,
-    },
-    Barrier {
-        #[serde(default, skip_serializing_if = "Option::is_none")]
-        min_distance_m: Option<f64>,
-        #[serde(default, skip_serializing_if = "Option::is_none")]
-        rate_per_s: Option<f64>,
-    },
-}
-
-impl From<MethodFields> for AvoidanceMethod {
-    fn from(method: MethodFields) -> Self {
-        let (orca, barrier) = (OrcaParams::DEFAULT, BarrierParams::DEFAULT);
-        match method {
-            MethodFields::ClusterLaw => Self::ClusterLaw,
-            MethodFields::RobotFields => Self::RobotFields,
-            MethodFields::Orca {
-                time_horizon_s,
-                obstacle_time_horizon_s,
-                margin_m,
-            } => Self::Orca(OrcaParams {
-                time_horizon_s: time_horizon_s.unwrap_or(orca.time_horizon_s),
-                obstacle_time_horizon_s: obstacle_time_horizon_s
-                    .unwrap_or(orca.obstacle_time_horizon_s),
-                margin_m: margin_m.unwrap_or(orca.margin_m),
-            }),
-            MethodFields::Barrier {
-                min_distance_m,
-                rate_per_s,
-            } => Self::Barrier(BarrierParams {
-                min_distance_m: min_distance_m.unwrap_or(barrier.min_distance_m),
-                rate_per_s: rate_per_s.unwrap_or(barrier.rate_per_s),
-            }),
-        }
-    }
-}
-
-impl From<AvoidanceMethod> for MethodFields {
-    fn from(method: AvoidanceMethod) -> Self {
-        let unless = |value: f64, default: f64| (value != default).then_some(value);
-        let (orca, barrier) = (OrcaParams::DEFAULT, BarrierParams::DEFAULT);
-        match method {
-            AvoidanceMethod::ClusterLaw => Self::ClusterLaw,
-            AvoidanceMethod::RobotFields => Self::RobotFields,
-            AvoidanceMethod::Orca(o) => Self::Orca {
-                time_horizon_s: unless(o.time_horizon_s, orca.time_horizon_s),
-                obstacle_time_horizon_s: unless(
-                    o.obstacle_time_horizon_s,
-                    orca.obstacle_time_horizon_s,
-                ),
-                margin_m: unless(o.margin_m, orca.margin_m),
-            },
-            AvoidanceMethod::Barrier(b) => Self::Barrier {
-                min_distance_m: unless(b.min_distance_m, barrier.min_distance_m),
-                rate_per_s: unless(b.rate_per_s, barrier.rate_per_s),
-            },
-        }
-    }
-}
-
 /// A cluster's avoidance law (eqs. 3 to 5): its gain K, exponent r, angular term,
 /// detection radius, speed cap and distance guard. A cluster avoids while it has one, by
 /// its [`AvoidanceMethod`]; without one its robots still look for the safety layer
@@ -162,6 +88,7 @@ impl From<AvoidanceMethod> for MethodFields {
 )]
 #[reflect(Component)]
 #[require(AvoidanceMethod)]
+#[serde(transparent)]
 pub struct AvoidanceLaw(pub AvoidanceParams);
 
 impl Default for AvoidanceLaw {
@@ -176,6 +103,16 @@ impl Default for AvoidanceLaw {
 }
 
 impl AvoidanceLaw {
+    /// The law new scenes start from: r = 2 (magnitude `gain_m2_s / |P|`, K in m^2/s),
+    /// the normalised angular term with k_w = 1, points beyond `detection_radius_m`, m,
+    /// ignored.
+    pub fn normalised_r2(gain_m2_s: f64, detection_radius_m: f64) -> Self {
+        Self(AvoidanceParams {
+            detection_radius_m: Some(detection_radius_m),
+            ..AvoidanceParams::paper(gain_m2_s, 2.0, AngularLaw::NORMALISED)
+        })
+    }
+
     /// Every parameter out of range, at its field ([`AvoidanceParams::check`]).
     pub fn check(&self) -> Vec<ParamError> {
         self.0.check()

@@ -16,6 +16,7 @@ use crate::math::{
     Component, Debug, Clone, Copy, PartialEq, Reflect, serde::Serialize, serde::Deserialize,
 )]
 #[reflect(Component)]
+#[serde(transparent)]
 pub struct Escape(pub EscapeParams);
 
 impl Default for Escape {

@@ -15,6 +15,7 @@ use crate::math::{BarrierParams, ParamError};
     Component, Debug, Clone, Copy, PartialEq, Default, Reflect, serde::Serialize, serde::Deserialize,
 )]
 #[reflect(Component)]
+#[serde(transparent)]
 pub struct SafetyLayer(pub BarrierParams);
 
 impl SafetyLayer {

@@ -59,6 +59,11 @@ impl AngularLaw {
     /// The normalised law with k_w = 1, the default for new scenes.
     pub const NORMALISED: Self = Self::Normalised { gain: 1.0 };
 
+    /// Whether this is [`AngularLaw::Off`], the default (left out of written scenes).
+    pub fn is_off(&self) -> bool {
+        *self == Self::Off
+    }
+
     /// Whether the angular term is applied at all.
     pub fn is_on(&self) -> bool {
         !matches!(self, Self::Off)
@@ -110,25 +115,63 @@ impl AngularLaw {
 }
 
 /// Parameters of the avoidance law. [`AvoidanceParams::paper`] gives the paper's defaults.
+/// A scene file writes `avoidance: (gain: 0.01, exponent: 2.0, detection_radius_m: 0.6)`;
+/// all but the gain are optional.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "sim", derive(bevy::reflect::Reflect))]
-#[cfg_attr(feature = "sim", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(
+    feature = "sim",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(rename = "Avoidance", deny_unknown_fields)
+)]
 pub struct AvoidanceParams {
     /// Default obstacle gain K, m^r/s, used for points without a gain of their own.
     pub gain: f64,
     /// Field exponent r of eq. (3); r >= 1 (1: constant magnitude, 2: magnitude K/|P|).
+    #[cfg_attr(
+        feature = "sim",
+        serde(default = "default_one", skip_serializing_if = "is_default_one")
+    )]
     pub exponent: f64,
     /// The optional angular term of eq. (5), and its law.
+    #[cfg_attr(
+        feature = "sim",
+        serde(default, skip_serializing_if = "AngularLaw::is_off")
+    )]
     pub angular: AngularLaw,
     /// Obstacle points farther than this from a robot, m, are ignored; `None` is the
     /// paper's field extending to infinity.
+    #[cfg_attr(
+        feature = "sim",
+        serde(default, skip_serializing_if = "Option::is_none")
+    )]
     pub detection_radius_m: Option<f64>,
     /// Cap on each robot's net repulsive speed |V_i|, m/s; `None` for no cap.
+    #[cfg_attr(
+        feature = "sim",
+        serde(default, skip_serializing_if = "Option::is_none")
+    )]
     pub max_speed_m_s: Option<f64>,
     /// Guard for |P| -> 0, m: distances below it are raised to it in the magnitude, and
     /// points closer than [`COINCIDENT_POINT_M`] (no direction) contribute nothing.
+    #[cfg_attr(
+        feature = "sim",
+        serde(
+            default = "default_min_distance_m",
+            skip_serializing_if = "is_default_min_distance_m"
+        )
+    )]
     pub min_distance_m: f64,
 }
+
+#[cfg(feature = "sim")]
+serde_f64_default!(default_one, is_default_one, 1.0);
+#[cfg(feature = "sim")]
+serde_f64_default!(
+    default_min_distance_m,
+    is_default_min_distance_m,
+    DEFAULT_MIN_DISTANCE_M
+);
 
 /// Obstacle points closer to a robot than this, m, have no defined direction and are skipped.
 pub const COINCIDENT_POINT_M: f64 = 1e-12;

@@ -30,11 +30,10 @@ use crate::sim::{BodyWriteback, NonFiniteValue, SimulationHalt};
 /// "This formation passes this obstacle course" in a few lines:
 ///
 /// ```
+/// use clusterspace::control::AvoidanceLaw;
 /// use clusterspace::math::ClusterSpacePose;
 /// use clusterspace::runner::HeadlessSim;
-/// use clusterspace::scene::{
-///     AvoidanceSpec, ClusterBlueprint, ExpectationsSpec, MissionSpec, ObstacleSpec,
-/// };
+/// use clusterspace::scene::{ClusterBlueprint, ExpectationsSpec, MissionSpec, ObstacleSpec};
 ///
 /// let mut sim = HeadlessSim::new(240.0);
 /// // Two posts 0.5 m either side of the cluster's line at x = 1.5 m.
@@ -43,7 +42,7 @@ use crate::sim::{BodyWriteback, NonFiniteValue, SimulationHalt};
 /// }
 /// let pair = ClusterBlueprint {
 ///     mission: MissionSpec::pair_velocity((0.1, 0.0), 0.18),
-///     avoidance: AvoidanceSpec::normalised_r2(0.005, 0.6),
+///     avoidance: Some(AvoidanceLaw::normalised_r2(0.005, 0.6)),
 ///     ..ClusterBlueprint::pair("pair", "omnibot", ClusterSpacePose { d: 0.18, ..Default::default() })
 /// };
 /// sim.spawn_cluster(&pair).unwrap();

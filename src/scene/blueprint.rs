@@ -6,12 +6,11 @@ use nalgebra::Point2;
 
 use super::check::{self, Checker, obstacle_outline};
 use super::schema::{
-    AvoidanceSpec, ClusterKindSpec, ControllerSpec, MissionSpec, ObstacleSpec, RobotSpec,
-    SensingSpec,
+    ClusterKindSpec, ControllerSpec, MissionSpec, ObstacleSpec, RobotSpec, SensingSpec,
 };
 use super::spawn::{ClusterEntities, spawn_cluster_into};
 use super::{FieldPath, SceneCluster, SpecErrors};
-use crate::control::PlacedObstacle;
+use crate::control::{AvoidanceLaw, AvoidanceMethod, Escape, PlacedObstacle, SafetyLayer};
 use crate::math::{ClusterSpacePose, OccupancyParams, RobotPose, inverse_kinematics};
 use crate::sensors::VisionTarget;
 
@@ -61,12 +60,16 @@ pub struct ClusterBlueprint {
     pub mission: MissionSpec,
     /// Its cluster-space controller.
     pub controller: ControllerSpec,
-    /// Its avoidance law.
-    pub avoidance: AvoidanceSpec,
+    /// Its avoidance law (`None`: off).
+    pub avoidance: Option<AvoidanceLaw>,
+    /// How it avoids while it has a law.
+    pub method: AvoidanceMethod,
+    /// Its local-minimum escape, for the cluster-level law (`None`: none).
+    pub escape: Option<Escape>,
     /// How it senses its robots and the obstacles.
     pub sensing: SensingSpec,
     /// The robot-level safety layer (`None`: none).
-    pub safety: Option<crate::math::BarrierParams>,
+    pub safety: Option<SafetyLayer>,
 }
 
 impl Default for ClusterBlueprint {
@@ -89,7 +92,7 @@ impl ClusterBlueprint {
     /// A piloted pair called `name` of two `chassis` robots placed at the cluster pose
     /// `start` (robot 1 is `name`1, robot 2 `name`2; their headings come from phi), with
     /// the pair's controller ([`ControllerSpec::for_kind`]), the avoidance law blueprints
-    /// start with ([`AvoidanceSpec::blueprint_default`]) and ground-truth sensing.
+    /// start with ([`AvoidanceLaw::default`]) and ground-truth sensing.
     pub fn pair(name: &str, chassis: &str, start: ClusterSpacePose) -> Self {
         let r = inverse_kinematics(&start).unwrap_or_default();
         let [h1, h2] = r.headings_rad();
@@ -212,7 +215,9 @@ impl ClusterBlueprint {
                 .collect(),
             mission: MissionSpec::Pilot,
             controller: ControllerSpec::for_kind(&kind),
-            avoidance: AvoidanceSpec::blueprint_default(),
+            avoidance: Some(AvoidanceLaw::default()),
+            method: AvoidanceMethod::ClusterLaw,
+            escape: None,
             sensing: SensingSpec::default(),
             safety: None,
             kind,
@@ -262,15 +267,14 @@ impl ClusterBlueprint {
         let Some(kind) = kind else {
             return Err(c.into_errors());
         };
-        let controller = check::check_controller(
-            &mut c,
-            &root.field("controller"),
-            &self.controller,
-            &kind,
-            None,
-            (&root.field("avoidance"), &self.avoidance),
-            (&root.field("safety"), self.safety.as_ref()),
-        );
+        let sections = check::ControlSections {
+            controller: &self.controller,
+            avoidance: self.avoidance.as_ref(),
+            method: &self.method,
+            escape: self.escape.as_ref(),
+            safety: self.safety.as_ref(),
+        };
+        let controller = check::check_controller(&mut c, &root, &sections, &kind, None);
         // An invalid robot has been reported; the mission needs them all.
         if robots.len() != self.robots.len() || robots.len() != kind.robot_count() {
             return Err(c.into_errors());

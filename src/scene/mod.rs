@@ -254,10 +254,15 @@ pub struct Scene {
     pub faults: Vec<crate::faults::Fault<usize>>,
 }
 
-/// The RON options scene and sweep files are read with: optional values written plainly
-/// (`gain: 0.01` for `Some(0.01)`).
+/// The RON options scene and sweep files are read and written with: optional values
+/// written plainly (`gain: 0.01` for `Some(0.01)`), and a variant's parameters as its own
+/// fields (`Orca(time_horizon_s: 2.0)` for `Orca(OrcaParams { .. })`, RON's
+/// `unwrap_variant_newtypes`).
 pub fn ron_options() -> ron::Options {
-    ron::Options::default().with_default_extension(ron::extensions::Extensions::IMPLICIT_SOME)
+    use ron::extensions::Extensions;
+    ron::Options::default()
+        .with_default_extension(Extensions::IMPLICIT_SOME)
+        .with_default_extension(Extensions::UNWRAP_VARIANT_NEWTYPES)
 }
 
 /// Parses and checks the scene in `source`; `origin` names it in messages.
@@ -269,10 +274,40 @@ pub fn parse_scene(source: &str, origin: &str) -> Result<Scene, SceneErrors> {
             column: e.span.start.col,
             field: String::new(),
             message: e.code.to_string(),
-            help: "see scenes/README.md for every field and what it allows".into(),
+            help: moved_avoidance_field(&e.code).unwrap_or_else(|| {
+                "see scenes/README.md for every field and what it allows".into()
+            }),
         }])
     })?;
     check::check_scene(file, origin).map_err(|errors| errors.located(source, origin))
+}
+
+/// How to move a field that earlier files wrote inside `avoidance`, when `code` refuses
+/// one: the switch is the law's presence, and the method and the escape are the
+/// cluster's own.
+fn moved_avoidance_field(code: &ron::Error) -> Option<String> {
+    let ron::Error::NoSuchStructField {
+        expected, found, ..
+    } = code
+    else {
+        return None;
+    };
+    if !expected.contains(&"exponent") {
+        return None;
+    }
+    match found.as_str() {
+        "enabled" => Some(
+            "earlier files switched the law with `enabled`: now a cluster with an `avoidance` \
+             law avoids; drop `enabled: true`, or the whole `avoidance` to switch it off \
+             (scenes/README.md, \"Avoidance\")"
+                .into(),
+        ),
+        "method" | "escape" => Some(format!(
+            "earlier files put `{found}` inside `avoidance`: it is the cluster's own now; \
+             move it out, beside `avoidance` (scenes/README.md, \"Avoidance\")"
+        )),
+        _ => None,
+    }
 }
 
 /// Checks a scene built or changed in code (a sweep's run, say) completely, as

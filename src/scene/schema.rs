@@ -3,8 +3,11 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::control::{AvoidanceMethod, ObstacleScan, ObstacleSensing, PoseEstimator, PoseSensing};
-use crate::math::{AngularLaw, BarrierParams, EscapeParams, OccupancyParams, PlannerParams};
+use crate::control::{
+    AvoidanceLaw, AvoidanceMethod, Escape, ObstacleScan, ObstacleSensing, PoseEstimator,
+    PoseSensing, SafetyLayer,
+};
+use crate::math::{OccupancyParams, PlannerParams};
 use crate::sensors::FaultSensor;
 
 /// Whether `value` is its type's default: such a field is left out of a written scene,
@@ -13,16 +16,8 @@ fn is_default<T: Default + PartialEq>(value: &T) -> bool {
     *value == T::default()
 }
 
-fn is_default_exponent(value: &f64) -> bool {
-    *value == default_exponent()
-}
-
 fn is_default_floor_friction(value: &f64) -> bool {
     *value == default_floor_friction()
-}
-
-fn is_default_min_distance_m(value: &f64) -> bool {
-    *value == default_min_distance_m()
 }
 
 fn is_default_physics_rate_hz(value: &f64) -> bool {
@@ -43,14 +38,6 @@ fn default_physics_rate_hz() -> f64 {
 
 fn default_floor_friction() -> f64 {
     crate::chassis::DEFAULT_FLOOR_FRICTION
-}
-
-fn default_exponent() -> f64 {
-    1.0
-}
-
-fn default_min_distance_m() -> f64 {
-    crate::math::DEFAULT_MIN_DISTANCE_M
 }
 
 fn default_point_offset_m() -> f64 {
@@ -495,15 +482,22 @@ pub struct ClusterSpec {
     pub mission: MissionSpec,
     /// Its cluster-space controller.
     pub controller: ControllerSpec,
-    /// Its avoidance law.
-    #[serde(default, skip_serializing_if = "is_default")]
-    pub avoidance: AvoidanceSpec,
+    /// Its avoidance law (absent: off).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub avoidance: Option<AvoidanceLaw>,
+    /// How it avoids while it has a law: the paper's cluster-level law (default) or a
+    /// robot-level baseline.
+    #[serde(default, skip_serializing_if = "AvoidanceMethod::is_cluster_law")]
+    pub method: AvoidanceMethod,
+    /// Local-minimum escape for the cluster-level law (absent: none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub escape: Option<Escape>,
     /// How it measures its robots and sees obstacles and other clusters.
     #[serde(default, skip_serializing_if = "is_default")]
     pub sensing: SensingSpec,
     /// The robot-level safety layer under the avoidance (absent: none).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub safety: Option<BarrierParams>,
+    pub safety: Option<SafetyLayer>,
 }
 
 impl ClusterSpec {
@@ -665,7 +659,7 @@ impl GainsSpec {
     /// The gains a cluster of `kind` starts from in code (blueprints), each of its kind's
     /// variables and no other: 0.2/s on the centroid (xc, yc), soft enough that the
     /// avoidance law can move the cluster round an obstacle in its path
-    /// ([`AvoidanceSpec::blueprint_default`]); 0.5/s on theta_c, the relative yaws and the
+    /// ([`AvoidanceLaw::default`]); 0.5/s on theta_c, the relative yaws and the
     /// shape (d; p, q, beta; scale); 1/s pulling a formation's robots to their slots.
     pub fn for_kind(kind: &ClusterKindSpec) -> Self {
         let centroid = Self {
@@ -716,110 +710,6 @@ impl Default for ControllerSpec {
             },
             limits: LimitsSpec::default(),
             point_offset_m: default_point_offset_m(),
-        }
-    }
-}
-
-/// The avoidance law (eqs. 3 to 5).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(rename = "Avoidance", deny_unknown_fields)]
-pub struct AvoidanceSpec {
-    /// Whether avoidance is on.
-    #[serde(default, skip_serializing_if = "is_default")]
-    pub enabled: bool,
-    /// Default obstacle gain K, m^r/s.
-    #[serde(default, skip_serializing_if = "is_default")]
-    pub gain: f64,
-    /// Exponent r >= 1.
-    #[serde(
-        default = "default_exponent",
-        skip_serializing_if = "is_default_exponent"
-    )]
-    pub exponent: f64,
-    /// The angular term of eq. (5): off, normalised, or the paper's moment law.
-    #[serde(default, skip_serializing_if = "is_default")]
-    pub angular: AngularLaw,
-    /// Obstacle points farther than this are ignored, m (absent: the paper's unlimited
-    /// field).
-    #[serde(default, skip_serializing_if = "is_default")]
-    pub detection_radius_m: Option<f64>,
-    /// Cap on each robot's repulsive speed, m/s (absent: no cap).
-    #[serde(default, skip_serializing_if = "is_default")]
-    pub max_speed_m_s: Option<f64>,
-    /// Distances below this count as this in the field's magnitude, m.
-    #[serde(
-        default = "default_min_distance_m",
-        skip_serializing_if = "is_default_min_distance_m"
-    )]
-    pub min_distance_m: f64,
-    /// How the cluster avoids: the paper's cluster-level law (default) or a robot-level
-    /// baseline.
-    #[serde(default, skip_serializing_if = "AvoidanceMethod::is_cluster_law")]
-    pub method: AvoidanceMethod,
-    /// Local-minimum escape for the cluster-level law (absent: none).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub escape: Option<EscapeParams>,
-}
-
-impl Default for AvoidanceSpec {
-    fn default() -> Self {
-        Self {
-            enabled: false,
-            gain: 0.0,
-            exponent: default_exponent(),
-            angular: AngularLaw::Off,
-            detection_radius_m: None,
-            max_speed_m_s: None,
-            min_distance_m: default_min_distance_m(),
-            method: AvoidanceMethod::ClusterLaw,
-            escape: None,
-        }
-    }
-}
-
-impl AvoidanceSpec {
-    /// The law a cluster described in code starts with (blueprints), on: the cluster-level
-    /// method with [`crate::control::AvoidanceLaw`]'s default, r = 2 and K = 0.05 m^2/s
-    /// (magnitude K / |P|), points beyond 0.6 m ignored, translational only. With [`GainsSpec::for_kind`] it takes a pair of omnibots 0.5 m
-    /// apart, driving at 0.1 m/s, round a 5 cm post anywhere across its path, 4 cm clear
-    /// (`tests/clusters_from_code.rs`).
-    pub fn blueprint_default() -> Self {
-        let law = crate::control::AvoidanceLaw::default().0;
-        Self {
-            enabled: true,
-            gain: law.gain,
-            exponent: law.exponent,
-            angular: law.angular,
-            detection_radius_m: law.detection_radius_m,
-            max_speed_m_s: law.max_speed_m_s,
-            min_distance_m: law.min_distance_m,
-            ..Self::default()
-        }
-    }
-
-    /// The cluster-level law these fields describe, whether the cluster has it on or not,
-    /// as the controller takes it (unchecked: a scene's checks refuse what it cannot take).
-    pub fn law(&self) -> crate::math::AvoidanceParams {
-        crate::math::AvoidanceParams {
-            gain: self.gain,
-            exponent: self.exponent,
-            angular: self.angular,
-            detection_radius_m: self.detection_radius_m,
-            max_speed_m_s: self.max_speed_m_s,
-            min_distance_m: self.min_distance_m,
-        }
-    }
-
-    /// The law new scenes start from: on, r = 2 (magnitude `gain_m2_s / |P|`), the
-    /// normalised angular term with k_w = 1, points beyond `detection_radius_m` ignored.
-    pub fn normalised_r2(gain_m2_s: f64, detection_radius_m: f64) -> Self {
-        Self {
-            enabled: true,
-            gain: gain_m2_s,
-            exponent: 2.0,
-            angular: AngularLaw::Normalised { gain: 1.0 },
-            detection_radius_m: Some(detection_radius_m),
-            ..Self::default()
         }
     }
 }

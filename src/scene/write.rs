@@ -51,7 +51,12 @@ fn to_ron<T: serde::Serialize>(value: &T, depth: usize) -> String {
         .struct_names(false)
         .depth_limit(depth)
         .extensions(ron::extensions::Extensions::IMPLICIT_SOME);
-    ron::ser::to_string_pretty(value, config)
+    // The variants' parameters unwrapped as the reader expects ([`super::ron_options`]),
+    // with no header of their own: the file's is `implicit_some`'s alone, as it has always
+    // been, and the reader takes both.
+    ron::Options::default()
+        .with_default_extension(ron::extensions::Extensions::UNWRAP_VARIANT_NEWTYPES)
+        .to_string_pretty(value, config)
         .unwrap_or_else(|e| panic!("a scene always serialises: {e}"))
 }
 

@@ -161,7 +161,7 @@ Scene(
         robots: ["a", "b"],
         mission: Waypoints(waypoints: [(xc: 8.0, yc: 5.0, d_m: 1.0, speed_m_s: 0.2)]),
         controller: (rate_hz: 2.0, gains: (d: 0.5, theta_c: 0.5)),
-        avoidance: (enabled: true, gain: 0.01, exponent: 2.0),
+        avoidance: (gain: 0.01, exponent: 2.0),
     )],
 )
 "#;

@@ -19,9 +19,10 @@ use bevy::window::{PrimaryWindow, WindowResolution};
 use bevy_rapier2d::prelude::*;
 use clusterspace::ClusterSpacePlugins;
 use clusterspace::chassis::Chassis;
+use clusterspace::control::AvoidanceLaw;
 use clusterspace::control::{Cluster, Obstacle, PilotInput};
 use clusterspace::math::{ClusterSpacePose, ClusterSpaceVelocity, Shape};
-use clusterspace::scene::{AvoidanceSpec, ClusterBlueprint, ObstacleSpec, SpawnClusterExt};
+use clusterspace::scene::{ClusterBlueprint, ObstacleSpec, SpawnClusterExt};
 use clusterspace::sim::heading_rad;
 
 /// The game's physics rate, Hz (the game's choice; the plugins keep it).
@@ -120,7 +121,7 @@ fn build_course(mut commands: Commands) {
             .unwrap_or_else(|e| panic!("{e}"));
     }
     let player = ClusterBlueprint {
-        avoidance: AvoidanceSpec::normalised_r2(0.03, 0.8),
+        avoidance: Some(AvoidanceLaw::normalised_r2(0.03, 0.8)),
         ..ClusterBlueprint::pair(
             "player",
             "omnibot",

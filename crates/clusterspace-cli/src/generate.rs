@@ -3,12 +3,14 @@
 //! round the start, that `check` accepts; for a `Goal` mission, one the planner finds a
 //! path through for the cluster's whole footprint.
 
-use clusterspace::control::{ObstacleScan, ObstacleSensing, PoseSensing};
+use clusterspace::control::{
+    AvoidanceLaw, AvoidanceMethod, ObstacleScan, ObstacleSensing, PoseSensing,
+};
 use clusterspace::math::{NoiseStream, PlannerParams};
 use clusterspace::scene::{
-    AvoidanceSpec, ClusterKindSpec, ClusterSpec, ControllerSpec, ExpectationsSpec, GainsSpec,
-    LimitsSpec, MissionSpec, ObstacleSpec, RobotSpec, SceneFile, SensingSpec, ShapeSpec,
-    VisionSpec, WaypointSpec, WorldSpec, check_scene_file,
+    ClusterKindSpec, ClusterSpec, ControllerSpec, ExpectationsSpec, GainsSpec, LimitsSpec,
+    MissionSpec, ObstacleSpec, RobotSpec, SceneFile, SensingSpec, ShapeSpec, VisionSpec,
+    WaypointSpec, WorldSpec, check_scene_file,
 };
 
 /// The cluster that crosses a generated field: omnibots (0.15 m radius), facing +x.
@@ -505,7 +507,9 @@ fn field_cluster(
             },
             ..ControllerSpec::default()
         },
-        avoidance: AvoidanceSpec::normalised_r2(FIELD_AVOIDANCE_GAIN_M2_S, 0.6),
+        avoidance: Some(AvoidanceLaw::normalised_r2(FIELD_AVOIDANCE_GAIN_M2_S, 0.6)),
+        method: AvoidanceMethod::ClusterLaw,
+        escape: None,
         sensing: params.sensing.spec(),
         safety: None,
     };

@@ -206,7 +206,7 @@ fn compare(args: CompareArgs) -> ExitCode {
     }
 }
 
-/// `--escape RON`: an escape as a scene's `avoidance.escape` writes it, checked.
+/// `--escape RON`: an escape as a scene's `escape` writes it, checked.
 fn parse_escape(text: &str) -> Result<clusterspace::math::EscapeParams, String> {
     let escape: clusterspace::math::EscapeParams = clusterspace::scene::ron_options()
         .from_str(text)

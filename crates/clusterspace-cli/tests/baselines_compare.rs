@@ -13,7 +13,7 @@ use clusterspace_cli::compare::{Comparison, Method, RunFigures, summarise, summa
 
 /// The cluster-level method a scene itself uses (its angular law).
 fn scene_law(scene: &clusterspace::scene::Scene) -> Method {
-    match scene.file.clusters[0].avoidance.angular {
+    match scene.file.clusters[0].avoidance.unwrap().0.angular {
         AngularLaw::Off => Method::Cluster,
         AngularLaw::Normalised { .. } => Method::ClusterNormalised,
         AngularLaw::PaperMoment { .. } => Method::ClusterMoment,
@@ -123,7 +123,7 @@ fn each_method_sets_every_avoiding_cluster_and_runs() {
 #[test]
 fn a_scene_without_avoidance_cannot_be_compared() {
     let mut scene = common::shipped("paper_iv_b_translational.ron");
-    scene.file.clusters[0].avoidance.enabled = false;
+    scene.file.clusters[0].avoidance = None;
     let error = Method::RobotFields
         .apply(scene.file.clone(), None)
         .unwrap_err();
@@ -136,11 +136,11 @@ fn a_scene_without_avoidance_cannot_be_compared() {
     let file = Method::Orca
         .apply(common::shipped("paper_iv_b_rotational.ron").file, None)
         .unwrap();
-    assert!(matches!(
-        file.clusters[0].avoidance.method,
-        AvoidanceMethod::Orca(_)
-    ));
-    assert_eq!(file.clusters[0].avoidance.angular, AngularLaw::Off);
+    assert!(matches!(file.clusters[0].method, AvoidanceMethod::Orca(_)));
+    assert_eq!(
+        file.clusters[0].avoidance.unwrap().0.angular,
+        AngularLaw::Off
+    );
 }
 
 #[test]

@@ -89,7 +89,7 @@ fn the_methods_drive_a_goal_as_planned_or_as_the_straight_leg() {
         planned.clusters[0].mission,
         MissionSpec::Goal { .. }
     ));
-    assert!(planned.clusters[0].avoidance.escape.is_none());
+    assert!(planned.clusters[0].escape.is_none());
     let MissionSpec::Goal { goal, .. } = &file.clusters[0].mission else {
         unreachable!()
     };
@@ -105,7 +105,10 @@ fn the_methods_drive_a_goal_as_planned_or_as_the_straight_leg() {
         );
     }
     let escaped = Method::Escape.apply(file.clone(), None).unwrap();
-    assert_eq!(escaped.clusters[0].avoidance.escape, Some(DEFAULT_ESCAPE));
+    assert_eq!(
+        escaped.clusters[0].escape.map(|e| e.0),
+        Some(DEFAULT_ESCAPE)
+    );
     let dither = EscapeParams {
         field: EscapeField::Dither {
             gain: 2.0,
@@ -115,7 +118,7 @@ fn the_methods_drive_a_goal_as_planned_or_as_the_straight_leg() {
         ..DEFAULT_ESCAPE
     };
     let escaped = Method::Escape.apply(file.clone(), Some(&dither)).unwrap();
-    assert_eq!(escaped.clusters[0].avoidance.escape, Some(dither));
+    assert_eq!(escaped.clusters[0].escape.map(|e| e.0), Some(dither));
     let error = Method::Planner
         .apply(common::shipped("paper_iv_b_translational.ron").file, None)
         .unwrap_err();

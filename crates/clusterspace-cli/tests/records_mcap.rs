@@ -179,7 +179,7 @@ const UNMAPPED_POSTS: &str = r#"Scene(
         robots: ["a", "b"],
         mission: Goal(goal: (xc: 7.0, yc: 2.0, d_m: 0.3, speed_m_s: 0.1)),
         controller: (rate_hz: 4.0, gains: (xc: 0.5, yc: 0.5, d: 0.5, theta_c: 0.5)),
-        avoidance: (enabled: true, gain: 0.01, exponent: 2.0, detection_radius_m: 0.4),
+        avoidance: (gain: 0.01, exponent: 2.0, detection_radius_m: 0.4),
         sensing: (obstacles: GroundTruth, scan: (range_m: 3.0)),
     )],
 )"#;

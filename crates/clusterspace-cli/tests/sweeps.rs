@@ -127,8 +127,8 @@ fn each_runs_values_and_seed_come_from_its_index_alone() {
     assert_eq!(run.values, [0.01, 2.0]);
     assert_eq!(run.seed, sweep.base.file.seed + 1);
     let scene = sweep.scene(7).unwrap();
-    assert_eq!(scene.file.clusters[0].avoidance.gain, 0.01);
-    assert_eq!(scene.file.clusters[0].avoidance.exponent, 2.0);
+    assert_eq!(scene.file.clusters[0].avoidance.unwrap().0.gain, 0.01);
+    assert_eq!(scene.file.clusters[0].avoidance.unwrap().0.exponent, 2.0);
     // A shard's rows are the whole sweep's rows for its runs.
     let whole = run_sweep(&sweep, Shard::WHOLE, &dir.join("a"), false).unwrap();
     let shard = run_sweep(&sweep, Shard::new(2, 5).unwrap(), &dir.join("b"), false).unwrap();
@@ -250,7 +250,7 @@ fn fields_reach_through_enum_variants_and_set_optional_numbers() {
         clusterspace_cli::sweep::with_values(&scene.file, &fields, &[0.5, 0.03, 0.2]).unwrap();
     let cluster = &file.clusters[0];
     assert_eq!(
-        cluster.avoidance.angular,
+        cluster.avoidance.unwrap().0.angular,
         clusterspace::math::AngularLaw::Normalised { gain: 0.5 }
     );
     assert!(matches!(
@@ -260,5 +260,5 @@ fn fields_reach_through_enum_variants_and_set_optional_numbers() {
             ..
         }
     ));
-    assert_eq!(cluster.avoidance.max_speed_m_s, Some(0.2));
+    assert_eq!(cluster.avoidance.unwrap().0.max_speed_m_s, Some(0.2));
 }

@@ -31,7 +31,7 @@ def fleet(pairs):
             f"""(name: "pair{k}", robots: ["r{k}a", "r{k}b"],
             mission: Velocity(centroid_velocity_m_s: (0.1, 0.0), d_m: 0.2, theta_c_deg: 0.0),
             controller: (rate_hz: 4.0, gains: (d: 0.3, theta_c: 0.3, phi1: 0.5, phi2: 0.5)),
-            avoidance: (enabled: true, gain: 0.003, exponent: 2.0, detection_radius_m: 1.0),
+            avoidance: (gain: 0.003, exponent: 2.0, detection_radius_m: 1.0),
             sensing: (robots: Vision, obstacles: Vision))"""
         )
     width = 3.0 + 1.5 * ((pairs - 1) // columns) + 10.0

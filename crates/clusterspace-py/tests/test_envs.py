@@ -28,7 +28,6 @@ Scene(
         mission: Pilot,
         controller: (rate_hz: 4.0, gains: (xc: 0.5, yc: 0.5, d: 0.5, theta_c: 0.5)),
         sensing: (robots: GroundTruth, obstacles: GroundTruth),
-        avoidance: (enabled: false, gain: 0.03, exponent: 2.0, detection_radius_m: 1.0),
     )],
 )
 """

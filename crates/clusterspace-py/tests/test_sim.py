@@ -141,7 +141,8 @@ def test_a_reference_is_refused_where_it_cannot_be_set():
 
 def post_ahead(avoidance, post_y=2.0):
     """A pair driving along +x at a post (on its centroid's line at y = 2 m, on robot a's
-    at 2.3 m), sensed exactly."""
+    at 2.3 m), sensed exactly; it avoids when `avoidance` is true."""
+    law = "avoidance: (gain: 0.03, exponent: 2.0, detection_radius_m: 1.0)," if avoidance else ""
     return f"""
 Scene(
     name: "post_ahead",
@@ -158,14 +159,14 @@ Scene(
         mission: Velocity(centroid_velocity_m_s: (0.15, 0.0), d_m: 0.3, theta_c_deg: 0.0),
         controller: (rate_hz: 4.0, gains: (xc: 0.0, yc: 0.0, d: 0.5, theta_c: 0.5)),
         sensing: (robots: GroundTruth, obstacles: GroundTruth),
-        avoidance: (enabled: {avoidance}, gain: 0.03, exponent: 2.0, detection_radius_m: 1.0),
+        {law}
     )],
 )
 """
 
 
 def test_the_commands_are_observed_as_the_controller_made_them():
-    sim = clusterspace.Sim.from_scene(post_ahead("true"))
+    sim = clusterspace.Sim.from_scene(post_ahead(True))
     sim.run_for(6.0)
     (cluster,) = sim.observe()["clusters"]
     assert cluster["status"] == "Tracking"
@@ -185,7 +186,7 @@ def test_the_commands_are_observed_as_the_controller_made_them():
 
 
 def test_the_obstacle_points_each_robot_sees_lie_on_the_post():
-    sim = clusterspace.Sim.from_scene(post_ahead("true"))
+    sim = clusterspace.Sim.from_scene(post_ahead(True))
     sim.run_for(6.0)
     (cluster,) = sim.observe()["clusters"]
     points = cluster["obstacle_points"]
@@ -196,19 +197,19 @@ def test_the_obstacle_points_each_robot_sees_lie_on_the_post():
         distance = np.hypot(seen[:, 0] - 2.5, seen[:, 1] - 2.0)
         np.testing.assert_allclose(distance, 0.1, atol=1e-6)
     # Out of the detection radius nothing is seen.
-    far = clusterspace.Sim.from_scene(post_ahead("true"))
+    far = clusterspace.Sim.from_scene(post_ahead(True))
     far.step(1)
     assert all(len(p) == 0 for p in far.observe()["clusters"][0]["obstacle_points"])
 
 
 def test_contacts_are_counted_for_the_cluster_whose_robots_touch():
-    blind = clusterspace.Sim.from_scene(post_ahead("false", post_y=2.3))
+    blind = clusterspace.Sim.from_scene(post_ahead(False, post_y=2.3))
     blind.run_for(20.0)
     now = blind.observe()
     assert now["collisions"] >= 1
     assert now["clusters"][0]["collisions"] == now["collisions"]
     assert blind.report()["clusters"][0]["collisions"] == now["collisions"]
-    guided = clusterspace.Sim.from_scene(post_ahead("true", post_y=2.3))
+    guided = clusterspace.Sim.from_scene(post_ahead(True, post_y=2.3))
     guided.run_for(20.0)
     assert guided.observe()["clusters"][0]["collisions"] == 0
 
@@ -240,7 +241,7 @@ Scene(
         robots: ["a", "b"],
         mission: Goal(goal: (xc: 7.0, yc: 3.0, d_m: 0.4, speed_m_s: 0.15)),
         controller: (rate_hz: 4.0, gains: (xc: 0.5, yc: 0.5, d: 0.5, theta_c: 0.5)),
-        avoidance: (enabled: true, gain: 0.002, exponent: 2.0, detection_radius_m: 0.5),
+        avoidance: (gain: 0.002, exponent: 2.0, detection_radius_m: 0.5),
         sensing: (obstacles: GroundTruth, scan: (range_m: 3.5)),
     )],
 )

@@ -1,27 +1,43 @@
-//! The controller section: the cluster-space P law, its saturation, the differential
-//! drives' mapping, and the avoidance law.
+//! The controller's sections of a cluster: the cluster-space P law, its saturation, the
+//! differential drives' mapping (`controller`), and the avoidance law, its method, the
+//! escape and the safety layer (`avoidance`, `method`, `escape`, `safety`).
 
 use super::Checker;
 use crate::control::{
-    AvoidanceLaw, ControllerRate, Escape, PointOffset, ProportionalLaw, SafetyLayer,
+    AvoidanceLaw, AvoidanceMethod, ControllerRate, Escape, PointOffset, ProportionalLaw,
+    SafetyLayer,
 };
-use crate::math::{BarrierParams, ClusterController, ClusterKind};
-use crate::scene::schema::{AvoidanceSpec, ControllerSpec};
+use crate::math::{ClusterController, ClusterKind};
+use crate::scene::schema::ControllerSpec;
 use crate::scene::{ControllerSettings, FieldPath};
 
-/// Checks the controller of a `kind` cluster at `path` (no faster than
-/// `physics_rate_hz`, when known; only the gains and limits of the kind's variables), the
-/// avoidance law at `avoidance_path` and the safety layer at `safety_path`, and returns
-/// the controller's settings.
+/// A cluster's controller sections as a scene or a blueprint gives them.
+pub(crate) struct ControlSections<'a> {
+    /// `controller`: the rate, the P law and the point offset.
+    pub(crate) controller: &'a ControllerSpec,
+    /// `avoidance` (absent: off).
+    pub(crate) avoidance: Option<&'a AvoidanceLaw>,
+    /// `method`.
+    pub(crate) method: &'a AvoidanceMethod,
+    /// `escape` (absent: none).
+    pub(crate) escape: Option<&'a Escape>,
+    /// `safety` (absent: none).
+    pub(crate) safety: Option<&'a SafetyLayer>,
+}
+
+/// Checks the controller sections of a `kind` cluster at `root` (the controller no faster
+/// than `physics_rate_hz`, when known, with only the gains and limits of the kind's
+/// variables; each other section by its own rules, at its field under `root`), and
+/// returns the controller's settings.
 pub(crate) fn check_controller(
     c: &mut Checker,
-    path: &FieldPath,
-    spec: &ControllerSpec,
+    root: &FieldPath,
+    sections: &ControlSections,
     kind: &ClusterKind,
     physics_rate_hz: Option<f64>,
-    (avoidance_path, avoidance): (&FieldPath, &AvoidanceSpec),
-    (safety_path, safety): (&FieldPath, Option<&BarrierParams>),
 ) -> ControllerSettings {
+    let spec = sections.controller;
+    let path = &root.field("controller");
     let rate = ControllerRate {
         rate_hz: spec.rate_hz,
     };
@@ -78,16 +94,18 @@ pub(crate) fn check_controller(
             formation_gain_per_s: g.formation,
         },
         point_offset,
-        avoidance: check_avoidance(c, avoidance_path, avoidance),
+        avoidance: sections.avoidance.map(|law| {
+            c.params(&root.field("avoidance"), law.check());
+            *law
+        }),
         method: {
-            c.params(&avoidance_path.field("method"), avoidance.method.check());
-            avoidance.method
+            c.params(&root.field("method"), sections.method.check());
+            *sections.method
         },
-        escape: check_escape(c, avoidance_path, avoidance),
-        safety: safety.map(|s| {
-            let layer = SafetyLayer(*s);
-            c.params(safety_path, layer.check());
-            layer
+        escape: check_escape(c, root, sections),
+        safety: sections.safety.map(|layer| {
+            c.params(&root.field("safety"), layer.check());
+            *layer
         }),
     }
 }
@@ -194,34 +212,23 @@ fn refuse_other_kinds_fields(
     }
 }
 
-/// Checks the avoidance law at `path` (its own rules, [`AvoidanceLaw::check`]) and
-/// returns it, or `None` when it is off.
-fn check_avoidance(c: &mut Checker, path: &FieldPath, a: &AvoidanceSpec) -> Option<AvoidanceLaw> {
-    if !a.enabled {
-        return None;
-    }
-    let law = AvoidanceLaw(a.law());
-    c.params(path, law.check());
-    Some(law)
-}
-
-/// Checks the escape of the avoidance law at `path`: it needs the law on, and the
-/// cluster-level method; its own rules are [`EscapeParams::check`]'s.
-fn check_escape(c: &mut Checker, path: &FieldPath, a: &AvoidanceSpec) -> Option<Escape> {
-    let escape = Escape(a.escape?);
-    let at = path.field("escape");
-    if !a.enabled {
+/// Checks the escape at `root.escape`: it needs the avoidance law on, and the
+/// cluster-level method; its own rules are [`Escape::check`]'s.
+fn check_escape(c: &mut Checker, root: &FieldPath, sections: &ControlSections) -> Option<Escape> {
+    let escape = *sections.escape?;
+    let at = root.field("escape");
+    if sections.avoidance.is_none() {
         c.fail(
             &at,
             "an escape with the avoidance law off",
-            "set `enabled: true`, or remove the escape",
+            "give the cluster an `avoidance` law, or remove the escape",
         );
     }
-    if !a.method.is_cluster_law() {
+    if !sections.method.is_cluster_law() {
         c.fail(
             &at,
             "an escape with a robot-level method: it acts on the cluster-level law",
-            "use `method: ClusterLaw`, or remove the escape",
+            "use `method: ClusterLaw` (or leave `method` out), or remove the escape",
         );
     }
     c.params(&at, escape.check());

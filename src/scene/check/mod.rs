@@ -34,7 +34,7 @@ pub use faults::{MAX_SHOVE_SPEED_CHANGE_M_S, MAX_SHOVE_YAW_RATE_CHANGE_RAD_S};
 pub use world::{MAX_DURATION_S, MAX_PHYSICS_RATE_HZ};
 
 pub(crate) use cluster::{check_kind, check_mission};
-pub(crate) use controller::check_controller;
+pub(crate) use controller::{ControlSections, check_controller};
 pub use obstacles::obstacle_outline;
 pub(crate) use robots::check_robot_list;
 pub(crate) use sensing::check_sensing;
@@ -265,14 +265,19 @@ pub(crate) fn check_scene(file: SceneFile, origin: &str) -> Result<Scene, SpecEr
             &taken,
         );
         let sensing = sensing::check_sensing(&mut c, &path.field("sensing"), &spec.sensing);
+        let sections = controller::ControlSections {
+            controller: &spec.controller,
+            avoidance: spec.avoidance.as_ref(),
+            method: &spec.method,
+            escape: spec.escape.as_ref(),
+            safety: spec.safety.as_ref(),
+        };
         let controller = controller::check_controller(
             &mut c,
-            &path.field("controller"),
-            &spec.controller,
+            &path,
+            &sections,
             &kind,
             Some(file.physics_rate_hz),
-            (&path.field("avoidance"), &spec.avoidance),
-            (&path.field("safety"), spec.safety.as_ref()),
         );
         let Some(indices) = indices else {
             continue;

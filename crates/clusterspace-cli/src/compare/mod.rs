@@ -19,7 +19,7 @@ use std::path::Path;
 
 use rayon::prelude::*;
 
-use clusterspace::control::AvoidanceMethod;
+use clusterspace::control::{AvoidanceLaw, AvoidanceMethod, Escape};
 use clusterspace::math::{
     AngularLaw, BarrierParams, EscapeField, EscapeMotion, EscapeParams, OrcaParams,
 };
@@ -154,13 +154,12 @@ impl Method {
                     waypoints: vec![*goal],
                 };
             }
-            if !cluster.avoidance.enabled {
+            let Some(AvoidanceLaw(law)) = &mut cluster.avoidance else {
                 continue;
-            }
+            };
             any = true;
-            let a = &mut cluster.avoidance;
-            let scene_angular = a.angular;
-            a.method = match self {
+            let scene_angular = law.angular;
+            cluster.method = match self {
                 Method::Cluster
                 | Method::ClusterNormalised
                 | Method::ClusterMoment
@@ -170,7 +169,7 @@ impl Method {
                 Method::Orca => AvoidanceMethod::Orca(OrcaParams::DEFAULT),
                 Method::Barrier => AvoidanceMethod::Barrier(BarrierParams::DEFAULT),
             };
-            a.angular = match (self, scene_angular) {
+            law.angular = match (self, scene_angular) {
                 (Method::ClusterNormalised, AngularLaw::Normalised { gain }) => {
                     AngularLaw::Normalised { gain }
                 }
@@ -183,17 +182,19 @@ impl Method {
             };
             match self {
                 Method::Escape => {
-                    a.escape = Some(escape.copied().or(a.escape).unwrap_or(DEFAULT_ESCAPE));
+                    let own = cluster.escape.map(|e| e.0);
+                    cluster.escape =
+                        Some(Escape(escape.copied().or(own).unwrap_or(DEFAULT_ESCAPE)));
                 }
-                Method::Planner => a.escape = None,
-                _ if !a.method.is_cluster_law() => a.escape = None,
+                Method::Planner => cluster.escape = None,
+                _ if !cluster.method.is_cluster_law() => cluster.escape = None,
                 _ => {}
             }
         }
         if !any {
             return Err(format!(
                 "scene {:?} has no cluster with avoidance on: a comparison needs one \
-                 (set a cluster's `avoidance: (enabled: true, gain: ...)`)",
+                 (give a cluster an `avoidance: (gain: ...)`)",
                 file.name
             ));
         }

@@ -17,7 +17,7 @@ use clusterspace::faults::FaultSchedule;
 use clusterspace::math::AngularLaw;
 use clusterspace::math::ClusterKind;
 use clusterspace::metrics::{RunMetrics, RunSeries};
-use clusterspace::scene::{AvoidanceSpec, SceneEntities};
+use clusterspace::scene::SceneEntities;
 use clusterspace::sensors::{Compass, GpsReceiver, OverheadTracker, SonarRing};
 use clusterspace::sim::SimulationHalt;
 
@@ -316,7 +316,10 @@ fn selection_fields(
     use crate::editor::EditTarget;
     use clusterspace::scene::{MissionSpec, ShapeSpec};
     let mut changed = false;
-    let default_gain = file.first_cluster().map_or(0.0, |c| c.avoidance.gain);
+    let default_gain = file
+        .first_cluster()
+        .and_then(|c| c.avoidance)
+        .map_or(0.0, |a| a.0.gain);
     egui::Grid::new("selection").show(ui, |ui| match target {
         EditTarget::Obstacle(i) => {
             let Some(o) = file.obstacles.get_mut(i) else {
@@ -506,7 +509,11 @@ pub fn side_panel(
                         status, clock.updates
                     ));
                     let kind = cluster.kind.clone();
-                    let scene_avoidance = scene.0.file.first_cluster().map(|c| &c.avoidance);
+                    let scene_avoidance = scene
+                        .0
+                        .file
+                        .first_cluster()
+                        .and_then(|c| c.avoidance.as_ref());
                     let now = ControllerEdit {
                         law: law.clone(),
                         avoidance: avoidance.copied(),
@@ -651,11 +658,11 @@ fn overlay_controls(
 
 /// The first cluster's gains and avoidance law: `controller` of a cluster of `kind`,
 /// whose scene file gives its avoidance law as `scene_avoidance` (taken when the law is
-/// switched on, even where the file has it off).
+/// switched on in the panel after it was switched off).
 fn controller_controls(
     ui: &mut egui::Ui,
     cluster_kind: &ClusterKind,
-    scene_avoidance: Option<&AvoidanceSpec>,
+    scene_avoidance: Option<&AvoidanceLaw>,
     controller: &mut ControllerEdit,
 ) {
     egui::CollapsingHeader::new("Gains Kp (1/s)").show(ui, |ui| {
@@ -670,13 +677,13 @@ fn controller_controls(
             let mut on = controller.avoidance.is_some();
             ui.checkbox(&mut on, "on");
             if on && controller.avoidance.is_none() {
-                // The scene's own K, r and radius; a file that gives no K gets the law
-                // clusters built in code start with.
-                let law = scene_avoidance.filter(|a| a.gain > 0.0).map_or_else(
-                    || AvoidanceSpec::blueprint_default().law(),
-                    AvoidanceSpec::law,
-                );
-                controller.avoidance = Some(AvoidanceLaw(law));
+                // The scene's own K, r and radius; a file with no law (or no K) gets the
+                // law clusters built in code start with.
+                let law = scene_avoidance
+                    .filter(|a| a.0.gain > 0.0)
+                    .copied()
+                    .unwrap_or_default();
+                controller.avoidance = Some(law);
             }
             if !on {
                 controller.avoidance = None;

@@ -98,7 +98,7 @@ Scene(
         robots: ["omni1", "omni2"],
         mission: Pilot,
         controller: (rate_hz: 4.0, gains: (xc: 0.5, yc: 0.5, d: 0.3, theta_c: 0.3, phi1: 0.5, phi2: 0.5)),
-        avoidance: (enabled: true, gain: 0.003, exponent: 2.0, angular: Normalised(gain: 1.0), detection_radius_m: 0.6),
+        avoidance: (gain: 0.003, exponent: 2.0, angular: Normalised(gain: 1.0), detection_radius_m: 0.6),
         sensing: (robots: Vision, obstacles: Vision),
     )],
 )
@@ -129,7 +129,7 @@ Scene(
             robots: ["w1", "w2"],
             mission: Pilot,
             controller: (rate_hz: 4.0, gains: (xc: 0.5, yc: 0.5, d: 0.3, theta_c: 0.3, phi1: 0.5, phi2: 0.5)),
-            avoidance: (enabled: true, gain: 0.003, exponent: 2.0, angular: Normalised(gain: 1.0), detection_radius_m: 0.6),
+            avoidance: (gain: 0.003, exponent: 2.0, angular: Normalised(gain: 1.0), detection_radius_m: 0.6),
             sensing: (robots: Vision, obstacles: Vision),
         ),
         (
@@ -137,7 +137,7 @@ Scene(
             robots: ["e1", "e2"],
             mission: Pilot,
             controller: (rate_hz: 4.0, gains: (xc: 0.5, yc: 0.5, d: 0.3, theta_c: 0.3, phi1: 0.5, phi2: 0.5)),
-            avoidance: (enabled: true, gain: 0.003, exponent: 2.0, angular: Normalised(gain: 1.0), detection_radius_m: 0.6),
+            avoidance: (gain: 0.003, exponent: 2.0, angular: Normalised(gain: 1.0), detection_radius_m: 0.6),
             sensing: (robots: Vision, obstacles: Vision),
         ),
     ],
