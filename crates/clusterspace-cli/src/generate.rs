@@ -77,6 +77,16 @@ pub enum FieldSensing {
 }
 
 impl FieldSensing {
+    /// The chassis of the generated robots: AmigoBots for sonar (they carry its ring),
+    /// else omnibots.
+    fn chassis(self) -> &'static str {
+        if self == Self::Sonar {
+            "amigobot"
+        } else {
+            "omnibot"
+        }
+    }
+
     /// Every sensing, by name.
     pub const ALL: [FieldSensing; 4] =
         [Self::Overhead, Self::GroundTruth, Self::Vision, Self::Sonar];
@@ -411,11 +421,7 @@ fn field_cluster(
     // Position feedback only with a goal: a velocity mission's reference runs on whatever
     // the cluster does.
     let centroid_gain = if velocity { 0.0 } else { 0.5 };
-    let chassis = if params.sensing == FieldSensing::Sonar {
-        "amigobot"
-    } else {
-        "omnibot"
-    };
+    let chassis = params.sensing.chassis();
     let at = |name: &str, offset: (f64, f64)| {
         RobotSpec::new(name, chassis, (start.0 + offset.0, start.1 + offset.1), 0.0)
     };
