@@ -8,7 +8,7 @@
 //! | [`ChassisSystems::WheelSpeedControl`] | at the wheel loop rate: [`DriveCommand`] -> inverse wheel kinematics -> wheel-speed targets -> PI -> motor torque commands |
 //! | [`ChassisSystems::GroundForces`] | every tick: DC motor limits, wheel spin, slip and side friction against the floor (`math::step_wheels_on_ground`) -> the net force and torque on the body, held (untracked) in its [`ExternalForce`] |
 //! | [`ChassisSystems::IntoBodies`] | every tick: that force and torque straight into the robot's Rapier body, with wake-up |
-//! | [`ChassisSystems::Odometry`] | every tick, with the sensors: each wheel's spin into its angle; at a [`WheelOdometry`]'s rate, the encoder counts and the pose dead-reckoned from them ([`OdometryReading`]) |
+//! | [`ChassisSystems::Odometry`] | every tick, with the sensors: each wheel's spin into its angle; at a [`WheelOdometry`]'s rate, the encoder counts and the pose dead-reckoned from them ([`OdometryReading`]; its state between readings apart, [`OdometrySampler`]) |
 //!
 //! Then Rapier integrates the body with those forces and its contacts. The model and its
 //! equations are in `docs/chassis.md`.

@@ -12,7 +12,7 @@ use crate::sim::{SampleClock, robot_pose, state_time_s};
 /// A robot's wheel encoders: one on every driven wheel, read at `rate_hz`.
 #[derive(Component, Debug, Clone, Copy, PartialEq, Reflect)]
 #[reflect(Component)]
-#[require(OdometryReading)]
+#[require(OdometryReading, OdometrySampler)]
 pub struct WheelOdometry {
     /// The encoder on each driven wheel.
     pub encoder: WheelEncoder,
@@ -51,8 +51,6 @@ impl WheelOdometry {
 )]
 #[reflect(Component)]
 pub struct OdometryReading {
-    /// Each wheel's spin angle since the start, rad: what the encoders count.
-    pub wheel_angle_rad: Vec<f64>,
     /// Each wheel's count at the last reading.
     pub counts: Vec<i64>,
     /// The body's displacement between the last two readings, in its frame at the first.
@@ -61,6 +59,18 @@ pub struct OdometryReading {
     pub pose: Option<RobotPose>,
     /// When the last reading was taken, state time, s.
     pub time_s: Option<f64>,
+}
+
+/// A robot's odometry between readings, apart from its settings ([`WheelOdometry`]) and
+/// its output ([`OdometryReading`]): each wheel's angle the encoders count, when the next
+/// reading is due, and the dead reckoning. Saved and restored whole with the reading.
+#[derive(
+    Component, Debug, Clone, PartialEq, Default, Reflect, serde::Serialize, serde::Deserialize,
+)]
+#[reflect(Component)]
+pub struct OdometrySampler {
+    /// Each wheel's spin angle since the start, rad: what the encoders count.
+    pub wheel_angle_rad: Vec<f64>,
     /// When the next reading is due.
     #[reflect(ignore)]
     clock: Option<SampleClock>,
@@ -76,6 +86,7 @@ type OdometryItem = (
     &'static Transform,
     &'static WheelOdometry,
     &'static mut OdometryReading,
+    &'static mut OdometrySampler,
 );
 
 /// Adds each wheel's turn over the last tick to its angle, and at each robot's rate reads
@@ -84,35 +95,36 @@ type OdometryItem = (
 pub fn read_wheel_odometry(time: Res<Time>, mut robots: Query<OdometryItem>) {
     let now_s = state_time_s(&time);
     let dt_s = time.delta_secs_f64();
-    for (chassis, wheels, pose, odometry, mut reading) in &mut robots {
-        let reading = &mut *reading;
+    for (chassis, wheels, pose, odometry, mut reading, mut sampler) in &mut robots {
+        let sampler = &mut *sampler;
         let model = &chassis.0;
-        if reading.wheel_angle_rad.len() != wheels.spin_rad_s.len() {
-            reading.wheel_angle_rad = vec![0.0; wheels.spin_rad_s.len()];
-            reading.odometer = None;
+        if sampler.wheel_angle_rad.len() != wheels.spin_rad_s.len() {
+            sampler.wheel_angle_rad = vec![0.0; wheels.spin_rad_s.len()];
+            sampler.odometer = None;
         } else {
-            for (angle, spin) in reading.wheel_angle_rad.iter_mut().zip(&wheels.spin_rad_s) {
+            for (angle, spin) in sampler.wheel_angle_rad.iter_mut().zip(&wheels.spin_rad_s) {
                 *angle += spin * dt_s;
             }
         }
-        let clock = reading
+        let clock = sampler
             .clock
             .get_or_insert_with(|| SampleClock::new(odometry.rate_hz, now_s));
         if !clock.due(now_s) {
             continue;
         }
+        let reading = &mut *reading;
         let encoder = odometry.encoder;
         reading.counts.clear();
         reading.counts.extend(
-            reading
+            sampler
                 .wheel_angle_rad
                 .iter()
                 .map(|angle| encoder.counts(*angle)),
         );
-        let odometer = match &mut reading.odometer {
+        let odometer = match &mut sampler.odometer {
             Some(odometer) => odometer,
             None => {
-                reading
+                sampler
                     .odometer
                     .insert(Odometer::new(encoder, &reading.counts, robot_pose(pose)))
             }

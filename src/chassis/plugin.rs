@@ -6,8 +6,8 @@ use super::systems::{
     apply_wheel_ground_forces, push_ground_forces_into_bodies, run_wheel_speed_loops,
 };
 use super::{
-    Chassis, CommandWatchdog, DriveCommand, Floor, OdometryReading, WheelOdometry, WheelStates,
-    guard_robots, read_wheel_odometry,
+    Chassis, CommandWatchdog, DriveCommand, Floor, OdometryReading, OdometrySampler, WheelOdometry,
+    WheelStates, guard_robots, read_wheel_odometry,
 };
 use crate::sim::{RobotParallelism, TickSystems, tick_schedule};
 
@@ -41,6 +41,7 @@ impl Plugin for ChassisPlugin {
             .register_type::<RobotParallelism>()
             .register_type::<WheelOdometry>()
             .register_type::<OdometryReading>()
+            .register_type::<OdometrySampler>()
             .init_resource::<Floor>()
             .init_resource::<RobotParallelism>()
             .configure_sets(

@@ -11,7 +11,9 @@ use bevy_rapier2d::plugin::context::RapierRigidBodySet;
 use bevy_rapier2d::prelude::{RapierRigidBodyHandle, Velocity};
 use serde::{Deserialize, Serialize};
 
-use clusterspace::chassis::{CommandWatchdog, DriveCommand, OdometryReading, WheelStates};
+use clusterspace::chassis::{
+    CommandWatchdog, DriveCommand, OdometryReading, OdometrySampler, WheelStates,
+};
 use clusterspace::control::{
     ClusterAvoidance, ClusterCommand, ClusterDesired, ClusterEscape, ClusterEstimate,
     ControlStatus, ControllerClock, EscapeState, NominalCommand, PilotInput, RobotFilter,
@@ -84,7 +86,7 @@ pub struct RobotState {
     /// Its wheel odometry's angles, counts, clock and dead reckoning (absent from records
     /// made before odometry).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub odometry: Option<OdometryReading>,
+    pub odometry: Option<SavedOdometry>,
     /// Its pose filter, when it has one.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub filter: Option<RobotFilter>,
@@ -124,6 +126,20 @@ pub struct SavedCompass {
     /// The readings in flight, the clock and the noise.
     #[serde(flatten)]
     pub sampler: CompassSampler,
+}
+
+/// A robot's odometry in a [`RobotState`]: its reading and its state between readings, as
+/// one JSON object with both components' fields (the wheel angles, which records made
+/// before wrote first, now come after the reading's fields; a JSON object's order does
+/// not matter to the reader).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SavedOdometry {
+    /// The counts, the displacement, the dead-reckoned pose and its time.
+    #[serde(flatten)]
+    pub reading: OdometryReading,
+    /// The wheel angles, the clock and the dead reckoning.
+    #[serde(flatten)]
+    pub sampler: OdometrySampler,
 }
 
 /// One cluster's saved state.
@@ -379,7 +395,13 @@ pub fn capture_state(world: &mut World) -> Option<SimState> {
                     }),
                 vision: e.get::<VisionFix>().copied(),
                 path_next: e.get::<RobotPath>().map(|p| p.next),
-                odometry: e.get::<OdometryReading>().cloned(),
+                odometry: e
+                    .get::<OdometryReading>()
+                    .zip(e.get::<OdometrySampler>())
+                    .map(|(reading, sampler)| SavedOdometry {
+                        reading: reading.clone(),
+                        sampler: sampler.clone(),
+                    }),
                 filter: e.get::<RobotFilter>().cloned(),
             }
         })
@@ -542,7 +564,7 @@ fn restore_robot(e: &mut EntityWorldMut, saved: &RobotState) {
         e.insert(vision);
     }
     if let Some(odometry) = &saved.odometry {
-        e.insert(odometry.clone());
+        e.insert((odometry.reading.clone(), odometry.sampler.clone()));
     }
     if let Some(filter) = &saved.filter {
         e.insert(filter.clone());
@@ -622,6 +644,28 @@ mod tests {
             written,
             r#"{"latest":null,"stale":true,"in_flight":{"in_flight":[]},"clock":null,"stream":null}"#,
             "the fields in the order records have always had"
+        );
+    }
+
+    #[test]
+    fn an_odometry_keyframe_with_the_wheel_angles_first_reads_as_one_object() {
+        // As records wrote it when the reading and the state between readings were one
+        // component: the wheel angles first.
+        let displacement =
+            serde_json::to_string(&clusterspace::math::BodyDisplacement::default()).unwrap();
+        let written = format!(
+            r#"{{"wheel_angle_rad": [0.5, -0.25], "counts": [159, -80],
+                "displacement": {displacement}, "pose": null, "time_s": 1.5,
+                "clock": null, "odometer": null}}"#
+        );
+        let saved: SavedOdometry = serde_json::from_str(&written).unwrap();
+        assert_eq!(saved.sampler.wheel_angle_rad, [0.5, -0.25]);
+        assert_eq!(saved.reading.counts, [159, -80]);
+        assert_eq!(saved.reading.time_s, Some(1.5));
+        let again = serde_json::to_string(&saved).unwrap();
+        assert_eq!(
+            serde_json::from_str::<SavedOdometry>(&again).unwrap(),
+            saved
         );
     }
 
