@@ -12,13 +12,13 @@ use crate::chassis::OdometryReading;
 use crate::math::{BodyDisplacement, EkfParams, PoseFilter, PoseObservation, TimedObservation};
 use crate::sensors::{Compass, CompassReading, GpsFix, GpsReceiver, OverheadTracker, VisionFix};
 
-/// How a robot's pose is estimated from its sensors (a scene's `sensing.estimator`).
+/// How a robot's pose is estimated from its sensors (a scene's `sensing.estimator`:
+/// `Raw`, or `Ekf(...)` with any of [`EkfParams`]' fields, the others at their defaults).
 #[derive(
     Component, Debug, Clone, Copy, PartialEq, Default, Reflect, serde::Serialize, serde::Deserialize,
 )]
 #[reflect(Component)]
 #[require(RobotFilter)]
-#[serde(from = "EstimatorFields", into = "EstimatorFields")]
 pub enum PoseEstimator {
     /// The latest readings as they are, as the paper's controller uses them; a stale one
     /// stops the cluster.
@@ -33,86 +33,6 @@ impl PoseEstimator {
     /// Whether this is the default, [`PoseEstimator::Raw`].
     pub fn is_raw(&self) -> bool {
         *self == Self::Raw
-    }
-}
-
-/// [`PoseEstimator`] as a scene file writes it: `Raw`, or `Ekf(...)` with any of
-/// [`EkfParams`]' fields (the others at their defaults).
-#[derive(serde::Serialize, serde::Deserialize)]
-#[serde(rename = "Estimator", deny_unknown_fields)]
-enum EstimatorFields {
-    Raw,
-    Ekf {
-        #[serde(default, skip_serializing_if = "Option::is_none")]
-        distance_sigma_m_per_sqrt_m: Option<f64>,
-        #[serde(default, skip_serializing_if = "Option::is_none")]
-        turn_sigma_rad_per_sqrt_rad: Option<f64>,
-        #[serde(default, skip_serializing_if = "Option::is_none")]
-        heading_sigma_rad_per_sqrt_m: Option<f64>,
-        #[serde(default, skip_serializing_if = "Option::is_none")]
-        position_sigma_m_per_sqrt_s: Option<f64>,
-        #[serde(default, skip_serializing_if = "Option::is_none")]
-        history_s: Option<f64>,
-        #[serde(default, skip_serializing_if = "Option::is_none")]
-        max_position_sigma_m: Option<f64>,
-    },
-}
-
-impl From<EstimatorFields> for PoseEstimator {
-    fn from(fields: EstimatorFields) -> Self {
-        let d = EkfParams::DEFAULT;
-        match fields {
-            EstimatorFields::Raw => Self::Raw,
-            EstimatorFields::Ekf {
-                distance_sigma_m_per_sqrt_m,
-                turn_sigma_rad_per_sqrt_rad,
-                heading_sigma_rad_per_sqrt_m,
-                position_sigma_m_per_sqrt_s,
-                history_s,
-                max_position_sigma_m,
-            } => Self::Ekf(EkfParams {
-                distance_sigma_m_per_sqrt_m: distance_sigma_m_per_sqrt_m
-                    .unwrap_or(d.distance_sigma_m_per_sqrt_m),
-                turn_sigma_rad_per_sqrt_rad: turn_sigma_rad_per_sqrt_rad
-                    .unwrap_or(d.turn_sigma_rad_per_sqrt_rad),
-                heading_sigma_rad_per_sqrt_m: heading_sigma_rad_per_sqrt_m
-                    .unwrap_or(d.heading_sigma_rad_per_sqrt_m),
-                position_sigma_m_per_sqrt_s: position_sigma_m_per_sqrt_s
-                    .unwrap_or(d.position_sigma_m_per_sqrt_s),
-                history_s: history_s.unwrap_or(d.history_s),
-                max_position_sigma_m: max_position_sigma_m.unwrap_or(d.max_position_sigma_m),
-            }),
-        }
-    }
-}
-
-impl From<PoseEstimator> for EstimatorFields {
-    fn from(estimator: PoseEstimator) -> Self {
-        let unless = |value: f64, default: f64| (value != default).then_some(value);
-        let d = EkfParams::DEFAULT;
-        match estimator {
-            PoseEstimator::Raw => Self::Raw,
-            PoseEstimator::Ekf(p) => Self::Ekf {
-                distance_sigma_m_per_sqrt_m: unless(
-                    p.distance_sigma_m_per_sqrt_m,
-                    d.distance_sigma_m_per_sqrt_m,
-                ),
-                turn_sigma_rad_per_sqrt_rad: unless(
-                    p.turn_sigma_rad_per_sqrt_rad,
-                    d.turn_sigma_rad_per_sqrt_rad,
-                ),
-                heading_sigma_rad_per_sqrt_m: unless(
-                    p.heading_sigma_rad_per_sqrt_m,
-                    d.heading_sigma_rad_per_sqrt_m,
-                ),
-                position_sigma_m_per_sqrt_s: unless(
-                    p.position_sigma_m_per_sqrt_s,
-                    d.position_sigma_m_per_sqrt_s,
-                ),
-                history_s: unless(p.history_s, d.history_s),
-                max_position_sigma_m: unless(p.max_position_sigma_m, d.max_position_sigma_m),
-            },
-        }
     }
 }
 

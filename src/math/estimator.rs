@@ -21,28 +21,111 @@ use super::{BodyDisplacement, MathResult, ParamError, RobotPose, wrap_angle};
 /// which the robot's pose is not trusted.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "sim", derive(bevy::reflect::Reflect))]
-#[cfg_attr(feature = "sim", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(
+    feature = "sim",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(rename = "Ekf", deny_unknown_fields)
+)]
 pub struct EkfParams {
     /// Odometry's error along and across the path: its standard deviation over a
     /// distance s is this times sqrt(s), m per sqrt(m).
+    #[cfg_attr(
+        feature = "sim",
+        serde(
+            default = "default_distance_sigma_m_per_sqrt_m",
+            skip_serializing_if = "is_default_distance_sigma_m_per_sqrt_m"
+        )
+    )]
     pub distance_sigma_m_per_sqrt_m: f64,
     /// Odometry's heading error over a turn of angle a: this times sqrt(a), rad per
     /// sqrt(rad).
+    #[cfg_attr(
+        feature = "sim",
+        serde(
+            default = "default_turn_sigma_rad_per_sqrt_rad",
+            skip_serializing_if = "is_default_turn_sigma_rad_per_sqrt_rad"
+        )
+    )]
     pub turn_sigma_rad_per_sqrt_rad: f64,
     /// Odometry's heading error over a distance s, straight or not: this times sqrt(s),
     /// rad per sqrt(m).
+    #[cfg_attr(
+        feature = "sim",
+        serde(
+            default = "default_heading_sigma_rad_per_sqrt_m",
+            skip_serializing_if = "is_default_heading_sigma_rad_per_sqrt_m"
+        )
+    )]
     pub heading_sigma_rad_per_sqrt_m: f64,
     /// The random walk of the position in time that odometry does not see (a push, a
     /// slide), m per sqrt(s).
+    #[cfg_attr(
+        feature = "sim",
+        serde(
+            default = "default_position_sigma_m_per_sqrt_s",
+            skip_serializing_if = "is_default_position_sigma_m_per_sqrt_s"
+        )
+    )]
     pub position_sigma_m_per_sqrt_s: f64,
     /// How far back the filter keeps its steps, s: a measurement taken earlier than this
     /// before the latest odometry reading is dropped. Longer than the slowest sensor's
     /// latency.
+    #[cfg_attr(
+        feature = "sim",
+        serde(
+            default = "default_history_s",
+            skip_serializing_if = "is_default_history_s"
+        )
+    )]
     pub history_s: f64,
     /// The position uncertainty (the standard deviation along the error ellipse's major
     /// axis) beyond which the pose is not used and the cluster stops, m.
+    #[cfg_attr(
+        feature = "sim",
+        serde(
+            default = "default_max_position_sigma_m",
+            skip_serializing_if = "is_default_max_position_sigma_m"
+        )
+    )]
     pub max_position_sigma_m: f64,
 }
+
+#[cfg(feature = "sim")]
+serde_f64_default!(
+    default_distance_sigma_m_per_sqrt_m,
+    is_default_distance_sigma_m_per_sqrt_m,
+    EkfParams::DEFAULT.distance_sigma_m_per_sqrt_m
+);
+#[cfg(feature = "sim")]
+serde_f64_default!(
+    default_turn_sigma_rad_per_sqrt_rad,
+    is_default_turn_sigma_rad_per_sqrt_rad,
+    EkfParams::DEFAULT.turn_sigma_rad_per_sqrt_rad
+);
+#[cfg(feature = "sim")]
+serde_f64_default!(
+    default_heading_sigma_rad_per_sqrt_m,
+    is_default_heading_sigma_rad_per_sqrt_m,
+    EkfParams::DEFAULT.heading_sigma_rad_per_sqrt_m
+);
+#[cfg(feature = "sim")]
+serde_f64_default!(
+    default_position_sigma_m_per_sqrt_s,
+    is_default_position_sigma_m_per_sqrt_s,
+    EkfParams::DEFAULT.position_sigma_m_per_sqrt_s
+);
+#[cfg(feature = "sim")]
+serde_f64_default!(
+    default_history_s,
+    is_default_history_s,
+    EkfParams::DEFAULT.history_s
+);
+#[cfg(feature = "sim")]
+serde_f64_default!(
+    default_max_position_sigma_m,
+    is_default_max_position_sigma_m,
+    EkfParams::DEFAULT.max_position_sigma_m
+);
 
 impl EkfParams {
     /// The defaults, at or above the simulated chassis' error on grip: an odometry error of
