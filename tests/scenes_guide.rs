@@ -156,7 +156,9 @@ fn a_written_scene_reads_like_the_guide_and_back_to_the_same_file() {
 
 #[test]
 fn a_method_escape_and_safety_write_only_what_differs_from_their_defaults() {
-    use clusterspace::math::{BarrierParams, EscapeField, EscapeMotion, EscapeParams, OrcaParams};
+    use clusterspace::math::{
+        BarrierParams, EkfParams, EscapeField, EscapeMotion, EscapeParams, OrcaParams,
+    };
     let base = clusterspace::scene::load_scene(
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/paper_iv_b_rotational.ron"),
     )
@@ -179,6 +181,16 @@ fn a_method_escape_and_safety_write_only_what_differs_from_their_defaults() {
     assert!(text.contains("method: Orca(time_horizon_s: 3.0)"), "{text}");
     let text = write(&|c| c.method = AvoidanceMethod::Barrier(BarrierParams::DEFAULT));
     assert!(text.contains("method: Barrier()"), "{text}");
+    let text = write(&|c| {
+        c.sensing.estimator = clusterspace::control::PoseEstimator::Ekf(EkfParams {
+            max_position_sigma_m: 0.2,
+            ..EkfParams::DEFAULT
+        })
+    });
+    assert!(
+        text.contains("estimator: Ekf(max_position_sigma_m: 0.2)"),
+        "{text}"
+    );
     let text = write(&|c| {
         c.escape = Some(Escape(EscapeParams {
             field: EscapeField::Dither {
