@@ -115,6 +115,35 @@ fn a_recorded_run_reads_back_with_its_channels_counts_and_last_pose() {
 }
 
 #[test]
+fn a_record_names_its_scene_by_the_file_name_not_the_machines_folders() {
+    let origin = "/home/someone/private/projects/scenes/small.ron";
+    let scene = parse_scene(common::SMALL_SCENE, origin).unwrap();
+    let path = std::env::temp_dir().join(format!(
+        "clusterspace-record-origin-{}.mcap",
+        std::process::id()
+    ));
+    let recording = Recording::create(&path, 10.0)
+        .unwrap()
+        .with_scene(&scene, 1.0)
+        .unwrap();
+    let (_, record) = run_scene_recorded(&scene, recording, |_| {});
+    record.expect("finished");
+    let bytes = std::fs::read(&path).unwrap();
+    let scene_message = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(Result::unwrap)
+        .find(|m| m.channel.topic == "/clusterspace/scene")
+        .expect("the scene is recorded");
+    let saved: serde_json::Value = serde_json::from_slice(&scene_message.data).unwrap();
+    assert_eq!(saved["origin"], "small.ron");
+    assert!(
+        !String::from_utf8_lossy(&bytes).contains("/home/someone"),
+        "no folder of the recording machine anywhere in the record"
+    );
+    std::fs::remove_file(path).ok();
+}
+
+#[test]
 fn a_record_that_cannot_be_written_is_refused_before_the_run() {
     let error = Recording::create(std::path::Path::new("/nonexistent/dir/run.mcap"), 30.0)
         .err()

@@ -46,7 +46,8 @@ impl Plugin for ReplayPlugin {
 /// The scene a record was made from: the scene file's text as the run used it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SavedScene {
-    /// Where the scene came from when it was recorded.
+    /// Where the scene came from when it was recorded, by its file name alone (a record
+    /// does not carry the folders of the machine that made it).
     pub origin: String,
     /// The scene file, RON (`scenes/README.md`).
     pub ron: String,
@@ -56,10 +57,22 @@ impl SavedScene {
     /// The file of `scene`, as `scene::scene_to_ron` writes it.
     pub fn of(scene: &Scene) -> Self {
         Self {
-            origin: scene.origin.clone(),
+            origin: file_name(&scene.origin),
             ron: clusterspace::scene::scene_to_ron(&scene.file),
         }
     }
+}
+
+/// The file name of a scene's `origin` (`x.ron` for `/home/me/scenes/x.ron`); an origin
+/// that is no path (the embedded default scene's `<embedded ...>`) as it is.
+fn file_name(origin: &str) -> String {
+    if origin.starts_with('<') {
+        return origin.to_string();
+    }
+    std::path::Path::new(origin)
+        .file_name()
+        .and_then(|name| name.to_str())
+        .map_or_else(|| origin.to_string(), str::to_string)
 }
 
 /// A headless simulation of `scene` (the recorded scene, or it with changed parameters)
