@@ -520,7 +520,7 @@ fn view(args: ViewArgs) -> ExitCode {
         }
     };
     if let Some(live) = &live {
-        announce_live(live);
+        announce_live(live, &mut Stdout::default());
     }
     let options = clusterspace_cli::render::ViewOptions {
         scene_path: args.scene.clone(),
@@ -638,7 +638,7 @@ struct RunArgs {
     /// picks a free port.
     #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = DEFAULT_LIVE_ADDRESS)]
     live: Option<String>,
-    /// Simulated seconds per wall-clock second of a live run.
+    /// Simulated seconds per wall-clock second of a live run, from 0.01 to 1000.
     #[arg(long, value_name = "FACTOR", default_value_t = 1.0, requires = "live")]
     live_speed: f64,
 }
@@ -655,26 +655,65 @@ fn live_address(address: &str) -> Result<&str, String> {
 }
 
 /// Prints where `recording` is served, if it is, with a warning beyond loopback.
-fn announce_live(recording: &Recording) {
+fn announce_live(recording: &Recording, out: &mut Stdout) {
     if let Some(address) = recording.live_address() {
         if let Some(warning) = exposed_address_warning(address) {
             eprintln!("{warning}");
         }
-        println!(
+        out.print(format_args!(
             "  live: ws://{address} (in Foxglove or Lichtblick: Open connection, Foxglove \
-             WebSocket)"
-        );
+             WebSocket)\n"
+        ));
+    }
+}
+
+/// Standard output that a reader going away does not stop: once a write finds the pipe
+/// closed (`clusterspace run ... | head -1`), the rest is dropped and the run goes on to
+/// write its record and files; [`Stdout::exit_code`] then ends it as SIGPIPE ends other
+/// tools.
+#[derive(Debug, Default)]
+struct Stdout {
+    /// Whether a write found the pipe closed.
+    closed: bool,
+}
+
+/// The exit status of a run whose standard output was closed under it: 128 + SIGPIPE (13),
+/// as a shell reports a tool that SIGPIPE ended.
+const CLOSED_STDOUT_EXIT_STATUS: u8 = 141;
+
+impl Stdout {
+    /// Writes `text` unless the pipe has closed; any other error is reported on stderr.
+    fn print(&mut self, text: std::fmt::Arguments) {
+        use std::io::Write as _;
+        if self.closed {
+            return;
+        }
+        let mut stdout = std::io::stdout().lock();
+        match stdout.write_fmt(text).and_then(|()| stdout.flush()) {
+            Ok(()) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => self.closed = true,
+            Err(e) => eprintln!("warning: cannot write to standard output: {e}"),
+        }
+    }
+
+    /// `status`, or [`CLOSED_STDOUT_EXIT_STATUS`] when the pipe closed.
+    fn exit_code(&self, status: u8) -> ExitCode {
+        ExitCode::from(if self.closed {
+            CLOSED_STDOUT_EXIT_STATUS
+        } else {
+            status
+        })
     }
 }
 
 /// The recording a run's `--record` and `--live` ask for, with `scene` saved in it, or
 /// none; the error names the option.
 fn recording_for(
-    record: Option<&std::path::Path>,
-    live: Option<&str>,
+    (record, live): (Option<&std::path::Path>, Option<&str>),
     rate_hz: f64,
     scene: &Scene,
     keyframe_period_s: f64,
+    out: &mut Stdout,
 ) -> Result<Option<Recording>, String> {
     let live = live.map(live_address).transpose()?;
     let recording = match (record, live) {
@@ -692,7 +731,7 @@ fn recording_for(
             .map_err(|e| format!("--live: {e}"))?,
         _ => recording,
     };
-    announce_live(&recording);
+    announce_live(&recording, out);
     recording
         .with_scene(scene, keyframe_period_s)
         .map(Some)
@@ -728,24 +767,29 @@ fn progress_bar() -> impl FnMut(f64) {
 
 /// The files `run` was asked for: the JSON report, the CSV series and the plots, each
 /// path printed as it is written; the first that cannot be written is the error.
-fn write_run_outputs(args: &RunArgs, scene: &Scene, outcome: &RunOutcome) -> Result<(), String> {
+fn write_run_outputs(
+    args: &RunArgs,
+    scene: &Scene,
+    outcome: &RunOutcome,
+    out: &mut Stdout,
+) -> Result<(), String> {
     if let Some(path) = &args.report {
         write_json_report(path, &outcome.report)
             .map_err(|e| format!("cannot write the report {}: {e}", path.display()))?;
-        println!("  report: {}", path.display());
+        out.print(format_args!("  report: {}\n", path.display()));
     }
     if let Some(dir) = &args.csv {
         let paths = write_csv(dir, &outcome.series)
             .map_err(|e| format!("cannot write the CSV into {}: {e}", dir.display()))?;
-        paths
-            .iter()
-            .for_each(|p| println!("  time series: {}", p.display()));
+        for path in paths {
+            out.print(format_args!("  time series: {}\n", path.display()));
+        }
     }
     if let Some(dir) = &args.plots {
         let paths = write_plots(dir, scene, &outcome.series)
             .map_err(|e| format!("cannot write the plots into {}: {e}", dir.display()))?;
         for path in paths {
-            println!("  plot: {}", path.display());
+            out.print(format_args!("  plot: {}\n", path.display()));
         }
     }
     Ok(())
@@ -769,10 +813,12 @@ fn run(args: RunArgs) -> ExitCode {
         }
         scene.file.duration_s = duration;
     }
-    println!(
-        "clusterspace: {} ({}), {:.0} s at {} Hz",
+    // What the run prints goes on to its end if the reader of its output goes away.
+    let mut out = Stdout::default();
+    out.print(format_args!(
+        "clusterspace: {} ({}), {:.0} s at {} Hz\n",
         scene.file.name, scene.origin, scene.file.duration_s, scene.file.physics_rate_hz
-    );
+    ));
     // The series is kept only for the files made from it, so that a long run's memory
     // stays flat.
     let keep_series = args.csv.is_some() || args.plots.is_some();
@@ -789,11 +835,11 @@ fn run(args: RunArgs) -> ExitCode {
         }
     };
     let recording = match recording_for(
-        args.record.as_deref(),
-        args.live.as_deref(),
+        (args.record.as_deref(), args.live.as_deref()),
         args.record_rate,
         &scene,
         args.keyframe_period,
+        &mut out,
     ) {
         Ok(recording) => recording,
         Err(e) => {
@@ -819,17 +865,22 @@ fn run(args: RunArgs) -> ExitCode {
         });
     match (&record, &args.record) {
         (Some(Ok(samples)), Some(path)) => {
-            println!("  record: {} ({samples} samples)", path.display());
+            out.print(format_args!(
+                "  record: {} ({samples} samples)\n",
+                path.display()
+            ));
         }
-        (Some(Ok(samples)), None) => println!("  live: {samples} samples served"),
+        (Some(Ok(samples)), None) => {
+            out.print(format_args!("  live: {samples} samples served\n"));
+        }
         (Some(Err(e)), Some(path)) => {
             eprintln!("error: cannot finish the record {}: {e}", path.display());
             return ExitCode::from(2);
         }
         _ => {}
     }
-    print!("{}", summary_table(&outcome.report));
-    if let Err(e) = write_run_outputs(&args, &scene, &outcome) {
+    out.print(format_args!("{}", summary_table(&outcome.report)));
+    if let Err(e) = write_run_outputs(&args, &scene, &outcome, &mut out) {
         eprintln!("error: {e}");
         return ExitCode::from(2);
     }
@@ -843,7 +894,7 @@ fn run(args: RunArgs) -> ExitCode {
     } else if status != 0 {
         eprintln!("clusterspace: expectations failed");
     }
-    ExitCode::from(status)
+    out.exit_code(status)
 }
 
 fn main() -> ExitCode {

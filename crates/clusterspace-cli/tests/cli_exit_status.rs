@@ -78,3 +78,40 @@ fn run_check_turns_expectations_into_the_exit_status() {
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn a_run_whose_reader_goes_away_writes_its_report_and_record_and_exits_as_sigpipe_does() {
+    use std::io::BufRead as _;
+    let dir = std::env::temp_dir().join(format!("clusterspace-pipe-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (report, record) = (dir.join("report.json"), dir.join("run.mcap"));
+    let bin = env!("CARGO_BIN_EXE_clusterspace");
+    // `clusterspace run ... | head -1`: the reader takes the first line and goes.
+    let mut child = Command::new(bin)
+        .args(["run", "--duration", "2", "--report"])
+        .arg(&report)
+        .arg("--record")
+        .arg(&record)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut first = String::new();
+    std::io::BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut first)
+        .unwrap();
+    assert!(first.starts_with("clusterspace: "), "{first}");
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert_eq!(out.status.code(), Some(141), "{stderr}");
+    let written: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    assert!(written["steps"].as_u64().unwrap() > 0, "{written}");
+    let bytes = std::fs::read(&record).unwrap();
+    assert!(
+        mcap::Summary::read(&bytes).unwrap().is_some(),
+        "the record is closed, with its summary"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}

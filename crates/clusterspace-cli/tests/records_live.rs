@@ -277,6 +277,13 @@ fn live_options_refuse_what_they_cannot_serve() {
         "{error}"
     );
     assert!(RealTimePace::new(0.0).is_err() && RealTimePace::new(f64::NAN).is_err());
+    // A pace near 0 would hold the run for ever; one far above what the machine keeps up
+    // with would not pace it.
+    for speed in [1e-9, 0.009, 1000.5, f64::INFINITY] {
+        let error = RealTimePace::new(speed).err().unwrap();
+        assert!(error.contains("from 0.01 to 1000"), "{speed}: {error}");
+    }
+    assert!(RealTimePace::new(0.01).is_ok() && RealTimePace::new(1000.0).is_ok());
     assert!(exposed_address_warning("127.0.0.1:8765".parse().unwrap()).is_none());
     assert!(exposed_address_warning("[::1]:8765".parse().unwrap()).is_none());
     let warning = exposed_address_warning("0.0.0.0:8765".parse().unwrap()).unwrap();
@@ -326,7 +333,7 @@ fn run_live_prints_where_it_serves_and_checks_its_speed() {
     assert_eq!(bad.status.code(), Some(2));
     let stderr = String::from_utf8_lossy(&bad.stderr);
     assert!(
-        stderr.contains("--live-speed") && stderr.contains("above 0"),
+        stderr.contains("--live-speed") && stderr.contains("from 0.01 to 1000"),
         "{stderr}"
     );
     // The scene after a bare --live is taken as its address: said so, with the fix.

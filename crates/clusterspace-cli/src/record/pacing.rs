@@ -17,14 +17,21 @@ pub struct RealTimePace {
     start: Option<(Instant, f64)>,
 }
 
+/// The slowest and fastest `--live-speed`, simulated seconds per wall-clock second: at
+/// the slowest a minute of simulated time takes 100 minutes; beyond the fastest a 2-core
+/// machine cannot keep up with the pace anyway, so it would not be held to it.
+pub const LIVE_SPEED_RANGE: std::ops::RangeInclusive<f64> = 0.01..=1000.0;
+
 impl RealTimePace {
-    /// A pace of `speed` simulated seconds per wall-clock second; an error unless it is
-    /// above 0 and finite.
+    /// A pace of `speed` simulated seconds per wall-clock second; an error unless it is in
+    /// [`LIVE_SPEED_RANGE`] (a pace near 0 would hold the run for ever).
     pub fn new(speed: f64) -> Result<Self, String> {
-        if !(speed.is_finite() && speed > 0.0) {
+        if !LIVE_SPEED_RANGE.contains(&speed) {
             return Err(format!(
-                "a speed of {speed}: give simulated seconds per wall-clock second above 0 (1 \
-                 is real time)"
+                "a speed of {speed}: give simulated seconds per wall-clock second from {} to \
+                 {} (1 is real time)",
+                LIVE_SPEED_RANGE.start(),
+                LIVE_SPEED_RANGE.end()
             ));
         }
         Ok(Self { speed, start: None })
