@@ -254,6 +254,58 @@ fn a_live_client_sees_the_records_channels_and_the_runs_poses() {
 }
 
 #[test]
+fn a_viewer_that_joins_late_is_sent_the_scene_when_it_subscribes() {
+    let scene = parse_scene(common::SMALL_SCENE, "/home/someone/scenes/small.ron").unwrap();
+    let recording = Recording::live("127.0.0.1:0", 30.0)
+        .unwrap()
+        .with_scene(&scene, 1.0)
+        .unwrap();
+    let address = recording.live_address().unwrap();
+    let mut sim = HeadlessSim::from_scene(&scene);
+    install_recording(sim.app_mut(), recording);
+    // The scene was logged before the run; the viewer comes a second in.
+    sim.run_for(1.0);
+    for viewer in 0..2 {
+        let mut client = connect(address);
+        let scene_channel = loop {
+            let message = next_json(&mut client);
+            if message["op"] == "advertise"
+                && let Some(channel) = message["channels"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .find(|c| c["topic"] == "/clusterspace/scene")
+            {
+                break channel["id"].clone();
+            }
+        };
+        let subscribe = serde_json::json!({
+            "op": "subscribe",
+            "subscriptions": [{"id": 7, "channelId": scene_channel}],
+        });
+        client.send(Message::text(subscribe.to_string())).unwrap();
+        let frame = loop {
+            if let Message::Binary(frame) = client.read().expect("the scene before the timeout") {
+                break frame;
+            }
+        };
+        let (id, time, payload) = message_data(&frame);
+        assert_eq!(
+            (id, time),
+            (7, 0),
+            "viewer {viewer}: the scene, stamped at t = 0"
+        );
+        let saved: serde_json::Value = serde_json::from_slice(&payload).unwrap();
+        assert_eq!(saved["origin"], "small.ron", "viewer {viewer}");
+        assert!(
+            saved["ron"].as_str().unwrap().contains("Scene("),
+            "viewer {viewer}: {saved}"
+        );
+        sim.run_for(0.1);
+    }
+}
+
+#[test]
 fn a_live_run_is_held_to_the_wall_clock_at_its_speed() {
     let scene = parse_scene(common::SMALL_SCENE, "small.ron").unwrap();
     for speed in [1.0, 4.0] {

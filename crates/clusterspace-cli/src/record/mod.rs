@@ -73,6 +73,8 @@ pub struct Recording {
     writer: Option<McapWriterHandle<BufWriter<File>>>,
     /// The live server and the address it listens on.
     live: Option<(WebSocketServerHandle, SocketAddr)>,
+    /// The scene, sent to each viewer that subscribes to it.
+    latched_scene: Arc<LatchedScene>,
     /// When `/obstacles` and `/plan` are next sent again for viewers that joined late.
     resend_clock: Option<SampleClock>,
     /// The channels every sample is logged on.
@@ -141,6 +143,7 @@ impl Recording {
             .bind(parsed.ip().to_string(), parsed.port())
             .context(&self.context)
             .channel_filter_fn(|channel| channel.topic() != crate::replay::STATE_TOPIC)
+            .listener(self.latched_scene.clone())
             .start_blocking()
             .map_err(|e| format!("cannot serve on {address}: {e}"))?;
         let bound = SocketAddr::new(parsed.ip(), handle.port());
@@ -178,6 +181,7 @@ impl Recording {
             context,
             writer: None,
             live: None,
+            latched_scene: Arc::default(),
             resend_clock: None,
             clusters: HashMap::new(),
             maps: HashMap::new(),
@@ -229,6 +233,7 @@ impl Recording {
         let state_channel = channel(STATE_TOPIC, "clusterspace.SimState")?;
         let saved = serde_json::to_vec(&SavedScene::of(scene)).map_err(|e| e.to_string())?;
         scene_channel.log_with_meta(&saved, PartialMetadata::with_log_time(0));
+        self.latched_scene.hold(scene_channel, saved);
         if self.writer.is_none() {
             return Ok(self);
         }
@@ -374,6 +379,46 @@ struct Roster {
     robot_frames: Vec<String>,
     /// What each cluster is recorded as, in `clusters`' order.
     cluster_topics: Vec<ClusterTopics>,
+}
+
+/// The run's scene for the live server, a latched topic: logged once at the start, before
+/// any viewer can have subscribed, it is sent again to each viewer when it subscribes to
+/// `/clusterspace/scene` (a listener on the server's client loop; it queues and does not
+/// block).
+#[derive(Default)]
+struct LatchedScene {
+    /// The scene's channel and its message, once the scene is saved.
+    scene: std::sync::Mutex<Option<(Arc<RawChannel>, Vec<u8>)>>,
+}
+
+impl LatchedScene {
+    /// Holds `message`, the scene on `channel`, for the viewers to come.
+    fn hold(&self, channel: Arc<RawChannel>, message: Vec<u8>) {
+        if let Ok(mut scene) = self.scene.lock() {
+            *scene = Some((channel, message));
+        }
+    }
+}
+
+impl foxglove::websocket::ServerListener for LatchedScene {
+    fn on_subscribe(
+        &self,
+        client: foxglove::websocket::Client,
+        channel: foxglove::websocket::ChannelView,
+    ) {
+        if channel.topic() != SCENE_TOPIC {
+            return;
+        }
+        if let Ok(scene) = self.scene.lock()
+            && let Some((channel, message)) = scene.as_ref()
+        {
+            channel.log_with_meta_to_sink(
+                message,
+                PartialMetadata::with_log_time(0),
+                client.sink_id(),
+            );
+        }
+    }
 }
 
 /// A JSON channel on `topic` in `context`, its messages described by the JSON schema
