@@ -29,7 +29,7 @@ mod sample;
 
 pub use keyframes::record_state_keyframes;
 pub use map::{MAP_RATE_HZ, grid_message, record_cluster_maps};
-pub use pacing::{RealTimePace, install_real_time_pace};
+pub use pacing::{LIVE_SPEED_RANGE, RealTimePace, install_real_time_pace};
 
 use std::fs::File;
 use std::io::BufWriter;
