@@ -397,3 +397,88 @@ fn run_live_prints_where_it_serves_and_checks_its_speed() {
     let stderr = String::from_utf8_lossy(&swapped.stderr);
     assert!(stderr.contains("put the scene before --live"), "{stderr}");
 }
+
+#[test]
+fn a_viewer_that_never_reads_does_not_hold_the_run_past_its_end() {
+    use std::io::BufRead as _;
+    let dir = std::env::temp_dir().join(format!("clusterspace-stall-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (report, record) = (dir.join("report.json"), dir.join("run.mcap"));
+    let bin = env!("CARGO_BIN_EXE_clusterspace");
+    // 20 simulated seconds at 20 times real time, a sample a tick: far more than a socket
+    // holds for a viewer that takes nothing.
+    let mut child = Command::new(bin)
+        .args([
+            "run",
+            "--duration",
+            "20",
+            "--record-rate",
+            "240",
+            "--report",
+        ])
+        .arg(&report)
+        .arg("--record")
+        .arg(&record)
+        .args(["--live", "127.0.0.1:0", "--live-speed", "20"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut stdout = std::io::BufReader::new(child.stdout.take().unwrap());
+    let address: SocketAddr = loop {
+        let mut line = String::new();
+        assert!(stdout.read_line(&mut line).unwrap() > 0, "no live address");
+        if let Some(rest) = line.trim_start().strip_prefix("live: ws://") {
+            break rest.split_whitespace().next().unwrap().parse().unwrap();
+        }
+    };
+    // Subscribe to everything, then never read again.
+    let mut client = connect(address);
+    let mut ids = Vec::new();
+    while ids.len() < 10 {
+        let message = next_json(&mut client);
+        if message["op"] == "advertise" {
+            ids.extend(
+                message["channels"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|c| c["id"].clone()),
+            );
+        }
+    }
+    let subscriptions: Vec<serde_json::Value> = ids
+        .iter()
+        .enumerate()
+        .map(|(k, id)| serde_json::json!({"id": k, "channelId": id}))
+        .collect();
+    let subscribe = serde_json::json!({"op": "subscribe", "subscriptions": subscriptions});
+    client.send(Message::text(subscribe.to_string())).unwrap();
+    // The run takes about a second of wall time; it must end with its files written.
+    let start = Instant::now();
+    let status = loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            break status;
+        }
+        if start.elapsed() > Duration::from_secs(30) {
+            child.kill().unwrap();
+            panic!("the run was still held by its viewer 30 s on");
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    assert!(status.success(), "{status}");
+    // A second of run, a second of grace at most for the viewer, and slack for a slow
+    // machine; before the grace the run waited as long as the viewer stayed.
+    let held = start.elapsed();
+    assert!(held < Duration::from_secs(15), "the run ended {held:?} on");
+    let written: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    assert!(written["steps"].as_u64().unwrap() > 0);
+    let bytes = std::fs::read(&record).unwrap();
+    assert!(
+        mcap::Summary::read(&bytes).unwrap().is_some(),
+        "the record is closed"
+    );
+    drop(client);
+    std::fs::remove_dir_all(&dir).unwrap();
+}

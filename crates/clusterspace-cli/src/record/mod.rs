@@ -245,16 +245,18 @@ impl Recording {
         Ok(self)
     }
 
-    /// Logs what is still queued, finishes the file and stops the live server.
+    /// Logs what is still queued, finishes the file, then stops the live server, waiting
+    /// for its viewers at most [`LIVE_STOP_GRACE`]: a viewer that stopped reading cannot
+    /// hold the file open or the run past its end.
     pub fn close(mut self) -> Result<(), String> {
         let published = self.publisher.take().map_or(Ok(()), Publisher::finish);
-        if let Some((handle, _)) = self.live.take() {
-            handle.stop().wait_blocking();
-        }
         let closed = match self.writer.take() {
             Some(writer) => writer.close().map(|_| ()).map_err(|e| e.to_string()),
             None => Ok(()),
         };
+        if let Some((handle, _)) = self.live.take() {
+            stop_within(handle, LIVE_STOP_GRACE);
+        }
         published.and(closed)
     }
 
@@ -379,6 +381,27 @@ struct Roster {
     robot_frames: Vec<String>,
     /// What each cluster is recorded as, in `clusters`' order.
     cluster_topics: Vec<ClusterTopics>,
+}
+
+/// How long a run's end waits for the live server to let its viewers go.
+pub const LIVE_STOP_GRACE: std::time::Duration = std::time::Duration::from_secs(1);
+
+/// Stops the live server `handle`, waiting for it at most `grace`: a viewer that does not
+/// read holds the server's send to it, and so its stop, for as long as it stays; past the
+/// grace the stop goes on on its own thread, which the process's exit ends.
+fn stop_within(handle: WebSocketServerHandle, grace: std::time::Duration) {
+    let (stopped, wait) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        handle.stop().wait_blocking();
+        stopped.send(()).ok();
+    });
+    if wait.recv_timeout(grace).is_err() {
+        eprintln!(
+            "warning: a live viewer that stopped reading was still connected {} s after the \
+             run's end; the run ends without it",
+            grace.as_secs_f64()
+        );
+    }
 }
 
 /// The run's scene for the live server, a latched topic: logged once at the start, before
