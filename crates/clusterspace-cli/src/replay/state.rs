@@ -92,55 +92,50 @@ pub struct RobotState {
     pub filter: Option<RobotFilter>,
 }
 
-/// A sonar ring's state in a [`RobotState`]: its readings and its sampling state, as one
-/// JSON object with both components' fields (the shape records have always had).
+/// A sensor's state in a [`RobotState`]: its output component and its sampling state, as
+/// one JSON object with both components' fields (the shape records have always had, the
+/// sampler's fields after the output's).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct SavedSonar {
-    /// The latest reading of each transducer.
+#[serde(bound(
+    serialize = "O: Serialize, S: Serialize",
+    deserialize = "O: Deserialize<'de>, S: Deserialize<'de>"
+))]
+pub struct SavedSensor<O, S> {
+    /// What the sensor last gave (its readings, fix or counts).
     #[serde(flatten)]
-    pub readings: SonarReadings,
-    /// Whose turn it is, the clock, the noise and the pings in flight.
+    pub output: O,
+    /// Its clock, noise and what is in flight or between readings.
     #[serde(flatten)]
-    pub sampler: SonarSampler,
+    pub sampler: S,
 }
 
-/// A GPS receiver's state in a [`RobotState`]: its fix and its sampling state, as one JSON
-/// object with both components' fields (the shape records have always had).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct SavedGps {
-    /// The latest fix and whether it is stale.
-    #[serde(flatten)]
-    pub fix: GpsFix,
-    /// The fixes in flight, the clock and the noise.
-    #[serde(flatten)]
-    pub sampler: GpsSampler,
+impl<O: Component + Clone, S: Component + Clone> SavedSensor<O, S> {
+    /// The sensor's state on `e`, if it has the sensor.
+    fn of(e: &EntityRef) -> Option<Self> {
+        e.get::<O>()
+            .zip(e.get::<S>())
+            .map(|(output, sampler)| Self {
+                output: output.clone(),
+                sampler: sampler.clone(),
+            })
+    }
+
+    /// Puts the sensor's state back on `e`.
+    fn restore(&self, e: &mut EntityWorldMut) {
+        e.insert((self.output.clone(), self.sampler.clone()));
+    }
 }
 
-/// A compass's state in a [`RobotState`]: its reading and its sampling state, as one JSON
-/// object with both components' fields (the shape records have always had).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct SavedCompass {
-    /// The latest reading and whether it is stale.
-    #[serde(flatten)]
-    pub reading: CompassReading,
-    /// The readings in flight, the clock and the noise.
-    #[serde(flatten)]
-    pub sampler: CompassSampler,
-}
-
-/// A robot's odometry in a [`RobotState`]: its reading and its state between readings, as
-/// one JSON object with both components' fields (the wheel angles, which records made
-/// before wrote first, now come after the reading's fields; a JSON object's order does
-/// not matter to the reader).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct SavedOdometry {
-    /// The counts, the displacement, the dead-reckoned pose and its time.
-    #[serde(flatten)]
-    pub reading: OdometryReading,
-    /// The wheel angles, the clock and the dead reckoning.
-    #[serde(flatten)]
-    pub sampler: OdometrySampler,
-}
+/// A sonar ring's readings and sampling state.
+pub type SavedSonar = SavedSensor<SonarReadings, SonarSampler>;
+/// A GPS receiver's fix and sampling state.
+pub type SavedGps = SavedSensor<GpsFix, GpsSampler>;
+/// A compass's reading and sampling state.
+pub type SavedCompass = SavedSensor<CompassReading, CompassSampler>;
+/// A robot's odometry reading and its state between readings (the wheel angles, which
+/// records made before wrote first, now follow the reading's fields; a JSON object's order
+/// does not matter to the reader).
+pub type SavedOdometry = SavedSensor<OdometryReading, OdometrySampler>;
 
 /// One cluster's saved state.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -373,35 +368,12 @@ pub fn capture_state(world: &mut World) -> Option<SimState> {
                 wheels: e.get::<WheelStates>().cloned().expect("a robot has wheels"),
                 drive: e.get::<DriveCommand>().copied().unwrap_or_default(),
                 watchdog: e.get::<CommandWatchdog>().copied(),
-                sonar: e.get::<SonarReadings>().zip(e.get::<SonarSampler>()).map(
-                    |(readings, sampler)| SavedSonar {
-                        readings: readings.clone(),
-                        sampler: sampler.clone(),
-                    },
-                ),
-                gps: e
-                    .get::<GpsFix>()
-                    .zip(e.get::<GpsSampler>())
-                    .map(|(fix, sampler)| SavedGps {
-                        fix: fix.clone(),
-                        sampler: sampler.clone(),
-                    }),
-                compass: e
-                    .get::<CompassReading>()
-                    .zip(e.get::<CompassSampler>())
-                    .map(|(reading, sampler)| SavedCompass {
-                        reading: reading.clone(),
-                        sampler: sampler.clone(),
-                    }),
+                sonar: SavedSensor::of(&e),
+                gps: SavedSensor::of(&e),
+                compass: SavedSensor::of(&e),
                 vision: e.get::<VisionFix>().copied(),
                 path_next: e.get::<RobotPath>().map(|p| p.next),
-                odometry: e
-                    .get::<OdometryReading>()
-                    .zip(e.get::<OdometrySampler>())
-                    .map(|(reading, sampler)| SavedOdometry {
-                        reading: reading.clone(),
-                        sampler: sampler.clone(),
-                    }),
+                odometry: SavedSensor::of(&e),
                 filter: e.get::<RobotFilter>().cloned(),
             }
         })
@@ -552,19 +524,19 @@ fn restore_robot(e: &mut EntityWorldMut, saved: &RobotState) {
         e.insert(watchdog);
     }
     if let Some(sonar) = &saved.sonar {
-        e.insert((sonar.readings.clone(), sonar.sampler.clone()));
+        sonar.restore(e);
     }
     if let Some(gps) = &saved.gps {
-        e.insert((gps.fix.clone(), gps.sampler.clone()));
+        gps.restore(e);
     }
     if let Some(compass) = &saved.compass {
-        e.insert((compass.reading.clone(), compass.sampler.clone()));
+        compass.restore(e);
     }
     if let Some(vision) = saved.vision {
         e.insert(vision);
     }
     if let Some(odometry) = &saved.odometry {
-        e.insert((odometry.reading.clone(), odometry.sampler.clone()));
+        odometry.restore(e);
     }
     if let Some(filter) = &saved.filter {
         e.insert(filter.clone());
@@ -610,7 +582,7 @@ mod tests {
             "clock": {"period_s": 0.04, "next_due_s": 2.04, "last_sample_s": 2.0},
             "stream": null}"#;
         let sonar: SavedSonar = serde_json::from_str(written).unwrap();
-        assert_eq!(sonar.readings.latest.len(), 2);
+        assert_eq!(sonar.output.latest.len(), 2);
         let again = serde_json::to_value(&sonar).unwrap();
         assert_eq!(again["next_transducer"], 1, "{again}");
         assert_eq!(again["clock"]["next_due_s"], 2.04, "{again}");
@@ -630,7 +602,7 @@ mod tests {
             "clock": {"period_s": 1.0, "next_due_s": 5.0, "last_sample_s": 4.0},
             "stream": null}"#;
         let saved: SavedGps = serde_json::from_str(gps).unwrap();
-        assert_eq!(saved.fix.latest.unwrap().time_s, 3.0);
+        assert_eq!(saved.output.latest.unwrap().time_s, 3.0);
         let again = serde_json::to_value(&saved).unwrap();
         assert_eq!(again["in_flight"]["in_flight"][0][0], 3.4, "{again}");
         assert_eq!(again["clock"]["next_due_s"], 5.0, "{again}");
@@ -638,7 +610,7 @@ mod tests {
         let compass = r#"{"latest": null, "stale": true, "in_flight": {"in_flight": []},
             "clock": null, "stream": null}"#;
         let saved: SavedCompass = serde_json::from_str(compass).unwrap();
-        assert!(saved.reading.stale && saved.reading.latest.is_none());
+        assert!(saved.output.stale && saved.output.latest.is_none());
         let written = serde_json::to_string(&saved).unwrap();
         assert_eq!(
             written,
@@ -660,8 +632,8 @@ mod tests {
         );
         let saved: SavedOdometry = serde_json::from_str(&written).unwrap();
         assert_eq!(saved.sampler.wheel_angle_rad, [0.5, -0.25]);
-        assert_eq!(saved.reading.counts, [159, -80]);
-        assert_eq!(saved.reading.time_s, Some(1.5));
+        assert_eq!(saved.output.counts, [159, -80]);
+        assert_eq!(saved.output.time_s, Some(1.5));
         let again = serde_json::to_string(&saved).unwrap();
         assert_eq!(
             serde_json::from_str::<SavedOdometry>(&again).unwrap(),
